@@ -83,11 +83,33 @@ def test_decay_without_input():
 # --------------------------------------------------------------------------- deadband and filter
 
 
-def test_deadband_is_continuous_shrinkage():
+def test_deadband_hard_by_default_and_shrinkage_on_request():
     x = np.array([4.9, -4.9, 5.0, 7.0, -7.0, 5.0 + 1e-9])
-    np.testing.assert_allclose(deadband(x, 5.0), [0.0, 0.0, 0.0, 2.0, -2.0, 1e-9], atol=1e-15)
-    np.testing.assert_allclose(deadband([0.9, -0.9, 1.5, -1.5], 1.0), [0.0, 0.0, 0.5, -0.5])
-    np.testing.assert_array_equal(deadband([3.0, -2.0], 0.0), [3.0, -2.0])
+    np.testing.assert_array_equal(deadband(x, 5.0), [0.0, 0.0, 0.0, 7.0, -7.0, 5.0 + 1e-9])
+    np.testing.assert_allclose(deadband(x, 5.0, "shrink"), [0.0, 0.0, 0.0, 2.0, -2.0, 1e-9], atol=1e-15)
+    np.testing.assert_allclose(deadband([0.9, -0.9, 1.5, -1.5], 1.0, "shrink"), [0.0, 0.0, 0.5, -0.5])
+    for mode in ("hard", "shrink"):
+        np.testing.assert_array_equal(deadband([3.0, -2.0], 0.0, mode), [3.0, -2.0])
+    with pytest.raises(ValueError, match="mode"):
+        deadband(x, 5.0, "soft")
+    with pytest.raises(ValueError, match="deadband_mode"):
+        AdmittanceParams(deadband_mode="soft")
+    assert AdmittanceParams().deadband_mode == "hard"
+
+
+@pytest.mark.parametrize("mode", ["hard", "shrink"])
+def test_layer_fast_path_matches_filter_and_admittance_in_both_modes(mode):
+    params = AdmittanceParams(deadband_mode=mode)
+    layer, filt, adm = AdmittanceLayer(params), WrenchFilter(params), Admittance(params)
+    rng = np.random.default_rng(3)
+    nominal = np.zeros(6)
+    for k in range(2000):
+        raw = 12.0 * np.sin(0.01 * k + np.arange(6)) + rng.normal(0.0, 1.0, 6)
+        out = layer.update(raw, nominal)
+        expected = adm.step(filt.update(raw))
+        assert np.array_equal(out, expected)
+    # 12 N amplitude: in hard mode the force channel passes values above 5 N unchanged
+    assert np.any(layer.v_adm != 0.0)
 
 
 def test_filter_deadband_zeroes_small_wrenches_and_admittance_stays_at_rest():
@@ -104,13 +126,18 @@ def test_filter_applies_lowpass_then_deadband():
     filt = WrenchFilter()
     raw = np.array([10.0, -12.0, 5.0, 1.5, -3.0, 0.5])
     out = np.array([filt.update(raw) for _ in range(5000)])
-    np.testing.assert_allclose(out[-1], [5.0, -7.0, 0.0, 0.5, -2.0, 0.0], atol=1e-8)
+    # 5 N force and 0.5 N·m torque stay inside their (5 N, 1 N·m) bands: zeroed
+    np.testing.assert_allclose(out[-1], [10.0, -12.0, 0.0, 1.5, -3.0, 0.0], atol=1e-8)
     # first sample: lowpass α·raw, all inside the deadband
     np.testing.assert_array_equal(out[0], np.zeros(6))
-    # the filtered force rises like 1 − (1 − α)^k then shrinks by 5 N
+    # the filtered force rises like 1 − (1 − α)^k and passes once it exceeds 5 N
     k = np.arange(1, 5001)
-    expected_fx = np.maximum(10.0 * (1.0 - (1.0 - filt.alpha) ** k) - 5.0, 0.0)
-    np.testing.assert_allclose(out[:, 0], expected_fx, atol=1e-11)
+    lowpassed = 10.0 * (1.0 - (1.0 - filt.alpha) ** k)
+    np.testing.assert_allclose(out[:, 0], np.where(lowpassed > 5.0, lowpassed, 0.0), atol=1e-11)
+    shrink = WrenchFilter(AdmittanceParams(deadband_mode="shrink"))
+    out = np.array([shrink.update(raw) for _ in range(5000)])
+    np.testing.assert_allclose(out[-1], [5.0, -7.0, 0.0, 0.5, -2.0, 0.0], atol=1e-8)
+    np.testing.assert_allclose(out[:, 0], np.maximum(lowpassed - 5.0, 0.0), atol=1e-11)
     filt.reset()
     np.testing.assert_array_equal(filt.lowpassed, np.zeros(6))
 
@@ -166,7 +193,7 @@ def test_layer_equals_independent_recursion_and_target_is_nominal_plus_v_adm():
         nominal = rng.normal(0.0, 0.2, 6)
         target = layer.update(raw, nominal)
         y = y + alpha * (raw - y)
-        w_tilde = np.sign(y) * np.maximum(np.abs(y) - width, 0.0)
+        w_tilde = np.where(np.abs(y) > width, y, 0.0)  # the hard deadband
         v = np.linalg.solve(np.diag(M), w_tilde - D * v) * DT + v
         np.testing.assert_allclose(layer.v_adm, v, rtol=1e-12, atol=1e-15)
         np.testing.assert_array_equal(target, nominal + layer.v_adm)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from proact.sim.cohort import default_cohort, load_cohort
+from proact.sim.cohort import default_cohort, load_cohort, study_cohort
 from proact.sim.person import PARAM_SPECS, PersonParams
 
 
@@ -19,6 +19,20 @@ def test_default_cohort_covers_every_parameter() -> None:
     assert set(c.behaviours) >= {"normal", "quickly", "smoothly", "avoiding_obstacles"}
     for name, d in c.distributions.items():
         assert d.low <= d.high, name
+
+
+def test_study_cohort_is_calibrated_within_the_published_ranges() -> None:
+    """The calibration may only narrow the default (published) ranges, never leave them."""
+    default, study = default_cohort(), study_cohort()
+    assert set(study.distributions) == set(default.distributions)
+    narrowed = []
+    for name, d in study.distributions.items():
+        ref = default.distributions[name]
+        assert ref.low <= d.low <= d.high <= ref.high, name
+        if (d.low, d.high) != (ref.low, ref.high):
+            narrowed.append(name)
+    assert "preferred_speed" in narrowed and len(narrowed) <= 8
+    assert dict(study.trial_variation) == dict(default.trial_variation)
 
 
 def test_draw_persons_are_distinct_in_range_and_reproducible() -> None:

@@ -170,3 +170,21 @@ def test_a_checkpoint_replaced_after_planning_is_refused(tmp_path) -> None:
         _source("PROACT", str(ck), "torch", planned)
     now = json.loads((ck / "config.json").read_text())["weights_sha256"]
     assert _source("PROACT", str(ck), "torch", now).history == 8
+
+
+def test_cli_flags_select_controllers_and_configurations(tmp_path) -> None:
+    import argparse
+
+    from proact.study.study_cli import add_study_parser, config_from_args
+
+    parser = argparse.ArgumentParser(prog="proact")
+    add_study_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["study", "--controllers", "Compliance-only", "--configurations",
+                              "robot_behind, robot_ahead", "--users", "2", "--out", str(tmp_path)])
+    cfg = config_from_args(args)
+    assert cfg.controllers == ("Compliance-only",) and cfg.configurations == ("robot_behind", "robot_ahead")
+    assert cfg.n_trials == 2 * 1 * 2 * 3
+    with pytest.raises(ValueError, match="'controllers'.*Compliance-only"):
+        config_from_args(parser.parse_args(["study", "--controllers", "Compliance"]))
+    with pytest.raises(SystemExit):
+        parser.parse_args(["study", "--configurations", ","])

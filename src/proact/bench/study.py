@@ -71,7 +71,7 @@ def _paper_size_source(checkpoint: str | None) -> tuple[Any, str]:
 
 
 def _rtf_trial(args: argparse.Namespace) -> dict[str, Any]:
-    from proact.sim.cohort import default_cohort
+    from proact.sim.cohort import study_cohort
     from proact.sim.episode import Episode
     from proact.study.controllers import make_controller
     from proact.study.runner import OBJECT, drive_episode, study_users
@@ -81,7 +81,7 @@ def _rtf_trial(args: argparse.Namespace) -> dict[str, Any]:
     source, weights = _paper_size_source(args.checkpoint)
     load_s = time.perf_counter() - t0
     workspace = builtin_workspace("evaluation")
-    person = study_users(default_cohort(), 1, seed=0)[0]
+    person = study_users(study_cohort(), 1, seed=0)[0]
     random_init = weights.startswith("random-init")
     episode = Episode(workspace, person, args.configuration, OBJECT, seed=0, max_time_s=args.rtf_seconds,
                       controller_name="PROACT", terminate_on_collision=not random_init)

@@ -28,12 +28,14 @@ __all__ = [
     "Admittance",
     "AdmittanceLayer",
     "AdmittanceParams",
+    "DEADBAND_MODES",
     "WrenchFilter",
     "deadband",
     "lowpass_alpha",
 ]
 
 Array = NDArray[np.float64]
+DEADBAND_MODES = ("hard", "shrink")
 
 
 def _vector6(name: str, x: ArrayLike) -> Array:
@@ -57,6 +59,11 @@ class AdmittanceParams:
         cutoff_hz: cutoff frequency f_c of the first-order wrench low-pass filter, Hz.
         deadband_force: deadband on each force component, N (0 disables it).
         deadband_torque: deadband on each torque component, N·m (0 disables it).
+        deadband_mode: ``"hard"`` (default): a component inside the band is zeroed and passes
+            unchanged outside it; ``"shrink"``: the continuous shrinkage sign(x)·max(|x| − d, 0).
+            The paper says only "deadbands of 5 N"; its Compliance-only row (13.4 N at
+            0.445 m/s with D = 25 N·s/m) fits the hard deadband (~25 v) and not shrinkage
+            (≥ 5 + 25 v = 16 N) — measured in docs/study.md, "Calibration".
     """
 
     M_diag: tuple[float, ...] = (2.0, 2.0, 2.0, 0.05, 0.05, 0.05)
@@ -65,8 +72,12 @@ class AdmittanceParams:
     cutoff_hz: float = 0.8
     deadband_force: float = 5.0
     deadband_torque: float = 1.0
+    deadband_mode: str = "hard"
 
     def __post_init__(self) -> None:
+        if self.deadband_mode not in DEADBAND_MODES:
+            raise ValueError(f"AdmittanceParams.deadband_mode: expected one of {DEADBAND_MODES}, "
+                             f"got {self.deadband_mode!r}")
         for name in ("M_diag", "D_diag"):
             values = tuple(float(v) for v in np.asarray(getattr(self, name), dtype=float).ravel())
             if len(values) != 6 or not all(math.isfinite(v) and v > 0.0 for v in values):
@@ -106,17 +117,22 @@ def lowpass_alpha(cutoff_hz: float, dt: float) -> float:
     return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt)
 
 
-def deadband(x: ArrayLike, width: ArrayLike) -> Array:
-    r"""Continuous (shrinkage) deadband :math:`\mathrm{sign}(x)\max(|x| - d, 0)`, elementwise.
+def deadband(x: ArrayLike, width: ArrayLike, mode: str = "hard") -> Array:
+    r"""Deadband on each component: ``"hard"`` :math:`x\,[|x| > d]`, ``"shrink"``
+    :math:`\mathrm{sign}(x)\max(|x| - d, 0)`.
 
-    Chosen over hard zeroing (:math:`x\,[|x| > d]`) because it is continuous: with hard zeroing
-    a filtered force crossing 5 N would step :math:`\tilde w` by 5 N in one tick, an
-    instantaneous 2.5 m/s² admittance acceleration (M = 2 kg), and noise around the threshold
-    would chatter it on and off. The price is a constant offset: the person feels the admittance
-    respond to |w| − d instead of |w|.
+    Hard (the default, see `AdmittanceParams.deadband_mode`) passes a wrench outside the band
+    unchanged, so the person feels the admittance respond to |w|; a filtered force crossing 5 N
+    steps :math:`\tilde w` by 5 N in one tick (a 2.5 m/s² admittance acceleration at M = 2 kg,
+    smoothed by the 0.8 Hz low-pass before it). Shrinkage is continuous but offsets every
+    response by d.
     """
     a = np.asarray(x, dtype=float)
-    return np.sign(a) * np.maximum(np.abs(a) - width, 0.0)
+    if mode == "hard":
+        return np.where(np.abs(a) > width, a, 0.0)
+    if mode == "shrink":
+        return np.sign(a) * np.maximum(np.abs(a) - width, 0.0)
+    raise ValueError(f"deadband: mode must be one of {DEADBAND_MODES}, got {mode!r}")
 
 
 class WrenchFilter:
@@ -150,7 +166,7 @@ class WrenchFilter:
         if not np.all(np.isfinite(lowpassed)):  # finite but huge inputs can overflow
             raise ValueError(f"wrench_ee: filter state overflows with input {x.tolist()}")
         self._lowpassed = lowpassed
-        return deadband(lowpassed, self._width)
+        return deadband(lowpassed, self._width, self.params.deadband_mode)
 
     def reset(self) -> None:
         """Back to the zero state (call after re-zeroing the F/T sensor)."""
@@ -218,6 +234,7 @@ class AdmittanceLayer:
         self.filter = WrenchFilter(self.params)
         self.admittance = Admittance(self.params)
         self._width = self.filter._width.tolist()
+        self._hard = self.params.deadband_mode == "hard"
         self._M_inv = self.admittance._M_inv.tolist()
         self._D = self.admittance._D.tolist()
 
@@ -243,11 +260,14 @@ class AdmittanceLayer:
         """
         x = wrench_ee_raw.tolist()
         alpha = self.filter.alpha
-        # WrenchFilter.update: y = y + α (x - y), then the deadband sign(y) max(|y| - d, 0)
+        # WrenchFilter.update: y = y + α (x - y), then the deadband (`deadband`)
         lowpassed = [y + alpha * (xi - y) for y, xi in zip(self.filter._lowpassed.tolist(), x)]
         if not _finite(lowpassed):
             raise ValueError(f"wrench_ee: filter state overflows with input {x}")
-        filtered = [((y > 0.0) - (y < 0.0)) * max(abs(y) - d, 0.0) for y, d in zip(lowpassed, self._width)]
+        if self._hard:
+            filtered = [y if abs(y) > d else 0.0 for y, d in zip(lowpassed, self._width)]
+        else:
+            filtered = [((y > 0.0) - (y < 0.0)) * max(abs(y) - d, 0.0) for y, d in zip(lowpassed, self._width)]
         # Admittance.step: v = M⁻¹ (w - D v) Δt + v
         dt = self.params.dt
         v_next = [m * (w - d * v) * dt + v

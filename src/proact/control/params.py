@@ -165,7 +165,7 @@ class QPParams:
         return float(self.obstacle_near_distance)
 
     def near_distance_for(self, footprint_radius: float) -> float:
-        """Near distance for a footprint whose vertices lie within `footprint_radius` of the base
+        r"""Near distance for a footprint whose vertices lie within `footprint_radius` of the base
         centre, m. With `obstacle_rotation_aware` a footprint point moves at up to
         :math:`v_{\max} + \omega_{\max} r`, so walls up to that speed over κ can bind."""
         if self.obstacle_near_distance is not None or not self.obstacle_rotation_aware:

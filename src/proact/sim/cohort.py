@@ -374,8 +374,19 @@ def load_cohort(path: str | Path) -> Cohort:
     return parse_cohort(read_mapping_file(path, "cohort file"), str(path))
 
 
-def default_cohort() -> Cohort:
-    """The shipped cohort ``proact/sim/cohorts/default.yaml`` (ranges from docs/person_model.md)."""
-    ref = resources.files("proact.sim").joinpath("cohorts/default.yaml")
+def _builtin_cohort(name: str) -> Cohort:
+    ref = resources.files("proact.sim").joinpath(f"cohorts/{name}.yaml")
     data = yaml.safe_load(ref.read_text(encoding="utf-8"))
-    return parse_cohort(data, "builtin:cohorts/default.yaml")
+    return parse_cohort(data, f"builtin:cohorts/{name}.yaml")
+
+
+def default_cohort() -> Cohort:
+    """The shipped cohort ``proact/sim/cohorts/default.yaml`` (ranges from docs/person_model.md):
+    the demonstrators of the training data."""
+    return _builtin_cohort("default")
+
+
+def study_cohort() -> Cohort:
+    """The shipped pilot-study cohort ``proact/sim/cohorts/study.yaml``: the default ranges with
+    the sub-ranges calibrated on the Compliance-only controller (docs/study.md, "Calibration")."""
+    return _builtin_cohort("study")

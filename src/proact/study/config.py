@@ -4,7 +4,7 @@ A study file (YAML or JSON) holds any of the fields below; omitted fields keep t
 unknown fields are refused::
 
     layout: evaluation            # a built-in layout name or a layout file
-    cohort: null                  # a cohort file; null = the shipped default cohort
+    cohort: null                  # a cohort file; null = the shipped, calibrated study cohort
     users: 6                      # simulated users, distinct from the training data's pairs
     trials_per_condition: 3       # repetitions per controller x starting configuration
     seed: 0
@@ -163,9 +163,9 @@ class StudyConfig:
         return load_workspace(path)
 
     def load_cohort(self):
-        from proact.sim.cohort import default_cohort, load_cohort
+        from proact.sim.cohort import load_cohort, study_cohort
 
-        return default_cohort() if self.cohort is None else load_cohort(self.cohort)
+        return study_cohort() if self.cohort is None else load_cohort(self.cohort)
 
     def replace(self, **changes: Any) -> StudyConfig:
         return dataclasses.replace(self, **changes)

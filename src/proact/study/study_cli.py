@@ -21,6 +21,14 @@ OUT/study.json and OUT/report.md; a rerun resumes (finished trials are kept and 
 Settings: a study file (--config, YAML/JSON) and/or the flags below (flags win)."""
 
 
+def _names(text: str) -> tuple[str, ...]:
+    """A comma-separated list flag (validated by `StudyConfig`, which names the allowed values)."""
+    names = tuple(x.strip() for x in text.split(",") if x.strip())
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of names, got {text!r}")
+    return names
+
+
 def add_study_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser("study", help="the closed-loop pilot study (paper §V-B) in simulation",
                               description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -31,6 +39,11 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
     p.add_argument("--trials-per-condition", type=int, default=None,
                    help="repetitions per controller x configuration (default 3)")
     p.add_argument("--seed", type=int, default=None, help="study seed (default 0)")
+    p.add_argument("--controllers", type=_names, default=None,
+                   help="comma-separated subset of Compliance-only,MPC,PROACT (default all three; "
+                        "the calibration of docs/study.md runs Compliance-only alone)")
+    p.add_argument("--configurations", type=_names, default=None,
+                   help="comma-separated subset of robot_ahead,robot_behind (default both)")
     p.add_argument("--max-time", type=float, default=None, dest="max_time_s", help="trial timeout in s (default 60)")
     p.add_argument("--checkpoint", default=None, help="PROACT's model directory (default: the shipped default model)")
     p.add_argument("--training-data", default=None,
@@ -50,7 +63,7 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
 add_parser = add_study_parser
 
 _FLAG_FIELDS = ("layout", "cohort", "users", "trials_per_condition", "seed", "max_time_s", "checkpoint",
-                "training_data", "workers", "executor", "ray_address", "out")
+                "training_data", "workers", "executor", "ray_address", "out", "controllers", "configurations")
 
 
 def config_from_args(args: argparse.Namespace):
