@@ -188,3 +188,19 @@ def test_cli_flags_select_controllers_and_configurations(tmp_path) -> None:
         config_from_args(parser.parse_args(["study", "--controllers", "Compliance"]))
     with pytest.raises(SystemExit):
         parser.parse_args(["study", "--configurations", ","])
+
+
+def test_rotation_aware_walls_reach_every_controllers_qp_and_the_signature(tmp_path, checkpoint, training_data) -> None:
+    from proact.study.controllers import make_controller
+
+    paper = plan_study(tiny_config(tmp_path / "a", checkpoint, training_data))
+    aware = plan_study(tiny_config(tmp_path / "b", checkpoint, training_data, rotation_aware_walls=True))
+    assert not any(j.rotation_aware_walls for j in paper.jobs) and all(j.rotation_aware_walls for j in aware.jobs)
+    assert paper.settings_signature["qp_params"]["obstacle_rotation_aware"] is False
+    assert {j.signature for j in paper.jobs}.isdisjoint({j.signature for j in aware.jobs})
+    with pytest.raises(ValueError, match="rotation_aware_walls"):
+        StudyConfig(rotation_aware_walls="yes")
+    ws = paper.jobs[0].workspace
+    ctrl = make_controller("Compliance-only", ws, qp_params=aware.config.qp_params())
+    assert ctrl.low_level.qp.params.obstacle_rotation_aware is True
+    assert make_controller("Compliance-only", ws).low_level.qp.params.obstacle_rotation_aware is False

@@ -15,6 +15,7 @@ unknown fields are refused::
     ray_address: null             # null = start a local Ray instance
     out: runs/study
     training_data: data/default   # dataset whose persons must not be study users (skipped if absent)
+    rotation_aware_walls: false   # true: the QP's wall rows also bound the base's rotation (not the paper's)
 
 With the defaults a study is the paper's: 6 users x 18 trials (3 controllers x 2 starting
 configurations x 3 repetitions).
@@ -89,6 +90,7 @@ class StudyConfig:
     configurations: tuple[str, ...] = CONFIGURATIONS
     log_every: int = 5
     backend: str = "auto"
+    rotation_aware_walls: bool = False
 
     def __post_init__(self) -> None:
         self.validate("StudyConfig")
@@ -108,6 +110,8 @@ class StudyConfig:
         _pos_int(s, "trials_per_condition", self.trials_per_condition)
         _pos_int(s, "workers", self.workers, allow_none=True)
         _pos_int(s, "log_every", self.log_every)
+        if not isinstance(self.rotation_aware_walls, bool):
+            raise _err(s, "rotation_aware_walls", f"must be true or false, got {self.rotation_aware_walls!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise _err(s, "seed", f"must be a non-negative integer, got {self.seed!r}")
         if (isinstance(self.max_time_s, bool) or not isinstance(self.max_time_s, (int, float))
@@ -166,6 +170,13 @@ class StudyConfig:
         from proact.sim.cohort import load_cohort, study_cohort
 
         return study_cohort() if self.cohort is None else load_cohort(self.cohort)
+
+    def qp_params(self):
+        """The whole-body QP's parameters of every controller: the paper's, with the optional
+        rotation-aware wall rows (`proact.control.params.QPParams.obstacle_rotation_aware`)."""
+        from proact.control.params import QPParams
+
+        return QPParams(obstacle_rotation_aware=self.rotation_aware_walls)
 
     def replace(self, **changes: Any) -> StudyConfig:
         return dataclasses.replace(self, **changes)

@@ -61,6 +61,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from proact.control.low_level import LowLevelController
+from proact.control.params import QPParams
 from proact.geometry.lie import adjoint, inverse, pose7_to_matrix
 from proact.planning.sources import SourceInput, TwistSource, Zero
 from proact.robot.model import RobotModel
@@ -473,11 +474,12 @@ def make_controller(
     params: ControllerParams | None = None,
     backend: str = "auto",
     mpc_params: Any = None,
+    qp_params: QPParams | None = None,
 ) -> TransportController:
     """The study controller `name` (`CONTROLLERS`) for `workspace`: its walls for the QP, its
     reference path (planned if the layout has none) and goal for the source. `source` overrides
     the source `make_source` would build (e.g. one loaded once per worker)."""
     controller_slug(name)
     src = source if source is not None else make_source(name, checkpoint, backend=backend, mpc_params=mpc_params)
-    low = LowLevelController(robot=robot, walls=workspace.walls)
+    low = LowLevelController(robot=robot, walls=workspace.walls, qp=qp_params)
     return TransportController(name, src, low, workspace.reference_path_or_plan(), workspace.goal, params=params)

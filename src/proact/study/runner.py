@@ -39,7 +39,7 @@ import math
 import platform
 import time
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -146,6 +146,7 @@ class TrialJob:
     path: str  # where the log goes
     signature: str
     model_sha256: str | None = None  # the weights PROACT must load (the plan's)
+    rotation_aware_walls: bool = False  # StudyConfig.rotation_aware_walls
 
     def describe(self) -> dict[str, Any]:
         return {"trial_id": self.trial_id, "user": self.user, "user_index": self.user_index,
@@ -201,6 +202,7 @@ def _settings_signature(config: StudyConfig, workspace: Workspace, checkpoint: P
         "max_time_s": config.max_time_s,
         "log_every": config.log_every,
         "controller_params": ControllerParams().to_dict(),
+        "qp_params": asdict(config.qp_params()),
         "mpc_params": study_mpc_params().to_dict(),
         "model_weights_sha256": _weights_sha(checkpoint),
         "backend": config.backend,
@@ -250,7 +252,8 @@ def plan_study(config: StudyConfig) -> StudyPlan:
                         checkpoint=str(checkpoint) if (checkpoint is not None and controller == "PROACT") else None,
                         backend=config.backend, log_every=config.log_every,
                         path=str((out / TRIALS_DIR / f"{trial_id}.parquet").resolve()), signature=sig,
-                        model_sha256=settings["model_weights_sha256"] if controller == "PROACT" else None))
+                        model_sha256=settings["model_weights_sha256"] if controller == "PROACT" else None,
+                        rotation_aware_walls=config.rotation_aware_walls))
     return StudyPlan(config, users, orders, jobs, settings, training, out)
 
 
@@ -337,6 +340,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     """Run one trial to termination and write its log; returns a short result (timings, outcome).
 
     Module-level so process pools and Ray can ship it."""
+    from proact.control.params import QPParams
     from proact.sim.episode import Episode
     from proact.sim.trial_log import write_trial_log
     from proact.study.controllers import make_controller
@@ -347,7 +351,8 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     episode = Episode(job.workspace, job.person, job.configuration, OBJECT, seed=job.seed,
                       max_time_s=job.max_time_s, controller_name=job.controller, log_every=job.log_every,
                       robot=robot_model, trial_id=job.trial_id)
-    controller = make_controller(job.controller, job.workspace, source=source, robot=robot_model)
+    qp = QPParams(obstacle_rotation_aware=job.rotation_aware_walls)
+    controller = make_controller(job.controller, job.workspace, source=source, robot=robot_model, qp_params=qp)
     setup_s = time.perf_counter() - t_setup
 
     timing = {"setup_s": setup_s, **drive_episode(episode, controller)}
