@@ -156,3 +156,15 @@ def test_params_are_validated() -> None:
     T = planar_pose_matrix(np.arange(4) * 0.03, 0.0, 0.0)
     with pytest.raises(ValueError, match="Hz"):
         mpc.predict(SourceInput(T, body_twists_from_poses(T, 0.1), STRAIGHT, rate_hz=10.0))
+
+
+def test_reset_starts_a_trial_afresh_whatever_ran_before() -> None:
+    """A source reused across trials (one per study worker) must give the trial's own result:
+    `reset` also drops the solver's duals and adapted rho."""
+    fresh = MPC(TIMELESS)
+    _, expected, *_ = closed_loop(fresh, S_CURVE, 30)
+    reused = MPC(TIMELESS)
+    closed_loop(reused, S_CURVE, 45, start=planar_pose_matrix(0.4, 0.1, 0.2))  # another trial first
+    reused.reset()
+    _, firsts, *_ = closed_loop(reused, S_CURVE, 30)
+    np.testing.assert_array_equal(firsts, expected)

@@ -192,7 +192,7 @@ class MPC(TwistSource):
         self._A = self._constraint_matrix()
         self._P_const = self._constant_hessian()
         self._P_rows, self._P_cols, self._P_indptr = self._hessian_pattern()
-        self._solver: osqp.OSQP | None = None
+        self._solver: osqp.OSQP | None = None  # set up at the first solve after `reset`
         self._path_src: Array | None = None
         self._path: Polyline | None = None
         self.last_info: MPCInfo | None = None
@@ -278,7 +278,9 @@ class MPC(TwistSource):
     # ------------------------------------------------------------------ state between updates
 
     def reset(self) -> None:
-        """Forget the previous plan, the progress along the path and the heading offset."""
+        """Forget the previous plan, the progress along the path, the heading offset and the
+        solver's state (its duals and adapted ρ would otherwise carry one trial into the next)."""
+        self._solver = None
         self._u_prev_plan: Array | None = None  # (K, 3) world velocities of the last plan
         self._t_prev: float | None = None
         self._s_prev: float | None = None
