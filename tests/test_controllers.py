@@ -230,3 +230,19 @@ def test_learned_source_runs_in_the_loop_on_its_real_inputs(tmp_path) -> None:
     summary = ctrl.summary()
     assert summary["timing"]["updates"] == 20 and summary["timing"]["source_mean_s"] > 0
     assert len(summary["nominal_trace"]["t"]) == 20
+
+
+def test_a_person_steering_from_behind_takes_a_compliant_robot_round_the_first_corner() -> None:
+    """robot_ahead, Compliance-only: the person at the rear steers the robot's end into the first
+    (left) turn of the evaluation layout before the base reaches the east wall."""
+    ep = Episode(WS, PersonParams(), "robot_ahead", "container", seed=3, max_time_s=12.0,
+                 controller_name="Compliance-only")
+    ctrl = make_controller("Compliance-only", WS, robot=ROBOT)
+    from proact.study.runner import drive_episode
+
+    drive_episode(ep, ctrl)
+    log = ep.log()
+    assert log.meta["termination"] == "timeout", log.meta.get("events")
+    yaw = 2.0 * np.arctan2(log.pose7[:, 5], log.pose7[:, 6])
+    assert np.degrees(yaw[-1]) > 45.0  # the object has turned north
+    assert log.column("base_y")[-1] > 1.5  # the base went up the east passage

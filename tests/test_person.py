@@ -222,3 +222,42 @@ def test_stiff_follower_with_light_admittance_stays_stable() -> None:
     assert max(forces) < person.params.max_force
     assert forces[-1] < 0.5 * forces[0]  # the follower yielded: the arm stretch relaxed
     assert np.all(np.diff(forces[30:]) <= 1e-9)  # monotone, no oscillation
+
+
+def test_route_point_at_continues_straight_beyond_the_ends() -> None:
+    route = Route(_arc_route(1.0), half_chord=0.3)
+    x_end, y_end = route.xy[-1]
+    assert route.point_at(route.length + 0.5) == pytest.approx((x_end, y_end + 0.5), abs=1e-6)
+    assert route.point_at(-0.4) == pytest.approx((-0.4, 0.0), abs=1e-6)
+    assert route.point_at(1.0) == pytest.approx(route.lookup(1.0)[:2])
+
+
+def test_only_a_rear_leader_steers_its_partner() -> None:
+    obj = object_preset("container")
+    route = Route(_arc_route(1.0), half_chord=0.5 * obj.grip_separation)
+    rng = np.random.default_rng(0)
+    Person(PersonParams("x"), route, obj, "B", DT, rng, steers_partner=True)
+    with pytest.raises(ValueError, match="steers_partner"):
+        Person(PersonParams("x"), route, obj, "A", DT, rng, steers_partner=True)  # holds the front
+    with pytest.raises(ValueError, match="steers_partner"):
+        Person(PersonParams("x", role="follower"), route, obj, "B", DT, rng, steers_partner=True)
+
+
+def test_a_rear_leader_steering_its_partner_pushes_toward_the_turn_early() -> None:
+    """Route turning left just ahead of the front grip: the plain leader still pushes along the
+    straight; the one steering its partner from behind already turns the object's axis left."""
+    obj = object_preset("container")
+    path = fillet(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 3.0]]), 0.6, spacing=0.1)  # arc from x = 0.4
+    route = Route(path, half_chord=0.5 * obj.grip_separation)
+    state = object_state([0.0, 0.0, obj.com_height, 0, 0, 0, 1], np.zeros(6))
+    out = {}
+    for steers in (False, True):
+        params = PersonParams("x", noise_std=0.0, sway_amplitude=0.0, bob_amplitude=0.0, speed_noise=0.0,
+                              start_delay=0.0)
+        person = Person(params, route, obj, "B", DT, np.random.default_rng(0), steers_partner=steers)
+        person.reset(state)
+        for k in range(100):  # 0.5 s against an object held still: the intent advances
+            wrench = person.update(k * DT, state)
+        out[steers] = wrench
+    assert abs(out[False][5]) < 0.5  # the plain leader: hardly any turning torque yet
+    assert out[True][5] > 2.0 and out[True][5] > 5 * abs(out[False][5])  # steering: turning left

@@ -414,7 +414,8 @@ class Episode:
         streams = [np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(4)]
         rng_person, rng_ft, rng_mocap, self._rng_odom = streams
         self.person = Person(
-            self.person_params, self.route, self.obj, self.person_end, PERSON_EVERY * CONTROL_DT, rng_person
+            self.person_params, self.route, self.obj, self.person_end, PERSON_EVERY * CONTROL_DT, rng_person,
+            steers_partner=self.person_end == "B",  # robot ahead: the person steers it from behind
         )
         self.person.reset(self.scene.object_state())
         self.ft = FTSensor(self.ft_params, rng_ft, CONTROL_DT)

@@ -74,6 +74,7 @@ from proact.sim.objects import ObjectPreset
 __all__ = [
     "BEHAVIOURS",
     "FRONT_REACH_FRACTION",
+    "REAR_STEER_LEAD",
     "GRAVITY",
     "PARAM_SPECS",
     "ROLES",
@@ -104,6 +105,10 @@ NOISE_CHUNK = 1024  # control ticks of white noise drawn at once
 # The front carrier faces the direction of travel with the grip behind its back, held close to the
 # hips: its body centre is this fraction of `arm_reach` ahead of the grip.
 FRONT_REACH_FRACTION = 0.6
+# A leader holding the rear end of a robot partner steers it like a trolley from behind: it aims the
+# object's axis at the route point this far beyond where the partner's grip should be (pure
+# pursuit; docs/person_model.md, "Steering a robot from behind").
+REAR_STEER_LEAD = 0.5  # m
 
 
 # name -> (unit, lower bound, upper bound (None: unbounded), lower bound inclusive, meaning)
@@ -393,6 +398,17 @@ class Route:
             g * self._k[i] + f * self._k[j],
         )
 
+    def point_at(self, s: float) -> tuple[float, float]:
+        """Route point ``(x, y)`` at arc length `s`, continued straight along the end tangents
+        beyond ``[0, length]`` (a target ahead of the goal stays ahead of it)."""
+        if s >= self.length:
+            d = s - self.length
+            return self._x[-1] + d * self._tx[-1], self._y[-1] + d * self._ty[-1]
+        if s <= 0.0:
+            return self._x[0] + s * self._tx[0], self._y[0] + s * self._ty[0]
+        x, y, _, _, _, _ = self.lookup(s)
+        return x, y
+
     def tangent_at(self, s: float) -> tuple[float, float]:
         """Unit tangent ``(tx, ty)`` at arc length `s` (clamped), linear interpolation."""
         u = s / self.ds
@@ -499,6 +515,9 @@ class Person:
         end: ``'A'`` (+x end) or ``'B'`` (-x end).
         dt: control period (s); `update` is called once per period.
         rng: the person's own random generator (noise, gait phase); drawn in chunks as needed.
+        steers_partner: a leader holding the rear end of a partner that does not steer itself (a
+            compliant robot): it steers the partner's end from behind (`REAR_STEER_LEAD`). Dyad
+            partners steer themselves (route knowledge), so dyads leave this off.
     """
 
     def __init__(
@@ -509,6 +528,7 @@ class Person:
         end: str,
         dt: float,
         rng: np.random.Generator,
+        steers_partner: bool = False,
     ) -> None:
         if not dt > 0:
             raise ValueError(f"dt: must be > 0 s, got {dt!r}")
@@ -518,6 +538,12 @@ class Person:
         self.end = end
         self.dt = float(dt)
         self.offset = obj.grip_offset(end)
+        partner = obj.grip_offset("A" if end == "B" else "B")
+        # steering from behind: the grip separation along the object's axis (the partner ahead)
+        self._steer_sep = partner[0] - self.offset[0] if steers_partner else 0.0
+        if steers_partner and not (params.role == "leader" and self._steer_sep > 0):
+            raise ValueError("steers_partner: only a leader holding the rear end (partner ahead, +x) "
+                             "steers its partner from behind")
         self.weight = obj.weight_share(end) * obj.mass * GRAVITY
         self.v_cap = speed_profile(route, params).tolist()
         self.delay_ticks = int(round(params.reaction_delay / dt))
@@ -616,7 +642,15 @@ class Person:
         cx, cy, cvx, cvy, yaw_o, wz_o, gvx_o, gvy_o, ffx, ffy = buf[self._buf_i]
 
         # observed progress, compensated for the delay (an internal forward model)
-        s_obs, self.s_hint = route.project(cx, cy, self.s_hint)
+        sep = self._steer_sep
+        if sep > 0.0:
+            # a person steering from behind judges progress by the end it steers: the partner's
+            # grip's place on the route, less the grip separation (the centre cuts the turns)
+            hx_o, hy_o = cx + math.cos(yaw_o) * (ox + sep), cy + math.sin(yaw_o) * (ox + sep)
+            s_front, self.s_hint = route.project(hx_o, hy_o, self.s_hint)
+            s_obs = s_front - 0.5 * sep if s_front > 0.5 * sep else 0.0
+        else:
+            s_obs, self.s_hint = route.project(cx, cy, self.s_hint)
         tx_o, ty_o = route.tangent_at(s_obs)
         v_obj = cvx * tx_o + cvy * ty_o
         s_pred = s_obs + v_obj * delay
@@ -694,6 +728,16 @@ class Person:
             hvx, hvy = vrx, vry
             psi_h = psi_r
             omega_h = v * kpsi
+            if sep > 0.0:
+                # pure pursuit from behind: the object's axis aims at the route point
+                # REAR_STEER_LEAD beyond where the partner's grip should be, the own grip on that
+                # line one grip separation + lead behind it
+                ax, ay = route.point_at(self.s + 0.5 * sep + REAR_STEER_LEAD)
+                dx, dy = ax - gx, ay - gy
+                dn = math.hypot(dx, dy) or 1.0
+                ux, uy = dx / dn, dy / dn
+                hx, hy = ax - ux * (sep + REAR_STEER_LEAD), ay - uy * (sep + REAR_STEER_LEAD)
+                psi_h = math.atan2(uy, ux)
         else:
             # exact step of M_f dv/dt = F - D_f v for constant F over dt (stable for any M_f/D_f)
             self.vax = ffx / d_f + (self.vax - ffx / d_f) * adm_decay
