@@ -195,7 +195,8 @@ def test_rotation_aware_walls_reach_every_controllers_qp_and_the_signature(tmp_p
 
     paper = plan_study(tiny_config(tmp_path / "a", checkpoint, training_data))
     aware = plan_study(tiny_config(tmp_path / "b", checkpoint, training_data, rotation_aware_walls=True))
-    assert not any(j.rotation_aware_walls for j in paper.jobs) and all(j.rotation_aware_walls for j in aware.jobs)
+    assert not any(j.qp.obstacle_rotation_aware for j in paper.jobs)
+    assert all(j.qp.obstacle_rotation_aware for j in aware.jobs)
     assert paper.settings_signature["qp_params"]["obstacle_rotation_aware"] is False
     assert {j.signature for j in paper.jobs}.isdisjoint({j.signature for j in aware.jobs})
     with pytest.raises(ValueError, match="rotation_aware_walls"):

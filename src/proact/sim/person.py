@@ -646,8 +646,8 @@ class Person:
         if sep > 0.0:
             # a person steering from behind judges progress by the end it steers: the partner's
             # grip's place on the route, less the grip separation (the centre cuts the turns)
-            hx_o, hy_o = cx + math.cos(yaw_o) * (ox + sep), cy + math.sin(yaw_o) * (ox + sep)
-            s_front, self.s_hint = route.project(hx_o, hy_o, self.s_hint)
+            front_x, front_y = cx + math.cos(yaw_o) * (ox + sep), cy + math.sin(yaw_o) * (ox + sep)
+            s_front, self.s_hint = route.project(front_x, front_y, self.s_hint)
             s_obs = s_front - 0.5 * sep if s_front > 0.5 * sep else 0.0
         else:
             s_obs, self.s_hint = route.project(cx, cy, self.s_hint)

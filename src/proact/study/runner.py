@@ -52,6 +52,7 @@ from proact.study.controllers import ControllerParams, controller_slug
 if TYPE_CHECKING:
     import pandas as pd
 
+    from proact.control.params import QPParams
     from proact.sim.cohort import Cohort
     from proact.sim.person import PersonParams
     from proact.workspace import Workspace
@@ -146,7 +147,7 @@ class TrialJob:
     path: str  # where the log goes
     signature: str
     model_sha256: str | None = None  # the weights PROACT must load (the plan's)
-    rotation_aware_walls: bool = False  # StudyConfig.rotation_aware_walls
+    qp: QPParams | None = None  # every controller's QP (StudyConfig.qp_params); None: the paper's
 
     def describe(self) -> dict[str, Any]:
         return {"trial_id": self.trial_id, "user": self.user, "user_index": self.user_index,
@@ -253,7 +254,7 @@ def plan_study(config: StudyConfig) -> StudyPlan:
                         backend=config.backend, log_every=config.log_every,
                         path=str((out / TRIALS_DIR / f"{trial_id}.parquet").resolve()), signature=sig,
                         model_sha256=settings["model_weights_sha256"] if controller == "PROACT" else None,
-                        rotation_aware_walls=config.rotation_aware_walls))
+                        qp=config.qp_params()))
     return StudyPlan(config, users, orders, jobs, settings, training, out)
 
 
@@ -340,7 +341,6 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     """Run one trial to termination and write its log; returns a short result (timings, outcome).
 
     Module-level so process pools and Ray can ship it."""
-    from proact.control.params import QPParams
     from proact.sim.episode import Episode
     from proact.sim.trial_log import write_trial_log
     from proact.study.controllers import make_controller
@@ -351,8 +351,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     episode = Episode(job.workspace, job.person, job.configuration, OBJECT, seed=job.seed,
                       max_time_s=job.max_time_s, controller_name=job.controller, log_every=job.log_every,
                       robot=robot_model, trial_id=job.trial_id)
-    qp = QPParams(obstacle_rotation_aware=job.rotation_aware_walls)
-    controller = make_controller(job.controller, job.workspace, source=source, robot=robot_model, qp_params=qp)
+    controller = make_controller(job.controller, job.workspace, source=source, robot=robot_model, qp_params=job.qp)
     setup_s = time.perf_counter() - t_setup
 
     timing = {"setup_s": setup_s, **drive_episode(episode, controller)}
