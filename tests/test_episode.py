@@ -160,14 +160,14 @@ def test_object_and_person_wall_collisions_are_detected(evaluation):
     u = np.zeros(9)
     u[8] = 0.5  # turning on the spot swings the object and the person towards the wall at y = 0
     done = False
-    while not done and not any(e.detail == "object-wall" for e in ep.events):
+    while not done and not any(e.detail.startswith("object-wall") for e in ep.events):
         _, done, info = ep.step(u)
     assert not done  # collisions are logged, the episode goes on
     kinds = [(e.kind, e.detail) for e in ep.events]
     details = [d for k, d in kinds if k == "collision"]
-    assert "person-wall" in details and "object-wall" in details
-    t_person = next(e.t for e in ep.events if e.detail == "person-wall")
-    t_object = next(e.t for e in ep.events if e.detail == "object-wall")
+    assert any(d.startswith("person-wall") for d in details) and any(d.startswith("object-wall") for d in details)
+    t_person = next(e.t for e in ep.events if e.detail.startswith("person-wall"))
+    t_object = next(e.t for e in ep.events if e.detail.startswith("object-wall"))
     assert t_person < t_object  # the person's body reaches the wall before the object's corner
     assert not any(d.startswith("robot-wall") for d in details)
     # the same run ending at the first collision

@@ -161,6 +161,13 @@ def test_full_report(study, tmp_path) -> None:
     assert "| u2 | MPC | robot_behind | [u2-MPC-robot_behind-1](trials/u2-MPC-robot_behind-1.parquet) | grasp_loss | " \
            f"{t_fail:.1f} | grasp_loss: synthetic at 4.00 s |" in text
     assert "[u1-PROACT-robot_ahead-0](trials/u1-PROACT-robot_ahead-0.parquet) | collision |" in text
+    # failures by attributed body; the synthetic collision event has no attribution, as an old log's
+    assert "## Failures by attributed body" in text
+    assert "| Controller | Configuration | Trials | Failed | Base | Arm | Object, robot end | Object, person end | " \
+           "Person | Unattributed | Grasp loss | Timeout | Robot-caused |" in text
+    assert "| PROACT | robot_ahead | 4 | 1 | 0 | 0 | 0 | 0 | 0 | 1 | 0 | 0 | 0 |" in text
+    assert "| MPC | robot_behind | 4 | 1 | 0 | 0 | 0 | 0 | 0 | 0 | 1 | 0 | 0 |" in text
+    assert "**0 of 1 collision(s) robot-attributed**" in text and "1 unattributed" in text
     # settings, versions, seed
     assert '"layout": "evaluation"' in text and f'"out": "{tmp_path / "x"}"' in text
     versions = package_versions()

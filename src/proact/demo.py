@@ -52,13 +52,21 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.stack:
         return run_stack(args)
-    from proact.study.runner import run_reduced_study
+    import pandas as pd
+
+    from proact.study.runner import failure_lines, run_reduced_study
 
     print(f"PROACT main job: reduced simulated pilot study ({args.users} users x 6 trials, evaluation workspace).")
     print("The full study: proact study --out runs/study\n")
     table_md, report_path = run_reduced_study(args.out, users=args.users, trials_per_condition=1,
                                               checkpoint=args.checkpoint, workers=args.workers)
     print(table_md)
+    records = pd.read_parquet(Path(report_path).parent / "records.parquet")
+    failed = failure_lines(records)
+    if failed:  # where each failed trial failed: which body hit which wall, when
+        n_robot = int(records["robot_caused"].eq(True).sum()) if "robot_caused" in records else 0  # may hold None
+        print(f"\nfailed trials ({len(failed)}; {n_robot} robot-caused collision(s)):")
+        print("\n".join(f"  {line}" for line in failed))
     print(f"\nreport: {report_path}")
     return 0
 

@@ -31,16 +31,21 @@ sensor is zeroed (the paper zeroes it before each trial); ``t = 0`` follows.
 
 - ``grasp_loss``: the suction grasp let go (`proact.sim.grasp`);
 - ``collision``: the object or a robot geom touches a wall (MuJoCo contacts), or the person's body
-  circle reaches a wall (geometry, checked every ``PERSON_CHECK_EVERY`` ticks = 100 Hz);
+  circle reaches a wall (geometry, checked every ``PERSON_CHECK_EVERY`` ticks = 100 Hz); each
+  onset is attributed (`proact.sim.collisions`): the body (base, arm, the object's robot or person
+  end, the person), the wall segment's index and name, the time and the contact point;
 - ``goal``: the object centre within ``GOAL_TOLERANCE`` (0.15 m) of the goal, its yaw within
   ``GOAL_YAW_TOLERANCE`` (20°) of the goal yaw, and slower than ``GOAL_SPEED`` (0.05 m/s) — the
   dyads' criterion plus the heading;
 - ``timeout``: ``max_time_s`` reached.
 
-Events (``t, kind, detail``) also record ``command_saturated`` onsets (a command beyond the speed
-limits, clipped). Deterministic: one `numpy.random.SeedSequence` from ``seed`` spawns independent
-streams for the person, the F/T sensor, motion capture and odometry, so a seed reproduces an
-episode bit for bit.
+Events (``t, kind, detail``; collisions also ``body, wall, wall_name, wall_segment, xy`` and, for
+robot geoms, ``geom``) also record ``command_saturated`` onsets (a command beyond the speed limits,
+clipped). A collision onset is one per (body, wall) pair that touches after at least 0.1 s
+(``COLLISION_RELEASE_TICKS``) out of contact: a resting contact chatters in MuJoCo.
+
+Deterministic: one `numpy.random.SeedSequence` from ``seed`` spawns independent streams for the
+person, the F/T sensor, motion capture and odometry, so a seed reproduces an episode bit for bit.
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ from shapely.geometry import LineString, Point, Polygon
 
 from proact.robot.model import N_U, RobotModel
 from proact.sim import objects as _objects
+from proact.sim.collisions import BODIES, wall_names
 from proact.sim.dyad import GOAL_SPEED, GOAL_TOLERANCE, intent_route
 from proact.sim.ft_sensor import FTSensor, FTSensorParams
 from proact.sim.grasp import GraspParams, SuctionGrasp
@@ -93,6 +99,7 @@ START_CLEARANCE = 0.05  # m, robot footprint to the nearest wall at the start
 START_SHIFT_STEP = 0.05  # m along the route
 START_SHIFT_MAX = 3.0  # m
 PERSON_CHECK_EVERY = 5  # ticks (100 Hz)
+COLLISION_RELEASE_TICKS = 50  # a (body, wall) pair out of contact this long (0.1 s) touches anew: no onsets of chatter
 PERSON_EVERY = 2  # ticks: the person updates at 250 Hz (the dyads: 200 Hz), its wrench held in between
 GATE_EVERY = 20  # ticks between robot wall-contact gatings (`SimRobot.gate_wall_contacts`)
 GATE_MARGIN = 0.3  # m: no robot geom moves this far in GATE_EVERY ticks (40 ms at < 7.5 m/s)
@@ -125,14 +132,38 @@ class OdometryParams:
 
 @dataclass(frozen=True)
 class EpisodeEvent:
-    """``kind`` in goal | collision | grasp_loss | timeout | command_saturated; ``t`` (s)."""
+    """``kind`` in goal | collision | grasp_loss | timeout | command_saturated; ``t`` (s).
+
+    A collision also says what touched which wall (`proact.sim.collisions`): ``body`` (one of
+    `proact.sim.collisions.BODIES`), ``wall`` (index into ``workspace.walls``), ``wall_name``,
+    ``wall_segment`` (its endpoints, m), ``xy`` (the contact point, world, m) and, for a robot
+    geom, ``geom`` (its MuJoCo name). `to_dict` writes them only where they are set, so the other
+    events keep the plain ``{t, kind, detail}``.
+    """
 
     t: float
     kind: str
     detail: str = ""
+    body: str | None = None
+    wall: int | None = None
+    wall_name: str | None = None
+    wall_segment: tuple[tuple[float, float], tuple[float, float]] | None = None
+    xy: tuple[float, float] | None = None
+    geom: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"t": round(self.t, 6), "kind": self.kind, "detail": self.detail}
+        out: dict[str, Any] = {"t": round(self.t, 6), "kind": self.kind, "detail": self.detail}
+        if self.body is not None:
+            out["body"] = self.body
+        if self.wall is not None:
+            out["wall"] = self.wall
+            out["wall_name"] = self.wall_name
+            out["wall_segment"] = [list(p) for p in self.wall_segment] if self.wall_segment is not None else None
+        if self.xy is not None:
+            out["xy"] = [round(self.xy[0], 4), round(self.xy[1], 4)]
+        if self.geom is not None:
+            out["geom"] = self.geom
+        return out
 
 
 class FixedGripWrench:
@@ -279,6 +310,7 @@ class Episode:
         self.route = Route(self.route_xy, 0.5 * self.obj.grip_separation)
         self.walls = np.asarray(workspace.walls, dtype=float).reshape(-1, 2, 2)
         self._wall_proximity = WallProximity(self.walls)
+        self.wall_names = wall_names(workspace)  # per segment of self.walls, for the collision events
         self.start_shift_m, self._start_pose, self._start_base = self._initial_placement()
 
         x0, y0, yaw0 = self._start_pose
@@ -427,7 +459,7 @@ class Episode:
         self.termination = None
         self._done = False
         self._saturated = False
-        self._in_contact: set[str] = set()
+        self._in_contact: dict[tuple[str, int], int] = {}
         self._u = [0.0] * N_U
         self._phys_ticks = 0
         self._odom_noise: list[list[float]] = []
@@ -543,27 +575,59 @@ class Episode:
 
     # ----------------------------------------------------------------------------- checks
 
+    def _object_end(self, x: float, y: float, z: float) -> str:
+        """``object_robot_end`` if the world point lies on the robot's side of the object's centre
+        (object frame x > 0 for end A), else ``object_person_end``."""
+        st = self._st
+        x_obj = st[3] * (x - st[0]) + st[6] * (y - st[1]) + st[9] * (z - st[2])  # (R^T (p - c))_x
+        return "object_robot_end" if (x_obj >= 0.0) == (self.robot_end == "A") else "object_person_end"
+
     def _check_collisions(self, t: float) -> bool:
-        """Log collision onsets (object/robot/person with walls); True if any is in contact now."""
+        """Log attributed collision onsets (robot parts, object ends, person with walls,
+        `proact.sim.collisions`): one per (body, wall) pair that touches after more than
+        ``COLLISION_RELEASE_TICKS`` out of contact, so a resting contact that MuJoCo makes and
+        breaks from step to step is one onset; True if any is in contact now."""
         if not self.data.ncon and not self._in_contact and self._tick % PERSON_CHECK_EVERY:
             return False  # nothing touches and the person is not due for a check
-        now: set[str] = set()
+        # (body, wall index) -> (contact point xy, robot geom name or "")
+        now: dict[tuple[str, int], tuple[tuple[float, float], str]] = {}
         if self.data.ncon:
-            if self.scene.object_wall_contact():
-                now.add("object-wall")
-            for geom in self.sim_robot.wall_contacts(self.scene.wall_geoms):
-                now.add(f"robot-wall ({geom})")
-        if self._tick % PERSON_CHECK_EVERY == 0:
+            for wall, (x, y, z) in self.scene.object_wall_contacts():
+                now.setdefault((self._object_end(x, y, z), wall), ((x, y), ""))
+            robot = self.sim_robot
+            segment = self.scene.wall_segment
+            for g, w, (x, y, _) in robot.wall_contact_points(segment):
+                name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) or str(g)
+                now.setdefault((robot.geom_part[g], segment[w]), ((x, y), name))
+        tick = self._tick
+        held = self._in_contact  # (body, wall) -> last tick in contact
+        person_due = tick % PERSON_CHECK_EVERY == 0
+        if person_due:
             x, y = self._person_pos
-            if self._wall_proximity.distance(x, y) < self.person_params.body_radius:
-                now.add("person-wall")
-        elif "person-wall" in self._in_contact:  # between checks the last finding holds
-            now.add("person-wall")
-        if now != self._in_contact:
-            for what in sorted(now - self._in_contact):
-                self.events.append(EpisodeEvent(t, "collision", what))
-            self._in_contact = now
-        return bool(now)
+            for wall, _, xy in self._wall_proximity.touching(x, y, self.person_params.body_radius):
+                now.setdefault(("person", wall), (xy, ""))
+        onsets = sorted((k for k in now if k not in held), key=lambda k: (BODIES.index(k[0]), k[1]))
+        for body, wall in onsets:
+            xy, geom = now[(body, wall)]
+            self.events.append(self._collision_event(t, body, wall, xy, geom))
+        for key in now:
+            held[key] = tick
+        last_check = tick - tick % PERSON_CHECK_EVERY
+        touching = bool(now) or (not person_due and any(k[0] == "person" and last == last_check for k, last in held.items()))
+        for key in [k for k, last in held.items() if tick - last > COLLISION_RELEASE_TICKS]:
+            del held[key]  # out of contact long enough: a new touch is a new onset
+        return touching  # between person checks the last finding holds
+
+    def _collision_event(self, t: float, body: str, wall: int, xy: tuple[float, float], geom: str) -> EpisodeEvent:
+        """The ``collision`` event of `body` touching segment `wall` at `xy`; its detail keeps the
+        old prefixes (``object-wall``, ``robot-wall``, ``person-wall``) for readers of the text."""
+        name = self.wall_names[wall]
+        (x0, y0), (x1, y1) = self.walls[wall].tolist()
+        prefix = "robot" if body in ("base", "arm") else "object" if body.startswith("object") else "person"
+        who = f"{body} ({geom})" if geom else body
+        detail = f"{prefix}-wall: {who} with wall {wall} ({name}) at ({xy[0]:.2f}, {xy[1]:.2f}) m"
+        return EpisodeEvent(t, "collision", detail, body=body, wall=wall, wall_name=name,
+                            wall_segment=((x0, y0), (x1, y1)), xy=(float(xy[0]), float(xy[1])), geom=geom or None)
 
     def _goal_reached(self, st: tuple[float, ...]) -> bool:
         goal = self.workspace.goal

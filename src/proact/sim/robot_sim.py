@@ -38,7 +38,10 @@ does no work on them; its vertical load goes into the joint constraints.
 **Contacts.** Robot geoms collide with the walls only (contact type ``CONTACT_ROBOT``, affinity
 ``CONTACT_STATIC``): not with the object (the suction cup touches it through `proact.sim.grasp`),
 not with themselves, and not with the floor (the floor is retyped ``CONTACT_FLOOR``, which the
-object still collides with). `SimRobot.wall_contacts` reports robot-wall contacts;
+object still collides with). `SimRobot.wall_contacts` reports robot-wall contacts
+(`SimRobot.wall_contact_points` with the wall and the contact point, and `SimRobot.geom_part` says
+whether a geom belongs to the ``base``, which the arm joints do not move — platform, cabinet, the
+UR10e's base — or to the ``arm``, the links below the first arm joint and the gripper);
 `SimRobot.gate_wall_contacts` keeps contact bits only on geoms near a wall (the physics is the same,
 the narrow phase far from walls is skipped).
 
@@ -72,6 +75,7 @@ from proact.sim.scene import CONTACT_OBJECT, CONTACT_STATIC, FLOOR_NAME
 
 __all__ = [
     "BASE_BODY",
+    "ROBOT_PARTS",
     "CONTACT_FLOOR",
     "CONTACT_ROBOT",
     "DriveParams",
@@ -97,6 +101,8 @@ BASE_BODY = ROBOT_PREFIX + "mobile_base_link"
 CONTACT_ROBOT = 4
 CONTACT_FLOOR = 8
 _ARM_ROOT = "base_link"  # the UR10e's base link: it and everything below it is gravity compensated
+#: What a robot geom belongs to (`SimRobot.geom_part`): the base (moved by the base joints only) or the arm.
+ROBOT_PARTS = ("base", "arm")
 SERVO_PREFIX = "servo_"
 
 
@@ -262,6 +268,22 @@ class WallProximity:
                 best = d2
         return math.sqrt(best)
 
+    def touching(self, x: float, y: float, radius: float) -> list[tuple[int, float, tuple[float, float]]]:
+        """The walls closer than `radius` (m) to the point: ``(segment index, distance, closest
+        point on the segment)``, nearest first (empty if none)."""
+        hits = []
+        r2 = radius * radius
+        for i, (ax, ay, bx, by, inv) in enumerate(self._rows):
+            px, py = x - ax, y - ay
+            t = (px * bx + py * by) * inv
+            t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t
+            dx, dy = px - t * bx, py - t * by
+            d2 = dx * dx + dy * dy
+            if d2 < r2:
+                hits.append((i, math.sqrt(d2), (ax + t * bx, ay + t * by)))
+        hits.sort(key=lambda h: (h[1], h[0]))
+        return hits
+
 
 class SimRobot:
     """The robot inside a compiled scene: command intake, the drives' reference, joint readout,
@@ -320,6 +342,14 @@ class SimRobot:
             raise ValueError(f"model has no body {BASE_BODY!r} / {EE_BODY!r}")
         self._robot_geom_ids = np.array([g for g in range(model.ngeom) if model.geom_contype[g] & CONTACT_ROBOT])
         self.robot_geoms = frozenset(self._robot_geom_ids.tolist())
+        arm_bodies = {int(model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, mj_name(n))]) for n in ARM_JOINTS}
+        #: robot geom id -> "base" | "arm" (`ROBOT_PARTS`): "arm" if an arm joint moves its body
+        self.geom_part: dict[int, str] = {}
+        for g in self.robot_geoms:
+            b = int(model.geom_bodyid[g])
+            while b > 0 and b not in arm_bodies:
+                b = int(model.body_parentid[b])
+            self.geom_part[g] = "arm" if b in arm_bodies else "base"
         self._geom_contype = model.geom_contype[self._robot_geom_ids].copy()
         self._geom_conaffinity = model.geom_conaffinity[self._robot_geom_ids].copy()
         self._geom_rbound = model.geom_rbound[self._robot_geom_ids].copy()
@@ -525,3 +555,24 @@ class SimRobot:
             elif g2 in robot and g1 in wall_geoms:
                 hits.append(mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g2))
         return hits
+
+    def wall_contact_points(self, wall_geoms: frozenset[int] | dict[int, int]) -> list[tuple[int, int, tuple[float, float, float]]]:
+        """Robot-wall contacts of the last physics step: ``(robot geom id, wall geom id, contact
+        point)`` per MuJoCo contact, the point in world coordinates (m); `geom_part` maps the
+        robot geom to base or arm."""
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return []
+        out = []
+        robot = self.robot_geoms
+        for k, (g1, g2) in enumerate(d.contact.geom[:n].tolist()):
+            if g1 in robot and g2 in wall_geoms:
+                g, w = g1, g2
+            elif g2 in robot and g1 in wall_geoms:
+                g, w = g2, g1
+            else:
+                continue
+            x, y, z = d.contact.pos[k].tolist()
+            out.append((g, w, (x, y, z)))
+        return out

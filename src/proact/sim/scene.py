@@ -236,11 +236,16 @@ class Scene:
         self.qpos_adr = int(model.jnt_qposadr[jnt])
         self.dof_adr = int(model.jnt_dofadr[jnt])
         self.object_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, OBJECT_GEOM)
-        wall_ids = [
-            g for g in range(model.ngeom)
-            if (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or "").startswith(WALL_PREFIX)
-        ]
-        self.wall_geoms = frozenset(wall_ids)
+        # wall geom id -> index of its segment in the walls the spec was built from (``wall_<i>``)
+        self.wall_segment: dict[int, int] = {}
+        for g in range(model.ngeom):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+            if name.startswith(WALL_PREFIX):
+                suffix = name[len(WALL_PREFIX):]
+                if not suffix.isdigit():
+                    raise ValueError(f"wall geom {name!r}: expected {WALL_PREFIX}<segment index>")
+                self.wall_segment[g] = int(suffix)
+        self.wall_geoms = frozenset(self.wall_segment)
         self.timestep = float(model.opt.timestep)
         self._xfrc = self.data.xfrc_applied[self.body_id]  # view into data
 
@@ -339,6 +344,22 @@ class Scene:
             if (g1 == og and g2 in walls) or (g2 == og and g1 in walls):
                 return True
         return False
+
+    def object_wall_contacts(self) -> list[tuple[int, tuple[float, float, float]]]:
+        """The object's wall contacts of the last step: ``(segment index, contact point)`` per
+        MuJoCo contact, the point in world coordinates (m), midway between the two surfaces."""
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return []
+        og, seg = self.object_geom, self.wall_segment
+        out = []
+        for k, (g1, g2) in enumerate(d.contact.geom[:n].tolist()):
+            wall = g2 if g1 == og else g1 if g2 == og else -1
+            if wall in seg:
+                x, y, z = d.contact.pos[k].tolist()
+                out.append((seg[wall], (x, y, z)))
+        return out
 
 
 def circle_wall_clearance(centres: ArrayLike, walls: ArrayLike, radius: float) -> NDArray[np.float64]:

@@ -41,6 +41,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
+from proact.sim.collisions import collision_record
+
 if TYPE_CHECKING:
     import pandas as pd
 
@@ -280,7 +282,8 @@ def metrics_from_log(
 
 def trial_record(log: TrialLog, metrics: TrialMetrics) -> dict[str, Any]:
     """One row of the study's records (`proact.study.table`): user, controller, configuration,
-    trial and the metrics."""
+    trial, the metrics and who hit which wall first (`proact.sim.collisions.collision_record`:
+    ``collision_body``, ``collision_wall``, ``collision_t``, ``robot_caused``, …)."""
     m = log.meta
     person = m.get("person", {})
     user = person.get("person_id") if isinstance(person, Mapping) else None
@@ -289,7 +292,7 @@ def trial_record(log: TrialLog, metrics: TrialMetrics) -> dict[str, Any]:
         if not isinstance(value, str) or not value:
             raise ValueError(f"episode log {log.trial_id!r}: metadata {key!r} must be a non-empty string, got {value!r}")
     return {"user": user, "controller": m["controller"], "configuration": m["configuration"],
-            "trial": log.trial_id, **metrics.to_dict()}
+            "trial": log.trial_id, **metrics.to_dict(), **collision_record(m.get("events", []))}
 
 
 def records_from_logs(logs: Iterable[TrialLog | str | Path], **metric_options: Any) -> pd.DataFrame:

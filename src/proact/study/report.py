@@ -4,8 +4,9 @@
 and its episode logs into a self-contained run directory::
 
     RUN/report.md              Table I overall and by configuration, relative changes, tests,
-                               calibration against the paper's Compliance-only row, settings,
-                               package versions, seed, failed trials, links
+                               calibration against the paper's Compliance-only row, failures by
+                               attributed body, failed trials, settings, package versions,
+                               seed, links
     RUN/figures/boxplots.png   per-trial metrics (whiskers 5th–95th percentile)
     RUN/figures/trajectories.png   object-centre paths per controller
     RUN/figures/snapshots.png  the three controllers at matching times (the paper's snapshot figure)
@@ -20,6 +21,12 @@ controller only (``docs/person_model.md``); the report compares the simulated Co
 row with the paper's (`CALIBRATION_TARGETS`), per metric the relative deviation
 :math:`100\\,(\\mu_{sim} - \\mu_{paper})/\\mu_{paper}` and whether it lies within the paper's
 across-user SD.
+
+**Failures by attributed body** (`failure_attribution_table`). Per controller and starting
+configuration the failed trials by what ended them: a collision by the body that touched the wall
+first (`proact.sim.collisions`: base, arm, the object's robot end, its person end, the person),
+grasp loss, timeout; and how many collisions the robot caused (base, arm or robot end first).
+Records without the attribution (older logs) count their collisions as unattributed.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ import numpy as np
 import pandas as pd
 
 from proact.io_atomic import atomic_path, write_text
+from proact.sim.collisions import BODIES
 from proact.study.metrics import METRIC_NAMES
 from proact.study.table import (
     CONTROLLERS,
@@ -54,6 +62,7 @@ __all__ = [
     "CALIBRATION_TARGETS",
     "PAPER_TABLE_I",
     "calibration_table",
+    "failure_attribution_table",
     "package_versions",
     "paper_table",
     "write_report",
@@ -85,6 +94,10 @@ FIGURES = {
 }
 COPIED_LOGS_DIR = "trials"
 DEFAULT_TITLE = "PROACT closed-loop pilot study"
+#: Column headers of the attributed bodies in `failure_attribution_table`.
+BODY_HEADERS = {"base": "Base", "arm": "Arm", "object_robot_end": "Object, robot end",
+                "object_person_end": "Object, person end", "person": "Person"}
+UNATTRIBUTED_HEADER = "Unattributed"
 
 
 # --------------------------------------------------------------------------------- pieces
@@ -230,9 +243,64 @@ def _failed_table(df: pd.DataFrame, available: Mapping[str, Path], run_dir: Path
         "Outcome": failed["outcome"].astype(str) if "outcome" in failed.columns else "n/a",
         "Time (s)": [_fmt(float(v), 1) for v in failed["time_s"]],
     })
-    if "failure" in failed.columns:  # the runner's event detail, e.g. "collision: robot-wall (...) at 9.40 s"
+    if "failure" in failed.columns:  # the runner's words, e.g. "collision of the base with wall 7 (...) at 9.4 s"
         table["Detail"] = [str(v) if isinstance(v, str) and v else "–" for v in failed["failure"]]
     return table
+
+
+def _failure_counts(group: pd.DataFrame) -> dict[str, Any]:
+    outcome = group["outcome"].astype(str) if "outcome" in group.columns else pd.Series(
+        np.where(group["success"], "goal", "failed"), index=group.index)
+    coll = outcome == "collision"
+    body = group["collision_body"] if "collision_body" in group.columns else pd.Series(None, index=group.index, dtype=object)
+    caused = group["robot_caused"] if "robot_caused" in group.columns else pd.Series(None, index=group.index, dtype=object)
+    row: dict[str, Any] = {"Trials": len(group), "Failed": int((~group["success"]).sum())}
+    for b, header in BODY_HEADERS.items():
+        row[header] = int((coll & (body == b)).sum())
+    row[UNATTRIBUTED_HEADER] = int((coll & ~body.isin(BODIES)).sum())
+    row["Grasp loss"] = int((outcome == "grasp_loss").sum())
+    row["Timeout"] = int((outcome == "timeout").sum())
+    row["Robot-caused"] = int((coll & caused.eq(True)).sum())
+    return row
+
+
+def failure_attribution_table(records: pd.DataFrame, *, controllers: Sequence[str] = CONTROLLERS) -> pd.DataFrame:
+    """Failed trials by what ended them, per controller and starting configuration, and a last
+    row over all trials: trials, failed, collisions by the first attributed body (`BODY_HEADERS`;
+    an ``Unattributed`` column only where records lack the attribution), grasp losses, timeouts
+    and the robot-caused collisions (the base, the arm or the object's robot end first)."""
+    df = validate_records(records, controllers)
+    rows = []
+    for ctrl in [c for c in controllers if c in set(df["controller"])]:
+        for cfg in sorted(set(df.loc[df["controller"] == ctrl, "configuration"])):
+            group = df[(df["controller"] == ctrl) & (df["configuration"] == cfg)]
+            rows.append({"Controller": ctrl, "Configuration": cfg, **_failure_counts(group)})
+    rows.append({"Controller": "All", "Configuration": "all", **_failure_counts(df)})
+    table = pd.DataFrame(rows)
+    if not table[UNATTRIBUTED_HEADER].any():
+        table = table.drop(columns=UNATTRIBUTED_HEADER)
+    return table
+
+
+def _attribution_section(df: pd.DataFrame, controllers: Sequence[str]) -> list[str]:
+    table = failure_attribution_table(df, controllers=controllers)
+    total = table.iloc[-1]
+    n_coll = int(sum(total[h] for h in [*BODY_HEADERS.values(), UNATTRIBUTED_HEADER] if h in table.columns))
+    n_robot = int(total["Robot-caused"])
+    n_person = int(total[BODY_HEADERS["object_person_end"]] + total[BODY_HEADERS["person"]])
+    parts = ["## Failures by attributed body", "",
+             "Failed trials by what ended them; a collision counts under the body that touched a wall first "
+             "(base, arm, the object's half on the robot's or the person's side of its centre, the person's body "
+             "circle; `proact.sim.collisions`). Robot-caused: the base, the arm or the object's robot end.", "",
+             markdown_table(table, n_label_columns=2), ""]
+    if n_coll == 0:
+        parts += ["No trial ended in a collision: **0 robot-attributed collisions**.", ""]
+    else:
+        parts += [f"**{n_robot} of {n_coll} collision(s) robot-attributed** (base, arm or the object's robot end), "
+                  f"{n_person} at the person's side (the person or the object's person end)"
+                  + (f", {n_coll - n_robot - n_person} unattributed (records without the attribution)"
+                     if n_coll - n_robot - n_person else "") + ".", ""]
+    return parts
 
 
 def _tests_section(df: pd.DataFrame, controllers: Sequence[str]) -> list[str]:
@@ -369,6 +437,7 @@ def write_report(
         parts += [markdown_table(calibration_table(df, controllers=controllers)), ""]
     else:
         parts += [f"Not available: no {CALIBRATION_CONTROLLER} trials.", ""]
+    parts += _attribution_section(df, controllers)
     parts += ["## Failed trials", ""]
     if n_ok == len(df):
         parts += ["None: every trial reached the goal.", ""]

@@ -28,6 +28,13 @@ signature (settings, person, seed, model weights) is skipped; a log with another
 error (use a new ``--out``). Adding users or repetitions to a finished study runs only the new
 trials. Then ``OUT/records.parquet`` (+ ``.csv``; `proact.study.metrics`), ``OUT/table.md``,
 ``OUT/study.json`` and ``OUT/report.md`` (`proact.study.report.write_report`).
+
+**Failures are attributed** (`proact.sim.collisions`): a record names the first collision's body
+(base, arm, the object's robot or person end, the person), wall, time and contact point and
+whether the robot caused it (``robot_caused``); ``failure`` says it in words, `failure_line`
+adds the trial (``"u01 robot_ahead MPC: collision of the base with wall 7 (…) at 12.3 s"``). The
+progress bar counts robot- and person-side collisions apart (``robot_collision``,
+``person_collision``) and prints each failure's line as it comes.
 """
 
 from __future__ import annotations
@@ -46,6 +53,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from proact.io_atomic import atomic_path, write_json, write_text
+from proact.sim.collisions import collision_attribution, describe_collision, first_collision
 from proact.study.config import StudyConfig
 from proact.study.controllers import ControllerParams, controller_slug
 
@@ -62,6 +70,8 @@ __all__ = [
     "StudyResult",
     "TrialJob",
     "drive_episode",
+    "failure_line",
+    "failure_lines",
     "finished_log_meta",
     "plan_study",
     "records_json",
@@ -361,23 +371,56 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     trial_log.meta["controller_info"] = summary
     trial_log.meta["timing"] = timing
     write_trial_log(job.path, trial_log)
-    return {**job.describe(), "outcome": trial_log.meta["termination"], "path": job.path, "skipped": False, **timing}
+    first = first_collision(trial_log.meta["events"])
+    return {**job.describe(), "outcome": trial_log.meta["termination"], "path": job.path, "skipped": False,
+            "failure": _failure_detail(trial_log.meta),
+            "collision_body": first["body"] if first else None,
+            "robot_caused": first["robot_caused"] if first else False, **timing}
 
 
 # --------------------------------------------------------------------------- records
 
 
 def _failure_detail(meta: Mapping[str, Any]) -> str:
+    """Where a trial failed, in words: its first collision (attributed, `describe_collision`) or
+    grasp loss, else a timeout; "" for a success."""
     for e in meta.get("events", []):
-        if e.get("kind") in ("collision", "grasp_loss"):
-            return f"{e['kind']}: {e.get('detail', '')} at {float(e['t']):.2f} s"
+        if e.get("kind") == "collision":
+            return describe_collision(collision_attribution(e))
+        if e.get("kind") == "grasp_loss":
+            return f"grasp loss ({e.get('detail', '')}) at {float(e['t']):.1f} s"
+    if meta.get("termination") == "timeout":
+        return f"timeout at {float(meta.get('duration_s') or 0.0):.1f} s"
     return ""
+
+
+def _collision_outcome(outcome: str, robot_caused: bool | None) -> str:
+    """The progress bar's name of an outcome: a collision by the side that caused it."""
+    if outcome != "collision" or robot_caused is None:
+        return outcome
+    return "robot_collision" if robot_caused else "person_collision"
+
+
+def failure_line(row: Mapping[str, Any]) -> str:
+    """``"<user> <configuration> <controller>: <failure>"`` of a record (or a `run_trial` result)."""
+    detail = row.get("failure") or str(row.get("outcome", "failed"))
+    return f"{row.get('user')} {row.get('configuration')} {row.get('controller')}: {detail}"
+
+
+def failure_lines(records: pd.DataFrame) -> list[str]:
+    """`failure_line` of every failed trial of `records`, in user, controller, configuration order."""
+    failed = records[~records["success"].astype(bool)]
+    keys = [c for c in ("user", "controller", "configuration", "order", "trial") if c in failed.columns]
+    return [failure_line(r) for r in failed.sort_values(keys).to_dict(orient="records")]
 
 
 def study_records(paths: Iterable[str | Path]) -> pd.DataFrame:
     """The records of study logs: `proact.study.metrics.trial_record` (user, controller,
-    configuration, trial, success, outcome, the metrics) plus the plan (user_index, repetition,
-    order, seed), the trial's duration and timings and the controller's event counts."""
+    configuration, trial, success, outcome, the metrics, the first collision's attribution:
+    ``collision_body``, ``collision_wall``, ``collision_wall_name``, ``collision_t``,
+    ``collision_x``/``_y``, ``robot_caused``, ``n_collisions``) plus the plan (user_index,
+    repetition, order, seed), the trial's duration, where it failed in words (``failure``) and
+    timings and the controller's event counts."""
     import pandas as pd
 
     from proact.sim.trial_log import read_trial_log
@@ -534,13 +577,16 @@ def run_study(
             from tqdm import tqdm
 
             bar = tqdm(total=len(plan.jobs), initial=len(skipped), unit="trial", desc="study", dynamic_ncols=True)
-        outcomes: dict[str, int] = {}
+        outcomes: dict[str, int] = {"robot_collision": 0, "person_collision": 0}
         executor = make_executor(config.executor, min(config.n_workers(), len(todo)), config.ray_address)
         try:
             for result in executor.map(run_trial, todo):
                 ran.append(result)
-                outcomes[result["outcome"]] = outcomes.get(result["outcome"], 0) + 1
+                key = _collision_outcome(result["outcome"], result.get("robot_caused"))
+                outcomes[key] = outcomes.get(key, 0) + 1
                 if bar is not None:
+                    if result["outcome"] != "goal":
+                        bar.write(failure_line(result))
                     bar.set_postfix(outcomes, refresh=False)
                     bar.update(1)
                 if on_result is not None:

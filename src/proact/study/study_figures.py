@@ -6,7 +6,8 @@
   box-plot figure); successful trials only, as Table I. A last panel shows the success rates.
 - :func:`plot_trajectories`: one panel per controller, the object-centre paths of all its logged
   trials over the workspace walls and the reference path, coloured by configuration; a failure is
-  marked where it happened (the first collision / grasp-loss event, else the log's end).
+  marked where it happened (the first collision / grasp-loss event, else the log's end); a
+  collision's marker is labelled with the body that hit the wall (records' ``collision_body``).
 - :func:`plot_snapshots`: the paper's qualitative figure ("comparing Compliance-only, MPC, and
   PROACT across matching timestamps during trials"): rows are controllers, columns log times;
   each cell a top-down view of the walls, the object, the robot base footprint with the line to
@@ -65,6 +66,9 @@ _CONFIG_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:bro
 # markers of a failed trial's end by outcome (collision and grasp loss as `proact.sim.show`)
 FAILURE_STYLE = {"collision": EVENT_STYLE["collision"], "grasp_loss": EVENT_STYLE["grasp_loss"], "timeout": ("s", "0.35")}
 _OTHER_FAILURE = ("o", "0.2")
+#: Labels of a collision marker: the body that hit the wall (`proact.sim.collisions.BODIES`).
+BODY_SHORT = {"base": "base", "arm": "arm", "object_robot_end": "obj: robot end",
+              "object_person_end": "obj: person end", "person": "person"}
 _SNAPSHOT_STEP_S = 0.5  # the last snapshot time is rounded down to this
 DPI = 110
 
@@ -243,7 +247,12 @@ def plot_trajectories(
             if not row.success:
                 outcome = outcomes[str(row.trial)]
                 marker, colour = FAILURE_STYLE.get(outcome, _OTHER_FAILURE)
-                ax.plot(*failure_point(data), marker=marker, ms=10, color=colour, mec="black", ls="none", zorder=6)
+                point = failure_point(data)
+                ax.plot(*point, marker=marker, ms=10, color=colour, mec="black", ls="none", zorder=6)
+                body = getattr(row, "collision_body", None)
+                if outcome == "collision" and isinstance(body, str):
+                    ax.annotate(BODY_SHORT.get(body, body), point, xytext=(6, 6), textcoords="offset points",
+                                fontsize=7, zorder=7)
                 failures_seen.add(outcome)
         n_ok = int(trials["success"].sum())
         missing = len(trials) - len(logged)
