@@ -261,3 +261,98 @@ def test_a_rear_leader_steering_its_partner_pushes_toward_the_turn_early() -> No
         out[steers] = wrench
     assert abs(out[False][5]) < 0.5  # the plain leader: hardly any turning torque yet
     assert out[True][5] > 2.0 and out[True][5] > 5 * abs(out[False][5])  # steering: turning left
+
+
+# --------------------------------------------------------------------------- walls, stalls, partners
+
+_QUIET = dict(noise_std=0.0, sway_amplitude=0.0, bob_amplitude=0.0, speed_noise=0.0)
+
+
+def _straight_person(walls=None, **changes) -> tuple[Person, object, Route]:
+    obj = object_preset("container")
+    route = Route(np.array([[0.0, 0.0], [6.0, 0.0]]), half_chord=0.5 * obj.grip_separation)
+    params = PersonParams("x", **{**_QUIET, **changes})
+    person = Person(params, route, obj, "A", DT, np.random.default_rng(0), walls=walls)
+    return person, obj, route
+
+
+def _moving(obj, x: float, y: float = 0.0, vx: float = 0.0, vy: float = 0.0):
+    return object_state([x, y, obj.com_height, 0, 0, 0, 1], [vx, vy, 0, 0, 0, 0])
+
+
+def test_a_person_keeps_its_body_off_a_wall_beside_it() -> None:
+    """A wall 0.2 m beside the front carrier's body (radius 0.22: it overlaps): the hand target
+    moves away from the wall by the overlap plus the clearance; without walls there is no push."""
+    obj = object_preset("container")
+    grip_x = obj.grip_offset("A")[0]
+    body_x = grip_x + 0.6 * 0.35  # FRONT_REACH_FRACTION * arm_reach
+    wall = np.array([[[body_x - 1.0, 0.2], [body_x + 1.0, 0.2]]])  # north of the body centre
+    forces = {}
+    for walls in (None, wall):
+        person, obj, _ = _straight_person(walls=walls, start_delay=10.0, wall_clearance=0.1, arm_damping=0.0)
+        state = _moving(obj, 0.0)
+        person.reset(state)
+        forces[walls is None] = person.update(0.0, state)
+    assert forces[True][:2] == pytest.approx((0.0, 0.0), abs=1e-9)
+    # overlap 0.02 m + clearance 0.1 m, pushed south (-y) at K = 400 N/m
+    assert forces[False][1] == pytest.approx(-400.0 * 0.12, rel=1e-6)
+    assert forces[False][0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_stalled_leader_backs_off_and_then_tries_again() -> None:
+    person, obj, _ = _straight_person(start_delay=0.0, reaction_delay=0.1)
+    stuck = _moving(obj, 1.0)  # the object never moves (the team is blocked 1 m along the route)
+    person.reset(stuck)
+    for k in range(int(1.5 / DT)):
+        person.update(k * DT, stuck)
+    assert person.s > 1.05  # pushing its intent ahead of the blocked object
+    for k in range(int(1.5 / DT), int(3.0 / DT)):
+        person.update(k * DT, stuck)
+    assert person.s < 0.9  # backed off behind the object: it pulls the object back
+    fx = person.update(3.0, stuck)[0]
+    assert fx < 0
+    s_after = []
+    for k in range(int(3.0 / DT) + 1, int(6.0 / DT)):
+        person.update(k * DT, stuck)
+        s_after.append(person.s)
+    assert max(s_after) > 1.05  # and then walks on again (and backs off once more: still stuck)
+    assert person.s < 0.9
+
+
+def test_a_leader_takes_over_the_tempo_of_a_partner_that_agrees() -> None:
+    """The object moves along the route at 1.0 m/s (faster than v_pref = 0.6): the leader adapts its
+    tempo and keeps up (small force); the same motion 0.5 m off its path is not adopted."""
+    results = {}
+    for offset in (0.0, 0.5):
+        person, obj, _ = _straight_person(start_delay=0.0, preferred_speed=0.6, max_speed=1.3, adapt_gain=1.0,
+                                          agree_tolerance=0.2)
+        person.reset(_moving(obj, 0.0, offset))
+        forces = []
+        for k in range(int(6.0 / DT)):
+            t = k * DT
+            fx, *_ = person.update(t, _moving(obj, 1.0 * t, offset, vx=1.0))
+            forces.append(fx)
+        results[offset] = (person.v_adapt, float(np.mean(forces[-200:])))
+    v_adapt, f_agree = results[0.0]
+    assert v_adapt > 0.3  # most of the 0.4 m/s difference taken over
+    v_adapt_off, f_off = results[0.5]
+    assert v_adapt_off == 0.0
+    assert f_agree > f_off  # the adapted leader holds the object back less (f < 0: braking)
+
+
+def test_a_partner_moving_along_the_path_is_the_leaders_go() -> None:
+    person, obj, _ = _straight_person(start_delay=5.0, reaction_delay=0.1)
+    person.reset(_moving(obj, 0.0))
+    for k in range(40):  # 0.2 s standing, nobody moves
+        person.update(k * DT, _moving(obj, 0.0))
+    assert not person.started
+    for k in range(40, 200):  # the partner starts the object along the route
+        t = k * DT
+        person.update(t, _moving(obj, 0.3 * (t - 0.2), vx=0.3))
+    assert person.started and person.v > 0.0  # long before its own start delay of 5 s
+    frozen, obj, _ = _straight_person(start_delay=5.0, reaction_delay=0.1, adapt_gain=0.0)
+    frozen.reset(_moving(obj, 0.0))
+    for k in range(200):
+        t = k * DT
+        frozen.update(t, _moving(obj, 0.3 * max(t - 0.2, 0.0), vx=0.3 if t > 0.2 else 0.0))
+    assert not frozen.started  # without adaptation only its own start delay starts it

@@ -232,8 +232,8 @@ def simulate_dyad(
     p_lead = apply_behaviour(leader.replace(role="leader"), b)
     p_follow = apply_behaviour(follower.replace(role="follower"), b)
     persons = [
-        Person(p_lead, route_tab, obj, leader_end, dt_c, rng_leader),
-        Person(p_follow, route_tab, obj, follower_end, dt_c, rng_follower),
+        Person(p_lead, route_tab, obj, leader_end, dt_c, rng_leader, walls=workspace.walls),
+        Person(p_follow, route_tab, obj, follower_end, dt_c, rng_follower, walls=workspace.walls),
     ]
 
     state = scene.object_state()

@@ -448,6 +448,7 @@ class Episode:
         self.person = Person(
             self.person_params, self.route, self.obj, self.person_end, PERSON_EVERY * CONTROL_DT, rng_person,
             steers_partner=self.person_end == "B",  # robot ahead: the person steers it from behind
+            walls=self.walls,
         )
         self.person.reset(self.scene.object_state())
         self.ft = FTSensor(self.ft_params, rng_ft, CONTROL_DT)

@@ -109,6 +109,13 @@ FRONT_REACH_FRACTION = 0.6
 # object's axis at the route point this far beyond where the partner's grip should be (pure
 # pursuit; docs/person_model.md, "Steering a robot from behind").
 REAR_STEER_LEAD = 0.5  # m
+# A leader whose object makes no progress for STALL_TIME backs its intent off by BACKOFF_DISTANCE
+# at BACKOFF_SPEED and then re-steers from where the team is (docs/person_model.md, "Stalls"):
+# the paper's users "maneuver it out" of corners where the robot got stuck (§V-B). Free constants.
+STALL_TIME = 1.5  # s
+STALL_PROGRESS = 0.05  # m of observed progress that counts as moving
+BACKOFF_DISTANCE = 0.3  # m
+BACKOFF_SPEED = 0.3  # m/s
 
 
 # name -> (unit, lower bound, upper bound (None: unbounded), lower bound inclusive, meaning)
@@ -139,6 +146,9 @@ PARAM_SPECS: dict[str, tuple[str, float, float | None, bool, str]] = {
     "route_gain": ("1/s", 0.0, None, True, "follower: rate k_r of steering its end back onto the route"),
     "arm_reach": ("m", 0.0, None, True, "grip to body centre, grip in front of the body (rear carrier)"),
     "body_radius": ("m", 0.0, None, False, "radius of the body circle (collision checks with walls)"),
+    "wall_clearance": ("m", 0.0, None, True, "clearance the person keeps between a wall and its body or its end of the object"),
+    "adapt_gain": ("1/s", 0.0, None, True, "leader: rate of taking over a partner's tempo that agrees with its path"),
+    "agree_tolerance": ("m", 0.0, None, False, "leader: lateral distance from its path within which a partner's motion agrees"),
 }
 
 
@@ -180,6 +190,9 @@ class PersonParams:
     route_gain: float = 1.0
     arm_reach: float = 0.35
     body_radius: float = 0.22
+    wall_clearance: float = 0.1
+    adapt_gain: float = 1.0
+    agree_tolerance: float = 0.2
 
     def __post_init__(self) -> None:
         self.validate(f"person {self.person_id!r}")
@@ -518,6 +531,8 @@ class Person:
         steers_partner: a leader holding the rear end of a partner that does not steer itself (a
             compliant robot): it steers the partner's end from behind (`REAR_STEER_LEAD`). Dyad
             partners steer themselves (route knowledge), so dyads leave this off.
+        walls: ``(N, 2, 2)`` wall segments (m) the person sees and keeps its body clear of
+            (``wall_clearance``); None: no walls.
     """
 
     def __init__(
@@ -529,6 +544,7 @@ class Person:
         dt: float,
         rng: np.random.Generator,
         steers_partner: bool = False,
+        walls: ArrayLike | None = None,
     ) -> None:
         if not dt > 0:
             raise ValueError(f"dt: must be > 0 s, got {dt!r}")
@@ -544,6 +560,20 @@ class Person:
         if steers_partner and not (params.role == "leader" and self._steer_sep > 0):
             raise ValueError("steers_partner: only a leader holding the rear end (partner ahead, +x) "
                              "steers its partner from behind")
+        segments = np.zeros((0, 2, 2)) if walls is None else np.asarray(walls, dtype=float).reshape(-1, 2, 2)
+        if not np.all(np.isfinite(segments)):
+            raise ValueError("walls: non-finite wall coordinates")
+        # (ax, ay, dx, dy, 1/|d|^2) per wall: the distance query runs every update on plain floats
+        self._walls = [(float(a[0]), float(a[1]), float(b[0] - a[0]), float(b[1] - a[1]),
+                        1.0 / max(float((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2), 1e-18)) for a, b in segments]
+        # points kept off the walls, in the hand target's frame (grip at the origin, x along the
+        # object's axis) with the radius they need: the body centre (grip + k * object axis, as
+        # `proact.sim.episode.carrier_body_centre`) and the two corners of the own end face
+        body_k = FRONT_REACH_FRACTION * params.arm_reach if end == "A" else -params.arm_reach
+        face_x = (0.5 if end == "A" else -0.5) * obj.size[0] - self.offset[0]
+        half_w = 0.5 * obj.size[1]
+        self._clear_points = ((body_k, 0.0, params.body_radius),
+                              (face_x, half_w - self.offset[1], 0.0), (face_x, -half_w - self.offset[1], 0.0))
         self.weight = obj.weight_share(end) * obj.mass * GRAVITY
         self.v_cap = speed_profile(route, params).tolist()
         self.delay_ticks = int(round(params.reaction_delay / dt))
@@ -569,6 +599,7 @@ class Person:
             math.exp(-dt * params.arm_stiffness * params.follower_yield_time / params.follower_mass),
             params.arm_stiffness * params.follower_yield_time, params.route_gain,
         )
+        self._p2 = (params.max_speed, params.wall_clearance, params.adapt_gain, params.agree_tolerance)
         self._initialised = False
 
     # ----------------------------------------------------------------------------- state
@@ -587,6 +618,11 @@ class Person:
         self.hx, self.hy = gx, gy  # follower hand-target state (m)
         self.vax = self.vay = 0.0  # follower admittance velocity (m/s)
         self.felt = (0.0, 0.0)
+        self.v_adapt = 0.0  # leader: tempo taken over from an agreeing partner (m/s)
+        self.started = False  # latched once the person walks (start delay over, or a partner's go)
+        self._mark = (math.inf, s_obs)  # (t, s) of the last observed progress (stall detection)
+        self._backoff_until = -math.inf  # s: end of a back-off
+        self._backoff_to = s_obs
         obs = (px, py, 0.0, 0.0, yaw, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._buf = [obs] * (self.delay_ticks + 1)
         self._buf_i = 0
@@ -621,6 +657,7 @@ class Person:
             self.reset(obj)
         (v_pref, a_max, a_dec, j_max, delay, start_delay, K, D, Kr, Dr, f_max, t_max, sway_amp, bob_amp,
          omega_g, w, adm_decay, d_f, k_r) = self._p
+        v_top, clearance, k_a, agree_tol = self._p2
         dt = self.dt
         route = self.route
         (px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22, vx, vy, vz, wx, wy, wz) = obj
@@ -659,13 +696,42 @@ class Person:
             s_pred = length
         s_ref = self.s if self.is_leader else s_pred
         noise = self._noise_step()
+        length_left = length - s_obs
+
+        # the partner's motion agrees with the leader's path: the object moves forward and stays
+        # within agree_tolerance of it (lateral offset e of the observed centre from the route)
+        rx_o, ry_o = route.point_at(s_obs)
+        e_lat = (cy - ry_o) * tx_o - (cx - rx_o) * ty_o
+        leader = self.is_leader
+        agree = leader and v_obj > WALKING_SPEED and -agree_tol < e_lat < agree_tol
+        if leader:
+            # tempo: take over the partner's faster pace while it agrees, drift back otherwise
+            tempo = v_obj - v_pref if agree and v_obj > v_pref else 0.0
+            self.v_adapt += k_a * dt * (tempo - self.v_adapt)
+        if not self.started and (t >= start_delay or (agree and k_a > 0.0)):
+            self.started = True  # the start delay is over, or the partner's agreeing motion is the go
+
+        # stalls (leader): no observed progress for STALL_TIME -> back the intent off, re-steer
+        backing = False
+        if leader and self.started:
+            if t < self._backoff_until:
+                backing = True
+            elif s_obs > self._mark[1] + STALL_PROGRESS or self._mark[0] == math.inf or s_obs < self._mark[1] - STALL_PROGRESS:
+                self._mark = (t, s_obs)
+            elif t - self._mark[0] > STALL_TIME and length_left > BACKOFF_DISTANCE:
+                backing = True
+                self._backoff_to = s_obs - BACKOFF_DISTANCE
+                self._backoff_until = t + BACKOFF_DISTANCE / BACKOFF_SPEED + 0.5
+                self._mark = (math.inf, s_obs)  # restart the stall clock after the back-off
 
         # intent speed: preferred, turn cap, leash; goal stop; acceleration and jerk limits
         v = self.v
-        if t < start_delay:
+        if not self.started or backing:
             v_target = 0.0
         else:
-            v_target = v_pref * (1.0 + noise[3])
+            v_target = v_pref * (1.0 + noise[3]) + self.v_adapt
+            if v_target > v_top:
+                v_target = v_top
             u = s_ref / route.ds
             cap = self.v_cap[0 if u <= 0 else route.n - 1 if u >= route.n - 1 else int(u)]
             if cap < v_target:
@@ -689,8 +755,14 @@ class Person:
             v = 0.0
             if a < 0.0:
                 a = 0.0
-        if self.is_leader:
+        if backing:
+            v, a = 0.0, 0.0
+            s_new = self.s - BACKOFF_SPEED * dt
+            self.s = s_new if s_new > self._backoff_to else self._backoff_to
+        elif self.is_leader:
             s_new = self.s + v * dt
+            if agree and s_pred > s_new:
+                s_new += k_a * dt * (s_pred - s_new)  # keep up with a partner that leads along the path
             s_max = s_pred + 2.0 * self.leash
             if s_max < self.s:
                 s_max = self.s
@@ -750,6 +822,27 @@ class Person:
             psi_pred = yaw_o + wz_o * delay
             psi_h = psi_pred + w * _wrap(psi_r - psi_pred)
             omega_h = (1.0 - w) * wz_o + w * v * kpsi
+        if self._walls:
+            # keep the body clear of walls: the body centre the hand target implies, pushed out
+            # of the nearest wall's clearance band along that wall's normal
+            ch, sh = math.cos(psi_h), math.sin(psi_h)
+            push, px_w, py_w = 0.0, 0.0, 0.0
+            for kx, ky, radius in self._clear_points:
+                bx, by = hx + kx * ch - ky * sh, hy + kx * sh + ky * ch
+                best, nx_w, ny_w = math.inf, 0.0, 0.0
+                for ax, ay, dx, dy, inv in self._walls:
+                    u = ((bx - ax) * dx + (by - ay) * dy) * inv
+                    u = 0.0 if u < 0.0 else 1.0 if u > 1.0 else u
+                    ex, ey = bx - ax - u * dx, by - ay - u * dy
+                    d2 = ex * ex + ey * ey
+                    if d2 < best:
+                        best, nx_w, ny_w = d2, ex, ey
+                d = math.sqrt(best)
+                deficit = clearance - (d - radius)
+                if deficit > push and d > 1e-9:
+                    push, px_w, py_w = deficit, nx_w / d, ny_w / d
+            hx += push * px_w
+            hy += push * py_w
         hx += -s_ * sway + noise[0]  # sway along the route's lateral direction (-sin psi, cos psi)
         hy += c * sway + noise[1]
         hvx += -s_ * dsway
