@@ -22,7 +22,7 @@ from proact.workspace import (
     shortest_route,
 )
 
-BUILTINS = ["evaluation", "train_corner", "train_obstacle", "train_open", "train_slalom"]
+BUILTINS = ["evaluation", "evaluation_doorway", "train_corner", "train_obstacle", "train_open", "train_slalom"]
 
 GOOD = {
     "name": "small",
