@@ -224,7 +224,7 @@ def test_builtins_listed_and_valid():
 
 
 def test_training_layouts_have_no_reference_path_and_route_lengths():
-    for name in BUILTINS[1:]:
+    for name in (b for b in BUILTINS if b.startswith("train_")):
         ws = builtin_workspace(name)
         assert ws.reference_path is None
         # The dyad demonstrations walk 6-10 m routes; the planned route is the shortest one.
