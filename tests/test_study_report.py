@@ -13,9 +13,7 @@ from proact.sim.objects import object_preset
 from proact.sim.trial_log import COLUMN_GROUPS, COLUMNS, TrialLog, write_trial_log
 from proact.study.metrics import METRIC_NAMES, records_from_logs
 from proact.study.report import (
-    CALIBRATION_TARGETS,
     PAPER_TABLE_I,
-    calibration_table,
     package_versions,
     write_report,
 )
@@ -241,25 +239,6 @@ def test_missing_controller_and_single_user(study, tmp_path) -> None:
     assert w > 1.3 * h  # two panels
     w, h = png_ok(run / "figures" / "snapshots.png")
     assert w / h > 2.0  # two rows
-
-
-def test_calibration_table_deviation() -> None:
-    rows = []
-    for user, scale in (("a", 0.9), ("b", 1.1)):  # participant means straddle the paper's mean
-        for ctrl in ("Compliance-only", "MPC"):
-            row = {"user": user, "controller": ctrl, "configuration": "robot_ahead", "trial": f"{user}{ctrl}",
-                   "success": True}
-            row |= {m: CALIBRATION_TARGETS[m] * (scale if m != "avg_force" else 1.2 * scale) for m in METRIC_NAMES}
-            rows.append(row)
-    table = calibration_table(pd.DataFrame(rows)).set_index("Metric")
-    assert table.at["Time (s) ↓", "Deviation"] == "+0.0 %" and table.at["Time (s) ↓", "Within paper SD"] == "yes"
-    assert table.at["Time (s) ↓", "Simulation"] == f"20.1 ({math.sqrt(2) * 0.1 * 20.1:.1f})"
-    assert table.at["Avg. Force (N) ↓", "Deviation"] == "+20.0 %"
-    assert table.at["Avg. Force (N) ↓", "Within paper SD"] == "no"  # 16.1 vs 13.4 (1.5)
-    assert table.at["Success rate", "Simulation"] == "2/2"
-    assert PAPER_TABLE_I["PROACT"]["interaction_work"] == (47.1, 16.6)
-    with pytest.raises(ValueError, match="Compliance-only"):
-        calibration_table(pd.DataFrame([r for r in rows if r["controller"] == "MPC"]))
 
 
 def test_bad_input_is_rejected(study, tmp_path) -> None:

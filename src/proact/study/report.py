@@ -4,7 +4,7 @@
 and its episode logs into a self-contained run directory::
 
     RUN/report.md              Table I overall and by configuration, relative changes, tests,
-                               calibration against the paper's Compliance-only row, failures by
+                               calibration against the paper's two baseline rows, failures by
                                attributed body, failed trials, settings, package versions,
                                seed, links
     RUN/figures/boxplots.png   per-trial metrics (whiskers 5th–95th percentile)
@@ -16,11 +16,10 @@ It degrades rather than fails where a study is incomplete: controllers without t
 user (no SD, no tests), no successful trial at all, and missing logs (the figures that need them
 are skipped or drawn from the logs there are; the report says which).
 
-**Calibration.** The simulated persons' free parameters are calibrated on the Compliance-only
-controller only (``docs/person_model.md``); the report compares the simulated Compliance-only
-row with the paper's (`CALIBRATION_TARGETS`), per metric the relative deviation
-:math:`100\\,(\\mu_{sim} - \\mu_{paper})/\\mu_{paper}` and whether it lies within the paper's
-across-user SD.
+**Calibration.** The simulated persons are calibrated on Compliance-only and MPC, PROACT held
+out (`proact.study.calibration`); the report compares this run's Compliance-only and MPC rows with
+the paper's: success against its target, per metric the relative deviation
+:math:`100\\,(\\mu_{sim} - \\mu_{paper})/\\mu_{paper}` against the 20 % target.
 
 **Failures by attributed body** (`failure_attribution_table`). Per controller and starting
 configuration the failed trials by what ended them: a collision by the body that touched the wall
@@ -46,10 +45,12 @@ import pandas as pd
 
 from proact.io_atomic import atomic_path, write_text
 from proact.sim.collisions import BODIES
+from proact.study.calibration import CALIBRATION_CONTROLLERS, calibration_display
 from proact.study.metrics import METRIC_NAMES
 from proact.study.table import (
     CONTROLLERS,
     METRIC_COLUMNS,
+    PAPER_TABLE_I,
     SUCCESS_HEADER,
     markdown_table,
     study_report_markdown,
@@ -58,30 +59,13 @@ from proact.study.table import (
 )
 
 __all__ = [
-    "CALIBRATION_CONTROLLER",
-    "CALIBRATION_TARGETS",
     "PAPER_TABLE_I",
-    "calibration_table",
     "failure_attribution_table",
     "package_versions",
     "paper_table",
     "write_report",
 ]
 
-#: Table I of the paper (real-world pilot study, 6 users x 18 trials): success and, per metric,
-#: (mean, SD) across participant-level means.
-PAPER_TABLE_I: dict[str, dict[str, Any]] = {
-    "Compliance-only": {"success": (36, 36), "time_s": (20.1, 2.2), "avg_speed": (0.445, 0.062),
-                        "avg_accel": (0.50, 0.08), "avg_force": (13.4, 1.5), "avg_torque": (3.06, 0.33),
-                        "interaction_work": (115.4, 17.9)},
-    "MPC": {"success": (35, 36), "time_s": (18.8, 2.7), "avg_speed": (0.478, 0.071), "avg_accel": (0.84, 0.09),
-            "avg_force": (9.3, 1.7), "avg_torque": (2.56, 0.55), "interaction_work": (59.2, 13.3)},
-    "PROACT": {"success": (35, 36), "time_s": (17.5, 2.2), "avg_speed": (0.520, 0.068), "avg_accel": (0.84, 0.27),
-               "avg_force": (8.2, 1.5), "avg_torque": (2.53, 0.77), "interaction_work": (47.1, 16.6)},
-}
-#: The controller the simulated persons are calibrated on, and the paper's means it should match.
-CALIBRATION_CONTROLLER = "Compliance-only"
-CALIBRATION_TARGETS: dict[str, float] = {m: PAPER_TABLE_I[CALIBRATION_CONTROLLER][m][0] for m in METRIC_NAMES}
 
 # what the versions section lists: label -> distribution name
 _VERSIONED = {"numpy": "numpy", "scipy": "scipy", "pandas": "pandas", "mujoco": "mujoco", "torch": "torch",
@@ -131,34 +115,6 @@ def paper_table() -> pd.DataFrame:
             mean, sd = row[name]
             out[col.header] = f"{mean:.{col.decimals}f} ({sd:.{col.decimals}f})"
         rows.append(out)
-    return pd.DataFrame(rows)
-
-
-def calibration_table(records: pd.DataFrame, *, controllers: Sequence[str] = CONTROLLERS) -> pd.DataFrame:
-    """The simulated Compliance-only row against the paper's: per metric the paper's mean (SD),
-    the simulation's mean (SD) across participant-level means, the relative deviation (%) and
-    whether the simulated mean lies within one paper SD of the paper's mean; a first row for the
-    success rate. ValueError if the records have no Compliance-only trial."""
-    s = summarize(records, controllers=controllers).set_index("controller")
-    if CALIBRATION_CONTROLLER not in s.index:
-        raise ValueError(f"calibration_table: no trials of controller {CALIBRATION_CONTROLLER!r} in the records")
-    sim = s.loc[CALIBRATION_CONTROLLER]
-    paper = PAPER_TABLE_I[CALIBRATION_CONTROLLER]
-    k, n = paper["success"]
-    rate_sim = sim["n_success"] / sim["n_trials"]
-    rows = [{"Metric": "Success rate", "Paper": f"{k}/{n}", "Simulation": f"{int(sim['n_success'])}/{int(sim['n_trials'])}",
-             "Deviation": f"{100.0 * (rate_sim - k / n) / (k / n):+.1f} %", "Within paper SD": "–"}]
-    for name, col in METRIC_COLUMNS.items():
-        p_mean, p_sd = paper[name]
-        mean, sd = float(sim[f"{name}_mean"]), float(sim[f"{name}_sd"])
-        finite = np.isfinite(mean)
-        rows.append({
-            "Metric": col.header,
-            "Paper": f"{p_mean:.{col.decimals}f} ({p_sd:.{col.decimals}f})",
-            "Simulation": "n/a" if not finite else f"{mean:.{col.decimals}f} ({_fmt(sd, col.decimals)})",
-            "Deviation": "n/a" if not finite else f"{100.0 * (mean - p_mean) / p_mean:+.1f} %",
-            "Within paper SD": "n/a" if not finite else ("yes" if abs(mean - p_mean) <= p_sd else "no"),
-        })
     return pd.DataFrame(rows)
 
 
@@ -430,13 +386,16 @@ def write_report(
     parts += ["The paper's Table I (real robot, 6 users, 108 trials), for comparison:", "",
               markdown_table(paper_table()), ""]
     parts += _tests_section(df, controllers)
-    parts += ["## Calibration: Compliance-only against the paper", "",
-              "The simulated persons are calibrated on the Compliance-only controller only; targets are the paper's "
-              "Compliance-only row. Deviation = 100 (simulation − paper) / paper of the across-user means.", ""]
-    if CALIBRATION_CONTROLLER in present:
-        parts += [markdown_table(calibration_table(df, controllers=controllers)), ""]
+    parts += ["## Calibration: both baselines against the paper", "",
+              "The simulated persons are calibrated on Compliance-only and MPC trials of their own users (PROACT held "
+              "out; `proact.study.calibration`, docs/study.md). Targets: success >= 35/36 (Compliance-only) and "
+              ">= 34/36 (MPC), every continuous mean within 20 % of the paper's. Deviation = 100 (simulation − paper) "
+              "/ paper of the across-user means. In a study run these rows say how far this run's users are from the "
+              "paper; the calibration record of the shipped cohort is docs/study.md's.", ""]
+    if set(CALIBRATION_CONTROLLERS) & set(present):
+        parts += [markdown_table(calibration_display(df), n_label_columns=2), ""]
     else:
-        parts += [f"Not available: no {CALIBRATION_CONTROLLER} trials.", ""]
+        parts += ["Not available: no Compliance-only or MPC trials.", ""]
     parts += _attribution_section(df, controllers)
     parts += ["## Failed trials", ""]
     if n_ok == len(df):

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -34,6 +35,7 @@ from proact.study.metrics import METRIC_NAMES
 __all__ = [
     "CONTROLLERS",
     "METRIC_COLUMNS",
+    "PAPER_TABLE_I",
     "RECORD_COLUMNS",
     "MetricColumn",
     "configuration_changes",
@@ -48,6 +50,18 @@ __all__ = [
 
 #: The pilot study's controllers in Table I's order.
 CONTROLLERS = ("Compliance-only", "MPC", "PROACT")
+#: Table I of the paper (real-world pilot study, 6 users x 18 trials): success and, per metric,
+#: (mean, SD) across participant-level means.
+PAPER_TABLE_I: dict[str, dict[str, Any]] = {
+    "Compliance-only": {"success": (36, 36), "time_s": (20.1, 2.2), "avg_speed": (0.445, 0.062),
+                        "avg_accel": (0.50, 0.08), "avg_force": (13.4, 1.5), "avg_torque": (3.06, 0.33),
+                        "interaction_work": (115.4, 17.9)},
+    "MPC": {"success": (35, 36), "time_s": (18.8, 2.7), "avg_speed": (0.478, 0.071), "avg_accel": (0.84, 0.09),
+            "avg_force": (9.3, 1.7), "avg_torque": (2.56, 0.55), "interaction_work": (59.2, 13.3)},
+    "PROACT": {"success": (35, 36), "time_s": (17.5, 2.2), "avg_speed": (0.520, 0.068), "avg_accel": (0.84, 0.27),
+               "avg_force": (8.2, 1.5), "avg_torque": (2.53, 0.77), "interaction_work": (47.1, 16.6)},
+}
+
 RECORD_COLUMNS = ("user", "controller", "configuration", "trial", "success", *METRIC_NAMES)
 
 
