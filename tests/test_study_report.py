@@ -148,11 +148,11 @@ def test_full_report(study, tmp_path) -> None:
     assert "## Significance tests" in text and "Starting configuration `robot_ahead`" in text
     assert "| time_s | friedman | Compliance-only / MPC / PROACT | 2 |" in text
     assert "| avg_force | wilcoxon | PROACT vs MPC |" in text
-    # calibration: the simulated Compliance-only mean time against 20.1 s
+    # calibration: the simulated Compliance-only and MPC mean times against 20.1 s and 18.8 s
     s = summarize(records).set_index("controller")
-    mean_t = s.at["Compliance-only", "time_s_mean"]
-    assert f"| Time (s) ↓ | 20.1 (2.2) | {mean_t:.1f} ({s.at['Compliance-only', 'time_s_sd']:.1f}) | " \
-           f"{100 * (mean_t - 20.1) / 20.1:+.1f} % |" in text
+    for ctrl, paper_t in (("Compliance-only", 20.1), ("MPC", 18.8)):
+        mean_t = s.at[ctrl, "time_s_mean"]
+        assert f"| {ctrl} | Time (s) ↓ | {paper_t:.1f} | {mean_t:.1f} | {100 * (mean_t - paper_t) / paper_t:+.1f} % |" in text
     # failed trials with their outcomes and links to their logs
     t_fail = records.set_index("trial").at["u2-MPC-robot_behind-1", "time_s"]  # from first motion to the failure
     assert 3.0 < t_fail < 4.0
@@ -306,7 +306,7 @@ def test_report_of_real_episode_logs(tmp_path) -> None:
     assert "All 2 trials failed: there are no continuous metrics, only success rates." in text
     assert "No trials of PROACT" in text and "No relative changes: PROACT has no trials." in text
     assert "| Compliance-only | 0/1 | n/a |" in text
-    assert "| Success rate | 36/36 | 0/1 | -100.0 % |" in text
+    assert "| Compliance-only | Success | 36/36 | 0/1 | – | >= 1/1 (35/36) | **no** |" in text
     assert text.count("| timeout |") == 2  # the failed trials with their outcome
     assert "| Metric | Test |" not in text and "No test could be computed" in text
     png_ok(run / "figures" / "trajectories.png")
