@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from shapely.geometry import LineString, Polygon
 
 from proact.control.low_level import LowLevelController
-from proact.control.obstacles import ObstacleHalfPlanes, WallObstacles, footprint_world
+from proact.control.obstacles import CapsuleHalfPlanes, ObstacleHalfPlanes, WallObstacles, footprint_world
 from proact.control.params import QPParams
 from proact.control.qp import STATUSES, WholeBodyQP, measure_solvers
 from proact.control.qp_terms import (
@@ -45,6 +45,9 @@ V_MAX, KAPPA, W_ALPHA = 0.8, 0.5, 2.0
 FOOTPRINT = np.array([[0.5, 0.35], [-0.5, 0.35], [-0.5, -0.35], [0.5, -0.35]])
 Q_NOM = np.array([1.3, -1.2, 2.1, -0.9, 1.3, 0.0])
 TOL = 1e-6
+#: The paper's wall rows (base translation only), `--paper-walls`: what the tests of the paper's
+#: obstacle constraint use (the default program is rotation-aware, with robot-part rows).
+PAPER = QPParams.paper()
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -82,7 +85,9 @@ def random_inputs(rng: np.random.Generator, n_halfplanes: int = 5) -> QPInputs:
         u_prev=rng.uniform(-1, 1, 9) * U_MAX,
         q_arm=Q_NOM + rng.normal(size=6),
         q_arm_nominal=Q_NOM,
-        halfplanes=ObstacleHalfPlanes(normals, rng.uniform(0.0, 1.5, n_halfplanes)),
+        # closest footprint points too: the default program is rotation-aware
+        halfplanes=ObstacleHalfPlanes(normals, rng.uniform(0.0, 1.5, n_halfplanes),
+                                      rng.uniform(-1.0, 1.0, (n_halfplanes, 2)) * FOOTPRINT[0]),
     )
 
 
@@ -344,14 +349,14 @@ def test_obstacle_limits_the_approach_and_not_the_motion_along_the_wall():
     wall = np.array([[[0.7, -3.0], [0.7, 3.0]]])  # 0.2 m in front of the base
     h = 0.2
     toward = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
-    res = solve_loop(WholeBodyQP(), J, toward, wall)
+    res = solve_loop(WholeBodyQP(PAPER), J, toward, wall)
     approach = res.u[6]  # n = (-1, 0): n·v = -v_x
     assert -approach >= -KAPPA * h - TOL
     assert approach == pytest.approx(KAPPA * h, abs=1e-4)  # active: as fast as allowed
     assert res.alpha < 0.5
     along = np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0])
-    with_wall = solve_loop(WholeBodyQP(), J, along, wall)
-    free = solve_loop(WholeBodyQP(), J, along, ObstacleHalfPlanes.empty())
+    with_wall = solve_loop(WholeBodyQP(PAPER), J, along, wall)
+    free = solve_loop(WholeBodyQP(PAPER), J, along, ObstacleHalfPlanes.empty())
     np.testing.assert_allclose(with_wall.u, free.u, atol=1e-9)
     assert with_wall.alpha == pytest.approx(1.0, abs=1e-9)
     np.testing.assert_allclose(J @ with_wall.u, along + with_wall.epsilon, atol=1e-9)
@@ -400,7 +405,7 @@ def test_non_finite_input_gives_zero_command(index, bad):
 def test_non_finite_halfplanes_give_zero_command():
     rng = np.random.default_rng(12)
     args = good_args(rng)
-    args[6] = ObstacleHalfPlanes(np.array([[1.0, 0.0]]), np.array([np.nan]))
+    args[6] = ObstacleHalfPlanes(np.array([[1.0, 0.0]]), np.array([np.nan]), np.zeros((1, 2)))
     expect_zero(WholeBodyQP().solve(*args), "non_finite_input")
 
 
@@ -408,7 +413,7 @@ def test_unreachable_half_plane_is_infeasible():
     rng = np.random.default_rng(13)
     args = good_args(rng)
     # a negative clearance asks for v_x >= 5 m/s, beyond u_max: no feasible point, zero included
-    args[6] = ObstacleHalfPlanes(np.array([[1.0, 0.0]]), np.array([-10.0]))
+    args[6] = ObstacleHalfPlanes(np.array([[1.0, 0.0]]), np.array([-10.0]), np.zeros((1, 2)))
     for solver in ("daqp", "proxqp"):
         expect_zero(WholeBodyQP(solver=solver).solve(*args), "infeasible")
 
@@ -448,7 +453,8 @@ def test_raw_walls_equal_precomputed_halfplanes_and_follow_changes():
     args[1] = np.array([0.5, 0.2, 0.0, 0.0, 0.0, 0.0])
     args[6] = walls
     from_walls = qp.solve(*args)
-    hp = WallObstacles(walls, FOOTPRINT, QPParams().near_distance).halfplanes(args[5])
+    near = QPParams().near_distance_for(float(np.linalg.norm(FOOTPRINT, axis=1).max()))
+    hp = WallObstacles(walls, FOOTPRINT, near).halfplanes(args[5], with_points=True)
     from_hp = qp.solve(*args[:6], hp)
     np.testing.assert_array_equal(from_walls.u, from_hp.u)
     walls[:] += 10.0  # moved in place: the cached geometry must not be reused
@@ -496,7 +502,7 @@ def test_property_limits_and_walls_hold(seed, target_scale, random_prev, generic
     u_prev = rng.uniform(-1, 1, 9) * U_MAX if random_prev else np.zeros(9)
     q_arm = Q_NOM + rng.normal(size=6)
     pose, walls = random_scene(rng)
-    res = WholeBodyQP().solve(J, target, u_prev, q_arm, Q_NOM, pose, walls, FOOTPRINT)
+    res = WholeBodyQP(PAPER).solve(J, target, u_prev, q_arm, Q_NOM, pose, walls, FOOTPRINT)
     assert res.status == "ok", res.reason  # zero is always feasible, so a solution must come back
     assert np.all(np.abs(res.u) <= U_MAX + TOL)
     assert np.linalg.norm(res.u[6:8]) <= V_MAX + TOL
@@ -532,10 +538,11 @@ def test_property_never_raises_on_numbers(seed, index, bad, use_halfplanes):
     if use_halfplanes:
         pose, walls = random_scene(rng)
         args[5] = pose
-        args[6] = WallObstacles(walls, FOOTPRINT).halfplanes(pose)
+        args[6] = WallObstacles(walls, FOOTPRINT).halfplanes(pose, with_points=True)
         if index == 6:
             hp = args[6]
-            args[6] = ObstacleHalfPlanes(np.vstack((hp.normals_base, [[1.0, 0.0]])), np.append(hp.clearances, bad))
+            args[6] = ObstacleHalfPlanes(np.vstack((hp.normals_base, [[1.0, 0.0]])), np.append(hp.clearances, bad),
+                                         np.vstack((hp.points_base, [[0.0, 0.0]])))
     if not (use_halfplanes and index == 6) and not np.isfinite(bad):
         args[index] = np.array(args[index], dtype=float)
         args[index].flat[rng.integers(args[index].size)] = bad
@@ -565,15 +572,28 @@ def random_halfplanes(rng: np.random.Generator, k: int, with_points: bool) -> Ob
     return ObstacleHalfPlanes(normals, clearances, points)
 
 
+def random_capsule_rows(rng: np.random.Generator, k: int) -> CapsuleHalfPlanes:
+    """Robot-part rows a·u >= -κh with the structure of n·J_P: base xy columns a unit vector turned by the yaw."""
+    rates = rng.normal(size=(k, 9)) * 0.5
+    normals = rng.normal(size=(k, 2))
+    rates[:, 6:8] = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    clearances = rng.uniform(0.0, 1.5, k)
+    clearances[rng.uniform(size=k) < 0.2] = 0.0
+    return CapsuleHalfPlanes(rates, clearances, rng.integers(0, 8, k), rng.integers(0, 12, k))
+
+
 @settings(max_examples=120, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), k=st.integers(0, 9), rotation_aware=st.booleans(), repeat=st.booleans())
-def test_property_tick_stacking_is_build_bit_for_bit(seed, k, rotation_aware, repeat):
-    """The in-place workspace holds exactly the terms' stacked pieces, and DAQP solves it the same."""
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(0, 9), rotation_aware=st.booleans(), repeat=st.booleans(),
+       n_capsules=st.integers(0, 12))
+def test_property_tick_stacking_is_build_bit_for_bit(seed, k, rotation_aware, repeat, n_capsules):
+    """The in-place workspace holds exactly the terms' stacked pieces (footprint and robot-part rows
+    included), and DAQP solves it the same."""
     rng = np.random.default_rng(seed)
     qp = WholeBodyQP(QPParams(obstacle_rotation_aware=rotation_aware))
-    for _ in range(2 if repeat else 1):  # a reused workspace is fully rewritten
+    for _ in range(3 if repeat else 1):  # a reused workspace is fully rewritten
         inputs = random_inputs(rng)._replace(halfplanes=random_halfplanes(rng, k, rotation_aware),
-                                             u_prev=rng.uniform(-1, 1, 9) * U_MAX * rng.integers(0, 2))
+                                             u_prev=rng.uniform(-1, 1, 9) * U_MAX * rng.integers(0, 2),
+                                             capsules=random_capsule_rows(rng, n_capsules))
         fast = qp._stack_tick(*inputs)
         ref = qp.build(inputs)
         for name, a, b in zip(fast._fields, fast, ref):
@@ -593,7 +613,7 @@ def test_daqp_leaves_the_workspace_untouched():
     rng = np.random.default_rng(16)
     qp = WholeBodyQP()
     for k in (0, 3, 3, 8):
-        inputs = random_inputs(rng)._replace(halfplanes=random_halfplanes(rng, k, False))
+        inputs = random_inputs(rng)._replace(halfplanes=random_halfplanes(rng, k, True))
         p = qp._stack_tick(*inputs)
         ws = qp._workspace
         before = [a.copy() for a in (ws.rows, ws.upper, ws.lower, ws.sense, ws.c, qp._H)]
@@ -649,26 +669,44 @@ def reference_tick(ref: LowLevelController, q_arm, base_pose, wrench, nominal) -
     target = ref.admittance.update(wrench, nominal)
     _, J = ref.robot.kinematics(q_arm, base_pose)
     res = ref.qp.solve(J, target, ref.u_prev, q_arm, ref.robot.q_arm_nominal, base_pose, ref.walls,
-                       ref.robot.footprint_base)
+                       ref.robot.footprint_base, capsules=ref.capsule_halfplanes(q_arm, base_pose))
     ref.u_prev = res.u if res.ok else np.zeros(9)
     return res.u, res.status, res.alpha
 
 
-@pytest.mark.parametrize("rotation_aware", [False, True])
-def test_tick_fast_path_equals_the_validating_path(rotation_aware):
+#: The container (0.678 x 0.388 x 0.464 m) held at its -x end face by the cup (z into the object,
+#: y up), 0.16 m above its centre: the grasp of `proact.sim.episode` for the robot at end B.
+CONTAINER_SIZE = (0.678, 0.388, 0.464)
+
+
+def container_grasp() -> np.ndarray:
+    T_obj_cup = np.eye(4)
+    T_obj_cup[:3, :3] = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
+    T_obj_cup[:3, 3] = (-0.5 * CONTAINER_SIZE[0], 0.0, 0.16)
+    return np.linalg.inv(T_obj_cup)
+
+
+@pytest.mark.parametrize("variant", ["paper", "rotation_aware", "default", "default_carrying"])
+def test_tick_fast_path_equals_the_validating_path(variant):
     """500 ticks pushed into a wall and turned, starting with a corner 9 mm inside it (so the touching
-    rows, their escape normals and closest points are exercised): the fast tick gives the public
-    path's command bit for bit."""
+    rows, their escape normals and closest points are exercised), the carried object's robot half
+    crossing a short wall (the capsules' touching rows): the fast tick gives the public path's
+    command bit for bit, for the paper's rows, the rotation-aware ones and the default with the
+    robot-part rows."""
     from proact.robot.model import RobotModel, RobotState
 
     rng = np.random.default_rng(18)
     robot = RobotModel()
     walls = np.array([[[-3.0, 0.0], [6.0, 0.0]], [[-3.0, 3.0], [6.0, 3.0]], [[1.2, 0.1], [1.2, 0.6]]])
-    params = QPParams(obstacle_rotation_aware=rotation_aware)
+    params = {"paper": PAPER, "rotation_aware": QPParams(obstacle_parts=False)}.get(variant, QPParams())
     fast = LowLevelController(robot=robot, walls=walls, qp=params)
     ref = LowLevelController(robot=RobotModel(), walls=walls, qp=params)
+    if variant == "default_carrying":
+        for controller in (fast, ref):
+            controller.set_carried_object(container_grasp(), CONTAINER_SIZE)
+    assert len(fast.capsules) == {"paper": 0, "rotation_aware": 0, "default": 5}.get(variant, 6)
     state = RobotState(q_arm=robot.q_arm_nominal.copy(), base_pose=np.array([0.0, 0.34, 0.05]))
-    touching = 0
+    touching = capsule_rows = capsules_touching = 0
     obstacles = WallObstacles(walls, robot.footprint_base, params.near_distance)
     for wrench, nominal in scripted_inputs(rng, 500):
         cmd = fast.tick(state.q_arm, state.base_pose, wrench, nominal)
@@ -677,9 +715,15 @@ def test_tick_fast_path_equals_the_validating_path(rotation_aware):
         np.testing.assert_array_equal(cmd.u, u)
         assert cmd.alpha == alpha
         touching += bool(np.any(obstacles.halfplanes(state.base_pose).clearances <= 1e-9))
+        rows = fast.capsule_halfplanes(state.q_arm, state.base_pose)
+        capsule_rows += len(rows)
+        capsules_touching += bool(np.any(rows.clearances <= 1e-9))
         state = robot.integrate(state, cmd.u, 0.002)
     np.testing.assert_array_equal(fast.admittance.v_adm, ref.admittance.v_adm)
     assert touching > 50  # the touching (escape) branch was exercised
+    assert (capsule_rows > 0) == (variant.startswith("default"))
+    if variant == "default_carrying":
+        assert capsules_touching > 50  # the object's edges at the short wall: the touching rows
 
 
 @pytest.mark.parametrize(
@@ -739,19 +783,25 @@ def test_rotation_aware_row_constrains_the_closest_point_velocity():
                                    atol=1e-12)
     assert np.all(G[:, :6] == 0.0) and np.all(G[:, 9:] == 0.0)
     with pytest.raises(ValueError, match="points_base"):
-        ObstacleConstraint(KAPPA, rotation_aware=True).compute_qp_inequalities(random_inputs(rng))
+        ObstacleConstraint(KAPPA, rotation_aware=True).compute_qp_inequalities(
+            random_inputs(rng)._replace(halfplanes=random_halfplanes(rng, 3, with_points=False)))
     with pytest.raises(ValueError, match="points_base"):
         plain = random_inputs(rng)
-        WholeBodyQP(QPParams(obstacle_rotation_aware=True)).solve(*plain[:5], None, plain.halfplanes)
+        without_points = ObstacleHalfPlanes(plain.halfplanes.normals_base, plain.halfplanes.clearances)
+        WholeBodyQP(QPParams(obstacle_rotation_aware=True)).solve(*plain[:5], None, without_points)
 
 
-def test_default_keeps_the_papers_obstacle_rows():
-    """Off by default; off, the rows have no ω_z entry, and on, the ω_z entry is the only change."""
-    assert QPParams().obstacle_rotation_aware is False
+def test_default_is_rotation_aware_with_part_rows_and_paper_walls_drop_both():
+    """On by default; the paper's rows (`QPParams.paper`, --paper-walls) have no ω_z entry, and
+    the ω_z entry is the only change to the footprint rows."""
+    assert QPParams().obstacle_rotation_aware is True and QPParams().obstacle_parts is True
+    assert not QPParams().is_paper_walls and PAPER.is_paper_walls
+    assert (PAPER.obstacle_rotation_aware, PAPER.obstacle_parts) == (False, False)
+    assert QPParams.paper(kappa=0.25).kappa == 0.25
     rng = np.random.default_rng(20)
     hp = random_halfplanes(rng, 6, with_points=True)
     inputs = random_inputs(rng)._replace(halfplanes=hp)
-    qp, aware = WholeBodyQP(), WholeBodyQP(QPParams(obstacle_rotation_aware=True))
+    qp, aware = WholeBodyQP(PAPER), WholeBodyQP()
     G, h = qp.inequalities[1].compute_qp_inequalities(inputs)
     assert np.all(G[:, 8] == 0.0)
     G_aware, h_aware = aware.inequalities[1].compute_qp_inequalities(inputs)
@@ -764,6 +814,11 @@ def test_default_keeps_the_papers_obstacle_rows():
     turned = aware.solve(*inputs[:5], None, at_origin)
     assert plain.ok and turned.ok
     np.testing.assert_array_equal(plain.u, turned.u)
+    # the paper's QP takes no robot-part rows (a caller computing them with the option off is a bug)
+    rows = CapsuleHalfPlanes(np.ones((1, 9)), np.ones(1), [0], [0])
+    with pytest.raises(ValueError, match="obstacle_parts"):
+        qp.solve(*inputs[:5], None, at_origin, capsules=rows)
+    assert aware.solve(*inputs[:5], None, at_origin, capsules=rows).ok
 
 
 def footprint_overlaps(walls: np.ndarray, footprint: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -782,16 +837,16 @@ def test_rotation_aware_keeps_the_scripted_footprint_off_the_wall():
     phases = DEFAULT_PHASES[:3]  # pull forward, turn, push toward the wall
     assert phases[2].name.startswith("push toward wall")
     overlaps = {}
-    for aware in (False, True):
+    for aware, params in ((False, PAPER), (True, QPParams(obstacle_parts=False)), ("default", QPParams())):
         controller, start = demo_start()
-        controller = LowLevelController(robot=controller.robot, walls=controller.walls,
-                                        qp=QPParams(obstacle_rotation_aware=aware))
+        controller = LowLevelController(robot=controller.robot, walls=controller.walls, qp=params)
         log = run_scripted(controller, start, phases)
         assert log.ok.all()
         overlaps[aware] = footprint_overlaps(controller.walls, controller.robot.footprint_base, log.base_pose)
     push = np.array(log.phase) == phases[2].name
     assert overlaps[False][push].sum() > 100  # the paper's program: the corner enters the wall
     assert not overlaps[True].any()  # rotation-aware: never
+    assert not overlaps["default"].any()  # nor with the arm's rows added (the default)
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])

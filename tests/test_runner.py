@@ -190,18 +190,21 @@ def test_cli_flags_select_controllers_and_configurations(tmp_path) -> None:
         parser.parse_args(["study", "--configurations", ","])
 
 
-def test_rotation_aware_walls_reach_every_controllers_qp_and_the_signature(tmp_path, checkpoint, training_data) -> None:
+def test_paper_walls_reach_every_controllers_qp_and_the_signature(tmp_path, checkpoint, training_data) -> None:
+    """Default: every controller's QP has the rotation-aware footprint rows and the robot-part rows;
+    ``paper_walls`` (--paper-walls) gives the paper's rows, and the two are different studies."""
     from proact.study.controllers import make_controller
 
-    paper = plan_study(tiny_config(tmp_path / "a", checkpoint, training_data))
-    aware = plan_study(tiny_config(tmp_path / "b", checkpoint, training_data, rotation_aware_walls=True))
-    assert not any(j.qp.obstacle_rotation_aware for j in paper.jobs)
-    assert all(j.qp.obstacle_rotation_aware for j in aware.jobs)
-    assert paper.settings_signature["qp_params"]["obstacle_rotation_aware"] is False
-    assert {j.signature for j in paper.jobs}.isdisjoint({j.signature for j in aware.jobs})
-    with pytest.raises(ValueError, match="rotation_aware_walls"):
-        StudyConfig(rotation_aware_walls="yes")
+    default = plan_study(tiny_config(tmp_path / "a", checkpoint, training_data))
+    paper = plan_study(tiny_config(tmp_path / "b", checkpoint, training_data, paper_walls=True))
+    assert all(j.qp.obstacle_rotation_aware and j.qp.obstacle_parts for j in default.jobs)
+    assert all(j.qp.is_paper_walls for j in paper.jobs)
+    assert default.settings_signature["qp_params"]["obstacle_rotation_aware"] is True
+    assert paper.settings_signature["qp_params"]["obstacle_parts"] is False
+    assert {j.signature for j in paper.jobs}.isdisjoint({j.signature for j in default.jobs})
+    with pytest.raises(ValueError, match="paper_walls"):
+        StudyConfig(paper_walls="yes")
     ws = paper.jobs[0].workspace
-    ctrl = make_controller("Compliance-only", ws, qp_params=aware.config.qp_params())
-    assert ctrl.low_level.qp.params.obstacle_rotation_aware is True
-    assert make_controller("Compliance-only", ws).low_level.qp.params.obstacle_rotation_aware is False
+    ctrl = make_controller("Compliance-only", ws, qp_params=paper.config.qp_params())
+    assert ctrl.low_level.qp.params.is_paper_walls
+    assert make_controller("Compliance-only", ws).low_level.qp.params.obstacle_rotation_aware is True

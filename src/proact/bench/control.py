@@ -1,6 +1,11 @@
 """`proact bench control`: latency of the full 500 Hz tick (filter, admittance, kinematics,
 Jacobian, QP build and solve) along the scripted demonstration's moving configuration.
 
+By default the QP is the study's: rotation-aware footprint rows plus the rows of the arm's links
+and of the grasped half of the carried container (held at its end face, as in the study), so the
+tick costs what it costs in a trial. ``--paper-walls`` times the paper's program (footprint
+translation rows only), the program before issue 10, for a before/after on one machine.
+
 Target (issue 2): p99 ≤ 250 µs on the 2-core development machine (the budget at 500 Hz is 2000 µs).
 """
 
@@ -19,7 +24,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ticks", type=int, default=20000, help="number of timed 2 ms ticks (default 20000 = 40 s of control)")
     parser.add_argument("--solver", default=None, help="qpsolvers backend (daqp, proxqp, osqp); default: the QP's default")
     parser.add_argument("--warmup", type=int, default=500, help="untimed ticks first (default 500)")
+    parser.add_argument("--paper-walls", action="store_true",
+                        help="the paper's wall rows only (no rotation term, no arm or object rows)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+def container_grasp():
+    """T_ee_obj of the study's container held at its end face B: the cup's z into the object, y up,
+    at the preset's grip point (the grasp `proact.sim.episode` places; written out here so that the
+    benchmark needs no simulator)."""
+    from proact.sim.objects import object_preset
+
+    obj = object_preset("container")
+    T_obj_cup = np.eye(4)
+    T_obj_cup[:3, :3] = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
+    T_obj_cup[:3, 3] = obj.grip_offset("B")
+    return np.linalg.inv(T_obj_cup), obj.size
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,6 +50,14 @@ def run(args: argparse.Namespace) -> int:
     if args.ticks < 100:
         raise ValueError(f"--ticks must be at least 100, got {args.ticks}")
     controller, start = demo_start(solver=args.solver)
+    if args.paper_walls:
+        from proact.control.low_level import LowLevelController
+        from proact.control.params import QPParams
+
+        controller = LowLevelController(robot=controller.robot, walls=controller.walls, qp=QPParams.paper(),
+                                        solver=args.solver)
+    else:
+        controller.set_carried_object(*container_grasp())
     period = sum(p.duration_s for p in DEFAULT_PHASES)
     repeats = int(np.ceil((args.ticks + args.warmup) * 0.002 / period))
     log = run_scripted(controller, start, DEFAULT_PHASES * repeats)
@@ -40,6 +68,8 @@ def run(args: argparse.Namespace) -> int:
     result = {
         "benchmark": "control tick (500 Hz)",
         "solver": controller.qp.solver,
+        "walls": "paper" if controller.qp.params.is_paper_walls else "default (rotation-aware + arm and object capsules)",
+        "capsules": len(controller.capsules),
         "ticks": summary.pop("n"),
         "safety_stops": int((~log.ok[timed]).sum()),
         "latency": summary,

@@ -85,7 +85,8 @@ def _rtf_trial(args: argparse.Namespace) -> dict[str, Any]:
     random_init = weights.startswith("random-init")
     episode = Episode(workspace, person, args.configuration, OBJECT, seed=0, max_time_s=args.rtf_seconds,
                       controller_name="PROACT", terminate_on_collision=not random_init)
-    controller = make_controller("PROACT", workspace, source=source, robot=episode.robot_model)
+    controller = make_controller("PROACT", workspace, source=source, robot=episode.robot_model,
+                                 object_size=episode.obj.size)
     tm = drive_episode(episode, controller)
     ticks = max(1, tm["ticks"])
     us = 1e6 / ticks

@@ -3,6 +3,12 @@
 One `LowLevelController.tick` call turns the measured EE wrench and the nominal EE twist into the
 robot command `u = [q̇_1..q̇_6, v_x, v_y, ω_z]` (base velocity in the base frame).
 
+Walls: the QP keeps the base footprint off them (`proact.control.obstacles.WallObstacles`) and, by
+default (`QPParams.obstacle_parts`), the arm's links and the grasped half of the carried object
+too (`proact.control.obstacles.CapsuleObstacles`): the arm's capsules come from the robot model,
+the object's from `set_carried_object` (the grasp and the box size, given by the caller at the
+start of a trial: `proact.study.controllers.TransportController.reset`).
+
 Safety contract: `tick` never raises. Non-finite input, a kinematics error, an infeasible QP or a
 solver failure all give a zero-velocity command with a `reason`, and the reason is logged (rate
 limited, so a persistent fault does not flood the log at 500 Hz).
@@ -24,9 +30,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from proact.control.admittance import AdmittanceLayer, AdmittanceParams
+from proact.control.obstacles import CapsuleHalfPlanes, CapsuleObstacles
 from proact.control.params import QPParams
 from proact.control.qp import WholeBodyQP
-from proact.robot.model import RobotModel
+from proact.robot.model import Capsules, RobotModel
 
 log = logging.getLogger(__name__)
 
@@ -67,6 +74,43 @@ def _checked_inputs(q_arm: np.ndarray, base_pose: np.ndarray, wrench_ee: object,
     return (wrench, nominal, (x, y, yaw)) if size <= _FAST_INPUT_BOUND else None
 
 
+#: Name of the carried object's capsule (`grasped_half_capsule`).
+OBJECT_CAPSULE_NAME = "object_robot_half"
+
+
+def grasped_half_capsule(T_ee_obj: np.ndarray, object_size: tuple[float, float, float]
+                         ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+    """The grasped half of a carried box as one capsule in ``ee`` coordinates.
+
+    The box (size ``(a, b, c)`` m along the object's x, y, z, centred on the object frame) is held at
+    the grasp `T_ee_obj` (4, 4). Its robot-side half is the half with the EE: x between 0 and
+    ``±a/2`` on the EE's side, in plan view a rectangle. The capsule is that rectangle's centre line
+    ``(0, 0) → (±a/2, 0)`` with radius ``b/2``, at the grasp's height in the object (the carry
+    height; walls are vertical, so only the plan view matters). It contains the rectangle and is
+    exact along its two long sides and at the end face's corners; beyond that it adds two
+    half-discs of radius b/2: one in front of the end face, where the robot's cup and wrist are,
+    and one at x = 0, inside the person's half of the box (when b <= a). One capsule rather than
+    the outline's three edges: the per-tick geometry costs per capsule.
+
+    Returns ``(names, start_ee (1, 3), end_ee (1, 3), radius (1,))``. Raises ValueError for a
+    non-finite grasp or a non-positive size.
+    """
+    T = np.asarray(T_ee_obj, dtype=float)
+    size = np.asarray(object_size, dtype=float).reshape(-1)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ValueError(f"T_ee_obj: expected a finite (4, 4) transform, got {T.tolist() if T.size <= 16 else T.shape}")
+    if size.shape != (3,) or not np.all(np.isfinite(size)) or np.any(size <= 0.0):
+        raise ValueError(f"object_size: expected three positive box dimensions in m, got {size.tolist()}")
+    a, b, c = (float(v) for v in size)
+    R, t = T[:3, :3], T[:3, 3]
+    ee_in_obj = -R.T @ t  # the EE's position in the object frame
+    side = 1.0 if ee_in_obj[0] >= 0.0 else -1.0
+    z = min(max(float(ee_in_obj[2]), -0.5 * c), 0.5 * c)
+    start_obj = np.array([[0.0, 0.0, z]])
+    end_obj = np.array([[side * 0.5 * a, 0.0, z]])
+    return (OBJECT_CAPSULE_NAME,), start_obj @ R.T + t, end_obj @ R.T + t, np.array([0.5 * b])
+
+
 class _RateLimitedLog:
     """Logs each distinct reason at most once per `period_s` (a fault can persist for many ticks)."""
 
@@ -85,7 +129,10 @@ class _RateLimitedLog:
 class LowLevelController:
     """Admittance layer + whole-body QP at Δt = 2 ms, shared by every controller (paper §V-B).
 
-    `walls` are the workspace segments in the world frame, (N, 2, 2) in metres.
+    `walls` are the workspace segments in the world frame, (N, 2, 2) in metres. With
+    `QPParams.obstacle_parts` (default) the arm's capsules are kept off them from the start; the
+    carried object's once `set_carried_object` has been called (`reset` keeps it: the grasp is a
+    property of the trial, set by the caller after `reset`).
     """
 
     def __init__(
@@ -105,6 +152,66 @@ class LowLevelController:
         self.events: list[tuple[int, str]] = []  # (tick index, reason) of every safety stop
         self.n_ticks = 0
         self._log = _RateLimitedLog()
+        self._parts = qp_params.obstacle_parts
+        self._part_near_distance = qp_params.near_distance
+        self._object_capsules = Capsules.empty()
+        self._capsule_walls: np.ndarray | None = None
+        self._capsule_obstacles: CapsuleObstacles | None = None
+        self._set_capsules()
+
+    # --- robot parts kept off the walls -----------------------------------------------------------
+    @property
+    def capsules(self) -> Capsules:
+        """The robot parts the QP keeps off the walls beyond the footprint (none with `obstacle_parts` off)."""
+        return self._capsules
+
+    def set_carried_object(self, T_ee_obj: np.ndarray, object_size: tuple[float, float, float]) -> None:
+        """Keep the grasped half of the carried box (`grasped_half_capsule`) off the walls too.
+
+        `T_ee_obj` (4, 4) is the grasp, `object_size` the box's (x, y, z) dimensions in m. Ignored
+        with `QPParams.obstacle_parts` off. Raises ValueError for a bad grasp or size (called at the
+        start of a trial, not in the tick)."""
+        names, start, end, radius = grasped_half_capsule(T_ee_obj, object_size)
+        self._object_capsules = self.robot.ee_capsules(names, start, end, radius)
+        self._set_capsules()
+
+    def clear_carried_object(self) -> None:
+        """Nothing carried: only the arm's capsules (and the footprint) are kept off the walls."""
+        self._object_capsules = Capsules.empty()
+        self._set_capsules()
+
+    def _set_capsules(self) -> None:
+        if self._parts:
+            self._capsules = Capsules.join(self.robot.arm_capsules, self._object_capsules)
+        else:
+            self._capsules = Capsules.empty()
+        self._resolved = self.robot._resolve_capsules(self._capsules) if len(self._capsules) else None
+
+    def _capsule_geometry(self) -> CapsuleObstacles | None:
+        """The walls' geometry for the capsule rows, rebuilt if `walls` was replaced; None when the
+        walls are not finite (then the QP stops every tick on the footprint's walls anyway)."""
+        if self._capsule_walls is not self.walls:
+            self._capsule_walls = self.walls
+            finite = bool(np.all(np.isfinite(self.walls)))
+            self._capsule_obstacles = CapsuleObstacles(self.walls, self._part_near_distance) if finite else None
+        return self._capsule_obstacles
+
+    def capsule_halfplanes(self, q_arm: np.ndarray, base_pose: np.ndarray) -> CapsuleHalfPlanes:
+        """The QP's robot-part rows at arm joints `q_arm` (rad) and base pose (x, y, yaw) (m, rad),
+        through the validating entry points (`RobotModel.capsule_kinematics`). Raises for bad input."""
+        geometry = self._capsule_geometry()
+        if self._resolved is None or geometry is None:
+            return CapsuleHalfPlanes.empty()
+        kin = self.robot.capsule_kinematics(self._capsules, q_arm, base_pose)
+        return geometry.halfplanes(kin, self._capsules.radius, np.asarray(base_pose, dtype=float)[:2])
+
+    def _capsule_rows(self, x: float, y: float) -> CapsuleHalfPlanes:
+        """`capsule_halfplanes` for the tick's fast path, right after `RobotModel._jacobian` at the same configuration."""
+        geometry = self._capsule_geometry()
+        if self._resolved is None or geometry is None:
+            return CapsuleHalfPlanes.empty()
+        position, J = self.robot._capsule_points(self._resolved)
+        return geometry._halfplanes(position, J, self._capsules.radius, x, y)
 
     def reset(self) -> None:
         """Start of a trial: admittance state and command history to zero (the F/T sensor is zeroed by the caller)."""
@@ -132,8 +239,10 @@ class LowLevelController:
                 wrench, nominal, pose = checked
                 twist_ee_target = self.admittance._update(wrench, nominal)
                 jacobian = self.robot._jacobian(q_arm, base_pose)
+                capsules = self._capsule_rows(pose[0], pose[1])
                 result = self.qp._solve_tick(jacobian, twist_ee_target, self.u_prev, q_arm,
-                                             self.robot.q_arm_nominal, pose, self.walls, self.robot.footprint_base)
+                                             self.robot.q_arm_nominal, pose, self.walls, self.robot.footprint_base,
+                                             capsules)
                 return self._command(result, twist_ee_target, start)
             # something is off: check input by input, in order, to name the first culprit
             for name, value, size in (
@@ -158,6 +267,7 @@ class LowLevelController:
                 base_pose,
                 self.walls,
                 self.robot.footprint_base,
+                capsules=self.capsule_halfplanes(q_arm, base_pose),
             )
         except Exception as exc:  # the tick must never raise: anything unexpected is a safety stop
             return self._stop("exception", f"{type(exc).__name__}: {exc}", start)
@@ -168,6 +278,7 @@ class LowLevelController:
         same result (a subclass or stand-in that overrides one is called the public way)."""
         return (type(self.admittance).update is AdmittanceLayer.update
                 and type(self.robot).kinematics is RobotModel.kinematics
+                and type(self.robot).capsule_kinematics is RobotModel.capsule_kinematics
                 and type(self.qp).solve is WholeBodyQP.solve)
 
     def _command(self, result, twist_ee_target: np.ndarray, start: float) -> Command:

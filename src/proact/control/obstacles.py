@@ -24,6 +24,21 @@ direction; :math:`n_i` is then the polygon's minimum-translation direction away 
 (`ConvexPolygon.escape_directions`), and with :math:`h_i = 0` the constraint forbids any motion
 deeper into the wall; :math:`p_{c,i}` is then the first point of the segment inside the footprint.
 
+**Robot parts beyond the footprint** (`CapsuleObstacles`, `QPParams.obstacle_parts`): the arm's
+links and the grasped half of the carried object are capsules (segment + radius,
+`proact.robot.model.Capsules`). For capsule :math:`j` and every wall :math:`i` within
+`near_distance`: :math:`P_{ij}` the capsule axis's closest point to the wall (world xy, the
+planar closest pair of the projected axis and the wall segment), :math:`C_{ij}` the wall's,
+:math:`h_{ij} = \max(\lVert P_{ij} - C_{ij}\rVert - r_j, 0)`, :math:`n_{ij}` the unit vector from
+:math:`C_{ij}` toward :math:`P_{ij}` (world frame), and the row
+:math:`n_{ij} \cdot J_{P_{ij}} u \ge -\kappa h_{ij}` with :math:`J_P` (2x9) the planar world
+velocity of the material point :math:`P` per unit :math:`u`, interpolated along the axis from the end
+points' Jacobians (the lever, hence :math:`J_P`, is affine in the point). `CapsuleHalfPlanes`
+holds the rows as :math:`a_{ij} = n_{ij}^\top J_{P_{ij}}` (9,). Where the axis touches or crosses
+the wall (distance below `DIRECTION_EPS`) the closest points give no direction; :math:`n` is then
+the wall's normal on the side of the base centre (the robot's side: the base is kept out of the
+wall by its own rows), and with :math:`h = 0` the row forbids motion deeper.
+
 Per tick only the walls that can be near are computed: a wall farther than `near_distance` +
 `PREFILTER_MARGIN` + the footprint's radius from the base origin cannot come within
 `near_distance` of the footprint while the base stays within `PREFILTER_MARGIN` of where that
@@ -46,6 +61,8 @@ __all__ = [
     "DEFAULT_NEAR_DISTANCE",
     "DIRECTION_EPS",
     "PREFILTER_MARGIN",
+    "CapsuleHalfPlanes",
+    "CapsuleObstacles",
     "ObstacleHalfPlanes",
     "WallObstacles",
     "footprint_world",
@@ -227,3 +244,212 @@ def obstacle_halfplanes(walls_world: ArrayLike, footprint_base: ArrayLike, base_
                         near_distance: float = DEFAULT_NEAR_DISTANCE, with_points: bool = False) -> ObstacleHalfPlanes:
     """One-off `WallObstacles(walls_world, footprint_base, near_distance).halfplanes(base_pose, with_points)`."""
     return WallObstacles(walls_world, footprint_base, near_distance).halfplanes(base_pose, with_points)
+
+
+@dataclass(frozen=True)
+class CapsuleHalfPlanes:
+    r"""The QP's rows for robot parts beyond the footprint: :math:`a_k \cdot u \ge -\kappa h_k`.
+
+    Attributes:
+        rates: ``(k, 9)`` :math:`a_k = n_k^\top J_{P_k}`: how fast (m/s per unit u) the command
+            moves the part's closest point :math:`P_k` away from wall k's, along the normal.
+        clearances: ``(k,)`` :math:`h_k` >= 0, m: the capsule's distance to the wall less its radius.
+        capsule: ``(k,)`` which capsule each row is for (index into the capsules).
+        wall: ``(k,)`` which wall (index into the walls).
+
+    Only shapes are checked (the 500 Hz path builds one per tick); `WholeBodyQP.solve` reports
+    non-finite values as a status.
+    """
+
+    rates: NDArray[np.float64]
+    clearances: NDArray[np.float64]
+    capsule: NDArray[np.intp]
+    wall: NDArray[np.intp]
+
+    def __post_init__(self) -> None:
+        a = np.asarray(self.rates, dtype=float)
+        h = np.asarray(self.clearances, dtype=float)
+        k = h.shape[0] if h.ndim == 1 else -1
+        capsule = np.asarray(self.capsule, dtype=np.intp).reshape(-1)
+        wall = np.asarray(self.wall, dtype=np.intp).reshape(-1)
+        if a.shape != (k, 9) or capsule.shape != (k,) or wall.shape != (k,):
+            raise ValueError(
+                f"CapsuleHalfPlanes: expected rates (k, 9), clearances, capsule and wall (k,), got "
+                f"{a.shape}, {h.shape}, {capsule.shape} and {wall.shape}"
+            )
+        object.__setattr__(self, "rates", a)
+        object.__setattr__(self, "clearances", h)
+        object.__setattr__(self, "capsule", capsule)
+        object.__setattr__(self, "wall", wall)
+
+    @classmethod
+    def empty(cls) -> CapsuleHalfPlanes:
+        return _EMPTY_CAPSULE_ROWS
+
+    @classmethod
+    def _trusted(cls, rates: NDArray[np.float64], clearances: NDArray[np.float64], capsule: NDArray[np.intp],
+                 wall: NDArray[np.intp]) -> CapsuleHalfPlanes:
+        """Construction without the checks, for arrays of the right shapes and types (the 500 Hz path)."""
+        hp = object.__new__(cls)
+        object.__setattr__(hp, "rates", rates)
+        object.__setattr__(hp, "clearances", clearances)
+        object.__setattr__(hp, "capsule", capsule)
+        object.__setattr__(hp, "wall", wall)
+        return hp
+
+    def __len__(self) -> int:
+        return int(self.clearances.shape[0])
+
+
+_EMPTY_CAPSULE_ROWS = CapsuleHalfPlanes(np.zeros((0, 9)), np.zeros(0), np.zeros(0, dtype=np.intp),
+                                        np.zeros(0, dtype=np.intp))
+for _a in (_EMPTY_CAPSULE_ROWS.rates, _EMPTY_CAPSULE_ROWS.clearances, _EMPTY_CAPSULE_ROWS.capsule,
+           _EMPTY_CAPSULE_ROWS.wall):
+    _a.setflags(write=False)
+
+
+class CapsuleObstacles:
+    """Fixed world walls against moving robot capsules; `halfplanes(...)` every tick (module docstring).
+
+    Args:
+        walls_world: ``(N, 2, 2)`` wall segments in the world, m (N may be 0); finite.
+        near_distance: walls farther than this from a capsule (m, after its radius) get no row.
+
+    Per tick only candidate walls are computed: those within `near_distance` + R + 2
+    `PREFILTER_MARGIN` of the base centre where they were looked up, R the capsules' reach (the
+    farthest capsule point from the base centre, plus its radius) then. They are looked up again
+    when the base has moved `PREFILTER_MARGIN` or the reach has grown by it, so every wall within
+    `near_distance` of a capsule is a candidate. Keeps that state: not thread-safe.
+    """
+
+    def __init__(self, walls_world: ArrayLike, near_distance: float = DEFAULT_NEAR_DISTANCE) -> None:
+        if not (isinstance(near_distance, (int, float)) and math.isfinite(near_distance) and near_distance > 0):
+            raise ValueError(f"near_distance: expected a positive finite distance in m, got {near_distance!r}")
+        self.near_distance = float(near_distance)
+        walls = np.array(_as_segments(walls_world, "walls_world"), dtype=float)
+        if not np.all(np.isfinite(walls)):
+            raise ValueError("walls_world: non-finite wall coordinates")
+        self.walls_world = walls
+        self.walls_world.setflags(write=False)
+        self._w0_all = walls[:, 0, 0] + 1j * walls[:, 0, 1]  # (N,) wall starts, complex x + iy
+        self._dw_all = (walls[:, 1, 0] - walls[:, 0, 0]) + 1j * (walls[:, 1, 1] - walls[:, 0, 1])
+        len2 = (self._dw_all * self._dw_all.conj()).real
+        self._inv_len2_all = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 0)
+        length = np.sqrt(len2)
+        # unit normal of each wall (left of its direction); a zero-length wall has none
+        self._normal_all = np.divide(1j * self._dw_all, length, out=np.zeros_like(self._dw_all), where=length > 0)
+        self._at: tuple[float, float, float] | None = None  # (x, y, reach) of the last lookup
+        self._walls: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
+        self._params: dict[int, NDArray[np.float64]] = {}
+
+    def halfplanes(self, kinematics, radius: ArrayLike, base_xy: ArrayLike) -> CapsuleHalfPlanes:
+        """The rows for capsules at `kinematics` (`proact.robot.model.CapsuleKinematics`) with radii
+        `radius` (m,), the base centre at `base_xy` (world, m) giving the robot's side of a wall."""
+        r = np.asarray(radius, dtype=float).reshape(-1)
+        m = r.shape[0]
+        start, end = np.asarray(kinematics.start_world, dtype=float), np.asarray(kinematics.end_world, dtype=float)
+        J_start, J_end = np.asarray(kinematics.J_start, dtype=float), np.asarray(kinematics.J_end, dtype=float)
+        if start.shape != (m, 3) or end.shape != (m, 3) or J_start.shape != (m, 2, 9) or J_end.shape != (m, 2, 9):
+            raise ValueError(f"CapsuleObstacles.halfplanes: kinematics do not match {m} radii")
+        bx, by = (float(v) for v in np.asarray(base_xy, dtype=float).reshape(2))
+        return self._halfplanes(np.concatenate((start, end)), np.concatenate((J_start, J_end)), r, bx, by)
+
+    def _candidates(self, bx: float, by: float, reach: float) -> None:
+        """Look up the walls that can come within `near_distance` of a capsule (class docstring)."""
+        self._at = (bx, by, reach)
+        base = complex(bx, by)
+        w0, dw = self._w0_all, self._dw_all
+        t = np.clip(((base - w0) * dw.conj()).real * self._inv_len2_all, 0.0, 1.0)
+        bound = self.near_distance + reach + 2.0 * PREFILTER_MARGIN + _PREFILTER_SLACK
+        walls = np.flatnonzero(np.abs(base - (w0 + t * dw)) <= bound)
+        self._walls = walls
+        self._w0, self._dw = w0[walls], dw[walls]
+        self._inv_len2, self._normal = self._inv_len2_all[walls], self._normal_all[walls]
+        self._ends = np.concatenate((self._w0, self._w0 + self._dw))  # (2n,): starts, then ends
+        self._dw_scaled = self._dw.conj() * self._inv_len2  # conj(dw) / |dw|²
+        self._params = {}
+
+    def _halfplanes(self, position: NDArray[np.float64], J: NDArray[np.float64], radius: NDArray[np.float64],
+                    bx: float, by: float) -> CapsuleHalfPlanes:
+        """`halfplanes` from the stacked end points (2m, 3) (starts, then ends) and their planar
+        Jacobians (2m, 2, 9) (the 500 Hz path, `RobotModel._capsule_points`). Non-finite input gives
+        non-finite rows (reported by the QP), never an exception.
+
+        All capsule-wall pairs at once, in complex numbers x + iy: the closest pair of two disjoint
+        segments is the best of the four end-point-to-segment pairs (each capsule end against the
+        wall, each wall end against the capsule's axis), and an axis crossing a wall is at distance
+        0 there (checked only where it can be: a crossing puts an axis end within half the axis's
+        length of the wall). ~50 numpy calls for any number of pairs.
+        """
+        m = radius.shape[0]
+        if m == 0 or self.walls_world.shape[0] == 0:
+            return _EMPTY_CAPSULE_ROWS
+        P = position[:, 0] + 1j * position[:, 1]  # (2m,)
+        base = complex(bx, by)
+        near_plus_radius = self.near_distance + radius[:, None]
+        reach = float(np.abs(P - base).max() + near_plus_radius.max()) - self.near_distance  # NaN stays NaN
+        if not (math.isfinite(reach) and math.isfinite(bx + by)):
+            return CapsuleHalfPlanes._trusted(np.full((1, 9), np.nan), np.full(1, np.nan),
+                                              np.zeros(1, dtype=np.intp), np.zeros(1, dtype=np.intp))
+        at = self._at
+        if at is None or (bx - at[0]) ** 2 + (by - at[1]) ** 2 > PREFILTER_MARGIN**2 or reach > at[2] + PREFILTER_MARGIN:
+            self._candidates(bx, by, reach)
+        n = self._walls.shape[0]
+        if n == 0:
+            return _EMPTY_CAPSULE_ROWS
+        w0, dw = self._w0, self._dw
+        s = P[:m]
+        d = P[m:] - s  # axis directions
+        len2 = (d * d.conj()).real
+        # capsule ends (2m) against the walls (n): from the wall's closest point to the end
+        rel = P[:, None] - w0
+        z = rel * self._dw_scaled  # ((p - w0)·dw + i (dw × (p - w0))) / |dw|²: along the wall, and its side
+        t = np.minimum(np.maximum(z.real, 0.0), 1.0)
+        g_ends = rel - t * dw
+        # wall ends (2n) against the axes (m): from the end to the axis's closest point, and where
+        # (a zero-length axis, a vertical one or a sphere, has u = 0 exactly: 0 · (1/tiny) = 0)
+        rel_w = self._ends - s[:, None]  # (m, 2n)
+        z_w = rel_w * (d.conj() / np.maximum(len2, 1e-300))[:, None]  # along the axis, and the side of it
+        u = np.minimum(np.maximum(z_w.real, 0.0), 1.0)
+        g_walls = u * d[:, None] - rel_w
+        # candidates (4, m, n): axis start, axis end, wall start, wall end
+        g = np.concatenate((g_ends.reshape(2, m, n), g_walls.reshape(m, 2, n).transpose(1, 0, 2)))
+        dist = np.abs(g)
+        best = dist.argmin(axis=0)
+        closest = dist.min(axis=0)
+        ci, wi = np.nonzero(closest <= near_plus_radius)
+        if ci.size == 0:
+            return _EMPTY_CAPSULE_ROWS
+        params = self._params.get(m)
+        if params is None:  # the axis parameter of the candidates: 0 and 1 for the axis ends
+            params = self._params[m] = np.zeros((4, m, n))
+            params[1] = 1.0
+        params[2:] = u.reshape(m, 2, n).transpose(1, 0, 2)
+        k = best[ci, wi]
+        gk = g[k, ci, wi]
+        param = params[k, ci, wi]
+        dk = closest[ci, wi]
+        # crossing: the wall's ends on opposite sides of the axis and the axis's ends on opposite
+        # sides of the wall (the sides are the imaginary parts above, each scaled by a positive
+        # factor); then the distance is 0 at the crossing, at axis parameter o_s / (o_s - o_e)
+        side_w, side = z_w.imag, z.imag
+        crossing = ((side_w[:, :n] * side_w[:, n:] < 0.0) & (side[:m] * side[m:] < 0.0))[ci, wi]
+        if crossing.any():
+            o_s, o_e = z.imag[ci[crossing], wi[crossing]], z.imag[ci[crossing] + m, wi[crossing]]
+            dk[crossing] = 0.0
+            param[crossing] = o_s / (o_s - o_e)
+        h = np.maximum(dk - radius[ci], 0.0)
+        normal = gk / np.maximum(dk, DIRECTION_EPS)
+        if dk.min() <= DIRECTION_EPS:
+            # touching: the wall's normal on the base's side (a zero-length wall: from it toward the base)
+            touching = dk <= DIRECTION_EPS
+            nw = self._normal[wi[touching]]
+            to_base = base - w0[wi[touching]]
+            flipped = np.where((nw.conj() * to_base).real < 0.0, -nw, nw)
+            toward = to_base / np.where(to_base != 0.0, np.abs(to_base), 1.0)
+            normal[touching] = np.where(nw != 0.0, flipped, toward)
+        # the rate n·J_P at the constrained axis point (J is affine in it)
+        Js = J[ci]
+        Jp = Js + param[:, None, None] * (J[ci + m] - Js)
+        rates = (normal.view(np.float64).reshape(-1, 1, 2) @ Jp)[:, 0]  # (n_x, n_y) · J_P
+        return CapsuleHalfPlanes._trusted(rates, h, ci, self._walls[wi])

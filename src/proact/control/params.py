@@ -20,9 +20,17 @@ Choices the paper leaves open, made here (see ``docs/qp.md``):
   moves the optimal α by at most ρ/w_α relative to the paper's program;
 - the solver is DAQP called through its own API (measured fastest, see ``docs/qp.md``).
 
-An option beyond the paper, off by default so that the default program is exactly the paper's:
-``obstacle_rotation_aware`` constrains the velocity of each wall's closest footprint point
-:math:`p_c` including the base's turn, :math:`n_i \cdot (v + \omega_z \hat z \times p_c) \ge -\kappa h_i`.
+Two departures from the paper, **on by default** because the paper's wall rows bound only the
+base centre's translation and a turning base swings a footprint corner into a wall (the previous
+study: 11 of 18 PROACT robot-behind trials ended with the base swinging into a partition):
+
+- ``obstacle_rotation_aware`` constrains the velocity of each wall's closest footprint point
+  :math:`p_c` including the base's turn, :math:`n_i \cdot (v + \omega_z \hat z \times p_c) \ge -\kappa h_i`;
+- ``obstacle_parts`` adds the same half-plane rows for the arm's links and the grasped half of
+  the carried object (capsules; `proact.control.obstacles.CapsuleObstacles`):
+  :math:`n_{ij} \cdot J_{P_{ij}} u \ge -\kappa h_{ij}`.
+
+`QPParams.paper` (``proact study --paper-walls``) turns both off: the paper's program.
 """
 
 from __future__ import annotations
@@ -73,11 +81,14 @@ class QPParams:
             and `interface` for the resolved choice.
         feasibility_tolerance: a returned solution may violate a constraint by at most this
             much (in the constraint's units) or it is rejected as a solver failure.
-        obstacle_rotation_aware: False (default): the paper's :math:`n_i \cdot [v_x, v_y] \ge -\kappa h_i`,
-            which ignores :math:`\omega_z`, so a turning base can swing a corner into a wall. True:
-            :math:`n_i \cdot (v + \omega_z \hat z \times p_{c,i}) \ge -\kappa h_i` with :math:`p_{c,i}`
-            the footprint's closest point to wall i (base frame): the velocity of that point,
-            turn included, may approach the wall at most at :math:`\kappa h_i`.
+        obstacle_rotation_aware: True (default): :math:`n_i \cdot (v + \omega_z \hat z \times p_{c,i})
+            \ge -\kappa h_i` with :math:`p_{c,i}` the footprint's closest point to wall i (base
+            frame): the velocity of that point, turn included, may approach the wall at most at
+            :math:`\kappa h_i`. False: the paper's :math:`n_i \cdot [v_x, v_y] \ge -\kappa h_i`,
+            which ignores :math:`\omega_z`, so a turning base can swing a corner into a wall.
+        obstacle_parts: True (default): the arm's links and the grasped half of the carried object
+            (capsules, `proact.robot.model.Capsules`) get rows :math:`n \cdot J_P u \ge -\kappa h`
+            too, for every wall within `near_distance` of them. False: only the footprint (the paper).
     """
 
     W_u_diag: tuple[float, ...] = (0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.3, 0.3, 0.3)
@@ -97,7 +108,8 @@ class QPParams:
     solver: str = "daqp"
     solver_interface: str = "auto"
     feasibility_tolerance: float = 1e-6
-    obstacle_rotation_aware: bool = False
+    obstacle_rotation_aware: bool = True
+    obstacle_parts: bool = True
 
     def __post_init__(self) -> None:
         for name, n in _LENGTHS.items():
@@ -134,11 +146,11 @@ class QPParams:
         if isinstance(sides, bool) or not isinstance(sides, (int, np.integer)) or sides < 4:
             raise ValueError(f"QPParams.speed_polygon_sides: expected an integer >= 4, got {sides!r}")
         object.__setattr__(self, "speed_polygon_sides", int(sides))
-        if not isinstance(self.obstacle_rotation_aware, (bool, np.bool_)):
-            raise ValueError(
-                f"QPParams.obstacle_rotation_aware: expected True or False, got {self.obstacle_rotation_aware!r}"
-            )
-        object.__setattr__(self, "obstacle_rotation_aware", bool(self.obstacle_rotation_aware))
+        for name in ("obstacle_rotation_aware", "obstacle_parts"):
+            value = getattr(self, name)
+            if not isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"QPParams.{name}: expected True or False, got {value!r}")
+            object.__setattr__(self, name, bool(value))
         if self.solver_interface not in SOLVER_INTERFACES:
             raise ValueError(
                 f"QPParams.solver_interface: expected one of {SOLVER_INTERFACES}, got {self.solver_interface!r}"
@@ -171,6 +183,17 @@ class QPParams:
         if self.obstacle_near_distance is not None or not self.obstacle_rotation_aware:
             return self.near_distance
         return (float(self.v_max) + float(self.u_max[8]) * float(footprint_radius)) / float(self.kappa)
+
+    @property
+    def is_paper_walls(self) -> bool:
+        """True if the wall rows are the paper's: the base centre's translation only."""
+        return not (self.obstacle_rotation_aware or self.obstacle_parts)
+
+    @classmethod
+    def paper(cls, **overrides: Any) -> QPParams:
+        """The paper's wall rows (`obstacle_rotation_aware` and `obstacle_parts` off), other fields
+        as given or default (``proact study --paper-walls``)."""
+        return cls(**{"obstacle_rotation_aware": False, "obstacle_parts": False, **overrides})
 
     @property
     def interface(self) -> str:

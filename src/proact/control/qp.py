@@ -2,14 +2,15 @@ r"""The whole-body QP (paper §IV-B "Whole-body Robot Control"): stack the named
 
 `WholeBodyQP` holds the terms of `proact.control.qp_terms` (costs: command magnitude, command
 smoothing, arm posture, twist slack, twist scale; constraints: twist tracking, command limits,
-slack limits, scale limits, base-speed polygon, obstacles), stacks their pieces into
+slack limits, scale limits, base-speed polygon, footprint obstacles, robot-part obstacles),
+stacks their pieces into
 :math:`\min \tfrac12 z^\top H z + c^\top z` s.t. :math:`Gz \le h,\ Az = b,\ lb \le z \le ub` and
 hands that to the solver: DAQP through its own API by default, or any qpsolvers backend
 (`QPParams.solver`, `QPParams.solver_interface`; the measurement is in ``docs/qp.md``).
 
 Per tick the problem is written into preallocated arrays already in DAQP's layout (a
-`_Workspace` per number of obstacle rows): only the blocks that change (c, the obstacle rows and
-right-hand sides, J and the target column) are rewritten. `WholeBodyQP.build` stacks the terms'
+`_Workspace` per number of footprint and robot-part obstacle rows): only the blocks that change
+(c, the obstacle rows and right-hand sides, J and the target column) are rewritten. `WholeBodyQP.build` stacks the terms'
 own pieces into fresh arrays and is the reference the workspace is tested against, bit for bit.
 
 `WholeBodyQP.solve` never raises for numerical reasons. Non-finite input, a solver failure, an
@@ -17,7 +18,8 @@ infeasible problem or a returned solution that violates a constraint by more tha
 `QPParams.feasibility_tolerance` all give :math:`u = 0` with `status` and `reason` set. Zero is
 always feasible when every clearance is non-negative (:math:`u = 0, \varepsilon = 0, \alpha = 0`
 meets the tracking equality, every box contains 0, the speed polygon contains the origin and
-:math:`n_i \cdot 0 = 0 \ge -\kappa h_i`), so "infeasible" is reported only when a caller's
+:math:`n_i \cdot 0 = 0 \ge -\kappa h_i`, and likewise every robot-part row :math:`a_k \cdot 0 \ge
+-\kappa h_k`), so "infeasible" is reported only when a caller's
 half-planes carry negative clearances; a solver that fails on a problem with a feasible zero is a
 "solver_failure".
 """
@@ -36,7 +38,7 @@ import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from proact.control.obstacles import ObstacleHalfPlanes, WallObstacles
+from proact.control.obstacles import CapsuleHalfPlanes, ObstacleHalfPlanes, WallObstacles
 from proact.control.params import QPParams
 from proact.control.qp_terms import (
     ALPHA,
@@ -49,6 +51,7 @@ from proact.control.qp_terms import (
     U,
     ArmPostureCost,
     BaseSpeedPolygon,
+    CapsuleObstacleConstraint,
     CommandLimits,
     CommandMagnitudeCost,
     CommandSmoothingCost,
@@ -154,33 +157,38 @@ def _non_finite_reason(named: dict[str, Array]) -> str:
 
 
 class _Workspace:
-    """The stacked problem for `n_obstacles` obstacle rows, in DAQP's layout, rewritten in place each tick.
+    """The stacked problem for `n_obstacles` footprint and `n_capsules` robot-part obstacle rows, in
+    DAQP's layout, rewritten in place each tick.
 
-    ``rows = [G; A]`` (speed polygon, obstacles, twist tracking), ``upper = [ub; h; b]``,
+    ``rows = [G; A]`` (speed polygon, footprint obstacles, robot-part obstacles, twist tracking),
+    ``upper = [ub; h; b]``,
     ``lower = [lb; -1e30 (no lower side); b]``; `problem` is a `StackedQP` of views into them, so the
     qpsolvers path and the checks see the same numbers. The constant blocks (polygon rows and
     right-hand sides, -I on ε, bounds, c outside u) are written once here.
     """
 
-    def __init__(self, qp: WholeBodyQP, n_obstacles: int) -> None:
+    def __init__(self, qp: WholeBodyQP, n_obstacles: int, n_capsules: int = 0) -> None:
         G_poly, h_poly = qp._polygon.compute_qp_inequalities(None)  # type: ignore[arg-type]  # constant
         n_poly = G_poly.shape[0]
         A_template = qp._tracking._A_template
         b = qp._tracking._b
-        n_ineq, n_eq = n_poly + n_obstacles, A_template.shape[0]
+        n_foot = n_poly + n_obstacles
+        n_ineq, n_eq = n_foot + n_capsules, A_template.shape[0]
         self.n_poly, self.n_ineq = n_poly, n_ineq
         self.rows = np.zeros((n_ineq + n_eq, N_Z))
         self.rows[:n_poly] = G_poly
         self.rows[n_ineq:] = A_template
-        self.upper = np.concatenate((qp._ub, h_poly, np.zeros(n_obstacles), b))
+        self.upper = np.concatenate((qp._ub, h_poly, np.zeros(n_obstacles + n_capsules), b))
         self.lower = np.concatenate((qp._lb, np.full(n_ineq, -_DAQP_INF), b))
         self.sense = np.zeros(N_Z + n_ineq + n_eq, dtype=c_int)
         self.sense[N_Z + n_ineq:] = _DAQP_EQUALITY
         self.c = np.zeros(N_Z)
         self.c[ALPHA] = -qp._reward.w_alpha  # the only constant linear cost (see `_stack_tick`)
-        self.G_obstacles = self.rows[n_poly:n_ineq]
+        self.G_obstacles = self.rows[n_poly:n_foot]
+        self.G_capsules = self.rows[n_foot:n_ineq]
         self.A = self.rows[n_ineq:]
-        self.h_obstacles = self.upper[N_Z + n_poly: N_Z + n_ineq]
+        self.h_obstacles = self.upper[N_Z + n_poly: N_Z + n_foot]
+        self.h_capsules = self.upper[N_Z + n_foot: N_Z + n_ineq]
         self.problem = StackedQP(
             H=qp._H, c=self.c, G=self.rows[:n_ineq], h=self.upper[N_Z: N_Z + n_ineq], A=self.A,
             b=self.upper[N_Z + n_ineq:], lb=qp._lb, ub=qp._ub,
@@ -225,12 +233,14 @@ class WholeBodyQP:
         )
         self.equalities = (TwistTrackingConstraint(),)
         self.inequalities = (BaseSpeedPolygon(p.v_max, p.speed_polygon_sides),
-                             ObstacleConstraint(p.kappa, p.obstacle_rotation_aware))
+                             ObstacleConstraint(p.kappa, p.obstacle_rotation_aware),
+                             CapsuleObstacleConstraint(p.kappa))
         self.bounds = (CommandLimits(p.u_min, p.u_max), SlackLimits(p.eps_max), ScaleLimits())
         # the terms by role, for the tick's in-place stacking (`_stack_tick`), which writes exactly
         # what `build` stacks from them; it is used while these tuples are the ones made here
         self._smoothing, self._posture, self._reward = self.objectives[1], self.objectives[2], self.objectives[4]
         self._tracking, self._polygon, self._obstacle = self.equalities[0], self.inequalities[0], self.inequalities[1]
+        self._capsule_term = self.inequalities[2]
         self._terms = (self.objectives, self.equalities, self.inequalities, self.bounds)
         self._rotation_aware = p.obstacle_rotation_aware
         # the bounds do not depend on the inputs: intersect them once
@@ -252,7 +262,7 @@ class WholeBodyQP:
         zeros = QPInputs(np.zeros((6, N_U)), np.zeros(6), np.zeros(N_U), np.zeros(6), np.zeros(6),
                          ObstacleHalfPlanes.empty(with_points=True))
         self._H = self._hessian_sum([term.compute_qp_objective(zeros)[0] for term in self.objectives])
-        self._workspaces: dict[int, _Workspace] = {}
+        self._workspaces: dict[tuple[int, int], _Workspace] = {}
         self._workspace: _Workspace | None = None  # the one `_stack_tick` wrote last
 
     @property
@@ -295,6 +305,7 @@ class WholeBodyQP:
         base_pose: ArrayLike | None,
         walls_or_halfplanes: ObstacleHalfPlanes | WallObstacles | ArrayLike,
         footprint_base: ArrayLike | None = None,
+        capsules: CapsuleHalfPlanes | None = None,
     ) -> QPResult:
         """Solve one tick.
 
@@ -309,6 +320,9 @@ class WholeBodyQP:
                 walls and footprint stay the same). With `QPParams.obstacle_rotation_aware`,
                 precomputed half-planes must carry `points_base`.
             footprint_base: convex base outline (M, 2) in the base frame, m; needed with raw walls.
+            capsules: the robot-part rows (`proact.control.obstacles.CapsuleObstacles`; they need
+                the robot's kinematics, so the caller computes them), None for none. Rows given
+                with `QPParams.obstacle_parts` off are a programming error.
 
         Wrong shapes raise ValueError (a programming error); everything numerical is a status.
         """
@@ -325,7 +339,15 @@ class WholeBodyQP:
         halfplanes = self._halfplanes(walls_or_halfplanes, base_pose, footprint_base)
         if isinstance(halfplanes, str):
             return self._failure("non_finite_input", halfplanes, start)
-        return self._solve_checked(J, target, u_prev_a, q, q_nom, halfplanes, start)
+        if capsules is None:
+            capsules = CapsuleHalfPlanes.empty()
+        elif not isinstance(capsules, CapsuleHalfPlanes):
+            raise ValueError(f"WholeBodyQP.solve: capsules must be CapsuleHalfPlanes or None, got {type(capsules).__name__}")
+        elif len(capsules) and not self.params.obstacle_parts:
+            raise ValueError("WholeBodyQP.solve: robot-part (capsule) rows given with QPParams.obstacle_parts off")
+        if not math.isfinite(float(capsules.rates.sum() + capsules.clearances.sum())):
+            return self._failure("non_finite_input", "non-finite robot-part (capsule) half-planes", start)
+        return self._solve_checked(J, target, u_prev_a, q, q_nom, halfplanes, start, capsules)
 
     def _solve_tick(
         self,
@@ -337,6 +359,7 @@ class WholeBodyQP:
         base_pose: tuple[float, float, float],
         walls_world: Array,
         footprint_base: Array,
+        capsules: CapsuleHalfPlanes = CapsuleHalfPlanes.empty(),
     ) -> QPResult:
         """`solve` for the 500 Hz tick, which has checked its inputs: the same result, fewer checks.
 
@@ -364,15 +387,19 @@ class WholeBodyQP:
             total += sum(halfplanes.points_base.ravel().tolist())
         if not math.isfinite(total):
             return self._failure("non_finite_input", "non-finite obstacle half-planes", start)
-        return self._solve_checked(jacobian, twist_ee_target, u_prev, q_arm, q_arm_nominal, halfplanes, start)
+        if len(capsules) and not math.isfinite(float(capsules.rates.sum() + capsules.clearances.sum())):
+            return self._failure("non_finite_input", "non-finite robot-part (capsule) half-planes", start)
+        return self._solve_checked(jacobian, twist_ee_target, u_prev, q_arm, q_arm_nominal, halfplanes, start,
+                                   capsules)
 
     def _solve_checked(self, J: Array, target: Array, u_prev: Array, q: Array, q_nom: Array,
-                       halfplanes: ObstacleHalfPlanes, start: float) -> QPResult:
+                       halfplanes: ObstacleHalfPlanes, start: float,
+                       capsules: CapsuleHalfPlanes = CapsuleHalfPlanes.empty()) -> QPResult:
         """Stack, solve and check a tick whose inputs passed `solve`'s checks."""
         if self._terms == (self.objectives, self.equalities, self.inequalities, self.bounds):
-            problem = self._stack_tick(J, target, u_prev, q, q_nom, halfplanes)
+            problem = self._stack_tick(J, target, u_prev, q, q_nom, halfplanes, capsules)
         else:  # someone swapped the terms: stack whatever they are
-            problem = self.build(QPInputs(J, target, u_prev, q, q_nom, halfplanes))
+            problem = self.build(QPInputs(J, target, u_prev, q, q_nom, halfplanes, capsules))
         try:
             x, status, reason = self._solve_problem(problem)
         except Exception as exc:  # a solver raising on a numerical problem is a failure, not a crash
@@ -386,17 +413,20 @@ class WholeBodyQP:
         return QPResult(x[U].copy(), x[EPS].copy(), float(x[ALPHA]), "ok", "", time.perf_counter() - start)
 
     def _stack_tick(self, J: Array, target: Array, u_prev: Array, q: Array, q_nom: Array,
-                    hp: ObstacleHalfPlanes) -> StackedQP:
-        """What `build` returns, written into the workspace for this number of obstacle rows.
+                    hp: ObstacleHalfPlanes, capsules: CapsuleHalfPlanes = CapsuleHalfPlanes.empty()) -> StackedQP:
+        """What `build` returns, written into the workspace for these numbers of obstacle rows.
 
         Same operations on the same numbers as the terms' own pieces, so the arrays are equal bit
         for bit (tested): c = Σ of the terms' c in `build`'s order (the zero pieces add nothing),
-        obstacle rows -n_i (and the ω_z column when rotation-aware) with h = κ h_i, A = [J, -I, -ẋ].
+        footprint rows -n_i (and the ω_z column when rotation-aware) with h = κ h_i, robot-part rows
+        -a_k on u with h = κ h_k, A = [J, -I, -ẋ]. Each workspace has a fixed layout (the footprint
+        rows write only the base columns, the part rows only u), so no stale entry survives a tick.
         """
         k = hp.clearances.shape[0]
-        ws = self._workspaces.get(k)
+        n_caps = capsules.clearances.shape[0]
+        ws = self._workspaces.get((k, n_caps))
         if ws is None:
-            ws = self._workspaces[k] = _Workspace(self, k)
+            ws = self._workspaces[(k, n_caps)] = _Workspace(self, k, n_caps)
         # c_u = -2 W_s² u_prev, plus -2 W_p² q̇_posture on the arm, with q̇_posture = clip(K_p (q_nom - q))
         # (`ArmPostureCost.posture_velocity`); nine components: plain floats beat numpy calls
         posture = self._posture
@@ -414,6 +444,9 @@ class WholeBodyQP:
                     raise ValueError("ObstacleConstraint: rotation_aware needs half-planes with points_base")
                 np.negative(obstacle_omega_coefficients(hp.normals_base, hp.points_base), out=G[:, BASE_OMEGA])
             np.multiply(self._obstacle.kappa, hp.clearances, out=ws.h_obstacles)
+        if n_caps:
+            np.negative(capsules.rates, out=ws.G_capsules[:, U])
+            np.multiply(self._capsule_term.kappa, capsules.clearances, out=ws.h_capsules)
         A = ws.A
         A[:, U] = J
         np.negative(target, out=A[:, ALPHA])
@@ -425,7 +458,7 @@ class WholeBodyQP:
         """The tick's half-planes, or a string saying which input is non-finite."""
         if isinstance(obstacles, ObstacleHalfPlanes):
             hp = obstacles
-            if self._rotation_aware and hp.points_base is None:
+            if self._rotation_aware and hp.points_base is None and len(hp):
                 raise ValueError("WholeBodyQP.solve: obstacle_rotation_aware needs ObstacleHalfPlanes with points_base")
         else:
             if base_pose is None:
@@ -615,7 +648,7 @@ def measure_solvers(
             target = np.concatenate((_clip_norm(drive[:3], 1.0), _clip_norm(drive[3:], 1.0)))
         _, J = robot.kinematics(state.q_arm, state.base_pose)
         t0 = timer()
-        hp = obstacles.halfplanes(state.base_pose)
+        hp = obstacles.halfplanes(state.base_pose, with_points=True)  # the default program is rotation-aware
         hp_times.append(timer() - t0)
         n_rows.append(len(hp))
         t0 = timer()

@@ -14,7 +14,12 @@ The paper's program
         & |\varepsilon_i| \le \varepsilon_{\max,i},\quad 0 \le \alpha \le 1,\quad
         n_i \cdot [v_x, v_y] \ge -\kappa h_i
 
-(with `QPParams.obstacle_rotation_aware` the last row is :math:`n_i \cdot (v + \omega_z \hat z \times p_{c,i}) \ge -\kappa h_i`)
+where the last row is the paper's. By default (`QPParams.obstacle_rotation_aware`) it is
+:math:`n_i \cdot (v + \omega_z \hat z \times p_{c,i}) \ge -\kappa h_i`, the velocity of the
+footprint's closest point turn included, and (`QPParams.obstacle_parts`) the rows
+:math:`n_{ij} \cdot J_{P_{ij}} u \ge -\kappa h_{ij}` keep the arm's links and the grasped half of
+the object off the walls too (`CapsuleObstacleConstraint`, `proact.control.obstacles`). With
+``--paper-walls`` both are off and the program is the paper's.
 
 is written in the qpsolvers form :math:`\min \tfrac12 z^\top H z + c^\top z` s.t.
 :math:`G z \le h,\ A z = b,\ lb \le z \le ub`. Each term returns its own piece, in the style of
@@ -33,7 +38,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from proact.control.obstacles import ObstacleHalfPlanes
+from proact.control.obstacles import CapsuleHalfPlanes, ObstacleHalfPlanes
 
 __all__ = [
     "ALPHA",
@@ -46,6 +51,7 @@ __all__ = [
     "ArmPostureCost",
     "BaseSpeedPolygon",
     "BoundsTerm",
+    "CapsuleObstacleConstraint",
     "CommandLimits",
     "CommandMagnitudeCost",
     "CommandSmoothingCost",
@@ -83,7 +89,8 @@ class QPInputs(NamedTuple):
         u_prev: the previous command :math:`u_{t-1}` (9,).
         q_arm: arm joint positions (6,), rad.
         q_arm_nominal: nominal arm posture (6,), rad.
-        halfplanes: the obstacle rows for this tick.
+        halfplanes: the footprint's obstacle rows for this tick.
+        capsules: the rows of the robot's parts beyond the footprint (none by default).
     """
 
     jacobian: Array
@@ -92,6 +99,7 @@ class QPInputs(NamedTuple):
     q_arm: Array
     q_arm_nominal: Array
     halfplanes: ObstacleHalfPlanes
+    capsules: CapsuleHalfPlanes = CapsuleHalfPlanes.empty()
 
 
 class ObjectiveTerm(Protocol):
@@ -309,8 +317,27 @@ class ObstacleConstraint:
         hp = inputs.halfplanes
         G = np.zeros((len(hp), N_Z))
         np.negative(hp.normals_base, out=G[:, BASE_XY])
-        if self.rotation_aware:
+        if self.rotation_aware and len(hp):
             if hp.points_base is None:
                 raise ValueError("ObstacleConstraint: rotation_aware needs half-planes with points_base")
             np.negative(obstacle_omega_coefficients(hp.normals_base, hp.points_base), out=G[:, BASE_OMEGA])
         return G, self.kappa * hp.clearances
+
+
+class CapsuleObstacleConstraint:
+    r""":math:`a_k \cdot u \ge -\kappa h_k` for every capsule row in the inputs (not in the paper).
+
+    :math:`a_k = n_k^\top J_{P_k}` (``inputs.capsules.rates``) is the rate at which u moves the
+    closest point :math:`P_k` of a robot part (arm link, the grasped half of the object) away from
+    wall k (`proact.control.obstacles.CapsuleObstacles`); as rows of :math:`G z \le h`:
+    :math:`-a_k \cdot u \le \kappa h_k`, zero on ε and α.
+    """
+
+    def __init__(self, kappa: float) -> None:
+        self.kappa = float(kappa)
+
+    def compute_qp_inequalities(self, inputs: QPInputs) -> tuple[Array, Array]:
+        rows = inputs.capsules
+        G = np.zeros((len(rows), N_Z))
+        np.negative(rows.rates, out=G[:, U])
+        return G, self.kappa * rows.clearances

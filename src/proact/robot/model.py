@@ -17,6 +17,17 @@ velocities, so the translational ones are post-multiplied by the base→world ro
 :math:`R(\psi)`: :math:`J_{[v_x, v_y]} = J_{L,[\dot x, \dot y]}\,R(\psi)`, and
 :math:`\omega_z = \dot\psi`. (Equivalently the base columns are :math:`\mathrm{Ad}(T_{ee}^{base})`
 applied to the base's body twists, so :math:`J` does not depend on the base pose at all.)
+
+**Capsules** (`Capsules`) are robot parts as segments fixed in a joint's frame with a radius,
+for the QP's wall rows beyond the base footprint (`proact.control.obstacles.CapsuleObstacles`):
+the arm's collision geometry (`RobotModel.arm_capsules`, each URDF collision primitive of
+`ARM_WALL_COLLISIONS` inside its bounding capsule) and whatever the EE carries
+(`RobotModel.ee_capsules`). :meth:`RobotModel.capsule_kinematics` gives their end points in the
+world and the planar Jacobians :math:`J_P \in \mathbb{R}^{2\times 9}`, :math:`\dot p^{xy}_P = J_P u`:
+for a point at :math:`r = R_{world,j}\,p_j` from joint :math:`j`'s origin (world axes),
+:math:`v_P = v_j + \omega_j \times r = (J^{lwa}_{v} - [r]_\times J^{lwa}_{\omega})\,\dot q` with
+Pinocchio's LOCAL_WORLD_ALIGNED joint Jacobian, mapped to :math:`u` by the same base-velocity
+map as the EE Jacobian, first two rows kept.
 """
 
 from __future__ import annotations
@@ -27,6 +38,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -36,7 +48,10 @@ from proact.geometry.lie import planar_pose_matrix
 
 __all__ = [
     "ARM_JOINTS",
+    "ARM_WALL_COLLISIONS",
     "BASE_JOINTS",
+    "CapsuleKinematics",
+    "Capsules",
     "EE_FRAME",
     "N_ARM",
     "N_U",
@@ -67,6 +82,13 @@ TOOL0_FRAME = "tool0"
 BASE_LINK = "mobile_base_link"
 FOOTPRINT_COLLISION = "base_body"
 URDF_PATH = Path(str(resources.files("proact.robot").joinpath("description", "mmo700_ur10e.urdf")))
+
+#: The arm's collision primitives (URDF collision names) that the QP keeps off the walls, each
+#: as its bounding capsule. The rest of the arm cannot reach a wall before the footprint does:
+#: ``ur_base`` and ``shoulder`` are vertical cylinders on the pan axis, inside the footprint in
+#: plan view at any joint angle; ``wrist_3`` and ``suction_cup`` lie inside the capsule of
+#: ``vg10_body`` (both checked in tests/test_wall_safety.py).
+ARM_WALL_COLLISIONS: tuple[str, ...] = ("upper_arm", "forearm", "wrist_1", "wrist_2", "vg10_body")
 
 #: Nominal carrying posture (rad), the QP's posture target: the ee sits at (1.00, 0.00, 0.95) m in
 #: the base frame, 0.5 m ahead of the base's front edge, the cup facing forward horizontally
@@ -104,6 +126,154 @@ class RobotState:
         object.__setattr__(self, "base_pose", _readonly(_vector("base_pose", self.base_pose, 3)))
 
 
+@dataclass(frozen=True, eq=False)
+class Capsules:
+    """Robot parts as capsules: segment ``start → end`` fixed in a joint's frame, grown by ``radius``.
+
+    Attributes:
+        names: ``(m,)`` what each capsule is (for messages and logs).
+        joints: ``(m,)`` the joint (model joint name) each capsule is fixed to.
+        start, end: ``(m, 3)`` the segment's end points in that joint's frame, m (equal: a sphere).
+        radius: ``(m,)`` m, >= 0.
+
+    Stored as read-only float arrays; `Capsules.join` concatenates sets.
+    """
+
+    names: tuple[str, ...]
+    joints: tuple[str, ...]
+    start: Array
+    end: Array
+    radius: Array
+
+    def __post_init__(self) -> None:
+        names, joints = tuple(str(n) for n in self.names), tuple(str(j) for j in self.joints)
+        start = np.array(self.start, dtype=float).reshape(-1, 3) if np.size(self.start) else np.zeros((0, 3))
+        end = np.array(self.end, dtype=float).reshape(-1, 3) if np.size(self.end) else np.zeros((0, 3))
+        radius = np.array(self.radius, dtype=float).reshape(-1)
+        m = len(names)
+        if len(joints) != m or start.shape != (m, 3) or end.shape != (m, 3) or radius.shape != (m,):
+            raise ValueError(
+                f"Capsules: expected {m} joints, start and end (m, 3) and radius (m,), got {len(joints)}, "
+                f"{np.shape(self.start)}, {np.shape(self.end)} and {np.shape(self.radius)}"
+            )
+        if not (np.all(np.isfinite(start)) and np.all(np.isfinite(end)) and np.all(np.isfinite(radius))):
+            raise ValueError(f"Capsules {names}: non-finite start, end or radius")
+        if np.any(radius < 0.0):
+            raise ValueError(f"Capsules {names}: negative radius {radius.tolist()}")
+        object.__setattr__(self, "names", names)
+        object.__setattr__(self, "joints", joints)
+        object.__setattr__(self, "start", _readonly(start))
+        object.__setattr__(self, "end", _readonly(end))
+        object.__setattr__(self, "radius", _readonly(radius))
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    @classmethod
+    def empty(cls) -> Capsules:
+        return cls((), (), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
+
+    @classmethod
+    def join(cls, *sets: Capsules) -> Capsules:
+        """All capsules of `sets`, in order."""
+        if not sets:
+            return cls.empty()
+        return cls(
+            tuple(n for c in sets for n in c.names), tuple(j for c in sets for j in c.joints),
+            np.concatenate([c.start for c in sets]), np.concatenate([c.end for c in sets]),
+            np.concatenate([c.radius for c in sets]),
+        )
+
+
+class _ResolvedCapsules:
+    """`Capsules` resolved against a model for the per-tick kinematics: the distinct joints, and for
+    every end point (all starts, then all ends) which of them it hangs on and its offset."""
+
+    def __init__(self, model: pin.Model, capsules: Capsules) -> None:
+        ids = []
+        for name in capsules.joints:
+            if not model.existJointName(name):
+                raise ValueError(f"Capsules: no joint {name!r} in the robot model")
+            ids.append(model.getJointId(name))
+        self.capsules = capsules
+        self.joint_ids: list[int] = sorted(set(ids))
+        self.index = np.array([self.joint_ids.index(j) for j in ids] * 2, dtype=np.intp)
+        self.offsets = np.concatenate((capsules.start, capsules.end))[:, :, None]  # (2m, 3, 1)
+        self.m = len(capsules)
+        # B(r) (2m, 2, 6): the planar rows of v_P = v_j + ω × r as B(r) [v_j; ω] (r filled per tick)
+        self.lever_map = np.zeros((2 * self.m, 2, 6))
+        self.lever_map[:, 0, 0] = self.lever_map[:, 1, 1] = 1.0
+
+
+class CapsuleKinematics(NamedTuple):
+    r"""End points and planar Jacobians of `Capsules` at one configuration (`RobotModel.capsule_kinematics`).
+
+    Attributes:
+        start_world, end_world: ``(m, 3)`` the segments' end points in the world, m.
+        J_start, J_end: ``(m, 2, 9)`` their planar world velocities (m/s) per unit of
+            :math:`u = (\dot q_{1..6}, v_x, v_y, \omega_z)`: :math:`\dot p^{xy} = J u`.
+    """
+
+    start_world: Array
+    end_world: Array
+    J_start: Array
+    J_end: Array
+
+
+def _rpy_matrix(rpy: list[float]) -> Array:
+    return np.asarray(pin.rpy.rpyToMatrix(*rpy), dtype=float)
+
+
+def _bounding_capsule(geometry: ET.Element, where: str) -> tuple[Array, Array, float]:
+    """The capsule (segment ends in the geometry's frame, radius) that contains a URDF primitive:
+    a cylinder's axis with its radius; a box's longest axis with its cross-section's half
+    diagonal; a sphere's centre with its radius."""
+    cylinder, box, sphere = geometry.find("cylinder"), geometry.find("box"), geometry.find("sphere")
+    if cylinder is not None:
+        r, length = float(cylinder.get("radius", "nan")), float(cylinder.get("length", "nan"))
+        half = np.array([0.0, 0.0, 0.5 * length])
+        return -half, half, r
+    if box is not None:
+        size = np.array([float(v) for v in box.get("size", "").split()])
+        if size.shape != (3,):
+            raise ValueError(f"{where}: bad box size {box.get('size')!r}")
+        axis = int(np.argmax(size))
+        half = np.zeros(3)
+        half[axis] = 0.5 * size[axis]
+        return -half, half, float(0.5 * np.linalg.norm(np.delete(size, axis)))
+    if sphere is not None:
+        return np.zeros(3), np.zeros(3), float(sphere.get("radius", "nan"))
+    raise ValueError(f"{where}: only cylinder, box and sphere collisions can be wall capsules")
+
+
+def _capsules_from_urdf(root: ET.Element, model: pin.Model, names: tuple[str, ...], path: Path) -> Capsules:
+    """The bounding capsules of the URDF collisions `names`, in the frames of the joints that move them."""
+    found: dict[str, tuple[str, Array, Array, float]] = {}
+    for link in root.iter("link"):
+        for collision in link.iter("collision"):
+            name = collision.get("name")
+            if name not in names:
+                continue
+            where = f"{path}: collision {name!r} of link {link.get('name')!r}"
+            geometry = collision.find("geometry")
+            if geometry is None:
+                raise ValueError(f"{where}: no geometry")
+            a, b, r = _bounding_capsule(geometry, where)
+            origin = collision.find("origin")
+            xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
+            rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+            frame = model.frames[model.getFrameId(link.get("name"))]
+            # collision frame in the joint frame: (link in joint) * (collision in link)
+            R = frame.placement.rotation @ _rpy_matrix(rpy)
+            t = frame.placement.rotation @ np.array(xyz) + frame.placement.translation
+            found[name] = (model.names[frame.parentJoint], R @ a + t, R @ b + t, r)
+    missing = [n for n in names if n not in found]
+    if missing:
+        raise ValueError(f"{path}: collision(s) {missing} not found")
+    return Capsules(names, tuple(found[n][0] for n in names), np.array([found[n][1] for n in names]),
+                    np.array([found[n][2] for n in names]), np.array([found[n][3] for n in names]))
+
+
 @dataclass(frozen=True)
 class _Description:
     """What the URDF says, parsed once: the Pinocchio model and the derived constants."""
@@ -115,6 +285,8 @@ class _Description:
     qdot_arm_max: Array
     footprint_base: Array
     T_tool0_ee: Array
+    arm_capsules: Capsules
+    T_joint_ee: Array
 
 
 def _footprint_from_urdf(root: ET.Element, path: Path) -> Array:
@@ -177,6 +349,8 @@ def _load(path_str: str) -> _Description:
         qdot_arm_max=_readonly(model.velocityLimit[arm]),
         footprint_base=_readonly(_footprint_from_urdf(root, path)),
         T_tool0_ee=_readonly((tool0.placement.inverse() * ee.placement).homogeneous),
+        arm_capsules=_capsules_from_urdf(root, model, ARM_WALL_COLLISIONS, path),
+        T_joint_ee=_readonly(ee.placement.homogeneous),
     )
 
 
@@ -253,6 +427,25 @@ class RobotModel:
         """The nominal carrying posture (6,) [rad], the QP's posture target."""
         return self._q_arm_nominal
 
+    @property
+    def arm_capsules(self) -> Capsules:
+        """The bounding capsules of the arm's collisions `ARM_WALL_COLLISIONS` (joint frames, m)."""
+        return self._desc.arm_capsules
+
+    @property
+    def ee_joint(self) -> str:
+        """The joint the ``ee`` frame is fixed to (what the EE carries moves with it)."""
+        return self._model.names[self._model.frames[self._desc.ee_frame].parentJoint]
+
+    def ee_capsules(self, names: tuple[str, ...], start_ee: ArrayLike, end_ee: ArrayLike,
+                    radius: ArrayLike) -> Capsules:
+        """Capsules given in ``ee`` coordinates (m), e.g. the carried object's edges, fixed to the EE's joint."""
+        start = np.asarray(start_ee, dtype=float).reshape(-1, 3)
+        end = np.asarray(end_ee, dtype=float).reshape(-1, 3)
+        T = self._desc.T_joint_ee
+        R, t = T[:3, :3], T[:3, 3]
+        return Capsules(tuple(names), (self.ee_joint,) * len(names), start @ R.T + t, end @ R.T + t, radius)
+
     # --- kinematics -------------------------------------------------------------------------------
     def _set_q(self, q_arm: ArrayLike, base_pose: ArrayLike) -> Array:
         # Explicit shape check: numpy would broadcast a scalar or a (1,) array silently.
@@ -281,13 +474,60 @@ class RobotModel:
         T_world_ee = pin.updateFramePlacement(model, data, desc.ee_frame).homogeneous
         # J = J_local @ M: M moves the arm columns first and turns the base columns by R(ψ)
         # (one matmul is several times faster than assembling columns in numpy).
-        c, s = math.cos(q[2]), math.sin(q[2])
+        return T_world_ee, J_local @ self._base_map(q[2])
+
+    def _base_map(self, yaw: float) -> Array:
+        """M with Pinocchio's velocity (ẋ, ẏ, ψ̇, q̇_arm) = M u at base yaw `yaw` (rewritten in place)."""
+        c, s = math.cos(yaw), math.sin(yaw)
         M = self._u_from_v
         M[0, 6] = c  # v_x along base x = (cos ψ, sin ψ) in the world
         M[1, 6] = s
         M[0, 7] = -s  # v_y along base y = (-sin ψ, cos ψ)
         M[1, 7] = c
-        return T_world_ee, J_local @ M
+        return M
+
+    def capsule_kinematics(self, capsules: Capsules, q_arm: ArrayLike, base_pose: ArrayLike) -> CapsuleKinematics:
+        r"""World end points and planar Jacobians (u ↦ ṗ_xy) of `capsules` for arm joints `q_arm`
+        [rad] and `base_pose` (x, y, yaw) [m, m, rad] (see the module docstring)."""
+        if not isinstance(capsules, Capsules):
+            raise ValueError(f"capsules: expected Capsules, got {type(capsules).__name__}")
+        resolved = self._resolve_capsules(capsules)
+        q = self._set_q(q_arm, base_pose)
+        pin.computeJointJacobians(self._model, self._data, q)
+        self._base_map(q[2])
+        return self._capsule_kinematics(resolved)
+
+    def _resolve_capsules(self, capsules: Capsules) -> _ResolvedCapsules:
+        """`capsules` prepared for `_capsule_kinematics` (joint names checked; once per set)."""
+        return _ResolvedCapsules(self._model, capsules)
+
+    def _capsule_kinematics(self, resolved: _ResolvedCapsules) -> CapsuleKinematics:
+        """`capsule_kinematics` from the joint placements and Jacobians already in this model's
+        data, and the base map M of the same configuration (after `kinematics` or `_jacobian`)."""
+        position, Jxy = self._capsule_points(resolved)
+        m = resolved.m
+        return CapsuleKinematics(position[:m], position[m:], Jxy[:m], Jxy[m:])
+
+    def _capsule_points(self, resolved: _ResolvedCapsules) -> tuple[Array, Array]:
+        """All capsule end points, starts then ends: world positions (2m, 3) and planar Jacobians
+        (2m, 2, 9) in u (`_capsule_kinematics` stacked; the tick's geometry takes them so)."""
+        model, data = self._model, self._data
+        placements, jacobians = [], []
+        for j in resolved.joint_ids:
+            placements.append(data.oMi[j].homogeneous)
+            jacobians.append(pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED))
+        idx = resolved.index
+        H = np.array(placements)[idx]  # (2m, 4, 4)
+        J = (np.array(jacobians) @ self._u_from_v)[idx]  # (2m, 6, 9), in u
+        r = (H[:, :3, :3] @ resolved.offsets)[:, :, 0]  # lever from the joint origin, world axes
+        position = H[:, :3, 3] + r
+        # planar rows of v_P = v_j + ω × r: (ω × r)_x = ω_y r_z − ω_z r_y, (ω × r)_y = ω_z r_x − ω_x r_z
+        B = resolved.lever_map
+        B[:, 0, 4] = r[:, 2]
+        np.negative(r[:, 1], out=B[:, 0, 5])
+        np.negative(r[:, 2], out=B[:, 1, 3])
+        B[:, 1, 5] = r[:, 0]
+        return position, B @ J  # (2m, 2, 9)
 
     def _jacobian(self, q_arm: Array, base_pose: Array) -> Array:
         """The ``J`` of :meth:`kinematics` for float arrays (6,) and (3,) already checked to be
@@ -298,13 +538,7 @@ class RobotModel:
         model, data = self._model, self._data
         pin.computeJointJacobians(model, data, q)
         J_local = pin.getFrameJacobian(model, data, self._desc.ee_frame, pin.LOCAL)
-        c, s = math.cos(q[2]), math.sin(q[2])
-        M = self._u_from_v
-        M[0, 6] = c
-        M[1, 6] = s
-        M[0, 7] = -s
-        M[1, 7] = c
-        return J_local @ M
+        return J_local @ self._base_map(q[2])
 
     def ee_pose(self, q_arm: ArrayLike, base_pose: ArrayLike) -> Array:
         """``T_world_ee`` (4, 4) for arm joints ``q_arm`` [rad] and ``base_pose`` (x, y, yaw)."""

@@ -15,10 +15,13 @@ unknown fields are refused::
     ray_address: null             # null = start a local Ray instance
     out: runs/study
     training_data: data/default   # dataset whose persons must not be study users (skipped if absent)
-    rotation_aware_walls: false   # true: the QP's wall rows also bound the base's rotation (not the paper's)
+    paper_walls: false            # true: the paper's wall rows (base translation only)
 
-With the defaults a study is the paper's: 6 users x 18 trials (3 controllers x 2 starting
-configurations x 3 repetitions).
+With the defaults a study is the paper's design: 6 users x 18 trials (3 controllers x 2 starting
+configurations x 3 repetitions). Every controller's QP keeps the turning base, the arm and the
+robot's half of the object off the walls (`proact.control.params.QPParams`, docs/qp.md);
+``paper_walls: true`` (``--paper-walls``) runs the paper's wall rows instead, which bound only the
+base centre's translation.
 """
 
 from __future__ import annotations
@@ -90,7 +93,7 @@ class StudyConfig:
     configurations: tuple[str, ...] = CONFIGURATIONS
     log_every: int = 5
     backend: str = "auto"
-    rotation_aware_walls: bool = False
+    paper_walls: bool = False
 
     def __post_init__(self) -> None:
         self.validate("StudyConfig")
@@ -110,8 +113,8 @@ class StudyConfig:
         _pos_int(s, "trials_per_condition", self.trials_per_condition)
         _pos_int(s, "workers", self.workers, allow_none=True)
         _pos_int(s, "log_every", self.log_every)
-        if not isinstance(self.rotation_aware_walls, bool):
-            raise _err(s, "rotation_aware_walls", f"must be true or false, got {self.rotation_aware_walls!r}")
+        if not isinstance(self.paper_walls, bool):
+            raise _err(s, "paper_walls", f"must be true or false, got {self.paper_walls!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise _err(s, "seed", f"must be a non-negative integer, got {self.seed!r}")
         if (isinstance(self.max_time_s, bool) or not isinstance(self.max_time_s, (int, float))
@@ -172,11 +175,12 @@ class StudyConfig:
         return study_cohort() if self.cohort is None else load_cohort(self.cohort)
 
     def qp_params(self):
-        """The whole-body QP's parameters of every controller: the paper's, with the optional
-        rotation-aware wall rows (`proact.control.params.QPParams.obstacle_rotation_aware`)."""
+        """The whole-body QP's parameters of every controller: the paper's values with the default
+        wall rows (rotation-aware footprint, arm and object capsules), or with `paper_walls` the
+        paper's rows (`proact.control.params.QPParams.paper`)."""
         from proact.control.params import QPParams
 
-        return QPParams(obstacle_rotation_aware=self.rotation_aware_walls)
+        return QPParams.paper() if self.paper_walls else QPParams()
 
     def replace(self, **changes: Any) -> StudyConfig:
         return dataclasses.replace(self, **changes)

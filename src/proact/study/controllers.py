@@ -19,7 +19,10 @@ Choices the paper leaves open (docs/study.md):
 
 - **Grasp transform.** :math:`T_{ee,obj} = T_{world,ee}^{-1} T_{world,obj}` is estimated once, at
   `reset`, from the mocap object pose and the EE pose :math:`T_{world,ee} = T_{world,base}\,
-  \mathrm{FK}(q_{arm})`, then held: the grasp is fixed (§III).
+  \mathrm{FK}(q_{arm})`, then held: the grasp is fixed (§III). With the box size
+  (``object_size``) it also tells the QP where the robot's half of the object is, so that half is
+  kept off the walls too (`proact.control.low_level.LowLevelController.set_carried_object`;
+  with ``QPParams.obstacle_parts``, the default).
 - **Base pose.** The QP's walls are in the world frame, so the base pose is the latest mocap
   robot-base pose advanced by the odometry increment since that capture
   (:math:`T_{mocap} \oplus (T^{odom}_{t_{mocap}})^{-1} T^{odom}_t` in SE(2)): mocap holds each
@@ -86,6 +89,9 @@ _SLUGS = {"Compliance-only": "compliance", "MPC": "mpc", "PROACT": "proact"}
 
 #: Odometry readings kept (2 ms apart) to find the odometry at a late mocap capture's time.
 ODOMETRY_RING_TICKS = 64
+
+#: The carried object when the caller names none: the paper's pilot-study container.
+DEFAULT_OBJECT = "container"
 
 #: Object body-twist components held at zero: v_z, ω_x, ω_y (roll and pitch constant, height kept).
 HELD_COMPONENTS = (2, 3, 4)
@@ -165,6 +171,8 @@ class TransportController:
         history: T, history twists the source receives (T + 1 poses); default the source's
             ``history`` attribute (the learned model's T), else 1.
         params: rates and fallbacks.
+        object_size: the carried box's (x, y, z) dimensions in m; at `reset` the QP is told to keep
+            its grasped half off the walls (None: it is not, only the robot's own parts are).
 
     Use: ``controller.reset(obs)`` once with the observation at ``t = 0``, then
     ``u = controller.step(obs)`` every control tick (500 Hz).
@@ -185,6 +193,7 @@ class TransportController:
         *,
         history: int | None = None,
         params: ControllerParams | None = None,
+        object_size: ArrayLike | None = None,
     ) -> None:
         if not isinstance(source, TwistSource):
             raise ValueError(f"source: expected a TwistSource, got {type(source).__name__}")
@@ -207,6 +216,12 @@ class TransportController:
         self._T_ee_obj_given = None if T_ee_obj is None else np.asarray(T_ee_obj, dtype=float).copy()
         if self._T_ee_obj_given is not None and self._T_ee_obj_given.shape != (4, 4):
             raise ValueError(f"T_ee_obj: expected a (4, 4) transform, got shape {self._T_ee_obj_given.shape}")
+        self.object_size: tuple[float, float, float] | None = None
+        if object_size is not None:
+            size = np.asarray(object_size, dtype=float).reshape(-1)
+            if size.shape != (3,) or not np.all(np.isfinite(size)) or np.any(size <= 0.0):
+                raise ValueError(f"object_size: expected three positive box dimensions in m, got {size.tolist()}")
+            self.object_size = (float(size[0]), float(size[1]), float(size[2]))
         self.T_ee_obj: Array | None = None
         self.events: list[ControllerEvent] = []
         self._started = False
@@ -248,6 +263,10 @@ class TransportController:
         self._trace: list[list[float]] = []
         self.source.reset()
         self.low_level.reset()
+        if self.object_size is not None:
+            self.low_level.set_carried_object(self.T_ee_obj, self.object_size)
+        else:
+            self.low_level.clear_carried_object()
         self._started = True
 
     # ----------------------------------------------------------------------------- tick
@@ -475,11 +494,19 @@ def make_controller(
     backend: str = "auto",
     mpc_params: Any = None,
     qp_params: QPParams | None = None,
+    object_size: ArrayLike | None = None,
 ) -> TransportController:
     """The study controller `name` (`CONTROLLERS`) for `workspace`: its walls for the QP, its
     reference path (planned if the layout has none) and goal for the source. `source` overrides
-    the source `make_source` would build (e.g. one loaded once per worker)."""
+    the source `make_source` would build (e.g. one loaded once per worker). `object_size` is the
+    carried box's (x, y, z) in m (default: the study's container, `proact.sim.objects`), whose
+    grasped half the QP keeps off the walls."""
     controller_slug(name)
     src = source if source is not None else make_source(name, checkpoint, backend=backend, mpc_params=mpc_params)
     low = LowLevelController(robot=robot, walls=workspace.walls, qp=qp_params)
-    return TransportController(name, src, low, workspace.reference_path_or_plan(), workspace.goal, params=params)
+    if object_size is None:
+        from proact.sim.objects import object_preset
+
+        object_size = object_preset(DEFAULT_OBJECT).size
+    return TransportController(name, src, low, workspace.reference_path_or_plan(), workspace.goal, params=params,
+                               object_size=object_size)

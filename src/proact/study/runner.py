@@ -361,7 +361,8 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     episode = Episode(job.workspace, job.person, job.configuration, OBJECT, seed=job.seed,
                       max_time_s=job.max_time_s, controller_name=job.controller, log_every=job.log_every,
                       robot=robot_model, trial_id=job.trial_id)
-    controller = make_controller(job.controller, job.workspace, source=source, robot=robot_model, qp_params=job.qp)
+    controller = make_controller(job.controller, job.workspace, source=source, robot=robot_model, qp_params=job.qp,
+                                 object_size=episode.obj.size)
     setup_s = time.perf_counter() - t_setup
 
     timing = {"setup_s": setup_s, **drive_episode(episode, controller)}

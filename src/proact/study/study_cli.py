@@ -44,9 +44,9 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
                         "the calibration of docs/study.md runs Compliance-only alone)")
     p.add_argument("--configurations", type=_names, default=None,
                    help="comma-separated subset of robot_ahead,robot_behind (default both)")
-    p.add_argument("--rotation-aware-walls", action="store_true", default=None,
-                   help="the QP's wall rows also bound the base's rotation (a footprint corner swinging "
-                        "into a wall); off by default: the paper's program")
+    p.add_argument("--paper-walls", action="store_true", default=None,
+                   help="the paper's wall rows: only the base centre's translation is bounded (default: "
+                        "the turning footprint, the arm and the robot's half of the object are kept off walls)")
     p.add_argument("--max-time", type=float, default=None, dest="max_time_s", help="trial timeout in s (default 60)")
     p.add_argument("--checkpoint", default=None, help="PROACT's model directory (default: the shipped default model)")
     p.add_argument("--training-data", default=None,
@@ -67,7 +67,7 @@ add_parser = add_study_parser
 
 _FLAG_FIELDS = ("layout", "cohort", "users", "trials_per_condition", "seed", "max_time_s", "checkpoint",
                 "training_data", "workers", "executor", "ray_address", "out", "controllers", "configurations",
-                "rotation_aware_walls")
+                "paper_walls")
 
 
 def config_from_args(args: argparse.Namespace):
