@@ -378,8 +378,8 @@ class CapsuleObstacles:
         All capsule-wall pairs at once, in complex numbers x + iy: the closest pair of two disjoint
         segments is the best of the four end-point-to-segment pairs (each capsule end against the
         wall, each wall end against the capsule's axis), and an axis crossing a wall is at distance
-        0 there (checked only where it can be: a crossing puts an axis end within half the axis's
-        length of the wall). ~50 numpy calls for any number of pairs.
+        0 there (each segment's ends on opposite sides of the other, from the same products).
+        ~45 numpy calls for any number of pairs: numpy's fixed cost per call is most of the time.
         """
         m = radius.shape[0]
         if m == 0 or self.walls_world.shape[0] == 0:
