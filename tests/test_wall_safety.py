@@ -18,7 +18,6 @@ from shapely.geometry import LineString, Point, Polygon
 
 from proact.control.low_level import LowLevelController, grasped_half_capsule
 from proact.control.obstacles import (
-    DIRECTION_EPS,
     CapsuleHalfPlanes,
     CapsuleObstacles,
     WallObstacles,
