@@ -356,7 +356,7 @@ def _arm_part() -> str:
         parts.append(_joint(ARM_JOINTS[i], "revolute", parent, link, xyz, rpy, axis=(0.0, 0.0, 1.0), limit=limit))
         radius, length = UR10E_LINK_CYLINDER[i]
         if UR10E_LINK_AXIS[i] == "x":  # a tube from the joint to the next joint along DH x
-            shape_xyz: tuple[float, ...] = (UR10E_DH_A[i + 1] / 2, 0.0, UR10E_TUBE_OFFSET[i])
+            shape_xyz: tuple[float, ...] = (UR10E_DH_A[i] / 2, 0.0, UR10E_TUBE_OFFSET[i])
         else:  # a housing centred on the joint axis
             shape_xyz = (0.0, 0.0, 0.0)
         shape = _shape_xml(link.removesuffix("_link"), _cylinder(radius, length), shape_xyz,

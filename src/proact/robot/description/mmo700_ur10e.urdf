@@ -145,12 +145,12 @@
       <inertia ixx="0.4266331550658334" ixy="0" ixz="0" iyy="0.4266331550658334" iyz="0" izz="0.0367059375"/>
     </inertial>
     <visual name="upper_arm">
-      <origin xyz="-0.285775 0 0.176" rpy="0 1.5707963267948966 0"/>
+      <origin xyz="-0.30635 0 0.176" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.075" length="0.6127"/></geometry>
       <material name="upper_arm_material"><color rgba="0.35 0.55 0.8 1"/></material>
     </visual>
     <collision name="upper_arm">
-      <origin xyz="-0.285775 0 0.176" rpy="0 1.5707963267948966 0"/>
+      <origin xyz="-0.30635 0 0.176" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.075" length="0.6127"/></geometry>
     </collision>
   </link>
@@ -168,12 +168,12 @@
       <inertia ixx="0.11419988513104164" ixy="0" ixz="0" iyy="0.11419988513104164" iyz="0" izz="0.0112190625"/>
     </inertial>
     <visual name="forearm">
-      <origin xyz="0 0 0.0393" rpy="0 1.5707963267948966 0"/>
+      <origin xyz="-0.285775 0 0.0393" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.075" length="0.57155"/></geometry>
       <material name="forearm_material"><color rgba="0.6 0.6 0.6 1"/></material>
     </visual>
     <collision name="forearm">
-      <origin xyz="0 0 0.0393" rpy="0 1.5707963267948966 0"/>
+      <origin xyz="-0.285775 0 0.0393" rpy="0 1.5707963267948966 0"/>
       <geometry><cylinder radius="0.075" length="0.57155"/></geometry>
     </collision>
   </link>
