@@ -44,7 +44,7 @@ import yaml
 from proact.config_files import read_mapping_file
 from proact.sim.person import BEHAVIOURS, PARAM_SPECS, ROLES, Behaviour, PersonParams
 
-__all__ = ["Cohort", "Pair", "ParamDist", "default_cohort", "load_cohort", "parse_cohort"]
+__all__ = ["STUDY_COHORT_PATH", "Cohort", "Pair", "ParamDist", "default_cohort", "load_cohort", "parse_cohort", "study_cohort"]
 
 _TOP_KEYS = ("name", "description", "population", "trial_variation", "behaviours", "individuals", "pairs")
 _DISTS = {"uniform": ("min", "max"), "normal": ("mean", "sd", "min", "max"), "fixed": ("value",)}
@@ -374,6 +374,11 @@ def load_cohort(path: str | Path) -> Cohort:
     return parse_cohort(read_mapping_file(path, "cohort file"), str(path))
 
 
+#: The shipped pilot-study cohort file (frozen with its calibration record beside it,
+#: ``study.calibration.json``; `proact.study.calibration`).
+STUDY_COHORT_PATH = Path(__file__).resolve().parent / "cohorts" / "study.yaml"
+
+
 def _builtin_cohort(name: str) -> Cohort:
     ref = resources.files("proact.sim").joinpath(f"cohorts/{name}.yaml")
     data = yaml.safe_load(ref.read_text(encoding="utf-8"))
@@ -387,6 +392,7 @@ def default_cohort() -> Cohort:
 
 
 def study_cohort() -> Cohort:
-    """The shipped pilot-study cohort ``proact/sim/cohorts/study.yaml``: the default ranges with
-    the sub-ranges calibrated on the Compliance-only controller (docs/study.md, "Calibration")."""
+    """The shipped pilot-study cohort ``proact/sim/cohorts/study.yaml`` (`STUDY_COHORT_PATH`): the
+    default ranges with the sub-ranges calibrated on the Compliance-only and MPC baselines
+    (docs/study.md, "Calibration")."""
     return _builtin_cohort("study")

@@ -56,6 +56,13 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
                    help="local process pool (default) or Ray")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local instance)")
     p.add_argument("--out", default=None, help="run directory (default runs/study)")
+    p.add_argument("--calibrate", action="store_true",
+                   help="the persons' calibration run (docs/study.md, 'Calibration'): Compliance-only and MPC only "
+                        "(PROACT is refused), calibration users (default --seed 1000, --out runs/calibration); "
+                        "writes OUT/calibration.json and prints the check against both baseline rows")
+    p.add_argument("--freeze", action="store_true",
+                   help="with --calibrate: freeze the cohort, i.e. write the calibration record "
+                        "(cohort SHA-256, code version, check) beside the cohort file as <cohort>.calibration.json")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the records and Table I as JSON")
     p.set_defaults(func=run)
@@ -83,6 +90,10 @@ def run(args: argparse.Namespace) -> int:
     from proact.study.table import study_table
 
     config = config_from_args(args)
+    if args.freeze and not args.calibrate:
+        raise ValueError("--freeze: only with --calibrate (a cohort is frozen by its calibration run)")
+    if args.calibrate:
+        config = _calibration_config(args, config)
     progress = not args.no_progress and not args.json
     if not args.json:
         print(f"study: {config.users} user(s) x {config.trials_per_user} trials = {config.n_trials} trials in "
@@ -100,5 +111,48 @@ def run(args: argparse.Namespace) -> int:
     print(result.table_markdown)
     rate = f", {result.trials_per_minute:.1f} trials/min" if result.ran else ""
     print(f"{len(result.ran)} trial(s) run, {len(result.skipped)} kept from before{rate}")
+    if args.calibrate:
+        _write_calibration(args, config, result)
     print(f"report: {result.report_path}")
     return 0
+
+
+def _calibration_config(args: argparse.Namespace, config):
+    """The study settings of a calibration run: the baselines only, the calibration users' stream."""
+    from proact.study.calibration import CALIBRATION_CONTROLLERS, CALIBRATION_SEED, check_calibration_controllers
+
+    changes: dict = {}
+    if args.controllers is None:
+        changes["controllers"] = CALIBRATION_CONTROLLERS
+    if args.seed is None:
+        changes["seed"] = CALIBRATION_SEED
+    if args.out is None:
+        changes["out"] = "runs/calibration"
+    config = config.replace(**changes) if changes else config
+    check_calibration_controllers(config.controllers)
+    if config.seed == 0:
+        raise ValueError("--calibrate: seed 0 draws the study's own users; calibrate on another stream (default 1000)")
+    return config
+
+
+def _write_calibration(args: argparse.Namespace, config, result) -> None:
+    from proact.io_atomic import write_json
+    from proact.sim.cohort import STUDY_COHORT_PATH
+    from proact.study.calibration import calibration_display, calibration_record, freeze_cohort
+    from proact.study.table import markdown_table
+
+    cohort = Path(config.cohort) if config.cohort else STUDY_COHORT_PATH
+    command = "proact study " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "proact study --calibrate"
+    record = calibration_record(result.records, cohort, seed=config.seed, command=command,
+                                settings={"layout": config.layout, "users": config.users,
+                                          "trials_per_condition": config.trials_per_condition,
+                                          "paper_walls": bool(config.paper_walls)})
+    path = Path(config.out) / "calibration.json"
+    write_json(path, json.loads(json.dumps(record, default=str)))
+    print("\nCalibration against the paper's baseline rows (PROACT held out):\n")
+    print(markdown_table(calibration_display(result.records), n_label_columns=2))
+    behind = record["configuration_check"]
+    print(f"\nrobot_behind vs robot_ahead time: {100 * behind['mean']:+.1f} % (paper {100 * behind['paper']:+.1f} %)")
+    print(f"all targets met: {'yes' if record['all_targets_met'] else 'no'}; record: {path}")
+    if args.freeze:
+        print(f"frozen: {freeze_cohort(record, cohort)} (cohort sha256 {record['cohort_sha256'][:12]})")
