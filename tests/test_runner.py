@@ -208,3 +208,30 @@ def test_paper_walls_reach_every_controllers_qp_and_the_signature(tmp_path, chec
     ctrl = make_controller("Compliance-only", ws, qp_params=paper.config.qp_params())
     assert ctrl.low_level.qp.params.is_paper_walls
     assert make_controller("Compliance-only", ws).low_level.qp.params.obstacle_rotation_aware is True
+
+
+def test_the_signature_covers_the_trial_code(tmp_path, monkeypatch) -> None:
+    """A changed person model, robot description or controller file changes the code hash of the
+    settings signature (so old trial logs are not resumed as the same study); other files do not."""
+    import proact.study.runner as runner
+
+    fake = tmp_path / "proact"
+    for part in runner._TRIAL_CODE:
+        target = fake / part
+        if part.endswith(".py"):
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_text("x = 1\n")
+        else:
+            target.mkdir(parents=True, exist_ok=True)
+            (target / "a.py").write_text("y = 2\n")
+    (fake / "study").mkdir(exist_ok=True)
+    (fake / "study" / "runner.py").write_text("")
+    monkeypatch.setattr(runner, "__file__", str(fake / "study" / "runner.py"))
+    before = runner.trial_code_sha256()
+    (fake / "study" / "report.py").write_text("# a report change\n")
+    assert runner.trial_code_sha256() == before
+    (fake / "sim" / "person.yaml").write_text("k: 1\n")
+    changed = runner.trial_code_sha256()
+    assert changed != before
+    (fake / "robot" / "robot.urdf").write_text("<robot/>")
+    assert runner.trial_code_sha256() != changed

@@ -203,11 +203,32 @@ def study_mpc_params():
     return dataclasses.replace(MPCParams(), time_limit_s=STUDY_MPC_TIME_LIMIT_S)
 
 
+#: The parts of the package a trial's outcome depends on: their files' contents enter the settings
+#: signature, so a changed person model, robot description or controller never resumes old trials.
+_TRIAL_CODE = ("geometry", "workspace", "robot", "control", "planning", "learning", "sim", "study/controllers.py")
+
+
+def trial_code_sha256() -> str:
+    """SHA-256 over the source files (.py, .urdf, .yaml) of `_TRIAL_CODE`, in path order."""
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for part in _TRIAL_CODE:
+        base = root / part
+        files = [base] if base.is_file() else sorted(
+            f for f in base.rglob("*") if f.suffix in (".py", ".urdf", ".yaml") and "__pycache__" not in f.parts)
+        for f in files:
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(b"\0")
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def _settings_signature(config: StudyConfig, workspace: Workspace, checkpoint: Path | None) -> dict[str, Any]:
     from proact import __version__
 
     return {
         "proact": __version__,
+        "trial_code_sha256": trial_code_sha256(),
         "workspace": workspace.to_dict(),
         "object": OBJECT,
         "max_time_s": config.max_time_s,

@@ -139,6 +139,7 @@ def _write_calibration(args: argparse.Namespace, config, result) -> None:
     from proact.io_atomic import write_json
     from proact.sim.cohort import STUDY_COHORT_PATH
     from proact.study.calibration import calibration_display, calibration_record, freeze_cohort
+    from proact.study.runner import trial_code_sha256
     from proact.study.table import markdown_table
 
     cohort = Path(config.cohort) if config.cohort else STUDY_COHORT_PATH
@@ -146,7 +147,8 @@ def _write_calibration(args: argparse.Namespace, config, result) -> None:
     record = calibration_record(result.records, cohort, seed=config.seed, command=command,
                                 settings={"layout": config.layout, "users": config.users,
                                           "trials_per_condition": config.trials_per_condition,
-                                          "paper_walls": bool(config.paper_walls)})
+                                          "paper_walls": bool(config.paper_walls),
+                                          "trial_code_sha256": trial_code_sha256()})
     path = Path(config.out) / "calibration.json"
     write_json(path, json.loads(json.dumps(record, default=str)))
     print("\nCalibration against the paper's baseline rows (PROACT held out):\n")
