@@ -192,9 +192,13 @@ def test_prefilter_margin_is_positive_and_far_walls_are_not_computed():
     assert len(hp) == 1 and obstacles._candidate_rows.tolist() == [1]
     assert len(WallObstacles(far[:1], FOOTPRINT).halfplanes((0.0, 0.0, 0.0), with_points=True)) == 0
 
-
 @pytest.mark.parametrize("seed", range(4))
-def test_points_base_are_the_closest_footprint_points(seed):
+def test_rotation_aware_rows_cover_every_pair_that_can_become_closest(seed):
+    """With points (the rotation-aware rows): each near wall that does not touch the footprint gets
+    a row for every footprint vertex and for each wall end's closest footprint point within the
+    near distance, so its closest pair is among them; a wall entering the footprint keeps one row
+    at clearance 0. Every row's point lies on the footprint at its clearance from a near wall (a
+    vertex row) or from a near wall's end (a wall-end row)."""
     rng = np.random.default_rng(50 + seed)
     walls = random_walls(rng, 40)
     walls[0] = [[0.3, -0.1], [2.0, 0.4]]  # enters the footprint
@@ -204,16 +208,77 @@ def test_points_base_are_the_closest_footprint_points(seed):
     hp = obstacles.halfplanes(pose, with_points=True)
     plain = obstacles.halfplanes(pose)
     assert hp.points_base is not None and plain.points_base is None
-    np.testing.assert_array_equal(hp.normals_base, plain.normals_base)
-    np.testing.assert_array_equal(hp.clearances, plain.clearances)
     footprint = Polygon(FOOTPRINT)
     base = Polygon(footprint_world(FOOTPRINT, pose))
-    near_walls = walls[[base.distance(shapely_wall(w)) <= 1.5 for w in walls]]
-    assert len(near_walls) == len(hp) and np.any(hp.clearances == 0.0)
     R = rotation(pose[2])
-    for p, h, wall in zip(hp.points_base, hp.clearances, near_walls):
-        assert footprint.buffer(1e-9).covers(Point(p))  # on the footprint (base frame)
-        wall_base = shapely_wall((wall - pose[:2]) @ R)
-        assert wall_base.distance(Point(p)) == pytest.approx(h, abs=1e-9)  # at the clearance from the wall
-        if h > 0.0:
-            assert footprint.exterior.distance(Point(p)) < 1e-9  # a disjoint wall's closest point is on the outline
+    near_walls = walls[[base.distance(shapely_wall(w)) <= 1.5 for w in walls]]
+    assert len(plain) == len(near_walls) and len(hp) > len(plain) and np.any(hp.clearances == 0.0)
+    walls_base = [shapely_wall((w - pose[:2]) @ R) for w in near_walls]
+    rows = list(zip(hp.points_base.tolist(), hp.clearances.tolist(), hp.normals_base.tolist()))
+    for p, h, n in rows:
+        assert footprint.buffer(1e-9).covers(Point(p))
+        # a vertex row: at h from a wall; a wall-end row: at h from that wall's end
+        assert min(min(abs(wb.distance(Point(p)) - h), *(abs(Point(e).distance(Point(p)) - h) for e in wb.coords))
+                   for wb in walls_base) < 1e-9
+        assert abs(np.hypot(*n) - 1.0) < 1e-9
+    for wb in walls_base:
+        d = footprint.distance(wb)
+        assert any(abs(h - d) < 1e-9 for _, h, _ in rows)  # the closest pair is there
+        if d == 0.0:
+            continue
+        for v in FOOTPRINT:
+            dv = wb.distance(Point(v))
+            if dv <= 1.5:
+                assert any(np.allclose(p, v) and abs(h - dv) < 1e-9 for p, h, _ in rows)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_turning_footprint_never_closes_on_a_wall_faster_than_kappa(seed):
+    """The safety property the rows exist for, checked on the true geometry: for random commands
+    that meet every rotation-aware row, the footprint's distance to the wall after a short step is
+    at least (1 - κ dt) of before, up to second order. The case a single row at the closest point
+    misses: an edge almost parallel to a wall, turning about its closest corner."""
+    from proact.control.qp_terms import obstacle_omega_coefficients
+
+    rng = np.random.default_rng(90 + seed)
+    kappa, dt = 0.5, 1e-3
+    checked = 0
+    for _ in range(200):
+        yaw = rng.uniform(-np.pi, np.pi)
+        pose = np.array([0.0, 0.0, yaw])
+        gap = rng.uniform(0.002, 0.3)
+        slope = np.tan(rng.normal(0.0, 0.03))  # within a few degrees of parallel to the +y edge
+        wall_base = np.array([[-2.0, 0.35 + gap - 2.0 * abs(slope)], [2.0, 0.35 + gap + 2.0 * slope - 2.0 * abs(slope) + 2.0 * abs(slope)]])
+        wall = wall_base @ rotation(yaw).T
+        obstacles = WallObstacles(wall[None], FOOTPRINT, near_distance=1.5)
+        hp = obstacles.halfplanes(pose, with_points=True)
+        A = np.column_stack((hp.normals_base, obstacle_omega_coefficients(hp.normals_base, hp.points_base)))
+        before = Polygon(footprint_world(FOOTPRINT, pose)).distance(shapely_wall(wall))
+        if before <= 1e-4:
+            continue
+        for _ in range(20):
+            u = rng.normal(0.0, 0.3, 3)
+            if np.any(A @ u < -kappa * hp.clearances):
+                continue
+            c, s = np.cos(yaw), np.sin(yaw)
+            step = pose + dt * np.array([c * u[0] - s * u[1], s * u[0] + c * u[1], u[2]])
+            after = Polygon(footprint_world(FOOTPRINT, step)).distance(shapely_wall(wall))
+            assert after >= before * (1.0 - kappa * dt) - 1e-6
+            checked += 1
+    assert checked > 300
+
+
+def test_the_safety_margin_comes_off_every_clearance_and_never_below_zero():
+    from proact.control.params import QPParams
+
+    walls = np.array([[[-2.0, 0.37], [2.0, 0.37]], [[-2.0, -1.0], [2.0, -1.0]]])  # 2 cm and 65 cm from the footprint
+    plain = WallObstacles(walls, FOOTPRINT).halfplanes((0.0, 0.0, 0.0), with_points=True)
+    kept = WallObstacles(walls, FOOTPRINT, margin=0.03).halfplanes((0.0, 0.0, 0.0), with_points=True)
+    np.testing.assert_allclose(kept.clearances, np.maximum(plain.clearances - 0.03, 0.0))
+    assert kept.clearances.min() == 0.0 and kept.clearances.max() > 0.5  # the near wall: no approach at all
+    with pytest.raises(ValueError, match="margin"):
+        WallObstacles(walls, FOOTPRINT, margin=-0.01)
+    assert QPParams().obstacle_margin == 0.03 and QPParams.paper().obstacle_margin == 0.0
+    assert QPParams.paper().is_paper_walls and not QPParams(obstacle_parts=False, obstacle_rotation_aware=False).is_paper_walls
+    with pytest.raises(ValueError, match="obstacle_margin"):
+        QPParams(obstacle_margin=float("nan"))

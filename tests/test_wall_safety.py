@@ -474,7 +474,7 @@ def test_pushed_at_a_wall_the_robot_stops_short_of_it(configuration, torque_z):
     assert ep.termination == "timeout", ep.events  # the grasp held for the 4 s
     assert robot_hits == 0 and object_hits == 0
     assert least_footprint > 0.0 and least_part > 0.0
-    assert min(least_footprint, least_part) < 0.1  # pushed close: the rows, not distance, kept it off
+    assert min(least_footprint, least_part) < 0.15  # pushed close (the 3 cm margin included): the rows kept it off
     assert not any(e.kind == "safety_stop" for e in ctrl.events)
 
 

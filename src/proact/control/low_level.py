@@ -186,6 +186,8 @@ class LowLevelController:
         else:
             self._capsules = Capsules.empty()
         self._resolved = self.robot._resolve_capsules(self._capsules) if len(self._capsules) else None
+        # the rows keep each part the safety margin off the walls, as the footprint's
+        self._row_radius = self._capsules.radius + self.qp.params.obstacle_margin
 
     def _capsule_geometry(self) -> CapsuleObstacles | None:
         """The walls' geometry for the capsule rows, rebuilt if `walls` was replaced; None when the
@@ -203,7 +205,7 @@ class LowLevelController:
         if self._resolved is None or geometry is None:
             return CapsuleHalfPlanes.empty()
         kin = self.robot.capsule_kinematics(self._capsules, q_arm, base_pose)
-        return geometry.halfplanes(kin, self._capsules.radius, np.asarray(base_pose, dtype=float)[:2])
+        return geometry.halfplanes(kin, self._row_radius, np.asarray(base_pose, dtype=float)[:2])
 
     def _capsule_rows(self, x: float, y: float) -> CapsuleHalfPlanes:
         """`capsule_halfplanes` for the tick's fast path, right after `RobotModel._jacobian` at the same configuration."""
@@ -211,7 +213,7 @@ class LowLevelController:
         if self._resolved is None or geometry is None:
             return CapsuleHalfPlanes.empty()
         position, J = self.robot._capsule_points(self._resolved)
-        return geometry._halfplanes(position, J, self._capsules.radius, x, y)
+        return geometry._halfplanes(position, J, self._row_radius, x, y)
 
     def reset(self) -> None:
         """Start of a trial: admittance state and command history to zero (the F/T sensor is zeroed by the caller)."""

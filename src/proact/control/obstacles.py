@@ -157,10 +157,13 @@ class WallObstacles:
     """
 
     def __init__(self, walls_world: ArrayLike, footprint_base: ArrayLike,
-                 near_distance: float = DEFAULT_NEAR_DISTANCE) -> None:
+                 near_distance: float = DEFAULT_NEAR_DISTANCE, margin: float = 0.0) -> None:
         if not (isinstance(near_distance, (int, float)) and math.isfinite(near_distance) and near_distance > 0):
             raise ValueError(f"near_distance: expected a positive finite distance in m, got {near_distance!r}")
+        if not (isinstance(margin, (int, float)) and math.isfinite(margin) and 0.0 <= margin < near_distance):
+            raise ValueError(f"margin: expected a distance in m in [0, near_distance), got {margin!r}")
         self.near_distance = float(near_distance)
+        self.margin = float(margin)
         self.walls_world: NDArray[np.float64] = np.array(_as_segments(walls_world, "walls_world"), dtype=float)
         self.walls_world.setflags(write=False)
         self.footprint = ConvexPolygon(footprint_base, "footprint_base")
@@ -236,8 +239,49 @@ class WallObstacles:
             position = np.array([x, y])
             start, end = (walls[:, 0] - position) @ to_base, (walls[:, 1] - position) @ to_base
             normals_base[touching] = self.footprint.escape_directions(start, end)
-        points_base = solved[3][near] if with_points else None
-        return ObstacleHalfPlanes._trusted(normals_base, np.array(clearances), points_base)
+        if not with_points:
+            return ObstacleHalfPlanes._trusted(normals_base, self._reduced(clearances), None)
+        return self._all_pairs(proximity, x, y, yaw, near, normals_base, clearances, solved[3][near])
+
+    def _reduced(self, clearances: list[float]) -> NDArray[np.float64]:
+        """Clearances less the safety margin, never below 0 (zero stays feasible)."""
+        h = np.array(clearances)
+        if self.margin > 0.0:
+            np.maximum(h - self.margin, 0.0, out=h)
+        return h
+
+    def _all_pairs(self, proximity: PolygonSegmentProximity, x: float, y: float, yaw: float, near: list[int],
+                   normals_base: NDArray[np.float64], clearances: list[float],
+                   points_base: NDArray[np.float64]) -> ObstacleHalfPlanes:
+        """Rotation-aware rows for every pair that can become a wall's closest pair.
+
+        One row at the closest point does not bound a turn: with an edge nearly parallel to a wall
+        both its corners are (almost) closest, and turning about one swings the other in. So each
+        near wall gets a row for every footprint vertex and for each wall end's closest footprint
+        point within the near distance (the wall's distance is the least of these pairs',
+        `PolygonSegmentProximity._solve_pairs`); a touching or overlapping wall keeps its single
+        escape row.
+        """
+        g_vertex, g_end, p_end, overlap = proximity._solve_pairs(x, y, yaw)
+        near_distance = self.near_distance
+        vertices = self.footprint.vertices.tolist()
+        normals: list[tuple[float, float]] = []
+        hs: list[float] = []
+        points: list[tuple[float, float]] = []
+        for k, i in enumerate(near):
+            if clearances[k] <= DIRECTION_EPS or overlap[i]:
+                normals.append((float(normals_base[k, 0]), float(normals_base[k, 1])))
+                hs.append(clearances[k])
+                points.append((float(points_base[k, 0]), float(points_base[k, 1])))
+                continue
+            for g, p in zip(g_vertex[i].tolist() + g_end[i].tolist(), vertices + [(c.real, c.imag) for c in p_end[i].tolist()]):
+                d = abs(g)
+                if DIRECTION_EPS < d <= near_distance:
+                    normals.append((g.real / d, g.imag / d))
+                    hs.append(d)
+                    points.append((float(p[0]), float(p[1])))
+        return ObstacleHalfPlanes._trusted(np.array(normals).reshape(-1, 2), self._reduced(hs),
+                                           np.array(points).reshape(-1, 2))
 
 
 def obstacle_halfplanes(walls_world: ArrayLike, footprint_base: ArrayLike, base_pose: ArrayLike,

@@ -86,6 +86,11 @@ class QPParams:
             frame): the velocity of that point, turn included, may approach the wall at most at
             :math:`\kappa h_i`. False: the paper's :math:`n_i \cdot [v_x, v_y] \ge -\kappa h_i`,
             which ignores :math:`\omega_z`, so a turning base can swing a corner into a wall.
+        obstacle_margin: safety margin (m) taken off every footprint clearance in its rows,
+            :math:`h_i \leftarrow \max(h_i - \delta, 0)`: the rows bound the *estimated* base pose
+            (mocap + odometry, within ~1 cm of the truth) and the drives track the command with a lag,
+            so the footprint stops approaching at δ = 3 cm (default) instead of at contact. 0 in the
+            paper's program (`paper`).
         obstacle_parts: True (default): the arm's links and the grasped half of the carried object
             (capsules, `proact.robot.model.Capsules`) get rows :math:`n \cdot J_P u \ge -\kappa h`
             too, for every wall within `near_distance` of them. False: only the footprint (the paper).
@@ -110,6 +115,7 @@ class QPParams:
     feasibility_tolerance: float = 1e-6
     obstacle_rotation_aware: bool = True
     obstacle_parts: bool = True
+    obstacle_margin: float = 0.03
 
     def __post_init__(self) -> None:
         for name, n in _LENGTHS.items():
@@ -142,6 +148,11 @@ class QPParams:
                 f"QPParams.obstacle_near_distance: expected None or a positive finite distance in m, "
                 f"got {self.obstacle_near_distance!r}"
             )
+        margin = self.obstacle_margin
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (
+                math.isfinite(margin) and 0.0 <= margin < self.near_distance):
+            raise ValueError(f"QPParams.obstacle_margin: expected a distance in m in [0, near distance), got {margin!r}")
+        object.__setattr__(self, "obstacle_margin", float(margin))
         sides = self.speed_polygon_sides
         if isinstance(sides, bool) or not isinstance(sides, (int, np.integer)) or sides < 4:
             raise ValueError(f"QPParams.speed_polygon_sides: expected an integer >= 4, got {sides!r}")
@@ -187,13 +198,13 @@ class QPParams:
     @property
     def is_paper_walls(self) -> bool:
         """True if the wall rows are the paper's: the base centre's translation only."""
-        return not (self.obstacle_rotation_aware or self.obstacle_parts)
+        return not (self.obstacle_rotation_aware or self.obstacle_parts or self.obstacle_margin)
 
     @classmethod
     def paper(cls, **overrides: Any) -> QPParams:
         """The paper's wall rows (`obstacle_rotation_aware` and `obstacle_parts` off), other fields
         as given or default (``proact study --paper-walls``)."""
-        return cls(**{"obstacle_rotation_aware": False, "obstacle_parts": False, **overrides})
+        return cls(**{"obstacle_rotation_aware": False, "obstacle_parts": False, "obstacle_margin": 0.0, **overrides})
 
     @property
     def interface(self) -> str:

@@ -498,7 +498,7 @@ class WholeBodyQP:
         if not np.all(np.isfinite(footprint)):
             return "non-finite footprint_base"
         radius = float(np.sqrt((footprint.reshape(-1, 2) ** 2).sum(axis=1).max()))
-        self._walls = WallObstacles(walls, footprint, self.params.near_distance_for(radius))
+        self._walls = WallObstacles(walls, footprint, self.params.near_distance_for(radius), self.params.obstacle_margin)
         self._walls_key = key
         return self._walls
 

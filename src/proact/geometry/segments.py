@@ -339,6 +339,36 @@ class PolygonSegmentProximity:
             on_segment[overlap] = point
         return g, distance, overlap, on_polygon, on_segment
 
+    def _solve_pairs(self, x: float, y: float, yaw: float) -> tuple[NDArray, ...]:
+        """Every candidate pair that can be a segment's closest pair, for rows that must hold for
+        any rotation: ``g_vertex`` (N, M) complex, each polygon vertex minus its closest point on the
+        segment (polygon frame), ``g_end`` (N, 2) complex, each segment end's closest polygon point
+        minus that end, ``p_end`` (N, 2) complex, those polygon points (polygon frame), and
+        ``overlap`` (N,). The distance of a segment to the polygon is the least |g| of its row
+        (when they do not overlap), so bounding every pair's approach bounds the distance's."""
+        m = self._m
+        rot_inv = complex(math.cos(yaw), -math.sin(yaw))
+        ends = self._points_world - complex(x, y)
+        ends *= rot_inv
+        w = self._poly_points - ends
+        rot = np.array(self._ones_edges + [rot_inv] * m)
+        z = w * (self._dual_world * rot.conj())
+        t = np.maximum(z.real, 0.0)
+        np.minimum(t, 1.0, out=t)
+        g_all = w - t * (self._dir_world * rot)
+        abs_all = np.abs(g_all)
+        side = z.imag
+        separated = (np.maximum(side[:, :m], side[:, m : 2 * m]) < 0.0).any(axis=1)
+        side_b = side[:, 2 * m :]
+        separated |= (side_b * side_b[:, :1]).min(axis=1) > 0.0
+        n = g_all.shape[0]
+        rows = np.arange(n)
+        best_start = abs_all[:, :m].argmin(axis=1)
+        best_end = abs_all[:, m : 2 * m].argmin(axis=1) + m
+        g_end = np.stack((g_all[rows, best_start], g_all[rows, best_end]), axis=1)
+        p_end = np.stack((ends[:, 0], ends[:, m])) .T + g_end
+        return g_all[:, 2 * m :], g_end, p_end, ~separated
+
     def query(
         self, pose: ArrayLike = (0.0, 0.0, 0.0)
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
