@@ -74,7 +74,6 @@ from proact.sim.objects import ObjectPreset
 __all__ = [
     "BEHAVIOURS",
     "FRONT_REACH_FRACTION",
-    "REAR_STEER_LEAD",
     "GRAVITY",
     "PARAM_SPECS",
     "ROLES",
@@ -105,10 +104,6 @@ NOISE_CHUNK = 1024  # control ticks of white noise drawn at once
 # The front carrier faces the direction of travel with the grip behind its back, held close to the
 # hips: its body centre is this fraction of `arm_reach` ahead of the grip.
 FRONT_REACH_FRACTION = 0.6
-# A leader holding the rear end of a robot partner steers it like a trolley from behind: it aims the
-# object's axis at the route point this far beyond where the partner's grip should be (pure
-# pursuit; docs/person_model.md, "Steering a robot from behind").
-REAR_STEER_LEAD = 0.5  # m
 # A leader whose object makes no progress for STALL_TIME backs its intent off by BACKOFF_DISTANCE
 # at BACKOFF_SPEED and then re-steers from where the team is (docs/person_model.md, "Stalls"):
 # the paper's users "maneuver it out" of corners where the robot got stuck (§V-B). Free constants.
@@ -149,6 +144,7 @@ PARAM_SPECS: dict[str, tuple[str, float, float | None, bool, str]] = {
     "wall_clearance": ("m", 0.0, None, True, "clearance the person keeps between a wall and its body or its end of the object"),
     "adapt_gain": ("1/s", 0.0, None, True, "leader: rate of taking over a partner's tempo that agrees with its path"),
     "agree_tolerance": ("m", 0.0, None, False, "leader: lateral distance from its path within which a partner's motion agrees"),
+    "steer_lead": ("m", 0.0, None, False, "rear leader steering a robot: aim point beyond the partner's intended grip"),
 }
 
 
@@ -193,6 +189,7 @@ class PersonParams:
     wall_clearance: float = 0.1
     adapt_gain: float = 1.0
     agree_tolerance: float = 0.2
+    steer_lead: float = 0.5
 
     def __post_init__(self) -> None:
         self.validate(f"person {self.person_id!r}")
@@ -529,7 +526,7 @@ class Person:
         dt: control period (s); `update` is called once per period.
         rng: the person's own random generator (noise, gait phase); drawn in chunks as needed.
         steers_partner: a leader holding the rear end of a partner that does not steer itself (a
-            compliant robot): it steers the partner's end from behind (`REAR_STEER_LEAD`). Dyad
+            compliant robot): it steers the partner's end from behind (``steer_lead``). Dyad
             partners steer themselves (route knowledge), so dyads leave this off.
         walls: ``(N, 2, 2)`` wall segments (m) the person sees and keeps its body clear of
             (``wall_clearance``); None: no walls.
@@ -557,6 +554,7 @@ class Person:
         partner = obj.grip_offset("A" if end == "B" else "B")
         # steering from behind: the grip separation along the object's axis (the partner ahead)
         self._steer_sep = partner[0] - self.offset[0] if steers_partner else 0.0
+        self._steer_lead = params.steer_lead
         if steers_partner and not (params.role == "leader" and self._steer_sep > 0):
             raise ValueError("steers_partner: only a leader holding the rear end (partner ahead, +x) "
                              "steers its partner from behind")
@@ -802,13 +800,14 @@ class Person:
             omega_h = v * kpsi
             if sep > 0.0:
                 # pure pursuit from behind: the object's axis aims at the route point
-                # REAR_STEER_LEAD beyond where the partner's grip should be, the own grip on that
+                # steer_lead beyond where the partner's grip should be, the own grip on that
                 # line one grip separation + lead behind it
-                ax, ay = route.point_at(self.s + 0.5 * sep + REAR_STEER_LEAD)
+                lead_steer = self._steer_lead
+                ax, ay = route.point_at(self.s + 0.5 * sep + lead_steer)
                 dx, dy = ax - gx, ay - gy
                 dn = math.hypot(dx, dy) or 1.0
                 ux, uy = dx / dn, dy / dn
-                hx, hy = ax - ux * (sep + REAR_STEER_LEAD), ay - uy * (sep + REAR_STEER_LEAD)
+                hx, hy = ax - ux * (sep + lead_steer), ay - uy * (sep + lead_steer)
                 psi_h = math.atan2(uy, ux)
         else:
             # exact step of M_f dv/dt = F - D_f v for constant F over dt (stable for any M_f/D_f)

@@ -152,7 +152,7 @@ def calibration_record(records: pd.DataFrame, cohort_path: str | Path, *, seed: 
     """What freezing a cohort records: the cohort's hash, the code version, the calibration
     command, seed and settings, the check against both baseline rows and the configuration check."""
     check = calibration_check(records)
-    return {
+    return _json_safe({
         "cohort": Path(cohort_path).name,
         "cohort_sha256": file_sha256(cohort_path),
         "code_version": _code_version(),
@@ -165,7 +165,20 @@ def calibration_record(records: pd.DataFrame, cohort_path: str | Path, *, seed: 
         "check": json.loads(check.to_json(orient="records")),
         "configuration_check": configuration_check(records),
         "settings": dict(settings or {}),
-    }
+    })
+
+
+def _json_safe(obj: Any) -> Any:
+    """`obj` with NaN/inf floats as None (strict JSON), numpy scalars as Python numbers."""
+    if isinstance(obj, Mapping):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def record_path_for(cohort_path: str | Path) -> Path:
@@ -179,7 +192,7 @@ def freeze_cohort(record: Mapping[str, Any], cohort_path: str | Path) -> Path:
     path = record_path_for(cohort_path)
     if record.get("cohort_sha256") != file_sha256(cohort_path):
         raise ValueError(f"{cohort_path}: the cohort changed after the calibration run; rerun the calibration")
-    write_json(path, json.loads(json.dumps(record, default=str)))
+    write_json(path, _json_safe(json.loads(json.dumps(_json_safe(record), default=str))))
     return path
 
 

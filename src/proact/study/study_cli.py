@@ -150,11 +150,13 @@ def _write_calibration(args: argparse.Namespace, config, result) -> None:
                                           "paper_walls": bool(config.paper_walls),
                                           "trial_code_sha256": trial_code_sha256()})
     path = Path(config.out) / "calibration.json"
-    write_json(path, json.loads(json.dumps(record, default=str)))
+    write_json(path, record)
     print("\nCalibration against the paper's baseline rows (PROACT held out):\n")
     print(markdown_table(calibration_display(result.records), n_label_columns=2))
     behind = record["configuration_check"]
-    print(f"\nrobot_behind vs robot_ahead time: {100 * behind['mean']:+.1f} % (paper {100 * behind['paper']:+.1f} %)")
+    change = behind["mean"]
+    shown = "n/a" if change is None else f"{100 * change:+.1f} %"
+    print(f"\nrobot_behind vs robot_ahead time: {shown} (paper {100 * behind['paper']:+.1f} %)")
     print(f"all targets met: {'yes' if record['all_targets_met'] else 'no'}; record: {path}")
     if args.freeze:
         print(f"frozen: {freeze_cohort(record, cohort)} (cohort sha256 {record['cohort_sha256'][:12]})")

@@ -43,8 +43,9 @@ population:
   body_radius: {dist: uniform, min: 0.20, max: 0.24}
   # Walls and partner adaptation (doc 3.9-3.10; free ranges)
   wall_clearance: {dist: uniform, min: 0.05, max: 0.15}
-  adapt_gain: {dist: uniform, min: 0.5, max: 2.0}
+  adapt_gain: {dist: uniform, min: 0.5, max: 5.0}
   agree_tolerance: {dist: uniform, min: 0.1, max: 0.3}
+  steer_lead: {dist: uniform, min: 0.3, max: 1.0}
 
 # Trial-to-trial variation of one person (doc 4): coefficient of variation per parameter.
 trial_variation:
