@@ -1,16 +1,19 @@
 # PROACT pilot-study cohort: the simulated users of `proact study` (paper §V-B).
-# The default cohort's published ranges (docs/person_model.md), with seven sub-ranges chosen by
-# the calibration of docs/study.md ("Calibration"): Compliance-only trials only (6 calibration
-# users, study seed 1000, robot_behind), compared with the paper's Compliance-only row. Frozen
-# before any MPC or PROACT trial of the study was run; no value was set by looking at them.
-# Calibrated (default range -> study sub-range): preferred_speed 0.6-1.0 -> 0.6-0.65,
-# max_accel 0.3-0.8 -> 0.3-0.5, max_decel 0.4-1.0 -> 0.4-0.6, lateral_accel 0.3-0.8 -> 0.3-0.4,
-# lookahead 1.5-3.5 -> 2.5-3.5, sway_amplitude 0.005-0.015 -> 0.010-0.015,
-# bob_amplitude 0.004-0.012 -> 0.008-0.012. Units: SI (m, s, N, kg, rad).
+# The default cohort's published and free ranges (docs/person_model.md) with sub-ranges chosen by
+# the calibration of docs/study.md ("Calibration"): Compliance-only and MPC trials of calibration
+# users (study seed 1000), compared with the paper's two baseline rows; PROACT was never run while
+# calibrating. Frozen with its record beside it (study.calibration.json: this file's SHA-256, the
+# code version, the check); a test holds this file to that record.
+# Sub-ranges (default range -> study sub-range), first calibration (Compliance-only row):
+# preferred_speed 0.6-1.0 -> 0.6-0.65, max_accel 0.3-0.8 -> 0.3-0.5, max_decel 0.4-1.0 -> 0.4-0.6,
+# lateral_accel 0.3-0.8 -> 0.3-0.4, lookahead 1.5-3.5 -> 2.5-3.5, sway_amplitude 0.005-0.015 ->
+# 0.010-0.015, bob_amplitude 0.004-0.012 -> 0.008-0.012; second calibration (both rows):
+# adapt_gain 0.5-5 -> 3-5 (MPC rows), steer_lead 0.3-1.0 -> 0.45-0.55 (Compliance-only robot_ahead).
+# Units: SI (m, s, N, kg, rad).
 name: study
 description: >-
-  Pilot-study users (paper §V-B): the default cohort's published ranges with the sub-ranges
-  calibrated on Compliance-only against the paper's Compliance-only row (docs/study.md).
+  Pilot-study users (paper §V-B): the default cohort's ranges with the sub-ranges calibrated on
+  Compliance-only and MPC against the paper's two baseline rows, PROACT held out (docs/study.md).
 
 population:
   # Intent (doc 3.1): straight-path carrying speed below the comfortable unloaded 1.2-1.4 m/s
@@ -49,8 +52,9 @@ population:
   body_radius: {dist: uniform, min: 0.20, max: 0.24}
   # Walls and partner adaptation (doc 3.9-3.10; free ranges)
   wall_clearance: {dist: uniform, min: 0.05, max: 0.15}
-  adapt_gain: {dist: uniform, min: 0.5, max: 2.0}
+  adapt_gain: {dist: uniform, min: 3.0, max: 5.0}
   agree_tolerance: {dist: uniform, min: 0.1, max: 0.3}
+  steer_lead: {dist: uniform, min: 0.45, max: 0.55}
 
 # Trial-to-trial variation of one person (doc 4): coefficient of variation per parameter.
 trial_variation:
