@@ -31,7 +31,9 @@ def test_study_cohort_is_calibrated_within_the_published_ranges() -> None:
         assert ref.low <= d.low <= d.high <= ref.high, name
         if (d.low, d.high) != (ref.low, ref.high):
             narrowed.append(name)
-    assert "preferred_speed" in narrowed and len(narrowed) <= 8
+    # the two calibrations narrowed these, nothing else (docs/study.md, "Calibration")
+    assert sorted(narrowed) == sorted(["preferred_speed", "max_accel", "max_decel", "lateral_accel", "lookahead",
+                                       "sway_amplitude", "bob_amplitude", "adapt_gain", "steer_lead"])
     assert dict(study.trial_variation) == dict(default.trial_variation)
 
 
