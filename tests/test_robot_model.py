@@ -327,6 +327,34 @@ def test_private_jacobian_equals_kinematics(robot: RobotModel) -> None:
         np.testing.assert_array_equal(J_again, J)
 
 
+def test_capsule_points_read_the_last_forward_pass(robot: RobotModel) -> None:
+    """The capsules' kinematics read the joint placements through one live view of Pinocchio's data
+    and the world Jacobian in place (both found on this Pinocchio): after each forward pass their
+    end points are the placements' (read joint by joint) applied to the offsets, and the same, bit
+    for bit, as with both read anew each call (the fallback where a view is not found)."""
+    from proact.robot.model import _placement_copy
+
+    assert robot._placements is not None and not robot._placements.flags.writeable
+    assert robot._J_world is not None
+    capsules = robot.arm_capsules
+    resolved = robot._resolve_capsules(capsules)
+    fallback = RobotModel()
+    fallback._placements = fallback._J_world = None
+    for q_arm, base_pose in random_configs(20, seed=RNG_SEED + 2):
+        robot._jacobian(q_arm, base_pose)
+        np.testing.assert_array_equal(robot._placements, _placement_copy(robot._data, robot._model.njoints))
+        np.testing.assert_array_equal(robot._J_world, robot._data.J)
+        position, J = robot._capsule_points(resolved)
+        for c, joint in enumerate(capsules.joints):
+            placement = robot._data.oMi[robot._model.getJointId(joint)]
+            for k, offset in enumerate((capsules.start[c], capsules.end[c])):
+                np.testing.assert_allclose(position[2 * c + k], placement.act(offset), atol=1e-12)
+        fallback._jacobian(q_arm, base_pose)
+        position_f, J_f = fallback._capsule_points(fallback._resolve_capsules(capsules))
+        np.testing.assert_array_equal(position_f, position)
+        np.testing.assert_array_equal(J_f, J)
+
+
 def test_vector_checks_entries_not_only_their_sum() -> None:
     # finite entries whose sum overflows are fine; a NaN or inf anywhere is not
     state = RobotState(q_arm=[1e308, 1e308, 0, 0, 0, 0], base_pose=[0.0, 0.0, 0.0])

@@ -374,6 +374,136 @@ def test_non_finite_geometry_stops_the_tick():
     assert (cmd.ok, cmd.status) == (False, "non_finite_input") and "capsule" in cmd.reason and not np.any(cmd.u)
 
 
+# --------------------------------------------------------------------------- the tick's fast path against a reference
+
+
+def reference_capsule_points(q: np.ndarray, pose: np.ndarray, caps: Capsules) -> tuple[np.ndarray, np.ndarray]:
+    """End points (m, 2, 3) and their planar Jacobians (m, 2, 2, 9) in u, the straightforward way:
+    each point from its joint's placement, its velocity v_j + ω × r from Pinocchio's own
+    LOCAL_WORLD_ALIGNED joint Jacobian, mapped to u by the base's rotation."""
+    model = ROBOT._model
+    data = model.createData()
+    pin.computeJointJacobians(model, data, np.concatenate((pose, q)))
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    to_u = np.zeros((9, 9))  # (ẋ, ẏ, ψ̇, q̇) = to_u u
+    to_u[3:, :6] = np.eye(6)
+    to_u[0, 6], to_u[1, 6], to_u[0, 7], to_u[1, 7], to_u[2, 8] = c, s, -s, c, 1.0
+    points, jacobians = np.zeros((len(caps), 2, 3)), np.zeros((len(caps), 2, 2, 9))
+    for i, joint in enumerate(caps.joints):
+        j = model.getJointId(joint)
+        placement = data.oMi[j]
+        J = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED) @ to_u
+        for k, offset in enumerate((caps.start[i], caps.end[i])):
+            r = placement.rotation @ offset
+            points[i, k] = placement.translation + r
+            jacobians[i, k] = (J[:3] - np.cross(r[:, None], J[3:], axis=0))[:2]  # v + ω × r
+    return points, jacobians
+
+
+def _on_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    d = b - a
+    return 0.0 if not d @ d else float(np.clip((p - a) @ d / (d @ d), 0.0, 1.0))
+
+
+def reference_capsule_rows(points, jacobians, radius, walls, near, base_xy) -> dict:
+    """{(capsule, wall): (h, rate, distance)} for every pair within `near`, one pair at a time: the crossing
+    point if the axis crosses the wall, else the best of the four end-point-to-segment candidates
+    (the first on a tie); the normal from the wall's point to the axis's, or where they touch the
+    wall's normal on the base's side."""
+    cross = lambda u, v: u[0] * v[1] - u[1] * v[0]  # noqa: E731
+    rows = {}
+    for i in range(len(radius)):
+        a, b = points[i, 0, :2], points[i, 1, :2]
+        for w, (w0, w1) in enumerate(walls):
+            o1, o2 = cross(b - a, w0 - a), cross(b - a, w1 - a)
+            o3, o4 = cross(w1 - w0, a - w0), cross(w1 - w0, b - w0)
+            if o1 * o2 < 0 and o3 * o4 < 0:
+                t, dist, g = o3 / (o3 - o4), 0.0, np.zeros(2)
+            else:
+                candidates = []
+                for t, p in ((0.0, a), (1.0, b)):
+                    c = w0 + _on_segment(p, w0, w1) * (w1 - w0)
+                    candidates.append((np.linalg.norm(p - c), t, p - c))
+                for c in (w0, w1):
+                    t = _on_segment(c, a, b)
+                    p = a + t * (b - a)
+                    candidates.append((np.linalg.norm(p - c), t, p - c))
+                dist, t, g = min(candidates, key=lambda x: x[0])
+            if dist - radius[i] > near:
+                continue
+            if dist > 1e-9:
+                n = g / dist
+            else:
+                wall = w1 - w0
+                n = np.array([-wall[1], wall[0]]) / np.linalg.norm(wall) if wall @ wall else np.zeros(2)
+                if not n.any():
+                    to_base = np.asarray(base_xy) - w0
+                    n = to_base / np.linalg.norm(to_base)
+                elif n @ (np.asarray(base_xy) - w0) < 0:
+                    n = -n
+            J_P = jacobians[i, 0] + t * (jacobians[i, 1] - jacobians[i, 0])
+            rows[(i, w)] = (max(dist - radius[i], 0.0), n @ J_P, dist)
+    return rows
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_tick_rows_and_commands_equal_a_straightforward_reference(seed):
+    """Random walks of the carrying robot among walls near, touching and crossing its parts and
+    walls it drifts toward from beyond the near distance, with jumps: the robot-part rows the tick
+    computes (prefiltered pairs, their closest pairs kept and checked from tick to tick, the
+    placements read through one view) are the reference's for every pair within the near distance,
+    clearances within 1e-12 and rates within 1e-12 + 1e-14 m / distance (closer than a centimetre
+    the normal g/|g| scales the points' rounding, ~1e-15 m in any implementation, by 1/distance;
+    touching, it is the wall's), and the tick's command is the QP's command with the reference's
+    rows within 1e-12."""
+    rng = np.random.default_rng(200 + seed)
+    caps = carrying_capsules()
+    checked = touching = entered = 0
+    for _ in range(6):
+        q, pose, walls = random_state_near_walls(rng)
+        # and walls beyond the near distance, which the robot drifts toward (the prefilter's pairs)
+        far = pose[:2] + rng.uniform(2.6, 3.8, (4, 1)) * np.exp(1j * rng.uniform(0, 2 * np.pi, (4, 1))).view(float)
+        walls = np.concatenate((walls, random_walls_near(rng, far, 4)))
+        ctrl = LowLevelController(robot=RobotModel(), walls=walls)
+        ctrl.set_carried_object(container_grasp(), CONTAINER_SIZE)
+        radius = ctrl.capsules.radius + QPParams().obstacle_margin
+        geometry = ctrl._capsule_geometry()
+        step = np.concatenate((rng.uniform(0.002, 0.02, 6), rng.uniform(0.001, 0.01, 3)))
+        drift = np.append(rng.normal(0.0, 0.02, 2), 0.0)
+        pairs_before: set = set()
+        for k in range(60):
+            if k % 20 == 19:  # a jump: the pairs looked up again
+                q, pose = q + rng.normal(0.0, 0.3, 6), pose + np.array([*rng.normal(0.0, 0.3, 2), rng.normal(0.0, 0.3)])
+            else:
+                q, pose = q + step[:6] * rng.normal(size=6), pose + drift + step[6:] * rng.normal(size=3)
+            u_prev = ctrl.u_prev.copy()
+            wrench = np.concatenate((rng.normal(0, 20, 3), rng.normal(0, 3, 3)))
+            cmd = ctrl.tick(q, pose, wrench, np.zeros(6))
+            assert cmd.ok, cmd.reason
+            rows = ctrl.capsule_halfplanes(q, pose)  # the tick's geometry, its state included
+            points, jacobians = reference_capsule_points(q, pose, caps)
+            expected = reference_capsule_rows(points, jacobians, radius, walls, geometry.near_distance, pose[:2])
+            got = list(zip(rows.capsule.tolist(), rows.wall.tolist()))
+            assert got == sorted(expected)
+            entered += len(set(got) - pairs_before)
+            pairs_before = set(got)
+            for key, h, rate in zip(got, rows.clearances, rows.rates):
+                h_ref, rate_ref, distance = expected[key]
+                assert abs(h - h_ref) <= 1e-12
+                tolerance = 1e-12 + (1e-14 / distance if distance > 1e-9 else 0.0)
+                np.testing.assert_allclose(rate, rate_ref, rtol=0.0, atol=tolerance)
+                touching += h_ref == 0.0
+            reference = CapsuleHalfPlanes(np.array([expected[key][1] for key in got]).reshape(-1, 9),
+                                          np.array([expected[key][0] for key in got]), rows.capsule, rows.wall)
+            _, J = ROBOT.kinematics(q, pose)
+            res = ctrl.qp.solve(J, cmd.twist_ee_target, u_prev, q, ROBOT.q_arm_nominal, pose, walls,
+                                ROBOT.footprint_base, capsules=reference)
+            assert res.ok
+            np.testing.assert_allclose(cmd.u, res.u, rtol=0.0, atol=1e-12)
+            checked += len(got)
+    assert checked > 1000 and touching > 20 and entered > 100
+
+
 # --------------------------------------------------------------------------- defaults and --paper-walls
 
 

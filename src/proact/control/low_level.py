@@ -186,8 +186,10 @@ class LowLevelController:
         else:
             self._capsules = Capsules.empty()
         self._resolved = self.robot._resolve_capsules(self._capsules) if len(self._capsules) else None
-        # the rows keep each part the safety margin off the walls, as the footprint's
+        # the rows keep each part the safety margin off the walls, as the footprint's (read-only: the
+        # geometry then knows the radii unchanged from one tick to the next, `CapsuleObstacles`)
         self._row_radius = self._capsules.radius + self.qp.params.obstacle_margin
+        self._row_radius.setflags(write=False)
 
     def _capsule_geometry(self) -> CapsuleObstacles | None:
         """The walls' geometry for the capsule rows, rebuilt if `walls` was replaced; None when the

@@ -27,7 +27,8 @@ world and the planar Jacobians :math:`J_P \in \mathbb{R}^{2\times 9}`, :math:`\d
 for a point at :math:`r = R_{world,j}\,p_j` from joint :math:`j`'s origin (world axes),
 :math:`v_P = v_j + \omega_j \times r = (J^{lwa}_{v} - [r]_\times J^{lwa}_{\omega})\,\dot q` with
 Pinocchio's LOCAL_WORLD_ALIGNED joint Jacobian, mapped to :math:`u` by the same base-velocity
-map as the EE Jacobian, first two rows kept.
+map as the EE Jacobian, first two rows kept. (Computed as :math:`v_O + \omega \times p` from the
+world-frame joint Jacobian of the EE Jacobian's forward pass, the same velocity: `_capsule_points`.)
 """
 
 from __future__ import annotations
@@ -185,24 +186,95 @@ class Capsules:
         )
 
 
-class _ResolvedCapsules:
-    """`Capsules` resolved against a model for the per-tick kinematics: the distinct joints, and for
-    every end point (all starts, then all ends) which of them it hangs on and its offset."""
+#: A joint placement in `_placements` order: its rotation column by column, then its translation.
+_PLACEMENT = 12
 
-    def __init__(self, model: pin.Model, capsules: Capsules) -> None:
+
+def _live_views(model: pin.Model, data: pin.Data) -> tuple[Array | None, Array | None]:
+    """Live read-only views of a forward pass's results in `data`, or None where this Pinocchio does
+    not keep them so: the joint placements ``data.oMi`` as (njoints, 12) (`_PLACEMENT` per joint;
+    one array of (rotation, column-major; translation) records, checked on the addresses) and the
+    world-frame joint Jacobian ``data.J``. Both checked on the values of a forward pass."""
+    J = data.J
+    first = data.oMi[0].rotation
+    base = first.__array_interface__["data"][0]
+    size = _PLACEMENT * first.itemsize
+    placements = np.lib.stride_tricks.as_strided(first, shape=(model.njoints, _PLACEMENT), strides=(size, 8),
+                                                 writeable=False)
+    for j in range(model.njoints):
+        R, t = data.oMi[j].rotation, data.oMi[j].translation
+        if (R.dtype != np.float64 or R.strides != (8, 24) or t.strides != (8,)
+                or R.__array_interface__["data"][0] != base + size * j
+                or t.__array_interface__["data"][0] != base + size * j + 9 * 8):
+            placements = None
+            break
+    pin.computeJointJacobians(model, data, np.linspace(0.3, 1.1, model.nq))  # a configuration moving every joint
+    if placements is not None and not np.array_equal(placements, _placement_copy(data, model.njoints)):
+        placements = None
+    if not (isinstance(J, np.ndarray) and np.array_equal(J, data.J) and np.any(J)):
+        J = None
+    return placements, J
+
+
+def _placement_copy(data: pin.Data, njoints: int) -> Array:
+    """``data.oMi`` as (njoints, 12), read joint by joint (where `_live_views` finds no view)."""
+    return np.array([np.concatenate((data.oMi[j].rotation.ravel(order="F"), data.oMi[j].translation))
+                     for j in range(njoints)])
+
+
+class _ResolvedCapsules:
+    """`Capsules` resolved against a model for the per-tick kinematics (`RobotModel._capsule_points`).
+
+    End points are taken capsule by capsule: e = 2c is capsule c's start, 2c + 1 its end. A point
+    p = R_j o + t_j fixed at o in joint j's frame is linear in the joint placements, and so are
+    the rows L(p) (2, 6) of its planar velocity v_P = v_O + ω × p (world frame, v_O the joint
+    twists' velocity at the world origin): x row [1, 0, 0, 0, z, -y], y row [0, 1, 0, -z, 0, x].
+    So one product of `map` with the placements (njoints x 12, `_live_views`) gives every
+    point (2m, 3) and L (4m, 6); the planar Jacobians are L times the world-frame joint Jacobian
+    in u, where `mask` keeps only the columns of the joints that move each point. The buffers are
+    rewritten by every call.
+    """
+
+    def __init__(self, model: pin.Model, capsules: Capsules, u_pattern: NDArray[np.bool_]) -> None:
         ids = []
         for name in capsules.joints:
             if not model.existJointName(name):
                 raise ValueError(f"Capsules: no joint {name!r} in the robot model")
             ids.append(model.getJointId(name))
         self.capsules = capsules
-        self.joint_ids: list[int] = sorted(set(ids))
-        self.index = np.array([self.joint_ids.index(j) for j in ids] * 2, dtype=np.intp)
-        self.offsets = np.concatenate((capsules.start, capsules.end))[:, :, None]  # (2m, 3, 1)
-        self.m = len(capsules)
-        # B(r) (2m, 2, 6): the planar rows of v_P = v_j + ω × r as B(r) [v_j; ω] (r filled per tick)
-        self.lever_map = np.zeros((2 * self.m, 2, 6))
-        self.lever_map[:, 0, 0] = self.lever_map[:, 1, 1] = 1.0
+        self.m = m = len(capsules)
+        n_e = 2 * m
+        joints = np.repeat(ids, 2)
+        offsets = np.stack((capsules.start, capsules.end), axis=1).reshape(n_e, 3)
+        # position[e, i] = Σ_k R_j[i, k] o_k + t_j[i], R_j[i, k] at 3k + i and t_j[i] at 9 + i of joint j's record
+        position = np.zeros((n_e, 3, model.njoints, _PLACEMENT))
+        for e, (j, o) in enumerate(zip(joints.tolist(), offsets)):
+            for i in range(3):
+                position[e, i, j, i: 9: 3] = o
+                position[e, i, j, 9 + i] = 1.0
+        position = position.reshape(3 * n_e, -1)
+        x, y, z = position[0::3], position[1::3], position[2::3]
+        lever = np.zeros((n_e, 2, 6, position.shape[1]))
+        lever[:, 0, 4], lever[:, 0, 5], lever[:, 1, 3], lever[:, 1, 5] = z, -y, -z, x
+        self.map = np.vstack((position, lever.reshape(-1, position.shape[1])))  # (3·2m + 4m·6, njoints·12)
+        constant = np.zeros((n_e, 2, 6))
+        constant[:, 0, 0] = constant[:, 1, 1] = 1.0
+        self.constant = np.concatenate((np.zeros(3 * n_e), constant.ravel()))
+        self.values = np.empty(self.map.shape[0])
+        self.position = self.values[: 3 * n_e].reshape(n_e, 3)
+        self.lever = self.values[3 * n_e:].reshape(2 * n_e, 6)
+        # the u columns that move each point: those of the joints supporting its joint (the base's always)
+        mask = np.zeros((n_e, 2, N_U))
+        for e, j in enumerate(joints.tolist()):
+            support = np.zeros(model.nv, dtype=bool)
+            for k in list(model.supports[j])[1:]:
+                support[model.idx_vs[k]: model.idx_vs[k] + model.nvs[k]] = True
+            moved = u_pattern[support].any(axis=0)
+            if np.any(moved & u_pattern[~support].any(axis=0)):
+                raise ValueError(f"Capsules: a command component moves joint {model.names[j]!r} only in part")
+            mask[e] = moved
+        self.mask = mask.reshape(2 * n_e, N_U)
+        self.jacobian = np.empty((2 * n_e, N_U))
 
 
 class CapsuleKinematics(NamedTuple):
@@ -390,7 +462,12 @@ class RobotModel:
         self._u_from_v = np.zeros((N_U, N_U))
         self._u_from_v[3:, :N_ARM] = np.eye(N_ARM)
         self._u_from_v[2, 8] = 1.0
+        # which Pinocchio velocity components each u component drives (the yaw-dependent entries too)
+        self._u_pattern = self._u_from_v != 0.0
+        self._u_pattern[:2, 6:8] = True
         self._q_arm_nominal = _readonly(np.array(Q_ARM_NOMINAL))
+        # live views of the forward pass's results (the capsules' kinematics read them, `_capsule_points`)
+        self._placements, self._J_world = _live_views(self._model, self._data)
 
     # --- constants from the URDF ------------------------------------------------------------------
     @property
@@ -498,36 +575,36 @@ class RobotModel:
         return self._capsule_kinematics(resolved)
 
     def _resolve_capsules(self, capsules: Capsules) -> _ResolvedCapsules:
-        """`capsules` prepared for `_capsule_kinematics` (joint names checked; once per set)."""
-        return _ResolvedCapsules(self._model, capsules)
+        """`capsules` prepared for `_capsule_points` (joint names checked; once per set)."""
+        return _ResolvedCapsules(self._model, capsules, self._u_pattern)
 
     def _capsule_kinematics(self, resolved: _ResolvedCapsules) -> CapsuleKinematics:
         """`capsule_kinematics` from the joint placements and Jacobians already in this model's
         data, and the base map M of the same configuration (after `kinematics` or `_jacobian`)."""
-        position, Jxy = self._capsule_points(resolved)
-        m = resolved.m
-        return CapsuleKinematics(position[:m], position[m:], Jxy[:m], Jxy[m:])
+        position, J = self._capsule_points(resolved)
+        return CapsuleKinematics(position[0::2].copy(), position[1::2].copy(), J[:, :2].copy(), J[:, 2:].copy())
 
     def _capsule_points(self, resolved: _ResolvedCapsules) -> tuple[Array, Array]:
-        """All capsule end points, starts then ends: world positions (2m, 3) and planar Jacobians
-        (2m, 2, 9) in u (`_capsule_kinematics` stacked; the tick's geometry takes them so)."""
-        model, data = self._model, self._data
-        placements, jacobians = [], []
-        for j in resolved.joint_ids:
-            placements.append(data.oMi[j].homogeneous)
-            jacobians.append(pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED))
-        idx = resolved.index
-        H = np.array(placements)[idx]  # (2m, 4, 4)
-        J = (np.array(jacobians) @ self._u_from_v)[idx]  # (2m, 6, 9), in u
-        r = (H[:, :3, :3] @ resolved.offsets)[:, :, 0]  # lever from the joint origin, world axes
-        position = H[:, :3, 3] + r
-        # planar rows of v_P = v_j + ω × r: (ω × r)_x = ω_y r_z − ω_z r_y, (ω × r)_y = ω_z r_x − ω_x r_z
-        B = resolved.lever_map
-        B[:, 0, 4] = r[:, 2]
-        np.negative(r[:, 1], out=B[:, 0, 5])
-        np.negative(r[:, 2], out=B[:, 1, 3])
-        B[:, 1, 5] = r[:, 0]
-        return position, B @ J  # (2m, 2, 9)
+        r"""All capsule end points, capsule by capsule (start, end): world positions (2m, 3) and
+        planar Jacobians in u (m, 4, 9), rows (start x, start y, end x, end y) per capsule.
+
+        From the forward pass already in this model's data (`kinematics` or `_jacobian` at the same
+        configuration, which leave the joint placements, the world-frame joint Jacobian and the
+        base map M): for a point p (world) on joint j, :math:`J_P = (J_v + L(p) J_\omega)\,M`
+        restricted to the columns of the joints that move j, with :math:`L(p)\,\omega` the planar
+        part of :math:`\omega \times p` (`_ResolvedCapsules`). Four numpy calls for all points;
+        the arrays are `resolved`'s buffers, rewritten by the next call.
+        """
+        placements, J_world = self._placements, self._J_world
+        if placements is None:
+            placements = _placement_copy(self._data, self._model.njoints)
+        if J_world is None:
+            J_world = self._data.J
+        values = np.dot(resolved.map, placements.ravel(), out=resolved.values)
+        values += resolved.constant
+        J = np.dot(resolved.lever, np.dot(J_world, self._u_from_v), out=resolved.jacobian)  # (4m, 9)
+        np.multiply(J, resolved.mask, out=J)
+        return resolved.position, J.reshape(resolved.m, 4, N_U)
 
     def _jacobian(self, q_arm: Array, base_pose: Array) -> Array:
         """The ``J`` of :meth:`kinematics` for float arrays (6,) and (3,) already checked to be
