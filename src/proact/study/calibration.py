@@ -42,6 +42,7 @@ __all__ = [
     "calibration_record",
     "check_calibration_controllers",
     "check_frozen",
+    "code_version",
     "configuration_check",
     "file_sha256",
     "freeze_cohort",
@@ -132,7 +133,7 @@ def file_sha256(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _code_version() -> str:
+def code_version() -> str:
     """proact's version and, in a git checkout, the commit (``+dirty`` with uncommitted changes)."""
     from proact import __version__
 
@@ -148,14 +149,15 @@ def _code_version() -> str:
 
 
 def calibration_record(records: pd.DataFrame, cohort_path: str | Path, *, seed: int, command: str,
-                       settings: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """What freezing a cohort records: the cohort's hash, the code version, the calibration
-    command, seed and settings, the check against both baseline rows and the configuration check."""
+                       settings: Mapping[str, Any] | None = None, version: str | None = None) -> dict[str, Any]:
+    """What freezing a cohort records: the cohort's hash, the code version (`version`, as the
+    trials were run; default: now), the calibration command, seed and settings, the check against
+    both baseline rows and the configuration check."""
     check = calibration_check(records)
     return _json_safe({
         "cohort": Path(cohort_path).name,
         "cohort_sha256": file_sha256(cohort_path),
-        "code_version": _code_version(),
+        "code_version": version if version is not None else code_version(),
         "date": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "command": command,
         "seed": int(seed),

@@ -99,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"study: {config.users} user(s) x {config.trials_per_user} trials = {config.n_trials} trials in "
               f"{config.layout!r}, {config.n_workers()} worker(s) ({config.executor}), out {config.out}",
               file=sys.stderr)
+    # the instrument's identity as the trials are run (not as the files are when they end)
+    code_at_start = _code_identity() if args.calibrate else None
     result = run_study(config, progress=progress)
     if args.json:
         table = study_table(result.records, controllers=list(config.controllers))
@@ -112,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
     rate = f", {result.trials_per_minute:.1f} trials/min" if result.ran else ""
     print(f"{len(result.ran)} trial(s) run, {len(result.skipped)} kept from before{rate}")
     if args.calibrate:
-        _write_calibration(args, config, result)
+        _write_calibration(args, config, result, code_at_start)
     print(f"report: {result.report_path}")
     return 0
 
@@ -135,11 +137,17 @@ def _calibration_config(args: argparse.Namespace, config):
     return config
 
 
-def _write_calibration(args: argparse.Namespace, config, result) -> None:
+def _code_identity() -> dict:
+    from proact.study.calibration import code_version
+    from proact.study.runner import trial_code_sha256
+
+    return {"code_version": code_version(), "trial_code_sha256": trial_code_sha256()}
+
+
+def _write_calibration(args: argparse.Namespace, config, result, code: dict) -> None:
     from proact.io_atomic import write_json
     from proact.sim.cohort import STUDY_COHORT_PATH
     from proact.study.calibration import calibration_display, calibration_record, freeze_cohort
-    from proact.study.runner import trial_code_sha256
     from proact.study.table import markdown_table
 
     cohort = Path(config.cohort) if config.cohort else STUDY_COHORT_PATH
@@ -148,7 +156,8 @@ def _write_calibration(args: argparse.Namespace, config, result) -> None:
                                 settings={"layout": config.layout, "users": config.users,
                                           "trials_per_condition": config.trials_per_condition,
                                           "paper_walls": bool(config.paper_walls),
-                                          "trial_code_sha256": trial_code_sha256()})
+                                          "trial_code_sha256": code["trial_code_sha256"]},
+                                version=code["code_version"])
     path = Path(config.out) / "calibration.json"
     write_json(path, record)
     print("\nCalibration against the paper's baseline rows (PROACT held out):\n")
