@@ -232,6 +232,59 @@ def test_rotation_aware_rows_cover_every_pair_that_can_become_closest(seed):
                 assert any(np.allclose(p, v) and abs(h - dv) < 1e-9 for p, h, _ in rows)
 
 
+def reference_rotation_aware_rows(walls: np.ndarray, pose: np.ndarray, near: float, margin: float):
+    """The rotation-aware rows (normals, clearances, points) one wall and one pair at a time, in
+    plain Python, from `PolygonSegmentProximity`'s candidates over all the walls."""
+    x, y, yaw = pose
+    footprint = ConvexPolygon(FOOTPRINT)
+    proximity = PolygonSegmentProximity(footprint, walls)
+    _, distance, overlap, on_polygon, _ = proximity._solve(x, y, yaw, True)
+    g_vertex, g_end, p_end, _ = proximity._solve_pairs(x, y, yaw)
+    vertices = footprint.vertices.tolist()
+    near_walls = [i for i in range(len(walls)) if not (0.0 if overlap[i] else distance[i]) > near]
+    touching = [i for i in near_walls if (0.0 if overlap[i] else distance[i]) <= DIRECTION_EPS]
+    if touching:  # the escape directions of all touching walls at once, as the 500 Hz path
+        R = rotation(yaw)
+        escape = dict(zip(touching, footprint.escape_directions((walls[touching, 0] - pose[:2]) @ R,
+                                                                (walls[touching, 1] - pose[:2]) @ R)))
+    rows = []
+    for i in near_walls:
+        if i in touching:
+            rows.append((tuple(escape[i]), 0.0 if overlap[i] else float(distance[i]), tuple(on_polygon[i])))
+            continue
+        for g, p in zip(g_vertex[i].tolist() + g_end[i].tolist(), vertices + [(c.real, c.imag) for c in p_end[i].tolist()]):
+            d = abs(g)
+            if DIRECTION_EPS < d <= near:
+                rows.append(((g.real / d, g.imag / d), d, p))
+    normals = np.array([r[0] for r in rows]).reshape(-1, 2)
+    clearances = np.maximum(np.array([r[1] for r in rows]) - margin, 0.0)
+    return normals, clearances, np.array([r[2] for r in rows]).reshape(-1, 2)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_rotation_aware_rows_equal_one_pair_at_a_time(seed):
+    """The 500 Hz path's rotation-aware rows (prefiltered walls, the near walls and their pairs
+    selected from whole arrays, points and escape directions only for the touching ones) are the
+    rows computed one wall and one pair at a time, bit for bit, with walls touching and entering
+    the footprint, and with and without the safety margin."""
+    rng = np.random.default_rng(70 + seed)
+    touching = 0
+    for _ in range(40):
+        walls = random_walls(rng, 30) * rng.uniform(0.3, 1.0)  # some close, some entering
+        pose = np.array([*rng.uniform(-0.5, 0.5, 2), rng.uniform(-np.pi, np.pi)])
+        margin = float(rng.choice([0.0, 0.03]))
+        obstacles = WallObstacles(walls, FOOTPRINT, near_distance=1.5, margin=margin)
+        for _ in range(3):  # a short walk: the prefilter's candidates kept, then looked up again
+            hp = obstacles.halfplanes(pose, with_points=True)
+            normals, clearances, points = reference_rotation_aware_rows(walls, pose, 1.5, margin)
+            np.testing.assert_array_equal(hp.normals_base, normals)
+            np.testing.assert_array_equal(hp.clearances, clearances)
+            np.testing.assert_array_equal(hp.points_base, points)
+            touching += int(np.sum(clearances == 0.0)) if margin == 0.0 else 0
+            pose = pose + np.array([*rng.normal(0.0, 0.15, 2), rng.normal(0.0, 0.3)])
+    assert touching > 20
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_a_turning_footprint_never_closes_on_a_wall_faster_than_kappa(seed):
     """The safety property the rows exist for, checked on the true geometry: for random commands

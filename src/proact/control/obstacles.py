@@ -210,7 +210,9 @@ class WallObstacles:
         proximity = self._candidates
         if proximity is None:
             return ObstacleHalfPlanes.empty(with_points)
-        solved = proximity._solve(x, y, yaw, with_points)
+        if with_points:
+            return self._rotation_aware(proximity, x, y, yaw)
+        solved = proximity._solve(x, y, yaw, False)
         g, distance, overlap = solved[0], solved[1], solved[2]
         # a few candidate walls: plain Python is cheaper than numpy calls for the bookkeeping
         near_distance = self.near_distance
@@ -233,55 +235,77 @@ class WallObstacles:
             return ObstacleHalfPlanes.empty(with_points)
         normals_base = np.array(normals)
         if touching:
-            walls = self._candidate_walls[[near[k] for k in touching]]
-            c, s = math.cos(yaw), math.sin(yaw)
-            to_base = np.array([[c, -s], [s, c]])  # row form of R^T (p - t)
-            position = np.array([x, y])
-            start, end = (walls[:, 0] - position) @ to_base, (walls[:, 1] - position) @ to_base
-            normals_base[touching] = self.footprint.escape_directions(start, end)
-        if not with_points:
-            return ObstacleHalfPlanes._trusted(normals_base, self._reduced(clearances), None)
-        return self._all_pairs(proximity, x, y, yaw, near, normals_base, clearances, solved[3][near])
+            normals_base[touching] = self._escape_directions([near[k] for k in touching], x, y, yaw)
+        return ObstacleHalfPlanes._trusted(normals_base, self._reduced(clearances), None)
 
-    def _reduced(self, clearances: list[float]) -> NDArray[np.float64]:
+    def _escape_directions(self, rows: list[int] | NDArray[np.intp], x: float, y: float,
+                           yaw: float) -> NDArray[np.float64]:
+        """The footprint's minimum-translation directions (base frame) out of candidate walls `rows`."""
+        walls = self._candidate_walls[rows]
+        c, s = math.cos(yaw), math.sin(yaw)
+        to_base = np.array([[c, -s], [s, c]])  # row form of R^T (p - t)
+        position = np.array([x, y])
+        start, end = (walls[:, 0] - position) @ to_base, (walls[:, 1] - position) @ to_base
+        return self.footprint.escape_directions(start, end)
+
+    def _rotation_aware(self, proximity: PolygonSegmentProximity, x: float, y: float,
+                        yaw: float) -> ObstacleHalfPlanes:
+        """`_halfplanes` with points (the rotation-aware rows, `_all_pairs`): the near walls from
+        whole arrays, an escape direction and a closest point only for those that touch."""
+        g, distance, overlap, g_vertex, g_end, p_end, candidates = proximity._solve(x, y, yaw, False, True)
+        h = distance.copy()
+        h[overlap] = 0.0
+        near = np.flatnonzero(~(h > self.near_distance))  # (a NaN one is kept, as in `_halfplanes`)
+        if near.size == 0:
+            return ObstacleHalfPlanes.empty(with_points=True)
+        h = h.take(near)
+        touching = np.flatnonzero(h <= DIRECTION_EPS)  # (every overlapping wall among them)
+        escape = points = None
+        if touching.size:
+            rows = near.take(touching)
+            escape = self._escape_directions(rows, x, y, yaw)
+            points = proximity._on_polygon(candidates, g, overlap, rows)
+        return self._all_pairs((g_vertex, g_end, p_end), near, h, touching, escape, points)
+
+    def _reduced(self, clearances: list[float] | NDArray[np.float64]) -> NDArray[np.float64]:
         """Clearances less the safety margin, never below 0 (zero stays feasible)."""
         h = np.array(clearances)
         if self.margin > 0.0:
             np.maximum(h - self.margin, 0.0, out=h)
         return h
 
-    def _all_pairs(self, proximity: PolygonSegmentProximity, x: float, y: float, yaw: float, near: list[int],
-                   normals_base: NDArray[np.float64], clearances: list[float],
-                   points_base: NDArray[np.float64]) -> ObstacleHalfPlanes:
+    def _all_pairs(self, pairs: tuple[NDArray, ...], near: NDArray[np.intp], h: NDArray[np.float64],
+                   touching: NDArray[np.intp], escape: NDArray[np.float64] | None,
+                   points: NDArray[np.float64] | None) -> ObstacleHalfPlanes:
         """Rotation-aware rows for every pair that can become a wall's closest pair.
 
         One row at the closest point does not bound a turn: with an edge nearly parallel to a wall
         both its corners are (almost) closest, and turning about one swings the other in. So each
         near wall gets a row for every footprint vertex and for each wall end's closest footprint
         point within the near distance (the wall's distance is the least of these pairs',
-        `PolygonSegmentProximity._solve_pairs`); a touching or overlapping wall keeps its single
-        escape row.
+        `PolygonSegmentProximity._solve_pairs`: `pairs` = its g_vertex, g_end, p_end); a touching or
+        overlapping wall (`touching`, into `near`) keeps its single escape row (normal `escape`, the
+        closest point `points`). The rows wall by wall (in `near`'s order), pair by pair (vertices,
+        then the wall's ends), selected from whole arrays; |g| is Python's abs and the normal g/|g| a
+        real division, as for one pair at a time.
         """
-        g_vertex, g_end, p_end, overlap = proximity._solve_pairs(x, y, yaw)
-        near_distance = self.near_distance
-        vertices = self.footprint.vertices.tolist()
-        normals: list[tuple[float, float]] = []
-        hs: list[float] = []
-        points: list[tuple[float, float]] = []
-        for k, i in enumerate(near):
-            if clearances[k] <= DIRECTION_EPS or overlap[i]:
-                normals.append((float(normals_base[k, 0]), float(normals_base[k, 1])))
-                hs.append(clearances[k])
-                points.append((float(points_base[k, 0]), float(points_base[k, 1])))
-                continue
-            for g, p in zip(g_vertex[i].tolist() + g_end[i].tolist(), vertices + [(c.real, c.imag) for c in p_end[i].tolist()]):
-                d = abs(g)
-                if DIRECTION_EPS < d <= near_distance:
-                    normals.append((g.real / d, g.imag / d))
-                    hs.append(d)
-                    points.append((float(p[0]), float(p[1])))
-        return ObstacleHalfPlanes._trusted(np.array(normals).reshape(-1, 2), self._reduced(hs),
-                                           np.array(points).reshape(-1, 2))
+        g_vertex, g_end, p_end = pairs
+        g = np.concatenate((g_vertex.take(near, axis=0), g_end.take(near, axis=0)), axis=1)  # (k, M + 2)
+        k, n_pairs = g.shape
+        d = np.array([abs(v) for v in g.ravel().tolist()]).reshape(k, n_pairs)
+        normals = np.divide(g.view(np.float64).reshape(k, n_pairs, 2), d[:, :, None],
+                            out=np.zeros((k, n_pairs, 2)), where=d[:, :, None] > 0.0)
+        points_base = np.empty((k, n_pairs, 2))
+        points_base[:, : n_pairs - 2] = self.footprint.vertices
+        points_base[:, n_pairs - 2:] = p_end.take(near, axis=0).view(np.float64).reshape(k, 2, 2)
+        keep = (d > DIRECTION_EPS) & (d <= self.near_distance)
+        if touching.size:  # the one escape row, in its wall's first pair's place
+            keep[touching] = False
+            keep[touching, 0] = True
+            normals[touching, 0] = escape
+            d[touching, 0] = h.take(touching)
+            points_base[touching, 0] = points
+        return ObstacleHalfPlanes._trusted(normals[keep], self._reduced(d[keep]), points_base[keep])
 
 
 def obstacle_halfplanes(walls_world: ArrayLike, footprint_base: ArrayLike, base_pose: ArrayLike,

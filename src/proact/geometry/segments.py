@@ -297,10 +297,14 @@ class PolygonSegmentProximity:
         sub._set_rows(len(rows))
         return sub
 
-    def _solve(self, x: float, y: float, yaw: float, with_points: bool) -> tuple[NDArray, ...]:
+    def _solve(self, x: float, y: float, yaw: float, with_points: bool, with_pairs: bool = False
+               ) -> tuple[NDArray, ...]:
         """The closest candidate of every segment: ``g`` (N,) complex polygon point minus segment
         point (polygon frame; meaningless where `overlap`), ``distance`` (N,) = |g| (not yet zeroed
-        where they overlap), ``overlap`` (N,) and, with `with_points`, ``on_polygon (N, 2)``."""
+        where they overlap), ``overlap`` (N,) and, with `with_points`, ``on_polygon (N, 2)`` and
+        ``on_segment (N, 2)``; with `with_pairs` then also `_solve_pairs`' ``g_vertex``, ``g_end`` and
+        ``p_end``, from the same candidates (with `with_pairs` alone, and what `_on_polygon` needs to
+        give the points of some segments later)."""
         m = self._m
         rot_inv = complex(math.cos(yaw), -math.sin(yaw))
         ends = self._points_world - complex(x, y)
@@ -325,8 +329,11 @@ class PolygonSegmentProximity:
         side_b = side[:, 2 * m :]
         separated |= (side_b * side_b[:, :1]).min(axis=1) > 0.0
         overlap = ~separated
+        if with_pairs and not with_points:  # the points later, for the segments that need them (`_on_polygon`)
+            return (g, distance, overlap) + self._pairs(ends, g_all, abs_all) + ((ends, t, flat, direction),)
+        pairs = self._pairs(ends, g_all, abs_all) if with_pairs else ()
         if not with_points:
-            return g, distance, overlap
+            return (g, distance, overlap) + pairs
         t_seg = self._t_template.copy()
         t_seg[:, 2 * m :] = t[:, 2 * m :]
         d = direction[:, 2 * m]
@@ -337,7 +344,36 @@ class PolygonSegmentProximity:
             point = self.polygon.first_points_inside(s_xy, s_xy + _as_real(d[overlap]))
             on_polygon[overlap] = point
             on_segment[overlap] = point
-        return g, distance, overlap, on_polygon, on_segment
+        return (g, distance, overlap, on_polygon, on_segment) + pairs
+
+    def _on_polygon(self, candidates: tuple[NDArray, ...], g: NDArray, overlap: NDArray,
+                    rows: NDArray[np.intp]) -> NDArray[np.float64]:
+        """`_solve`'s ``on_polygon`` for the segments `rows` only (all the overlapping ones among them),
+        from the candidates `_solve` returned with `with_pairs` alone: the same operations, so the
+        same numbers."""
+        ends, t, flat, direction = candidates
+        m = self._m
+        t_seg = self._t_template.copy()
+        t_seg[:, 2 * m :] = t[:, 2 * m :]
+        d = direction[:, 2 * m]
+        flat_rows = flat.take(rows)
+        on_polygon = _as_real(ends[rows, 0] + t_seg.take(flat_rows) * d[rows]) + _as_real(g[rows])
+        if overlap.any():  # the first points inside, of all the overlapping segments at once (as `_solve`)
+            s_xy = _as_real(ends[overlap, 0])
+            point = self.polygon.first_points_inside(s_xy, s_xy + _as_real(d[overlap]))
+            inside = np.flatnonzero(overlap)
+            on_polygon[np.searchsorted(rows, inside)] = point
+        return on_polygon
+
+    def _pairs(self, ends: NDArray, g_all: NDArray, abs_all: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """`_solve_pairs`' ``(g_vertex, g_end, p_end)`` from `_solve`'s candidates."""
+        m = self._m
+        rows = np.arange(g_all.shape[0])
+        best_start = abs_all[:, :m].argmin(axis=1)
+        best_end = abs_all[:, m : 2 * m].argmin(axis=1) + m
+        g_end = np.stack((g_all[rows, best_start], g_all[rows, best_end]), axis=1)
+        p_end = np.stack((ends[:, 0], ends[:, m]), axis=1) + g_end
+        return g_all[:, 2 * m :], g_end, p_end
 
     def _solve_pairs(self, x: float, y: float, yaw: float) -> tuple[NDArray, ...]:
         """Every candidate pair that can be a segment's closest pair, for rows that must hold for
@@ -345,29 +381,10 @@ class PolygonSegmentProximity:
         segment (polygon frame), ``g_end`` (N, 2) complex, each segment end's closest polygon point
         minus that end, ``p_end`` (N, 2) complex, those polygon points (polygon frame), and
         ``overlap`` (N,). The distance of a segment to the polygon is the least |g| of its row
-        (when they do not overlap), so bounding every pair's approach bounds the distance's."""
-        m = self._m
-        rot_inv = complex(math.cos(yaw), -math.sin(yaw))
-        ends = self._points_world - complex(x, y)
-        ends *= rot_inv
-        w = self._poly_points - ends
-        rot = np.array(self._ones_edges + [rot_inv] * m)
-        z = w * (self._dual_world * rot.conj())
-        t = np.maximum(z.real, 0.0)
-        np.minimum(t, 1.0, out=t)
-        g_all = w - t * (self._dir_world * rot)
-        abs_all = np.abs(g_all)
-        side = z.imag
-        separated = (np.maximum(side[:, :m], side[:, m : 2 * m]) < 0.0).any(axis=1)
-        side_b = side[:, 2 * m :]
-        separated |= (side_b * side_b[:, :1]).min(axis=1) > 0.0
-        n = g_all.shape[0]
-        rows = np.arange(n)
-        best_start = abs_all[:, :m].argmin(axis=1)
-        best_end = abs_all[:, m : 2 * m].argmin(axis=1) + m
-        g_end = np.stack((g_all[rows, best_start], g_all[rows, best_end]), axis=1)
-        p_end = np.stack((ends[:, 0], ends[:, m])) .T + g_end
-        return g_all[:, 2 * m :], g_end, p_end, ~separated
+        (when they do not overlap), so bounding every pair's approach bounds the distance's.
+        (`_solve` with `with_pairs` gives them too, from the same candidates.)"""
+        _, _, overlap, g_vertex, g_end, p_end, _ = self._solve(x, y, yaw, False, True)
+        return g_vertex, g_end, p_end, overlap
 
     def query(
         self, pose: ArrayLike = (0.0, 0.0, 0.0)
