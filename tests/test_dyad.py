@@ -144,3 +144,14 @@ def test_collisions_are_reported() -> None:
     assert r.outcome == "collision" and not r.success
     assert r.pose7_true[:, 1].max() < 3.0  # MuJoCo contact keeps the object inside the room
     assert math.isclose(r.t[-1], 8.0)
+
+
+def test_dyad_statistics_summarise_simulated_demonstrations() -> None:
+    from proact.sim.dyad_stats import dyad_statistics
+
+    stats = dyad_statistics("small", every=8, seed=0)
+    assert stats["n"] == 2 and sum(stats["outcomes"].values()) == 2
+    assert 0.2 < stats["speed_mps"]["mean"] < 1.5  # carrying pace
+    assert stats["force_leader_n"]["mean"] > 0.0 and stats["abs_wz_radps"]["p95"] >= stats["abs_wz_radps"]["p50"]
+    with pytest.raises(ValueError, match="preset"):
+        dyad_statistics("nope")
