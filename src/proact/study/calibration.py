@@ -28,6 +28,7 @@ import numpy as np
 import pandas as pd
 
 from proact.study.metrics import METRIC_NAMES
+from proact.config_files import read_mapping_file
 from proact.io_atomic import write_json
 from proact.study.table import CONTROLLERS, METRIC_COLUMNS, PAPER_TABLE_I, summarize
 
@@ -198,16 +199,15 @@ def freeze_cohort(record: Mapping[str, Any], cohort_path: str | Path) -> Path:
     return path
 
 
-def check_frozen(cohort_path: str | Path) -> dict[str, Any]:
+def check_frozen(cohort_path: str | Path) -> Mapping[str, Any]:
     """The calibration record of `cohort_path`; ValueError if there is none or the cohort's bytes
     are not the ones that were calibrated."""
     path = record_path_for(cohort_path)
     if not path.exists():
         raise ValueError(f"{cohort_path}: no calibration record ({path.name}); run `proact study --calibrate`")
-    try:
-        record = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    record = read_mapping_file(path, "calibration record")
+    if not isinstance(record, Mapping):
+        raise ValueError(f"{path}: expected a JSON object, got {type(record).__name__}")
     if record.get("cohort_sha256") != file_sha256(cohort_path):
         raise ValueError(f"{cohort_path}: changed since its calibration ({path.name} has sha256 "
                          f"{str(record.get('cohort_sha256'))[:12]}…); rerun the calibration")
