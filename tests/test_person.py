@@ -263,6 +263,29 @@ def test_a_rear_leader_steering_its_partner_pushes_toward_the_turn_early() -> No
     assert out[True][5] > 2.0 and out[True][5] > 5 * abs(out[False][5])  # steering: turning left
 
 
+def test_route_measures_how_far_a_point_lies_past_its_end() -> None:
+    route = Route(_arc_route(1.0), half_chord=0.3)
+    x_end, y_end = route.xy[-1]
+    assert route.beyond_end(x_end, y_end + 0.4) == pytest.approx(0.4, abs=1e-6)  # end tangent: +y
+    assert route.beyond_end(x_end + 0.3, y_end - 0.2) == 0.0  # short of the end
+
+
+def test_a_rear_leader_steering_its_partner_carries_the_object_to_the_goal() -> None:
+    """The object's centre 0.2 m short of the goal, so the partner's grip (ahead) is past it: the
+    leader still sees the remaining 0.2 m and pushes its intent to the route's end (the grip's
+    place used to be clamped at the end, and the intent stopped ~0.2 m short: robot_ahead timeouts)."""
+    obj = object_preset("container")
+    route = Route(np.array([[0.0, 0.0], [3.0, 0.0]]), half_chord=0.5 * obj.grip_separation)
+    params = PersonParams("x", start_delay=0.0, **_QUIET)
+    person = Person(params, route, obj, "B", DT, np.random.default_rng(0), steers_partner=True)
+    state = object_state([2.8, 0.0, obj.com_height, 0, 0, 0, 1], np.zeros(6))
+    person.reset(state)
+    for k in range(int(1.4 / DT)):  # within the stall time (1.5 s): no back-off yet
+        wrench = person.update(k * DT, state)
+    assert person.s > 2.88  # the intent heads for the goal at s = 3.0 (it stood at 2.8)
+    assert wrench[0] > 5.0  # and the hands push the object on toward it
+
+
 # --------------------------------------------------------------------------- walls, stalls, partners
 
 _QUIET = dict(noise_std=0.0, sway_amplitude=0.0, bob_amplitude=0.0, speed_noise=0.0)

@@ -42,6 +42,7 @@ W_EPS = np.array([30.0, 30.0, 30.0, 15.0, 15.0, 15.0])
 U_MAX = np.array([0.75, 1.0, 1.0, 1.0, 1.0, 1.0, 0.8, 0.8, 1.5])
 EPS_MAX = np.array([0.015] * 3 + [0.05] * 3)
 V_MAX, KAPPA, W_ALPHA = 0.8, 0.5, 2.0
+KAPPA_BODY = 2.0  # the gain of the rows that are not the paper's (the turning footprint, the parts)
 FOOTPRINT = np.array([[0.5, 0.35], [-0.5, 0.35], [-0.5, -0.35], [0.5, -0.35]])
 Q_NOM = np.array([1.3, -1.2, 2.1, -0.9, 1.3, 0.0])
 TOL = 1e-6
@@ -135,7 +136,8 @@ def test_params_defaults_are_the_papers():
     np.testing.assert_array_equal(p.u_max, U_MAX)
     np.testing.assert_array_equal(p.u_min, -U_MAX)
     np.testing.assert_array_equal(p.eps_max, EPS_MAX)
-    assert (p.w_alpha, p.v_max, p.kappa) == (W_ALPHA, V_MAX, KAPPA)
+    assert (p.w_alpha, p.v_max, p.kappa, p.kappa_body) == (W_ALPHA, V_MAX, KAPPA, KAPPA_BODY)
+    assert p.kappa_footprint == KAPPA_BODY and QPParams.paper().kappa_footprint == KAPPA
     assert p.near_distance == pytest.approx(V_MAX / KAPPA) and QPParams(obstacle_near_distance=2.0).near_distance == 2.0
     assert p.interface == "direct" and QPParams(solver="proxqp").interface == "qpsolvers"
 
@@ -148,6 +150,7 @@ def test_params_defaults_are_the_papers():
         ({"u_max": (1.0,) * 8 + (np.nan,)}, "u_max"),
         ({"W_u_diag": (0.0,) * 9, "W_s_diag": (0.0,) * 9}, "zero weight"),
         ({"kappa": 0.0}, "kappa"),
+        ({"kappa_body": -1.0}, "kappa_body"),
         ({"obstacle_near_distance": 0.0}, "obstacle_near_distance"),
         ({"v_max": -1.0}, "v_max"),
         ({"alpha_regularization": 0.0}, "alpha_regularization"),
@@ -793,7 +796,7 @@ def test_rotation_aware_row_constrains_the_closest_point_velocity():
 
 def test_default_is_rotation_aware_with_part_rows_and_paper_walls_drop_both():
     """On by default; the paper's rows (`QPParams.paper`, --paper-walls) have no ω_z entry, and
-    the ω_z entry is the only change to the footprint rows."""
+    the ω_z entry and the gain κ_b are the only changes to the footprint rows."""
     assert QPParams().obstacle_rotation_aware is True and QPParams().obstacle_parts is True
     assert not QPParams().is_paper_walls and PAPER.is_paper_walls
     assert (PAPER.obstacle_rotation_aware, PAPER.obstacle_parts) == (False, False)
@@ -806,11 +809,13 @@ def test_default_is_rotation_aware_with_part_rows_and_paper_walls_drop_both():
     assert np.all(G[:, 8] == 0.0)
     G_aware, h_aware = aware.inequalities[1].compute_qp_inequalities(inputs)
     np.testing.assert_array_equal(np.delete(G_aware, 8, axis=1), np.delete(G, 8, axis=1))
-    np.testing.assert_array_equal(h_aware, h)
+    np.testing.assert_array_equal(h_aware, KAPPA_BODY * hp.clearances)
+    np.testing.assert_array_equal(h, KAPPA * hp.clearances)
     assert np.all(G_aware[:, 8] != 0.0)
     # closest points at the base origin: turning does not move them, so the programs coincide
+    # (at the same gain)
     at_origin = ObstacleHalfPlanes(hp.normals_base, hp.clearances, np.zeros((6, 2)))
-    plain = qp.solve(*inputs[:5], None, at_origin)
+    plain = WholeBodyQP(QPParams.paper(kappa=KAPPA_BODY)).solve(*inputs[:5], None, at_origin)
     turned = aware.solve(*inputs[:5], None, at_origin)
     assert plain.ok and turned.ok
     np.testing.assert_array_equal(plain.u, turned.u)
@@ -866,7 +871,7 @@ def test_property_rotation_aware_clearance_rate_holds_for_the_rigid_motion(seed,
     hp = WallObstacles(walls, FOOTPRINT, QPParams().near_distance).halfplanes(pose, with_points=True)
     v, omega = res.u[6:8], res.u[8]
     point_velocity = v + omega * np.stack((-hp.points_base[:, 1], hp.points_base[:, 0]), axis=1)
-    assert np.all(np.einsum("ij,ij->i", hp.normals_base, point_velocity) >= -KAPPA * hp.clearances - TOL)
+    assert np.all(np.einsum("ij,ij->i", hp.normals_base, point_velocity) >= -KAPPA_BODY * hp.clearances - TOL)
     dt = 1e-7
     c, s = np.cos(pose[2]), np.sin(pose[2])
     moved_pose = pose + dt * np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], omega])
@@ -877,4 +882,4 @@ def test_property_rotation_aware_clearance_rate_holds_for_the_rigid_motion(seed,
         if h < 0.05:
             continue  # touching walls are checked through the rows above; FD is unreliable there
         rate = (moved.distance(shp_wall) - h) / dt
-        assert rate >= -KAPPA * h - 1e-5 - 2 * dt * 3.0**2 / h
+        assert rate >= -KAPPA_BODY * h - 1e-5 - 2 * dt * 3.0**2 / h

@@ -31,7 +31,7 @@ from proact.geometry.segments import polygon_segments_distance
 from proact.robot.model import ARM_WALL_COLLISIONS, URDF_PATH, CapsuleKinematics, Capsules, RobotModel, RobotState
 
 ROBOT = RobotModel()
-KAPPA = QPParams().kappa
+KAPPA = QPParams().kappa_body  # the default rows of the robot's body (footprint turning, parts)
 TOL = 1e-6
 #: The study's container (m) held at its -x end face (cup z into the object, y up, 0.16 m above the
 #: centre): `proact.sim.episode`'s grasp for the robot at end B.

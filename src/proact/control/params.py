@@ -25,10 +25,22 @@ base centre's translation and a turning base swings a footprint corner into a wa
 study: 11 of 18 PROACT robot-behind trials ended with the base swinging into a partition):
 
 - ``obstacle_rotation_aware`` constrains the velocity of each wall's closest footprint point
-  :math:`p_c` including the base's turn, :math:`n_i \cdot (v + \omega_z \hat z \times p_c) \ge -\kappa h_i`;
+  :math:`p_c` including the base's turn, :math:`n_i \cdot (v + \omega_z \hat z \times p_c) \ge -\kappa_b h_i`;
 - ``obstacle_parts`` adds the same half-plane rows for the arm's links and the grasped half of
   the carried object (capsules; `proact.control.obstacles.CapsuleObstacles`):
-  :math:`n_{ij} \cdot J_{P_{ij}} u \ge -\kappa h_{ij}`.
+  :math:`n_{ij} \cdot J_{P_{ij}} u \ge -\kappa_b h_{ij}`.
+
+These rows of the robot's body have their own gain :math:`\kappa_b` (``kappa_body``, 2 1/s), not
+the paper's κ = 0.5 1/s, which was chosen for a point (the base centre) that only translates. A
+footprint corner r = 0.59 m from the centre moves at ω r when the base turns, so with κ the rows
+allow a turn of only ω ≤ κ h / r next to a wall (0.17 rad/s at h = 0.2 m), slower than the team
+turns at a corner (a = 0.3–0.4 m/s² at 0.45 m/s: ω ≈ 0.8 rad/s), and the trailing robot is left
+behind (the previous study: 14 grasp losses at partition A, none with the paper's rows). The
+bounds on :math:`\kappa_b`: from below, turning at 0.8 rad/s with a corner 0.25 m from a wall
+needs :math:`\kappa_b \ge \omega r / h` = 1.9 1/s; from above, the drives follow their command
+with a lag τ (80 ms for the base, `proact.sim.robot_sim`), and a clearance obeying
+:math:`\dot h(t) = -\kappa_b h(t - \tau)` decays without overshoot only for
+:math:`\kappa_b \tau < 1/e`, i.e. :math:`\kappa_b` < 4.6 1/s.
 
 `QPParams.paper` (``proact study --paper-walls``) turns both off: the paper's program.
 """
@@ -68,7 +80,11 @@ class QPParams:
         u_max: command limits :math:`u_{\max}` (9,), rad/s ×6, m/s ×2, rad/s; :math:`u_{\min} = -u_{\max}`.
         v_max: planar base speed limit :math:`\lVert [v_x, v_y]\rVert_2 \le v_{\max}`, m/s.
         eps_max: slack limits :math:`|\varepsilon_i| \le \varepsilon_{\max,i}` (6,), m/s ×3, rad/s ×3.
-        kappa: obstacle gain κ, 1/s: approach speed toward a wall at most κ × clearance.
+        kappa: obstacle gain κ, 1/s: approach speed toward a wall at most κ × clearance (the paper's
+            rows on the base centre's translation).
+        kappa_body: obstacle gain :math:`\kappa_b`, 1/s, of the rows that are not the paper's: the
+            turning footprint (`obstacle_rotation_aware`) and the robot's parts (`obstacle_parts`);
+            see the module docstring for its bounds (1.9 to 4.6 1/s).
         posture_gain: :math:`K_p`, 1/s.
         posture_velocity_max: :math:`\dot q^{posture}_{\max}`, rad/s.
         obstacle_near_distance: walls within this clearance of the footprint get a constraint, m;
@@ -105,6 +121,7 @@ class QPParams:
     v_max: float = 0.8
     eps_max: tuple[float, ...] = (0.015, 0.015, 0.015, 0.05, 0.05, 0.05)
     kappa: float = 0.5
+    kappa_body: float = 2.0
     posture_gain: float = 1.0
     posture_velocity_max: float = 0.3
     obstacle_near_distance: float | None = None
@@ -139,7 +156,7 @@ class QPParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"QPParams.{name}: expected a finite non-negative number, got {value!r}")
-        for name in ("v_max", "kappa", "alpha_regularization", "feasibility_tolerance"):
+        for name in ("v_max", "kappa", "kappa_body", "alpha_regularization", "feasibility_tolerance"):
             value = getattr(self, name)
             if not _positive(value):
                 raise ValueError(f"QPParams.{name}: expected a positive finite number, got {value!r}")
@@ -190,10 +207,15 @@ class QPParams:
     def near_distance_for(self, footprint_radius: float) -> float:
         r"""Near distance for a footprint whose vertices lie within `footprint_radius` of the base
         centre, m. With `obstacle_rotation_aware` a footprint point moves at up to
-        :math:`v_{\max} + \omega_{\max} r`, so walls up to that speed over κ can bind."""
+        :math:`v_{\max} + \omega_{\max} r`, so walls up to that speed over :math:`\kappa_b` can bind."""
         if self.obstacle_near_distance is not None or not self.obstacle_rotation_aware:
             return self.near_distance
-        return (float(self.v_max) + float(self.u_max[8]) * float(footprint_radius)) / float(self.kappa)
+        return (float(self.v_max) + float(self.u_max[8]) * float(footprint_radius)) / float(self.kappa_body)
+
+    @property
+    def kappa_footprint(self) -> float:
+        """The gain of the footprint's rows: `kappa_body` when they are rotation-aware, else the paper's κ."""
+        return float(self.kappa_body if self.obstacle_rotation_aware else self.kappa)
 
     @property
     def is_paper_walls(self) -> bool:

@@ -233,8 +233,8 @@ class WholeBodyQP:
         )
         self.equalities = (TwistTrackingConstraint(),)
         self.inequalities = (BaseSpeedPolygon(p.v_max, p.speed_polygon_sides),
-                             ObstacleConstraint(p.kappa, p.obstacle_rotation_aware),
-                             CapsuleObstacleConstraint(p.kappa))
+                             ObstacleConstraint(p.kappa_footprint, p.obstacle_rotation_aware),
+                             CapsuleObstacleConstraint(p.kappa_body))
         self.bounds = (CommandLimits(p.u_min, p.u_max), SlackLimits(p.eps_max), ScaleLimits())
         # the terms by role, for the tick's in-place stacking (`_stack_tick`), which writes exactly
         # what `build` stacks from them; it is used while these tuples are the ones made here

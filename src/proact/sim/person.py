@@ -430,6 +430,11 @@ class Route:
         f = u - i
         return self._tx[i] + f * (self._tx[i + 1] - self._tx[i]), self._ty[i] + f * (self._ty[i + 1] - self._ty[i])
 
+    def beyond_end(self, x: float, y: float) -> float:
+        """How far ``(x, y)`` lies past the route's end along its end tangent, m (0 if not past it)."""
+        beyond = (x - self._x[-1]) * self._tx[-1] + (y - self._y[-1]) * self._ty[-1]
+        return beyond if beyond > 0.0 else 0.0
+
     def project(self, x: float, y: float, hint: int) -> tuple[float, int]:
         """Arc length of the closest route point to ``(x, y)``, searched locally from grid index `hint`.
 
@@ -683,6 +688,10 @@ class Person:
             # grip's place on the route, less the grip separation (the centre cuts the turns)
             front_x, front_y = cx + math.cos(yaw_o) * (ox + sep), cy + math.sin(yaw_o) * (ox + sep)
             s_front, self.s_hint = route.project(front_x, front_y, self.s_hint)
+            # the partner's grip passes the goal before the centre reaches it: measure it on past the
+            # route's end (the projection stops there, and the team then stopped short of the goal)
+            if s_front >= route.length - route.ds:
+                s_front += route.beyond_end(front_x, front_y)
             s_obs = s_front - 0.5 * sep if s_front > 0.5 * sep else 0.0
         else:
             s_obs, self.s_hint = route.project(cx, cy, self.s_hint)
