@@ -24,8 +24,14 @@ no negative stiffness, mass, delay ...). Every validation error names the file a
 e.g. ``my.yaml: population.arm_stiffness.min: must be > 0 (N/m), got -5``.
 
 Per-trial variation: `Cohort.trial_variant` multiplies each parameter by ``exp(cv * z)``
-(``z`` standard normal, truncated at +-2), then clips it to the population range, so a person
-varies a little from trial to trial but stays the same individual.
+(``z`` standard normal, truncated at +-2), symmetric around the individual's own value, so a
+person varies a little from trial to trial but stays the same individual. The variant stays
+inside the parameter's *variation range* (`Cohort.variation_range`): the population range,
+widened to hold the individual, widened by the reach ``exp(+-2 cv)`` and cut to the parameter's
+domain (`PARAM_SPECS`). Where that range leaves less room on one side than the reach, the
+variation is shrunk on both sides alike, so an individual at the population's edge still varies
+both ways by the same amount; only one at a hard domain bound (e.g. ``route_knowledge`` 1) does
+not vary.
 """
 
 from __future__ import annotations
@@ -160,8 +166,33 @@ class Cohort:
             out.append(Pair(pair_id, self.draw_person(rng, a_id, "leader"), self.draw_person(rng, b_id, "follower")))
         return out
 
+    def variation_range(self, name: str, base: float) -> tuple[float, float]:
+        """The range a trial variant of parameter `name` around an individual's `base` stays in.
+
+        The population range (widened to hold `base`: an explicit individual may sit outside the
+        population), widened by the variation's reach ``exp(+-cv * TRUNCATION)`` so an individual at
+        the population's edge varies both ways, and cut to the parameter's domain (`PARAM_SPECS`).
+        """
+        cv = self.trial_variation.get(name, self.trial_variation.get("default", 0.0))
+        reach = math.exp(cv * TRUNCATION)
+        dist = self.distributions.get(name)
+        lo, hi = (dist.low, dist.high) if dist is not None else (base, base)
+        lo, hi = min(lo, base) / reach, max(hi, base) * reach
+        _, spec_lo, spec_hi, _, _ = PARAM_SPECS[name]
+        lo = max(lo, spec_lo)
+        if spec_hi is not None:
+            hi = min(hi, spec_hi)
+        return lo, hi
+
     def trial_variant(self, params: PersonParams, rng: np.random.Generator) -> PersonParams:
-        """The person as it is in one trial: each parameter times ``exp(cv z)``, clipped to its range."""
+        """The person as it is in one trial: each parameter times ``exp(cv z)``, symmetric around it.
+
+        ``z`` is standard normal truncated at +-`TRUNCATION`. Where `variation_range` leaves less
+        room on one side than the reach ``cv * TRUNCATION`` (in log space), the variation is shrunk
+        by the same factor on both sides, so the variant's distribution stays symmetric (in log
+        space) around the individual and inside the range; nothing is clipped. One standard normal
+        is drawn per parameter with ``cv > 0`` and a non-zero value, in `PARAM_SPECS` order.
+        """
         values: dict[str, float] = {}
         for name in PARAM_SPECS:
             cv = self.trial_variation.get(name, self.trial_variation.get("default", 0.0))
@@ -169,14 +200,11 @@ class Cohort:
             if cv <= 0 or base == 0:
                 continue
             z = float(np.clip(rng.standard_normal(), -TRUNCATION, TRUNCATION))
-            x = base * math.exp(cv * z)
-            dist = self.distributions.get(name)
-            lo, hi = (dist.low, dist.high) if dist is not None else (-math.inf, math.inf)
-            lo, hi = min(lo, base), max(hi, base)  # an explicit individual may sit outside the population
-            spec_hi = PARAM_SPECS[name][2]
-            if spec_hi is not None:
-                hi = min(hi, spec_hi)
-            values[name] = min(max(x, lo), hi)
+            reach = cv * TRUNCATION  # the largest |log(x / base)|
+            lo, hi = self.variation_range(name, base)
+            room = min(math.log(base / lo) if lo > 0 else math.inf, math.log(hi / base) if hi >= base else 0.0)
+            scale = min(1.0, max(room, 0.0) / reach)
+            values[name] = base * math.exp(cv * z * scale)
         if values.get("preferred_speed", params.preferred_speed) > values.get("max_speed", params.max_speed):
             values["max_speed"] = values.get("preferred_speed", params.preferred_speed)
         delay = values.get("reaction_delay", params.reaction_delay)
