@@ -14,10 +14,33 @@ millimetres instead of metres  detected (rule below); ``units="auto"`` converts 
 non-unit quaternion            ``|‖q‖ − 1| <= quat_norm_tol``: normalised (warning when above
                                1e-6); beyond the tolerance (or ‖q‖ = 0): error naming the row
 quaternion sign flips          made continuous (q ≡ −q), counted in the log
+time steps in the wrong unit   median step > ``gap_threshold_s`` or < :data:`MIN_TIME_STEP_S`:
+                               one error naming the median step and the unit that fits
+                               (``--time-unit ms``), instead of a gap at every sample
 gap longer than threshold      ``on_gap="split"``: split into segments (warning);
                                ``on_gap="reject"``: error naming the rows and the gap
+jump (one implausible step)    a step faster than :data:`MAX_OBJECT_SPEED` over more than
+                               :data:`JUMP_MIN_STEP_M`, or turning faster than
+                               :data:`MAX_OBJECT_ANGULAR_SPEED` by more than
+                               :data:`JUMP_MIN_ANGLE_RAD`: ``on_jump="split"`` cuts the series
+                               there like a gap (warning naming the line and the value; pieces
+                               shorter than :data:`GLITCH_MAX_S` next to a jump are dropped as
+                               the glitch itself); ``on_jump="reject"``: error
+sustained implausible motion   speed over :data:`PLAUSIBILITY_WINDOW_S` above
+                               :data:`MAX_OBJECT_SPEED`, or acceleration between consecutive
+                               windows above :data:`MAX_OBJECT_ACCEL`: error naming the line and
+                               the value (wrong units, or a glitch the exporter interpolated)
 vertical range implausible     warning (a Y-up export read as Z-up)
 =============================  ==============================================================
+
+Plausibility limits (a person, or two, carrying a box, stretcher or container; see the
+constants): walking with a load is 0.5-1.5 m/s and even hurrying stays below ~3 m/s, so more
+than :data:`MAX_OBJECT_SPEED` = 5 m/s is not a carried object; sustained accelerations of a carried
+load stay well below 1 g (hand/trunk accelerations in walking are 1-5 m/s^2), so above
+:data:`MAX_OBJECT_ACCEL` = 10 m/s^2 over 0.1 s windows something else is measured. A single step is
+only called a jump when it is also longer than :data:`JUMP_MIN_STEP_M` (2 cm) or turns more than
+:data:`JUMP_MIN_ANGLE_RAD` (20 deg): far above motion-capture noise (< 1 mm, < 0.5 deg), so time
+stamp jitter on a short step (two messages 1 ms apart) is never mistaken for a jump.
 
 Millimetre rule (positions in the source's length unit): the data is taken to be in mm when
 the median distance from the origin exceeds :data:`MM_MEDIAN_NORM` (50, i.e. 50 m if it were
@@ -43,7 +66,16 @@ from proact.data.trial import COLUMNS, Trial
 from proact.geometry.lie import quat_make_continuous
 
 __all__ = [
+    "GLITCH_MAX_S",
     "IMPORT_META_DEFAULTS",
+    "JUMP_MIN_ANGLE_RAD",
+    "JUMP_MIN_STEP_M",
+    "MAX_OBJECT_ACCEL",
+    "MAX_OBJECT_ANGULAR_SPEED",
+    "MAX_OBJECT_SPEED",
+    "MIN_TIME_STEP_S",
+    "PLAUSIBILITY_WINDOW_S",
+    "TIME_UNITS",
     "MM_MEDIAN_NORM",
     "MM_MEDIAN_SPEED",
     "CleanOptions",
@@ -66,15 +98,64 @@ QUAT_SILENT_TOL = 1e-6
 #: Vertical-axis plausibility: warn when the z range exceeds this (m) and twice the horizontal range.
 UP_AXIS_MIN_RANGE = 1.0
 
+#: Seconds per unit of a time column (``--time-unit``).
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+#: A median time step below this (s; 10 kHz) is no motion-capture rate: the time unit is wrong.
+MIN_TIME_STEP_S = 1e-4
+
+# Plausibility of a carried object's motion (module docstring).
+#: m/s. Two people carrying a load walk at 0.5-1.5 m/s and hurry at < 3 m/s; 5 m/s leaves margin.
+MAX_OBJECT_SPEED = 5.0
+#: rad/s. Turning a stretcher at a corner is < 1 rad/s, flipping a box by hand a few rad/s;
+#: 10 rad/s (1.6 turns per second) is beyond any carried object.
+MAX_OBJECT_ANGULAR_SPEED = 10.0
+#: m/s^2, sustained (between consecutive :data:`PLAUSIBILITY_WINDOW_S` windows): ~1 g, while a
+#: carried load's accelerations in walking are 1-5 m/s^2.
+MAX_OBJECT_ACCEL = 10.0
+#: s. Speeds and accelerations are judged over windows this long, so mocap noise (which grows
+#: as 1/dt and 1/dt^2 per sample) does not count as motion.
+PLAUSIBILITY_WINDOW_S = 0.1
+#: m. A single step shorter than this is never a jump (mocap noise < 1 mm; time-stamp jitter).
+JUMP_MIN_STEP_M = 0.02
+#: rad (20 deg). A single step turning less than this is never a jump.
+JUMP_MIN_ANGLE_RAD = float(np.deg2rad(20.0))
+#: s. A piece of the series this short next to a jump is the glitch itself (a swapped marker
+#: set held for a few frames) and is dropped with the warning.
+GLITCH_MAX_S = 0.25
+
 Segment = tuple[np.ndarray, np.ndarray]
 
 
 class DataWarning(UserWarning):
-    """Something in imported data was repaired (units, quaternion norms, gaps split)."""
+    """Something in imported data was repaired (units, quaternion norms, gaps or jumps split).
+
+    ``source`` (file, file:topic) and ``line`` (``"line 12"``, ``"message 3"``, or None for the
+    whole input) say where; ``str(w)`` is the one-line message ``"SOURCE: LINE: what was done"``.
+    """
+
+    def __init__(self, message: str, source: str | None = None, line: str | None = None) -> None:
+        super().__init__(message)
+        self.source = source
+        self.line = line
 
 
-def _warn(msg: str) -> None:
-    warnings.warn(msg, DataWarning, stacklevel=3)
+def data_warning(source: str, what: str, line: str | None = None, *, stacklevel: int = 3) -> None:
+    """Emit a :class:`DataWarning` ``"source: line: what"`` (one line)."""
+    text = f"{source}: {line}: {what}" if line else f"{source}: {what}"
+    warnings.warn(DataWarning(" ".join(text.split()), source, line), stacklevel=stacklevel)
+
+
+def _warn(msg: str, source: str | None = None, line: str | None = None) -> None:
+    warnings.warn(DataWarning(" ".join(msg.split()), source, line), stacklevel=3)
+
+
+def suggest_time_unit(median_step: float, unit: str = "s") -> str | None:
+    """The unit of :data:`TIME_UNITS` under which a median time step of ``median_step`` (in the
+    column's own numbers, read as ``unit``) is a motion-capture rate (10 Hz to 10 kHz), if another
+    unit than ``unit`` is the only one that fits."""
+    raw = median_step / TIME_UNITS[unit]
+    fits = [u for u, scale in TIME_UNITS.items() if MIN_TIME_STEP_S <= raw * scale <= 0.1]
+    return fits[0] if len(fits) == 1 and fits[0] != unit else None
 
 
 def estimate_rate_hz(t: np.ndarray) -> float:
@@ -139,9 +220,11 @@ def validate_and_clean(
     on_gap: Literal["split", "reject"] = "split",
     quat_norm_tol: float = 0.05,
     units: Literal["auto", "m", "mm"] = "auto",
+    on_jump: Literal["split", "reject"] = "split",
     row_labels: Sequence[str] | None = None,
     columns: Sequence[str] | None = None,
     min_samples: int = 2,
+    time_unit: str | None = None,
 ) -> list[Segment]:
     """Check and repair one pose time series; return its segments ``[(t, pose7), ...]``.
 
@@ -153,9 +236,12 @@ def validate_and_clean(
         on_gap: ``"split"`` the series at gaps, or ``"reject"`` it.
         quat_norm_tol: largest ``|‖q‖ − 1|`` that is normalised instead of rejected.
         units: ``"auto"`` (detect mm), ``"m"`` (reject what looks like mm) or ``"mm"``.
+        on_jump: ``"split"`` the series at implausible single steps (jumps), or ``"reject"`` it.
         row_labels: how row i is named in messages (e.g. ``"line 12"``); default ``"row i"``.
         columns: source names of the 8 columns (t, x, y, z, qx, qy, qz, qw) for messages.
         min_samples: segments with fewer samples (after splitting) are dropped with a warning.
+        time_unit: the unit the caller read the time column in (``--time-unit``), if it had a
+            choice: a time-unit error then names the option that fixes it.
 
     Returns: segments in time order, each with t strictly increasing, positions in m, unit and
     sign-continuous quaternions. Raises ValueError if nothing usable remains.
@@ -166,6 +252,8 @@ def validate_and_clean(
         raise ValueError(f"{src}: columns must name 8 columns (t and the 7 pose values), got {cols}")
     if on_gap not in ("split", "reject"):
         raise ValueError(f"on_gap must be 'split' or 'reject', got {on_gap!r}")
+    if on_jump not in ("split", "reject"):
+        raise ValueError(f"on_jump must be 'split' or 'reject', got {on_jump!r}")
     if units not in ("auto", "m", "mm"):
         raise ValueError(f"units must be 'auto', 'm' or 'mm', got {units!r}")
     if not (gap_threshold_s > 0 and quat_norm_tol >= 0):
@@ -197,12 +285,15 @@ def validate_and_clean(
             f"at {_label(row_labels, k - 1)}); {int(np.sum(dt <= 0))} non-increasing step(s) in total"
         )
 
+    if dt.size:
+        _check_time_steps(src, cols[0], dt, gap_threshold_s, time_unit, row_labels)
+
     mm, median_norm, median_speed = looks_like_millimetres(t, pose7[:, :3])
     evidence = f"median |p| = {median_norm:.3g}, median speed = {median_speed:.3g} per s"
     if units == "mm":
         pose7[:, :3] /= 1000.0
     elif mm and units == "auto":
-        _warn(f"{src}: positions look like millimetres ({evidence}); converted to metres")
+        _warn(f"{src}: positions look like millimetres ({evidence}); converted to metres (--units m refuses, --units mm states it)", src)
         pose7[:, :3] /= 1000.0
     elif mm:
         raise ValueError(
@@ -217,7 +308,8 @@ def validate_and_clean(
     if z_range > UP_AXIS_MIN_RANGE and z_range > 2.0 * xy_range:
         _warn(
             f"{src}: the object moves {z_range:.2f} m vertically but only {xy_range:.2f} m "
-            "horizontally: is the up axis wrong (a Y-up export read as Z-up)?"
+            "horizontally: is the up axis wrong (a Y-up export read as Z-up; --up-axis y)? kept as read",
+            src,
         )
 
     norms = np.linalg.norm(pose7[:, 3:], axis=1)
@@ -232,8 +324,9 @@ def validate_and_clean(
     if np.any(dev > QUAT_SILENT_TOL):
         k = int(np.argmax(dev))
         _warn(
-            f"{src}: {int(np.sum(dev > QUAT_SILENT_TOL))} quaternion(s) not unit (largest deviation "
-            f"{dev[k]:.3g} at {_label(row_labels, k)}); normalised"
+            f"{src}: {_label(row_labels, k)}: {int(np.sum(dev > QUAT_SILENT_TOL))} quaternion(s) not unit "
+            f"(largest deviation {dev[k]:.3g} here); normalised",
+            src, _label(row_labels, k),
         )
     pose7[:, 3:] /= norms[:, None]
 
@@ -245,18 +338,47 @@ def validate_and_clean(
             f"{_label(row_labels, k)} (threshold {gap_threshold_s} s); {gaps.size} gap(s) in total "
             "(on_gap='split' / --on-gap split splits the trial instead)"
         )
-    bounds = np.concatenate([[0], gaps + 1, [t.shape[0]]])
     if gaps.size:
+        k = int(gaps[0])
         _warn(
-            f"{src}: {gaps.size} gap(s) longer than {gap_threshold_s} s (longest {dt[gaps].max():.3f} s); "
-            f"split into {gaps.size + 1} segments"
+            f"{src}: {_label(row_labels, k + 1)}: {gaps.size} gap(s) longer than {gap_threshold_s} s "
+            f"(first {dt[k]:.3f} s after {_label(row_labels, k)}, longest {dt[gaps].max():.3f} s); "
+            f"split into {gaps.size + 1} segments",
+            src, _label(row_labels, k + 1),
         )
 
+    jumps = _find_jumps(pose7, dt, gap_threshold_s)
+    _check_jump_runs(src, jumps, cols, row_labels)
+    if jumps:
+        k, (what, rate) = jumps[0]
+        jumped = f"{what} after {_label(row_labels, k)} ({rate})"
+        if on_jump == "reject":
+            raise ValueError(
+                f"{src}: {_label(row_labels, k + 1)}, columns {cols[1]!r}..{cols[7]!r}: {jumped}: a marker "
+                f"swap or tracking glitch?; {len(jumps)} jump(s) in total (on_jump='split' / "
+                "--on-jump split cuts the trial there instead)"
+            )
+        _warn(
+            f"{src}: {_label(row_labels, k + 1)}: {jumped}, a marker swap or tracking glitch?; "
+            f"{len(jumps)} jump(s) in total, the trial is split at each like at a gap",
+            src, _label(row_labels, k + 1),
+        )
+    jump_steps = {k for k, _ in jumps}
+    cuts = sorted(set(int(g) for g in gaps) | jump_steps)
+    bounds = np.concatenate([[0], np.asarray(cuts, dtype=int) + 1, [t.shape[0]]]).astype(int)
+
     segments: list[Segment] = []
+    dropped: list[tuple[int, int, str]] = []
     for a, b in zip(bounds[:-1], bounds[1:]):
+        a, b = int(a), int(b)
+        next_to_jump = (a - 1) in jump_steps or (b - 1) in jump_steps
         if b - a < min_samples:
-            _warn(f"{src}: dropped a segment of {b - a} sample(s) at {_label(row_labels, int(a))} (< {min_samples})")
+            dropped.append((a, b - a, f"fewer than {min_samples} samples"))
             continue
+        if next_to_jump and t[b - 1] - t[a] < GLITCH_MAX_S:
+            dropped.append((a, b - a, f"shorter than {GLITCH_MAX_S} s next to a jump"))
+            continue
+        _check_sustained(src, t[a:b], pose7[a:b, :3], cols, row_labels, a)
         q_seg = pose7[a:b, 3:]
         flips = int(np.sum(np.sum(q_seg[1:] * q_seg[:-1], axis=1) < 0))
         if flips:
@@ -264,9 +386,143 @@ def validate_and_clean(
         seg = pose7[a:b].copy()
         seg[:, 3:] = quat_make_continuous(q_seg)
         segments.append((t[a:b].copy(), seg))
+    if dropped:
+        a, n, why = dropped[0]
+        _warn(
+            f"{src}: {_label(row_labels, a)}: dropped {len(dropped)} piece(s) ({sum(d[1] for d in dropped)} "
+            f"sample(s)) between gaps/jumps; the first ({n} sample(s)) is {why}",
+            src, _label(row_labels, a),
+        )
     if not segments:
-        raise ValueError(f"{src}: no segment with at least {min_samples} samples remains")
+        raise ValueError(
+            f"{src}: no segment with at least {min_samples} samples remains after splitting at "
+            f"{gaps.size} gap(s) and {len(jumps)} jump(s)"
+        )
     return segments
+
+
+def _check_time_steps(
+    src: str, col: str, dt: np.ndarray, gap_threshold_s: float, time_unit: str | None,
+    row_labels: Sequence[str] | None,
+) -> None:
+    """One clear error when the time column's unit is wrong (every step a gap, or > 10 kHz)."""
+    median = float(np.median(dt))
+    if MIN_TIME_STEP_S <= median <= gap_threshold_s:
+        return
+    k = int(np.argmin(np.abs(dt - median)))
+    unit = time_unit if time_unit in TIME_UNITS else "s"
+    guess = suggest_time_unit(median, unit)
+    if guess is not None:
+        names = {"s": "seconds", "ms": "milliseconds", "us": "microseconds", "ns": "nanoseconds"}
+        fix = (
+            f"the column looks like {names[guess]}: pass --time-unit {guess}"
+            + (f" (time_unit={guess!r})" if time_unit is not None else "")
+        )
+    elif median > gap_threshold_s:
+        fix = f"is the time column in another unit, or is the gap threshold (--gap-threshold, now {gap_threshold_s} s) too small?"
+    else:
+        fix = "is the time column in another unit?"
+    what = (
+        f"every step would be a gap (threshold {gap_threshold_s} s)" if median > gap_threshold_s
+        else f"that is faster than {1 / MIN_TIME_STEP_S:g} Hz, no motion-capture rate"
+    )
+    raise ValueError(
+        f"{src}: column {col!r}: median time step {median:.6g} s (e.g. {_label(row_labels, k + 1)} after "
+        f"{_label(row_labels, k)}): {what}; {fix}"
+    )
+
+
+def _find_jumps(pose7: np.ndarray, dt: np.ndarray, gap_threshold_s: float) -> list[tuple[int, tuple[str, str]]]:
+    """(step index k: sample k -> k+1, description) of every implausible single step."""
+    if dt.size == 0:
+        return []
+    step = np.linalg.norm(np.diff(pose7[:, :3], axis=0), axis=1)
+    speed = step / dt
+    dots = np.clip(np.abs(np.sum(pose7[1:, 3:] * pose7[:-1, 3:], axis=1)), 0.0, 1.0)
+    angle = 2.0 * np.arccos(dots)
+    rate = angle / dt
+    lin = (step > JUMP_MIN_STEP_M) & (speed > MAX_OBJECT_SPEED)
+    ang = (angle > JUMP_MIN_ANGLE_RAD) & (rate > MAX_OBJECT_ANGULAR_SPEED)
+    out = []
+    for k in np.flatnonzero((lin | ang) & (dt <= gap_threshold_s)):
+        k = int(k)
+        if lin[k]:
+            what = (f"position jump of {step[k]:.3g} m in {dt[k]:.3g} s", f"{speed[k]:.3g} m/s; a carried "
+                    f"object stays below {MAX_OBJECT_SPEED:g} m/s")
+        else:
+            what = (f"orientation jump of {np.rad2deg(angle[k]):.3g} deg in {dt[k]:.3g} s", f"{rate[k]:.3g} rad/s; "
+                    f"a carried object stays below {MAX_OBJECT_ANGULAR_SPEED:g} rad/s")
+        out.append((k, what))
+    return out
+
+
+#: More consecutive implausible steps than this are fast motion, not a glitch (a one-frame glitch
+#: is two: out and back).
+MAX_JUMP_RUN = 3
+
+
+def _check_jump_runs(
+    src: str, jumps: list[tuple[int, tuple[str, str]]], cols: Sequence[str], row_labels: Sequence[str] | None,
+) -> None:
+    """Error when the 'jumps' are a run of consecutive steps (the whole motion is too fast)."""
+    ks = [k for k, _ in jumps]
+    run_start, run = 0, 1
+    for n in range(1, len(ks) + 1):
+        if n < len(ks) and ks[n] == ks[n - 1] + 1:
+            run += 1
+            continue
+        if run > MAX_JUMP_RUN:
+            k0, k1 = ks[run_start], ks[n - 1]
+            raise ValueError(
+                f"{src}: {_label(row_labels, k0)} to {_label(row_labels, k1 + 1)}, columns {cols[1]!r}..{cols[7]!r}: "
+                f"{run} consecutive implausible steps (first: {jumps[run_start][1][0]}, {jumps[run_start][1][1]}): "
+                "sustained motion no carried object makes; wrong units (--units, --time-unit)?"
+            )
+        run_start, run = n, 1
+
+
+def _check_sustained(
+    src: str, t: np.ndarray, p: np.ndarray, cols: Sequence[str], row_labels: Sequence[str] | None, offset: int,
+) -> None:
+    """Error when speed over :data:`PLAUSIBILITY_WINDOW_S` or the acceleration between
+    consecutive windows exceeds the carried-object limits (names the line and the value)."""
+    n = t.shape[0]
+    j = np.searchsorted(t, t + PLAUSIBILITY_WINDOW_S * (1 - 1e-9))
+    i = np.flatnonzero(j < n)
+    if i.size == 0:
+        return
+    j = j[i]
+    span = t[j] - t[i]
+    v = (p[j] - p[i]) / span[:, None]
+    speed = np.linalg.norm(v, axis=1)
+    where_cols = f"columns {cols[1]!r}..{cols[3]!r}"
+    hint = ("wrong units (--units, --time-unit), or a glitch the exporter interpolated over several "
+            "samples: cut it out of the recording")
+    if np.any(speed > MAX_OBJECT_SPEED):
+        m = int(np.argmax(speed))
+        a, b = offset + int(i[m]), offset + int(j[m])
+        raise ValueError(
+            f"{src}: {_label(row_labels, a)} to {_label(row_labels, b)}, {where_cols}: the object moves "
+            f"{np.linalg.norm(p[j[m]] - p[i[m]]):.3g} m in {span[m]:.3g} s ({speed[m]:.3g} m/s; a carried object "
+            f"stays below {MAX_OBJECT_SPEED:g} m/s); {hint}"
+        )
+    # window m ends where window k starts: k = index of i == j[m]
+    pos = {int(x): c for c, x in enumerate(i)}
+    pairs = [(m, pos[int(e)]) for m, e in enumerate(j) if int(e) in pos]
+    if not pairs:
+        return
+    m_idx = np.array([a for a, _ in pairs])
+    k_idx = np.array([b for _, b in pairs])
+    mid = 0.5 * (t[i] + t[j])
+    acc = np.linalg.norm(v[k_idx] - v[m_idx], axis=1) / (mid[k_idx] - mid[m_idx])
+    if np.any(acc > MAX_OBJECT_ACCEL):
+        c = int(np.argmax(acc))
+        a, b = offset + int(i[m_idx[c]]), offset + int(j[k_idx[c]])
+        raise ValueError(
+            f"{src}: {_label(row_labels, a)} to {_label(row_labels, b)}, {where_cols}: acceleration "
+            f"{acc[c]:.3g} m/s^2 over {PLAUSIBILITY_WINDOW_S:g} s windows (speed {speed[m_idx[c]]:.3g} -> "
+            f"{speed[k_idx[c]]:.3g} m/s; a carried object stays below {MAX_OBJECT_ACCEL:g} m/s^2); {hint}"
+        )
 
 
 @dataclass(frozen=True)
@@ -277,6 +533,7 @@ class CleanOptions:
     on_gap: Literal["split", "reject"] = "split"
     quat_norm_tol: float = 0.05
     units: Literal["auto", "m", "mm"] = "auto"
+    on_jump: Literal["split", "reject"] = "split"
 
     def kwargs(self) -> dict[str, Any]:
         return asdict(self)

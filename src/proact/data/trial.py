@@ -422,9 +422,13 @@ def open_dataset(directory: str | Path) -> Dataset:
     info_path = root / "dataset.json"
     if not info_path.is_file():
         raise FileNotFoundError(f"{root}: not a proact dataset (no dataset.json)")
+    from proact.config_files import DuplicateKeyError, loads_json_strict
+
     try:
-        info = json.loads(info_path.read_text())
-    except json.JSONDecodeError as exc:
+        info = loads_json_strict(info_path.read_text(encoding="utf-8"))
+    except DuplicateKeyError as exc:
+        raise ValueError(f"{info_path}: {exc}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{info_path}: invalid JSON: {exc}") from None
     if not isinstance(info, dict) or info.get("format") != DATASET_FORMAT:
         raise ValueError(f"{info_path}: 'format' must be {DATASET_FORMAT!r}")

@@ -27,20 +27,28 @@ to PROACT's z-up world (:func:`proact.data.checks.to_z_up`).
 from __future__ import annotations
 
 import csv
-import warnings
+import dataclasses
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from proact.data.checks import CleanOptions, DataWarning, segments_to_trials, to_z_up, validate_and_clean
+from proact.data.checks import (
+    TIME_UNITS,
+    CleanOptions,
+    data_warning,
+    segments_to_trials,
+    to_z_up,
+    validate_and_clean,
+)
 from proact.data.trial import COLUMNS, Trial
 
-__all__ = ["TIME_UNITS", "import_csv", "import_motive_csv", "is_motive_csv"]
+__all__ = ["DELIMITERS", "TIME_UNITS", "import_csv", "import_motive_csv", "is_motive_csv"]
 
-#: Seconds per unit of the time column.
-TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+#: Field separators tried when the header does not split into the expected columns, and how
+#: ``--delimiter`` spells them.
+DELIMITERS = {",": "','", ";": "';'", "\t": "tab", "|": "'|'", " ": "' '"}
 
 #: Metres per Motive "Length Units".
 _MOTIVE_UNITS = {"meters": 1.0, "centimeters": 1e-2, "millimeters": 1e-3}
@@ -75,8 +83,39 @@ def _parse_numbers(
             try:
                 out[i, j] = float(cell)
             except ValueError:
-                raise ValueError(f"{path}: line {lines[i]}, column {names[j]!r}: {cell!r} is not a number") from None
+                hint = ""
+                if "," in cell and _is_number(cell.replace(",", ".", 1)):
+                    hint = "; decimal commas are not read: export with '.' as the decimal separator"
+                raise ValueError(
+                    f"{path}: line {lines[i]}, column {names[j]!r}: {cell!r} is not a number{hint}"
+                ) from None
     return out, empty
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _delimiter_hint(path: Path, names: Sequence[str], delimiter: str) -> str:
+    """``"; the file looks ';'-separated: pass --delimiter ';'"`` when the first line splits
+    into the expected columns with another separator, else ``""``."""
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as fh:
+            first = fh.readline()
+    except (OSError, UnicodeDecodeError):
+        return ""
+    for cand, spelled in DELIMITERS.items():
+        if cand == delimiter or cand not in first:
+            continue
+        cells = [c.strip().strip('"') for c in (first.split() if cand == " " else first.rstrip("\r\n").split(cand))]
+        if all(n in cells for n in names):
+            return (f"; the file looks {spelled}-separated: pass --delimiter {spelled}"
+                    f" (delimiter={cand!r})")
+    return ""
 
 
 def _missing_cells_error(path: Path, empty: np.ndarray, names: Sequence[str], lines: Sequence[int]) -> None:
@@ -121,6 +160,8 @@ def import_csv(
         raise ValueError(f"{path}: mapping has unknown field(s) {unknown}; fields are {list(COLUMNS)}")
     if time_unit not in TIME_UNITS:
         raise ValueError(f"time_unit must be one of {list(TIME_UNITS)}, got {time_unit!r}")
+    if len(delimiter) != 1:
+        raise ValueError(f"delimiter must be one character, got {delimiter!r}")
     names = [dict(mapping or {}).get(f, f) for f in COLUMNS]
     rows = _read_rows(path, delimiter)
     if not rows:
@@ -128,7 +169,11 @@ def import_csv(
     header = [h.strip() for h in rows[0]]
     missing = [n for n in names if n not in header]
     if missing:
-        raise ValueError(f"{path}: missing column(s) {missing}; the header has {header}")
+        shown = header if len(header) <= 12 else [*header[:12], "..."]
+        raise ValueError(
+            f"{path}: missing column(s) {missing} in the header (line 1), which has {shown}"
+            + (_delimiter_hint(path, names, delimiter) or " (map names with --columns FIELD=COLUMN,...)")
+        )
     dupes = sorted({n for n in names if header.count(n) > 1})
     if dupes:
         raise ValueError(f"{path}: column name(s) {dupes} appear more than once in the header")
@@ -143,7 +188,8 @@ def import_csv(
     pose7 = to_z_up(data[:, 1:], up_axis)
     opts = clean or CleanOptions()
     segments = validate_and_clean(
-        t, pose7, str(path), row_labels=[f"line {ln}" for ln in lines], columns=names, **opts.kwargs()
+        t, pose7, str(path), row_labels=[f"line {ln}" for ln in lines], columns=names, time_unit=time_unit,
+        **opts.kwargs(),
     )
     return segments_to_trials(segments, trial_id or path.stem, f"csv:{path.name}", meta)
 
@@ -258,10 +304,12 @@ def import_motive_csv(
     # Untracked frames: every pose cell empty. Drop them; the gap check handles the hole.
     untracked = np.all(empty[:, 1:], axis=1) & ~empty[:, 0]
     if untracked.any():
-        warnings.warn(
-            f"{path}: rigid body {rigid_body!r} untracked in {int(untracked.sum())} of {len(lines)} frames; dropped",
-            DataWarning,
-            stacklevel=2,
+        first = lines[int(np.argmax(untracked))]
+        data_warning(
+            str(path),
+            f"rigid body {rigid_body!r} untracked in {int(untracked.sum())} of {len(lines)} frames "
+            f"(first at line {first}); dropped",
+            f"line {first}",
         )
         keep = ~untracked
         data, empty, lines = data[keep], empty[keep], [ln for ln, k in zip(lines, keep) if k]
@@ -278,7 +326,7 @@ def import_motive_csv(
         if scale is None:
             raise ValueError(f"{path}: unknown Length Units {unit_name!r} (expected one of {list(_MOTIVE_UNITS)})")
         pose7[:, :3] *= scale
-        opts = CleanOptions(opts.gap_threshold_s, opts.on_gap, opts.quat_norm_tol, "m")
+        opts = dataclasses.replace(opts, units="m")
     pose7 = to_z_up(pose7, up_axis)
     segments = validate_and_clean(
         t, pose7, str(path), row_labels=[f"line {ln}" for ln in lines], columns=col_names, **opts.kwargs()

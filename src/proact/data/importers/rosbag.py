@@ -19,14 +19,13 @@ Time stamps are the message header stamps (the capture time). Where every header
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from proact.data.checks import CleanOptions, DataWarning, segments_to_trials, validate_and_clean
+from proact.data.checks import CleanOptions, data_warning, segments_to_trials, validate_and_clean
 from proact.data.trial import Trial
 
 __all__ = ["POSE_STAMPED", "TF_MESSAGE", "TRANSFORM_STAMPED", "import_rosbag", "is_rosbag"]
@@ -126,7 +125,7 @@ def import_rosbag(
     if time_source == "bag":
         t = bag_t
     elif np.all(header_t == 0.0):
-        warnings.warn(f"{where}: every header stamp is zero; using the bag's receive times", DataWarning, stacklevel=2)
+        data_warning(where, "every header stamp is zero; using the bag's receive times (--time-source bag)")
         t = bag_t
     else:
         t = header_t
