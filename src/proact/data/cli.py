@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,15 @@ def _parse_mapping(text: str | None) -> dict[str, str] | None:
             raise ValueError(f"--columns: expected FIELD=COLUMN items separated by ',', got {item!r}")
         key, value = item.split("=", 1)
         out[key.strip()] = value.strip()
+    return out
+
+
+def _parse_delimiter(text: str) -> str:
+    """``--delimiter``: one character, or ``tab`` / ``\\t`` / ``space``."""
+    named = {"tab": "\t", "\\t": "\t", "space": " ", "comma": ",", "semicolon": ";"}
+    out = named.get(text.lower(), text) if text else ","
+    if len(out) != 1:
+        raise ValueError(f"--delimiter: expected one character (or tab, space), got {text!r}")
     return out
 
 
@@ -59,7 +67,7 @@ def _read_source(path: Path, fmt: str, args: argparse.Namespace, meta: dict[str,
     from proact.data.checks import CleanOptions
     from proact.data.importers import import_csv, import_dataset, import_motive_csv, import_rosbag
 
-    clean = CleanOptions(args.gap_threshold, args.on_gap, args.quat_tol, args.units)
+    clean = CleanOptions(args.gap_threshold, args.on_gap, args.quat_tol, args.units, args.on_jump)
     if fmt == "dataset":
         trials = import_dataset(path)
         for tr in trials:
@@ -67,7 +75,8 @@ def _read_source(path: Path, fmt: str, args: argparse.Namespace, meta: dict[str,
         return trials
     if fmt == "csv":
         return import_csv(path, _parse_mapping(args.columns), time_unit=args.time_unit,
-                          up_axis=args.up_axis or "z", clean=clean, meta=meta)
+                          up_axis=args.up_axis or "z", delimiter=_parse_delimiter(args.delimiter),
+                          clean=clean, meta=meta)
     if fmt == "motive":
         return import_motive_csv(path, args.rigid_body, up_axis=args.up_axis or "y", clean=clean, meta=meta)
     if fmt == "rosbag":
@@ -83,7 +92,7 @@ def _write_layouts(out: Path, trials: list[Any], sources: list[tuple[Path, str]]
     else a room without walls around the demonstrations (1 m margin)."""
     import numpy as np
 
-    from proact.data.checks import DataWarning
+    from proact.data.checks import data_warning
     from proact.data.preprocess import reference_path_from_trials
     from proact.geometry.polyline import arc_length, heading_at
     from proact.workspace import Pose2D, Workspace, builtin_workspace, list_builtin_workspaces, load_workspace, save_workspace
@@ -115,8 +124,9 @@ def _write_layouts(out: Path, trials: list[Any], sources: list[tuple[Path, str]]
         try:
             ws = ws.with_reference_path(path)
         except ValueError as exc:
-            warnings.warn(f"layout {name!r}: average demonstrated path rejected by the workspace ({exc}); "
-                          "layout written without it", DataWarning, stacklevel=2)
+            data_warning(str(out / "layouts" / f"{name}.yaml"),
+                         f"layout {name!r}: average demonstrated path rejected by the workspace ({exc}); "
+                         "layout written without it")
             ws = ws.with_reference_path(None)
         save_workspace(ws, out / "layouts" / f"{name}.yaml")
         written.append(name)
@@ -193,13 +203,22 @@ def add_import(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument("--object", help="carried object, e.g. stretcher, container")
     g.add_argument("--split", choices=["train", "test"])
     g = p.add_argument_group("checks")
-    g.add_argument("--on-gap", default="split", choices=["split", "reject"], help="what to do at a gap in the time stamps")
+    g.add_argument("--on-gap", default="split", choices=["split", "reject"],
+                   help="at a gap in the time stamps: split the trial there (warning) or reject the file (default: split)")
+    g.add_argument("--on-jump", default="split", choices=["split", "reject"],
+                   help="at a jump (one step faster than 5 m/s over > 2 cm, or 10 rad/s over > 20 deg: a marker swap "
+                        "or tracking glitch): split there like at a gap, dropping the glitch (warning), or reject "
+                        "the file (default: split). Sustained implausible motion is always rejected")
     g.add_argument("--gap-threshold", type=float, default=0.1, metavar="S", help="a time step longer than this is a gap (s)")
     g.add_argument("--units", default="auto", choices=["auto", "m", "mm"], help="position unit (auto: detect millimetres)")
     g.add_argument("--quat-tol", type=float, default=0.05, metavar="TOL", help="largest |‖q‖-1| that is normalised, not rejected")
     g = p.add_argument_group("CSV")
     g.add_argument("--columns", metavar="MAP", help="column mapping, e.g. t=time,x=px,y=py,z=pz,qx=qx,qy=qy,qz=qz,qw=qw")
-    g.add_argument("--time-unit", default="s", choices=["s", "ms", "us", "ns"])
+    g.add_argument("--time-unit", default="s", choices=["s", "ms", "us", "ns"],
+                   help="unit of the CSV time column (default: s); a wrong unit is reported with the one that fits")
+    g.add_argument("--delimiter", default=",", metavar="CHAR",
+                   help="CSV field separator: one character, or 'tab' (default: ','); a header that splits with "
+                        "another separator is reported with the option to pass")
     g.add_argument("--rigid-body", metavar="NAME", help="Motive rigid body name")
     g.add_argument("--up-axis", choices=["y", "z"], help="source up axis (default: z for CSV, y for Motive)")
     g = p.add_argument_group("ROS 2 bags")
