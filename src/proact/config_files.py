@@ -86,5 +86,12 @@ def read_mapping_file(path: str | Path, kind: str) -> Any:
         return loads_yaml_strict(text)  # YAML is a superset of JSON, so other suffixes parse either
     except DuplicateKeyError as exc:
         raise ValueError(f"{path}: {kind}: {exc}") from None
-    except (yaml.YAMLError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not valid YAML/JSON, cannot parse: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: line {exc.lineno}, column {exc.colno}: not valid JSON, cannot parse: {exc.msg}") from None
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        what = "; ".join(x for x in (exc.context, exc.problem) if x)
+        raise ValueError(f"{path}: {where}not valid YAML/JSON, cannot parse: {what}") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML/JSON, cannot parse: {' '.join(str(exc).split())}") from None

@@ -376,7 +376,7 @@ def validate_and_clean(
             dropped.append((a, b - a, f"fewer than {min_samples} samples"))
             continue
         if next_to_jump and t[b - 1] - t[a] < GLITCH_MAX_S:
-            dropped.append((a, b - a, f"shorter than {GLITCH_MAX_S} s next to a jump"))
+            dropped.append((a, b - a, f"shorter than {GLITCH_MAX_S} s next to a jump: the glitch itself"))
             continue
         _check_sustained(src, t[a:b], pose7[a:b, :3], cols, row_labels, a)
         q_seg = pose7[a:b, 3:]
@@ -389,8 +389,8 @@ def validate_and_clean(
     if dropped:
         a, n, why = dropped[0]
         _warn(
-            f"{src}: {_label(row_labels, a)}: dropped {len(dropped)} piece(s) ({sum(d[1] for d in dropped)} "
-            f"sample(s)) between gaps/jumps; the first ({n} sample(s)) is {why}",
+            f"{src}: {_label(row_labels, a)}: dropped {len(dropped)} piece(s) between gaps/jumps "
+            f"({sum(d[1] for d in dropped)} sample(s) in all); the first, {n} sample(s) from here, is {why}",
             src, _label(row_labels, a),
         )
     if not segments:
