@@ -1,0 +1,3 @@
+users: 2
+seed: 3
+users: 4

@@ -1,0 +1,2 @@
+name: broken
+boundary: [1, 2
