@@ -150,11 +150,11 @@ def _warn(msg: str, source: str | None = None, line: str | None = None) -> None:
 
 
 def suggest_time_unit(median_step: float, unit: str = "s") -> str | None:
-    """The unit of :data:`TIME_UNITS` under which a median time step of ``median_step`` (in the
-    column's own numbers, read as ``unit``) is a motion-capture rate (10 Hz to 10 kHz), if another
-    unit than ``unit`` is the only one that fits."""
+    """The unit of :data:`TIME_UNITS` under which a median time step of ``median_step`` s (the
+    column read as ``unit``) is a usual motion-capture rate (20 Hz to 1 kHz), if another unit than
+    ``unit`` is the only one that fits."""
     raw = median_step / TIME_UNITS[unit]
-    fits = [u for u, scale in TIME_UNITS.items() if MIN_TIME_STEP_S <= raw * scale <= 0.1]
+    fits = [u for u, scale in TIME_UNITS.items() if 1e-3 * (1 - 1e-9) <= raw * scale <= 0.05 * (1 + 1e-9)]
     return fits[0] if len(fits) == 1 and fits[0] != unit else None
 
 
