@@ -21,9 +21,11 @@ nominal posture `RobotModel.q_arm_nominal`, and the base pose is solved from the
 in the base frame: :math:`T_{world,base} = T_{world,ee}\,T_{base,ee}^{-1}`, projected on the floor
 plane. So the robot can hold it there, the object is carried at the robot's nominal ee height
 (0.95 m; ``carry_height``) rather than the preset's 0.75 m: the person adapts to the robot. If the
-robot's footprint, the object or the person would then touch a wall (the robot reaches 1.5 m behind
-its cup), the placement moves forward along the route in 5 cm steps until all are clear
-(``START_CLEARANCE`` for the robot); the shift is logged as ``start_shift_m``. The arm and the
+robot's footprint or the person's body would then come closer than ``START_CLEARANCE`` (5 cm) to a
+wall or stand outside the room, or the object touch a wall (the robot reaches 1.5 m behind its
+cup), the placement moves forward along the route in 5 cm steps until all are clear
+(`proact.sim.placement.start_placement`, the same search the layout checks use); the shift is
+logged as ``start_shift_m``. The arm and the
 object then settle for ``SETTLE_TIME_S`` with zero commands while the person stands, and the F/T
 sensor is zeroed (the paper zeroes it before each trial); ``t = 0`` follows.
 
@@ -60,7 +62,6 @@ from typing import Any
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from shapely.geometry import LineString, Point, Polygon
 
 from proact.robot.model import N_U, RobotModel
 from proact.sim import objects as _objects
@@ -71,7 +72,18 @@ from proact.sim.grasp import GraspParams, SuctionGrasp
 from proact.sim.interface import RobotObservation
 from proact.sim.mocap import Mocap, MocapParams
 from proact.sim.objects import ObjectPreset
-from proact.sim.person import FRONT_REACH_FRACTION, GRAVITY, Person, PersonParams, Route, behaviour_by_name
+from proact.sim.person import GRAVITY, Person, PersonParams, Route, behaviour_by_name
+from proact.sim.placement import (
+    START_CLEARANCE,
+    START_SHIFT_MAX,
+    START_SHIFT_STEP,
+    PlacementWalls,
+    TeamGeometry,
+    carrier_body_centre,
+    person_centre,
+    start_placement,
+    team_clearances,
+)
 from proact.sim.robot_sim import DriveParams, SimRobot, WallProximity, add_robot
 from proact.sim.scene import PHYSICS_TIMESTEP, Scene, build_walls_spec, free_floor
 from proact.sim.trial_log import TrialLog, TrialLogRecorder, write_trial_log
@@ -84,6 +96,9 @@ __all__ = [
     "Episode",
     "EpisodeEvent",
     "FixedGripWrench",
+    "START_CLEARANCE",
+    "START_SHIFT_MAX",
+    "START_SHIFT_STEP",
     "OdometryParams",
     "carrier_body_centre",
     "run_episode",
@@ -95,9 +110,6 @@ CONTROL_DT = 1.0 / CONTROL_RATE_HZ
 PHYSICS_STEPS_PER_TICK = 2
 SETTLE_TIME_S = 0.3
 GOAL_YAW_TOLERANCE = math.radians(20.0)
-START_CLEARANCE = 0.05  # m, robot footprint to the nearest wall at the start
-START_SHIFT_STEP = 0.05  # m along the route
-START_SHIFT_MAX = 3.0  # m
 PERSON_CHECK_EVERY = 5  # ticks (100 Hz)
 COLLISION_RELEASE_TICKS = 50  # a (body, wall) pair out of contact this long (0.1 s) touches anew: no onsets of chatter
 PERSON_EVERY = 2  # ticks: the person updates at 250 Hz (the dyads: 200 Hz), its wrench held in between
@@ -200,27 +212,6 @@ class FixedGripWrench:
         return self.wrench
 
 
-def carrier_body_centre(gx: float, gy: float, ux: float, uy: float, end: str, reach: float) -> tuple[float, float]:
-    """Plan-view body centre (m) of the carrier holding `end` at the grip ``(gx, gy)``, the
-    object's x axis ``(ux, uy)`` (unit): the grip pushed outward along it by the arm `reach`, the
-    front carrier (end A, grip behind the back) by ``FRONT_REACH_FRACTION`` of it — the body
-    track of `proact.sim.dyad`."""
-    if end == "A":
-        k = FRONT_REACH_FRACTION * reach
-    elif end == "B":
-        k = -reach
-    else:
-        raise ValueError(f"end: must be 'A' or 'B', got {end!r}")
-    return gx + k * ux, gy + k * uy
-
-
-def _grasp_frame(end: str) -> NDArray[np.float64]:
-    """``R_obj_cup`` for the robot's cup on the end face of `end`: z into the object, y up."""
-    if end == "A":  # +x face: z = -x_obj, y = z_obj, x = y x z = -y_obj
-        return np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-    return np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # -x face: z = x_obj, x = y_obj
-
-
 def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
 
@@ -311,6 +302,9 @@ class Episode:
         self.walls = np.asarray(workspace.walls, dtype=float).reshape(-1, 2, 2)
         self._wall_proximity = WallProximity(self.walls)
         self.wall_names = wall_names(workspace)  # per segment of self.walls, for the collision events
+        self.team = TeamGeometry(configuration, self.obj, self._T_base_ee, np.asarray(rm.footprint_base, dtype=float),
+                                 self.person_params.arm_reach, self.person_params.body_radius)
+        self._placement_walls = PlacementWalls(self.walls, free_floor(workspace))
         self.start_shift_m, self._start_pose, self._start_base = self._initial_placement()
 
         x0, y0, yaw0 = self._start_pose
@@ -341,65 +335,28 @@ class Episode:
 
     def _placement_at(self, x: float, y: float, yaw: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(T_world_obj, base_pose)`` for the object centre at ``(x, y)`` heading ``yaw``."""
-        obj = self.obj
-        com_z = obj.com_height
-        c, s = math.cos(yaw), math.sin(yaw)
-        T_world_obj = np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, com_z], [0.0, 0.0, 0.0, 1.0]])
-        _, gy, gz = obj.grip_offset(self.robot_end)
-        face_x = 0.5 * obj.size[0] * (1.0 if self.robot_end == "A" else -1.0)
-        T_obj_cup = np.eye(4)
-        T_obj_cup[:3, :3] = _grasp_frame(self.robot_end)
-        T_obj_cup[:3, 3] = (face_x, gy, gz)
-        T_world_base = T_world_obj @ T_obj_cup @ np.linalg.inv(self._T_base_ee)
-        base_pose = np.array([T_world_base[0, 3], T_world_base[1, 3], math.atan2(T_world_base[1, 0], T_world_base[0, 0])])
-        return T_world_obj, base_pose
+        return self.team.placement(x, y, yaw)
 
     def _person_xy(self, px: float, py: float, r00: float, r01: float, r02: float, r10: float, r11: float, r12: float) -> tuple[float, float]:
         """The person's body centre from the object pose (position, first two rows of R)."""
-        ox, oy, oz = self.obj.grip_offset(self.person_end)
-        n = math.hypot(r00, r10) or 1.0
-        return carrier_body_centre(
-            px + r00 * ox + r01 * oy + r02 * oz, py + r10 * ox + r11 * oy + r12 * oz,
-            r00 / n, r10 / n, self.person_end, self.person_params.arm_reach,
-        )
+        return person_centre(self.obj, self.person_end, self.person_params.arm_reach, px, py, r00, r01, r02, r10, r11, r12)
 
     def _clearances(self, T_world_obj: NDArray[np.float64], base_pose: NDArray[np.float64]) -> tuple[float, float, float]:
-        """Distances (m) of the robot footprint, the object footprint and the person's body circle
-        to the nearest wall (negative for the person: overlap)."""
-        walls = [LineString(w) for w in self.walls]
-        if not walls:
-            return math.inf, math.inf, math.inf
-        foot = RobotModel.base_matrix(base_pose)[:2, :2] @ self.robot_model.footprint_base.T
-        robot_poly = Polygon((foot + base_pose[:2, None]).T)
-        hx, hy = 0.5 * self.obj.size[0], 0.5 * self.obj.size[1]
-        corners = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
-        obj_poly = Polygon(corners @ T_world_obj[:2, :2].T + T_world_obj[:2, 3])
-        R = T_world_obj
-        person = self._person_xy(R[0, 3], R[1, 3], R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2])
-        d_robot = min(robot_poly.distance(w) for w in walls)
-        d_obj = min(obj_poly.distance(w) for w in walls)
-        d_person = min(Point(person).distance(w) for w in walls) - self.person_params.body_radius
-        return d_robot, d_obj, d_person
+        """Signed distances (m) of the robot footprint, the object footprint and the person's body
+        circle to the nearest wall (negative: overlap, or outside the room by that much)."""
+        c = team_clearances(self.team, self._placement_walls, T_world_obj, base_pose)
+        return c["robot"].distance, c["object"].distance, c["person"].distance
 
     def _initial_placement(self) -> tuple[float, tuple[float, float, float], NDArray[np.float64]]:
-        start = self.workspace.start
-        s = 0.0
-        while s <= START_SHIFT_MAX + 1e-9:
-            if s == 0.0:
-                x, y, yaw = start.x, start.y, start.yaw
-            else:
-                rx, ry, _, _, psi, _ = self.route.lookup(self.route.project(start.x, start.y, 0)[0] + s)
-                x, y, yaw = rx, ry, psi
-            T, base = self._placement_at(x, y, yaw)
-            d_robot, d_obj, d_person = self._clearances(T, base)
-            if d_robot >= START_CLEARANCE and d_obj > 0.0 and d_person > 0.0:
-                return s, (float(x), float(y), float(yaw)), base
-            s = round(s + START_SHIFT_STEP, 6)
-        raise ValueError(
-            f"workspace {self.workspace.name!r}: no collision-free start for configuration "
-            f"{self.configuration!r} within {START_SHIFT_MAX} m along the route (robot footprint, "
-            "object and person must clear the walls)"
-        )
+        found = start_placement(self.team, self._placement_walls, self.workspace.start, self.route, START_CLEARANCE)
+        if found is None:
+            raise ValueError(
+                f"workspace {self.workspace.name!r} ({self.workspace.source}): no start for configuration "
+                f"{self.configuration!r} within {START_SHIFT_MAX} m along the route where the robot footprint "
+                f"and the person's body keep {START_CLEARANCE} m from every wall inside the room and the object "
+                "touches none (see `proact workspace check`)"
+            )
+        return found
 
     # ----------------------------------------------------------------------------- episode
 
