@@ -175,3 +175,28 @@ def test_quiet_flag_parses_before_and_after_the_subcommand():
     assert parser.parse_args(["-q", "workspace", "list"]).quiet is True
     assert parser.parse_args(["workspace", "list", "-q"]).quiet is True
     assert parser.parse_args(["workspace", "list"]).quiet is False
+
+
+def test_worker_processes_print_the_same_one_line_format():
+    """A process spawned during a command (study executors use `spawn`) imports proact with
+    PROACT_WARNINGS set and prints warnings as one line, without a source location."""
+    import os
+    import subprocess
+    import sys
+
+    code = "import proact, warnings; warnings.warn('two\\nlines', RuntimeWarning)"
+    for mode, expected in (("line", "proact: warning: RuntimeWarning: two lines\n"), ("quiet", "")):
+        env = {**os.environ, cli.WORKER_ENV: mode}
+        res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+        assert res.returncode == 0 and res.stderr == expected
+
+
+def test_run_command_sets_and_restores_the_worker_variable(monkeypatch):
+    import argparse
+    import os
+
+    monkeypatch.delenv(cli.WORKER_ENV, raising=False)
+    seen = {}
+    cli.run_command(argparse.Namespace(func=lambda a: seen.setdefault("v", os.environ.get(cli.WORKER_ENV)) and 0),
+                    cli.CliWarnings(quiet=True))
+    assert seen["v"] == "quiet" and cli.WORKER_ENV not in os.environ

@@ -23,6 +23,7 @@ import importlib
 import io
 import json
 import logging
+import os
 import sys
 import warnings
 from typing import Any, TextIO
@@ -42,6 +43,24 @@ COMMAND_MODULES = [
 ]
 
 WARNING_PREFIX = "proact: warning: "
+#: Set while a command runs, so worker processes it spawns (study executors) print their warnings
+#: in the same one-line format (``proact/__init__.py`` reads it): ``line`` or ``quiet``.
+WORKER_ENV = "PROACT_WARNINGS"
+
+
+def install_worker_format(mode: str) -> None:
+    """In a worker process: warnings as one ``proact: warning:`` line (``quiet``: none). Their
+    warnings reach the worker's stderr only, not the parent's ``--json`` summary."""
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001
+        if mode == "quiet":
+            return
+        text = " ".join(str(message).split())
+        if not hasattr(message, "source") and category.__name__ not in ("DataWarning", "UserWarning"):
+            text = f"{category.__name__}: {text}"
+        print(WARNING_PREFIX + text, file=sys.stderr)
+
+    warnings.showwarning = show
 
 
 class CliWarnings:
@@ -166,6 +185,8 @@ def run_command(args: argparse.Namespace, sink: CliWarnings) -> int:
         h.addFilter(below)
     root.addHandler(handler)
     rc = 2
+    previous_env = os.environ.get(WORKER_ENV)
+    os.environ[WORKER_ENV] = "quiet" if sink.quiet else "line"
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", UserWarning)  # every data warning, also on a re-run in one process
@@ -177,6 +198,10 @@ def run_command(args: argparse.Namespace, sink: CliWarnings) -> int:
                 print(f"proact: error: {exc}", file=sys.stderr)
                 rc = 2
     finally:
+        if previous_env is None:
+            os.environ.pop(WORKER_ENV, None)
+        else:
+            os.environ[WORKER_ENV] = previous_env
         root.removeHandler(handler)
         for h in plain:
             h.removeFilter(below)
