@@ -148,3 +148,59 @@ def test_the_shipped_evaluation_layouts_pass() -> None:
     assert all("\n" not in str(w.message) and str(w.message).startswith("builtin:evaluation: ") for w in caught)
     assert all(math.isfinite(v["clearance_m"]) for v in ev.route["sweep"]["robot_ahead"].values())
     assert np.isfinite(ev.route["length_m"])
+
+
+# --------------------------------------------------------------------------- before a study
+
+def test_a_study_on_a_layout_that_cannot_work_stops_before_any_trial(tmp_path: Path) -> None:
+    import yaml
+
+    from proact.study.config import StudyConfig
+    from proact.study.runner import run_study
+
+    layout = tmp_path / "bad_room.yaml"
+    layout.write_text(yaml.safe_dump(_room()))
+    out = tmp_path / "study"
+    cfg = StudyConfig(layout=str(layout), users=1, trials_per_condition=1, out=str(out), training_data=None,
+                      controllers=("Compliance-only",), max_time_s=1.0)
+    with pytest.raises(ValueError) as info:
+        run_study(cfg, progress=False)
+    text = str(info.value)
+    assert "no trial was run" in text and f"{layout}: goal (x 7.10, y 1.50, yaw 0 deg): robot_ahead" in text
+    assert not (out / "trials").exists() or not any((out / "trials").iterdir())
+
+
+def test_a_study_warns_about_its_shifted_starts_before_the_trials() -> None:
+    from proact.study.config import StudyConfig
+    from proact.study.runner import check_study_layout, plan_study
+
+    plan = plan_study(StudyConfig(users=2, trials_per_condition=1, training_data=None, controllers=("Compliance-only",)))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check = check_study_layout(plan)
+    assert check.ok and sorted(check.persons) == sorted({(j.person.arm_reach, j.person.body_radius) for j in plan.jobs})
+    texts = [str(w.message) for w in caught if isinstance(w.message, LayoutWarning)]
+    assert any("robot_behind" in t and "the trial starts 0.10 m along the route" in t for t in texts)
+
+
+# --------------------------------------------------------------------------- the workspace CLI
+
+def test_workspace_check_and_show_report_the_team(tmp_path: Path, capsys) -> None:
+    import yaml
+
+    from proact.cli import main
+
+    layout = tmp_path / "bad_room.yaml"
+    layout.write_text(yaml.safe_dump(_room()))
+    assert main(["workspace", "check", str(layout)]) == 1
+    out = capsys.readouterr().out
+    assert "bad_room (" in out and "cannot work" in out
+    assert f"error: {layout}: goal (x 7.10, y 1.50, yaw 0 deg): robot_ahead: the team cannot reach the goal" in out
+    # the study cohort's extreme persons (arm reach 0.4 m, body radius 0.24 m) overlap the wall here
+    assert "warning: " in out and "robot_ahead: the person's body overlaps the west outer wall by 0.06 m" in out
+    assert main(["workspace", "check", "evaluation_doorway", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data[0]["errors"] == [] and data[0]["route"]["narrowest"]["width_m"] == pytest.approx(1.4, abs=0.01)
+    assert main(["workspace", "show", "evaluation"]) == 0  # show describes; it does not fail
+    out = capsys.readouterr().out
+    assert "team check (container, margin 0.05 m" in out and "robot_behind" in out and "start shift 0.10 m" in out

@@ -69,6 +69,7 @@ __all__ = [
     "StudyPlan",
     "StudyResult",
     "TrialJob",
+    "check_study_layout",
     "drive_episode",
     "failure_line",
     "failure_lines",
@@ -287,6 +288,26 @@ def plan_study(config: StudyConfig) -> StudyPlan:
                         model_sha256=settings["model_weights_sha256"] if controller == "PROACT" else None,
                         qp=config.qp_params()))
     return StudyPlan(config, users, orders, jobs, settings, training, out)
+
+
+def check_study_layout(plan: StudyPlan) -> Any:
+    """The layout checks (`proact.workspace.team_check`) for the plan's trials: their persons,
+    configurations and object, on the plan's layout and route, as the episodes will place them.
+    A layout that cannot work raises ValueError (every error, naming the layout file, the field and
+    the values); each warning (a shifted start, a tight place) is a `LayoutWarning`. Returns the
+    `TeamCheck`."""
+    from proact.workspace.team_check import check_team_fit, emit_warnings
+
+    if not plan.jobs:
+        return None
+    workspace = plan.jobs[0].workspace
+    check = check_team_fit(workspace, configurations=tuple(plan.config.configurations), object_preset=OBJECT,
+                           persons=[j.person for j in plan.jobs])
+    if check.errors:
+        raise ValueError(f"layout {plan.config.layout!r}: the team cannot use it; no trial was run:\n"
+                         + "\n".join(f"  {f.message}" for f in check.errors))
+    emit_warnings(check)
+    return check
 
 
 # --------------------------------------------------------------------------- one trial
@@ -570,6 +591,7 @@ def run_study(
     from proact.study.table import study_report_markdown
 
     plan = plan_study(config)
+    check_study_layout(plan)  # before any trial: a layout that cannot work raises, a marginal one warns
     out = plan.out
     (out / TRIALS_DIR).mkdir(parents=True, exist_ok=True)
     todo: list[TrialJob] = []

@@ -3,6 +3,9 @@
 `show` draws one or more layouts (a built-in name or a YAML/JSON file) with walls, obstacles, the
 X-shaped start and goal marks and the reference path (the layout's own, or planned when it has
 none). ``proact workspace show --all --out docs/figures/workspaces.png`` makes the docs figure.
+`show` and `check` run the team checks (`proact.workspace.team_check`: the robot's footprint, the
+object and the person's body at start and goal in both configurations, the corridor width and a
+sweep along the route); `check` exits with 1 where a layout cannot work (an error).
 """
 
 from __future__ import annotations
@@ -120,6 +123,30 @@ def _summary(ws: Workspace) -> dict[str, Any]:
     }
 
 
+def _team_check(ws: Workspace, args: argparse.Namespace) -> Any:
+    from proact.workspace.team_check import check_team_fit, default_person_shapes
+
+    persons = None
+    if getattr(args, "cohort", None):
+        from proact.sim.cohort import load_cohort
+
+        persons = default_person_shapes(load_cohort(args.cohort))
+    configurations = tuple(getattr(args, "configuration", None) or ("robot_ahead", "robot_behind"))
+    return check_team_fit(ws, configurations=configurations, object_preset=getattr(args, "object", "container"),
+                          persons=persons)
+
+
+def _check_lines(check: Any) -> list[str]:
+    persons = ", ".join(f"arm reach {r:g} m / body radius {b:g} m" for r, b in check.persons)
+    out = [f"  team check ({check.object}, margin {check.margin:g} m; persons: {persons}):"]
+    out += [f"    {line}" for line in check.summary_lines()]
+    out += [f"    error: {f.message}" for f in check.errors]
+    out += [f"    warning: {f.message}" for f in check.warnings]
+    if not check.findings:
+        out.append("    the team fits at start and goal and along the route")
+    return out
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     rows = [_summary(builtin_workspace(name)) for name in list_builtin_workspaces()]
     if args.json:
@@ -141,21 +168,46 @@ def _cmd_show(args: argparse.Namespace) -> int:
         return 2
     workspaces = [resolve(n) for n in names]
     rows = [_summary(ws) for ws in workspaces]
+    checks = [_team_check(ws, args) for ws in workspaces]
     if args.json:
-        print(json.dumps(rows, indent=2))
+        print(json.dumps([{**r, "team_check": c.to_dict()} for r, c in zip(rows, checks)], indent=2))
     else:
-        for r in rows:
+        for r, c in zip(rows, checks):
             print(f"{r['name']} ({r['source']}): {r['description']}")
             print(
                 f"  bounds {r['bounds']}, {r['walls']} wall segments, {r['obstacles']} obstacles, "
                 f"clearance {r['clearance']} m; {r['path']} {r['path_length_m']} m, "
                 f"min distance to walls {r['path_clearance_m']} m"
             )
+            print("\n".join(_check_lines(c)))
     if args.out:
         figure(workspaces, Path(args.out))
         if not args.json:
             print(f"wrote {args.out}")
     return 0
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    names = list_builtin_workspaces() if args.all else args.layouts
+    if not names:
+        print("proact workspace check: give NAME|FILE or --all", file=sys.stderr)
+        return 2
+    checks = [_team_check(resolve(n), args) for n in names]
+    if args.json:
+        print(json.dumps([c.to_dict() for c in checks], indent=2))
+    else:
+        for c in checks:
+            print(f"{c.layout} ({c.source}): {'cannot work' if c.errors else 'marginal' if c.warnings else 'fits'}")
+            print("\n".join(_check_lines(c)))
+    return 1 if any(c.errors for c in checks) else 0
+
+
+def _add_check_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--object", default="container", help="carried object preset (default: container, the study's)")
+    p.add_argument("--configuration", action="append", choices=("robot_ahead", "robot_behind"),
+                   help="starting configuration to check (repeatable; default both)")
+    p.add_argument("--cohort", metavar="FILE",
+                   help="place this cohort's extreme persons (default: the study cohort's)")
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
@@ -186,7 +238,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--all", action="store_true", help="all built-in layouts")
     p.add_argument("--out", metavar="PNG", help="write a figure")
     p.add_argument("--json", action="store_true", help="print JSON")
+    _add_check_options(p)
     p.set_defaults(func=_cmd_show)
+
+    p = sub.add_parser("check", help="does the robot-person team fit? (start, goal, route; exit 1: cannot work)",
+                       description="Team checks (docs/workspaces.md, 'Team checks'): the robot's footprint, the object "
+                                   "and the person's body at start and goal in both configurations, the corridor width "
+                                   "and a sweep along the route. Exit status 1 where a layout cannot work.")
+    p.add_argument("layouts", nargs="*", metavar="NAME|FILE", help="built-in name or YAML/JSON file")
+    p.add_argument("--all", action="store_true", help="all built-in layouts")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    _add_check_options(p)
+    p.set_defaults(func=_cmd_check)
 
     p = sub.add_parser("plan", help="plan a reference path and write the layout with it")
     p.add_argument("layout", metavar="NAME|FILE")

@@ -167,14 +167,23 @@ def _clear_text(clear: dict[str, dict[str, Any]]) -> str:
     return ", ".join(f"{b} {c['clearance_m']:.2f} m" for b, c in clear.items()) or "-"
 
 
-def default_person_shapes() -> list[tuple[float, float]]:
-    """``(arm_reach, body_radius)`` of the study cohort's extreme persons: the arm reach at both
-    ends of its range, the body radius at the top of its (`proact.sim.cohort.study_cohort`)."""
+def default_person_shapes(cohort: Any = None) -> list[tuple[float, float]]:
+    """``(arm_reach, body_radius)`` of a cohort's extreme persons (default the study cohort,
+    `proact.sim.cohort.study_cohort`): the arm reach at both ends of its range, the body radius at
+    the top of its, each widened by the trial variation (`Cohort.variation_range`); a parameter
+    without a population distribution keeps the `PersonParams` default."""
     from proact.sim.cohort import study_cohort
+    from proact.sim.person import PersonParams
 
-    d = study_cohort().distributions
-    reach, radius = d["arm_reach"], d["body_radius"]
-    return sorted({(reach.low, radius.high), (reach.high, radius.high)})
+    cohort = study_cohort() if cohort is None else cohort
+    default = PersonParams()
+    ends = {}
+    for name in ("arm_reach", "body_radius"):
+        d = cohort.distributions.get(name)
+        lo, hi = (d.low, d.high) if d is not None else (getattr(default, name),) * 2
+        ends[name] = (cohort.variation_range(name, lo)[0], cohort.variation_range(name, hi)[1])
+    radius = ends["body_radius"][1]
+    return sorted({(ends["arm_reach"][0], radius), (ends["arm_reach"][1], radius)})
 
 
 def _shapes(persons: Iterable[Any] | None) -> list[tuple[float, float]]:
