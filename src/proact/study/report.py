@@ -5,8 +5,8 @@ and its episode logs into a self-contained run directory::
 
     RUN/report.md              Table I overall and by configuration, relative changes, tests,
                                calibration against the paper's two baseline rows, failures by
-                               attributed body, failed trials, settings, package versions,
-                               seed, links
+                               attributed body, start shifts, failed trials, settings, package
+                               versions, seed, links
     RUN/figures/boxplots.png   per-trial metrics (whiskers 5th–95th percentile)
     RUN/figures/trajectories.png   object-centre paths per controller
     RUN/figures/snapshots.png  the three controllers at matching times (the paper's snapshot figure)
@@ -26,6 +26,11 @@ configuration the failed trials by what ended them: a collision by the body that
 first (`proact.sim.collisions`: base, arm, the object's robot end, its person end, the person),
 grasp loss, timeout; and how many collisions the robot caused (base, arm or robot end first).
 Records without the attribution (older logs) count their collisions as unattributed.
+
+**Start shifts** (`start_shift_table`). Where the layout's start pose leaves the robot's footprint
+or the person's body closer than 5 cm to a wall (or the object touching one), the episode starts
+the team further along the route (`proact.sim.placement.start_placement`; the records' column
+``start_shift_m``). The report lists every shifted trial, grouped by configuration and shift.
 """
 
 from __future__ import annotations
@@ -63,6 +68,7 @@ __all__ = [
     "failure_attribution_table",
     "package_versions",
     "paper_table",
+    "start_shift_table",
     "write_report",
 ]
 
@@ -259,6 +265,49 @@ def _attribution_section(df: pd.DataFrame, controllers: Sequence[str]) -> list[s
     return parts
 
 
+#: At most this many trial ids are listed per row of the start-shift table.
+SHIFT_LIST_MAX = 12
+
+
+def start_shift_table(records: pd.DataFrame) -> pd.DataFrame | None:
+    """The trials that started shifted along the route, grouped by configuration and shift: one row
+    each with ``Configuration``, ``Shift (m)``, ``Trials`` (how many of the configuration's),
+    ``Users`` and ``Which`` (the trial ids, or "all" where every trial of the configuration started
+    so). Empty where no trial started shifted; None where the records have no ``start_shift_m``."""
+    if "start_shift_m" not in records.columns:
+        return None
+    shift = pd.to_numeric(records["start_shift_m"], errors="coerce")
+    if shift.isna().all():
+        return None
+    df = records.assign(_shift=shift.round(3))
+    rows = []
+    for cfg in sorted(set(df["configuration"].astype(str))):
+        in_cfg = df[df["configuration"].astype(str) == cfg]
+        for value in sorted(v for v in set(in_cfg["_shift"].dropna()) if v > 0):
+            group = in_cfg[in_cfg["_shift"] == value]
+            ids = sorted(group["trial"].astype(str))
+            which = ("all" if len(group) == len(in_cfg) else
+                     ", ".join(f"`{t}`" for t in ids[:SHIFT_LIST_MAX])
+                     + (f" and {len(ids) - SHIFT_LIST_MAX} more" if len(ids) > SHIFT_LIST_MAX else ""))
+            rows.append({"Configuration": cfg, "Shift (m)": f"{value:.2f}", "Trials": f"{len(group)}/{len(in_cfg)}",
+                         "Users": ", ".join(sorted(set(group["user"].astype(str)))), "Which": which})
+    return pd.DataFrame(rows, columns=["Configuration", "Shift (m)", "Trials", "Users", "Which"])
+
+
+def _start_shift_section(df: pd.DataFrame) -> list[str]:
+    parts = ["## Start shifts", "",
+             "Where the layout's start pose leaves the robot's footprint or the person's body closer than 5 cm to a "
+             "wall (or outside the room), the episode starts the team further along the route "
+             "(`proact.sim.placement`; the records' `start_shift_m`; `proact workspace check` gives the reason).", ""]
+    table = start_shift_table(df)
+    if table is None:
+        return parts + ["Not recorded: the records have no `start_shift_m`.", ""]
+    if table.empty:
+        return parts + ["None: every trial started at the layout's start pose.", ""]
+    n = sum(int(t.split("/")[0]) for t in table["Trials"])
+    return parts + [f"{n} of {len(df)} trials started shifted:", "", markdown_table(table, n_label_columns=2), ""]
+
+
 def _tests_section(df: pd.DataFrame, controllers: Sequence[str]) -> list[str]:
     from proact.study.stats import significance_markdown, study_tests
 
@@ -397,6 +446,7 @@ def write_report(
     else:
         parts += ["Not available: no Compliance-only or MPC trials.", ""]
     parts += _attribution_section(df, controllers)
+    parts += _start_shift_section(df)
     parts += ["## Failed trials", ""]
     if n_ok == len(df):
         parts += ["None: every trial reached the goal.", ""]
