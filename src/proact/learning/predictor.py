@@ -12,6 +12,13 @@ function:
 - ``"torch"``: eager PyTorch under ``torch.inference_mode`` (uses the fused encoder fast path),
 - ``"torchscript"``: the same graph traced and frozen with TorchScript,
 - ``"onnx"``: exported in memory and run by ONNX Runtime (CPU execution provider),
+- ``"deterministic"``: eager PyTorch in float64, the output rounded to float32. The float32
+  backends give predictions that differ between CPUs in the last bits (~6e-7 between ONNX Runtime
+  and torch here: kernels are chosen per instruction set), and the closed loop amplifies such
+  differences until a trial's outcome can flip (docs/study.md, "Machine independence"). In float64
+  the kernels differ by ~1e-16 relative, far below float32's resolution (6e-8 relative), so the
+  rounded prediction is the same on any x86-64 CPU unless a value falls within ~1e-16 of a
+  rounding boundary (probability ~1e-9 per value). About 2.4x the cost of eager float32 torch.
 - ``"auto"``: the fastest measured at batch 1 on one thread (docs/model.md): ONNX Runtime, or
   eager torch where onnxruntime is not installed.
 
@@ -32,7 +39,7 @@ import torch
 from proact.learning.model import ModelConfig, TwistTransformer
 from proact.learning.normalization import NormalizedModel, Normalization
 
-BACKENDS = ("torch", "torchscript", "onnx")
+BACKENDS = ("torch", "torchscript", "onnx", "deterministic")
 # Fastest first, from `proact bench predictor --backend all` (docs/model.md).
 AUTO_PREFERENCE = ("onnx", "torch")
 
@@ -61,6 +68,20 @@ def _torch_runner(module: torch.nn.Module) -> Runner:
     def run(state: np.ndarray, path: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
             return module(torch.from_numpy(state), torch.from_numpy(path)).numpy()
+
+    return run
+
+
+def _deterministic_runner(module: torch.nn.Module) -> Runner:
+    """float64 evaluation of a float32 model, rounded to float32 (module docstring)."""
+    import copy
+
+    module64 = copy.deepcopy(module).double().eval()
+
+    def run(state: np.ndarray, path: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            out = module64(torch.from_numpy(state.astype(np.float64)), torch.from_numpy(path.astype(np.float64)))
+        return out.numpy().astype(np.float32)
 
     return run
 
@@ -126,6 +147,9 @@ class Predictor:
             from proact.learning.export import onnx_bytes
 
             runner = _onnx_runner(onnx_bytes(wrapped, cfg), num_threads)
+        elif backend == "deterministic":
+            torch.set_num_threads(num_threads)
+            runner = _deterministic_runner(wrapped)
         else:
             torch.set_num_threads(num_threads)
             module = _torchscript_module(wrapped, cfg) if backend == "torchscript" else wrapped

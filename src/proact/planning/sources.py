@@ -26,6 +26,7 @@ definition as training (:func:`proact.data.preprocess.object_twists`).
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -260,6 +261,31 @@ class ConstantTwist(TwistSource):
     def predict_many(self, observations: Sequence[SourceInput]) -> Array:
         last = np.stack([obs.twists_hist[-1] for obs in observations]) if observations else np.zeros((0, 6))
         return np.repeat(last[:, None, :], self.horizon, axis=1)
+
+
+class Perturbed(TwistSource):
+    """Another source's prediction plus seeded Gaussian noise of standard deviation `std` (m/s,
+    rad/s) on every component: a sensitivity probe (how much do outcomes move when predictions
+    differ in their last digits, as they do between CPUs), never a controller of its own.
+    `reset` restarts the noise stream, so a trial's noise depends only on `seed`."""
+
+    def __init__(self, inner: TwistSource, std: float, seed: int = 0) -> None:
+        if not (isinstance(std, (int, float)) and math.isfinite(std) and std >= 0):
+            raise ValueError(f"Perturbed: std must be a non-negative number, got {std!r}")
+        self.inner = inner
+        self.std = float(std)
+        self.seed = int(seed)
+        self.horizon = inner.horizon
+        self.name = f"{inner.name}+noise({self.std:g})"
+        self._rng = np.random.default_rng(self.seed)
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self._rng = np.random.default_rng(self.seed)
+
+    def predict(self, obs: SourceInput) -> Array:
+        out = self.inner.predict(obs)
+        return out + self.std * self._rng.standard_normal(out.shape)
 
 
 class Learned(TwistSource):

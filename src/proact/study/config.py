@@ -16,12 +16,26 @@ unknown fields are refused::
     out: runs/study
     training_data: data/default   # dataset whose persons must not be study users (skipped if absent)
     paper_walls: false            # true: the paper's wall rows (base translation only)
+    power: false                  # true: the powered variant (`proact study --power`, proact.study.power)
+    backend: deterministic        # PROACT's inference: deterministic | onnx | torch | torchscript | auto
+    prediction_perturbation: 0.0  # std (m/s, rad/s) of noise added to each prediction (sensitivity runs)
 
 With the defaults a study is the paper's design: 6 users x 18 trials (3 controllers x 2 starting
 configurations x 3 repetitions). Every controller's QP keeps the turning base, the arm and the
 robot's half of the object off the walls (`proact.control.params.QPParams`, docs/qp.md);
 ``paper_walls: true`` (``--paper-walls``) runs the paper's wall rows instead, which bound only the
 base centre's translation.
+
+``power: true`` marks the powered variant (``proact study --power``): the CLI sets ``users`` to the
+power analysis' N (`proact.study.power`, unless given) and ``trials_per_condition`` to 1 (unless
+given), and the report adds the power analysis. The field changes no trial: a trial's signature
+and outcome are the same with and without it.
+
+PROACT's predictions come from the ``deterministic`` backend by default (float64 inference
+rounded to float32, `proact.learning.predictor`): the float32 backends differ between CPUs in the
+last bits, and the closed loop amplifies that into different outcomes (docs/study.md, "Machine
+independence"). ``prediction_perturbation`` > 0 adds seeded Gaussian noise of that standard
+deviation to every predicted twist (each trial its own stream), to measure that sensitivity.
 """
 
 from __future__ import annotations
@@ -39,6 +53,9 @@ from proact.study.controllers import CONTROLLERS
 __all__ = ["DEFAULT_CHECKPOINT", "EXECUTORS", "StudyConfig", "default_checkpoint", "load_study_config"]
 
 EXECUTORS = ("local", "ray")
+#: `proact.learning.predictor.BACKENDS` and "auto" (not imported here: that loads torch; a test
+#: keeps the two equal).
+INFERENCE_BACKENDS = ("deterministic", "onnx", "torch", "torchscript", "auto")
 #: Where the shipped default model lives (config.json + best.safetensors).
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "models" / "default"
 #: The starting configurations of §V-B ("robot ahead of the user" / "behind the user"); the same
@@ -92,8 +109,10 @@ class StudyConfig:
     controllers: tuple[str, ...] = CONTROLLERS
     configurations: tuple[str, ...] = CONFIGURATIONS
     log_every: int = 5
-    backend: str = "auto"
+    backend: str = "deterministic"
     paper_walls: bool = False
+    power: bool = False
+    prediction_perturbation: float = 0.0
 
     def __post_init__(self) -> None:
         self.validate("StudyConfig")
@@ -113,8 +132,16 @@ class StudyConfig:
         _pos_int(s, "trials_per_condition", self.trials_per_condition)
         _pos_int(s, "workers", self.workers, allow_none=True)
         _pos_int(s, "log_every", self.log_every)
+        if self.backend not in INFERENCE_BACKENDS:
+            raise _err(s, "backend", f"must be one of {', '.join(INFERENCE_BACKENDS)}, got {self.backend!r}")
+        eps = self.prediction_perturbation
+        if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not math.isfinite(eps) or eps < 0:
+            raise _err(s, "prediction_perturbation", f"must be a non-negative number (m/s, rad/s), got {eps!r}")
+        object.__setattr__(self, "prediction_perturbation", float(eps))
         if not isinstance(self.paper_walls, bool):
             raise _err(s, "paper_walls", f"must be true or false, got {self.paper_walls!r}")
+        if not isinstance(self.power, bool):
+            raise _err(s, "power", f"must be true or false, got {self.power!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise _err(s, "seed", f"must be a non-negative integer, got {self.seed!r}")
         if (isinstance(self.max_time_s, bool) or not isinstance(self.max_time_s, (int, float))

@@ -159,6 +159,7 @@ class TrialJob:
     signature: str
     model_sha256: str | None = None  # the weights PROACT must load (the plan's)
     qp: QPParams | None = None  # every controller's QP (StudyConfig.qp_params); None: the paper's
+    prediction_perturbation: float = 0.0  # std of the noise on PROACT's predictions (sensitivity runs)
 
     def describe(self) -> dict[str, Any]:
         return {"trial_id": self.trial_id, "user": self.user, "user_index": self.user_index,
@@ -239,6 +240,7 @@ def _settings_signature(config: StudyConfig, workspace: Workspace, checkpoint: P
         "mpc_params": study_mpc_params().to_dict(),
         "model_weights_sha256": _weights_sha(checkpoint),
         "backend": config.backend,
+        "prediction_perturbation": config.prediction_perturbation,
     }
 
 
@@ -286,7 +288,8 @@ def plan_study(config: StudyConfig) -> StudyPlan:
                         backend=config.backend, log_every=config.log_every,
                         path=str((out / TRIALS_DIR / f"{trial_id}.parquet").resolve()), signature=sig,
                         model_sha256=settings["model_weights_sha256"] if controller == "PROACT" else None,
-                        qp=config.qp_params()))
+                        qp=config.qp_params(),
+                        prediction_perturbation=config.prediction_perturbation if controller == "PROACT" else 0.0))
     return StudyPlan(config, users, orders, jobs, settings, training, out)
 
 
@@ -399,6 +402,10 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
 
     t_setup = time.perf_counter()
     source = _source(job.controller, job.checkpoint, job.backend, job.model_sha256)
+    if job.prediction_perturbation > 0.0:
+        from proact.planning.sources import Perturbed
+
+        source = Perturbed(source, job.prediction_perturbation, seed=job.seed)
     robot_model = _robot_model()
     episode = Episode(job.workspace, job.person, job.configuration, OBJECT, seed=job.seed,
                       max_time_s=job.max_time_s, controller_name=job.controller, log_every=job.log_every,

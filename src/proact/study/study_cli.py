@@ -51,6 +51,12 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
     p.add_argument("--checkpoint", default=None, help="PROACT's model directory (default: the shipped default model)")
     p.add_argument("--training-data", default=None,
                    help="dataset whose persons must not be study users (default data/default; checked if present)")
+    p.add_argument("--backend", default=None, choices=("deterministic", "onnx", "torch", "torchscript", "auto"),
+                   help="PROACT's inference backend (default deterministic: float64 rounded to float32, the same "
+                        "predictions on any x86-64 CPU; onnx/auto: faster, last bits CPU-dependent)")
+    p.add_argument("--perturb-predictions", type=float, default=None, dest="prediction_perturbation", metavar="STD",
+                   help="add seeded Gaussian noise of this std (m/s, rad/s) to every PROACT prediction: measures "
+                        "how sensitive outcomes are to the last digits (compare runs with `proact eval compare`)")
     p.add_argument("--workers", type=int, default=None, help="parallel trials (default: all cores)")
     p.add_argument("--executor", choices=("local", "ray"), default=None,
                    help="local process pool (default) or Ray")
@@ -74,7 +80,7 @@ add_parser = add_study_parser
 
 _FLAG_FIELDS = ("layout", "cohort", "users", "trials_per_condition", "seed", "max_time_s", "checkpoint",
                 "training_data", "workers", "executor", "ray_address", "out", "controllers", "configurations",
-                "paper_walls")
+                "paper_walls", "backend", "prediction_perturbation")
 
 
 def config_from_args(args: argparse.Namespace):

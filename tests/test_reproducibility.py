@@ -1,0 +1,101 @@
+"""Machine independence of PROACT's predictions and the tools that measure the study's sensitivity
+(issue 15): the deterministic inference backend, noise on predictions, run-to-run comparison."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from proact.learning.model import ModelConfig, TwistTransformer
+from proact.learning.normalization import Normalization, NormalizedModel
+from proact.learning.predictor import BACKENDS, Predictor
+from proact.planning.sources import ConstantTwist, Perturbed, SourceInput
+from proact.study.compare import compare_runs, comparison_markdown
+from proact.study.config import INFERENCE_BACKENDS, StudyConfig
+
+CFG = ModelConfig(history=8, horizon=4, path_points=6, d_model=32, n_heads=4, n_layers=2, d_ff=64)
+
+
+def _predictor(backend: str) -> Predictor:
+    torch.manual_seed(0)
+    model = TwistTransformer(CFG)
+    norm = Normalization.identity(CFG.state_dim, CFG.path_dim, CFG.out_dim)
+    return Predictor.from_model(model, norm, backend=backend)
+
+
+def _inputs(n: int):
+    rng = np.random.default_rng(3)
+    return rng.normal(size=(n, CFG.history, CFG.state_dim)), rng.normal(size=(n, CFG.path_points, CFG.path_dim))
+
+
+def test_deterministic_predictions_do_not_depend_on_the_kernel_that_computes_them():
+    """One at a time or in a batch of 16, GEMM picks other kernels and blockings: float32 torch
+    then differs in the last bits, the deterministic backend (float64, rounded to float32) not."""
+    states, paths = _inputs(16)
+    det = _predictor("deterministic")
+    one = np.stack([det.predict(s, p) for s, p in zip(states, paths)])
+    batch = det.predict_batch(states, paths)
+    np.testing.assert_array_equal(one, batch)
+    # it is float32's rounding of the float64 function, and close to the float32 model
+    assert np.array_equal(one, one.astype(np.float32).astype(np.float64))
+    fast = _predictor("torch")
+    np.testing.assert_allclose(np.stack([fast.predict(s, p) for s, p in zip(states, paths)]), one, atol=1e-5)
+    assert det.backend == "deterministic"
+
+
+def test_the_study_knows_every_inference_backend():
+    assert set(INFERENCE_BACKENDS) == set(BACKENDS) | {"auto"}
+    assert StudyConfig().backend == "deterministic"
+    with pytest.raises(ValueError, match="backend"):
+        StudyConfig(backend="cuda")
+    with pytest.raises(ValueError, match="prediction_perturbation"):
+        StudyConfig(prediction_perturbation=-1e-6)
+
+
+def _obs() -> SourceInput:
+    rng = np.random.default_rng(0)
+    n = 10
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, 0, 3] = np.arange(n) * 0.02
+    return SourceInput(poses, rng.normal(size=(n - 1, 6)), np.array([[0.0, 0.0], [5.0, 0.0]]), rate_hz=20.0)
+
+
+def test_perturbed_source_adds_seeded_noise_of_the_given_size():
+    obs = _obs()
+    inner = ConstantTwist(horizon=50)
+    clean = inner.predict(obs)
+    a, b = Perturbed(inner, 1e-3, seed=7), Perturbed(inner, 1e-3, seed=7)
+    first = a.predict(obs)
+    np.testing.assert_array_equal(first, b.predict(obs))  # same seed, same noise
+    assert 0.5e-3 < np.std(first - clean) < 2e-3
+    a.predict(obs)
+    a.reset()
+    np.testing.assert_array_equal(a.predict(obs), first)  # reset restarts the stream
+    assert not np.array_equal(Perturbed(inner, 1e-3, seed=8).predict(obs), first)
+    np.testing.assert_array_equal(Perturbed(inner, 0.0).predict(obs), clean)
+    with pytest.raises(ValueError, match="std"):
+        Perturbed(inner, -1.0)
+
+
+def _records(success: list[bool], work: list[float]) -> pd.DataFrame:
+    n = len(success)
+    return pd.DataFrame({"trial": [f"t{i}" for i in range(n)], "controller": ["PROACT"] * n,
+                         "success": success, "outcome": ["goal" if s else "timeout" for s in success],
+                         "interaction_work": work, "time_s": [20.0] * n})
+
+
+def test_compare_counts_flips_and_metric_changes():
+    a = _records([True, True, True, False], [100.0, 50.0, 80.0, 10.0])
+    b = _records([True, False, True, False], [100.0, 60.0, 90.0, 10.0])
+    result = compare_runs(a, b)
+    c = result["controllers"]["PROACT"]
+    assert (c["trials"], c["flips"], c["both_succeeded"]) == (4, 1, 2)
+    assert c["flipped_trials"] == ["t1: goal -> timeout"]
+    work = c["metrics"]["interaction_work"]
+    assert work["max_abs"] == pytest.approx(10.0) and work["identical"] == 1
+    assert c["metrics"]["time_s"]["identical"] == 2
+    text = comparison_markdown(result, "A", "B")
+    assert "| PROACT | 4 | 3 | 2 | 1 | 2 |" in text and "t1: goal -> timeout" in text
+    assert compare_runs(a, a)["controllers"]["PROACT"]["flips"] == 0
