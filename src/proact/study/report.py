@@ -271,9 +271,8 @@ SHIFT_LIST_MAX = 12
 
 def start_shift_table(records: pd.DataFrame) -> pd.DataFrame | None:
     """The trials that started shifted along the route, grouped by configuration and shift: one row
-    each with ``Configuration``, ``Shift (m)``, ``Trials`` (how many of the configuration's),
-    ``Users`` and ``Which`` (the trial ids, or "all" where every trial of the configuration started
-    so). Empty where no trial started shifted; None where the records have no ``start_shift_m``."""
+    each with ``Configuration``, ``Users``, ``Which`` (the trial ids, or "all" where every trial of
+    the configuration started so), ``Shift (m)`` and ``Trials`` (how many of the configuration's). Empty where no trial started shifted; None where the records have no ``start_shift_m``."""
     if "start_shift_m" not in records.columns:
         return None
     shift = pd.to_numeric(records["start_shift_m"], errors="coerce")
@@ -289,9 +288,9 @@ def start_shift_table(records: pd.DataFrame) -> pd.DataFrame | None:
             which = ("all" if len(group) == len(in_cfg) else
                      ", ".join(f"`{t}`" for t in ids[:SHIFT_LIST_MAX])
                      + (f" and {len(ids) - SHIFT_LIST_MAX} more" if len(ids) > SHIFT_LIST_MAX else ""))
-            rows.append({"Configuration": cfg, "Shift (m)": f"{value:.2f}", "Trials": f"{len(group)}/{len(in_cfg)}",
-                         "Users": ", ".join(sorted(set(group["user"].astype(str)))), "Which": which})
-    return pd.DataFrame(rows, columns=["Configuration", "Shift (m)", "Trials", "Users", "Which"])
+            rows.append({"Configuration": cfg, "Users": ", ".join(sorted(set(group["user"].astype(str)))),
+                         "Which": which, "Shift (m)": f"{value:.2f}", "Trials": f"{len(group)}/{len(in_cfg)}"})
+    return pd.DataFrame(rows, columns=["Configuration", "Users", "Which", "Shift (m)", "Trials"])
 
 
 def _start_shift_section(df: pd.DataFrame) -> list[str]:
@@ -305,7 +304,7 @@ def _start_shift_section(df: pd.DataFrame) -> list[str]:
     if table.empty:
         return parts + ["None: every trial started at the layout's start pose.", ""]
     n = sum(int(t.split("/")[0]) for t in table["Trials"])
-    return parts + [f"{n} of {len(df)} trials started shifted:", "", markdown_table(table, n_label_columns=2), ""]
+    return parts + [f"{n} of {len(df)} trials started shifted:", "", markdown_table(table, n_label_columns=3), ""]
 
 
 def _tests_section(df: pd.DataFrame, controllers: Sequence[str]) -> list[str]:
