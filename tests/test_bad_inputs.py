@@ -22,7 +22,8 @@ SOURCE_LINE = re.compile(r"\.py:\d+")
 
 def _case_id(case: dict) -> str:
     files = case["file"] if isinstance(case["file"], list) else [case["file"]]
-    return "+".join(Path(f).stem for f in files) + ("-" + "_".join(a.strip("-") for a in case.get("args", [])) if case.get("args") else "")
+    args = [Path(a).stem if "{corpus}" in a else a.strip("-") for a in case.get("args", [])]
+    return "+".join(Path(f).stem for f in files) + ("-" + "_".join(args) if args else "")
 
 
 def _tree(root: Path) -> dict[str, str]:
@@ -74,7 +75,8 @@ def test_bad_input(case: dict, tmp_path: Path, capsys) -> None:
 
     assert case["run"] == "import"
     out_dir = tmp_path / "ds"
-    argv = ["data", "import", *files, "--out", str(out_dir), "--pair", "p1", *case.get("args", [])]
+    args = [a.replace("{corpus}", str(HERE)) for a in case.get("args", [])]
+    argv = ["data", "import", *files, "--out", str(out_dir), "--pair", "p1", *args]
     rc, out, err = _run(argv, capsys)
     lines = _check_streams(err)
     warnings_ = [ln for ln in lines if ln.startswith("proact: warning: ")]

@@ -5,7 +5,7 @@
 #             workspace  -> `proact workspace show FILE --json`
 #             cohort     -> proact.sim.cohort.load_cohort(FILE)
 #             study      -> proact.study.config.load_study_config(FILE)
-#   args:     extra command-line arguments
+#   args:     extra command-line arguments ({corpus} is this directory)
 #   expect:   accepted (exit 0, no warning) | warned (exit 0, a one-line warning) |
 #             rejected (exit 2 / ValueError, one error line, nothing written)
 #   fragment: text the warning or error must contain
@@ -74,3 +74,8 @@
 - {file: config/study_dupkey.yaml, run: study, expect: rejected, fragment: "study_dupkey.yaml: study config file: line 3: duplicate key 'users'"}
 - {file: config/study_dupkey_nested.json, run: study, expect: rejected, fragment: "duplicate key 'users'"}
 - {file: dataset_dupkey, run: import, expect: rejected, fragment: "dataset.json: duplicate key 'version'"}
+- file: csv/good.csv
+  run: import
+  args: [--layout, dup, --workspace, "{corpus}/config/workspace_dupkey.yaml"]
+  expect: rejected
+  fragment: "workspace_dupkey.yaml: workspace file: line 6: duplicate key 'start'"

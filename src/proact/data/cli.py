@@ -85,9 +85,10 @@ def _read_source(path: Path, fmt: str, args: argparse.Namespace, meta: dict[str,
     raise ValueError(f"unknown format {fmt!r}")
 
 
-def _write_layouts(out: Path, trials: list[Any], sources: list[tuple[Path, str]], workspace_file: str | None) -> list[str]:
-    """``layouts/<layout>.yaml`` for every layout, with the average demonstrated path as its
-    reference path. The geometry comes from (first found): ``--workspace FILE``, the output's
+def _build_layouts(out: Path, trials: list[Any], sources: list[tuple[Path, str]], workspace_file: str | None) -> list[Any]:
+    """The workspace of every layout (written to ``layouts/<layout>.yaml`` by the caller, after
+    everything has been checked, so a bad workspace file leaves nothing half-written), with the
+    average demonstrated path as its reference path. The geometry comes from (first found): ``--workspace FILE``, the output's
     existing layout file, a source dataset's layout file, the built-in layout of that name, or
     else a room without walls around the demonstrations (1 m margin)."""
     import numpy as np
@@ -95,9 +96,9 @@ def _write_layouts(out: Path, trials: list[Any], sources: list[tuple[Path, str]]
     from proact.data.checks import data_warning
     from proact.data.preprocess import reference_path_from_trials
     from proact.geometry.polyline import arc_length, heading_at
-    from proact.workspace import Pose2D, Workspace, builtin_workspace, list_builtin_workspaces, load_workspace, save_workspace
+    from proact.workspace import Pose2D, Workspace, builtin_workspace, list_builtin_workspaces, load_workspace
 
-    written = []
+    built = []
     layouts = sorted({tr.meta["layout"] for tr in trials})
     for name in layouts:
         group = [tr for tr in trials if tr.meta["layout"] == name]
@@ -128,13 +129,13 @@ def _write_layouts(out: Path, trials: list[Any], sources: list[tuple[Path, str]]
                          f"layout {name!r}: average demonstrated path rejected by the workspace ({exc}); "
                          "layout written without it")
             ws = ws.with_reference_path(None)
-        save_workspace(ws, out / "layouts" / f"{name}.yaml")
-        written.append(name)
-    return written
+        built.append(ws)
+    return built
 
 
 def cmd_import(args: argparse.Namespace) -> int:
     from proact.data.trial import open_dataset, trial_file, write_dataset_index, write_trial
+    from proact.workspace import save_workspace
 
     out = Path(args.out)
     meta: dict[str, Any] = {}
@@ -162,10 +163,13 @@ def cmd_import(args: argparse.Namespace) -> int:
     clashes += sorted({i for i in ids if ids.count(i) > 1})
     if clashes:
         raise ValueError(f"{out}: trial id(s) {clashes} already taken; rename the source files or import into another directory")
+    everything = existing + new
+    workspaces = _build_layouts(out, everything, sources, args.workspace)  # may refuse: before any write
     for tr in new:
         write_trial(out / trial_file(tr.trial_id), tr)
-    everything = existing + new
-    layouts = _write_layouts(out, everything, sources, args.workspace)
+    for ws in workspaces:
+        save_workspace(ws, out / "layouts" / f"{ws.name}.yaml")
+    layouts = [ws.name for ws in workspaces]
     info["sources"] = sorted(set(info.get("sources", [])) | {str(p) for p, _ in sources})
     write_dataset_index(out, everything, info)
     summary = {
