@@ -200,3 +200,16 @@ def test_run_command_sets_and_restores_the_worker_variable(monkeypatch):
     cli.run_command(argparse.Namespace(func=lambda a: seen.setdefault("v", os.environ.get(cli.WORKER_ENV)) and 0),
                     cli.CliWarnings(quiet=True))
     assert seen["v"] == "quiet" and cli.WORKER_ENV not in os.environ
+
+
+def test_shipped_yaml_and_json_files_have_no_duplicate_keys():
+    """The built-in layouts and cohorts are read with the plain parser; keep them strict-clean."""
+    from pathlib import Path
+
+    import proact
+
+    root = Path(proact.__file__).resolve().parent
+    files = [p for p in root.rglob("*") if p.suffix in (".yaml", ".yml", ".json") and p.is_file()]
+    assert len(files) >= 8
+    for f in files:
+        read_mapping_file(f, "shipped file")
