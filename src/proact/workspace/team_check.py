@@ -58,12 +58,6 @@ END_STRETCH = 2.0  # m: the stretch next to the start and the goal whose finding
 _BODY_WORDS = {"robot": "the robot's footprint", "object": "the object", "person": "the person's body"}
 
 
-def _margin_default() -> float:
-    from proact.sim.placement import START_CLEARANCE
-
-    return START_CLEARANCE
-
-
 MARGIN = 0.05  # m; equal to proact.sim.placement.START_CLEARANCE (a test holds them equal)
 
 
@@ -136,7 +130,7 @@ class TeamCheck:
             out.append(f"{cfg}: start clearance {_clear_text(st.get('clearance', {}))}; {shift}; "
                        f"goal clearance {_clear_text(gl.get('clearance', {}))}")
         nar = self.route.get("narrowest")
-        if nar:
+        if nar and nar["width_m"] is not None:
             out.append(f"route {self.route['length_m']:.2f} m: narrowest {nar['width_m']:.2f} m at s = {nar['s_m']:.2f} m "
                        f"({nar['xy'][0]:.2f}, {nar['xy'][1]:.2f}); the team needs {self.route['team_width_m']:.2f} m "
                        f"+ 2 x {self.margin:g} m margin")
@@ -277,7 +271,9 @@ def check_team_fit(
     from proact.sim.scene import free_floor
     from proact.workspace.planner import NoRouteError
 
-    margin = _margin_default() if margin is None else float(margin)
+    margin = MARGIN if margin is None else float(margin)
+    if not (math.isfinite(margin) and margin >= 0):
+        raise ValueError(f"margin: must be a distance >= 0 m, got {margin!r}")
     bad = [c for c in configurations if c not in CONFIGURATIONS]
     if bad:
         raise ValueError(f"configurations: unknown {bad}; valid: {list(CONFIGURATIONS)}")
@@ -360,7 +356,8 @@ def check_team_fit(
     needed = team_width + 2.0 * margin
     check.route = {"length_m": round(rt.length, 3), "team_width_m": round(team_width, 3), "needed_m": round(needed, 3),
                    "narrowest": {"s_m": round(float(s_grid[k]), 3), "xy": [round(float(v), 3) for v in rt.xy[k]],
-                                 "width_m": round(float(widths[k]), 3)}, "sweep": {}}
+                                 "width_m": round(float(widths[k]), 3) if np.isfinite(widths[k]) else None},
+                   "sweep": {}}
     where = (f"{src}: route at s = {s_grid[k]:.2f} m of {rt.length:.2f} m ({rt.xy[k][0]:.2f}, {rt.xy[k][1]:.2f})")
     if widths[k] < team_width:
         check.findings.append(Finding("error", "route", None, (
