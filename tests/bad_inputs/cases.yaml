@@ -18,6 +18,12 @@
 - {file: csv/semicolon.csv, run: import, expect: rejected, fragment: "pass --delimiter ';'"}
 - {file: csv/semicolon.csv, run: import, args: [--delimiter, ";"], expect: accepted, trials: 1}
 - {file: csv/tab.csv, run: import, expect: rejected, fragment: "pass --delimiter tab"}
+- {file: csv/semicolon_renamed.csv, run: import, expect: rejected, fragment: "splits into 8 at ';': pass --delimiter ';' (and map the names with --columns"}
+- file: csv/semicolon_renamed.csv
+  run: import
+  args: [--delimiter, ";", --columns, "t=time,x=px,y=py,z=pz"]
+  expect: accepted
+  trials: 1
 - {file: csv/tab.csv, run: import, args: [--delimiter, tab], expect: accepted, trials: 1}
 - {file: csv/time_ms.csv, run: import, expect: rejected, fragment: "looks like milliseconds: pass --time-unit ms"}
 - {file: csv/time_ms.csv, run: import, args: [--time-unit, ms], expect: accepted, trials: 1}

@@ -79,6 +79,8 @@ def main() -> None:
     write("time_us.csv", t * 1e6, pose)
     write("renamed_columns.csv", t, pose[:, [6, 0, 1, 2, 3, 4, 5]],
           header=["time", "qw", "px", "py", "pz", "qx", "qy", "qz"])
+    write("semicolon_renamed.csv", t, pose[:, [6, 0, 1, 2, 3, 4, 5]], delim=";",
+          header=["time", "qw", "px", "py", "pz", "qx", "qy", "qz"])
     p = pose.copy(); p[:, :3] *= 1000.0
     write("millimetres.csv", t, p)
     write("gap.csv", np.concatenate([t[:75], t[75:] + 0.5]), pose)

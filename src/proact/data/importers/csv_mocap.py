@@ -108,6 +108,8 @@ def _delimiter_hint(path: Path, names: Sequence[str], delimiter: str) -> str:
             first = fh.readline()
     except (OSError, UnicodeDecodeError):
         return ""
+    partial = ""
+    own = first.rstrip("\r\n").split(delimiter)
     for cand, spelled in DELIMITERS.items():
         if cand == delimiter or cand not in first:
             continue
@@ -115,7 +117,10 @@ def _delimiter_hint(path: Path, names: Sequence[str], delimiter: str) -> str:
         if all(n in cells for n in names):
             return (f"; the file looks {spelled}-separated: pass --delimiter {spelled}"
                     f" (delimiter={cand!r})")
-    return ""
+        if not partial and len(own) == 1 and len(cells) >= len(names) and cand != " ":
+            partial = (f"; the header is one cell but splits into {len(cells)} at {spelled}: pass --delimiter "
+                       f"{spelled} (and map the names with --columns FIELD=COLUMN,...)")
+    return partial
 
 
 def _missing_cells_error(path: Path, empty: np.ndarray, names: Sequence[str], lines: Sequence[int]) -> None:
