@@ -350,8 +350,10 @@ class Episode:
     def _initial_placement(self) -> tuple[float, tuple[float, float, float], NDArray[np.float64]]:
         found = start_placement(self.team, self._placement_walls, self.workspace.start, self.route, START_CLEARANCE)
         if found is None:
+            where = self.workspace.source or f"workspace {self.workspace.name!r}"
+            start = self.workspace.start
             raise ValueError(
-                f"workspace {self.workspace.name!r} ({self.workspace.source}): no start for configuration "
+                f"{where}: start (x {start.x:.2f}, y {start.y:.2f}): no start for configuration "
                 f"{self.configuration!r} within {START_SHIFT_MAX} m along the route where the robot footprint "
                 f"and the person's body keep {START_CLEARANCE} m from every wall inside the room and the object "
                 "touches none (see `proact workspace check`)"
