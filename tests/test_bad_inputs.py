@@ -151,3 +151,24 @@ def test_corpus_files_are_what_make_corpus_writes(tmp_path: Path, monkeypatch) -
     actual = {k: v for k, v in _tree(HERE).items() if k in expected}
     assert actual == expected
     assert set(expected) == {k for k in _tree(HERE) if k not in ("cases.yaml", "make_corpus.py")}
+
+
+def test_rosbag_with_a_tracking_glitch_is_split_with_the_message_number(tmp_path: Path, capsys) -> None:
+    """Bags are binary, so this one is written here; the same checks apply (message numbers)."""
+    import numpy as np
+    from test_importers import carry, pose_msg, write_bag
+
+    t, pose = carry(n=300, t0=50.0)
+    pose[120, 1] += 0.9  # one message out and back
+    bag = tmp_path / "take_bag"
+    write_bag(bag, "mcap", [("/box", "geometry_msgs/msg/PoseStamped", int(tk * 1e9), pose_msg(tk, pk))
+                            for tk, pk in zip(t, pose)])
+    rc, out, err = _run(["data", "import", str(bag), "--out", str(tmp_path / "ds"), "--pair", "p1", "--json"], capsys)
+    lines = _check_streams(err)
+    assert rc == 0 and any("message 120: position jump of 0.901 m" in ln for ln in lines), err
+    summary = json.loads(out)
+    assert summary["imported"] == 2 and summary["warnings"][0]["line"] == "message 120"
+    rc, _, err = _run(["data", "import", str(bag), "--out", str(tmp_path / "ds2"), "--on-jump", "reject"], capsys)
+    assert rc == 2 and "message 120, columns 'position.x'..'orientation.w': position jump" in err
+    assert not (tmp_path / "ds2").exists()
+    assert np.isfinite(pose).all()
