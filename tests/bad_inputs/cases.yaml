@@ -28,6 +28,7 @@
 - {file: csv/time_ms.csv, run: import, expect: rejected, fragment: "looks like milliseconds: pass --time-unit ms"}
 - {file: csv/time_ms.csv, run: import, args: [--time-unit, ms], expect: accepted, trials: 1}
 - {file: csv/time_us.csv, run: import, expect: rejected, fragment: "pass --time-unit us"}
+- {file: csv/time_is_frame_number.csv, run: import, expect: rejected, fragment: "the column counts frames (0, 1, 2, ...), it is not a time"}
 - {file: csv/good.csv, run: import, args: [--time-unit, ms], expect: rejected, fragment: "pass --time-unit s"}
 - {file: csv/renamed_columns.csv, run: import, expect: rejected, fragment: "missing column(s) ['t', 'x', 'y', 'z']"}
 - file: csv/renamed_columns.csv

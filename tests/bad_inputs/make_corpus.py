@@ -77,6 +77,7 @@ def main() -> None:
     write("tab.csv", t, pose, delim="\t")
     write("time_ms.csv", t * 1000.0, pose)
     write("time_us.csv", t * 1e6, pose)
+    write("time_is_frame_number.csv", np.arange(N, dtype=float), pose)
     write("renamed_columns.csv", t, pose[:, [6, 0, 1, 2, 3, 4, 5]],
           header=["time", "qw", "px", "py", "pz", "qx", "qy", "qz"])
     write("semicolon_renamed.csv", t, pose[:, [6, 0, 1, 2, 3, 4, 5]], delim=";",

@@ -286,7 +286,7 @@ def validate_and_clean(
         )
 
     if dt.size:
-        _check_time_steps(src, cols[0], dt, gap_threshold_s, time_unit, row_labels)
+        _check_time_steps(src, cols[0], dt, gap_threshold_s, time_unit, row_labels, t)
 
     mm, median_norm, median_speed = looks_like_millimetres(t, pose7[:, :3])
     evidence = f"median |p| = {median_norm:.3g}, median speed = {median_speed:.3g} per s"
@@ -403,7 +403,7 @@ def validate_and_clean(
 
 def _check_time_steps(
     src: str, col: str, dt: np.ndarray, gap_threshold_s: float, time_unit: str | None,
-    row_labels: Sequence[str] | None,
+    row_labels: Sequence[str] | None, t: np.ndarray,
 ) -> None:
     """One clear error when the time column's unit is wrong (every step a gap, or > 10 kHz)."""
     median = float(np.median(dt))
@@ -412,7 +412,11 @@ def _check_time_steps(
     k = int(np.argmin(np.abs(dt - median)))
     unit = time_unit if time_unit in TIME_UNITS else "s"
     guess = suggest_time_unit(median, unit)
-    if guess is not None:
+    raw = t / TIME_UNITS[unit]
+    if np.allclose(np.diff(raw), 1.0) and np.allclose(raw, np.round(raw)):
+        fix = ("the column counts frames (0, 1, 2, ...), it is not a time: map the time column "
+               "(--columns t=NAME) or convert frames to seconds (frame / rate)")
+    elif guess is not None:
         names = {"s": "seconds", "ms": "milliseconds", "us": "microseconds", "ns": "nanoseconds"}
         fix = (
             f"the column looks like {names[guess]}: pass --time-unit {guess}"
