@@ -85,10 +85,11 @@ def effect_sizes(
     idx = rng.integers(0, n, size=(int(n_boot), n)) if n >= 2 else None
     lo_q, hi_q = 100 * (1 - confidence) / 2, 100 * (1 + confidence) / 2
     rows = []
-    for metric in METRIC_NAMES:
-        wide = pm.pivot(index="user", columns="controller", values=metric).reindex(index=users, columns=list(controllers))
-        t = wide[target].to_numpy(float)
-        for ref in refs:
+    for ref in refs:  # grouped by comparison, metrics in Table I's order
+        for metric in METRIC_NAMES:
+            wide = pm.pivot(index="user", columns="controller", values=metric).reindex(index=users,
+                                                                                       columns=list(controllers))
+            t = wide[target].to_numpy(float)
             r = wide[ref].to_numpy(float)
             d = t - r
             paired = np.isfinite(d)

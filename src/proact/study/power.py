@@ -31,6 +31,7 @@ per-configuration tests (the paper gives no per-configuration SDs).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -59,7 +60,9 @@ __all__ = [
     "normal_approx_power",
     "power_analysis",
     "power_curve",
+    "default_power_analysis",
     "power_markdown",
+    "powered_config",
     "required_users",
     "sd_diff",
 ]
@@ -73,6 +76,8 @@ DEFAULT_N_MAX = 120
 #: Measured study throughput on the 2-core development machine (docs/study.md), per 2 workers.
 DEFAULT_TRIALS_PER_MINUTE = 9.0
 DEFAULT_WORKERS_OF_RATE = 2
+#: Where `proact study --power` writes unless --out is given (its trials never mix with the paper's).
+POWER_OUT = "runs/study_power"
 
 
 @dataclass(frozen=True)
@@ -364,3 +369,26 @@ def power_markdown(analysis: PowerAnalysis, *, n_used: int | None = None) -> str
         + (f"; this run has {n_used} user(s)" if n_used is not None else "") + ".",
     ]
     return "\n".join(lines) + "\n"
+
+
+@functools.lru_cache(maxsize=4)
+def default_power_analysis(rho: float = DEFAULT_RHO) -> PowerAnalysis:
+    """`power_analysis` with the defaults (cached: the CLI and the report share it)."""
+    return power_analysis(rho=rho)
+
+
+def powered_config(config: Any, *, explicit: Sequence[str] = ()) -> Any:
+    """`config` (a `proact.study.config.StudyConfig`) as the powered variant: ``power`` on, and
+    ``users`` = the power analysis' N, ``trials_per_condition`` = 1 and ``out`` = `POWER_OUT`
+    unless their names are in `explicit` (given by a flag or the study file)."""
+    changes: dict[str, Any] = {"power": True}
+    if "users" not in explicit:
+        n = default_power_analysis().n
+        if n is None:
+            raise ValueError("power analysis: a headline effect needs more users than n_max; pass --users")
+        changes["users"] = n
+    if "trials_per_condition" not in explicit:
+        changes["trials_per_condition"] = 1
+    if "out" not in explicit:
+        changes["out"] = POWER_OUT
+    return config.replace(**changes)

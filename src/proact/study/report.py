@@ -326,6 +326,61 @@ def _tests_section(df: pd.DataFrame, controllers: Sequence[str]) -> list[str]:
     return parts
 
 
+def _effects_section(df: pd.DataFrame, controllers: Sequence[str]) -> list[str]:
+    """'Effect sizes (bootstrap 95 % CI)': PROACT vs each baseline, all trials and per configuration."""
+    from proact.study.effects import DEFAULT_B, DEFAULT_SEED, effect_sizes, effect_sizes_markdown
+
+    parts = ["## Effect sizes (bootstrap 95 % CI)", "",
+             "PROACT against each baseline, per metric (`proact.study.effects`): the percent change of the across-user "
+             "means (Table I's relative change) and the median over users of the paired difference of participant "
+             "means (PROACT − baseline, the metric's unit; the Wilcoxon tests' median difference), each with a 95 % "
+             f"percentile interval from a paired bootstrap over users (B = {DEFAULT_B}, seed {DEFAULT_SEED}; one "
+             "resample of the users for every metric). N (paired): users with a success under both controllers.", ""]
+    scopes: list[tuple[str, str | None]] = [("All trials", None)]
+    scopes += [(f"Starting configuration `{c}`", c) for c in sorted(set(df["configuration"]))]
+    for label, cfg in scopes:
+        eff = effect_sizes(df, configuration=cfg, controllers=controllers)
+        parts += [f"### {label}", ""]
+        if eff.empty:
+            parts += ["Not available: PROACT and at least one baseline need trials.", ""]
+            continue
+        parts += [effect_sizes_markdown(eff), ""]
+        if not np.isfinite(eff[["pct_low", "median_low"]].to_numpy(float)).any():
+            parts += ["No intervals: fewer than two users with a success under both controllers.", ""]
+    return parts
+
+
+def _power_section(settings: Mapping[str, Any], users: Sequence[str]) -> list[str]:
+    """'Power analysis' of a powered study (``settings["config"]["power"]``): N and its assumptions."""
+    config = settings.get("config") if isinstance(settings.get("config"), Mapping) else {}
+    if not config.get("power"):
+        return []
+    from proact.study.power import default_power_analysis, estimate_minutes, power_markdown
+
+    analysis = default_power_analysis()
+    n_trials = int(settings.get("n_trials") or 0)
+    parts = ["## Power analysis", "",
+             "The powered variant (`proact study --power`, `proact.study.power`, docs/study.md): the number of simulated "
+             "users chosen so that the paper's headline effects would be detected by this report's Wilcoxon tests.", "",
+             power_markdown(analysis, n_used=len(users))]
+    if n_trials:
+        workers = int(config.get("workers") or os.cpu_count() or 1)
+        line = (f"This study: {len(users)} user(s), {n_trials} trials, {config.get('trials_per_condition')} "
+                f"repetition(s) per controller x configuration; estimated {estimate_minutes(n_trials, workers):.0f} min "
+                f"on {workers} worker(s) at ~9 trials/min per 2 workers")
+        last = settings.get("last_run") if isinstance(settings.get("last_run"), Mapping) else {}
+        if last.get("trials_per_minute"):
+            line += (f"; the last run: {last.get('ran')} trial(s) at {float(last['trials_per_minute']):.1f} trials/min "
+                     f"({last.get('workers')} worker(s), {last.get('executor')})")
+        parts += [line + ".", ""]
+    if n_trials and analysis.n is not None and len(users) < analysis.n:
+        parts += [f"**Fewer users than the analysis asks for** ({len(users)} < {analysis.n}): the headline tests are "
+                  "under-powered.", ""]
+    parts += ["The analysis takes the paper's effects and SDs; whether this simulation's effects are as large is what "
+              "the effect sizes above measure.", ""]
+    return parts
+
+
 # --------------------------------------------------------------------------------- the report
 
 
@@ -434,6 +489,8 @@ def write_report(
     parts += ["The paper's Table I (real robot, 6 users, 108 trials), for comparison:", "",
               markdown_table(paper_table()), ""]
     parts += _tests_section(df, controllers)
+    parts += _effects_section(df, controllers)
+    parts += _power_section(settings, users)
     parts += ["## Calibration: both baselines against the paper", "",
               "The simulated persons are calibrated on Compliance-only and MPC trials of their own users (PROACT held "
               "out; `proact.study.calibration`, docs/study.md). Targets: success >= 35/36 (Compliance-only) and "

@@ -69,6 +69,13 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
     p.add_argument("--freeze", action="store_true",
                    help="with --calibrate: freeze the cohort, i.e. write the calibration record "
                         "(cohort SHA-256, code version, check) beside the cohort file as <cohort>.calibration.json")
+    p.add_argument("--power", action="store_true",
+                   help="the powered variant (docs/study.md): N users from the power analysis (proact.study.power; "
+                        "--users overrides), all six conditions per user, 1 repetition (--trials-per-condition "
+                        "overrides), out runs/study_power; the report adds the power analysis")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print the number of trials and the estimated time (with --power also the power analysis) "
+                        "and run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the records and Table I as JSON")
     p.set_defaults(func=run)
@@ -88,7 +95,45 @@ def config_from_args(args: argparse.Namespace):
 
     config = load_study_config(args.config) if args.config is not None else StudyConfig()
     changes = {name: getattr(args, name) for name in _FLAG_FIELDS if getattr(args, name, None) is not None}
-    return config.replace(**changes) if changes else config
+    config = config.replace(**changes) if changes else config
+    if getattr(args, "power", False) or config.power:
+        from proact.study.power import powered_config
+
+        config = powered_config(config, explicit=set(changes) | _file_fields(args.config))
+    return config
+
+
+def _file_fields(path: Path | None) -> set[str]:
+    """The fields a study file sets (they count as given, like flags)."""
+    if path is None:
+        return set()
+    from proact.config_files import read_mapping_file
+
+    data = read_mapping_file(path, "study config file")
+    return set(data) if isinstance(data, dict) else set()
+
+
+def _dry_run(args: argparse.Namespace, config) -> int:
+    """`--dry-run`: the study's size and estimated wall time (and the power analysis of a powered
+    study); nothing is run or written."""
+    from proact.study.power import DEFAULT_TRIALS_PER_MINUTE, default_power_analysis, estimate_minutes, power_markdown
+
+    minutes = estimate_minutes(config.n_trials, config.n_workers())
+    analysis = default_power_analysis() if config.power else None
+    basis = f"~{DEFAULT_TRIALS_PER_MINUTE:g} trials/min on 2 workers (docs/study.md), scaled with the workers"
+    if args.json:
+        print(json.dumps({"dry_run": True, "users": config.users, "trials_per_user": config.trials_per_user,
+                          "n_trials": config.n_trials, "workers": config.n_workers(), "executor": config.executor,
+                          "estimated_minutes": minutes, "estimate_basis": basis, "out": config.out,
+                          "power_analysis": analysis.to_dict() if analysis is not None else None}, indent=2))
+        return 0
+    if analysis is not None:
+        print("Power analysis (proact.study.power):\n")
+        print(power_markdown(analysis, n_used=config.users))
+    print(f"dry run: {config.users} user(s) x {config.trials_per_user} trials = {config.n_trials} trials; estimated "
+          f"{minutes:.0f} min on {config.n_workers()} worker(s) ({config.executor}) at {basis}; nothing run "
+          f"(out {config.out})")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -98,8 +143,12 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     if args.freeze and not args.calibrate:
         raise ValueError("--freeze: only with --calibrate (a cohort is frozen by its calibration run)")
+    if config.power and args.calibrate:
+        raise ValueError("--power: not with --calibrate (the calibration run has its own users and controllers)")
     if args.calibrate:
         config = _calibration_config(args, config)
+    if args.dry_run:
+        return _dry_run(args, config)
     progress = not args.no_progress and not args.json
     if not args.json:
         print(f"study: {config.users} user(s) x {config.trials_per_user} trials = {config.n_trials} trials in "
