@@ -213,3 +213,22 @@ def test_shipped_yaml_and_json_files_have_no_duplicate_keys():
     assert len(files) >= 8
     for f in files:
         read_mapping_file(f, "shipped file")
+
+
+def test_other_project_warnings_with_a_source_share_the_format(capsys):
+    """e.g. the workspace team checks' LayoutWarning(message, source)."""
+    import argparse
+
+    class SomeWarning(UserWarning):
+        def __init__(self, message, source=None):
+            super().__init__(message)
+            self.source = source
+
+    def func(args):
+        warnings.warn(SomeWarning("room.yaml: start: shifted 1.0 m along the route", "room.yaml"))
+        print(json.dumps({}))
+
+    cli.run_command(argparse.Namespace(func=func, json=True), cli.CliWarnings())
+    out, err = capsys.readouterr()
+    assert err == "proact: warning: room.yaml: start: shifted 1.0 m along the route\n"
+    assert json.loads(out)["warnings"][0]["file"] == "room.yaml"

@@ -48,6 +48,13 @@ WARNING_PREFIX = "proact: warning: "
 WORKER_ENV = "PROACT_WARNINGS"
 
 
+def _is_own(message: object, category: type[Warning]) -> bool:
+    """PROACT's warnings (and plain UserWarnings) print as they are; a library's other
+    categories (DeprecationWarning, RuntimeWarning, ...) get their name in front."""
+    return (hasattr(message, "source") or category.__module__.startswith("proact")
+            or category is UserWarning)
+
+
 def install_worker_format(mode: str) -> None:
     """In a worker process: warnings as one ``proact: warning:`` line (``quiet``: none). Their
     warnings reach the worker's stderr only, not the parent's ``--json`` summary."""
@@ -56,7 +63,7 @@ def install_worker_format(mode: str) -> None:
         if mode == "quiet":
             return
         text = " ".join(str(message).split())
-        if not hasattr(message, "source") and category.__name__ not in ("DataWarning", "UserWarning"):
+        if not _is_own(message, category):
             text = f"{category.__name__}: {text}"
         print(WARNING_PREFIX + text, file=sys.stderr)
 
@@ -90,7 +97,7 @@ class CliWarnings:
         """Replacement for :func:`warnings.showwarning`: no source file, line number or code."""
         text = str(message)
         name = category.__name__
-        if not hasattr(message, "source") and name not in ("DataWarning", "UserWarning"):
+        if not _is_own(message, category):
             text = f"{name}: {text}"
         self.add(text, name, getattr(message, "source", None), getattr(message, "line", None))
 
