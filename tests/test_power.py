@@ -57,6 +57,8 @@ def test_power_grows_with_the_number_of_users() -> None:
     assert np.all(np.diff(curve) >= -0.02)  # nested draws: monotone up to the exact test's discreteness
     assert curve[0] < 0.2 and curve[-1] > 0.85
     assert power_curve(TIME, [1], n_sim=10)[0] == 0.0
+    # nested draws: the power at N does not depend on which other N are asked for
+    assert power_curve(TIME, [10], n_sim=300)[0] == power_curve(TIME, [5, 10, 20], n_sim=300)[1]
 
 
 def test_a_huge_effect_needs_only_the_exact_tests_floor() -> None:

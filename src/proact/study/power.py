@@ -164,7 +164,8 @@ def _draws(effect: Effect, n_max: int, rho: float, n_sim: int, seed: int,
     corr = np.full((k, k), float(rho)) + (1.0 - float(rho)) * np.eye(k)
     chol = np.linalg.cholesky(corr + 1e-12 * np.eye(k))
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 15]))
-    z = rng.standard_normal((n_sim, n_max, k)) @ chol.T
+    # user by user: the first N users are the same whatever n_max is (nested in N across calls)
+    z = rng.standard_normal((n_max, n_sim, k)).transpose(1, 0, 2) @ chol.T
     return mu + z * sd
 
 
