@@ -61,6 +61,9 @@ def test_report_has_effect_sizes_always_and_power_only_when_powered(tmp_path) ->
                 "last_run": {"ran": len(rec), "trials_per_minute": 9.5, "workers": 2, "executor": "local"}}
     text = write_report(tmp_path / "p", rec, settings=settings).read_text()
     assert "## Effect sizes (bootstrap 95 % CI)" in text and "### Starting configuration `robot_behind`" in text
+    eff = pd.read_csv(tmp_path / "p" / "effects.csv")
+    assert set(eff["scope"]) == {"all", "robot_ahead", "robot_behind"} and len(eff) == 3 * 2 * 6
+    assert (eff["median_low"] < -5).all() and (eff["median_high"] < 0).all()  # the synthetic shift is -10
     assert "## Power analysis" in text and "ρ = 0.5" in text and "this run has 5 user(s)" in text
     assert "Fewer users than the analysis asks for" in text and "9.5 trials/min" in text
     plain = write_report(tmp_path / "q", rec, settings={"config": {"power": False}}).read_text()

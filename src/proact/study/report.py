@@ -4,9 +4,11 @@
 and its episode logs into a self-contained run directory::
 
     RUN/report.md              Table I overall and by configuration, relative changes, tests,
-                               calibration against the paper's two baseline rows, failures by
+                               effect sizes (bootstrap 95 % CI), the power analysis (a powered
+                               study), calibration against the paper's two baseline rows, failures by
                                attributed body, start shifts, failed trials, settings, package
                                versions, seed, links
+    RUN/effects.csv            effect sizes, PROACT vs each baseline, with bootstrap CIs (proact.study.effects)
     RUN/figures/boxplots.png   per-trial metrics (whiskers 5th–95th percentile)
     RUN/figures/trajectories.png   object-centre paths per controller
     RUN/figures/snapshots.png  the three controllers at matching times (the paper's snapshot figure)
@@ -326,20 +328,28 @@ def _tests_section(df: pd.DataFrame, controllers: Sequence[str]) -> list[str]:
     return parts
 
 
-def _effects_section(df: pd.DataFrame, controllers: Sequence[str]) -> list[str]:
-    """'Effect sizes (bootstrap 95 % CI)': PROACT vs each baseline, all trials and per configuration."""
-    from proact.study.effects import DEFAULT_B, DEFAULT_SEED, effect_sizes, effect_sizes_markdown
+EFFECTS_CSV = "effects.csv"
+
+
+def _effects_section(df: pd.DataFrame, controllers: Sequence[str], run_dir: Path) -> list[str]:
+    """'Effect sizes (bootstrap 95 % CI)': PROACT vs each baseline, all trials and per configuration;
+    the numbers also go to ``RUN/effects.csv`` (`proact.study.effects.EFFECT_COLUMNS`)."""
+    from proact.study.effects import DEFAULT_B, DEFAULT_SEED, effect_sizes_markdown, study_effect_sizes
 
     parts = ["## Effect sizes (bootstrap 95 % CI)", "",
              "PROACT against each baseline, per metric (`proact.study.effects`): the percent change of the across-user "
              "means (Table I's relative change) and the median over users of the paired difference of participant "
              "means (PROACT − baseline, the metric's unit; the Wilcoxon tests' median difference), each with a 95 % "
              f"percentile interval from a paired bootstrap over users (B = {DEFAULT_B}, seed {DEFAULT_SEED}; one "
-             "resample of the users for every metric). N (paired): users with a success under both controllers.", ""]
-    scopes: list[tuple[str, str | None]] = [("All trials", None)]
+             "resample of the users for every metric). N (paired): users with a success under both controllers. "
+             f"The numbers: [{EFFECTS_CSV}]({EFFECTS_CSV}).", ""]
+    everything = study_effect_sizes(df, controllers=controllers)
+    with atomic_path(run_dir / EFFECTS_CSV) as tmp:
+        everything.to_csv(tmp, index=False)
+    scopes: list[tuple[str, str]] = [("All trials", "all")]
     scopes += [(f"Starting configuration `{c}`", c) for c in sorted(set(df["configuration"]))]
-    for label, cfg in scopes:
-        eff = effect_sizes(df, configuration=cfg, controllers=controllers)
+    for label, scope in scopes:
+        eff = everything[everything["scope"] == scope]
         parts += [f"### {label}", ""]
         if eff.empty:
             parts += ["Not available: PROACT and at least one baseline need trials.", ""]
@@ -489,7 +499,7 @@ def write_report(
     parts += ["The paper's Table I (real robot, 6 users, 108 trials), for comparison:", "",
               markdown_table(paper_table()), ""]
     parts += _tests_section(df, controllers)
-    parts += _effects_section(df, controllers)
+    parts += _effects_section(df, controllers, run_dir)
     parts += _power_section(settings, users)
     parts += ["## Calibration: both baselines against the paper", "",
               "The simulated persons are calibrated on Compliance-only and MPC trials of their own users (PROACT held "
