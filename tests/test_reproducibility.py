@@ -79,6 +79,22 @@ def test_perturbed_source_adds_seeded_noise_of_the_given_size():
         Perturbed(inner, -1.0)
 
 
+def test_a_perturbed_learned_source_gets_the_models_history_in_the_controller():
+    """The controller sizes its history buffer from the source's ``history``: a perturbed learned
+    model must get the model's T, not 1 (which made every prediction fail)."""
+    from proact.planning.sources import Learned
+    from proact.study.controllers import TransportController
+    from proact.control.low_level import LowLevelController
+    from proact.workspace import builtin_workspace
+
+    learned = Learned(_predictor("deterministic"))
+    wrapped = Perturbed(learned, 1e-6, seed=1)
+    assert wrapped.history == learned.history == CFG.history
+    ws = builtin_workspace("evaluation")
+    ctrl = TransportController("PROACT", wrapped, LowLevelController(walls=ws.walls), ws.reference_path)
+    assert ctrl.history == CFG.history
+
+
 def _records(success: list[bool], work: list[float]) -> pd.DataFrame:
     n = len(success)
     return pd.DataFrame({"trial": [f"t{i}" for i in range(n)], "controller": ["PROACT"] * n,

@@ -267,7 +267,9 @@ class Perturbed(TwistSource):
     """Another source's prediction plus seeded Gaussian noise of standard deviation `std` (m/s,
     rad/s) on every component: a sensitivity probe (how much do outcomes move when predictions
     differ in their last digits, as they do between CPUs), never a controller of its own.
-    `reset` restarts the noise stream, so a trial's noise depends only on `seed`."""
+    `reset` restarts the noise stream, so a trial's noise depends only on `seed`. Every other
+    attribute is the inner source's (e.g. the learned model's ``history``, which the controller
+    reads to size its buffer: without it the wrapped model got 1 history step and refused)."""
 
     def __init__(self, inner: TwistSource, std: float, seed: int = 0) -> None:
         if not (isinstance(std, (int, float)) and math.isfinite(std) and std >= 0):
@@ -278,6 +280,11 @@ class Perturbed(TwistSource):
         self.horizon = inner.horizon
         self.name = f"{inner.name}+noise({self.std:g})"
         self._rng = np.random.default_rng(self.seed)
+
+    def __getattr__(self, name: str):
+        if name == "inner":  # not set yet (unpickling): no recursion
+            raise AttributeError(name)
+        return getattr(self.inner, name)
 
     def reset(self) -> None:
         self.inner.reset()
