@@ -115,3 +115,34 @@ def test_compare_counts_flips_and_metric_changes():
     text = comparison_markdown(result, "A", "B")
     assert "| PROACT | 4 | 3 | 2 | 1 | 2 |" in text and "t1: goal -> timeout" in text
     assert compare_runs(a, a)["controllers"]["PROACT"]["flips"] == 0
+
+
+def _study_records(proact_work_shift: float, n_users: int = 10, seed: int = 0) -> pd.DataFrame:
+    rng = np.random.default_rng(seed)
+    rows = []
+    for u in range(n_users):
+        for controller, work in (("Compliance-only", 120.0), ("MPC", 100.0), ("PROACT", 100.0 + proact_work_shift)):
+            rows.append({"user": f"u{u:02d}", "controller": controller, "configuration": "robot_behind",
+                         "trial": f"u{u:02d}_{controller}", "success": True, "time_s": 20 + rng.normal(0, 1),
+                         "avg_speed": 0.45 + rng.normal(0, 0.01), "avg_accel": 0.5 + rng.normal(0, 0.05),
+                         "avg_force": 12 + rng.normal(0, 1), "avg_torque": 3 + rng.normal(0, 0.2),
+                         "interaction_work": work + rng.normal(0, 2)})
+    return pd.DataFrame(rows)
+
+
+def test_conclusions_name_the_best_controller_and_the_significant_differences():
+    from proact.study.conclusions import compare_conclusions, conclusions, conclusions_markdown
+
+    clear = conclusions(_study_records(-40.0))
+    work = clear[(clear.scope == "all") & (clear.metric == "interaction_work")].iloc[0]
+    assert work.best == "PROACT"
+    assert "PROACT < Compliance-only" in work.significant and "PROACT < MPC" in work.significant
+    assert "MPC < Compliance-only" in work.significant
+    # another seed of the same effects concludes the same on work; reversing PROACT's effect does not
+    table = compare_conclusions({"a": _study_records(-40.0), "b": _study_records(-40.0, seed=1),
+                                 "c": _study_records(+40.0)})
+    row = table[(table.scope == "all") & (table.metric == "interaction_work")].iloc[0]
+    assert row["best: a"] == row["best: b"] == "PROACT" and row["best: c"] == "MPC" and not row["same"]
+    same_seed = compare_conclusions({"a": _study_records(-40.0), "b": _study_records(-40.0)})
+    assert same_seed["same"].all()
+    assert "conclusions the same in every run" in conclusions_markdown(table)
