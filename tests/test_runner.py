@@ -141,6 +141,20 @@ def test_runner_end_to_end_with_the_local_executor_and_resume(local_study) -> No
         run_study(cfg.replace(max_time_s=1.5), progress=False)
 
 
+def test_stale_trials_are_run_again_when_asked(local_study, tmp_path, capsys) -> None:
+    """The main job after an update: trial logs made with other settings are replaced, not refused."""
+    import shutil
+
+    cfg, _ = local_study
+    copy = tmp_path / "copy"
+    shutil.copytree(cfg.out, copy)
+    changed = cfg.replace(out=str(copy), max_time_s=1.5, controllers=("Compliance-only",))
+    result = run_study(changed, progress=False, report=False, rerun_stale=True)
+    assert len(result.ran) == 1 and result.skipped == []
+    assert "made with other settings" in capsys.readouterr().err
+    assert read_trial_log(copy / "trials" / "u01_robot_behind_r1_compliance.parquet").meta["timing"]["simulated_s"] == 1.5
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed")
 def test_runner_with_a_local_ray_instance_gives_the_same_trials(tmp_path, local_study, checkpoint,

@@ -44,6 +44,7 @@ import json
 import logging
 import math
 import platform
+import sys
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass, field
@@ -592,8 +593,12 @@ def run_study(
     progress: bool = True,
     on_result: Callable[[dict[str, Any]], None] | None = None,
     report: bool = True,
+    rerun_stale: bool = False,
 ) -> StudyResult:
-    """Run (or resume) the study of `config`; see the module docstring for what it writes."""
+    """Run (or resume) the study of `config`; see the module docstring for what it writes.
+    A finished trial log made with other settings raises ValueError, or with `rerun_stale` the
+    trial is run again (its log replaced atomically; the main job's choice, where nothing is
+    lost by it)."""
     from proact.study.executors import make_executor
     from proact.study.table import study_report_markdown
 
@@ -603,17 +608,25 @@ def run_study(
     (out / TRIALS_DIR).mkdir(parents=True, exist_ok=True)
     todo: list[TrialJob] = []
     skipped: list[str] = []
+    stale = 0
     for job in plan.jobs:
         meta = finished_log_meta(job.path)
         if meta is None:
             todo.append(job)
             continue
         old = meta.get("study", {}).get("signature")
+        if old != job.signature and rerun_stale:
+            todo.append(job)
+            stale += 1
+            continue
         if old != job.signature:
             raise ValueError(f"{job.path}: this trial log was made with other settings (signature {old!r}, now "
                              f"{job.signature!r}: layout, cohort, seed, max_time_s, model or code version changed); "
                              "use a new --out or remove the old trials")
         skipped.append(job.trial_id)
+    if stale:
+        print(f"study: {stale} trial log(s) in {out} were made with other settings (code, model or "
+              "layout changed): running them again", file=sys.stderr)
     settings = _settings(plan)
     write_json(out / "study.json", {**settings, "versions": _versions(),
                                     "trials": [j.describe() for j in plan.jobs]})
@@ -682,11 +695,12 @@ def run_reduced_study(
     progress: bool = True,
 ) -> tuple[str, Path]:
     """The main job's reduced study (default 2 users x 6 trials with the shipped default model):
-    returns Table I as Markdown and the report path. Resumes like `run_study`."""
+    returns Table I as Markdown and the report path. Resumes like `run_study`; trials made with
+    other settings (an older checkout) are run again."""
     config = StudyConfig(users=users, trials_per_condition=trials_per_condition, out=str(out_dir),
                          checkpoint=None if checkpoint is None else str(checkpoint), workers=workers,
                          seed=seed, max_time_s=max_time_s)
-    result = run_study(config, progress=progress)
+    result = run_study(config, progress=progress, rerun_stale=True)  # a demo after an update just reruns
     return result.table_markdown, result.report_path
 
 
