@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from proact.study.controllers import CONTROLLERS
 from proact.study.stats import study_tests
 from proact.study.table import METRIC_COLUMNS, participant_means, validate_records
 
@@ -34,7 +35,7 @@ def _significant(tests: pd.DataFrame) -> str:
 
 def conclusions(records: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
     """One row per scope and metric: ``best`` controller and ``significant`` differences."""
-    controllers = tuple(c for c in _ORDER if c in set(records["controller"]))
+    controllers = tuple(c for c in CONTROLLERS if c in set(records["controller"]))
     df = validate_records(records, controllers)
     rows = []
     for scope in (None, *sorted(set(df["configuration"]))):
@@ -49,15 +50,12 @@ def conclusions(records: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-_ORDER = ("Compliance-only", "MPC", "PROACT")
-
-
 def compare_conclusions(runs: Mapping[str, pd.DataFrame], alpha: float = 0.05) -> pd.DataFrame:
     """The conclusions of every run side by side (columns ``best: LABEL`` and ``significant:
     LABEL``) and ``same``: whether every run names the same best controller and the same
     significant differences."""
     tables = {label: conclusions(records, alpha).set_index(["scope", "metric"]) for label, records in runs.items()}
-    out = pd.concat({label: t for label, t in tables.items()}, axis=1)
+    out = pd.concat(tables, axis=1)
     out.columns = [f"{what}: {label}" for label, what in out.columns]
     labels = list(tables)
     same = pd.Series(True, index=out.index)

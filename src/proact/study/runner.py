@@ -615,11 +615,11 @@ def run_study(
             todo.append(job)
             continue
         old = meta.get("study", {}).get("signature")
-        if old != job.signature and rerun_stale:
-            todo.append(job)
-            stale += 1
-            continue
         if old != job.signature:
+            if rerun_stale:
+                todo.append(job)
+                stale += 1
+                continue
             raise ValueError(f"{job.path}: this trial log was made with other settings (signature {old!r}, now "
                              f"{job.signature!r}: layout, cohort, seed, max_time_s, model or code version changed); "
                              "use a new --out or remove the old trials")
