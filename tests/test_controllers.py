@@ -6,25 +6,20 @@ import numpy as np
 import pytest
 import torch
 
+from proact.control.factory import CONTROLLERS, controller_slug, make_controller, make_source
 from proact.control.low_level import LowLevelController
+from proact.control.transport import ControllerParams, TransportController
 from proact.data.preprocess import WindowConfig
 from proact.geometry.lie import adjoint, inverse, matrix_to_pose7, pose7_to_matrix
 from proact.learning.checkpoint import save_checkpoint
 from proact.learning.model import ModelConfig, TwistTransformer
 from proact.learning.normalization import Normalization
 from proact.planning.sources import Learned, SourceInput, TwistSource
+from proact.robot.interface import RobotObservation
 from proact.robot.model import RobotModel
 from proact.sim.episode import Episode
-from proact.sim.interface import RobotObservation, SimRobotInterface
+from proact.sim.interface import SimRobotInterface
 from proact.sim.person import PersonParams
-from proact.study.controllers import (
-    CONTROLLERS,
-    ControllerParams,
-    TransportController,
-    controller_slug,
-    make_controller,
-    make_source,
-)
 from proact.workspace import builtin_workspace
 
 DT = 0.002

@@ -83,7 +83,7 @@ def test_a_perturbed_learned_source_gets_the_models_history_in_the_controller():
     """The controller sizes its history buffer from the source's ``history``: a perturbed learned
     model must get the model's T, not 1 (which made every prediction fail)."""
     from proact.planning.sources import Learned
-    from proact.study.controllers import TransportController
+    from proact.control.transport import TransportController
     from proact.control.low_level import LowLevelController
     from proact.workspace import builtin_workspace
 

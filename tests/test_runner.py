@@ -9,11 +9,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from proact.control.factory import CONTROLLERS
 from proact.sim.cohort import default_cohort
 from proact.sim.episode import CONFIGURATIONS
 from proact.sim.trial_log import read_trial_log
 from proact.study.config import StudyConfig, load_study_config
-from proact.study.controllers import CONTROLLERS
 from proact.study.executors import LocalExecutor
 from proact.study.runner import plan_study, run_study, study_users, training_person_ids
 
@@ -207,7 +207,7 @@ def test_cli_flags_select_controllers_and_configurations(tmp_path) -> None:
 def test_paper_walls_reach_every_controllers_qp_and_the_signature(tmp_path, checkpoint, training_data) -> None:
     """Default: every controller's QP has the rotation-aware footprint rows and the robot-part rows;
     ``paper_walls`` (--paper-walls) gives the paper's rows, and the two are different studies."""
-    from proact.study.controllers import make_controller
+    from proact.control.factory import make_controller
 
     default = plan_study(tiny_config(tmp_path / "a", checkpoint, training_data))
     paper = plan_study(tiny_config(tmp_path / "b", checkpoint, training_data, paper_walls=True))

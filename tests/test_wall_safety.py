@@ -509,7 +509,7 @@ def test_tick_rows_and_commands_equal_a_straightforward_reference(seed):
 
 def test_defaults_are_rotation_aware_with_parts_and_paper_walls_turn_both_off(tmp_path):
     from proact.study.config import StudyConfig, load_study_config
-    from proact.study.controllers import make_controller
+    from proact.control.factory import make_controller
     from proact.study.study_cli import add_study_parser, config_from_args
     from proact.workspace import builtin_workspace
 
@@ -552,7 +552,7 @@ def push_at_the_wall(configuration: str, torque_z: float, qp: QPParams | None, m
     from proact.sim.episode import Episode, FixedGripWrench
     from proact.sim.interface import SimRobotInterface
     from proact.sim.person import PersonParams
-    from proact.study.controllers import make_controller
+    from proact.control.factory import make_controller
     from proact.workspace import builtin_workspace
 
     class PushAtTheCup(FixedGripWrench):

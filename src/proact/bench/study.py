@@ -73,7 +73,7 @@ def _paper_size_source(checkpoint: str | None) -> tuple[Any, str]:
 def _rtf_trial(args: argparse.Namespace) -> dict[str, Any]:
     from proact.sim.cohort import study_cohort
     from proact.sim.episode import Episode
-    from proact.study.controllers import make_controller
+    from proact.control.factory import make_controller
     from proact.study.runner import OBJECT, drive_episode, study_users
     from proact.workspace import builtin_workspace
 

@@ -3,7 +3,7 @@ r"""Human-robot episodes: a simulated person and the simulated MMO-700 carry the
 `Episode` builds the MuJoCo world once (SIM-A's scene of the layout with the object,
 `proact.sim.scene`, plus the robot, `proact.sim.robot_sim`), and each `Episode.reset` starts a
 trial; `Episode.step` executes one 500 Hz velocity command and returns what the robot observes
-(`proact.sim.interface.RobotObservation`) — the controller sees nothing else.
+(`proact.robot.interface.RobotObservation`) — the controller sees nothing else.
 
 **One tick** (2 ms): the drives' reference advances with the command (lag, acceleration limits);
 the person updates at the control rate (SIM-A's `proact.sim.person.Person`, the same agent as in
@@ -63,13 +63,13 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from proact.robot.interface import RobotObservation
 from proact.robot.model import N_U, RobotModel
 from proact.sim import objects as _objects
 from proact.sim.collisions import BODIES, wall_names
 from proact.sim.dyad import GOAL_SPEED, GOAL_TOLERANCE, intent_route
 from proact.sim.ft_sensor import FTSensor, FTSensorParams
 from proact.sim.grasp import GraspParams, SuctionGrasp
-from proact.sim.interface import RobotObservation
 from proact.sim.mocap import Mocap, MocapParams
 from proact.sim.objects import ObjectPreset
 from proact.sim.person import GRAVITY, Person, PersonParams, Route, behaviour_by_name

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from proact.study.controllers import CONTROLLERS
+from proact.control.factory import CONTROLLERS
 from proact.study.stats import study_tests
 from proact.study.table import METRIC_COLUMNS, participant_means, validate_records
 

@@ -48,7 +48,7 @@ from pathlib import Path
 from typing import Any
 
 from proact.config_files import read_mapping_file
-from proact.study.controllers import CONTROLLERS
+from proact.control.factory import CONTROLLERS
 
 __all__ = ["DEFAULT_CHECKPOINT", "EXECUTORS", "StudyConfig", "default_checkpoint", "load_study_config"]
 

@@ -5,7 +5,7 @@ each doing ``len(controllers) x len(configurations) x trials_per_condition`` tri
 3 x 2 x 3 = 18). Per user the controller order is a random permutation (seeded); the trials run
 in ``trials_per_condition`` blocks, each block every configuration with every controller in the
 user's order (``order`` numbers a user's trials). Object roll and pitch are held constant by the
-controllers (`proact.study.controllers`); the object is the paper's container.
+controllers (`proact.control.transport`); the object is the paper's container.
 
 **Users.** From the cohort (`proact.sim.cohort`): its explicit individuals that are in no
 explicit pair and not in the training dataset, then new draws named ``u01, u02, …`` from their
@@ -53,10 +53,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from proact.control.factory import controller_slug
+from proact.control.transport import ControllerParams
 from proact.io_atomic import atomic_path, write_json, write_text
 from proact.sim.collisions import collision_attribution, describe_collision, first_collision
 from proact.study.config import StudyConfig
-from proact.study.controllers import ControllerParams, controller_slug
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -208,7 +209,7 @@ def study_mpc_params():
 
 #: The parts of the package a trial's outcome depends on: their files' contents enter the settings
 #: signature, so a changed person model, robot description or controller never resumes old trials.
-_TRIAL_CODE = ("geometry", "workspace", "robot", "control", "planning", "learning", "sim", "study/controllers.py")
+_TRIAL_CODE = ("geometry", "workspace", "robot", "control", "planning", "learning", "sim")
 
 
 def trial_code_sha256() -> str:
@@ -323,7 +324,7 @@ _ROBOT: list[Any] = []
 def _source(controller: str, checkpoint: str | None, backend: str, model_sha256: str | None = None):
     """The worker's source of `controller`, loaded once. With `model_sha256`, the checkpoint's
     weights must still be the plan's (a training run may replace them while a study runs)."""
-    from proact.study.controllers import make_source
+    from proact.control.factory import make_source
 
     key = (controller, checkpoint, backend, model_sha256)
     if key not in _SOURCES:
@@ -399,7 +400,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     Module-level so process pools and Ray can ship it."""
     from proact.sim.episode import Episode
     from proact.sim.trial_log import write_trial_log
-    from proact.study.controllers import make_controller
+    from proact.control.factory import make_controller
 
     t_setup = time.perf_counter()
     source = _source(job.controller, job.checkpoint, job.backend, job.model_sha256)
