@@ -32,8 +32,6 @@ RANK = {name: i for i, name in enumerate(LAYERS)} | {name: -1 for name in BASE} 
 
 #: (importing file relative to src/proact, imported module or package prefix) → why it is allowed.
 ALLOWED: dict[tuple[str, str], str] = {
-    # issue 13 helper removes it (control/qp.py is being rewritten there; do not edit it here)
-    ("control/qp.py", "proact.bench.report"): "issue 13 helper removes it: latency_summary inside the QP benchmark",
     ("workspace/team_check.py", "proact.sim"): "the team's geometry is the simulator's (persons, object, "
                                                "placement); imported inside its functions, docs/architecture.md",
     ("workspace/cli.py", "proact.sim.cohort"): "`proact workspace check --cohort` loads the persons to fit",
@@ -42,7 +40,7 @@ ALLOWED: dict[tuple[str, str], str] = {
     ("bench/control.py", "proact.demo"): "`proact bench control` times the stack demo's start configuration",
 }
 #: Entries that are expected to disappear while another change lands: not reported as stale.
-PENDING = {("control/qp.py", "proact.bench.report")}
+PENDING: set[tuple[str, str]] = set()
 
 
 @dataclass(frozen=True)

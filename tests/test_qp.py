@@ -14,7 +14,8 @@ from shapely.geometry import LineString, Polygon
 from proact.control.low_level import LowLevelController
 from proact.control.obstacles import CapsuleHalfPlanes, ObstacleHalfPlanes, WallObstacles, footprint_world
 from proact.control.params import QPParams
-from proact.control.qp import STATUSES, WholeBodyQP, measure_solvers
+from proact.control.qp import STATUSES, WholeBodyQP
+from proact.control.qp_measure import measure_solvers
 from proact.control.qp_terms import (
     ALPHA,
     EPS,
@@ -104,7 +105,7 @@ def solve_loop(qp: WholeBodyQP, J, target, obstacles, pose=(0.0, 0.0, 0.0), tick
     """Closed loop on the QP alone (J and pose fixed): u_prev is the previous command."""
     u = np.zeros(9) if u0 is None else np.asarray(u0, dtype=float)
     for _ in range(ticks):
-        res = qp.solve(J, target, u, q_arm, Q_NOM, np.array(pose), obstacles, FOOTPRINT)
+        res = qp.solve(QPInputs(J, target, u, q_arm, Q_NOM, obstacles, base_pose=np.array(pose), footprint_base=FOOTPRINT))
         assert res.status == "ok", res.reason
         u = res.u
     return res
@@ -295,7 +296,7 @@ def test_solution_is_the_optimum_found_by_other_solvers(seed):
     inputs = random_inputs(rng, n_halfplanes=8)
     inputs = inputs._replace(twist_ee_target=inputs.twist_ee_target * 3.0)  # some limits active
     qp = WholeBodyQP()
-    res = qp.solve(*inputs[:5], None, inputs.halfplanes)
+    res = qp.solve(inputs)
     assert res.status == "ok", res.reason
     z = z_of(res)
     p = qp.build(inputs)
@@ -310,7 +311,7 @@ def test_solution_is_the_optimum_found_by_other_solvers(seed):
     assert quadratic(p.H, p.c, z) <= quadratic(p.H, p.c, ref.x) + slack + 1e-12 * abs(quadratic(p.H, p.c, z))
     # and the same stack solved by OSQP and ProxQP through WholeBodyQP
     for solver in ("osqp", "proxqp"):
-        other = WholeBodyQP(solver=solver).solve(*inputs[:5], None, inputs.halfplanes)
+        other = WholeBodyQP(solver=solver).solve(inputs)
         assert other.status == "ok", other.reason
         np.testing.assert_allclose(z_of(other), z, atol=1e-6)
 
@@ -390,6 +391,14 @@ def expect_zero(res, status: str) -> None:
     assert res.alpha == 0.0
 
 
+def inputs_of(args: list) -> QPInputs:
+    """`QPInputs` from `good_args`' list [J, target, u_prev, q_arm, q_arm_nominal, base_pose, walls or
+    half-planes, footprint] (a list, so that one entry at a time can be spoilt by index)."""
+    J, target, u_prev, q_arm, q_nom, pose, obstacles, *footprint = args
+    return QPInputs(J, target, u_prev, q_arm, q_nom, obstacles, base_pose=pose,
+                    footprint_base=footprint[0] if footprint else None)
+
+
 def good_args(rng: np.random.Generator) -> list:
     return [arm_like_jacobian(rng), rng.normal(size=6) * 0.3, np.zeros(9), Q_NOM.copy(), Q_NOM.copy(),
             np.zeros(3), np.array([[[1.0, -1.0], [1.0, 1.0]]]), FOOTPRINT.copy()]
@@ -402,14 +411,14 @@ def test_non_finite_input_gives_zero_command(index, bad):
     args = good_args(rng)
     args[index] = np.array(args[index], dtype=float)
     args[index].flat[rng.integers(args[index].size)] = bad
-    expect_zero(WholeBodyQP().solve(*args), "non_finite_input")
+    expect_zero(WholeBodyQP().solve(inputs_of(args)), "non_finite_input")
 
 
 def test_non_finite_halfplanes_give_zero_command():
     rng = np.random.default_rng(12)
     args = good_args(rng)
     args[6] = ObstacleHalfPlanes(np.array([[1.0, 0.0]]), np.array([np.nan]), np.zeros((1, 2)))
-    expect_zero(WholeBodyQP().solve(*args), "non_finite_input")
+    expect_zero(WholeBodyQP().solve(inputs_of(args)), "non_finite_input")
 
 
 def test_unreachable_half_plane_is_infeasible():
@@ -418,20 +427,20 @@ def test_unreachable_half_plane_is_infeasible():
     # a negative clearance asks for v_x >= 5 m/s, beyond u_max: no feasible point, zero included
     args[6] = ObstacleHalfPlanes(np.array([[1.0, 0.0]]), np.array([-10.0]), np.zeros((1, 2)))
     for solver in ("daqp", "proxqp"):
-        expect_zero(WholeBodyQP(solver=solver).solve(*args), "infeasible")
+        expect_zero(WholeBodyQP(solver=solver).solve(inputs_of(args)), "infeasible")
 
 
 def test_invalid_solver_output_is_rejected():
     rng = np.random.default_rng(14)
     qp = WholeBodyQP()
-    qp._solve_problem = lambda p: (np.full(N_Z, 0.5), "ok", "")  # breaks ε and the speed polygon
-    expect_zero(qp.solve(*good_args(rng)), "solver_failure")
+    qp._backend = lambda ws: (np.full(N_Z, 0.5), "")  # breaks ε and the speed polygon
+    expect_zero(qp.solve(inputs_of(good_args(rng))), "solver_failure")
 
     def raising(p):
         raise ArithmeticError("solver blew up")
 
-    qp._solve_problem = raising
-    res = qp.solve(*good_args(rng))
+    qp._backend = raising
+    res = qp.solve(inputs_of(good_args(rng)))
     expect_zero(res, "solver_failure")
     assert "blew up" in res.reason
 
@@ -441,11 +450,11 @@ def test_wrong_shapes_raise_value_error():
     args = good_args(rng)
     args[0] = np.zeros((6, 8))
     with pytest.raises(ValueError, match="jacobian"):
-        WholeBodyQP().solve(*args)
+        WholeBodyQP().solve(inputs_of(args))
     args = good_args(rng)
     args[7] = None
     with pytest.raises(ValueError, match="footprint_base"):
-        WholeBodyQP().solve(*args)
+        WholeBodyQP().solve(inputs_of(args))
 
 
 def test_raw_walls_equal_precomputed_halfplanes_and_follow_changes():
@@ -455,14 +464,14 @@ def test_raw_walls_equal_precomputed_halfplanes_and_follow_changes():
     walls = np.array([[[0.6, -1.0], [0.6, 1.0]], [[-3.0, 0.5], [3.0, 0.5]]])
     args[1] = np.array([0.5, 0.2, 0.0, 0.0, 0.0, 0.0])
     args[6] = walls
-    from_walls = qp.solve(*args)
+    from_walls = qp.solve(inputs_of(args))
     near = QPParams().near_distance_for(float(np.linalg.norm(FOOTPRINT, axis=1).max()))
     hp = WallObstacles(walls, FOOTPRINT, near).halfplanes(args[5], with_points=True)
-    from_hp = qp.solve(*args[:6], hp)
+    from_hp = qp.solve(inputs_of(args[:6] + [hp]))
     np.testing.assert_array_equal(from_walls.u, from_hp.u)
     walls[:] += 10.0  # moved in place: the cached geometry must not be reused
-    moved = qp.solve(*args)
-    free = qp.solve(*args[:6], ObstacleHalfPlanes.empty())
+    moved = qp.solve(inputs_of(args))
+    free = qp.solve(inputs_of(args[:6] + [ObstacleHalfPlanes.empty()]))
     np.testing.assert_array_equal(moved.u, free.u)
 
 
@@ -505,7 +514,7 @@ def test_property_limits_and_walls_hold(seed, target_scale, random_prev, generic
     u_prev = rng.uniform(-1, 1, 9) * U_MAX if random_prev else np.zeros(9)
     q_arm = Q_NOM + rng.normal(size=6)
     pose, walls = random_scene(rng)
-    res = WholeBodyQP(PAPER).solve(J, target, u_prev, q_arm, Q_NOM, pose, walls, FOOTPRINT)
+    res = WholeBodyQP(PAPER).solve(QPInputs(J, target, u_prev, q_arm, Q_NOM, walls, base_pose=pose, footprint_base=FOOTPRINT))
     assert res.status == "ok", res.reason  # zero is always feasible, so a solution must come back
     assert np.all(np.abs(res.u) <= U_MAX + TOL)
     assert np.linalg.norm(res.u[6:8]) <= V_MAX + TOL
@@ -549,7 +558,7 @@ def test_property_never_raises_on_numbers(seed, index, bad, use_halfplanes):
     if not (use_halfplanes and index == 6) and not np.isfinite(bad):
         args[index] = np.array(args[index], dtype=float)
         args[index].flat[rng.integers(args[index].size)] = bad
-    res = WholeBodyQP().solve(*args)
+    res = WholeBodyQP().solve(inputs_of(args))
     if np.isfinite(bad):
         assert res.status == "ok", res.reason
     else:
@@ -588,26 +597,49 @@ def random_capsule_rows(rng: np.random.Generator, k: int) -> CapsuleHalfPlanes:
 @settings(max_examples=120, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), k=st.integers(0, 9), rotation_aware=st.booleans(), repeat=st.booleans(),
        n_capsules=st.integers(0, 12))
-def test_property_tick_stacking_is_build_bit_for_bit(seed, k, rotation_aware, repeat, n_capsules):
-    """The in-place workspace holds exactly the terms' stacked pieces (footprint and robot-part rows
-    included), and DAQP solves it the same."""
+def test_property_reused_workspace_is_a_fresh_build_bit_for_bit(seed, k, rotation_aware, repeat, n_capsules):
+    """The tick's cached workspace, rewritten tick after tick, holds exactly what a fresh `build` of
+    the same inputs holds (footprint and robot-part rows included: no stale entry survives), and DAQP
+    solves both the same."""
+    from proact.control.qp_workspace import QPWorkspace
+
     rng = np.random.default_rng(seed)
     qp = WholeBodyQP(QPParams(obstacle_rotation_aware=rotation_aware))
     for _ in range(3 if repeat else 1):  # a reused workspace is fully rewritten
         inputs = random_inputs(rng)._replace(halfplanes=random_halfplanes(rng, k, rotation_aware),
                                              u_prev=rng.uniform(-1, 1, 9) * U_MAX * rng.integers(0, 2),
                                              capsules=random_capsule_rows(rng, n_capsules))
-        fast = qp._stack_tick(*inputs)
+        ws = qp.workspace(inputs)
         ref = qp.build(inputs)
-        for name, a, b in zip(fast._fields, fast, ref):
+        for name, a, b in zip(ws.problem._fields, ws.problem, ref):
             assert a.shape == b.shape, name
             np.testing.assert_array_equal(a, b, err_msg=name)
-        x_fast, status, _ = qp._solve_problem(fast)
-        x_ref, status_ref, _ = qp._solve_problem(ref)  # fresh arrays: the concatenating path
-        assert status == status_ref
-        if x_ref is not None:
-            np.testing.assert_array_equal(x_fast, x_ref)
-            assert qp._quickly_feasible(fast, x_fast) <= (qp._violation(ref, x_ref) == "")
+        fresh = QPWorkspace(ref.H, ref.lb, ref.ub, qp.objectives, qp.inequalities, qp.equalities,
+                            (16, k, n_capsules), (6,))
+        fresh.write(inputs)
+        x_ws, what = qp._backend(ws)
+        x_fresh, what_fresh = qp._backend(fresh)
+        assert what == what_fresh
+        if x_fresh is not None:
+            np.testing.assert_array_equal(x_ws, x_fresh)
+
+
+def test_each_term_writes_only_its_block():
+    """A term's `compute_qp_*` (its piece alone) is its block of the stacked program."""
+    rng = np.random.default_rng(21)
+    qp = WholeBodyQP()
+    inputs = random_inputs(rng)._replace(halfplanes=random_halfplanes(rng, 4, True), capsules=random_capsule_rows(rng, 3))
+    p = qp.build(inputs)
+    blocks = [term.compute_qp_inequalities(inputs) for term in qp.inequalities]
+    np.testing.assert_array_equal(p.G, np.vstack([G for G, _ in blocks]))
+    np.testing.assert_array_equal(p.h, np.concatenate([h for _, h in blocks]))
+    A, b = qp.equalities[0].compute_qp_equalities(inputs)
+    np.testing.assert_array_equal(p.A, A)
+    np.testing.assert_array_equal(p.b, b)
+    c = np.zeros(N_Z)
+    for term in qp.objectives:
+        c = c + term.compute_qp_objective(inputs)[1]
+    np.testing.assert_array_equal(p.c, c)
 
 
 def test_daqp_leaves_the_workspace_untouched():
@@ -617,12 +649,11 @@ def test_daqp_leaves_the_workspace_untouched():
     qp = WholeBodyQP()
     for k in (0, 3, 3, 8):
         inputs = random_inputs(rng)._replace(halfplanes=random_halfplanes(rng, k, True))
-        p = qp._stack_tick(*inputs)
-        ws = qp._workspace
-        before = [a.copy() for a in (ws.rows, ws.upper, ws.lower, ws.sense, ws.c, qp._H)]
-        x, status, _ = qp._solve_problem(p)
-        assert status == "ok"
-        for a, b in zip((ws.rows, ws.upper, ws.lower, ws.sense, ws.c, qp._H), before):
+        ws = qp.workspace(inputs)
+        before = [a.copy() for a in (ws.rows, ws.upper, ws.lower, ws.sense, ws.c, ws.H)]
+        x, what = qp._backend(ws)
+        assert x is not None, what
+        for a, b in zip((ws.rows, ws.upper, ws.lower, ws.sense, ws.c, ws.H), before):
             np.testing.assert_array_equal(a, b)
 
 
@@ -644,15 +675,16 @@ def test_stock_layers_are_replaced_the_public_way():
 
 
 def test_quick_feasibility_check_defers_to_the_full_one():
+    from proact.control.qp import _violation
+
     rng = np.random.default_rng(17)
     qp = WholeBodyQP()
     inputs = random_inputs(rng)
-    p = qp._stack_tick(*inputs)
-    x, _, _ = qp._solve_problem(p)
-    assert qp._quickly_feasible(p, x) and qp._violation(p, x) == ""
-    for bad in (np.full(N_Z, 0.5), np.full(N_Z, np.nan), x[:-1]):
-        assert not qp._quickly_feasible(p, bad)
-    assert not qp._quickly_feasible(qp.build(inputs), x)  # not the workspace's problem: left to _violation
+    ws = qp.workspace(inputs)
+    x, _ = qp._backend(ws)
+    assert ws.max_excess(x) <= TOL and _violation(ws.problem, x, TOL) == ""
+    assert ws.max_excess(np.full(N_Z, 0.5)) > TOL and _violation(ws.problem, np.full(N_Z, 0.5), TOL)
+    assert np.isnan(ws.max_excess(np.full(N_Z, np.nan))) and _violation(ws.problem, np.full(N_Z, np.nan), TOL)
 
 
 def scripted_inputs(rng: np.random.Generator, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -671,8 +703,8 @@ def reference_tick(ref: LowLevelController, q_arm, base_pose, wrench, nominal) -
     """The tick through the public, validating entry points only (what `tick` did before its fast path)."""
     target = ref.admittance.update(wrench, nominal)
     _, J = ref.robot.kinematics(q_arm, base_pose)
-    res = ref.qp.solve(J, target, ref.u_prev, q_arm, ref.robot.q_arm_nominal, base_pose, ref.walls,
-                       ref.robot.footprint_base, capsules=ref.capsule_halfplanes(q_arm, base_pose))
+    res = ref.qp.solve(QPInputs(J, target, ref.u_prev, q_arm, ref.robot.q_arm_nominal, ref.walls,
+                                ref.capsule_halfplanes(q_arm, base_pose), base_pose, ref.robot.footprint_base))
     ref.u_prev = res.u if res.ok else np.zeros(9)
     return res.u, res.status, res.alpha
 
@@ -791,7 +823,7 @@ def test_rotation_aware_row_constrains_the_closest_point_velocity():
     with pytest.raises(ValueError, match="points_base"):
         plain = random_inputs(rng)
         without_points = ObstacleHalfPlanes(plain.halfplanes.normals_base, plain.halfplanes.clearances)
-        WholeBodyQP(QPParams(obstacle_rotation_aware=True)).solve(*plain[:5], None, without_points)
+        WholeBodyQP(QPParams(obstacle_rotation_aware=True)).solve(plain._replace(halfplanes=without_points))
 
 
 def test_default_is_rotation_aware_with_part_rows_and_paper_walls_drop_both():
@@ -815,15 +847,15 @@ def test_default_is_rotation_aware_with_part_rows_and_paper_walls_drop_both():
     # closest points at the base origin: turning does not move them, so the programs coincide
     # (at the same gain)
     at_origin = ObstacleHalfPlanes(hp.normals_base, hp.clearances, np.zeros((6, 2)))
-    plain = WholeBodyQP(QPParams.paper(kappa=KAPPA_BODY)).solve(*inputs[:5], None, at_origin)
-    turned = aware.solve(*inputs[:5], None, at_origin)
+    plain = WholeBodyQP(QPParams.paper(kappa=KAPPA_BODY)).solve(inputs._replace(halfplanes=at_origin))
+    turned = aware.solve(inputs._replace(halfplanes=at_origin))
     assert plain.ok and turned.ok
     np.testing.assert_array_equal(plain.u, turned.u)
     # the paper's QP takes no robot-part rows (a caller computing them with the option off is a bug)
     rows = CapsuleHalfPlanes(np.ones((1, 9)), np.ones(1), [0], [0])
     with pytest.raises(ValueError, match="obstacle_parts"):
-        qp.solve(*inputs[:5], None, at_origin, capsules=rows)
-    assert aware.solve(*inputs[:5], None, at_origin, capsules=rows).ok
+        qp.solve(inputs._replace(halfplanes=at_origin, capsules=rows))
+    assert aware.solve(inputs._replace(halfplanes=at_origin, capsules=rows)).ok
 
 
 def footprint_overlaps(walls: np.ndarray, footprint: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -866,7 +898,8 @@ def test_property_rotation_aware_clearance_rate_holds_for_the_rigid_motion(seed,
     target *= target_scale / max(np.linalg.norm(target), 1e-12)
     pose, walls = random_scene(rng)
     qp = WholeBodyQP(QPParams(obstacle_rotation_aware=True))
-    res = qp.solve(J, target, rng.uniform(-1, 1, 9) * U_MAX, Q_NOM, Q_NOM, pose, walls, FOOTPRINT)
+    res = qp.solve(QPInputs(J, target, rng.uniform(-1, 1, 9) * U_MAX, Q_NOM, Q_NOM, walls, base_pose=pose,
+                            footprint_base=FOOTPRINT))
     assert res.status == "ok", res.reason
     hp = WallObstacles(walls, FOOTPRINT, QPParams().near_distance).halfplanes(pose, with_points=True)
     v, omega = res.u[6:8], res.u[8]

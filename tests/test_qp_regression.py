@@ -136,14 +136,15 @@ def test_scripted_commands_are_unchanged(fixture, variant):
 def _solve(qp, snap: dict[str, np.ndarray], q_arm_nominal: np.ndarray):
     """`WholeBodyQP.solve` on a recorded tick's inputs."""
     from proact.control.obstacles import CapsuleHalfPlanes, ObstacleHalfPlanes
+    from proact.control.qp_terms import QPInputs
 
     hp = ObstacleHalfPlanes(snap["normals_base"], snap["clearances"],
                             snap.get("points_base"))
     k = len(snap["capsule_clearances"])
     caps = CapsuleHalfPlanes(snap["capsule_rates"].reshape(k, 9), snap["capsule_clearances"], np.zeros(k, int),
                              np.zeros(k, int)) if k else None
-    return qp.solve(snap["jacobian"], snap["twist_ee_target"], snap["u_prev"], snap["q_arm"], q_arm_nominal,
-                    None, hp, capsules=caps)
+    return qp.solve(QPInputs(snap["jacobian"], snap["twist_ee_target"], snap["u_prev"], snap["q_arm"], q_arm_nominal,
+                             hp, caps))
 
 
 @pytest.mark.parametrize("variant", VARIANTS)

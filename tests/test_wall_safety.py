@@ -284,12 +284,12 @@ def test_capsule_constraint_piece():
     # negative clearance asking for more than the limits: infeasible, zero command
     qp = WholeBodyQP()
     unreachable = CapsuleHalfPlanes(np.eye(1, 9, 6), [-10.0], [0], [0])
-    res = qp.solve(np.eye(6, 9), np.zeros(6), np.zeros(9), ROBOT.q_arm_nominal, ROBOT.q_arm_nominal, None,
-                   inputs.halfplanes, capsules=unreachable)
+    res = qp.solve(QPInputs(np.eye(6, 9), np.zeros(6), np.zeros(9), ROBOT.q_arm_nominal, ROBOT.q_arm_nominal,
+                            inputs.halfplanes, unreachable))
     assert res.status == "infeasible" and not np.any(res.u)
     nan_rows = CapsuleHalfPlanes(np.eye(1, 9, 6), [np.nan], [0], [0])
-    res = qp.solve(np.eye(6, 9), np.zeros(6), np.zeros(9), ROBOT.q_arm_nominal, ROBOT.q_arm_nominal, None,
-                   inputs.halfplanes, capsules=nan_rows)
+    res = qp.solve(QPInputs(np.eye(6, 9), np.zeros(6), np.zeros(9), ROBOT.q_arm_nominal, ROBOT.q_arm_nominal,
+                            inputs.halfplanes, nan_rows))
     assert res.status == "non_finite_input" and "capsule" in res.reason and not np.any(res.u)
 
 
@@ -496,8 +496,8 @@ def test_tick_rows_and_commands_equal_a_straightforward_reference(seed):
             reference = CapsuleHalfPlanes(np.array([expected[key][1] for key in got]).reshape(-1, 9),
                                           np.array([expected[key][0] for key in got]), rows.capsule, rows.wall)
             _, J = ROBOT.kinematics(q, pose)
-            res = ctrl.qp.solve(J, cmd.twist_ee_target, u_prev, q, ROBOT.q_arm_nominal, pose, walls,
-                                ROBOT.footprint_base, capsules=reference)
+            res = ctrl.qp.solve(QPInputs(J, cmd.twist_ee_target, u_prev, q, ROBOT.q_arm_nominal, walls, reference,
+                                         pose, ROBOT.footprint_base))
             assert res.ok
             np.testing.assert_allclose(cmd.u, res.u, rtol=0.0, atol=1e-12)
             checked += len(got)

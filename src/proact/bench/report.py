@@ -5,19 +5,9 @@ from __future__ import annotations
 import json
 import platform
 
-import numpy as np
+from proact.control.latency import latency_summary
 
-
-def latency_summary(seconds: np.ndarray) -> dict[str, float]:
-    """p50 / p99 / max / mean of per-call times, in µs."""
-    us = np.asarray(seconds, dtype=float) * 1e6
-    return {
-        "n": int(us.size),
-        "p50_us": float(np.percentile(us, 50)),
-        "p99_us": float(np.percentile(us, 99)),
-        "max_us": float(us.max()),
-        "mean_us": float(us.mean()),
-    }
+__all__ = ["latency_summary", "machine_info", "print_result"]
 
 
 def machine_info() -> dict[str, str]:

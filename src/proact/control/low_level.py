@@ -14,10 +14,11 @@ solver failure all give a zero-velocity command with a `reason`, and the reason 
 limited, so a persistent fault does not flood the log at 500 Hz).
 
 Speed: the tick checks its inputs once (shapes, and finite with moderate magnitudes, in one pass)
-and then calls the layers' private fast paths, which skip re-checking what is then known and give
-the same result as the public, validating entry points (`AdmittanceLayer.update`,
-`RobotModel.kinematics`, `WholeBodyQP.solve`). Inputs that fail the one-pass check (a wrong shape,
-a non-finite or astronomically large value) go the validating way, which names the culprit.
+and then calls the admittance's and the robot model's private fast paths, which skip re-checking
+what is then known and give the same result as the public, validating entry points
+(`AdmittanceLayer.update`, `RobotModel.kinematics`); the QP is always called through
+`WholeBodyQP.solve`, whose checks are cheap. Inputs that fail the one-pass check (a wrong shape, a
+non-finite or astronomically large value) go the validating way, which names the culprit.
 """
 
 from __future__ import annotations
@@ -32,14 +33,14 @@ import numpy as np
 from proact.control.admittance import AdmittanceLayer, AdmittanceParams
 from proact.control.obstacles import CapsuleHalfPlanes, CapsuleObstacles
 from proact.control.params import QPParams
-from proact.control.qp import WholeBodyQP
+from proact.control.qp import QPInputs, WholeBodyQP
 from proact.robot.model import Capsules, RobotModel
 
 log = logging.getLogger(__name__)
 
 ZERO_U = np.zeros(9)
 #: Inputs whose absolute values add up to at most this take the fast path: no check downstream
-#: can overflow on them (see `proact.control.qp._MODERATE`).
+#: can overflow on them.
 _FAST_INPUT_BOUND = 1e300
 
 
@@ -244,9 +245,8 @@ class LowLevelController:
                 twist_ee_target = self.admittance._update(wrench, nominal)
                 jacobian = self.robot._jacobian(q_arm, base_pose)
                 capsules = self._capsule_rows(pose[0], pose[1])
-                result = self.qp._solve_tick(jacobian, twist_ee_target, self.u_prev, q_arm,
-                                             self.robot.q_arm_nominal, pose, self.walls, self.robot.footprint_base,
-                                             capsules)
+                result = self.qp.solve(QPInputs(jacobian, twist_ee_target, self.u_prev, q_arm, self.robot.q_arm_nominal,
+                                                self.walls, capsules, base_pose, self.robot.footprint_base))
                 return self._command(result, twist_ee_target, start)
             # something is off: check input by input, in order, to name the first culprit
             for name, value, size in (
@@ -262,17 +262,9 @@ class LowLevelController:
                     return self._stop("non_finite_input", f"{name} is not finite: {value}", start)
             twist_ee_target = self.admittance.update(wrench_ee, twist_ee_nominal)
             _, jacobian = self.robot.kinematics(q_arm, base_pose)
-            result = self.qp.solve(
-                jacobian,
-                twist_ee_target,
-                self.u_prev,
-                q_arm,
-                self.robot.q_arm_nominal,
-                base_pose,
-                self.walls,
-                self.robot.footprint_base,
-                capsules=self.capsule_halfplanes(q_arm, base_pose),
-            )
+            result = self.qp.solve(QPInputs(jacobian, twist_ee_target, self.u_prev, q_arm, self.robot.q_arm_nominal,
+                                            self.walls, self.capsule_halfplanes(q_arm, base_pose), base_pose,
+                                            self.robot.footprint_base))
         except Exception as exc:  # the tick must never raise: anything unexpected is a safety stop
             return self._stop("exception", f"{type(exc).__name__}: {exc}", start)
         return self._command(result, twist_ee_target, start)
@@ -282,8 +274,7 @@ class LowLevelController:
         same result (a subclass or stand-in that overrides one is called the public way)."""
         return (type(self.admittance).update is AdmittanceLayer.update
                 and type(self.robot).kinematics is RobotModel.kinematics
-                and type(self.robot).capsule_kinematics is RobotModel.capsule_kinematics
-                and type(self.qp).solve is WholeBodyQP.solve)
+                and type(self.robot).capsule_kinematics is RobotModel.capsule_kinematics)
 
     def _command(self, result, twist_ee_target: np.ndarray, start: float) -> Command:
         if result.status != "ok":

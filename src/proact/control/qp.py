@@ -1,17 +1,15 @@
-r"""The whole-body QP (paper §IV-B "Whole-body Robot Control"): stack the named terms, solve, check.
+r"""The whole-body QP (paper §IV-B "Whole-body Robot Control"): the named terms, written, solved, checked.
 
 `WholeBodyQP` holds the terms of `proact.control.qp_terms` (costs: command magnitude, command
 smoothing, arm posture, twist slack, twist scale; constraints: twist tracking, command limits,
-slack limits, scale limits, base-speed polygon, footprint obstacles, robot-part obstacles),
-stacks their pieces into
-:math:`\min \tfrac12 z^\top H z + c^\top z` s.t. :math:`Gz \le h,\ Az = b,\ lb \le z \le ub` and
-hands that to the solver: DAQP through its own API by default, or any qpsolvers backend
-(`QPParams.solver`, `QPParams.solver_interface`; the measurement is in ``docs/qp.md``).
-
-Per tick the problem is written into preallocated arrays already in DAQP's layout (a
-`_Workspace` per number of footprint and robot-part obstacle rows): only the blocks that change
-(c, the obstacle rows and right-hand sides, J and the target column) are rewritten. `WholeBodyQP.build` stacks the terms'
-own pieces into fresh arrays and is the reference the workspace is tested against, bit for bit.
+slack limits, scale limits, base-speed polygon, footprint obstacles, robot-part obstacles). Each
+tick the terms write their pieces of
+:math:`\min \tfrac12 z^\top H z + c^\top z` s.t. :math:`Gz \le h,\ Az = b,\ lb \le z \le ub`
+into a preallocated `proact.control.qp_workspace.QPWorkspace` (one per row layout, already in
+DAQP's layout), which goes to the solver: DAQP through its own API by default, or any qpsolvers
+backend (`QPParams.solver`, `QPParams.solver_interface`; `proact.control.qp_solvers`; the
+measurement is in ``docs/qp.md``). `WholeBodyQP.build` runs the same term code into a fresh
+workspace and returns the stacked program for inspection.
 
 `WholeBodyQP.solve` never raises for numerical reasons. Non-finite input, a solver failure, an
 infeasible problem or a returned solution that violates a constraint by more than
@@ -29,24 +27,18 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-import warnings
-from ctypes import c_int
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable
 
-import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from proact.control.obstacles import CapsuleHalfPlanes, ObstacleHalfPlanes, WallObstacles
 from proact.control.params import QPParams
+from proact.control.qp_solvers import DaqpBackend, QpsolversBackend
 from proact.control.qp_terms import (
     ALPHA,
-    ARM,
-    BASE_OMEGA,
-    BASE_XY,
     EPS,
-    N_U,
     N_Z,
     U,
     ArmPostureCost,
@@ -62,35 +54,21 @@ from proact.control.qp_terms import (
     TwistScaleReward,
     TwistSlackCost,
     TwistTrackingConstraint,
-    obstacle_omega_coefficients,
 )
+from proact.control.qp_workspace import QPWorkspace, StackedQP
 
-__all__ = ["QPResult", "StackedQP", "STATUSES", "WholeBodyQP", "measure_solvers"]
+__all__ = ["QPInputs", "QPResult", "StackedQP", "STATUSES", "WholeBodyQP"]
 
 Array = NDArray[np.float64]
 
 STATUSES = ("ok", "infeasible", "solver_failure", "non_finite_input")
 
-#: DAQP settings. Its default primal tolerance (1e-6) let bounds be violated by up to 8.5e-7 in a
-#: stress run of 5000 random problems, too close to `QPParams.feasibility_tolerance`; at 1e-9 the
-#: worst was 1.2e-10, at the same speed.
-DAQP_SETTINGS: dict[str, Any] = {"primal_tol": 1e-9}
-#: Solver settings passed through qpsolvers, tight enough that the returned solution passes the
-#: feasibility check at `QPParams.feasibility_tolerance` (1e-6). ProxQP gets dense matrices.
-QPSOLVERS_SETTINGS: dict[str, dict[str, Any]] = {
-    "daqp": DAQP_SETTINGS,
-    "proxqp": {"backend": "dense", "eps_abs": 1e-9, "eps_rel": 0.0},
-    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True, "max_iter": 20000},
-}
-#: Backends that want sparse (CSC) matrices: H is converted once, G and A every solve.
-SPARSE_SOLVERS = ("osqp",)
-# DAQP's infinity: bounds at or beyond ±1e30 are treated as absent (the value qpsolvers uses).
-_DAQP_INF = 1e30
-_DAQP_EQUALITY = 5
-_DAQP_EXITFLAGS = {
-    1: "optimal", 2: "soft optimal", -1: "primal infeasible", -2: "cycling detected", -3: "unbounded",
-    -4: "iteration limit reached", -5: "nonconvex problem", -6: "initial working set overdetermined",
-}
+# The quick feasibility check accepts only below this fraction of the tolerance; closer calls are
+# re-checked the reference way (`_violation`), so its verdict is the one that counts.
+_QUICK_ACCEPT = 1.0 - 1e-6
+# Workspaces kept (one per row layout met); past this the cache starts over (a long run near many
+# walls meets many layouts, each a few kB).
+_MAX_WORKSPACES = 256
 
 
 @dataclass(frozen=True)
@@ -119,19 +97,6 @@ class QPResult:
         return self.status == "ok"
 
 
-class StackedQP(NamedTuple):
-    """:math:`\\min \\tfrac12 z^T H z + c^T z` s.t. :math:`Gz \\le h,\\ Az = b,\\ lb \\le z \\le ub`, dense."""
-
-    H: Array
-    c: Array
-    G: Array
-    h: Array
-    A: Array
-    b: Array
-    lb: Array
-    ub: Array
-
-
 def _shaped(name: str, x: ArrayLike, shape: tuple[int, ...]) -> Array:
     a = np.asarray(x, dtype=float)
     if a.shape != shape:
@@ -139,71 +104,16 @@ def _shaped(name: str, x: ArrayLike, shape: tuple[int, ...]) -> Array:
     return a
 
 
-def _stack(pieces: list[Array]) -> Array:
-    return pieces[0] if len(pieces) == 1 else np.concatenate(pieces)
-
-
-#: Inputs whose magnitudes stay below this cannot overflow any of the checks' sums (a few hundred
-#: terms at most), so the 500 Hz path may skip checks whose outcome is then known.
-_MODERATE = 1e300
-# The quick feasibility check accepts only below this fraction of the tolerance; closer calls are
-# re-checked the reference way (`_violation`), so its verdict is the one that counts.
-_QUICK_ACCEPT = 1.0 - 1e-6
-
-
 def _non_finite_reason(named: dict[str, Array]) -> str:
     bad = [name for name, a in named.items() if not np.all(np.isfinite(a))]
     return f"non-finite {', '.join(bad)}" if bad else "inputs so large that their sum overflows"
 
 
-class _Workspace:
-    """The stacked problem for `n_obstacles` footprint and `n_capsules` robot-part obstacle rows, in
-    DAQP's layout, rewritten in place each tick.
-
-    ``rows = [G; A]`` (speed polygon, footprint obstacles, robot-part obstacles, twist tracking),
-    ``upper = [ub; h; b]``,
-    ``lower = [lb; -1e30 (no lower side); b]``; `problem` is a `StackedQP` of views into them, so the
-    qpsolvers path and the checks see the same numbers. The constant blocks (polygon rows and
-    right-hand sides, -I on ε, bounds, c outside u) are written once here.
-    """
-
-    def __init__(self, qp: WholeBodyQP, n_obstacles: int, n_capsules: int = 0) -> None:
-        G_poly, h_poly = qp._polygon.compute_qp_inequalities(None)  # type: ignore[arg-type]  # constant
-        n_poly = G_poly.shape[0]
-        A_template = qp._tracking._A_template
-        b = qp._tracking._b
-        n_foot = n_poly + n_obstacles
-        n_ineq, n_eq = n_foot + n_capsules, A_template.shape[0]
-        self.n_poly, self.n_ineq = n_poly, n_ineq
-        self.rows = np.zeros((n_ineq + n_eq, N_Z))
-        self.rows[:n_poly] = G_poly
-        self.rows[n_ineq:] = A_template
-        self.upper = np.concatenate((qp._ub, h_poly, np.zeros(n_obstacles + n_capsules), b))
-        self.lower = np.concatenate((qp._lb, np.full(n_ineq, -_DAQP_INF), b))
-        self.sense = np.zeros(N_Z + n_ineq + n_eq, dtype=c_int)
-        self.sense[N_Z + n_ineq:] = _DAQP_EQUALITY
-        self.c = np.zeros(N_Z)
-        self.c[ALPHA] = -qp._reward.w_alpha  # the only constant linear cost (see `_stack_tick`)
-        self.G_obstacles = self.rows[n_poly:n_foot]
-        self.G_capsules = self.rows[n_foot:n_ineq]
-        self.A = self.rows[n_ineq:]
-        self.h_obstacles = self.upper[N_Z + n_poly: N_Z + n_foot]
-        self.h_capsules = self.upper[N_Z + n_foot: N_Z + n_ineq]
-        self.problem = StackedQP(
-            H=qp._H, c=self.c, G=self.rows[:n_ineq], h=self.upper[N_Z: N_Z + n_ineq], A=self.A,
-            b=self.upper[N_Z + n_ineq:], lb=qp._lb, ub=qp._ub,
-        )
-
-    def holds(self, p: StackedQP) -> bool:
-        """True if `p` is this workspace's problem (possibly with H or c swapped), so its rows lie in `rows`."""
-        q = self.problem
-        return p.G is q.G and p.A is q.A and p.h is q.h and p.b is q.b and p.lb is q.lb and p.ub is q.ub
-
-
 class WholeBodyQP:
     """The paper's whole-body QP as a stack of named terms; see the module docstring.
 
-    An instance keeps per-tick buffers and caches: use one per control loop (not thread-safe).
+    An instance keeps per-tick workspaces and caches: use one per control loop (not thread-safe).
+    The term tuples (`objectives`, `equalities`, `inequalities`, `bounds`) are fixed at construction.
 
     Args:
         params: QP parameters (defaults: the paper's §V values).
@@ -223,11 +133,10 @@ class WholeBodyQP:
             )
         self.params = params
         p = params
-        self.posture = ArmPostureCost(p.W_p_diag, p.posture_gain, p.posture_velocity_max)
         self.objectives = (
             CommandMagnitudeCost(p.W_u_diag),
             CommandSmoothingCost(p.W_s_diag),
-            self.posture,
+            ArmPostureCost(p.W_p_diag, p.posture_gain, p.posture_velocity_max),
             TwistSlackCost(p.W_eps_diag),
             TwistScaleReward(p.w_alpha, p.alpha_regularization),
         )
@@ -236,222 +145,106 @@ class WholeBodyQP:
                              ObstacleConstraint(p.kappa_footprint, p.obstacle_rotation_aware),
                              CapsuleObstacleConstraint(p.kappa_body))
         self.bounds = (CommandLimits(p.u_min, p.u_max), SlackLimits(p.eps_max), ScaleLimits())
-        # the terms by role, for the tick's in-place stacking (`_stack_tick`), which writes exactly
-        # what `build` stacks from them; it is used while these tuples are the ones made here
-        self._smoothing, self._posture, self._reward = self.objectives[1], self.objectives[2], self.objectives[4]
-        self._tracking, self._polygon, self._obstacle = self.equalities[0], self.inequalities[0], self.inequalities[1]
-        self._capsule_term = self.inequalities[2]
-        self._terms = (self.objectives, self.equalities, self.inequalities, self.bounds)
         self._rotation_aware = p.obstacle_rotation_aware
-        # the bounds do not depend on the inputs: intersect them once
+        # the bounds and the Hessians do not depend on the inputs: intersect and sum them once
         lbs, ubs = zip(*(term.compute_qp_bounds() for term in self.bounds))
         self._lb, self._ub = np.maximum.reduce(lbs), np.minimum.reduce(ubs)
         if not (np.all(np.isfinite(self._lb)) and np.all(np.isfinite(self._ub))):
             raise ValueError("WholeBodyQP: the bound terms must bound every decision variable")
-        self._lb.setflags(write=False)
-        self._ub.setflags(write=False)
+        self._H: Array = sum(term.hessian for term in self.objectives)  # type: ignore[assignment]
+        for a in (self._lb, self._ub, self._H):
+            a.setflags(write=False)
         self._interface = p.interface
-        self._settings = dict(QPSOLVERS_SETTINGS.get(p.solver, {}))
-        self._daqp_sense: dict[int, NDArray[np.intc]] = {}
-        self._daqp_minus_inf = np.full(1024, -_DAQP_INF)
-        self._H_sparse = None
-        self._hessians: tuple[list[Array], Array] | None = None
+        self._backend: Callable[[QPWorkspace], tuple[Array | None, str]] = (
+            DaqpBackend() if p.interface == "direct" else QpsolversBackend(p.solver))
         self._walls_key: tuple[bytes, tuple[int, ...], bytes, tuple[int, ...]] | None = None
         self._walls: WallObstacles | None = None
-        # the Hessian is input-independent: sum it once, as `build` does (zeros are valid inputs)
-        zeros = QPInputs(np.zeros((6, N_U)), np.zeros(6), np.zeros(N_U), np.zeros(6), np.zeros(6),
-                         ObstacleHalfPlanes.empty(with_points=True))
-        self._H = self._hessian_sum([term.compute_qp_objective(zeros)[0] for term in self.objectives])
-        self._workspaces: dict[tuple[int, int], _Workspace] = {}
-        self._workspace: _Workspace | None = None  # the one `_stack_tick` wrote last
+        self._workspaces: dict[tuple[int, ...], QPWorkspace] = {}
 
     @property
     def solver(self) -> str:
         """The solver and how it is called, e.g. "daqp" or "proxqp (qpsolvers)"."""
         return self.params.solver if self._interface == "direct" else f"{self.params.solver} (qpsolvers)"
 
-    # --- stacking ---------------------------------------------------------------------------------
+    # --- the terms' rows ----------------------------------------------------------------------------
+    def _layout(self, inputs: QPInputs) -> tuple[int, ...]:
+        """How many rows each inequality, then each equality term has for `inputs`."""
+        return (*(term.qp_rows(inputs) for term in self.inequalities),
+                *(term.qp_rows(inputs) for term in self.equalities))
+
+    def _new_workspace(self, layout: tuple[int, ...]) -> QPWorkspace:
+        n = len(self.inequalities)
+        return QPWorkspace(self._H, self._lb, self._ub, self.objectives, self.inequalities, self.equalities,
+                           layout[:n], layout[n:])
+
+    def workspace(self, inputs: QPInputs) -> QPWorkspace:
+        """The (cached) workspace for `inputs`' row layout, written with `inputs` (resolved half-planes)."""
+        layout = self._layout(inputs)
+        ws = self._workspaces.get(layout)
+        if ws is None:
+            if len(self._workspaces) >= _MAX_WORKSPACES:
+                self._workspaces.clear()
+            ws = self._workspaces[layout] = self._new_workspace(layout)
+        ws.write(inputs)
+        return ws
+
     def build(self, inputs: QPInputs) -> StackedQP:
-        """Stack every term's piece for `inputs` (shapes are assumed checked, as `solve` does)."""
-        objective = [term.compute_qp_objective(inputs) for term in self.objectives]
-        inequality = [term.compute_qp_inequalities(inputs) for term in self.inequalities]
-        equality = [term.compute_qp_equalities(inputs) for term in self.equalities]
-        return StackedQP(
-            H=self._hessian_sum([H for H, _ in objective]), c=sum(c for _, c in objective),  # type: ignore[arg-type]
-            G=_stack([G for G, _ in inequality]), h=_stack([h for _, h in inequality]),
-            A=_stack([A for A, _ in equality]), b=_stack([b for _, b in equality]),
-            lb=self._lb, ub=self._ub,
-        )
+        """The stacked program for `inputs` (half-planes as `ObstacleHalfPlanes`, shapes assumed
+        checked, as `solve` does), in fresh arrays: the tick's term code run into a new workspace.
+        H, lb and ub are the shared, read-only constants."""
+        if not isinstance(inputs.halfplanes, ObstacleHalfPlanes):
+            raise ValueError(f"WholeBodyQP.build: halfplanes must be ObstacleHalfPlanes, got "
+                             f"{type(inputs.halfplanes).__name__} (solve computes them from walls)")
+        ws = self._new_workspace(self._layout(inputs))
+        ws.write(inputs)
+        return ws.problem._replace(H=self._H, lb=self._lb, ub=self._ub)
 
-    def _hessian_sum(self, hessians: list[Array]) -> Array:
-        """Σ H_i, reused while every term returns the very same read-only H as last time (they are constant)."""
-        last = self._hessians
-        if last is not None and all(a is b for a, b in zip(hessians, last[0])) and len(hessians) == len(last[0]):
-            return last[1]
-        total = sum(hessians)
-        if all(not H.flags.writeable for H in hessians):  # only read-only pieces are safe to cache
-            total.setflags(write=False)
-            self._hessians = (hessians, total)
-        return total  # type: ignore[return-value]
+    # --- solving ------------------------------------------------------------------------------------
+    def solve(self, inputs: QPInputs) -> QPResult:
+        """Solve one tick (`QPInputs` says what each field is; `halfplanes` may be walls).
 
-    # --- solving ----------------------------------------------------------------------------------
-    def solve(
-        self,
-        jacobian: ArrayLike,
-        twist_ee_target: ArrayLike,
-        u_prev: ArrayLike,
-        q_arm: ArrayLike,
-        q_arm_nominal: ArrayLike,
-        base_pose: ArrayLike | None,
-        walls_or_halfplanes: ObstacleHalfPlanes | WallObstacles | ArrayLike,
-        footprint_base: ArrayLike | None = None,
-        capsules: CapsuleHalfPlanes | None = None,
-    ) -> QPResult:
-        """Solve one tick.
-
-        Args:
-            jacobian: J (6, 9), u ↦ EE body twist in the EE frame.
-            twist_ee_target: target EE body twist (6,), (m/s, rad/s).
-            u_prev: previous command (9,) (the one actually sent: zero after a stop).
-            q_arm, q_arm_nominal: arm joint positions and nominal posture (6,), rad.
-            base_pose: (x, y, yaw) of the base in the world (m, m, rad); unused with half-planes.
-            walls_or_halfplanes: precomputed `ObstacleHalfPlanes`, a `WallObstacles`, or the
-                world walls (N, 2, 2) in m (their geometry is precomputed once and reused while
-                walls and footprint stay the same). With `QPParams.obstacle_rotation_aware`,
-                precomputed half-planes must carry `points_base`.
-            footprint_base: convex base outline (M, 2) in the base frame, m; needed with raw walls.
-            capsules: the robot-part rows (`proact.control.obstacles.CapsuleObstacles`; they need
-                the robot's kinematics, so the caller computes them), None for none. Rows given
-                with `QPParams.obstacle_parts` off are a programming error.
-
-        Wrong shapes raise ValueError (a programming error); everything numerical is a status.
+        Wrong shapes raise ValueError (a programming error), as do robot-part rows given with
+        `QPParams.obstacle_parts` off and, with `QPParams.obstacle_rotation_aware`, precomputed
+        half-planes without `points_base`; everything numerical is a status.
         """
         start = time.perf_counter()
-        J = _shaped("jacobian", jacobian, (6, 9))
-        target = _shaped("twist_ee_target", twist_ee_target, (6,))
-        u_prev_a = _shaped("u_prev", u_prev, (9,))
-        q = _shaped("q_arm", q_arm, (6,))
-        q_nom = _shaped("q_arm_nominal", q_arm_nominal, (6,))
+        J = _shaped("jacobian", inputs.jacobian, (6, 9))
+        target = _shaped("twist_ee_target", inputs.twist_ee_target, (6,))
+        u_prev = _shaped("u_prev", inputs.u_prev, (9,))
+        q = _shaped("q_arm", inputs.q_arm, (6,))
+        q_nom = _shaped("q_arm_nominal", inputs.q_arm_nominal, (6,))
         # NaN and inf propagate through a sum; only on failure look for the culprit
-        if not math.isfinite(float(J.sum() + target.sum() + u_prev_a.sum() + q.sum() + q_nom.sum())):
-            named = {"jacobian": J, "twist_ee_target": target, "u_prev": u_prev_a, "q_arm": q, "q_arm_nominal": q_nom}
+        if not math.isfinite(float(J.sum()) + sum(target.tolist()) + sum(u_prev.tolist()) + sum(q.tolist())
+                             + sum(q_nom.tolist())):
+            named = {"jacobian": J, "twist_ee_target": target, "u_prev": u_prev, "q_arm": q, "q_arm_nominal": q_nom}
             return self._failure("non_finite_input", _non_finite_reason(named), start)
-        halfplanes = self._halfplanes(walls_or_halfplanes, base_pose, footprint_base)
+        halfplanes = self._halfplanes(inputs.halfplanes, inputs.base_pose, inputs.footprint_base)
         if isinstance(halfplanes, str):
             return self._failure("non_finite_input", halfplanes, start)
+        capsules = inputs.capsules
         if capsules is None:
             capsules = CapsuleHalfPlanes.empty()
         elif not isinstance(capsules, CapsuleHalfPlanes):
             raise ValueError(f"WholeBodyQP.solve: capsules must be CapsuleHalfPlanes or None, got {type(capsules).__name__}")
-        elif len(capsules) and not self.params.obstacle_parts:
-            raise ValueError("WholeBodyQP.solve: robot-part (capsule) rows given with QPParams.obstacle_parts off")
-        if not math.isfinite(float(capsules.rates.sum() + capsules.clearances.sum())):
-            return self._failure("non_finite_input", "non-finite robot-part (capsule) half-planes", start)
-        return self._solve_checked(J, target, u_prev_a, q, q_nom, halfplanes, start, capsules)
-
-    def _solve_tick(
-        self,
-        jacobian: Array,
-        twist_ee_target: Array,
-        u_prev: Array,
-        q_arm: Array,
-        q_arm_nominal: Array,
-        base_pose: tuple[float, float, float],
-        walls_world: Array,
-        footprint_base: Array,
-        capsules: CapsuleHalfPlanes = CapsuleHalfPlanes.empty(),
-    ) -> QPResult:
-        """`solve` for the 500 Hz tick, which has checked its inputs: the same result, fewer checks.
-
-        The caller guarantees float arrays of the right shapes, `base_pose` as three floats, and
-        q_arm, u_prev, q_arm_nominal, base_pose finite with magnitudes below `_MODERATE` (J of a
-        finite configuration is bounded by the arm's reach). Then the only inputs that can still
-        fail `solve`'s checks are the target (the admittance state is unbounded) and the obstacle
-        geometry, and those are checked here, the same way.
-        """
-        start = time.perf_counter()
-        if not sum(map(abs, twist_ee_target.tolist())) <= _MODERATE:  # also catches NaN
-            if not math.isfinite(float(jacobian.sum() + twist_ee_target.sum() + u_prev.sum() + q_arm.sum()
-                                       + q_arm_nominal.sum())):
-                named = {"jacobian": jacobian, "twist_ee_target": twist_ee_target, "u_prev": u_prev,
-                         "q_arm": q_arm, "q_arm_nominal": q_arm_nominal}
-                return self._failure("non_finite_input", _non_finite_reason(named), start)
-        walls = self._wall_obstacles(walls_world, footprint_base)
-        if isinstance(walls, str):
-            return self._failure("non_finite_input", walls, start)
-        halfplanes = walls._halfplanes(base_pose[0], base_pose[1], base_pose[2], self._rotation_aware)
-        # `_halfplanes_reason` in plain Python: these clearances are <= near_distance and the
-        # normals and points bounded unless NaN, so no sum can overflow and the verdict is the same
-        total = sum(halfplanes.clearances.tolist()) + sum(halfplanes.normals_base.ravel().tolist())
-        if halfplanes.points_base is not None:
-            total += sum(halfplanes.points_base.ravel().tolist())
-        if not math.isfinite(total):
-            return self._failure("non_finite_input", "non-finite obstacle half-planes", start)
-        if len(capsules) and not math.isfinite(float(capsules.rates.sum() + capsules.clearances.sum())):
-            return self._failure("non_finite_input", "non-finite robot-part (capsule) half-planes", start)
-        return self._solve_checked(jacobian, twist_ee_target, u_prev, q_arm, q_arm_nominal, halfplanes, start,
-                                   capsules)
-
-    def _solve_checked(self, J: Array, target: Array, u_prev: Array, q: Array, q_nom: Array,
-                       halfplanes: ObstacleHalfPlanes, start: float,
-                       capsules: CapsuleHalfPlanes = CapsuleHalfPlanes.empty()) -> QPResult:
-        """Stack, solve and check a tick whose inputs passed `solve`'s checks."""
-        if self._terms == (self.objectives, self.equalities, self.inequalities, self.bounds):
-            problem = self._stack_tick(J, target, u_prev, q, q_nom, halfplanes, capsules)
-        else:  # someone swapped the terms: stack whatever they are
-            problem = self.build(QPInputs(J, target, u_prev, q, q_nom, halfplanes, capsules))
+        elif len(capsules):
+            if not self.params.obstacle_parts:
+                raise ValueError("WholeBodyQP.solve: robot-part (capsule) rows given with QPParams.obstacle_parts off")
+            if not math.isfinite(float(capsules.rates.sum()) + sum(capsules.clearances.tolist())):
+                return self._failure("non_finite_input", "non-finite robot-part (capsule) half-planes", start)
+        ws = self.workspace(QPInputs(J, target, u_prev, q, q_nom, halfplanes, capsules))
         try:
-            x, status, reason = self._solve_problem(problem)
+            x, what = self._backend(ws)
         except Exception as exc:  # a solver raising on a numerical problem is a failure, not a crash
-            x, status, reason = None, "solver_failure", f"{self.solver} raised {type(exc).__name__}: {exc}"
+            return self._failure("solver_failure", f"{self.solver} raised {type(exc).__name__}: {exc}", start)
         if x is None:
-            return self._failure(status, reason, start)
-        if not self._quickly_feasible(problem, x):
-            violation = self._violation(problem, x)
+            return self._failure(*self._no_solution(ws.problem, what), start)
+        tol = self.params.feasibility_tolerance
+        if not (x.shape == (N_Z,) and ws.max_excess(x) <= _QUICK_ACCEPT * tol):  # NaN fails too
+            violation = _violation(ws.problem, x, tol)
             if violation:
                 return self._failure("solver_failure", f"{self.solver} returned an invalid solution: {violation}", start)
-        return QPResult(x[U].copy(), x[EPS].copy(), float(x[ALPHA]), "ok", "", time.perf_counter() - start)
-
-    def _stack_tick(self, J: Array, target: Array, u_prev: Array, q: Array, q_nom: Array,
-                    hp: ObstacleHalfPlanes, capsules: CapsuleHalfPlanes = CapsuleHalfPlanes.empty()) -> StackedQP:
-        """What `build` returns, written into the workspace for these numbers of obstacle rows.
-
-        Same operations on the same numbers as the terms' own pieces, so the arrays are equal bit
-        for bit (tested): c = Σ of the terms' c in `build`'s order (the zero pieces add nothing),
-        footprint rows -n_i (and the ω_z column when rotation-aware) with h = κ h_i, robot-part rows
-        -a_k on u with h = κ h_k, A = [J, -I, -ẋ]. Each workspace has a fixed layout (the footprint
-        rows write only the base columns, the part rows only u), so no stale entry survives a tick.
-        """
-        k = hp.clearances.shape[0]
-        n_caps = capsules.clearances.shape[0]
-        ws = self._workspaces.get((k, n_caps))
-        if ws is None:
-            ws = self._workspaces[(k, n_caps)] = _Workspace(self, k, n_caps)
-        # c_u = -2 W_s² u_prev, plus -2 W_p² q̇_posture on the arm, with q̇_posture = clip(K_p (q_nom - q))
-        # (`ArmPostureCost.posture_velocity`); nine components: plain floats beat numpy calls
-        posture = self._posture
-        gain, limit = posture.gain, posture.velocity_max
-        c_u = [w * u for w, u in zip(self._smoothing._minus_2w2.tolist(), u_prev.tolist())]
-        for j, (w, qn, qj) in enumerate(zip(posture._minus_2w2.tolist(), q_nom.tolist(), q.tolist())):
-            c_u[j] += w * min(max(gain * (qn - qj), -limit), limit)
-        c = ws.c
-        c[U] = c_u
-        if k:
-            G = ws.G_obstacles
-            np.negative(hp.normals_base, out=G[:, BASE_XY])
-            if self._obstacle.rotation_aware:
-                if hp.points_base is None:
-                    raise ValueError("ObstacleConstraint: rotation_aware needs half-planes with points_base")
-                np.negative(obstacle_omega_coefficients(hp.normals_base, hp.points_base), out=G[:, BASE_OMEGA])
-            np.multiply(self._obstacle.kappa, hp.clearances, out=ws.h_obstacles)
-        if n_caps:
-            np.negative(capsules.rates, out=ws.G_capsules[:, U])
-            np.multiply(self._capsule_term.kappa, capsules.clearances, out=ws.h_capsules)
-        A = ws.A
-        A[:, U] = J
-        np.negative(target, out=A[:, ALPHA])
-        self._workspace = ws
-        return ws.problem
+        # x is the solver's fresh array: views into it are the result's own
+        return QPResult(x[U], x[EPS], float(x[ALPHA]), "ok", "", time.perf_counter() - start)
 
     def _halfplanes(self, obstacles: Any, base_pose: ArrayLike | None,
                     footprint_base: ArrayLike | None) -> ObstacleHalfPlanes | str:
@@ -464,7 +257,8 @@ class WholeBodyQP:
             if base_pose is None:
                 raise ValueError("WholeBodyQP.solve: base_pose is required with walls")
             pose = _shaped("base_pose", base_pose, (3,))
-            if not math.isfinite(float(pose.sum())):
+            x, y, yaw = pose.tolist()
+            if not math.isfinite(x + y + yaw):
                 return f"non-finite base_pose {pose.tolist()}"
             if isinstance(obstacles, WallObstacles):
                 walls = obstacles
@@ -473,16 +267,13 @@ class WholeBodyQP:
                 if isinstance(walls_or_reason, str):
                     return walls_or_reason
                 walls = walls_or_reason
-            hp = walls._halfplanes(float(pose[0]), float(pose[1]), float(pose[2]), self._rotation_aware)
-        return self._halfplanes_reason(hp) or hp
-
-    @staticmethod
-    def _halfplanes_reason(hp: ObstacleHalfPlanes) -> str:
-        """"" if the half-planes are finite, else what is wrong with them."""
-        total = float(hp.normals_base.sum() + hp.clearances.sum())
+            hp = walls._halfplanes(x, y, yaw, self._rotation_aware)
+        # NaN and inf propagate through the sums (the geometry's clearances are bounded, its
+        # normals and points too, so a finite row cannot overflow them)
+        total = sum(hp.clearances.tolist()) + float(hp.normals_base.sum())
         if hp.points_base is not None:
             total += float(hp.points_base.sum())
-        return "" if math.isfinite(total) else "non-finite obstacle half-planes"
+        return hp if math.isfinite(total) else "non-finite obstacle half-planes"
 
     def _wall_obstacles(self, walls_world: ArrayLike, footprint_base: ArrayLike | None) -> WallObstacles | str:
         """A `WallObstacles` for these walls and footprint, rebuilt only when their values change."""
@@ -502,209 +293,30 @@ class WholeBodyQP:
         self._walls_key = key
         return self._walls
 
-    def _solve_problem(self, p: StackedQP) -> tuple[Array | None, str, str]:
-        # solvers want a writable H; the stacked one is shared and read-only
-        p = StackedQP(p.H.copy(), p.c, p.G, p.h, p.A, p.b, p.lb, p.ub)
-        if self._interface == "direct":
-            return self._solve_daqp(p)
-        return self._solve_qpsolvers(p)
-
-    def _zero_is_feasible(self, p: StackedQP) -> bool:
-        return bool(np.all(p.h >= 0.0) and np.all(p.b == 0.0) and np.all(p.lb <= 0.0) and np.all(p.ub >= 0.0))
-
-    def _no_solution(self, p: StackedQP, what: str) -> tuple[None, str, str]:
-        if self._zero_is_feasible(p):
-            return None, "solver_failure", f"{self.solver}: {what} although u = 0 is feasible"
-        return None, "infeasible", f"{self.solver}: {what}; u = 0 is infeasible too (negative clearance?)"
-
-    def _solve_daqp(self, p: StackedQP) -> tuple[Array | None, str, str]:
-        # DAQP: blower <= [z (simple bounds first); G z; A z] <= bupper, equality rows flagged in sense
-        ws = self._workspace
-        if ws is not None and ws.holds(p):  # the tick's problem is already in this layout
-            rows, upper, lower, sense = ws.rows, ws.upper, ws.lower, ws.sense
-        else:
-            n_ineq, n_eq = p.G.shape[0], p.A.shape[0]
-            sense = self._daqp_sense.get(n_ineq)
-            if sense is None:
-                sense = np.zeros(N_Z + n_ineq + n_eq, dtype=c_int)
-                sense[N_Z + n_ineq:] = _DAQP_EQUALITY
-                self._daqp_sense[n_ineq] = sense
-            if n_ineq > self._daqp_minus_inf.shape[0]:
-                self._daqp_minus_inf = np.full(2 * n_ineq, -_DAQP_INF)
-            rows = np.concatenate((p.G, p.A))
-            upper = np.concatenate((p.ub, p.h, p.b))
-            lower = np.concatenate((p.lb, self._daqp_minus_inf[:n_ineq], p.b))
-        x, _, exitflag, _ = daqp.solve(p.H, p.c, rows, upper, lower, sense, **DAQP_SETTINGS)
-        if exitflag in (1, 2):
-            return x, "ok", ""
-        what = f"DAQP exit flag {exitflag} ({_DAQP_EXITFLAGS.get(exitflag, 'unknown')})"
-        return self._no_solution(p, what)
-
-    def _solve_qpsolvers(self, p: StackedQP) -> tuple[Array | None, str, str]:
-        import qpsolvers
-
-        solver = self.params.solver
-        ws = self._workspace
-        if ws is not None and ws.holds(p):
-            # the workspace is rewritten every tick and only DAQP is known to leave its inputs alone
-            p = StackedQP(p.H, p.c.copy(), p.G.copy(), p.h.copy(), p.A.copy(), p.b.copy(), p.lb, p.ub)
-        H, G, A = p.H, p.G, p.A
-        if solver in SPARSE_SOLVERS:
-            import scipy.sparse as sp
-
-            if self._H_sparse is None:
-                self._H_sparse = sp.csc_matrix(H)  # H is the same every tick
-            H, G, A = self._H_sparse, sp.csc_matrix(G), sp.csc_matrix(A)
-        problem = qpsolvers.Problem(H, p.c, G, p.h, A, p.b, p.lb, p.ub)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # a failed solve is reported through the status
-            solution = qpsolvers.solve_problem(problem, solver=solver, **self._settings)
-        if solution.found and solution.x is not None:
-            return np.asarray(solution.x, dtype=float), "ok", ""
-        return self._no_solution(p, "no solution found")
-
-    def _quickly_feasible(self, p: StackedQP, x: Array) -> bool:
-        """True if `x` meets every constraint of the workspace problem `p` well within the tolerance.
-
-        One pass in DAQP's layout: max(y - upper, lower - y) over y = [x; rows x] (the -1e30 lower
-        sides of the inequalities cannot bind for an x inside its bounds). False means "not shown
-        here", and `_violation` decides; NaN compares False, so it ends up there too.
-        """
-        ws = self._workspace
-        if ws is None or not ws.holds(p) or x.shape != (N_Z,):
-            return False
-        y = np.concatenate((x, ws.rows @ x))
-        excess = np.maximum(y - ws.upper, ws.lower - y)
-        return bool(excess.max() <= _QUICK_ACCEPT * self.params.feasibility_tolerance)
-
-    def _violation(self, p: StackedQP, x: Array) -> str:
-        """Empty if `x` is finite and meets every constraint within the tolerance, else what it breaks."""
-        tol = self.params.feasibility_tolerance
-        if x.shape != (N_Z,) or not np.all(np.isfinite(x)):
-            return f"non-finite or mis-shaped solution {x!r}"
-        # one pass over lb <= x <= ub, G x <= h, A x = b (as b <= A x <= b)
-        y = np.concatenate((x, p.G @ x, p.A @ x))
-        excess = np.concatenate((p.lb - x, y[N_Z:] - np.concatenate((p.h, p.b)), p.b - y[N_Z + p.G.shape[0]:]))
-        excess[:N_Z] = np.maximum(excess[:N_Z], x - p.ub)
-        if excess.max(initial=0.0) <= tol:
-            return ""
-        worst = {
-            "bounds": float(excess[:N_Z].max()),
-            "inequalities": float(excess[N_Z: N_Z + p.G.shape[0]].max(initial=0.0)),
-            "equalities": float(excess[N_Z + p.G.shape[0]:].max()),
-        }
-        return ", ".join(f"{k} violated by {v:.3g}" for k, v in worst.items() if v > tol)
+    def _no_solution(self, p: StackedQP, what: str) -> tuple[str, str]:
+        zero_feasible = bool(np.all(p.h >= 0.0) and np.all(p.b == 0.0) and np.all(p.lb <= 0.0) and np.all(p.ub >= 0.0))
+        if zero_feasible:
+            return "solver_failure", f"{self.solver}: {what} although u = 0 is feasible"
+        return "infeasible", f"{self.solver}: {what}; u = 0 is infeasible too (negative clearance?)"
 
     def _failure(self, status: str, reason: str, start: float) -> QPResult:
         return QPResult(np.zeros(9), np.zeros(6), 0.0, status, reason, time.perf_counter() - start)
 
 
-# --- measurement ------------------------------------------------------------------------------------
-
-
-def measure_solvers(
-    solvers: tuple[tuple[str, str], ...] = (("daqp", "direct"), ("daqp", "qpsolvers"), ("proxqp", "qpsolvers"),
-                                            ("osqp", "qpsolvers")),
-    n_solves: int = 2000,
-    n_walls: int = 20,
-    seed: int = 0,
-    timer: Callable[[], float] = time.perf_counter,
-) -> dict[str, Any]:
-    """Per-solve latency of `WholeBodyQP.solve` for each (solver, interface) on realistic ticks.
-
-    The ticks come from a closed loop at 500 Hz with the first solver: the packaged robot
-    (`proact.robot.model.RobotModel`, its Jacobian at the current configuration) starts at the
-    nominal arm posture among `n_walls` random walls 0.2–2 m from the footprint and integrates
-    its own commands; the EE target is a smooth random process (first-order filtered noise with a
-    0.5 s time constant, linear speed up to 1 m/s, angular up to 1 rad/s), refreshed at 20 Hz like
-    the twist source. Every solver then solves the same ticks, round-robin per tick so that load
-    from other processes hits all of them alike. Times include building the matrices and, where
-    used, the qpsolvers call; the half-planes are precomputed per tick and timed on their own
-    (`halfplanes_us`), as is `build` (`build_us`). Returns `proact.bench.report.latency_summary` (µs)
-    plus `quiet_mean_us` (the least mean over blocks of 100 ticks, the cost when other processes
-    leave the core alone), failures and the largest |u - u_reference| per solver. `timer` is `time.perf_counter` (wall
-    time) or, on a shared machine, `time.thread_time` (this thread's CPU time, which leaves out
-    the time other processes hold the core).
-    """
-    from proact.bench.report import latency_summary
-    from proact.robot.model import RobotModel, RobotState
-
-    rng = np.random.default_rng(seed)
-    robot = RobotModel()
-    footprint = robot.footprint_base
-    obstacles = WallObstacles(_random_walls(rng, footprint, n_walls), footprint)
-    qps = [WholeBodyQP(QPParams(solver=solver, solver_interface=interface)) for solver, interface in solvers]
-    state = RobotState(q_arm=robot.q_arm_nominal.copy(), base_pose=np.zeros(3))
-    dt, tau = 0.002, 0.5
-    drive = np.zeros(6)
-    u_prev = np.zeros(9)
-    times: dict[str, list[float]] = {qp.solver: [] for qp in qps}
-    diffs: dict[str, list[float]] = {qp.solver: [] for qp in qps}
-    failures = dict.fromkeys(times, 0)
-    hp_times, build_times, n_rows, alphas = [], [], [], []
-    for i in range(n_solves):
-        if i % 25 == 0:  # 20 Hz twist source: filtered noise, clipped to 1 m/s and 1 rad/s
-            drive += (25 * dt / tau) * (rng.normal(0.0, 1.5, 6) - drive)
-            target = np.concatenate((_clip_norm(drive[:3], 1.0), _clip_norm(drive[3:], 1.0)))
-        _, J = robot.kinematics(state.q_arm, state.base_pose)
-        t0 = timer()
-        hp = obstacles.halfplanes(state.base_pose, with_points=True)  # the default program is rotation-aware
-        hp_times.append(timer() - t0)
-        n_rows.append(len(hp))
-        t0 = timer()
-        qps[0].build(QPInputs(J, target, u_prev, state.q_arm, robot.q_arm_nominal, hp))
-        build_times.append(timer() - t0)
-        results = []
-        for qp in qps:
-            t0 = timer()
-            res = qp.solve(J, target, u_prev, state.q_arm, robot.q_arm_nominal, None, hp)
-            times[qp.solver].append(timer() - t0)
-            failures[qp.solver] += not res.ok
-            results.append(res)
-        for qp, res in zip(qps, results):
-            diffs[qp.solver].append(float(np.max(np.abs(res.u - results[0].u))))
-        alphas.append(results[0].alpha)
-        u_prev = results[0].u
-        state = robot.integrate(state, u_prev, dt)
-    skip = min(200, n_solves // 10)  # warm-up: first calls pay for imports and caches
-
-    def summary(seconds: list[float]) -> dict[str, float]:
-        # the least mean over blocks of 100 consecutive ticks: the cost when the core is not shared
-        blocks = np.asarray(seconds[skip:])[: (len(seconds) - skip) // 100 * 100].reshape(-1, 100)
-        quiet = float(blocks.mean(axis=1).min() * 1e6) if blocks.size else float("nan")
-        return {**latency_summary(seconds[skip:]), "quiet_mean_us": quiet}
-
-    out: dict[str, Any] = {
-        "n_solves": n_solves, "n_walls": n_walls, "mean_halfplanes": float(np.mean(n_rows)),
-        "mean_alpha": float(np.mean(alphas)), "halfplanes_us": summary(hp_times), "build_us": summary(build_times),
+def _violation(p: StackedQP, x: Array, tol: float) -> str:
+    """Empty if `x` is finite and meets every constraint of `p` within `tol`, else what it breaks."""
+    if x.shape != (N_Z,) or not np.all(np.isfinite(x)):
+        return f"non-finite or mis-shaped solution {x!r}"
+    # one pass over lb <= x <= ub, G x <= h, A x = b (as b <= A x <= b)
+    y = np.concatenate((x, p.G @ x, p.A @ x))
+    excess = np.concatenate((p.lb - x, y[N_Z:] - np.concatenate((p.h, p.b)), p.b - y[N_Z + p.G.shape[0]:]))
+    excess[:N_Z] = np.maximum(excess[:N_Z], x - p.ub)
+    if excess.max(initial=0.0) <= tol:
+        return ""
+    worst = {
+        "bounds": float(excess[:N_Z].max()),
+        "inequalities": float(excess[N_Z: N_Z + p.G.shape[0]].max(initial=0.0)),
+        "equalities": float(excess[N_Z + p.G.shape[0]:].max()),
     }
-    for name in times:
-        out[name] = {**summary(times[name]), "failures": failures[name], "max_abs_u_diff": float(np.max(diffs[name]))}
-    return out
+    return ", ".join(f"{k} violated by {v:.3g}" for k, v in worst.items() if v > tol)
 
-
-def _clip_norm(x: Array, limit: float) -> Array:
-    norm = float(np.linalg.norm(x))
-    return x if norm <= limit else x * (limit / norm)
-
-
-def _random_ball(rng: np.random.Generator, dim: int, radius: float) -> Array:
-    direction = rng.normal(size=dim)
-    return direction / np.linalg.norm(direction) * radius * rng.uniform() ** (1.0 / dim)
-
-
-def _random_walls(rng: np.random.Generator, footprint: Array, n: int) -> Array:
-    """`n` segments 0.3–1.5 m long whose clearance to the footprint at any pose in the ±0.3 m box is ≥ 0.2 m and ≤ 2 m."""
-    from proact.geometry.segments import polygon_segments_distance
-
-    reach = float(np.max(np.linalg.norm(footprint, axis=1))) + 0.3 * math.sqrt(2.0)
-    disc = np.array([[reach * math.cos(a), reach * math.sin(a)] for a in np.linspace(0, 2 * np.pi, 24, endpoint=False)])
-    walls: list[Array] = []
-    while len(walls) < n:
-        centre = _random_ball(rng, 2, 3.0)
-        angle, length = rng.uniform(0, np.pi), rng.uniform(0.3, 1.5)
-        half = 0.5 * length * np.array([math.cos(angle), math.sin(angle)])
-        seg = np.stack((centre - half, centre + half))
-        if 0.2 <= polygon_segments_distance(disc, seg[None])[0] <= 2.0:
-            walls.append(seg)
-    return np.array(walls)

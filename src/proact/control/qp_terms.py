@@ -22,18 +22,28 @@ the object off the walls too (`CapsuleObstacleConstraint`, `proact.control.obsta
 ``--paper-walls`` both are off and the program is the paper's.
 
 is written in the qpsolvers form :math:`\min \tfrac12 z^\top H z + c^\top z` s.t.
-:math:`G z \le h,\ A z = b,\ lb \le z \le ub`. Each term returns its own piece, in the style of
-pink/mink: cost terms `compute_qp_objective(inputs) -> (H, c)` (16x16, 16; constants of the
-expanded norms are dropped), constraints `compute_qp_inequalities(inputs) -> (G, h)`,
-`compute_qp_equalities(inputs) -> (A, b)` or `compute_qp_bounds() -> (lb, ub)` (±inf where the
-term does not bound). `proact.control.qp.WholeBodyQP` only stacks them. Input-independent
-pieces are built once and returned read-only.
+:math:`G z \le h,\ A z = b,\ lb \le z \le ub`. Each term writes its own piece, in the style of
+pink's ``Task.compute_qp_objective`` / ``Limit.compute_qp_inequalities`` but into arrays the caller
+preallocated (`proact.control.qp_workspace.QPWorkspace`), so the 500 Hz tick allocates no matrix:
+
+- a cost term has a constant `hessian` (16x16, read-only; constants of the expanded norms are
+  dropped) and `add_qp_objective(inputs, c)`, which adds its linear piece into c (16,);
+- an inequality (equality) term says how many rows it has, `qp_rows(inputs)`, writes its
+  input-independent entries once into a zeroed block, `init_qp_inequalities(G, h)`, and its
+  per-tick entries every tick, `write_qp_inequalities(inputs, G, h)` (likewise
+  `init_qp_equalities(A, b)`, `write_qp_equalities(inputs, A, b)`); an entry a term writes
+  on one tick it writes on every tick, so no stale entry survives;
+- a bound term returns `compute_qp_bounds() -> (lb, ub)` (constant; ±inf where it does not bound).
+
+`compute_qp_objective(inputs) -> (H, c)`, `compute_qp_inequalities(inputs) -> (G, h)` and
+`compute_qp_equalities(inputs) -> (A, b)` return a term's piece alone, in fresh arrays, through the
+same methods (for tests and inspection). `proact.control.qp.WholeBodyQP` only loops over the terms.
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -81,16 +91,23 @@ ALPHA = N_Z - 1
 
 
 class QPInputs(NamedTuple):
-    """The per-tick quantities a term may read (shapes checked by `WholeBodyQP.solve`).
+    """The per-tick quantities of one QP (shapes checked by `WholeBodyQP.solve`).
 
     Attributes:
         jacobian: J (6, 9), u ↦ EE body twist in the EE frame.
         twist_ee_target: target EE body twist (6,), (m/s, rad/s).
-        u_prev: the previous command :math:`u_{t-1}` (9,).
+        u_prev: the previous command :math:`u_{t-1}` (9,) (the one actually sent: zero after a stop).
         q_arm: arm joint positions (6,), rad.
         q_arm_nominal: nominal arm posture (6,), rad.
-        halfplanes: the footprint's obstacle rows for this tick.
-        capsules: the rows of the robot's parts beyond the footprint (none by default).
+        halfplanes: the footprint's obstacle rows for this tick. `WholeBodyQP.solve` also takes the
+            walls they come from, a `proact.control.obstacles.WallObstacles` or world walls (N, 2, 2)
+            in m (with `base_pose`, and `footprint_base` for raw walls), and computes the rows; the
+            terms always see `ObstacleHalfPlanes`. With `QPParams.obstacle_rotation_aware` given
+            half-planes must carry `points_base`.
+        capsules: the rows of the robot's parts beyond the footprint (none by default;
+            `proact.control.obstacles.CapsuleObstacles`, computed by the caller, who has the kinematics).
+        base_pose: (x, y, yaw) of the base in the world (m, m, rad); needed with walls only.
+        footprint_base: convex base outline (M, 2) in the base frame, m; needed with raw walls only.
     """
 
     jacobian: Array
@@ -98,20 +115,32 @@ class QPInputs(NamedTuple):
     u_prev: Array
     q_arm: Array
     q_arm_nominal: Array
-    halfplanes: ObstacleHalfPlanes
+    halfplanes: Any  # ObstacleHalfPlanes for the terms; see above for what `solve` accepts
     capsules: CapsuleHalfPlanes = CapsuleHalfPlanes.empty()
+    base_pose: Any = None
+    footprint_base: Any = None
 
 
 class ObjectiveTerm(Protocol):
-    def compute_qp_objective(self, inputs: QPInputs) -> tuple[Array, Array]: ...
+    hessian: Array
+
+    def add_qp_objective(self, inputs: QPInputs, c: Array) -> None: ...
 
 
 class InequalityTerm(Protocol):
-    def compute_qp_inequalities(self, inputs: QPInputs) -> tuple[Array, Array]: ...
+    def qp_rows(self, inputs: QPInputs) -> int: ...
+
+    def init_qp_inequalities(self, G: Array, h: Array) -> None: ...
+
+    def write_qp_inequalities(self, inputs: QPInputs, G: Array, h: Array) -> None: ...
 
 
 class EqualityTerm(Protocol):
-    def compute_qp_equalities(self, inputs: QPInputs) -> tuple[Array, Array]: ...
+    def qp_rows(self, inputs: QPInputs) -> int: ...
+
+    def init_qp_equalities(self, A: Array, b: Array) -> None: ...
+
+    def write_qp_equalities(self, inputs: QPInputs, A: Array, b: Array) -> None: ...
 
 
 class BoundsTerm(Protocol):
@@ -131,35 +160,64 @@ def _diag_hessian(block: slice | int, weights: Array) -> Array:
     return _readonly(H)
 
 
-_ZERO_C = _readonly(np.zeros(N_Z))
+class _Objective:
+    """`compute_qp_objective` from a term's `hessian` and `add_qp_objective`."""
+
+    hessian: Array
+
+    def add_qp_objective(self, inputs: QPInputs, c: Array) -> None:
+        """Add the term's linear piece into c (N_Z,); the default: none."""
+
+    def compute_qp_objective(self, inputs: QPInputs) -> tuple[Array, Array]:
+        """The term's (H, c) alone (H shared and read-only, c fresh)."""
+        c = np.zeros(N_Z)
+        self.add_qp_objective(inputs, c)
+        return self.hessian, c
 
 
-class CommandMagnitudeCost:
+class _Inequality:
+    """`compute_qp_inequalities` from a term's `qp_rows`, `init_qp_inequalities` and `write_qp_inequalities`."""
+
+    def init_qp_inequalities(self, G: Array, h: Array) -> None:
+        """Write the input-independent entries into a zeroed block; the default: none."""
+
+    def write_qp_inequalities(self, inputs: QPInputs, G: Array, h: Array) -> None:
+        """Write the per-tick entries; the default: none (a constant term)."""
+
+    def compute_qp_inequalities(self, inputs: QPInputs) -> tuple[Array, Array]:
+        """The term's (G, h) alone, in fresh arrays."""
+        n = self.qp_rows(inputs)  # type: ignore[attr-defined]
+        G, h = np.zeros((n, N_Z)), np.zeros(n)
+        self.init_qp_inequalities(G, h)
+        self.write_qp_inequalities(inputs, G, h)
+        return G, h
+
+
+class CommandMagnitudeCost(_Objective):
     r""":math:`\lVert W_u u\rVert_2^2`: discourages large commands (paper eq. qp-cmd-mag)."""
 
     def __init__(self, W_u_diag: tuple[float, ...]) -> None:
         self.weights = _readonly(np.array(W_u_diag, dtype=float))
-        self._H = _diag_hessian(U, self.weights)
-
-    def compute_qp_objective(self, inputs: QPInputs) -> tuple[Array, Array]:
-        return self._H, _ZERO_C
+        self.hessian = _diag_hessian(U, self.weights)
 
 
-class CommandSmoothingCost:
+class CommandSmoothingCost(_Objective):
     r""":math:`\lVert W_s (u - u_{t-1})\rVert_2^2 = u^\top W_s^2 u - 2 u_{t-1}^\top W_s^2 u + \text{const}` (eq. qp-cmd-smooth)."""
 
     def __init__(self, W_s_diag: tuple[float, ...]) -> None:
         self.weights = _readonly(np.array(W_s_diag, dtype=float))
-        self._H = _diag_hessian(U, self.weights)
-        self._minus_2w2 = -2.0 * np.square(self.weights)
+        self.hessian = _diag_hessian(U, self.weights)
+        self._minus_2w2 = _readonly(-2.0 * np.square(self.weights))
+        self._scratch = np.zeros(N_U)
 
-    def compute_qp_objective(self, inputs: QPInputs) -> tuple[Array, Array]:
-        c = np.zeros(N_Z)
-        c[U] = self._minus_2w2 * inputs.u_prev
-        return self._H, c
+    def add_qp_objective(self, inputs: QPInputs, c: Array) -> None:
+        """c_u += -2 W_s² u_{t-1}."""
+        np.multiply(self._minus_2w2, inputs.u_prev, out=self._scratch)
+        c_u = c[U]
+        np.add(c_u, self._scratch, out=c_u)
 
 
-class ArmPostureCost:
+class ArmPostureCost(_Objective):
     r""":math:`\lVert W_p (\dot q - \dot q^{posture})\rVert_2^2` on the arm joint velocities (eq. qp-cmd-posture).
 
     :math:`\dot q^{posture} = \mathrm{clip}(K_p (q^{nominal} - q), -\dot q^{posture}_{\max}, \dot q^{posture}_{\max})`,
@@ -171,31 +229,34 @@ class ArmPostureCost:
         self.weights = _readonly(np.array(W_p_diag, dtype=float))
         self.gain = float(gain)
         self.velocity_max = float(velocity_max)
-        self._H = _diag_hessian(ARM, self.weights)
-        self._minus_2w2 = -2.0 * np.square(self.weights)
+        self.hessian = _diag_hessian(ARM, self.weights)
+        self._minus_2w2 = _readonly(-2.0 * np.square(self.weights))
+        self._scratch = np.zeros(N_ARM)
 
-    def posture_velocity(self, q_arm: Array, q_arm_nominal: Array) -> Array:
-        """:math:`\\dot q^{posture}` (6,), rad/s."""
-        return np.minimum(np.maximum(self.gain * (q_arm_nominal - q_arm), -self.velocity_max), self.velocity_max)
+    def posture_velocity(self, q_arm: Array, q_arm_nominal: Array, out: Array | None = None) -> Array:
+        r""":math:`\dot q^{posture}` (6,), rad/s (into `out` if given)."""
+        v = np.subtract(q_arm_nominal, q_arm, out=out)
+        np.multiply(self.gain, v, out=v)
+        np.maximum(v, -self.velocity_max, out=v)
+        return np.minimum(v, self.velocity_max, out=v)
 
-    def compute_qp_objective(self, inputs: QPInputs) -> tuple[Array, Array]:
-        c = np.zeros(N_Z)
-        c[ARM] = self._minus_2w2 * self.posture_velocity(inputs.q_arm, inputs.q_arm_nominal)
-        return self._H, c
+    def add_qp_objective(self, inputs: QPInputs, c: Array) -> None:
+        """c_arm += -2 W_p² q̇_posture."""
+        v = self.posture_velocity(inputs.q_arm, inputs.q_arm_nominal, out=self._scratch)
+        np.multiply(self._minus_2w2, v, out=v)
+        c_arm = c[ARM]
+        np.add(c_arm, v, out=c_arm)
 
 
-class TwistSlackCost:
+class TwistSlackCost(_Objective):
     r""":math:`\lVert W_\varepsilon \varepsilon\rVert_2^2`: the price of deviating from the scaled target twist."""
 
     def __init__(self, W_eps_diag: tuple[float, ...]) -> None:
         self.weights = _readonly(np.array(W_eps_diag, dtype=float))
-        self._H = _diag_hessian(EPS, self.weights)
-
-    def compute_qp_objective(self, inputs: QPInputs) -> tuple[Array, Array]:
-        return self._H, _ZERO_C
+        self.hessian = _diag_hessian(EPS, self.weights)
 
 
-class TwistScaleReward:
+class TwistScaleReward(_Objective):
     r""":math:`-w_\alpha \alpha + \rho \alpha^2`: reward for tracking more of the target twist.
 
     The paper's term is linear; the tiny :math:`\rho\alpha^2` (ρ = `QPParams.alpha_regularization`)
@@ -206,29 +267,35 @@ class TwistScaleReward:
     def __init__(self, w_alpha: float, rho: float) -> None:
         self.w_alpha = float(w_alpha)
         self.rho = float(rho)
-        self._H = _diag_hessian(ALPHA, np.array([math.sqrt(self.rho)]))
-        c = np.zeros(N_Z)
-        c[ALPHA] = -self.w_alpha
-        self._c = _readonly(c)
+        self.hessian = _diag_hessian(ALPHA, np.array([math.sqrt(self.rho)]))
+        self._minus_w_alpha = -self.w_alpha
 
-    def compute_qp_objective(self, inputs: QPInputs) -> tuple[Array, Array]:
-        return self._H, self._c
+    def add_qp_objective(self, inputs: QPInputs, c: Array) -> None:
+        """c_α += -w_α."""
+        c[ALPHA] += self._minus_w_alpha
 
 
 class TwistTrackingConstraint:
     r""":math:`J u - \alpha\, \dot x^{ee,target} - \varepsilon = 0` (eq. qp-twist_track): A = [J, -I, -ẋ], b = 0."""
 
-    def __init__(self) -> None:
-        A = np.zeros((6, N_Z))
+    def qp_rows(self, inputs: QPInputs) -> int:
+        return 6
+
+    def init_qp_equalities(self, A: Array, b: Array) -> None:
+        """The constant -I on ε (b = 0: the zeroed block)."""
         A[:, EPS] = -np.eye(N_EPS)
-        self._A_template = A
-        self._b = _readonly(np.zeros(6))
+
+    def write_qp_equalities(self, inputs: QPInputs, A: Array, b: Array) -> None:
+        """J on u and -ẋ on α."""
+        A[:, U] = inputs.jacobian
+        np.negative(inputs.twist_ee_target, out=A[:, ALPHA])
 
     def compute_qp_equalities(self, inputs: QPInputs) -> tuple[Array, Array]:
-        A = self._A_template.copy()
-        A[:, U] = inputs.jacobian
-        A[:, ALPHA] = -inputs.twist_ee_target
-        return A, self._b
+        """The term's (A, b) alone, in fresh arrays."""
+        A, b = np.zeros((6, N_Z)), np.zeros(6)
+        self.init_qp_equalities(A, b)
+        self.write_qp_equalities(inputs, A, b)
+        return A, b
 
 
 def _bounds(block: slice | int, lower: Array, upper: Array) -> tuple[Array, Array]:
@@ -268,7 +335,7 @@ class ScaleLimits:
         return self._lb, self._ub
 
 
-class BaseSpeedPolygon:
+class BaseSpeedPolygon(_Inequality):
     r""":math:`\lVert [v_x, v_y]\rVert_2 \le v_{\max}` (eq. qp-base_speed) as a regular n-gon **inscribed** in the disc.
 
     Vertices :math:`v_{\max}(\cos\theta_k, \sin\theta_k)`, :math:`\theta_k = 2\pi k/n` (on the axes
@@ -276,7 +343,7 @@ class BaseSpeedPolygon:
     normal at :math:`\phi_k = \theta_k + \pi/n` and distance :math:`v_{\max}\cos(\pi/n)` from the
     origin: :math:`[\cos\phi_k, \sin\phi_k] \cdot [v_x, v_y] \le v_{\max}\cos(\pi/n)`. The
     circumscribed alternative (right-hand side :math:`v_{\max}`) would allow up to
-    :math:`v_{\max}/\cos(\pi/n)`.
+    :math:`v_{\max}/\cos(\pi/n)`. Constant: written once per workspace.
     """
 
     def __init__(self, v_max: float, sides: int) -> None:
@@ -287,7 +354,15 @@ class BaseSpeedPolygon:
         self._G = _readonly(G)
         self._h = _readonly(np.full(self.sides, self.v_max * math.cos(math.pi / self.sides)))
 
-    def compute_qp_inequalities(self, inputs: QPInputs) -> tuple[Array, Array]:
+    def qp_rows(self, inputs: QPInputs | None) -> int:
+        return self.sides
+
+    def init_qp_inequalities(self, G: Array, h: Array) -> None:
+        G[:] = self._G
+        h[:] = self._h
+
+    def compute_qp_inequalities(self, inputs: QPInputs | None) -> tuple[Array, Array]:
+        """The constant (G, h), shared and read-only (`inputs` is not read)."""
         return self._G, self._h
 
 
@@ -297,7 +372,7 @@ def obstacle_omega_coefficients(normals_base: Array, points_base: Array) -> Arra
     return points_base[:, 0] * normals_base[:, 1] - points_base[:, 1] * normals_base[:, 0]
 
 
-class ObstacleConstraint:
+class ObstacleConstraint(_Inequality):
     r""":math:`n_i \cdot [v_x, v_y] \ge -\kappa h_i` (eq. qp-obstacles) for every half-plane in the inputs.
 
     As rows of :math:`G z \le h`: :math:`-n_i \cdot [v_x, v_y] \le \kappa h_i`. κ in 1/s,
@@ -313,18 +388,23 @@ class ObstacleConstraint:
         self.kappa = float(kappa)
         self.rotation_aware = bool(rotation_aware)
 
-    def compute_qp_inequalities(self, inputs: QPInputs) -> tuple[Array, Array]:
+    def qp_rows(self, inputs: QPInputs) -> int:
+        return inputs.halfplanes.clearances.shape[0]
+
+    def write_qp_inequalities(self, inputs: QPInputs, G: Array, h: Array) -> None:
+        """-n_i on v_xy (and -(p_c,i × n_i) on ω_z when rotation-aware), h = κ h_i."""
         hp = inputs.halfplanes
-        G = np.zeros((len(hp), N_Z))
+        if not h.shape[0]:
+            return
         np.negative(hp.normals_base, out=G[:, BASE_XY])
-        if self.rotation_aware and len(hp):
+        if self.rotation_aware:
             if hp.points_base is None:
                 raise ValueError("ObstacleConstraint: rotation_aware needs half-planes with points_base")
             np.negative(obstacle_omega_coefficients(hp.normals_base, hp.points_base), out=G[:, BASE_OMEGA])
-        return G, self.kappa * hp.clearances
+        np.multiply(self.kappa, hp.clearances, out=h)
 
 
-class CapsuleObstacleConstraint:
+class CapsuleObstacleConstraint(_Inequality):
     r""":math:`a_k \cdot u \ge -\kappa h_k` for every capsule row in the inputs (not in the paper).
 
     :math:`a_k = n_k^\top J_{P_k}` (``inputs.capsules.rates``) is the rate at which u moves the
@@ -336,8 +416,13 @@ class CapsuleObstacleConstraint:
     def __init__(self, kappa: float) -> None:
         self.kappa = float(kappa)
 
-    def compute_qp_inequalities(self, inputs: QPInputs) -> tuple[Array, Array]:
+    def qp_rows(self, inputs: QPInputs) -> int:
+        return inputs.capsules.clearances.shape[0]
+
+    def write_qp_inequalities(self, inputs: QPInputs, G: Array, h: Array) -> None:
+        """-a_k on u, h = κ h_k."""
+        if not h.shape[0]:
+            return
         rows = inputs.capsules
-        G = np.zeros((len(rows), N_Z))
         np.negative(rows.rates, out=G[:, U])
-        return G, self.kappa * rows.clearances
+        np.multiply(self.kappa, rows.clearances, out=h)
