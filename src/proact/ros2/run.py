@@ -1,0 +1,295 @@
+r"""The 500 Hz loop of `proact robot run`: a study controller driving a robot through the bridge.
+
+`run_robot_trial` takes a `DdsRobotInterface` and a `TransportController` (built by
+`proact.control.factory.make_controller`, the objects the study runs) and does, in order:
+
+1. wait until every sensor stream has delivered (`wait_timeout_s`), zero the F/T reading over the
+   robot file's ``ft_zero_s`` (zero commands sent meanwhile), take ``t = 0``, check the data and
+   `reset` the controller on the first observation;
+2. every 2 ms: poll the streams, check them (the **watchdog**), compute ``u = controller.step``,
+   send it, log; until the object is at the goal (the simulator's criterion on the mocap pose:
+   within 0.15 m and 20° of the goal, slower than 0.05 m/s, `_GoalCheck`), `duration_s`
+   passes, `stop` is set (SIGINT/SIGTERM in the CLI), or the watchdog trips.
+
+**Timing.** By default the loop is paced by the clock: tick k starts at ``t_start + k·2 ms``
+(sleeping in between); a tick whose work ends after its period is a **deadline miss** (counted,
+the first `MAX_MISS_EVENTS` logged with their lateness); the latest data is used. With
+``lockstep`` (the simulator's lockstep mode) each tick instead waits for the sensor streams
+published every tick to carry a newer stamp: the loop runs as fast as the simulator and sees every
+tick exactly once, as in-process; waiting longer than ``lockstep_timeout_s`` trips the watchdog.
+
+**Watchdog.** Before each step: a stream older than its ``limits.max_age_s`` (receive time on
+this host's clock; in lockstep, sensor time), non-finite values, a wrong frame id or a missing
+joint → the robot is stopped: zero commands (sent `ZERO_REPEATS` times, as a lost best-effort
+packet must not leave a driver on its last velocity), the reason logged, the run ends with
+``termination = "watchdog"``. No automatic restart: a person is holding the object.
+
+**Every exit path sends zero**: the end, the watchdog, `stop`, an exception (re-raised after the
+zero), lost data.
+
+**The log** is a trial log in the study's format (`proact.sim.trial_log`), from what the robot
+measures: ``pose7`` the object's mocap pose; ``twist_ee_body`` = ``J(q, base) [q̇, v_base]`` (the
+encoders' and the odometry's velocities); ``twist_obj_body`` = ``Ad(T_obj_ee)`` of it (the fixed
+grasp); ``ee_pose7`` forward kinematics at ``base_pose`` = the controller's base estimate (mocap
+advanced by odometry). Nothing measures the true grasp wrench, the person or the grasp load:
+``wrench_ee_true`` repeats ``wrench_ee``, ``person_*`` are 0, ``grasp`` is (0, 1); the metadata
+lists them as ``unmeasured_columns``. ``termination`` is ``goal`` or ``timeout`` (scored like a
+study trial) or ``watchdog``, ``interrupted``, ``error`` (not scored).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from proact.ros2.interface import DdsRobotInterface
+from proact.ros2.robot_file import SENSOR_TOPICS
+
+__all__ = ["RunResult", "run_robot_trial", "robot_trial_log"]
+
+log = logging.getLogger(__name__)
+
+ZERO_REPEATS = 5  # zero commands sent at a stop, one control period apart
+MAX_MISS_EVENTS = 20
+UNMEASURED = ("wrench_ee_true", "person_xy", "person_wrench", "grasp")
+
+
+@dataclass
+class RunResult:
+    """What a run did: why it ended, its timing, its events and the raw rows for the log."""
+
+    termination: str = "error"
+    reason: str = ""
+    completion_time_s: float | None = None
+    duration_s: float = 0.0
+    ticks: int = 0
+    deadline_misses: int = 0
+    max_lateness_s: float = 0.0
+    latency_s: list[float] = field(default_factory=list)  # observation stamp → command written (wall clock)
+    tick_work_s: list[float] = field(default_factory=list)
+    events: list[dict[str, Any]] = field(default_factory=list)
+    rows: list[list[float]] = field(default_factory=list)
+    zero_sent: int = 0
+    commands_scaled: int = 0
+    commands_invalid: int = 0
+    lockstep: bool = False
+
+    def event(self, t: float, kind: str, detail: str = "") -> None:
+        self.events.append({"t": round(float(t), 6), "kind": kind, "detail": detail})
+        log.info("robot run: %s at %.3f s: %s", kind, t, detail)
+
+    def timing(self) -> dict[str, Any]:
+        lat = np.asarray(self.latency_s) * 1e3
+        work = np.asarray(self.tick_work_s) * 1e3
+
+        def pct(a: np.ndarray, p: float) -> float | None:
+            return round(float(np.percentile(a, p)), 4) if a.size else None
+
+        return {"ticks": self.ticks, "lockstep": self.lockstep, "deadline_misses": self.deadline_misses,
+                "max_lateness_ms": round(self.max_lateness_s * 1e3, 3),
+                "latency_ms_p50": pct(lat, 50), "latency_ms_p99": pct(lat, 99),
+                "latency_ms_max": round(float(lat.max()), 4) if lat.size else None,
+                "tick_work_ms_p50": pct(work, 50), "tick_work_ms_p99": pct(work, 99),
+                "tick_work_ms_max": round(float(work.max()), 4) if work.size else None}
+
+
+class _GoalCheck:
+    """The episode's goal criterion (`proact.sim.episode`) on what the robot measures: the mocap
+    object pose within 0.15 m and 20° of the goal, and the object's planar speed below 0.05 m/s,
+    that speed from the encoders and the odometry carried through the grasp (``J [q̇, v_base]``
+    at the ee, then ``Ad(T_obj_ee)``), computed only near the goal."""
+
+    def __init__(self, workspace: Any, controller: Any) -> None:
+        from proact.sim.dyad import GOAL_SPEED, GOAL_TOLERANCE
+        from proact.sim.episode import GOAL_YAW_TOLERANCE
+
+        self.goal = workspace.goal
+        self.tol, self.yaw_tol, self.speed = GOAL_TOLERANCE, GOAL_YAW_TOLERANCE, GOAL_SPEED
+        self.controller = controller
+        self._Ad_obj_ee: np.ndarray | None = None
+
+    def __call__(self, obs: Any) -> bool:
+        from proact.geometry.lie import adjoint, inverse, pose7_to_matrix
+
+        p = obs.mocap["object"]
+        g = self.goal
+        if math.hypot(p[0] - g.x, p[1] - g.y) >= self.tol:
+            return False
+        qx, qy, qz, qw = (float(v) for v in p[3:7])
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        if abs((yaw - g.yaw + math.pi) % (2 * math.pi) - math.pi) >= self.yaw_tol:
+            return False
+        c = self.controller
+        if self._Ad_obj_ee is None:
+            self._Ad_obj_ee = adjoint(inverse(c.T_ee_obj))
+        _, J = c.robot.kinematics(obs.q_arm, c.base_pose_estimate)
+        twist_obj = self._Ad_obj_ee @ (J @ np.concatenate([obs.qdot_arm, obs.base_twist]))
+        v_world = pose7_to_matrix(np.asarray(p, dtype=float))[:3, :3] @ twist_obj[:3]
+        return math.hypot(v_world[0], v_world[1]) < self.speed
+
+
+def _stop_robot(bridge: DdsRobotInterface, result: RunResult) -> None:
+    """Zero commands, `ZERO_REPEATS` times one period apart; never raises."""
+    for _ in range(ZERO_REPEATS):
+        try:
+            bridge.send_zero()
+            result.zero_sent += 1
+        except Exception as exc:  # noqa: BLE001 -- keep trying: this is the stop
+            log.error("robot run: zero command failed: %s", exc)
+        time.sleep(bridge.robot.control_dt)
+
+
+def run_robot_trial(
+    bridge: DdsRobotInterface,
+    controller: Any,
+    workspace: Any,
+    *,
+    duration_s: float = 120.0,
+    lockstep: bool = False,
+    lockstep_timeout_s: float = 2.0,
+    wait_timeout_s: float = 10.0,
+    log_every: int = 5,
+    stop: threading.Event | None = None,
+) -> RunResult:
+    """Run one trial (see the module docstring); the robot is commanded zero whenever this
+    returns or raises."""
+    stop = stop or threading.Event()
+    res = RunResult(lockstep=lockstep)
+    robot = bridge.robot
+    dt = robot.control_dt
+    per_tick = tuple(r for r in SENSOR_TOPICS if robot.topics[r].rate_hz >= robot.control_rate_hz - 1e-9)
+    goal_check = _GoalCheck(workspace, controller)
+    t = 0.0
+    try:
+        bridge.wait_for_data(wait_timeout_s)
+        n_zero = bridge.zero_wrench(robot.ft_zero_s)
+        if robot.ft_zero_s > 0:
+            res.event(0.0, "ft_zeroed", f"bias of {n_zero} readings: {np.round(bridge.wrench_bias, 3).tolist()}")
+        bridge.start()
+        problem = bridge.health(stamp_clock=lockstep)
+        if problem:
+            res.termination, res.reason = "watchdog", problem
+            res.event(0.0, "watchdog", problem)
+            return res
+        obs = bridge.read()
+        controller.reset(obs)
+        u_prev = np.zeros(9)
+        last = {r: bridge.streams[r].stamp_ns for r in per_tick}
+        next_t = time.perf_counter()
+        tick = 0
+        while True:
+            t = float(obs.t)
+            if tick % log_every == 0:
+                res.rows.append(_raw_row(obs, u_prev, controller))
+            if stop.is_set():
+                res.termination, res.reason = "interrupted", "stop requested (signal)"
+                res.event(t, "interrupted", res.reason)
+                break
+            if goal_check(obs):
+                res.termination, res.completion_time_s = "goal", t
+                res.event(t, "goal", "object at the goal pose (mocap)")
+                break
+            if t >= duration_s:
+                res.termination, res.reason = "timeout", f"{duration_s:g} s"
+                res.event(t, "timeout", res.reason)
+                break
+            # ---- this tick: command from the observation
+            t_work = time.perf_counter()
+            u = controller.step(obs)
+            bridge.send(u)
+            u_prev = bridge.last_command
+            done = time.perf_counter()
+            if not lockstep:  # stamps are wall-clock times only when the robot keeps real time
+                res.latency_s.append((time.time_ns() - bridge.streams["joint_states"].stamp_ns) / 1e9)
+            res.tick_work_s.append(done - t_work)
+            if bridge.last_command_scaled:
+                res.commands_scaled += 1
+                if res.commands_scaled == 1:
+                    res.event(t, "command_scaled", f"command beyond the robot file's limits, scaled: {np.round(u, 3).tolist()}")
+            tick += 1
+            res.ticks = tick
+            # ---- the next tick's data
+            if lockstep:
+                if not bridge.wait_for_new(per_tick, last, lockstep_timeout_s):
+                    stale = [r for r in per_tick if bridge.streams[r].stamp_ns == last[r]]
+                    problem = (bridge.health(stamp_clock=True)
+                               or f"{', '.join(stale)}: no new message within {lockstep_timeout_s:g} s (lockstep)")
+                else:
+                    problem = bridge.health(stamp_clock=True)
+                last = {r: bridge.streams[r].stamp_ns for r in per_tick}
+            else:
+                late = done - (next_t + dt)
+                if late > 0:
+                    res.deadline_misses += 1
+                    res.max_lateness_s = max(res.max_lateness_s, late)
+                    if res.deadline_misses <= MAX_MISS_EVENTS:
+                        res.event(t, "deadline_miss", f"tick {tick} ended {late * 1e3:.2f} ms after its period")
+                    if late > 0.1:
+                        next_t = done - dt  # a stall of > 100 ms: restart the schedule rather than race
+                next_t += dt
+                delay = next_t - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+                bridge.poll()
+                problem = bridge.health()
+            if problem:
+                res.termination, res.reason = "watchdog", problem
+                res.event(t, "watchdog", f"{problem} -> zero command")
+                break
+            obs = bridge.read()
+        if not res.rows or res.rows[-1][0] != float(obs.t):
+            res.rows.append(_raw_row(obs, u_prev, controller))  # the last state, as an episode log ends
+    except BaseException as exc:
+        res.termination, res.reason = "error", f"{type(exc).__name__}: {exc}"
+        res.event(t, "error", f"{res.reason} -> zero command")
+        raise
+    finally:
+        _stop_robot(bridge, res)
+        res.duration_s = t
+        res.commands_invalid = bridge.n_invalid_commands
+    return res
+
+
+def _raw_row(obs: Any, u_prev: np.ndarray, controller: Any) -> list[float]:
+    """What the log needs of one tick, cheaply (the derived columns are computed afterwards)."""
+    base = getattr(controller, "base_pose_estimate", obs.base_pose_odom)
+    return [float(obs.t), *map(float, obs.mocap["object"]), *obs.q_arm.tolist(), *obs.qdot_arm.tolist(),
+            *obs.base_twist.tolist(), *obs.base_pose_odom.tolist(), *map(float, base),
+            *np.asarray(obs.wrench_ee, dtype=float).tolist(), *u_prev.tolist()]
+
+
+def robot_trial_log(result: RunResult, controller: Any, workspace: Any, meta: dict[str, Any]) -> Any:
+    """The study-format `TrialLog` of a run (see the module docstring for each column)."""
+    from proact.geometry.lie import adjoint, inverse, matrix_to_pose7
+    from proact.sim.trial_log import COLUMNS, TrialLogRecorder
+
+    if not result.rows:
+        raise ValueError("robot run: nothing to log (the run ended before t = 0)")
+    robot_model = controller.robot
+    T_ee_obj = controller.T_ee_obj if controller.T_ee_obj is not None else np.eye(4)
+    Ad_obj_ee = adjoint(inverse(T_ee_obj))
+    rec = TrialLogRecorder(len(result.rows))
+    for r in result.rows:
+        t, pose = r[0], r[1:8]
+        q, qd, vb, odom, base, wrench, u = r[8:14], r[14:20], r[20:23], r[23:26], r[26:29], r[29:35], r[35:44]
+        T_world_ee, J = robot_model.kinematics(q, base)
+        twist_ee = J @ np.array(qd + vb)
+        twist_obj = Ad_obj_ee @ twist_ee
+        ee7 = matrix_to_pose7(T_world_ee).tolist()
+        row = ([t, *pose, *twist_obj.tolist(), *ee7, *twist_ee.tolist(), *wrench, *wrench, *u, *q, *base, *odom,
+                0.0, 0.0, *([0.0] * 6), 0.0, 1.0])
+        assert len(row) == len(COLUMNS)
+        rec.append(row)
+    full = {**meta, "events": sorted(meta.get("events", []) + result.events, key=lambda e: e["t"]),
+            "termination": result.termination, "outcome": result.termination, "duration_s": result.duration_s,
+            "completion_time_s": result.completion_time_s, "unmeasured_columns": list(UNMEASURED),
+            "bridge": {"reason": result.reason, **result.timing(), "zero_commands_sent": result.zero_sent,
+                       "commands_scaled": result.commands_scaled, "commands_invalid": result.commands_invalid},
+            "controller_info": controller.summary() if getattr(controller, "_started", False) else None}
+    return rec.finish(full)
