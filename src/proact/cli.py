@@ -35,6 +35,7 @@ COMMAND_MODULES = [
     "proact.data.cli",
     "proact.learning.cli",
     "proact.sim.cli",
+    "proact.ros2.log_cli",
     "proact.study.cli",
     "proact.study.study_cli",
     "proact.workspace.cli",
