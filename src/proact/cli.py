@@ -36,6 +36,7 @@ COMMAND_MODULES = [
     "proact.learning.cli",
     "proact.sim.cli",
     "proact.ros2.log_cli",
+    "proact.ros2.robot_cli",
     "proact.study.cli",
     "proact.study.study_cli",
     "proact.workspace.cli",

@@ -79,6 +79,7 @@ class RunResult:
     commands_scaled: int = 0
     commands_invalid: int = 0
     lockstep: bool = False
+    watchdog_wall_s: float | None = None  # monotonic time the watchdog tripped
 
     def event(self, t: float, kind: str, detail: str = "") -> None:
         self.events.append({"t": round(float(t), 6), "kind": kind, "detail": detail})
@@ -156,9 +157,11 @@ def run_robot_trial(
     wait_timeout_s: float = 10.0,
     log_every: int = 5,
     stop: threading.Event | None = None,
+    stop_at_goal: bool = True,
 ) -> RunResult:
     """Run one trial (see the module docstring); the robot is commanded zero whenever this
-    returns or raises."""
+    returns or raises. With ``stop_at_goal=False`` the goal is logged but the loop goes on (to
+    let a simulator end the trial by its own criterion)."""
     stop = stop or threading.Event()
     res = RunResult(lockstep=lockstep)
     robot = bridge.robot
@@ -191,10 +194,12 @@ def run_robot_trial(
                 res.termination, res.reason = "interrupted", "stop requested (signal)"
                 res.event(t, "interrupted", res.reason)
                 break
-            if goal_check(obs):
-                res.termination, res.completion_time_s = "goal", t
+            if res.completion_time_s is None and goal_check(obs):
+                res.completion_time_s = t
                 res.event(t, "goal", "object at the goal pose (mocap)")
-                break
+                if stop_at_goal:
+                    res.termination = "goal"
+                    break
             if t >= duration_s:
                 res.termination, res.reason = "timeout", f"{duration_s:g} s"
                 res.event(t, "timeout", res.reason)
@@ -240,6 +245,7 @@ def run_robot_trial(
                 problem = bridge.health()
             if problem:
                 res.termination, res.reason = "watchdog", problem
+                res.watchdog_wall_s = time.monotonic()
                 res.event(t, "watchdog", f"{problem} -> zero command")
                 break
             obs = bridge.read()
