@@ -259,6 +259,13 @@ def test_errors_name_the_file_and_nothing_half_written_is_left(tmp_path) -> None
     export_mcap(good, tmp_path / "bag")
     export_mcap(good, tmp_path / "bag", overwrite=True)  # a bag directory is replaced whole
     assert sorted(p.name for p in (tmp_path / "bag").iterdir()) == ["bag.mcap", "metadata.yaml"]
+    (tmp_path / "was_a_file").write_text("x")
+    export_mcap(good, tmp_path / "was_a_file", overwrite=True)  # a file replaced by a bag directory
+    assert (tmp_path / "was_a_file" / "was_a_file.mcap").is_file()
+    (tmp_path / "dir.mcap").mkdir()
+    with pytest.raises(ValueError, match="dir.mcap: is a directory"):  # never a file over a directory
+        export_mcap(good, tmp_path / "dir.mcap", overwrite=True)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left behind
 
 
 def test_cli_log_export(tmp_path, capsys) -> None:

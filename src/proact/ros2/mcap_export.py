@@ -327,11 +327,14 @@ def _publish(tmp_target: Path, out: Path, overwrite: bool) -> None:
             raise ValueError(f"{out}: exists already (pass --force to replace it)")
         if out.is_dir() and not tmp_target.is_dir():
             raise ValueError(f"{out}: is a directory; the export would write a single .mcap file there")
-        if out.is_dir():
+        if out.is_dir() or tmp_target.is_dir():  # os.replace cannot swap a directory: move the old one aside
             trash = out.with_name(f".{out.name}.old-{os.getpid()}")
             os.rename(out, trash)
             os.rename(tmp_target, out)
-            shutil.rmtree(trash, ignore_errors=True)
+            if trash.is_dir():
+                shutil.rmtree(trash, ignore_errors=True)
+            else:
+                trash.unlink()
             return
     os.replace(tmp_target, out)
 
