@@ -13,6 +13,7 @@ BENCHMARKS = {
     "sim": ("proact.bench.sim", "simulated seconds per wall second of a human-robot episode"),
     "mpc": ("proact.bench.mpc", "solve latency of the MPC baseline (K = 20), one core"),
     "study": ("proact.bench.study", "trials per minute of the closed-loop study, real-time factor of PROACT"),
+    "bridge": ("proact.bench.bridge", "ROS 2 bridge over DDS: observation-to-command latency, 500 Hz deadline misses"),
 }
 
 

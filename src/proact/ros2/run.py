@@ -72,7 +72,8 @@ class RunResult:
     deadline_misses: int = 0
     max_lateness_s: float = 0.0
     latency_s: list[float] = field(default_factory=list)  # observation stamp → command written (wall clock)
-    tick_work_s: list[float] = field(default_factory=list)
+    tick_work_s: list[float] = field(default_factory=list)  # wake-up (or data) → command written
+    controller_s: list[float] = field(default_factory=list)  # controller.step alone
     events: list[dict[str, Any]] = field(default_factory=list)
     rows: list[list[float]] = field(default_factory=list)
     zero_sent: int = 0
@@ -88,6 +89,8 @@ class RunResult:
     def timing(self) -> dict[str, Any]:
         lat = np.asarray(self.latency_s) * 1e3
         work = np.asarray(self.tick_work_s) * 1e3
+        ctrl = np.asarray(self.controller_s) * 1e3
+        bridge = work - ctrl if work.size == ctrl.size else np.zeros(0)
 
         def pct(a: np.ndarray, p: float) -> float | None:
             return round(float(np.percentile(a, p)), 4) if a.size else None
@@ -97,7 +100,9 @@ class RunResult:
                 "latency_ms_p50": pct(lat, 50), "latency_ms_p99": pct(lat, 99),
                 "latency_ms_max": round(float(lat.max()), 4) if lat.size else None,
                 "tick_work_ms_p50": pct(work, 50), "tick_work_ms_p99": pct(work, 99),
-                "tick_work_ms_max": round(float(work.max()), 4) if work.size else None}
+                "tick_work_ms_max": round(float(work.max()), 4) if work.size else None,
+                "controller_ms_p50": pct(ctrl, 50), "controller_ms_p99": pct(ctrl, 99),
+                "bridge_ms_p50": pct(bridge, 50), "bridge_ms_p99": pct(bridge, 99)}
 
 
 class _GoalCheck:
@@ -184,7 +189,7 @@ def run_robot_trial(
         controller.reset(obs)
         u_prev = np.zeros(9)
         last = {r: bridge.streams[r].stamp_ns for r in per_tick}
-        next_t = time.perf_counter()
+        next_t = t_work = time.perf_counter()
         tick = 0
         while True:
             t = float(obs.t)
@@ -205,8 +210,9 @@ def run_robot_trial(
                 res.event(t, "timeout", res.reason)
                 break
             # ---- this tick: command from the observation
-            t_work = time.perf_counter()
+            t_step = time.perf_counter()
             u = controller.step(obs)
+            res.controller_s.append(time.perf_counter() - t_step)
             bridge.send(u)
             u_prev = bridge.last_command
             done = time.perf_counter()
@@ -221,7 +227,9 @@ def run_robot_trial(
             res.ticks = tick
             # ---- the next tick's data
             if lockstep:
-                if not bridge.wait_for_new(per_tick, last, lockstep_timeout_s):
+                ok = bridge.wait_for_new(per_tick, last, lockstep_timeout_s)
+                t_work = time.perf_counter()  # the data is in: the tick's work starts
+                if not ok:
                     stale = [r for r in per_tick if bridge.streams[r].stamp_ns == last[r]]
                     problem = (bridge.health(stamp_clock=True)
                                or f"{', '.join(stale)}: no new message within {lockstep_timeout_s:g} s (lockstep)")
@@ -241,6 +249,7 @@ def run_robot_trial(
                 delay = next_t - time.perf_counter()
                 if delay > 0:
                     time.sleep(delay)
+                t_work = time.perf_counter()
                 bridge.poll()
                 problem = bridge.health()
             if problem:

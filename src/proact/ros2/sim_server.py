@@ -16,8 +16,9 @@ Two ways to keep time:
   exactly as in-process, whatever the load), for tests and for runs slower than real time. With
   no command for ``lockstep_timeout_s`` it ends (``no_commands``).
 
-Stamps: ``epoch_ns + t`` with ``t`` the episode's time (real time: ``epoch_ns`` = wall clock at
-the start, so stamps are wall-clock times and a bridge can measure its latency from them).
+Stamps: lockstep, ``epoch_ns + t`` with ``t`` the episode's time (deterministic); real time, the
+wall clock at publication, as a driver stamps its readings (a bridge measures its latency from
+them), the mocap capture's stamp that minus the capture's age.
 
 Publication order within a tick is mocap, odometry, wrench, joint states: a reader that waits for
 the joint states of tick k has the other streams of tick k by then. When the episode ends (goal,
@@ -123,9 +124,6 @@ class SimServer:
 
     # ----------------------------------------------------------------------------- publishing
 
-    def _stamp(self, t: float) -> msgs.Time:
-        return msgs.stamp_from_ns(self.epoch_ns + int(round(t * 1e9)))
-
     def _fault(self, role: str, t: float) -> str | None:
         for f in self.faults:
             if f.role == role and t >= f.t - 1e-9:
@@ -135,7 +133,10 @@ class SimServer:
     def _publish(self, obs: Any, tick: int, mocap_new: bool) -> None:
         t = float(obs.t)
         fr = self.robot.frames
-        stamp = self._stamp(t)
+        # lockstep: sim time on the epoch (deterministic); real time: the wall clock now, as a
+        # driver stamps its readings (so a bridge measures its latency from the publication)
+        base_ns = self.epoch_ns + int(round(t * 1e9)) if self.lockstep else time.time_ns()
+        stamp = msgs.stamp_from_ns(base_ns)
         nan = float("nan")
 
         def go(role: str, msg_factory) -> None:
@@ -146,7 +147,7 @@ class SimServer:
             self.stats.published[role] += 1
 
         if mocap_new:
-            t_cap = self._stamp(float(obs.mocap["t_mocap"]))
+            t_cap = msgs.stamp_from_ns(base_ns - int(round((t - float(obs.mocap["t_mocap"])) * 1e9)))
             for role, key in (("mocap_object", "object"), ("mocap_robot_base", "robot_base")):
                 p = [float(v) for v in obs.mocap[key]]
                 go(role, lambda bad, p=p: msgs.PoseStamped(
