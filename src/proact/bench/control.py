@@ -6,7 +6,12 @@ and of the grasped half of the carried container (held at its end face, as in th
 tick costs what it costs in a trial. ``--paper-walls`` times the paper's program (footprint
 translation rows only), the program before issue 10, for a before/after on one machine.
 
-Target (issue 2): p99 ≤ 250 µs on the 2-core development machine (the budget at 500 Hz is 2000 µs).
+``--stages`` adds the split of the tick into its stages (filter/admittance, kinematics, rows, solve;
+`proact.bench.control_stages`), from a second run along the same trajectory whose commands are
+checked against the first's.
+
+Target (issue 13): p99 ≤ 150 µs on the 2-core development machine, goal 100 µs (issue 2's was
+250 µs; the budget at 500 Hz is 2000 µs).
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import numpy as np
 
 from proact.bench.report import latency_summary, machine_info, print_result
 
-TARGET_P99_US = 250.0
+TARGET_P99_US = 150.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,6 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--warmup", type=int, default=500, help="untimed ticks first (default 500)")
     parser.add_argument("--paper-walls", action="store_true",
                         help="the paper's wall rows only (no rotation term, no arm or object rows)")
+    parser.add_argument("--stages", action="store_true",
+                        help="also time the tick's stages (filter/admittance, kinematics, rows, solve) in a second run")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -42,25 +49,31 @@ def container_grasp():
     return np.linalg.inv(T_obj_cup), obj.size
 
 
-def run(args: argparse.Namespace) -> int:
+def _controller(args: argparse.Namespace):
+    """The benchmark's controller and start state (the scripted demo's, carrying the container by default)."""
     from proact.control.low_level import LowLevelController
-    from proact.control.scripted import DEFAULT_PHASES, run_scripted
+    from proact.control.params import QPParams
     from proact.demo import demo_start
 
-    if args.ticks < 100:
-        raise ValueError(f"--ticks must be at least 100, got {args.ticks}")
     controller, start = demo_start(solver=args.solver)
     if args.paper_walls:
-        from proact.control.low_level import LowLevelController
-        from proact.control.params import QPParams
-
         controller = LowLevelController(robot=controller.robot, walls=controller.walls, qp=QPParams.paper(),
                                         solver=args.solver)
     else:
         controller.set_carried_object(*container_grasp())
+    return controller, start
+
+
+def run(args: argparse.Namespace) -> int:
+    from proact.control.scripted import DEFAULT_PHASES, run_scripted
+
+    if args.ticks < 100:
+        raise ValueError(f"--ticks must be at least 100, got {args.ticks}")
+    controller, start = _controller(args)
     period = sum(p.duration_s for p in DEFAULT_PHASES)
     repeats = int(np.ceil((args.ticks + args.warmup) * 0.002 / period))
-    log = run_scripted(controller, start, DEFAULT_PHASES * repeats)
+    phases = DEFAULT_PHASES * repeats
+    log = run_scripted(controller, start, phases)
     timed = slice(args.warmup, args.warmup + args.ticks)
     summary = latency_summary(log.tick_time_s[timed])
     cpu = latency_summary(log.tick_cpu_s[timed])
@@ -80,5 +93,12 @@ def run(args: argparse.Namespace) -> int:
         "target_met": summary["p99_us"] <= TARGET_P99_US,
         "machine": machine_info(),
     }
+    if args.stages:
+        from proact.bench.control_stages import staged_run
+
+        stages = staged_run(lambda: _controller(args)[0], start, phases, log.u, timed)
+        for name, s in stages.items():
+            s.pop("n")
+            result[f"stage_{name}"] = s  # CPU time per stage, µs
     print_result(result, args.json)
     return 0

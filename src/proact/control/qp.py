@@ -270,9 +270,9 @@ class WholeBodyQP:
             hp = walls._halfplanes(x, y, yaw, self._rotation_aware)
         # NaN and inf propagate through the sums (the geometry's clearances are bounded, its
         # normals and points too, so a finite row cannot overflow them)
-        total = sum(hp.clearances.tolist()) + float(hp.normals_base.sum())
+        total = sum(hp.clearances.tolist()) + sum(hp.normals_base.ravel().tolist())
         if hp.points_base is not None:
-            total += float(hp.points_base.sum())
+            total += sum(hp.points_base.ravel().tolist())
         return hp if math.isfinite(total) else "non-finite obstacle half-planes"
 
     def _wall_obstacles(self, walls_world: ArrayLike, footprint_base: ArrayLike | None) -> WallObstacles | str:

@@ -33,6 +33,10 @@ preallocated (`proact.control.qp_workspace.QPWorkspace`), so the 500 Hz tick all
   per-tick entries every tick, `write_qp_inequalities(inputs, G, h)` (likewise
   `init_qp_equalities(A, b)`, `write_qp_equalities(inputs, A, b)`); an entry a term writes
   on one tick it writes on every tick, so no stale entry survives;
+- a term whose per-tick method writes nothing that depends on the inputs says so with
+  ``varies = False``: the workspace then calls it once, when it is made (a cost term's
+  `add_qp_objective` with ``inputs=None``, into the constant part of c that every tick starts
+  from), and skips it in the tick;
 - a bound term returns `compute_qp_bounds() -> (lb, ub)` (constant; ±inf where it does not bound).
 
 `compute_qp_objective(inputs) -> (H, c)`, `compute_qp_inequalities(inputs) -> (G, h)` and
@@ -123,11 +127,14 @@ class QPInputs(NamedTuple):
 
 class ObjectiveTerm(Protocol):
     hessian: Array
+    varies: bool
 
     def add_qp_objective(self, inputs: QPInputs, c: Array) -> None: ...
 
 
 class InequalityTerm(Protocol):
+    varies: bool
+
     def qp_rows(self, inputs: QPInputs) -> int: ...
 
     def init_qp_inequalities(self, G: Array, h: Array) -> None: ...
@@ -136,6 +143,8 @@ class InequalityTerm(Protocol):
 
 
 class EqualityTerm(Protocol):
+    varies: bool
+
     def qp_rows(self, inputs: QPInputs) -> int: ...
 
     def init_qp_equalities(self, A: Array, b: Array) -> None: ...
@@ -145,6 +154,13 @@ class EqualityTerm(Protocol):
 
 class BoundsTerm(Protocol):
     def compute_qp_bounds(self) -> tuple[Array, Array]: ...
+
+
+# numpy's clip ufunc itself (np.clip adds a Python wrapper's cost): min(max(x, lo), hi), NaN kept
+try:
+    from numpy._core.umath import clip as _clip
+except ImportError:  # another numpy layout: the public wrapper, same numbers
+    _clip = np.clip
 
 
 def _readonly(a: Array) -> Array:
@@ -164,6 +180,7 @@ class _Objective:
     """`compute_qp_objective` from a term's `hessian` and `add_qp_objective`."""
 
     hessian: Array
+    varies = False  # True where the linear piece depends on the inputs
 
     def add_qp_objective(self, inputs: QPInputs, c: Array) -> None:
         """Add the term's linear piece into c (N_Z,); the default: none."""
@@ -177,6 +194,8 @@ class _Objective:
 
 class _Inequality:
     """`compute_qp_inequalities` from a term's `qp_rows`, `init_qp_inequalities` and `write_qp_inequalities`."""
+
+    varies = True  # False for a constant term (nothing written per tick)
 
     def init_qp_inequalities(self, G: Array, h: Array) -> None:
         """Write the input-independent entries into a zeroed block; the default: none."""
@@ -209,6 +228,7 @@ class CommandSmoothingCost(_Objective):
         self.hessian = _diag_hessian(U, self.weights)
         self._minus_2w2 = _readonly(-2.0 * np.square(self.weights))
         self._scratch = np.zeros(N_U)
+        self.varies = True
 
     def add_qp_objective(self, inputs: QPInputs, c: Array) -> None:
         """c_u += -2 W_s² u_{t-1}."""
@@ -232,13 +252,13 @@ class ArmPostureCost(_Objective):
         self.hessian = _diag_hessian(ARM, self.weights)
         self._minus_2w2 = _readonly(-2.0 * np.square(self.weights))
         self._scratch = np.zeros(N_ARM)
+        self.varies = True
 
     def posture_velocity(self, q_arm: Array, q_arm_nominal: Array, out: Array | None = None) -> Array:
         r""":math:`\dot q^{posture}` (6,), rad/s (into `out` if given)."""
         v = np.subtract(q_arm_nominal, q_arm, out=out)
         np.multiply(self.gain, v, out=v)
-        np.maximum(v, -self.velocity_max, out=v)
-        return np.minimum(v, self.velocity_max, out=v)
+        return _clip(v, -self.velocity_max, self.velocity_max, out=v)  # = min(max(v, -max), max)
 
     def add_qp_objective(self, inputs: QPInputs, c: Array) -> None:
         """c_arm += -2 W_p² q̇_posture."""
@@ -277,6 +297,8 @@ class TwistScaleReward(_Objective):
 
 class TwistTrackingConstraint:
     r""":math:`J u - \alpha\, \dot x^{ee,target} - \varepsilon = 0` (eq. qp-twist_track): A = [J, -I, -ẋ], b = 0."""
+
+    varies = True
 
     def qp_rows(self, inputs: QPInputs) -> int:
         return 6
@@ -353,6 +375,7 @@ class BaseSpeedPolygon(_Inequality):
         G[:, 6], G[:, 7] = np.cos(phi), np.sin(phi)
         self._G = _readonly(G)
         self._h = _readonly(np.full(self.sides, self.v_max * math.cos(math.pi / self.sides)))
+        self.varies = False
 
     def qp_rows(self, inputs: QPInputs | None) -> int:
         return self.sides

@@ -11,10 +11,14 @@ arrays hold :math:`\min \tfrac12 z^\top H z + c^\top z` s.t. :math:`Gz \le h,\ A
 
 and `problem` is a `StackedQP` of views into them, so the qpsolvers path, the checks and
 `WholeBodyQP.build` see the same numbers. When a workspace is made, the arrays are zeroed, the
-bounds and H written and each term's `init_qp_*` writes its constant entries into its block;
-every tick `write` sets c to zero, lets each cost term add its linear piece and each constraint
-write its per-tick entries into its block (``proact.control.qp_terms``). A term writes the
-same entries every tick, so nothing from an earlier tick survives; nothing is allocated.
+bounds and H written, each term's `init_qp_*` writes its constant entries into its block and
+the constant cost terms (``varies = False``) add their linear pieces into the constant part of c;
+every tick `write` starts c from that constant part, lets each varying cost term add its linear
+piece and each varying constraint write its per-tick entries into its block
+(``proact.control.qp_terms``). A term writes the same entries every tick, so nothing from an
+earlier tick survives; nothing is allocated. (The constant pieces of c are summed before the
+varying ones; where the two share an entry that is another order of addition than term order.
+No two of the paper's cost terms share one.)
 """
 
 from __future__ import annotations
@@ -63,7 +67,7 @@ class QPWorkspace:
     def __init__(self, H: Array, lb: Array, ub: Array, objectives: Sequence[ObjectiveTerm],
                  inequalities: Sequence[InequalityTerm], equalities: Sequence[EqualityTerm],
                  inequality_rows: Sequence[int], equality_rows: Sequence[int]) -> None:
-        self.objectives = tuple(objectives)
+        self.objectives = tuple(term for term in objectives if term.varies)
         n_ineq, n_eq = int(sum(inequality_rows)), int(sum(equality_rows))
         self.n_ineq, self.n_eq = n_ineq, n_eq
         self.rows = np.zeros((n_ineq + n_eq, N_Z))
@@ -75,24 +79,32 @@ class QPWorkspace:
         self.sense[N_Z + n_ineq:] = DAQP_EQUALITY
         self.H = np.array(H, dtype=float)
         self.c = np.zeros(N_Z)
+        self.c_constant = np.zeros(N_Z)
+        for term in objectives:
+            if not term.varies:
+                term.add_qp_objective(None, self.c_constant)  # type: ignore[arg-type]  # not read
+        self.c_constant.setflags(write=False)
         self.y = np.zeros(N_Z + n_ineq + n_eq)  # scratch for the feasibility check: [z; rows z]
         self.excess = np.zeros(N_Z + n_ineq + n_eq)
         G, h = self.rows[:n_ineq], self.upper[N_Z: N_Z + n_ineq]
         A, b = self.rows[n_ineq:], self.upper[N_Z + n_ineq:]
         self._b, self._b_lower = b, self.lower[N_Z + n_ineq:]
-        self.inequality_blocks = tuple(_blocks(inequalities, inequality_rows, G, h))
-        self.equality_blocks = tuple(_blocks(equalities, equality_rows, A, b))
-        for term, G_k, h_k in self.inequality_blocks:
+        inequality_blocks = tuple(_blocks(inequalities, inequality_rows, G, h))
+        equality_blocks = tuple(_blocks(equalities, equality_rows, A, b))
+        for term, G_k, h_k in inequality_blocks:
             term.init_qp_inequalities(G_k, h_k)
-        for term, A_k, b_k in self.equality_blocks:
+        for term, A_k, b_k in equality_blocks:
             term.init_qp_equalities(A_k, b_k)
+        # the tick writes only the varying terms (and none of an empty block)
+        self.inequality_blocks = tuple(blk for blk in inequality_blocks if blk[0].varies and blk[2].shape[0])
+        self.equality_blocks = tuple(blk for blk in equality_blocks if blk[0].varies and blk[2].shape[0])
         self._b_lower[:] = b
         self.problem = StackedQP(H=self.H, c=self.c, G=G, h=h, A=A, b=b, lb=self.lower[:N_Z], ub=self.upper[:N_Z])
 
     def write(self, inputs: QPInputs) -> None:
         """Write this tick's program: c from the cost terms, the constraints' per-tick entries."""
         c = self.c
-        c.fill(0.0)
+        c[:] = self.c_constant
         for term in self.objectives:
             term.add_qp_objective(inputs, c)
         for inequality, G, h in self.inequality_blocks:
