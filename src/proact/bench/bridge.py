@@ -39,6 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="seconds of the 500 Hz loop (default 10)")
     parser.add_argument("--controller", default="Compliance-only", choices=("Compliance-only", "MPC", "PROACT"),
                         help="the study controller in the loop (default Compliance-only)")
+    parser.add_argument("--trigger", default="clock", choices=("clock", "data"),
+                        help="the loop paced by this host's clock (default) or by each arriving joint state")
     parser.add_argument("--layout", default="evaluation", help="built-in layout or file (default evaluation)")
     parser.add_argument("--robot", default="mmo700_ur10e", help="robot file or shipped name (default mmo700_ur10e)")
     parser.add_argument("--domain-id", type=int, default=None, help="DDS domain (default: one from the process id)")
@@ -72,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
         proc = subprocess.Popen(sim_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             bridge = DdsRobotInterface(robot, loopback=True)
-            res = run_robot_trial(bridge, controller, workspace, duration_s=args.seconds, wait_timeout_s=60.0)
+            res = run_robot_trial(bridge, controller, workspace, duration_s=args.seconds, wait_timeout_s=60.0,
+                                  trigger=args.trigger)
             bridge.close()
         finally:
             proc.terminate()  # SIGTERM: the simulator ends cleanly and prints its summary
@@ -90,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
     result = {
         "benchmark": "ROS 2 bridge over Cyclone DDS (loopback): simulator process -> run loop -> commands",
         "controller": args.controller,
+        "trigger": args.trigger,
         "layout": args.layout,
         "termination": res.termination,
         "reason": res.reason,

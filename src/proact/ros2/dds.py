@@ -25,7 +25,7 @@ from cyclonedds.topic import Topic
 from proact.ros2 import msgs
 from proact.ros2.robot_file import TopicSpec
 
-__all__ = ["LOOPBACK_CONFIG", "MSG_CLASSES", "make_reader", "make_writer", "participant", "topic_qos"]
+__all__ = ["COMMAND_MAX_BLOCKING_S", "LOOPBACK_CONFIG", "MSG_CLASSES", "make_reader", "make_writer", "participant", "topic_qos"]
 
 #: The message class of each topic role (`proact.ros2.robot_file.TOPIC_TYPES` names them).
 MSG_CLASSES = {
@@ -45,6 +45,9 @@ LOOPBACK_CONFIG = (
     "<Peers><Peer address='127.0.0.1'/></Peers></Discovery></Domain></CycloneDDS>"
 )
 
+#: A reliable command write waits at most this long for acknowledgements (half a 2 ms period).
+COMMAND_MAX_BLOCKING_S = 0.001
+
 _DOMAINS: dict[int, Domain] = {}  # loopback-configured domains of this process (one per id)
 _LOCK = threading.Lock()
 
@@ -63,9 +66,14 @@ def participant(domain_id: int, *, loopback: bool = False) -> DomainParticipant:
     return DomainParticipant(domain_id)
 
 
-def topic_qos(spec: TopicSpec) -> Qos:
-    """The robot file's QoS for one topic (volatile, keep-last `depth`, XCDR1)."""
-    reliability = (Policy.Reliability.Reliable(max_blocking_time=100_000_000)  # 100 ms
+def topic_qos(spec: TopicSpec, max_blocking_s: float = 0.1) -> Qos:
+    """The robot file's QoS for one topic (volatile, keep-last `depth`, XCDR1).
+
+    `max_blocking_s` bounds how long a reliable write may wait for acknowledgements (Cyclone
+    throttles a writer whose receivers lag). A keep-last command stream at 500 Hz passes
+    ``COMMAND_MAX_BLOCKING_S``: a command not acknowledged by then is superseded by the next one,
+    and on a loaded host the 100 ms default let single writes take milliseconds (docs/benchmarks.md)."""
+    reliability = (Policy.Reliability.Reliable(max_blocking_time=int(max_blocking_s * 1e9))
                    if spec.reliability == "reliable" else Policy.Reliability.BestEffort)
     return Qos(reliability, Policy.History.KeepLast(spec.depth), Policy.Durability.Volatile, msgs.XCDR1_QOS)
 
@@ -78,8 +86,8 @@ def make_reader(dp: DomainParticipant, spec: TopicSpec) -> DataReader:
     return DataReader(dp, _topic(dp, spec), qos=topic_qos(spec))
 
 
-def make_writer(dp: DomainParticipant, spec: TopicSpec) -> DataWriter:
-    return DataWriter(dp, _topic(dp, spec), qos=topic_qos(spec))
+def make_writer(dp: DomainParticipant, spec: TopicSpec, max_blocking_s: float = 0.1) -> DataWriter:
+    return DataWriter(dp, _topic(dp, spec), qos=topic_qos(spec, max_blocking_s))
 
 
 def describe(spec: TopicSpec) -> dict[str, Any]:

@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 from proact.geometry.lie import adjoint
 from proact.robot.interface import RobotObservation
 from proact.ros2 import msgs
-from proact.ros2.dds import MSG_CLASSES, make_reader, make_writer, participant
+from proact.ros2.dds import COMMAND_MAX_BLOCKING_S, MSG_CLASSES, make_reader, make_writer, participant
 from proact.ros2.robot_file import SENSOR_TOPICS, RobotFile
 
 __all__ = ["DdsRobotInterface", "StreamState"]
@@ -85,8 +85,8 @@ class DdsRobotInterface:
                                                         loopback=loopback)
         self._readers = {role: make_reader(self.dp, robot.topics[role]) for role in SENSOR_TOPICS}
         self._classes = {role: MSG_CLASSES[role] for role in SENSOR_TOPICS}
-        self._arm_writer = make_writer(self.dp, robot.topics["arm_command"])
-        self._base_writer = make_writer(self.dp, robot.topics["base_command"])
+        self._arm_writer = make_writer(self.dp, robot.topics["arm_command"], COMMAND_MAX_BLOCKING_S)
+        self._base_writer = make_writer(self.dp, robot.topics["base_command"], COMMAND_MAX_BLOCKING_S)
         self.streams = {role: StreamState(role, robot.topics[role].name) for role in SENSOR_TOPICS}
         self._waitsets: dict[str, WaitSet] = {}
         self._joint_index: tuple[tuple[str, ...], list[int]] | None = None

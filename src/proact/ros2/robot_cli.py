@@ -52,6 +52,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--duration", type=float, default=120.0, help="end the trial after this many seconds (default 120)")
     run.add_argument("--log", type=Path, default=None, help="write the trial log (Parquet, the study's format) here")
     run.add_argument("--person", default="operator", help="the person's id for the log (default operator)")
+    run.add_argument("--trigger", default="clock", choices=("clock", "data"),
+                     help="pace the loop by this host's clock (default) or by the robot's joint states (data)")
     run.add_argument("--wait", type=float, default=10.0, help="s to wait for every sensor stream at the start (default 10)")
     run.set_defaults(func=_run_robot)
 
@@ -156,7 +158,7 @@ def _run_robot(args: argparse.Namespace) -> int:
     with stop_on_signals(stop):
         try:
             result = run_robot_trial(bridge, controller, workspace, duration_s=args.duration, lockstep=args.lockstep,
-                                     wait_timeout_s=args.wait, stop=stop)
+                                     wait_timeout_s=args.wait, stop=stop, trigger=args.trigger)
         finally:
             bridge.close()
     summary = {"termination": result.termination, "reason": result.reason,

@@ -11,9 +11,13 @@ r"""The 500 Hz loop of `proact robot run`: a study controller driving a robot th
    within 0.15 m and 20° of the goal, slower than 0.05 m/s, `_GoalCheck`), `duration_s`
    passes, `stop` is set (SIGINT/SIGTERM in the CLI), or the watchdog trips.
 
-**Timing.** By default the loop is paced by the clock: tick k starts at ``t_start + k·2 ms``
-(sleeping in between); a tick whose work ends after its period is a **deadline miss** (counted,
-the first `MAX_MISS_EVENTS` logged with their lateness); the latest data is used. With
+**Timing.** By default (``trigger="clock"``) the loop is paced by this host's clock: tick k
+starts at ``t_start + k·2 ms`` (sleeping in between) and uses the latest data; a tick whose work
+ends after its period is a **deadline miss** (counted, the first `MAX_MISS_EVENTS` logged with
+their lateness). Two 500 Hz clocks that are not synchronised make the data up to one period old
+when it is used. With ``trigger="data"`` the robot's clock paces the loop: each tick starts when
+a new joint state arrives (waiting at most its ``max_age_s``), as a ros2_control loop runs in step
+with the hardware; its work must end within one period of the arrival. With
 ``lockstep`` (the simulator's lockstep mode) each tick instead waits for the sensor streams
 published every tick to carry a newer stamp: the loop runs as fast as the simulator and sees every
 tick exactly once, as in-process; waiting longer than ``lockstep_timeout_s`` trips the watchdog.
@@ -57,6 +61,7 @@ log = logging.getLogger(__name__)
 
 ZERO_REPEATS = 5  # zero commands sent at a stop, one control period apart
 MAX_MISS_EVENTS = 20
+TRIGGERS = ("clock", "data")
 UNMEASURED = ("wrench_ee_true", "person_xy", "person_wrench", "grasp")
 
 
@@ -80,6 +85,7 @@ class RunResult:
     commands_scaled: int = 0
     commands_invalid: int = 0
     lockstep: bool = False
+    trigger: str = "clock"
     watchdog_wall_s: float | None = None  # monotonic time the watchdog tripped
 
     def event(self, t: float, kind: str, detail: str = "") -> None:
@@ -95,7 +101,8 @@ class RunResult:
         def pct(a: np.ndarray, p: float) -> float | None:
             return round(float(np.percentile(a, p)), 4) if a.size else None
 
-        return {"ticks": self.ticks, "lockstep": self.lockstep, "deadline_misses": self.deadline_misses,
+        return {"ticks": self.ticks, "lockstep": self.lockstep, "trigger": self.trigger,
+                "deadline_misses": self.deadline_misses,
                 "max_lateness_ms": round(self.max_lateness_s * 1e3, 3),
                 "latency_ms_p50": pct(lat, 50), "latency_ms_p99": pct(lat, 99),
                 "latency_ms_max": round(float(lat.max()), 4) if lat.size else None,
@@ -140,6 +147,13 @@ class _GoalCheck:
         return math.hypot(v_world[0], v_world[1]) < self.speed
 
 
+def _miss(res: RunResult, t: float, tick: int, late: float) -> None:
+    res.deadline_misses += 1
+    res.max_lateness_s = max(res.max_lateness_s, late)
+    if res.deadline_misses <= MAX_MISS_EVENTS:
+        res.event(t, "deadline_miss", f"tick {tick} ended {late * 1e3:.2f} ms after its period")
+
+
 def _stop_robot(bridge: DdsRobotInterface, result: RunResult) -> None:
     """Zero commands, `ZERO_REPEATS` times one period apart; never raises."""
     for _ in range(ZERO_REPEATS):
@@ -163,16 +177,20 @@ def run_robot_trial(
     log_every: int = 5,
     stop: threading.Event | None = None,
     stop_at_goal: bool = True,
+    trigger: str = "clock",
 ) -> RunResult:
     """Run one trial (see the module docstring); the robot is commanded zero whenever this
     returns or raises. With ``stop_at_goal=False`` the goal is logged but the loop goes on (to
     let a simulator end the trial by its own criterion)."""
+    if trigger not in TRIGGERS:
+        raise ValueError(f"trigger: must be one of {', '.join(TRIGGERS)}, got {trigger!r}")
     stop = stop or threading.Event()
-    res = RunResult(lockstep=lockstep)
+    res = RunResult(lockstep=lockstep, trigger="lockstep" if lockstep else trigger)
     robot = bridge.robot
     dt = robot.control_dt
     per_tick = tuple(r for r in SENSOR_TOPICS if robot.topics[r].rate_hz >= robot.control_rate_hz - 1e-9)
     goal_check = _GoalCheck(workspace, controller)
+    max_wait = robot.limits.max_age_s["joint_states"]
     t = 0.0
     try:
         bridge.wait_for_data(wait_timeout_s)
@@ -236,13 +254,20 @@ def run_robot_trial(
                 else:
                     problem = bridge.health(stamp_clock=True)
                 last = {r: bridge.streams[r].stamp_ns for r in per_tick}
+            elif trigger == "data":
+                # the robot's clock paces the loop: react to each new joint state as it arrives
+                late = done - (t_work + dt)
+                if late > 0:
+                    _miss(res, t, tick, late)
+                ok = bridge.wait_for_new(("joint_states",), {"joint_states": last["joint_states"]}, max_wait)
+                t_work = time.perf_counter()
+                last["joint_states"] = bridge.streams["joint_states"].stamp_ns
+                problem = bridge.health() or (None if ok else
+                                              f"joint_states: no new message within {max_wait * 1e3:g} ms")
             else:
                 late = done - (next_t + dt)
                 if late > 0:
-                    res.deadline_misses += 1
-                    res.max_lateness_s = max(res.max_lateness_s, late)
-                    if res.deadline_misses <= MAX_MISS_EVENTS:
-                        res.event(t, "deadline_miss", f"tick {tick} ended {late * 1e3:.2f} ms after its period")
+                    _miss(res, t, tick, late)
                     if late > 0.1:
                         next_t = done - dt  # a stall of > 100 ms: restart the schedule rather than race
                 next_t += dt
