@@ -145,6 +145,7 @@ class WholeBodyQP:
                              ObstacleConstraint(p.kappa_footprint, p.obstacle_rotation_aware),
                              CapsuleObstacleConstraint(p.kappa_body))
         self.bounds = (CommandLimits(p.u_min, p.u_max), SlackLimits(p.eps_max), ScaleLimits())
+        self._row_terms = (*self.inequalities, *self.equalities)
         self._rotation_aware = p.obstacle_rotation_aware
         # the bounds and the Hessians do not depend on the inputs: intersect and sum them once
         lbs, ubs = zip(*(term.compute_qp_bounds() for term in self.bounds))
@@ -169,8 +170,7 @@ class WholeBodyQP:
     # --- the terms' rows ----------------------------------------------------------------------------
     def _layout(self, inputs: QPInputs) -> tuple[int, ...]:
         """How many rows each inequality, then each equality term has for `inputs`."""
-        return (*(term.qp_rows(inputs) for term in self.inequalities),
-                *(term.qp_rows(inputs) for term in self.equalities))
+        return tuple([term.qp_rows(inputs) for term in self._row_terms])
 
     def _new_workspace(self, layout: tuple[int, ...]) -> QPWorkspace:
         n = len(self.inequalities)

@@ -27,11 +27,14 @@ pink's ``Task.compute_qp_objective`` / ``Limit.compute_qp_inequalities`` but int
 preallocated (`proact.control.qp_workspace.QPWorkspace`), so the 500 Hz tick allocates no matrix:
 
 - a cost term has a constant `hessian` (16x16, read-only; constants of the expanded norms are
-  dropped) and `add_qp_objective(inputs, c)`, which adds its linear piece into c (16,);
+  dropped) and `add_qp_objective(inputs, c)`, which adds its linear piece into c, a list of 16
+  plain floats (the same IEEE double arithmetic as numpy's; on 16 numbers a numpy call costs more
+  than the arithmetic, and the tick's c is built from 15 products);
 - an inequality (equality) term says how many rows it has, `qp_rows(inputs)`, writes its
   input-independent entries once into a zeroed block, `init_qp_inequalities(G, h)`, and its
   per-tick entries every tick, `write_qp_inequalities(inputs, G, h)` (likewise
-  `init_qp_equalities(A, b)`, `write_qp_equalities(inputs, A, b)`); an entry a term writes
+  `init_qp_equalities(A, b)`, `write_qp_equalities(inputs, A, b)`, and ``rhs_varies = False``
+  where b is written at init only); an entry a term writes
   on one tick it writes on every tick, so no stale entry survives;
 - a term whose per-tick method writes nothing that depends on the inputs says so with
   ``varies = False``: the workspace then calls it once, when it is made (a cost term's
@@ -129,7 +132,7 @@ class ObjectiveTerm(Protocol):
     hessian: Array
     varies: bool
 
-    def add_qp_objective(self, inputs: QPInputs, c: Array) -> None: ...
+    def add_qp_objective(self, inputs: QPInputs, c: list[float]) -> None: ...
 
 
 class InequalityTerm(Protocol):
@@ -144,6 +147,7 @@ class InequalityTerm(Protocol):
 
 class EqualityTerm(Protocol):
     varies: bool
+    rhs_varies: bool  # False if b is written by `init_qp_equalities` only
 
     def qp_rows(self, inputs: QPInputs) -> int: ...
 
@@ -154,13 +158,6 @@ class EqualityTerm(Protocol):
 
 class BoundsTerm(Protocol):
     def compute_qp_bounds(self) -> tuple[Array, Array]: ...
-
-
-# numpy's clip ufunc itself (np.clip adds a Python wrapper's cost): min(max(x, lo), hi), NaN kept
-try:
-    from numpy._core.umath import clip as _clip
-except ImportError:  # another numpy layout: the public wrapper, same numbers
-    _clip = np.clip
 
 
 def _readonly(a: Array) -> Array:
@@ -182,14 +179,14 @@ class _Objective:
     hessian: Array
     varies = False  # True where the linear piece depends on the inputs
 
-    def add_qp_objective(self, inputs: QPInputs, c: Array) -> None:
-        """Add the term's linear piece into c (N_Z,); the default: none."""
+    def add_qp_objective(self, inputs: QPInputs, c: list[float]) -> None:
+        """Add the term's linear piece into c (N_Z plain floats); the default: none."""
 
     def compute_qp_objective(self, inputs: QPInputs) -> tuple[Array, Array]:
         """The term's (H, c) alone (H shared and read-only, c fresh)."""
-        c = np.zeros(N_Z)
+        c = [0.0] * N_Z
         self.add_qp_objective(inputs, c)
-        return self.hessian, c
+        return self.hessian, np.array(c)
 
 
 class _Inequality:
@@ -226,15 +223,13 @@ class CommandSmoothingCost(_Objective):
     def __init__(self, W_s_diag: tuple[float, ...]) -> None:
         self.weights = _readonly(np.array(W_s_diag, dtype=float))
         self.hessian = _diag_hessian(U, self.weights)
-        self._minus_2w2 = _readonly(-2.0 * np.square(self.weights))
-        self._scratch = np.zeros(N_U)
+        self._minus_2w2 = (-2.0 * np.square(self.weights)).tolist()
         self.varies = True
 
-    def add_qp_objective(self, inputs: QPInputs, c: Array) -> None:
+    def add_qp_objective(self, inputs: QPInputs, c: list[float]) -> None:
         """c_u += -2 W_s² u_{t-1}."""
-        np.multiply(self._minus_2w2, inputs.u_prev, out=self._scratch)
-        c_u = c[U]
-        np.add(c_u, self._scratch, out=c_u)
+        for j, (w, u) in enumerate(zip(self._minus_2w2, inputs.u_prev.tolist())):
+            c[j] += w * u
 
 
 class ArmPostureCost(_Objective):
@@ -250,22 +245,18 @@ class ArmPostureCost(_Objective):
         self.gain = float(gain)
         self.velocity_max = float(velocity_max)
         self.hessian = _diag_hessian(ARM, self.weights)
-        self._minus_2w2 = _readonly(-2.0 * np.square(self.weights))
-        self._scratch = np.zeros(N_ARM)
+        self._minus_2w2 = (-2.0 * np.square(self.weights)).tolist()
         self.varies = True
 
-    def posture_velocity(self, q_arm: Array, q_arm_nominal: Array, out: Array | None = None) -> Array:
-        r""":math:`\dot q^{posture}` (6,), rad/s (into `out` if given)."""
-        v = np.subtract(q_arm_nominal, q_arm, out=out)
-        np.multiply(self.gain, v, out=v)
-        return _clip(v, -self.velocity_max, self.velocity_max, out=v)  # = min(max(v, -max), max)
+    def posture_velocity(self, q_arm: Array, q_arm_nominal: Array) -> Array:
+        r""":math:`\dot q^{posture}` (6,), rad/s."""
+        return np.minimum(np.maximum(self.gain * (q_arm_nominal - q_arm), -self.velocity_max), self.velocity_max)
 
-    def add_qp_objective(self, inputs: QPInputs, c: Array) -> None:
-        """c_arm += -2 W_p² q̇_posture."""
-        v = self.posture_velocity(inputs.q_arm, inputs.q_arm_nominal, out=self._scratch)
-        np.multiply(self._minus_2w2, v, out=v)
-        c_arm = c[ARM]
-        np.add(c_arm, v, out=c_arm)
+    def add_qp_objective(self, inputs: QPInputs, c: list[float]) -> None:
+        """c_arm += -2 W_p² q̇_posture (`posture_velocity` joint by joint: the same operations)."""
+        gain, limit = self.gain, self.velocity_max
+        for j, (w, qn, q) in enumerate(zip(self._minus_2w2, inputs.q_arm_nominal.tolist(), inputs.q_arm.tolist())):
+            c[j] += w * min(max(gain * (qn - q), -limit), limit)
 
 
 class TwistSlackCost(_Objective):
@@ -290,7 +281,7 @@ class TwistScaleReward(_Objective):
         self.hessian = _diag_hessian(ALPHA, np.array([math.sqrt(self.rho)]))
         self._minus_w_alpha = -self.w_alpha
 
-    def add_qp_objective(self, inputs: QPInputs, c: Array) -> None:
+    def add_qp_objective(self, inputs: QPInputs, c: list[float]) -> None:
         """c_α += -w_α."""
         c[ALPHA] += self._minus_w_alpha
 
@@ -299,6 +290,7 @@ class TwistTrackingConstraint:
     r""":math:`J u - \alpha\, \dot x^{ee,target} - \varepsilon = 0` (eq. qp-twist_track): A = [J, -I, -ẋ], b = 0."""
 
     varies = True
+    rhs_varies = False  # b = 0
 
     def qp_rows(self, inputs: QPInputs) -> int:
         return 6

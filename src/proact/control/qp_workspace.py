@@ -70,7 +70,10 @@ class QPWorkspace:
         self.objectives = tuple(term for term in objectives if term.varies)
         n_ineq, n_eq = int(sum(inequality_rows)), int(sum(equality_rows))
         self.n_ineq, self.n_eq = n_ineq, n_eq
-        self.rows = np.zeros((n_ineq + n_eq, N_Z))
+        # [I; G; A]: the identity rows make `max_excess` one product; `rows` = [G; A] is a view
+        self._rows_with_identity = np.zeros((N_Z + n_ineq + n_eq, N_Z))
+        self._rows_with_identity[:N_Z] = np.eye(N_Z)
+        self.rows = self._rows_with_identity[N_Z:]
         self.upper = np.zeros(N_Z + n_ineq + n_eq)
         self.lower = np.zeros(N_Z + n_ineq + n_eq)
         self.upper[:N_Z], self.lower[:N_Z] = ub, lb
@@ -79,12 +82,15 @@ class QPWorkspace:
         self.sense[N_Z + n_ineq:] = DAQP_EQUALITY
         self.H = np.array(H, dtype=float)
         self.c = np.zeros(N_Z)
-        self.c_constant = np.zeros(N_Z)
+        # c is summed in plain floats (`ObjectiveTerm`), from the constant terms' part
+        c_constant = [0.0] * N_Z
         for term in objectives:
             if not term.varies:
-                term.add_qp_objective(None, self.c_constant)  # type: ignore[arg-type]  # not read
-        self.c_constant.setflags(write=False)
+                term.add_qp_objective(None, c_constant)  # type: ignore[arg-type]  # not read
+        self.c_constant = tuple(c_constant)
+        self._c_sum = list(c_constant)
         self.y = np.zeros(N_Z + n_ineq + n_eq)  # scratch for the feasibility check: [z; rows z]
+        self._rhs_varies = any(term.rhs_varies for term in equalities)
         self.excess = np.zeros(N_Z + n_ineq + n_eq)
         G, h = self.rows[:n_ineq], self.upper[N_Z: N_Z + n_ineq]
         A, b = self.rows[n_ineq:], self.upper[N_Z + n_ineq:]
@@ -103,15 +109,16 @@ class QPWorkspace:
 
     def write(self, inputs: QPInputs) -> None:
         """Write this tick's program: c from the cost terms, the constraints' per-tick entries."""
-        c = self.c
+        c = self._c_sum
         c[:] = self.c_constant
         for term in self.objectives:
             term.add_qp_objective(inputs, c)
+        self.c[:] = c
         for inequality, G, h in self.inequality_blocks:
             inequality.write_qp_inequalities(inputs, G, h)
         for equality, A, b in self.equality_blocks:
             equality.write_qp_equalities(inputs, A, b)
-        if self.n_eq:
+        if self._rhs_varies:
             self._b_lower[:] = self._b  # an equality row's lower side is its right-hand side too
 
     def max_excess(self, z: Array) -> float:
@@ -119,8 +126,7 @@ class QPWorkspace:
         y = [z; rows z] (an inequality's -1e30 lower side never binds for a z within its bounds).
         NaN in z gives NaN."""
         y, excess = self.y, self.excess
-        y[:N_Z] = z
-        np.matmul(self.rows, z, out=y[N_Z:])
+        np.matmul(self._rows_with_identity, z, out=y)  # [z; rows z] (1·z_i plus zeros is z_i exactly)
         np.subtract(y, self.upper, out=excess)
         np.subtract(self.lower, y, out=y)
         np.maximum(excess, y, out=excess)
