@@ -12,8 +12,11 @@ import pytest
 from proact.data.trial import open_dataset
 from proact.geometry.polyline import cumulative_arc_length
 from proact.sim.cohort import default_cohort
+from proact.sim.dyad import GOAL_SPEED
 from proact.sim.generate import (
     PRESETS,
+    REST_PADDING_S,
+    REVERSE_SUFFIX,
     add_generate_parser,
     average_object_path,
     generate_dataset,
@@ -47,7 +50,8 @@ def test_small_preset_is_a_valid_dataset(small_dataset: tuple[Path, dict]) -> No
     md = ds.metadata
     train, test = md[md["split"] == "train"], md[md["split"] == "test"]
     assert set(train["object"]) == {"stretcher"} and set(test["object"]) == {"container"}
-    assert set(train["layout"]) == set(spec.train_layouts) and set(test["layout"]) == {"evaluation"}
+    variants = {n + suffix for n in spec.train_layouts for suffix in ("", REVERSE_SUFFIX)}
+    assert set(train["layout"]) <= variants and set(test["layout"]) == {"evaluation"}
     assert set(train["pair"]).isdisjoint(set(test["pair"]))  # the test pairs are held out
     train_persons = {p for s in train["persons"] for p in s.split(";")}
     assert train_persons.isdisjoint({p for s in test["persons"] for p in s.split(";")})
@@ -68,10 +72,13 @@ def test_layouts_carry_the_average_demonstrated_path(small_dataset: tuple[Path, 
         ws = ds.layout(name)
         path = ws.reference_path
         steps = np.diff(cumulative_arc_length(path))
-        assert steps[:-1] == pytest.approx(0.1, abs=1e-3) and 0 < steps[-1] <= 0.1 + 1e-9  # chords of 0.1 m arcs
-        # the average of the trials' object paths of that layout (first point ~ the start)
+        # chords of 0.1 m arcs (a radius >= 0.18 m: the evaluation's corners are 0.6 m, and a team
+        # coming to rest settles a few centimetres sideways)
+        assert steps[:-1] == pytest.approx(0.1, abs=5e-3) and 0 < steps[-1] <= 0.1 + 1e-9
+        # the average of the trials' object paths of that layout (first point ~ where the team
+        # starts: the end of the rest padding, during which the persons settle their hold)
         trials = [t for t in ds.trials() if t.meta["layout"] == name]
-        starts = np.array([t.pose7[0, :2] for t in trials])
+        starts = np.array([t.pose7[int(round(t.meta["rest_before_s"] / 0.005)), :2] for t in trials])
         assert path[0] == pytest.approx(starts.mean(axis=0), abs=0.01)
         assert np.linalg.norm(path[-1] - [ws.goal.x, ws.goal.y]) < 0.2
 
@@ -91,11 +98,48 @@ def test_jobs_and_trials_are_deterministic() -> None:
     train = [j for j in default_jobs if j.split == "train"]
     test = [j for j in default_jobs if j.split == "test"]
     assert len(train) == 31 * 16 and len(test) == 22
-    assert set(train_layouts(PRESETS["default"])) == {"train_open", "train_obstacle", "train_corner", "train_slalom"}
-    assert {(j.layout, j.behaviour) for j in train if j.pair_id == "pair01"} == {
-        (lay, beh) for lay in train_layouts(PRESETS["default"]) for beh in PRESETS["default"].behaviours
-    }
+    layouts = train_layouts(PRESETS["default"])
+    assert len(layouts) >= 8 and not any(n.startswith("evaluation") for n in layouts)
+    assert {"train_corner", "train_corner_right", "train_zigzag", "train_uturn", "train_doorway"} <= set(layouts)
     assert {j.object_name for j in test} == {"container"} and {j.layout for j in test} == {"evaluation"}
+
+
+def test_default_design_is_balanced() -> None:
+    """Every pair travels every layout; every layout x direction x instruction appears 6-7 times."""
+    spec = PRESETS["default"]
+    train = [j for j in plan_jobs(spec, default_cohort(), seed=0) if j.split == "train"]
+    layouts = train_layouts(spec)
+    for pair in {j.pair_id for j in train}:
+        assert {j.layout.removesuffix(REVERSE_SUFFIX) for j in train if j.pair_id == pair} == set(layouts)
+    counts: dict[tuple[str, str], int] = {}
+    for j in train:
+        counts[(j.layout, j.behaviour)] = counts.get((j.layout, j.behaviour), 0) + 1
+    n_combos = 2 * len(layouts) * len(spec.behaviours)
+    assert len(counts) == n_combos and set(counts.values()) <= {len(train) // n_combos, len(train) // n_combos + 1}
+    assert all(j.rest_s == REST_PADDING_S for j in plan_jobs(spec, default_cohort(), seed=0))
+
+
+def test_recordings_start_and_end_at_rest(small_dataset: tuple[Path, dict]) -> None:
+    """Motion capture runs `rest_s` before the team starts and after it stops: windows see
+    rest -> motion and motion -> rest."""
+    out, _ = small_dataset
+    rest = PRESETS["small"].rest_s
+    for trial in open_dataset(out).trials():
+        speed = np.linalg.norm(np.diff(trial.pose7[:, :2], axis=0), axis=1) / np.diff(trial.t)
+        n_rest = int(round(rest / 0.005)) // 10  # 50 ms windows
+        # the paper's windowed speed (50 ms means, then differences): mocap noise averages out
+        n = (trial.n_samples // 10) * 10
+        means = trial.pose7[:n, :2].reshape(-1, 10, 2).mean(axis=1)
+        slow = np.linalg.norm(np.diff(means, axis=0), axis=1) / 0.05
+        # standing, the persons settle their hold and turn the object onto their route's heading
+        # (up to ~0.1 m/s where the route leaves at an angle), then rest before the go
+        assert slow[: n_rest - 1].max() < 3 * GOAL_SPEED, trial.trial_id
+        assert slow[n_rest - 1 - min(n_rest - 1, 20): n_rest - 1].max() < GOAL_SPEED, trial.trial_id
+        start = next(e["t"] for e in trial.meta["events"] if e["kind"] == "motion_start")
+        assert start >= rest and trial.meta["rest_before_s"] == pytest.approx(rest)
+        if trial.meta["outcome"] == "goal":
+            assert slow[-(n_rest - 1):].max() < 1.5 * GOAL_SPEED, trial.trial_id  # swaying below GOAL_SPEED
+        assert speed.size == trial.n_samples - 1
 
 
 def test_run_job_reproduces_its_trial(tmp_path: Path) -> None:

@@ -22,7 +22,8 @@ from proact.workspace import (
     shortest_route,
 )
 
-BUILTINS = ["evaluation", "evaluation_doorway", "train_corner", "train_obstacle", "train_open", "train_slalom"]
+BUILTINS = ["evaluation", "evaluation_doorway", "train_corner", "train_corner_right", "train_doorway", "train_obstacle",
+            "train_open", "train_slalom", "train_tight_corner", "train_uturn", "train_zigzag"]
 
 GOOD = {
     "name": "small",
@@ -223,12 +224,16 @@ def test_builtins_listed_and_valid():
         builtin_workspace("nope")
 
 
-def test_training_layouts_have_no_reference_path_and_route_lengths():
+def test_training_layouts_route_lengths_and_hand_designed_paths():
+    hand_designed = {"train_corner_right", "train_zigzag", "train_tight_corner"}  # tight arcs, like the evaluation's
     for name in (b for b in BUILTINS if b.startswith("train_")):
         ws = builtin_workspace(name)
-        assert ws.reference_path is None
-        # The dyad demonstrations walk 6-10 m routes; the planned route is the shortest one.
-        assert 6.0 <= arc_length(ws.reference_path_or_plan()) <= 10.0, name
+        assert (ws.reference_path is not None) == (name in hand_designed), name
+        path = ws.reference_path_or_plan()
+        # The dyad demonstrations walk 4.5-10 m routes from start to goal.
+        assert 4.5 <= arc_length(path) <= 10.0, name
+        np.testing.assert_allclose(path[0], ws.start.position, atol=0.05)
+        np.testing.assert_allclose(path[-1], ws.goal.position, atol=0.05)
 
 
 def test_evaluation_layout_matches_the_paper():
@@ -287,3 +292,17 @@ def test_evaluation_corridors_pass_the_team():
             gap_person = min(Point(c_person).distance(w) for w in walls) - 0.25
             assert gap_robot > 0.03, (robot_offset, s, gap_robot)
             assert gap_person > 0.05, (robot_offset, s, gap_person)
+
+
+def test_reversed_layout_travels_the_same_room_the_other_way() -> None:
+    from proact.workspace import builtin_workspace
+
+    ws = builtin_workspace("evaluation")
+    rev = ws.reversed()
+    assert rev.name == "evaluation_reverse" and np.array_equal(rev.walls, ws.walls)
+    assert (rev.start.x, rev.start.y) == (ws.goal.x, ws.goal.y) and (rev.goal.x, rev.goal.y) == (ws.start.x, ws.start.y)
+    # yaw is the direction of travel: turned by pi at both ends
+    assert math.cos(rev.start.yaw - ws.goal.yaw) == pytest.approx(-1.0)
+    assert math.cos(rev.goal.yaw - ws.start.yaw) == pytest.approx(-1.0)
+    assert np.array_equal(rev.reference_path, ws.reference_path[::-1])
+    assert rev.reversed().start == ws.start or math.isclose(math.cos(rev.reversed().start.yaw - ws.start.yaw), 1.0)

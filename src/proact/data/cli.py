@@ -234,6 +234,43 @@ def add_import(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_import)
 
 
+def cmd_coverage(args: argparse.Namespace) -> int:
+    from proact.data.coverage import coverage, plot_coverage
+    from proact.data.trial import open_dataset
+
+    cov = coverage(open_dataset(args.data))
+    figure = plot_coverage(cov, args.figure) if args.figure else None
+    if args.json:
+        print(json.dumps({**cov.to_dict(), "figure": str(figure) if figure else None}, indent=2))
+    else:
+        print(f"{args.data}: {cov.n_samples['train']} train and {cov.n_samples['test']} test samples at 20 Hz")
+        print(cov.table())
+        print("test range (p1-p99) inside the training range (p0.1-p99.9): "
+              + ("yes, for every quantity" if cov.all_covered else
+                 "NO for " + ", ".join(q for q, ok in cov.covered.items() if not ok)))
+        if figure:
+            print(f"figure: {figure}")
+    return 0 if cov.all_covered or not args.strict else 1
+
+
+def add_coverage(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "coverage",
+        help="does the training split cover the test split's speeds, yaw rates and curvatures?",
+        description=(
+            "Compare the object motion of the train and test splits at 20 Hz (the model's rate): planar "
+            "speed, |yaw rate| and curvature (|yaw rate| / speed while walking). The test range counts as "
+            "covered when its 1st-99th percentiles lie inside the training's 0.1th-99.9th. "
+            "Definitions: proact.data.coverage."
+        ),
+    )
+    p.add_argument("data", metavar="DIR", help="dataset directory (with train and test trials)")
+    p.add_argument("--figure", metavar="PNG", help="also write histograms of both splits to this image")
+    p.add_argument("--strict", action="store_true", help="exit with status 1 when a quantity is not covered")
+    p.add_argument("--json", action="store_true", help="print the percentiles and the check as JSON")
+    p.set_defaults(func=cmd_coverage)
+
+
 #: The ``data`` subcommands, in ``--help`` order. Add one by appending its function.
 def add_generate(subparsers: argparse._SubParsersAction) -> None:
     """`proact data generate` lives with the simulator that produces the demonstrations."""
@@ -242,7 +279,7 @@ def add_generate(subparsers: argparse._SubParsersAction) -> None:
     add_generate_parser(subparsers)
 
 
-DATA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [add_generate, add_import]
+DATA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [add_generate, add_import, add_coverage]
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:

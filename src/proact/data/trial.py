@@ -397,20 +397,25 @@ class Dataset:
         return load_workspace(path)
 
     def fingerprint(self) -> str:
-        """Short stable hash (12 hex digits) of the info, the index and the sizes of all files.
+        """Short content hash (12 hex digits): what the trials hold, not how the files are written.
 
-        Hashes the index content, not the Parquet bytes, so it does not depend on the writer's
-        library version; a rewritten trial of a different size changes it.
+        SHA-256 over the info (``dataset.json``), the index rows, every trial's time and pose
+        columns (as little-endian float64 bytes) and metadata header (canonical JSON), and the
+        text of each ``layouts/*.yaml``. Independent of the Parquet writer (library version,
+        compression, statistics), which changes file sizes but not content: the fingerprint of
+        dataset version 1 hashed file sizes, and a regeneration on another machine with identical
+        trials got another fingerprint. Reads every trial (a few seconds for the default dataset).
         """
         h = hashlib.sha256()
         h.update(json.dumps(self.info, sort_keys=True).encode())
         h.update(self.metadata.to_json(orient="records", double_precision=15).encode())
-        files = list(self.metadata["file"]) + sorted(
-            str(p.relative_to(self.root)) for p in (self.root / "layouts").glob("*.yaml")
-        )
-        for rel in files:
-            p = self.root / rel
-            h.update(f"{rel}:{p.stat().st_size if p.exists() else -1};".encode())
+        for trial in self.trials():
+            h.update(trial.trial_id.encode() + b"\0")
+            h.update(np.ascontiguousarray(trial.t, dtype="<f8").tobytes())
+            h.update(np.ascontiguousarray(trial.pose7, dtype="<f8").tobytes())
+            h.update(json.dumps(trial.meta, sort_keys=True, allow_nan=False).encode())
+        for p in sorted((self.root / "layouts").glob("*.yaml")):
+            h.update(f"{p.name}\0".encode() + p.read_bytes())
         return h.hexdigest()[:12]
 
 

@@ -13,7 +13,16 @@ carry height, gives both persons the same route (the layout's reference path or 
 - events: ``motion_start`` (object speed first above 0.02 m/s), ``goal_reached`` (object centre
   within ``GOAL_TOLERANCE`` of the goal and slower than ``GOAL_SPEED``), ``collision`` (object-wall
   contact onset from MuJoCo, or a person's body circle reaching a wall, checked by geometry),
-  ``timeout``. The run ends ``SETTLE_TIME`` after the goal is reached, or at ``max_time_s``.
+  ``timeout``. The run ends once the object has been slower than ``GOAL_SPEED`` for
+  ``rest_after_s`` (default ``SETTLE_TIME``) after the goal was reached (the team stops with a
+  small overshoot and return, "Limits of the model" in docs/person_model.md), or at ``max_time_s``
+  after the persons' clock starts.
+- rest padding (``rest_before_s``, ``rest_after_s``): motion capture runs before the team starts
+  and after it stops, as in a real recording session. The persons' clock starts at
+  ``t = rest_before_s`` of the recording (before it they hold the object and stand, as in their
+  start delay), and the recording goes on ``rest_after_s`` after the goal, so a dataset's windows
+  hold rest -> motion and motion -> rest transitions (`proact.sim.generate` pads by the model's
+  history, ``REST_PADDING_S``).
 
 Deterministic for a seed: all randomness (person noise, gait phases, mocap noise) comes from three
 independent generators spawned from ``numpy.random.SeedSequence(seed)`` (leader, follower,
@@ -148,6 +157,8 @@ class DyadResult:
             "outcome": self.outcome,
             "completion_time_s": self.completion_time_s,
             "events": [e.to_dict() for e in self.events],
+            "rest_before_s": float(self.info.get("rest_before_s", 0.0)),
+            "rest_after_s": float(self.info.get("rest_after_s", SETTLE_TIME)),
         }
         meta.update(extra_meta)
         return Trial(trial_id=trial_id, t=self.t.copy(), pose7=self.pose7.copy(), meta=meta)
@@ -194,6 +205,8 @@ def simulate_dyad(
     behaviours: Mapping[str, Behaviour] | None = None,
     leader_end: str = "A",
     mocap_noise: bool = True,
+    rest_before_s: float = 0.0,
+    rest_after_s: float = SETTLE_TIME,
 ) -> DyadResult:
     """Simulate one two-person carrying trial (see the module docstring).
 
@@ -208,6 +221,8 @@ def simulate_dyad(
         behaviours: name table for `behaviour` (e.g. a cohort's), default the built-ins.
         leader_end: the end the leader holds, ``'A'`` (front, +x) or ``'B'``.
         mocap_noise: add motion-capture noise to ``pose7`` (``pose7_true`` is always clean).
+        rest_before_s: recording time (s) before the persons' clock starts (they stand holding).
+        rest_after_s: recording time (s) at rest after the goal is reached.
     """
     obj = _objects.object_preset(object_preset) if isinstance(object_preset, str) else object_preset
     b = behaviour if isinstance(behaviour, Behaviour) else behaviour_by_name(behaviour, behaviours)
@@ -215,6 +230,9 @@ def simulate_dyad(
         raise ValueError(f"leader_end: must be 'A' or 'B', got {leader_end!r}")
     if not (math.isfinite(max_time_s) and max_time_s > 0):
         raise ValueError(f"max_time_s: must be a positive number of seconds, got {max_time_s!r}")
+    for key, value in (("rest_before_s", rest_before_s), ("rest_after_s", rest_after_s)):
+        if not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"{key}: must be a non-negative number of seconds, got {value!r}")
     if leader.person_id == follower.person_id:
         raise ValueError(f"leader and follower must be different persons, both are {leader.person_id!r}")
     path = intent_route(workspace, b) if route is None else np.asarray(route, dtype=float)
@@ -222,7 +240,8 @@ def simulate_dyad(
     rng_leader, rng_follower, rng_mocap = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
 
     dt_c = 1.0 / CONTROL_RATE_HZ
-    n_ticks = int(round(max_time_s * CONTROL_RATE_HZ))
+    pre_ticks = int(round(rest_before_s * CONTROL_RATE_HZ))
+    n_ticks = pre_ticks + int(round(max_time_s * CONTROL_RATE_HZ))
     scene = Scene.from_spec(build_scene_spec(workspace, obj))
     if abs(scene.timestep * PHYSICS_STEPS_PER_CONTROL - dt_c) > 1e-12:
         raise RuntimeError("physics step and control period are inconsistent")
@@ -249,27 +268,31 @@ def simulate_dyad(
     moving = False
     in_contact = False
     goal_tick: int | None = None
-    settle_ticks = int(round(SETTLE_TIME * CONTROL_RATE_HZ))
+    still_since = 0  # last tick the object moved faster than GOAL_SPEED
+    settle_ticks = int(round(rest_after_s * CONTROL_RATE_HZ))
+    t_person0 = pre_ticks * dt_c  # the persons' clock: negative while the recording's pre-roll runs
     for k in range(n_ticks + 1):
         t = k * dt_c
         state = scene.object_state()
         qpos_rec.append(scene.last_qpos)
         speed = math.hypot(state[12], state[13])
-        if not moving and speed > MOTION_SPEED:
+        if speed >= GOAL_SPEED:
+            still_since = k
+        if not moving and speed > MOTION_SPEED and k >= pre_ticks:  # sway while standing is no start
             moving = True
             events.append(DyadEvent("motion_start", t))
         if goal_tick is None:
             if moving and speed < GOAL_SPEED and math.hypot(state[0] - goal_x, state[1] - goal_y) < GOAL_TOLERANCE:
                 goal_tick = k
                 events.append(DyadEvent("goal_reached", t))
-        elif k - goal_tick >= settle_ticks:
-            break
+        elif k - max(goal_tick, still_since) >= settle_ticks:
+            break  # at rest (slower than GOAL_SPEED) for rest_after_s since the goal
         if k == n_ticks:
             break
         wrenches = []
         levers = []
         for i, person in enumerate(persons):
-            w = person.update(t, state)
+            w = person.update(t - t_person0, state)
             wrenches.append(w)
             levers.append(person.lever)
             wrench_rec[i].append(w)
@@ -326,7 +349,8 @@ def simulate_dyad(
         behaviour=b.name,
         object_name=obj.name,
         seed=int(seed),
-        info={"route_length_m": route_tab.length, "physics_timestep_s": PHYSICS_TIMESTEP},
+        info={"route_length_m": route_tab.length, "physics_timestep_s": PHYSICS_TIMESTEP,
+              "rest_before_s": pre_ticks * dt_c, "rest_after_s": settle_ticks * dt_c},
     )
 
 

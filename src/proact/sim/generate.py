@@ -4,12 +4,17 @@ Shaped like the paper's data (§IV-A, §V-A):
 
 - **train** split: pairs of simulated persons (`proact.sim.cohort`) carry the ``stretcher``
   (27 kg, 1.220 x 0.602 x 0.167 m, as in Freeman et al. 2024) through the training layouts (the
-  built-in ``train_*`` layouts of `proact.workspace.list_builtin_workspaces`: ``train_corner``,
-  ``train_obstacle``, ``train_open``, ``train_slalom``) under the four instructed
-  behaviours; preset ``default``: 31 pairs x 16 trials (every layout x behaviour once, in a random
-  order per pair), like the 31 pairs of the source dataset;
+  built-in ``train_*`` layouts of `proact.workspace.list_builtin_workspaces`, nine: open room,
+  obstacle, slalom, a wide and a tight left corner, a right corner, a staircase of three turns,
+  a U-turn and a doorway), each in both directions (``<layout>_reverse``, `Workspace.reversed`:
+  every turn both ways, start and goal in both orientations), under the four instructed
+  behaviours; preset ``default``: 31 pairs x 16 trials in a rotating balanced design over the
+  72 layout x direction x instruction combinations, like the 31 pairs of the source dataset;
 - **test** split: 2 further pairs (held-out persons) carry the ``container`` (3.75 kg) in the
   ``evaluation`` layout, 11 trials each = 22 trials (the paper's independent test set);
+- every recording starts and ends at rest for ``REST_PADDING_S`` (3 s, the model's history):
+  motion capture runs before the team starts and after it stops (`simulate_dyad`'s
+  ``rest_before_s`` / ``rest_after_s``), so windows hold rest -> motion and motion -> rest;
 - object pose at 200 Hz with motion-capture noise (`proact.sim.dyad`), written with
   `proact.data.trial.write_trial` / `write_dataset_index`;
 - ``layouts/<name>.yaml``: each layout with its reference path rebuilt the paper's way, as the
@@ -60,6 +65,7 @@ _log = logging.getLogger(__name__)
 PATH_SPACING = 0.1  # m, reference-path spacing (paper §IV-A)
 AVERAGE_SAMPLES = 400  # points per trial path when averaging by normalised arc length
 THIN_STEP = 0.02  # m, minimum step between path points before averaging (drops standing jitter)
+END_CUT = 0.05  # m, a path ends where it first comes this close to where the team came to rest
 
 
 @dataclass(frozen=True)
@@ -78,15 +84,29 @@ class GeneratePreset:
     train_object: str = "stretcher"
     test_object: str = "container"
     max_time_s: float = 60.0
+    #: directions the training layouts are travelled in: ``forward`` (the file's start to goal) and
+    #: ``reverse`` (`Workspace.reversed`: the same turns the other way, both orientations)
+    directions: tuple[str, ...] = ("forward",)
+    #: recording at rest before the persons start and after the goal (s), both splits
+    rest_s: float = 0.0
 
 
 _BEHAVIOURS = ("normal", "quickly", "smoothly", "avoiding_obstacles")
+_DIRECTIONS = ("forward", "reverse")
+REVERSE_SUFFIX = "_reverse"
+#: rest recorded before the team starts and after it stops (s): the model's history, 60 steps at
+#: 20 Hz (§IV-A), so that some windows see only rest before the first motion and after the last
+REST_PADDING_S = 3.0
 
 PRESETS: dict[str, GeneratePreset] = {
-    "default": GeneratePreset("default", 31, None, _BEHAVIOURS, None, 2, 11),
+    # 31 pairs x 16 of the 9 layouts x 2 directions x 4 instructions (a rotating balanced design:
+    # every pair travels every layout, each combination ~7 times) + 2 test pairs x 11 trials
+    "default": GeneratePreset("default", 31, None, _BEHAVIOURS, 16, 2, 11, directions=_DIRECTIONS,
+                              rest_s=REST_PADDING_S),
     # a quick, complete dataset for tests: 4 pairs x 3 trials on the three shortest layouts + 4 test trials
     "small": GeneratePreset(
-        "small", 4, ("train_open", "train_obstacle", "train_corner"), _BEHAVIOURS, 3, 2, 2, max_time_s=40.0
+        "small", 4, ("train_open", "train_obstacle", "train_corner"), _BEHAVIOURS, 3, 2, 2, max_time_s=40.0,
+        directions=_DIRECTIONS, rest_s=REST_PADDING_S,
     ),
 }
 
@@ -106,6 +126,7 @@ class TrialJob:
     seed: int
     max_time_s: float
     cohort_behaviours: tuple[tuple[str, Any], ...] = ()
+    rest_s: float = 0.0
 
 
 def _trial_seed(seed: int, *keys: int) -> int:
@@ -124,11 +145,29 @@ def train_layouts(preset: GeneratePreset) -> tuple[str, ...]:
     return tuple(names)
 
 
+def layout_variant(name: str):  # -> Workspace
+    """A built-in layout, or ``<layout>_reverse``: that layout travelled the other way."""
+    from proact.workspace import builtin_workspace, list_builtin_workspaces
+
+    if name.endswith(REVERSE_SUFFIX) and name not in list_builtin_workspaces():
+        return builtin_workspace(name[: -len(REVERSE_SUFFIX)]).reversed()
+    return builtin_workspace(name)
+
+
+def _variants(preset: GeneratePreset) -> tuple[str, ...]:
+    """The training layouts in each of the preset's directions (names as in the index)."""
+    bad = [d for d in preset.directions if d not in _DIRECTIONS]
+    if bad or not preset.directions:
+        raise ValueError(f"preset {preset.name!r}: directions {preset.directions} must be from {_DIRECTIONS}")
+    return tuple(name if d == "forward" else name + REVERSE_SUFFIX
+                 for d in preset.directions for name in train_layouts(preset))
+
+
 def plan_jobs(preset: GeneratePreset, cohort: Cohort, seed: int) -> list[TrialJob]:
     """All trials of a dataset, in index order (deterministic for `seed`)."""
     for b in preset.behaviours + preset.test_behaviours:
         cohort.behaviour(b)  # raises for a behaviour the cohort does not define
-    layouts = train_layouts(preset)
+    layouts = _variants(preset)
     rng = np.random.default_rng(_trial_seed(seed, 0))
     # one draw for both splits: test persons are new individuals (held out), and a cohort's explicit
     # pairs fill the train split first, in file order
@@ -153,6 +192,7 @@ def plan_jobs(preset: GeneratePreset, cohort: Cohort, seed: int) -> list[TrialJo
                 seed=_trial_seed(seed, 2, k, j),
                 max_time_s=preset.max_time_s,
                 cohort_behaviours=behaviours,
+                rest_s=preset.rest_s,
             )
         )
 
@@ -160,10 +200,12 @@ def plan_jobs(preset: GeneratePreset, cohort: Cohort, seed: int) -> list[TrialJo
         if preset.trials_per_pair is None:
             order = [combos[i] for i in rng.permutation(len(combos))]
         else:
-            order = [
-                (layouts[j % len(layouts)], preset.behaviours[(k + j) % len(preset.behaviours)])
-                for j in range(preset.trials_per_pair)
-            ]
+            # a rotating design: pair k takes the next `trials_per_pair` entries of the cycle, in
+            # which the layout changes every entry, the direction every len(layouts) entries and
+            # the instruction every entry (shifted each lap, so no pair is tied to one instruction)
+            n_l, n_b = len(layouts), len(preset.behaviours)
+            entries = [(k - 1) * preset.trials_per_pair + j for j in range(preset.trials_per_pair)]
+            order = [(layouts[i % n_l], preset.behaviours[(i + i // n_l) % n_b]) for i in entries]
         for j, (layout, behaviour) in enumerate(order, start=1):
             add(pair, k, j, "train", layout, behaviour, preset.train_object)
     for k, pair in enumerate(test_pairs, start=preset.train_pairs + 1):
@@ -175,9 +217,7 @@ def plan_jobs(preset: GeneratePreset, cohort: Cohort, seed: int) -> list[TrialJo
 
 @lru_cache(maxsize=32)
 def _layout(name: str):  # -> Workspace, parsed once per process
-    from proact.workspace import builtin_workspace
-
-    return builtin_workspace(name)
+    return layout_variant(name)
 
 
 @lru_cache(maxsize=32)
@@ -208,12 +248,13 @@ def _thin(xy: NDArray[np.float64], min_step: float = THIN_STEP) -> NDArray[np.fl
 def _object_path(pose7: NDArray[np.float64]) -> NDArray[np.float64]:
     """A trial's object path for averaging: 50 ms means (the paper's 20 Hz), thinned, arc-resampled.
 
-    A final overshoot and return (the team stops a little past its end point and settles back)
-    is cut: the path ends where it first comes within ``THIN_STEP`` of its final position.
+    A final overshoot and return (the team stops ~0.1 m past its end point and settles back,
+    a few centimetres to the side) is cut: the path ends where it first comes within
+    ``END_CUT`` of its final position.
     """
     n = (len(pose7) // 10) * 10
     xy = pose7[:n, :2].reshape(-1, 10, 2).mean(axis=1) if n >= 20 else pose7[:, :2]
-    near_end = np.flatnonzero(np.linalg.norm(xy - xy[-1], axis=1) < THIN_STEP)
+    near_end = np.flatnonzero(np.linalg.norm(xy - xy[-1], axis=1) < END_CUT)
     xy = np.vstack((xy[: near_end[0]], xy[-1:]))
     return _arc_resample(_thin(xy), AVERAGE_SAMPLES)
 
@@ -244,7 +285,7 @@ def average_object_path(paths: list[NDArray[np.float64]], spacing: float = PATH_
 def run_job(job: TrialJob, out_dir: str) -> dict[str, Any]:
     """Simulate one trial, write ``trials/<trial_id>.parquet``; return its index row and summary."""
     from proact.data.trial import index_row, trial_file, write_trial
-    from proact.sim.dyad import simulate_dyad
+    from proact.sim.dyad import SETTLE_TIME, simulate_dyad
 
     behaviours = dict(job.cohort_behaviours)
     behaviour = behaviours[job.behaviour]
@@ -259,13 +300,16 @@ def run_job(job: TrialJob, out_dir: str) -> dict[str, Any]:
         seed=job.seed,
         max_time_s=job.max_time_s,
         route=_route(job.layout, behaviour.clearance_margin),
+        rest_before_s=job.rest_s,
+        rest_after_s=max(job.rest_s, SETTLE_TIME),
     )
     wall = time.perf_counter() - t0
     trial = result.to_trial(job.trial_id, pair=job.pair_id, split=job.split)
     write_trial(Path(out_dir) / trial_file(job.trial_id), trial)
     return {
         "row": index_row(trial),
-        "path": _object_path(trial.pose7),
+        # the path starts where the team starts: the rest padding's standing sway is no route
+        "path": _object_path(trial.pose7[int(round(job.rest_s * trial.meta["rate_hz"])):]),
         "outcome": result.outcome,
         "sim_s": float(result.t[-1]),
         "wall_s": wall,
@@ -310,7 +354,7 @@ def generate_dataset(
     from tqdm import tqdm
 
     from proact.data.trial import write_dataset_index
-    from proact.workspace import builtin_workspace, save_workspace
+    from proact.workspace import save_workspace
 
     if preset not in PRESETS:
         raise ValueError(f"preset: unknown preset {preset!r}; valid presets: {', '.join(PRESETS)}")
@@ -351,7 +395,7 @@ def generate_dataset(
             layouts.setdefault(r["layout"], []).append(r["path"])
     for name, all_paths in fallback.items():
         paths = layouts.get(name) or all_paths
-        ws = builtin_workspace(name).with_reference_path(average_object_path(paths))
+        ws = layout_variant(name).with_reference_path(average_object_path(paths))
         save_workspace(ws, out / "layouts" / f"{name}.yaml")
 
     outcomes: dict[str, int] = {}
@@ -366,6 +410,8 @@ def generate_dataset(
         "train_object": spec.train_object,
         "test_object": spec.test_object,
         "rate_hz": 200.0,
+        "rest_padding_s": spec.rest_s,
+        "directions": list(spec.directions),
         "outcomes": outcomes,
         "simulated_s": round(sim_s, 3),
         "reference_paths": "average of the demonstrated object paths (successful trials), 0.1 m spacing",

@@ -715,7 +715,9 @@ class Person:
             # tempo: take over the partner's faster pace while it agrees, drift back otherwise
             tempo = v_obj - v_pref if agree and v_obj > v_pref else 0.0
             self.v_adapt += k_a * dt * (tempo - self.v_adapt)
-        if not self.started and (t >= start_delay or (agree and k_a > 0.0)):
+        # nobody starts before the go (t = 0): before it the persons stand holding the object (the
+        # simulator's settle, a recording's rest padding), and the hold's settling is no partner's go
+        if not self.started and t >= 0.0 and (t >= start_delay or (agree and k_a > 0.0)):
             self.started = True  # the start delay is over, or the partner's agreeing motion is the go
 
         # stalls (leader): no observed progress for STALL_TIME -> back the intent off, re-steer

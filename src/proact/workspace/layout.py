@@ -372,6 +372,17 @@ class Workspace:
         """A copy with `path` ``(M, 2)`` as the reference path (validated), or None to drop it."""
         return dataclasses.replace(self, reference_path=None if path is None else np.asarray(path, dtype=float))
 
+    def reversed(self) -> "Workspace":
+        """The same room travelled the other way: ``<name>_reverse``, start and goal swapped with
+        their yaw turned by pi (yaw is the direction of travel), the reference path reversed.
+
+        Demonstrations use it to have every turn of a layout in both directions and both start and
+        goal orientations (`proact.sim.generate`)."""
+        flip = lambda p: Pose2D(p.x, p.y, math.atan2(-math.sin(p.yaw), -math.cos(p.yaw)))  # noqa: E731
+        path = None if self.reference_path is None else self.reference_path[::-1].copy()
+        return dataclasses.replace(self, name=f"{self.name}_reverse", start=flip(self.goal), goal=flip(self.start),
+                                   reference_path=path, description=f"{self.description} (travelled in reverse)".strip())
+
     def reference_path_or_plan(self, **planner_kwargs: Any) -> NDArray[np.float64]:
         """The layout's reference path, or a path planned by `proact.workspace.planner.plan_reference_path`.
 

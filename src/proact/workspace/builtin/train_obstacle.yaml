@@ -8,5 +8,5 @@ boundary:
   rectangle: {xmin: 0.0, ymin: 0.0, xmax: 9.0, ymax: 5.0}
 obstacles:
   - rectangle: {xmin: 3.9, ymin: 1.7, xmax: 5.1, ymax: 2.9}
-start: {x: 1.4, y: 2.5, yaw_deg: 0.0}
-goal: {x: 7.6, y: 2.5, yaw_deg: 0.0}
+start: {x: 1.6, y: 2.5, yaw_deg: 0.0}
+goal: {x: 7.4, y: 2.5, yaw_deg: 0.0}

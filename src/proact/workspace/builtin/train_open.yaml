@@ -8,5 +8,5 @@ description: >-
 clearance: 0.45
 boundary:
   rectangle: {xmin: 0.0, ymin: 0.0, xmax: 9.0, ymax: 4.0}
-start: {x: 1.4, y: 1.4, yaw_deg: 0.0}
-goal: {x: 7.6, y: 2.6, yaw_deg: 0.0}
+start: {x: 1.6, y: 1.4, yaw_deg: 0.0}
+goal: {x: 7.4, y: 2.6, yaw_deg: 0.0}

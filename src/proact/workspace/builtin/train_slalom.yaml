@@ -10,5 +10,5 @@ boundary:
 obstacles:
   - rectangle: {xmin: 3.0, ymin: 0.0, xmax: 3.6, ymax: 2.9}
   - rectangle: {xmin: 6.4, ymin: 2.1, xmax: 7.0, ymax: 5.0}
-start: {x: 1.4, y: 3.6, yaw_deg: 0.0}
-goal: {x: 8.6, y: 1.4, yaw_deg: 0.0}
+start: {x: 1.6, y: 3.6, yaw_deg: 0.0}
+goal: {x: 8.4, y: 1.4, yaw_deg: 0.0}
