@@ -95,3 +95,15 @@ def test_a_file_on_disk_names_its_path(tmp_path):
 def test_a_rotated_sensor_mount_gives_a_rotation():
     robot = parse_robot_file(_with("frames.ee_in_ft_sensor", {"xyz": [0, 0, 0.1], "quat_xyzw": [0, 0, 1, 0]}))
     np.testing.assert_allclose(robot.frames.T_ft_ee[:3, :3], np.diag([-1.0, -1.0, 1.0]), atol=1e-12)
+
+
+def test_proact_robot_topics_prints_the_table(capsys):
+    import json
+
+    from proact.cli import main
+
+    assert main(["robot", "topics", "--robot", "mmo700_ur10e", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    rows = {r["role"]: r for r in out["topics"]}
+    assert rows["arm_command"]["dds_topic"] == "rt/forward_velocity_controller/commands"
+    assert rows["odometry"]["type"] == "nav_msgs/msg/Odometry" and out["domain_id"] == 0

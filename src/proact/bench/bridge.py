@@ -41,6 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the study controller in the loop (default Compliance-only)")
     parser.add_argument("--trigger", default="clock", choices=("clock", "data"),
                         help="the loop paced by this host's clock (default) or by each arriving joint state")
+    parser.add_argument("--sync-source", action="store_true",
+                        help="MPC/PROACT's update inside the 500 Hz tick as in the study (default: a worker thread)")
     parser.add_argument("--layout", default="evaluation", help="built-in layout or file (default evaluation)")
     parser.add_argument("--robot", default="mmo700_ur10e", help="robot file or shipped name (default mmo700_ur10e)")
     parser.add_argument("--domain-id", type=int, default=None, help="DDS domain (default: one from the process id)")
@@ -63,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     data["domain_id"] = args.domain_id if args.domain_id is not None else 150 + os.getpid() % 80
     robot = parse_robot_file(data, str(path))
     workspace = load_layout(args.layout)
-    controller = build_controller(args.controller, workspace)
+    controller = build_controller(args.controller, workspace, async_source=not args.sync_source)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     with tempfile.TemporaryDirectory() as tmp:
         robot_path = Path(tmp) / "robot.yaml"
@@ -94,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
         "benchmark": "ROS 2 bridge over Cyclone DDS (loopback): simulator process -> run loop -> commands",
         "controller": args.controller,
         "trigger": args.trigger,
+        "source": getattr(controller.source, "name", ""),
         "layout": args.layout,
         "termination": res.termination,
         "reason": res.reason,
@@ -110,6 +113,8 @@ def run(args: argparse.Namespace) -> int:
         "controller_ms_p99": timing["controller_ms_p99"],
         "bridge_ms_p50": timing["bridge_ms_p50"],
         "bridge_ms_p99": timing["bridge_ms_p99"],
+        "events": [e for e in res.events if e["kind"] != "deadline_miss"][:10]
+        + [e for e in res.events if e["kind"] == "deadline_miss"][:5],
         "sim_overruns": sim.get("overruns"),
         "sim_ticks": sim.get("ticks"),
         "sim_commands": sim.get("commands"),

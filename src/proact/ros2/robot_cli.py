@@ -52,6 +52,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--duration", type=float, default=120.0, help="end the trial after this many seconds (default 120)")
     run.add_argument("--log", type=Path, default=None, help="write the trial log (Parquet, the study's format) here")
     run.add_argument("--person", default="operator", help="the person's id for the log (default operator)")
+    run.add_argument("--sync-source", action="store_true",
+                     help="run MPC/PROACT's 20 Hz update inside the 500 Hz tick, as the study does (default: in a "
+                          "worker thread, unless --lockstep)")
     run.add_argument("--trigger", default="clock", choices=("clock", "data"),
                      help="pace the loop by this host's clock (default) or by the robot's joint states (data)")
     run.add_argument("--wait", type=float, default=10.0, help="s to wait for every sensor stream at the start (default 10)")
@@ -88,15 +91,21 @@ def load_layout(name: str) -> Any:
 
 
 def build_controller(name: str, workspace: Any, object_name: str = "container", checkpoint: Path | None = None,
-                     backend: str = "auto") -> Any:
-    """The study's controller `name` for `workspace` (`proact.control.factory.make_controller`)."""
-    from proact.control.factory import make_controller
+                     backend: str = "auto", async_source: bool = False) -> Any:
+    """The study's controller `name` for `workspace` (`proact.control.factory.make_controller`);
+    with `async_source` its twist source (MPC, PROACT) runs in a worker thread
+    (`proact.ros2.async_source`), as a real-time loop needs."""
+    from proact.control.factory import make_controller, make_source
     from proact.sim.objects import object_preset
 
     if name == "PROACT" and checkpoint is None:
         checkpoint = DEFAULT_CHECKPOINT
-    return make_controller(name, workspace, checkpoint=checkpoint, backend=backend,
-                           object_size=object_preset(object_name).size)
+    source = make_source(name, checkpoint, backend=backend)
+    if async_source and name != "Compliance-only":  # Compliance-only's zero source costs nothing
+        from proact.ros2.async_source import AsyncSource
+
+        source = AsyncSource(source)
+    return make_controller(name, workspace, source=source, object_size=object_preset(object_name).size)
 
 
 def build_episode(robot: Any, workspace: Any, configuration: str, object_name: str, seed: int, max_time_s: float,
@@ -152,7 +161,8 @@ def _run_robot(args: argparse.Namespace) -> int:
 
     robot = resolve_robot_file(args.robot)
     workspace = load_layout(args.layout)
-    controller = build_controller(args.controller, workspace, args.object, args.checkpoint, args.backend)
+    controller = build_controller(args.controller, workspace, args.object, args.checkpoint, args.backend,
+                                  async_source=not (args.sync_source or args.lockstep))
     bridge = DdsRobotInterface(robot, domain_id=args.domain_id, loopback=args.loopback)
     stop = threading.Event()
     with stop_on_signals(stop):
