@@ -252,3 +252,45 @@ def test_the_simulator_in_real_time_stops_without_commands_and_the_watchdog_catc
 
     u = read_trial_log(tmp_path / "sim.parquet").group("u")
     assert np.all(u[-1] == 0.0)
+
+
+@pytest.mark.slow
+def test_sigint_ends_proact_robot_run_with_zero_and_a_log(workspace, tmp_path):
+    """`proact robot run` in a child process, the simulator (lockstep) here: SIGINT → the loop
+    ends, zero commands reach the robot, the trial log (study format) is written."""
+    import signal
+
+    from proact.sim.trial_log import read_trial_log
+
+    data = _robot_data()
+    robot_path, layout_path, log_path = tmp_path / "robot.yaml", tmp_path / "layout.yaml", tmp_path / "run.parquet"
+    robot_path.write_text(yaml.safe_dump(data))
+    layout_path.write_text(yaml.safe_dump(SHORT))
+    robot = parse_robot_file(data, str(robot_path))
+    episode = build_episode(robot, workspace, "robot_ahead", "container", 7, 20.0)
+    server = SimServer(robot, episode, lockstep=True, loopback=True, lockstep_timeout_s=30.0)
+    th, out, stop = _serve_in_thread(server)
+    cmd = [sys.executable, "-c", "import sys; from proact.cli import main; sys.exit(main())", "robot", "run",
+           "--robot", str(robot_path), "--layout", str(layout_path), "--loopback", "--lockstep",
+           "--controller", "Compliance-only", "--duration", "20", "--log", str(log_path), "--json", "--wait", "30"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        end = time.monotonic() + 60
+        while server.stats.commands < 200 and time.monotonic() < end and proc.poll() is None:
+            time.sleep(0.05)
+        assert server.stats.commands >= 200, proc.stderr.read() if proc.poll() is not None else "no commands"
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        stop.set()
+        th.join(10)
+    assert proc.returncode == 3, stderr[-2000:]  # not a scored trial
+    summary = json.loads(stdout)
+    assert summary["termination"] == "interrupted" and summary["zero_commands_sent"] >= 1
+    assert np.all(episode.log().group("u")[-1] == 0.0)  # the robot was commanded zero last
+    log = read_trial_log(log_path)
+    assert log.meta["termination"] == "interrupted" and log.meta["controller"] == "Compliance-only"
+    assert log.meta["bridge"]["lockstep"] is True and len(log) > 10
+    np.testing.assert_allclose(log.t[-1], summary["duration_s"], atol=1e-3)

@@ -25,7 +25,8 @@ from cyclonedds.topic import Topic
 from proact.ros2 import msgs
 from proact.ros2.robot_file import TopicSpec
 
-__all__ = ["COMMAND_MAX_BLOCKING_S", "LOOPBACK_CONFIG", "MSG_CLASSES", "make_reader", "make_writer", "participant", "topic_qos"]
+__all__ = ["COMMAND_MAX_BLOCKING_S", "LOOPBACK_CONFIG", "MSG_CLASSES", "describe", "make_reader", "make_writer",
+           "participant", "topic_qos"]
 
 #: The message class of each topic role (`proact.ros2.robot_file.TOPIC_TYPES` names them).
 MSG_CLASSES = {

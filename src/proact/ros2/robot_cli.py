@@ -171,6 +171,9 @@ def _run_robot(args: argparse.Namespace) -> int:
                                      wait_timeout_s=args.wait, stop=stop, trigger=args.trigger)
         finally:
             bridge.close()
+            close = getattr(controller.source, "close", None)  # an AsyncSource's worker thread
+            if callable(close):
+                close()
     summary = {"termination": result.termination, "reason": result.reason,
                "completion_time_s": result.completion_time_s, "duration_s": round(result.duration_s, 3),
                **result.timing(), "zero_commands_sent": result.zero_sent, "events": result.events}
