@@ -54,6 +54,7 @@ from proact.io_atomic import atomic_path, write_text
 from proact.sim.collisions import BODIES
 from proact.study.calibration import CALIBRATION_CONTROLLERS, calibration_display
 from proact.study.metrics import METRIC_NAMES
+from proact.study.first_motion import first_motion_section
 from proact.study.table import (
     CONTROLLERS,
     METRIC_COLUMNS,
@@ -512,6 +513,7 @@ def write_report(
     else:
         parts += ["Not available: no Compliance-only or MPC trials.", ""]
     parts += _attribution_section(df, controllers)
+    parts += first_motion_section(df)
     parts += _start_shift_section(df)
     parts += ["## Failed trials", ""]
     if n_ok == len(df):
