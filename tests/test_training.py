@@ -198,6 +198,23 @@ def test_bench_train_reports_samples_per_second(capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["parameters"] == 2_147_590 and out["batch_size"] == 4
     assert out["samples_per_s"] > 0
+    assert out["settings"]["fused_optimizer"] is True and out["settings"]["torch_threads"] == 1
+
+
+def test_bench_train_compare_runs_baseline_and_chosen_in_alternating_rounds(capsys):
+    from proact.bench import train as bench_train
+
+    parser = argparse.ArgumentParser()
+    bench_train.add_arguments(parser)
+    args = parser.parse_args(["--compare", "--rounds", "2", "--batch-size", "2", "--steps", "1", "--warmup", "1",
+                              "--threads", "1", "--history", "4", "--horizon", "2", "--path-points", "3", "--json"])
+    assert bench_train.run(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    base, chosen = out["baseline"], out["chosen"]
+    assert base["settings"]["fused_optimizer"] is False and base["settings"]["allocator_tuned"] is False
+    assert chosen["settings"]["fused_optimizer"] is True and chosen["settings"]["torch_threads"] == 1
+    assert len(base["per_round_samples_per_s"]) == len(chosen["per_round_samples_per_s"]) == 2
+    assert out["speedup"] == pytest.approx(chosen["samples_per_s"] / base["samples_per_s"], rel=0.02)
 
 
 # ---------------------------------------------------------------------- `proact train` on a dataset

@@ -17,14 +17,24 @@ A run directory ``out_dir`` holds
 Every file is replaced atomically at the end of an epoch, so an interrupted run resumes from its
 last finished epoch by rerunning the same call; a rerun whose configuration or data fingerprint
 differs is refused with a message naming what changed.
+
+Speed (docs/model.md, "Training speed"): the execution settings of `TrainConfig` (threads,
+`torch.compile`, fused AdamW, the allocator tuning of `configure_cpu_runtime`) change how fast a
+step runs, not what it computes; ``precision="bf16"`` (autocast) changes the arithmetic and is
+part of a run's identity. A ``deadline`` makes `train` stop cleanly between epochs when the next
+one would not fit (`proact.learning.budget` plans epochs and stride for a time budget).
 """
 
 from __future__ import annotations
 
 import csv
+import ctypes
 import io
+import logging
 import math
+import platform
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -44,7 +54,12 @@ TENSORBOARD_DIR = "tb"
 RESUME_FORMAT = 1
 METRICS_COLUMNS = ("epoch", "train_loss", "val_loss", "val_mae_linear", "val_mae_angular", "lr", "seconds", "is_best")
 # TrainConfig fields that change how fast a run goes, not what it computes: allowed to differ on resume.
-_EXECUTION_FIELDS = ("device", "num_threads")
+# (fused AdamW and torch.compile round differently and compile draws other dropout masks: a run
+# switched between them mid-way continues validly, not bit for bit.)
+_EXECUTION_FIELDS = ("device", "num_threads", "compile", "fused_optimizer", "tune_allocator")
+PRECISIONS = ("fp32", "bf16")
+
+log = logging.getLogger(__name__)
 
 
 class Windows(Protocol):
@@ -66,6 +81,10 @@ class TrainConfig:
     seed: int = 0
     device: str = "cpu"
     num_threads: int | None = None  # torch CPU threads; None leaves torch's default
+    compile: bool = False  # torch.compile (inductor) the training forward/backward
+    fused_optimizer: bool = True  # AdamW(fused=True): one kernel for all parameters, same update
+    tune_allocator: bool = True  # glibc malloc keeps freed blocks (configure_cpu_runtime)
+    precision: str = "fp32"  # "bf16": forward under CPU/CUDA bf16 autocast (changes the arithmetic)
     lr_schedule: str = "cosine"  # "cosine" | "constant"
     min_lr_ratio: float = 0.01  # cosine floor as a fraction of lr
     grad_clip_norm: float | None = 1.0
@@ -92,6 +111,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.num_threads must be positive or None, got {self.num_threads!r}")
         if not (self.device == "cpu" or self.device.startswith("cuda")):
             raise ValueError(f"TrainConfig.device must be 'cpu' or 'cuda[:N]', got {self.device!r}")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"TrainConfig.precision must be one of {PRECISIONS}, got {self.precision!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -105,6 +126,7 @@ class TrainResult:
     last_epoch: int  # last finished epoch (== epochs when complete)
     resumed_from: int | None  # finished epoch this call resumed after, None for a fresh run
     metrics: list[dict[str, float]] = field(default_factory=list)
+    stopped_at_deadline: bool = False  # stopped before `epochs` because the deadline came
 
 
 def resolve_device(device: str) -> torch.device:
@@ -122,26 +144,78 @@ def lr_at(step: int, total_steps: int, cfg: TrainConfig) -> float:
 
 
 def make_optimizer(model: nn.Module, cfg: TrainConfig) -> torch.optim.AdamW:
-    return torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    """AdamW; ``fused_optimizer`` runs the same update as one fused kernel (differs in rounding only)."""
+    return torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay,
+                             fused=True if cfg.fused_optimizer else None)
 
 
-def train_step(
-    model: nn.Module,
-    optimizer: torch.optim.Optimizer,
-    loss_fn: nn.Module,
-    state: torch.Tensor,
-    path: torch.Tensor,
-    target: torch.Tensor,
-    grad_clip_norm: float | None,
-) -> torch.Tensor:
-    """One AdamW step on a normalised batch; returns the (detached) batch loss."""
-    optimizer.zero_grad(set_to_none=True)
-    loss = loss_fn(model(state, path), target)
-    loss.backward()
-    if grad_clip_norm is not None:
-        nn.utils.clip_grad_norm_(model.parameters(), grad_clip_norm)
-    optimizer.step()
-    return loss.detach()
+# glibc mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_GLIBC_MMAP_THRESHOLD_MAX = 32 * 1024 * 1024  # the largest value glibc accepts on 64-bit
+
+
+def tune_glibc_allocator() -> bool:
+    """Let glibc malloc reuse freed activation buffers instead of returning them to the kernel.
+
+    Each training step allocates and frees tens of MB-sized activation tensors. By default glibc
+    serves blocks above its mmap threshold with fresh ``mmap`` pages and trims freed heap memory,
+    so every step pays page faults that zero-fill those pages again (measured: ~0.1 s of system
+    time per step of the paper-size model at batch 64). Raising the mmap threshold to its maximum
+    (32 MiB) and disabling trimming keeps the memory in the process. Process-wide, irreversible,
+    harmless for a training process (its peak memory stays allocated). Returns False (and changes
+    nothing) where the C library is not glibc.
+    """
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        return False
+    try:
+        libc = ctypes.CDLL(None)
+        ok = libc.mallopt(_M_MMAP_THRESHOLD, _GLIBC_MMAP_THRESHOLD_MAX) == 1
+        ok = libc.mallopt(_M_TRIM_THRESHOLD, 2**31 - 1) == 1 and ok
+    except (OSError, AttributeError):
+        return False
+    return ok
+
+
+def configure_cpu_runtime(cfg: TrainConfig) -> dict[str, Any]:
+    """Apply the process-wide execution settings of `cfg`; returns what is in effect."""
+    if cfg.num_threads is not None:
+        torch.set_num_threads(cfg.num_threads)
+    allocator = tune_glibc_allocator() if cfg.tune_allocator else False
+    return {"torch_threads": torch.get_num_threads(), "allocator_tuned": allocator,
+            "compile": cfg.compile, "fused_optimizer": cfg.fused_optimizer, "precision": cfg.precision}
+
+
+StepFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+def make_step_fn(model: nn.Module, optimizer: torch.optim.Optimizer, loss_fn: nn.Module,
+                 cfg: TrainConfig) -> StepFn:
+    """``step(state, path, target) -> detached loss`` with `cfg`'s compile and precision settings.
+
+    With ``compile`` the model's forward (and, through AOTAutograd, its backward) is compiled by
+    inductor on the first call; the parameters stay `model`'s. With ``precision="bf16"`` the
+    forward runs under bf16 autocast and the loss is taken in float32.
+    """
+    forward: nn.Module = torch.compile(model) if cfg.compile else model  # type: ignore[assignment]
+    device_type = next(model.parameters()).device.type
+    bf16 = cfg.precision == "bf16"
+    clip = cfg.grad_clip_norm
+
+    def step(state: torch.Tensor, path: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        optimizer.zero_grad(set_to_none=True)
+        if bf16:
+            with torch.autocast(device_type, dtype=torch.bfloat16):
+                pred = forward(state, path)
+            loss = loss_fn(pred.float(), target)
+        else:
+            loss = loss_fn(forward(state, path), target)
+        loss.backward()
+        if clip is not None:
+            nn.utils.clip_grad_norm_(model.parameters(), clip)
+        optimizer.step()
+        return loss.detach()
+
+    return step
 
 
 def _check_windows(name: str, w: Windows, cfg: ModelConfig) -> None:
@@ -252,6 +326,8 @@ def _load_resume(path: Path, signature: dict[str, Any]) -> dict[str, Any]:
         raise ValueError(f"cannot read resume state {path}: {exc}") from exc
     if not isinstance(state, dict) or state.get("resume_format") != RESUME_FORMAT:
         raise ValueError(f"{path} is not a PROACT resume state of format {RESUME_FORMAT}")
+    # runs saved before `precision` existed were float32 runs
+    state["signature"].get("train", {}).setdefault("precision", "fp32")
     diff = _signature_diff(state["signature"], signature)
     if diff:
         raise ValueError(
@@ -273,6 +349,7 @@ def train(
     window_cfg: dict[str, Any] | None = None,
     tensorboard: bool = True,
     extra_config: dict[str, Any] | None = None,
+    deadline: float | None = None,
 ) -> TrainResult:
     """Train `TwistTransformer(model_cfg)` on `windows_train`, select by loss on `windows_val`.
 
@@ -282,6 +359,12 @@ def train(
     `extra_config` (JSON-serialisable provenance, e.g. the dataset and the pairs of each split).
     With `resume`, an existing ``last.pt`` in `out_dir` continues that run; without, the run
     starts over and overwrites it.
+
+    `deadline` (a `time.monotonic()` value): after each epoch, stop if the next epoch (estimated
+    as the slowest epoch of this call) would end after it; during an epoch, abandon the epoch
+    once the deadline has passed, unless no epoch of the run has finished yet (a run always
+    leaves a checkpoint). Either way the files are those of the last finished epoch, so
+    rerunning with a later deadline resumes.
     """
     from tqdm.auto import tqdm
 
@@ -289,8 +372,7 @@ def train(
     _check_windows("training", windows_train, model_cfg)
     _check_windows("validation", windows_val, model_cfg)
     device = resolve_device(train_cfg.device)
-    if train_cfg.num_threads is not None:
-        torch.set_num_threads(train_cfg.num_threads)
+    configure_cpu_runtime(train_cfg)
 
     norm = Normalization.from_windows(windows_train.state, windows_train.path, windows_train.future,
                                       std_floor=train_cfg.std_floor)
@@ -301,6 +383,7 @@ def train(
     model = TwistTransformer(model_cfg).to(device)
     optimizer = make_optimizer(model, train_cfg)
     loss_fn = nn.SmoothL1Loss(beta=train_cfg.huber_beta)
+    step_fn = make_step_fn(model, optimizer, loss_fn, train_cfg)
     signature = _signature(model_cfg, train_cfg, data_fingerprint)
 
     start_epoch, best_val, best_epoch = 0, math.inf, 0
@@ -336,25 +419,41 @@ def train(
         writer = SummaryWriter(str(out_dir / TENSORBOARD_DIR), purge_step=start_epoch + 1)
     bar = tqdm(total=total_steps, initial=start_epoch * steps_per_epoch, disable=not progress,
                unit="step", desc="train", dynamic_ncols=True)
+    stopped = False
+    # epoch-time estimate for the deadline: this call's slowest epoch, at first the last recorded one
+    slowest_epoch_s = float(rows[-1]["seconds"]) if rows else 0.0
     try:
         model.train()
         for epoch in range(start_epoch + 1, train_cfg.epochs + 1):
+            if deadline is not None and rows and time.monotonic() + slowest_epoch_s > deadline:
+                log.info("deadline: stopping after epoch %d of %d (an epoch takes ~%.0f s)",
+                         epoch - 1, train_cfg.epochs, slowest_epoch_s)
+                stopped = True
+                break
             t0 = time.perf_counter()
             # Shuffling from (seed, epoch) alone makes a resumed epoch see the same order.
             gen = torch.Generator().manual_seed(train_cfg.seed * 1_000_003 + epoch)
             order = torch.randperm(data_train.n, generator=gen).to(device)
             loss_sum = torch.zeros((), dtype=torch.float64, device=device)
             lr = train_cfg.lr
+            abandoned = False
             for b in range(steps_per_epoch):
                 step = (epoch - 1) * steps_per_epoch + b
                 lr = lr_at(step, total_steps, train_cfg)
                 for group in optimizer.param_groups:
                     group["lr"] = lr
                 idx = order[b * train_cfg.batch_size:(b + 1) * train_cfg.batch_size]
-                loss = train_step(model, optimizer, loss_fn, data_train.state[idx], data_train.path[idx],
-                                  data_train.target[idx], train_cfg.grad_clip_norm)
+                loss = step_fn(data_train.state[idx], data_train.path[idx], data_train.target[idx])
                 loss_sum += loss.double() * idx.numel()
                 bar.update(1)
+                if deadline is not None and rows and b < steps_per_epoch - 1 and time.monotonic() > deadline:
+                    abandoned = True
+                    break
+            if abandoned:  # the files stay those of the last finished epoch
+                log.info("deadline passed during epoch %d: it is dropped, the run stays at epoch %d",
+                         epoch, epoch - 1)
+                stopped = True
+                break
             train_loss = float(loss_sum) / data_train.n
             val_loss, mae_lin, mae_ang = _validate(model, data_val, loss_fn, norm, max(train_cfg.batch_size, 1024))
             if not math.isfinite(train_loss) or not math.isfinite(val_loss):
@@ -379,10 +478,11 @@ def train(
                             "rng": _rng_state(), "best_val_loss": best_val, "best_epoch": best_epoch,
                             "metrics": rows}, tmp)
             bar.set_postfix(epoch=epoch, train=f"{train_loss:.4f}", val=f"{val_loss:.4f}")
+            slowest_epoch_s = max(slowest_epoch_s, time.perf_counter() - t0)
     finally:
         bar.close()
         if writer is not None:
             writer.close()
     return TrainResult(out_dir=out_dir, best_epoch=best_epoch, best_val_loss=best_val,
                        last_epoch=int(rows[-1]["epoch"]) if rows else 0,
-                       resumed_from=resumed_from, metrics=rows)
+                       resumed_from=resumed_from, metrics=rows, stopped_at_deadline=stopped)
