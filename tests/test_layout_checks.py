@@ -30,6 +30,10 @@ BASELINE = Path(__file__).parent / "data" / "start_placements_before.json"
 def test_the_shipped_layouts_start_states_are_unchanged() -> None:
     rows = json.loads(BASELINE.read_text())["placements"]
     assert len(rows) == 72 and {r["layout"] for r in rows} >= {"evaluation", "evaluation_doorway"}
+    # the study's layouts; the training layouts' starts and goals moved on 2026-12-18 (1.6 m from
+    # the walls, for the dyads' rest padding and reversed travel; docs/workspaces.md)
+    rows = [r for r in rows if r["layout"].startswith("evaluation")]
+    assert len(rows) == 24
     for r in rows:
         person = PersonParams(arm_reach=r["arm_reach"], body_radius=r["body_radius"])
         ep = Episode(builtin_workspace(r["layout"]), person, r["configuration"], r["object"], seed=0, max_time_s=1.0)
