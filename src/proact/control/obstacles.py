@@ -170,6 +170,7 @@ class WallObstacles:
         self._proximity = PolygonSegmentProximity(self.footprint, self.walls_world)
         # every footprint point lies within this radius of the base origin
         self._radius = float(np.max(np.hypot(self.footprint.vertices[:, 0], self.footprint.vertices[:, 1])))
+        self._vertex_points: list[tuple[float, float]] = [tuple(v) for v in self.footprint.vertices.tolist()]
         self._candidates_at: tuple[float, float] | None = None
         self._candidate_rows: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
         self._candidate_walls: NDArray[np.float64] = self.walls_world
@@ -210,29 +211,43 @@ class WallObstacles:
         proximity = self._candidates
         if proximity is None:
             return ObstacleHalfPlanes.empty(with_points)
-        if with_points:
-            return self._rotation_aware(proximity, x, y, yaw)
-        solved = proximity._solve(x, y, yaw, False)
-        g, distance, overlap = solved[0], solved[1], solved[2]
-        # a few candidate walls: plain Python is cheaper than numpy calls for the bookkeeping
+        candidates = proximity._candidates(x, y, yaw)
+        abs_rows = candidates[5].tolist()
+        side_rows = candidates[1].imag.tolist()
+        # walls and pose are finite, so the candidates are unless something overflowed: then a NaN
+        # row, which the QP reports (a zero command), instead of NaN rules in the selection below
+        if not math.isfinite(sum(map(sum, abs_rows)) + sum(map(sum, side_rows))):
+            return ObstacleHalfPlanes._trusted(np.full((1, 2), np.nan), np.full(1, np.nan),
+                                               np.full((1, 2), np.nan) if with_points else None)
+        # a few candidate walls of 3M candidates each: the selection is plain Python, which at
+        # this size is cheaper than numpy's per-call cost (the numbers are the candidates' own:
+        # comparisons, Python's abs as before, real divisions and complex sums, so bit for bit
+        # what the whole-array selection gave)
+        m = proximity._m
         near_distance = self.near_distance
-        near: list[int] = []
-        clearances: list[float] = []
-        normals: list[tuple[float, float]] = []
-        touching: list[int] = []
-        for i, (d, o, gi) in enumerate(zip(distance.tolist(), overlap.tolist(), g.tolist())):
-            h = 0.0 if o else d
-            if h > near_distance:
+        g_all = candidates[4]
+        near: list[int] = []  # candidate rows of the walls with rows, in order
+        clearances: list[float] = []  # per wall: h = 0 if overlapping, else the least |g|
+        for r, (a, side) in enumerate(zip(abs_rows, side_rows)):
+            distance = min(a)
+            if distance > near_distance and not _overlaps(side, m):
                 continue
-            if h <= DIRECTION_EPS:  # the closest points coincide: no direction from them
-                touching.append(len(near))
-                normals.append((0.0, 0.0))
-            else:
-                normals.append((gi.real / h, gi.imag / h))
-            near.append(i)
-            clearances.append(h)
+            near.append(r)
+            clearances.append(0.0 if _overlaps(side, m) else distance)
         if not near:
             return ObstacleHalfPlanes.empty(with_points)
+        if with_points:
+            return self._rotation_aware(proximity, candidates, abs_rows, side_rows, near, clearances, x, y, yaw)
+        normals: list[tuple[float, float]] = []
+        touching: list[int] = []
+        for k, (r, h) in enumerate(zip(near, clearances)):
+            if h <= DIRECTION_EPS:  # the closest points coincide: no direction from them
+                touching.append(k)
+                normals.append((0.0, 0.0))
+            else:
+                a = abs_rows[r]
+                g = g_all[r, a.index(h)].item()  # the first closest candidate (numpy's argmin)
+                normals.append((g.real / h, g.imag / h))
         normals_base = np.array(normals)
         if touching:
             normals_base[touching] = self._escape_directions([near[k] for k in touching], x, y, yaw)
@@ -248,24 +263,63 @@ class WallObstacles:
         start, end = (walls[:, 0] - position) @ to_base, (walls[:, 1] - position) @ to_base
         return self.footprint.escape_directions(start, end)
 
-    def _rotation_aware(self, proximity: PolygonSegmentProximity, x: float, y: float,
-                        yaw: float) -> ObstacleHalfPlanes:
-        """`_halfplanes` with points (the rotation-aware rows, `_all_pairs`): the near walls from
-        whole arrays, an escape direction and a closest point only for those that touch."""
-        g, distance, overlap, g_vertex, g_end, p_end, candidates = proximity._solve(x, y, yaw, False, True)
-        h = distance.copy()
-        h[overlap] = 0.0
-        near = np.flatnonzero(~(h > self.near_distance))  # (a NaN one is kept, as in `_halfplanes`)
-        if near.size == 0:
-            return ObstacleHalfPlanes.empty(with_points=True)
-        h = h.take(near)
-        touching = np.flatnonzero(h <= DIRECTION_EPS)  # (every overlapping wall among them)
-        escape = points = None
-        if touching.size:
-            rows = near.take(touching)
-            escape = self._escape_directions(rows, x, y, yaw)
-            points = proximity._on_polygon(candidates, g, overlap, rows)
-        return self._all_pairs((g_vertex, g_end, p_end), near, h, touching, escape, points)
+    def _rotation_aware(self, proximity: PolygonSegmentProximity, candidates: tuple[NDArray, ...],
+                        abs_rows: list[list[float]], side_rows: list[list[float]], near: list[int],
+                        clearances: list[float], x: float, y: float, yaw: float) -> ObstacleHalfPlanes:
+        """Rotation-aware rows for every pair that can become a near wall's closest pair.
+
+        One row at the closest point does not bound a turn: with an edge nearly parallel to a wall
+        both its corners are (almost) closest, and turning about one swings the other in. So each
+        near wall (candidate rows `near`, clearances `clearances`) gets a row for every footprint
+        vertex (against its closest point on the wall) and for each wall end's closest footprint
+        point (the best of its edge candidates), each within the near distance: the wall's
+        distance is the least of these pairs', so bounding every pair's approach bounds the
+        distance's. The rows go wall by wall, pair by pair (vertices, then the wall's ends); |g| is
+        Python's abs and the normal g/|g| a real division. A touching or overlapping wall keeps a
+        single escape row (the minimum-translation direction, its clearance, the footprint's first
+        point inside the wall, `PolygonSegmentProximity._on_polygon`) in its first pair's place.
+        """
+        ends, _, t, direction, g_all, abs_all = candidates
+        m = proximity._m
+        near_distance, margin = self.near_distance, self.margin
+        vertices = self._vertex_points
+        normals: list[tuple[float, float]] = []
+        h_rows: list[float] = []
+        points: list[tuple[float, float]] = []
+        touching: list[int] = []  # into `near`
+        escape_at: list[int] = []  # their rows' places
+        for k, (r, h) in enumerate(zip(near, clearances)):
+            if h <= DIRECTION_EPS:
+                touching.append(k)
+                escape_at.append(len(h_rows))
+                normals.append((0.0, 0.0))
+                h_rows.append(h)
+                points.append((0.0, 0.0))
+                continue
+            a = abs_rows[r]
+            g = g_all[r].tolist()
+            best_start = a.index(min(a[:m]), 0, m)  # the first closest edge, as numpy's argmin
+            best_end = a.index(min(a[m: 2 * m]), m, 2 * m)
+            e_start, e_end = ends[r, 0].item(), ends[r, m].item()
+            p_start, p_end = e_start + g[best_start], e_end + g[best_end]
+            pairs = zip(g[2 * m:] + [g[best_start], g[best_end]],
+                        vertices + [(p_start.real, p_start.imag), (p_end.real, p_end.imag)])
+            for gj, p in pairs:
+                d = abs(gj)
+                if DIRECTION_EPS < d <= near_distance:
+                    normals.append((gj.real / d, gj.imag / d))
+                    h_rows.append(d)
+                    points.append(p)
+        normals_base, points_base = np.array(normals).reshape(-1, 2), np.array(points).reshape(-1, 2)
+        if touching:
+            rows = np.array([near[k] for k in touching], dtype=np.intp)
+            flat = abs_all.argmin(axis=1) + proximity._flat_offsets
+            g = g_all.take(flat)
+            overlap = np.zeros(g.shape[0], dtype=bool)  # (only touching walls can overlap)
+            overlap[[r for r in rows.tolist() if _overlaps(side_rows[r], m)]] = True
+            normals_base[escape_at] = self._escape_directions(rows, x, y, yaw)
+            points_base[escape_at] = proximity._on_polygon((ends, t, flat, direction), g, overlap, rows)
+        return ObstacleHalfPlanes._trusted(normals_base, self._reduced(h_rows), points_base)
 
     def _reduced(self, clearances: list[float] | NDArray[np.float64]) -> NDArray[np.float64]:
         """Clearances less the safety margin, never below 0 (zero stays feasible)."""
@@ -274,38 +328,20 @@ class WallObstacles:
             np.maximum(h - self.margin, 0.0, out=h)
         return h
 
-    def _all_pairs(self, pairs: tuple[NDArray, ...], near: NDArray[np.intp], h: NDArray[np.float64],
-                   touching: NDArray[np.intp], escape: NDArray[np.float64] | None,
-                   points: NDArray[np.float64] | None) -> ObstacleHalfPlanes:
-        """Rotation-aware rows for every pair that can become a wall's closest pair.
 
-        One row at the closest point does not bound a turn: with an edge nearly parallel to a wall
-        both its corners are (almost) closest, and turning about one swings the other in. So each
-        near wall gets a row for every footprint vertex and for each wall end's closest footprint
-        point within the near distance (the wall's distance is the least of these pairs',
-        `PolygonSegmentProximity._solve_pairs`: `pairs` = its g_vertex, g_end, p_end); a touching or
-        overlapping wall (`touching`, into `near`) keeps its single escape row (normal `escape`, the
-        closest point `points`). The rows wall by wall (in `near`'s order), pair by pair (vertices,
-        then the wall's ends), selected from whole arrays; |g| is Python's abs and the normal g/|g| a
-        real division, as for one pair at a time.
-        """
-        g_vertex, g_end, p_end = pairs
-        g = np.concatenate((g_vertex.take(near, axis=0), g_end.take(near, axis=0)), axis=1)  # (k, M + 2)
-        k, n_pairs = g.shape
-        d = np.array([abs(v) for v in g.ravel().tolist()]).reshape(k, n_pairs)
-        normals = np.divide(g.view(np.float64).reshape(k, n_pairs, 2), d[:, :, None],
-                            out=np.zeros((k, n_pairs, 2)), where=d[:, :, None] > 0.0)
-        points_base = np.empty((k, n_pairs, 2))
-        points_base[:, : n_pairs - 2] = self.footprint.vertices
-        points_base[:, n_pairs - 2:] = p_end.take(near, axis=0).view(np.float64).reshape(k, 2, 2)
-        keep = (d > DIRECTION_EPS) & (d <= self.near_distance)
-        if touching.size:  # the one escape row, in its wall's first pair's place
-            keep[touching] = False
-            keep[touching, 0] = True
-            normals[touching, 0] = escape
-            d[touching, 0] = h.take(touching)
-            points_base[touching, 0] = points
-        return ObstacleHalfPlanes._trusted(normals[keep], self._reduced(d[keep]), points_base[keep])
+def _overlaps(side: list[float], m: int) -> bool:
+    """Whether a segment touches or enters the polygon, from its candidates' sides (Im z,
+    `PolygonSegmentProximity._candidates`; finite): no separating axis, neither an edge with both
+    of the segment's end points strictly outside it nor the segment's line with all vertices
+    strictly on one side (`PolygonSegmentProximity._solve`'s test, one segment)."""
+    for start_side, end_side in zip(side[:m], side[m: 2 * m]):
+        if start_side < 0.0 and end_side < 0.0:
+            return False
+    first = side[2 * m]
+    for vertex_side in side[2 * m:]:
+        if not vertex_side * first > 0.0:
+            return True
+    return False
 
 
 def obstacle_halfplanes(walls_world: ArrayLike, footprint_base: ArrayLike, base_pose: ArrayLike,

@@ -297,6 +297,28 @@ class PolygonSegmentProximity:
         sub._set_rows(len(rows))
         return sub
 
+    def _candidates(self, x: float, y: float, yaw: float) -> tuple[NDArray, ...]:
+        r"""All :math:`3M` candidate pairs of every segment (class docstring) with the polygon at
+        (x, y, yaw): ``ends`` (N, 3M) complex, each candidate's segment point (its start or end)
+        in the polygon frame; ``z`` (N, 3M) complex, Re the candidate's projection parameter and
+        Im its side (times a positive factor); ``t`` (N, 3M), the parameter clipped to [0, 1];
+        ``direction`` (N, 3M) complex, δ in the polygon frame; ``g_all`` (N, 3M) complex, polygon
+        point minus segment point; ``abs_all`` (N, 3M), their lengths (numpy's). Every per-tick
+        number of the walls' rows comes from these operations (`_solve`, and
+        `proact.control.obstacles.WallObstacles`, which selects from them in plain Python)."""
+        rot_inv = complex(math.cos(yaw), -math.sin(yaw))
+        ends = self._points_world - complex(x, y)
+        ends *= rot_inv  # segment points in the polygon frame
+        w = self._poly_points - ends
+        # the segment direction turns into the polygon frame, the edges do not
+        rot = np.array(self._ones_edges + [rot_inv] * self._m)
+        z = w * (self._dual_world * rot.conj())  # Re: projection parameter, Im: side (times |δ|⁻²)
+        t = np.maximum(z.real, 0.0)
+        np.minimum(t, 1.0, out=t)
+        direction = self._dir_world * rot
+        g_all = w - t * direction
+        return ends, z, t, direction, g_all, np.abs(g_all)
+
     def _solve(self, x: float, y: float, yaw: float, with_points: bool, with_pairs: bool = False
                ) -> tuple[NDArray, ...]:
         """The closest candidate of every segment: ``g`` (N,) complex polygon point minus segment
@@ -306,18 +328,7 @@ class PolygonSegmentProximity:
         ``p_end``, from the same candidates (with `with_pairs` alone, and what `_on_polygon` needs to
         give the points of some segments later)."""
         m = self._m
-        rot_inv = complex(math.cos(yaw), -math.sin(yaw))
-        ends = self._points_world - complex(x, y)
-        ends *= rot_inv  # segment points in the polygon frame
-        w = self._poly_points - ends
-        # the segment direction turns into the polygon frame, the edges do not
-        rot = np.array(self._ones_edges + [rot_inv] * m)
-        z = w * (self._dual_world * rot.conj())  # Re: projection parameter, Im: side (times |δ|⁻²)
-        t = np.maximum(z.real, 0.0)
-        np.minimum(t, 1.0, out=t)
-        direction = self._dir_world * rot
-        g_all = w - t * direction
-        abs_all = np.abs(g_all)
+        ends, z, t, direction, g_all, abs_all = self._candidates(x, y, yaw)
         flat = abs_all.argmin(axis=1) + self._flat_offsets
         g = g_all.take(flat)
         distance = abs_all.take(flat)
