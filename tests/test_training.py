@@ -180,6 +180,37 @@ def test_bad_windows_and_settings_are_refused(tmp_path):
             train(good, good, SMALL, TrainConfig(epochs=1, device="cuda"), tmp_path, "x", progress=False)
 
 
+def test_training_fast_path_is_the_encoder_layers_function():
+    from proact.learning.model import TwistTransformer, _dropout, _encode_queries
+
+    torch.manual_seed(0)
+    cfg = ModelConfig(history=7, horizon=3, path_points=5, d_model=32, n_heads=4, n_layers=2, d_ff=48, dropout=0.0)
+    model = TwistTransformer(cfg).double().train()  # float64: differences are then the function's, not rounding
+    state, path = torch.randn(5, 7, 13, dtype=torch.float64), torch.randn(5, 5, 2, dtype=torch.float64)
+
+    def reference(m):  # nn.TransformerEncoderLayer's own forward (its training path)
+        b = state.shape[0]
+        x = torch.cat((m.state_proj(state) + m.pos_history, m.path_proj(path) + m.pos_path,
+                       (m.query_tokens + m.pos_query).unsqueeze(0).expand(b, -1, -1)), dim=1)
+        x = m.layers[0](x)
+        return m.head(_encode_queries(m.layers[1], x, cfg.horizon))
+
+    fast, ref = model(state, path), reference(model)
+    torch.testing.assert_close(fast, ref, rtol=1e-10, atol=1e-12)
+    g_fast = torch.autograd.grad(fast.square().sum(), list(model.parameters()))
+    g_ref = torch.autograd.grad(ref.square().sum(), list(model.parameters()))
+    for a, b in zip(g_fast, g_ref, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-12)
+    # dropout: keep rate 1 - p, kept values scaled by 1 / (1 - p), reproducible from the seed
+    x = torch.ones(200_000)
+    torch.manual_seed(3)
+    y = _dropout(x, 0.1)
+    assert torch.unique(y).tolist() == [0.0, pytest.approx(1 / 0.9)]
+    assert (y > 0).float().mean().item() == pytest.approx(0.9, abs=0.003)
+    torch.manual_seed(3)
+    assert torch.equal(_dropout(x, 0.1), y) and _dropout(x, 0.0) is x
+
+
 def test_cosine_schedule_starts_at_the_papers_rate():
     cfg = TrainConfig()
     lrs = [lr_at(s, 100, cfg) for s in range(100)]

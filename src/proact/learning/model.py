@@ -20,10 +20,12 @@ Paper values: d_model 256, 8 heads, 4 layers, 512-D feedforward.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 # Bump when a change to TwistTransformer makes older weights mean something else
@@ -102,6 +104,9 @@ class TwistTransformer(nn.Module):
             for _ in range(cfg.n_layers)
         )
         self.head = nn.Linear(d, cfg.out_dim)
+        # `_layer_train` re-implements exactly this layer kind: post-norm, batch first, ReLU.
+        assert all(not lay.norm_first and lay.self_attn.batch_first and lay.activation is F.relu
+                   for lay in self.layers)
         for p in (self.query_tokens, self.pos_history, self.pos_path, self.pos_query):
             nn.init.normal_(p, std=0.02)
 
@@ -117,6 +122,11 @@ class TwistTransformer(nn.Module):
         path_tokens = self.path_proj(path) + self.pos_path
         query = (self.query_tokens + self.pos_query).unsqueeze(0).expand(batch, -1, -1)
         x = torch.cat((history_tokens, path_tokens, query), dim=1)
+        if self.training and torch.is_grad_enabled():
+            # Training: the same layers through `_layer_train` (same function, cheaper on CPU).
+            for layer in self.layers[:-1]:
+                x = _layer_train(layer, x)
+            return self.head(_layer_train(self.layers[-1], x, cfg.horizon))
         for layer in self.layers[:-1]:
             x = layer(x)
         return self.head(_encode_queries(self.layers[-1], x, cfg.horizon))
@@ -134,6 +144,53 @@ def _encode_queries(layer: nn.TransformerEncoderLayer, x: torch.Tensor, n_query:
     h = layer.norm1(q + layer.dropout1(layer.self_attn(q, x, x, need_weights=False)[0]))
     ff = layer.linear2(layer.dropout(layer.activation(layer.linear1(h))))
     return layer.norm2(h + layer.dropout2(ff))
+
+
+def _dropout(x: torch.Tensor, p: float) -> torch.Tensor:
+    """Training dropout: keep each element with probability 1 − p, scaled by 1 / (1 − p).
+
+    The distribution of ``F.dropout`` (a uniform draw u >= p keeps, P = 1 − p), from
+    ``torch.rand_like`` instead of ``bernoulli_``, which on CPU is ~2x slower per element here;
+    the masks differ from F.dropout's for the same seed, not in distribution.
+    """
+    if p == 0.0:
+        return x
+    return x * torch.rand_like(x).ge_(p).mul_(1.0 / (1.0 - p))
+
+
+def _layer_train(layer: nn.TransformerEncoderLayer, x: torch.Tensor, n_query: int | None = None) -> torch.Tensor:
+    """Training forward of a post-norm ReLU encoder layer, ``layer(x)`` (or its last `n_query` rows).
+
+    The same function as ``nn.TransformerEncoderLayer.forward`` in training mode -- packed
+    q/k/v projection with the layer's ``in_proj`` weights, softmax(q k^T / sqrt(d_head)) with
+    dropout on the attention weights, ``out_proj``, residual + norm1, ReLU feedforward,
+    residual + norm2, the layer's dropout probabilities -- without the generic
+    ``nn.MultiheadAttention`` path, which on CPU with attention dropout falls back to SDPA's
+    math kernel and its masked-softmax checks, and with `_dropout`'s cheaper masks. Measured
+    ~20 % less CPU time per training step of the paper-size model (docs/model.md, "Training
+    speed"); `tests/test_training.py` checks it equals the module's forward (values and gradients)
+    without dropout, and `_dropout`'s keep rate and scale.
+    With `n_query`, only the last `n_query` tokens are queried (see `_encode_queries`).
+    """
+    attn = layer.self_attn
+    batch, length, d = x.shape
+    heads = attn.num_heads
+    d_head = d // heads
+    w_in, b_in = attn.in_proj_weight, attn.in_proj_bias
+    if n_query is None:
+        residual = x
+        qkv = F.linear(x, w_in, b_in).view(batch, length, 3, heads, d_head).permute(2, 0, 3, 1, 4)
+        q, k, v = qkv[0], qkv[1], qkv[2]  # (B, H, L, d_head)
+    else:
+        residual = x[:, -n_query:]
+        q = F.linear(residual, w_in[:d], b_in[:d]).view(batch, n_query, heads, d_head).transpose(1, 2)
+        kv = F.linear(x, w_in[d:], b_in[d:]).view(batch, length, 2, heads, d_head).permute(2, 0, 3, 1, 4)
+        k, v = kv[0], kv[1]
+    weights = torch.matmul(q * (1.0 / math.sqrt(d_head)), k.transpose(-2, -1)).softmax(dim=-1)
+    o = torch.matmul(_dropout(weights, attn.dropout), v).transpose(1, 2).reshape(batch, -1, d)
+    h = layer.norm1(residual + _dropout(attn.out_proj(o), layer.dropout1.p))
+    ff = layer.linear2(_dropout(layer.activation(layer.linear1(h)), layer.dropout.p))
+    return layer.norm2(h + _dropout(ff, layer.dropout2.p))
 
 
 def count_parameters(model: nn.Module) -> int:
