@@ -171,6 +171,12 @@ class WallObstacles:
         # every footprint point lies within this radius of the base origin
         self._radius = float(np.max(np.hypot(self.footprint.vertices[:, 0], self.footprint.vertices[:, 1])))
         self._vertex_points: list[tuple[float, float]] = [tuple(v) for v in self.footprint.vertices.tolist()]
+        # A wall that touches or enters the footprint at q has every vertex within the footprint's
+        # diameter of q, so a vertex-to-wall candidate at most that long: a wall whose candidates
+        # are all longer (with slack for their rounding) neither overlaps nor is near
+        v = self.footprint.vertices
+        diameter = float(np.max(np.hypot(*(v[:, None, :] - v[None, :, :]).transpose(2, 0, 1))))
+        self._cannot_overlap = max(self.near_distance, diameter + _PREFILTER_SLACK)
         self._candidates_at: tuple[float, float] | None = None
         self._candidate_rows: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
         self._candidate_walls: NDArray[np.float64] = self.walls_world
@@ -228,12 +234,16 @@ class WallObstacles:
         g_all = candidates[4]
         near: list[int] = []  # candidate rows of the walls with rows, in order
         clearances: list[float] = []  # per wall: h = 0 if overlapping, else the least |g|
+        cannot_overlap = self._cannot_overlap
         for r, (a, side) in enumerate(zip(abs_rows, side_rows)):
-            distance = min(a)
-            if distance > near_distance and not _overlaps(side, m):
+            h = min(a)
+            if h > cannot_overlap:  # (a segment that touches the footprint has a vertex pair this close)
                 continue
-            near.append(r)
-            clearances.append(0.0 if _overlaps(side, m) else distance)
+            if _overlaps(side, m):
+                h = 0.0
+            if h <= near_distance:
+                near.append(r)
+                clearances.append(h)
         if not near:
             return ObstacleHalfPlanes.empty(with_points)
         if with_points:
@@ -283,43 +293,42 @@ class WallObstacles:
         m = proximity._m
         near_distance, margin = self.near_distance, self.margin
         vertices = self._vertex_points
-        normals: list[tuple[float, float]] = []
-        h_rows: list[float] = []
-        points: list[tuple[float, float]] = []
+        # per row: normal (2), clearance less the margin (never below 0, as `_reduced`), point (2)
+        values: list[float] = []
         touching: list[int] = []  # into `near`
-        escape_at: list[int] = []  # their rows' places
+        escape_at: list[int] = []  # their rows
+        g_rows = g_all.tolist()
+        end_rows = ends[:, : 2 * m: m].tolist()  # each wall's start and end, polygon frame
         for k, (r, h) in enumerate(zip(near, clearances)):
             if h <= DIRECTION_EPS:
                 touching.append(k)
-                escape_at.append(len(h_rows))
-                normals.append((0.0, 0.0))
-                h_rows.append(h)
-                points.append((0.0, 0.0))
+                escape_at.append(len(values) // 5)
+                h_row = h - margin if margin > 0.0 else h
+                values += (0.0, 0.0, h_row if h_row > 0.0 else 0.0, 0.0, 0.0)
                 continue
-            a = abs_rows[r]
-            g = g_all[r].tolist()
-            best_start = a.index(min(a[:m]), 0, m)  # the first closest edge, as numpy's argmin
-            best_end = a.index(min(a[m: 2 * m]), m, 2 * m)
-            e_start, e_end = ends[r, 0].item(), ends[r, m].item()
-            p_start, p_end = e_start + g[best_start], e_end + g[best_end]
-            pairs = zip(g[2 * m:] + [g[best_start], g[best_end]],
+            a, g = abs_rows[r], g_rows[r]
+            a_start, a_end = a[:m], a[m: 2 * m]
+            g_start = g[a_start.index(min(a_start))]  # the first closest edge, as numpy's argmin
+            g_end = g[m + a_end.index(min(a_end))]
+            e_start, e_end = end_rows[r]
+            p_start, p_end = e_start + g_start, e_end + g_end
+            pairs = zip(g[2 * m:] + [g_start, g_end],
                         vertices + [(p_start.real, p_start.imag), (p_end.real, p_end.imag)])
-            for gj, p in pairs:
+            for gj, (px, py) in pairs:
                 d = abs(gj)
                 if DIRECTION_EPS < d <= near_distance:
-                    normals.append((gj.real / d, gj.imag / d))
-                    h_rows.append(d)
-                    points.append(p)
-        normals_base, points_base = np.array(normals).reshape(-1, 2), np.array(points).reshape(-1, 2)
+                    h_row = d - margin if margin > 0.0 else d
+                    values += (gj.real / d, gj.imag / d, h_row if h_row > 0.0 else 0.0, px, py)
+        rows = np.array(values).reshape(-1, 5)
+        normals_base, h_rows, points_base = rows[:, :2], rows[:, 2], rows[:, 3:]
         if touching:
-            rows = np.array([near[k] for k in touching], dtype=np.intp)
+            walls = np.array([near[k] for k in touching], dtype=np.intp)
             flat = abs_all.argmin(axis=1) + proximity._flat_offsets
-            g = g_all.take(flat)
-            overlap = np.zeros(g.shape[0], dtype=bool)  # (only touching walls can overlap)
-            overlap[[r for r in rows.tolist() if _overlaps(side_rows[r], m)]] = True
-            normals_base[escape_at] = self._escape_directions(rows, x, y, yaw)
-            points_base[escape_at] = proximity._on_polygon((ends, t, flat, direction), g, overlap, rows)
-        return ObstacleHalfPlanes._trusted(normals_base, self._reduced(h_rows), points_base)
+            overlap = np.zeros(flat.shape[0], dtype=bool)  # (only touching walls can overlap)
+            overlap[[r for r in walls.tolist() if _overlaps(side_rows[r], m)]] = True
+            normals_base[escape_at] = self._escape_directions(walls, x, y, yaw)
+            points_base[escape_at] = proximity._on_polygon((ends, t, flat, direction), g_all.take(flat), overlap, walls)
+        return ObstacleHalfPlanes._trusted(normals_base, h_rows, points_base)
 
     def _reduced(self, clearances: list[float] | NDArray[np.float64]) -> NDArray[np.float64]:
         """Clearances less the safety margin, never below 0 (zero stays feasible)."""
@@ -448,6 +457,8 @@ class _CapsulePairs:
         self.moved = np.empty_like(at)
         self.readonly = not radius.flags.writeable
         self.radius = radius if self.readonly else radius.copy()
+        # the radii's bytes, for `holds`' quick check (only finite radii: a NaN is equal to nothing)
+        self._radius_bytes = radius.tobytes() if bool(np.isfinite(radius).all()) else None
         self.items = items  # per pair: capsule, wall, w0, dw, conj(dw)/|dw|², w1 (plain Python numbers)
         p = len(items)
         self.capsule, self.wall = capsule, wall
@@ -470,7 +481,13 @@ class _CapsulePairs:
         """True if these pairs were looked up for capsules with these radii."""
         if radius is self.radius and self.readonly:
             return True
-        return radius.shape == self.radius.shape and bool(np.array_equal(radius, self.radius))
+        if radius.shape != self.radius.shape:
+            return False
+        # the same bytes of finite float64 radii are equal radii (cheaper than array_equal); other
+        # bytes may still be equal values (0.0 and -0.0)
+        if radius.dtype == np.float64 and radius.tobytes() == self._radius_bytes:
+            return True
+        return bool(np.array_equal(radius, self.radius))
 
 
 def _closest_candidate(a: complex, b: complex, d: complex, dual_d: complex, w0: complex, dw: complex,
