@@ -243,6 +243,7 @@ def test_bench_train_compare_runs_baseline_and_chosen_in_alternating_rounds(caps
     out = json.loads(capsys.readouterr().out)
     base, chosen = out["baseline"], out["chosen"]
     assert base["settings"]["fused_optimizer"] is False and base["settings"]["allocator_tuned"] is False
+    assert base["settings"]["fast_train_layers"] is False and chosen["settings"]["fast_train_layers"] is True
     assert chosen["settings"]["fused_optimizer"] is True and chosen["settings"]["torch_threads"] == 1
     assert len(base["per_round_samples_per_s"]) == len(chosen["per_round_samples_per_s"]) == 2
     assert out["speedup"] == pytest.approx(chosen["samples_per_s"] / base["samples_per_s"], rel=0.02)

@@ -5,9 +5,10 @@ paper-size model on synthetic windows of the paper's shapes -- the arithmetic do
 the values -- and reports samples/s after a few untimed warm-up steps. CPU here; ``--device
 cuda`` where a GPU is available.
 
-The settings are `proact train`'s (`TrainConfig`'s execution fields): fused AdamW and the glibc
-allocator tuning by default, ``--compile`` and ``--precision bf16`` on request. ``--compare``
-measures the configuration before issue 11 (eager, for-loop AdamW, default allocator) against
+The settings are `proact train`'s (`TrainConfig`'s execution fields): the training fast path of
+the encoder layers, fused AdamW and the glibc allocator tuning by default, ``--compile`` and
+``--precision bf16`` on request. ``--compare`` measures the configuration before issue 11
+(eager ``nn.TransformerEncoderLayer`` forward, for-loop AdamW, default allocator) against
 the chosen one on the same data, each in its own process (thread count and allocator are
 process-wide) and in alternating rounds, so that a shared machine's load drift hits both alike.
 """
@@ -53,8 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compile", action="store_true", help="torch.compile the step (compile time reported)")
     parser.add_argument("--precision", choices=("fp32", "bf16"), default="fp32", help="default fp32")
     parser.add_argument("--baseline", action="store_true",
-                        help="measure the configuration before issue 11 instead (eager, for-loop AdamW, "
-                             "default allocator)")
+                        help="measure the configuration before issue 11 instead (the modules' own "
+                             "forward, for-loop AdamW, default allocator)")
     parser.add_argument("--compare", action="store_true",
                         help="baseline and chosen configuration in alternating rounds, one process each")
     parser.add_argument("--rounds", type=int, default=3, help="rounds with --compare (default 3)")
@@ -68,9 +69,9 @@ def _settings(args: argparse.Namespace, baseline: bool) -> dict[str, Any]:
     """TrainConfig execution fields of the baseline (before issue 11) or the chosen configuration."""
     if baseline:
         return {"name": "baseline", "threads": args.threads, "compile": False, "fused_optimizer": False,
-                "tune_allocator": False, "precision": "fp32"}
+                "tune_allocator": False, "precision": "fp32", "fast_train_layers": False}
     return {"name": "chosen", "threads": args.threads, "compile": args.compile, "fused_optimizer": True,
-            "tune_allocator": True, "precision": args.precision}
+            "tune_allocator": True, "precision": args.precision, "fast_train_layers": True}
 
 
 class _Runner:
@@ -98,6 +99,7 @@ class _Runner:
         model_cfg = ModelConfig(history=history, horizon=horizon, path_points=path_points)
         torch.manual_seed(0)
         model = TwistTransformer(model_cfg).to(self.device).train()
+        model.fast_train = settings["fast_train_layers"]
         self.parameters = count_parameters(model)
         self.step = make_step_fn(model, make_optimizer(model, cfg), nn.SmoothL1Loss(beta=cfg.huber_beta), cfg)
         w = synthetic_windows(batch_size, history, horizon, path_points)
@@ -117,14 +119,16 @@ class _Runner:
         self.sync()
         return time.perf_counter() - t0
 
-    def timed(self, n: int) -> list[float]:
+    def timed(self, n: int) -> tuple[list[float], float]:
+        """Wall seconds of each of `n` steps, and the process CPU seconds of all of them."""
         out = []
+        c0 = time.process_time()
         for _ in range(n):
             t0 = time.perf_counter()
             self.step(*self.batch)
             self.sync()
             out.append(time.perf_counter() - t0)
-        return out
+        return out, time.process_time() - c0
 
 
 def _worker(conn: Any, settings: dict[str, Any], runner_args: tuple[Any, ...], warmup: int) -> None:
@@ -136,10 +140,13 @@ def _worker(conn: Any, settings: dict[str, Any], runner_args: tuple[Any, ...], w
     conn.close()
 
 
-def _summary(step_s: list[float], batch_size: int) -> dict[str, Any]:
+def _summary(step_s: list[float], cpu_s: float, batch_size: int) -> dict[str, Any]:
+    """samples/s (wall), step times, and CPU ms per sample: on a shared machine the CPU time of a
+    1-thread run is the steadier measure of the work a configuration does."""
     return {"samples_per_s": round(batch_size * len(step_s) / float(np.sum(step_s)), 1),
             "step_ms": {"median": round(1e3 * float(np.median(step_s)), 1),
-                        "max": round(1e3 * float(np.max(step_s)), 1)}}
+                        "max": round(1e3 * float(np.max(step_s)), 1)},
+            "cpu_ms_per_sample": round(1e3 * cpu_s / (batch_size * len(step_s)), 2)}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -156,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
         settings = _settings(args, args.baseline)
         runner = _Runner(settings, *runner_args)
         warmup_s = runner.warmup(args.warmup)
-        step_s = runner.timed(args.steps)
+        step_s, cpu_s = runner.timed(args.steps)
         result = {
             "benchmark": "training throughput (paper-size model)",
             "device": str(runner.device) if runner.device.type == "cpu" else torch.cuda.get_device_name(runner.device),
@@ -166,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
             "steps": args.steps,
             "settings": {**settings, **runner.runtime},
             "warmup_s": round(warmup_s, 1),
-            **_summary(step_s, args.batch_size),
+            **_summary(step_s, cpu_s, args.batch_size),
         }
     result["load_average_1min"] = {"before": round(load_before[0], 2), "after": round(os.getloadavg()[0], 2)}
     result["machine"] = machine_info()
@@ -188,13 +195,15 @@ def _compare(args: argparse.Namespace, runner_args: tuple[Any, ...]) -> dict[str
             info.append(parent.recv())  # one at a time: warm-up (and compile) not contending
             workers.append((parent, proc))
         steps: list[list[float]] = [[], []]
+        cpu = [0.0, 0.0]
         per_round: list[list[float]] = [[], []]
         for r in range(args.rounds):
             order = (0, 1) if r % 2 == 0 else (1, 0)  # ABBA: neither always goes first
             for i in order:
                 workers[i][0].send(args.steps)
-                got = workers[i][0].recv()
+                got, cpu_s = workers[i][0].recv()
                 steps[i] += got
+                cpu[i] += cpu_s
                 per_round[i].append(round(args.batch_size * len(got) / sum(got), 1))
     finally:
         for conn, proc in workers:
@@ -211,7 +220,7 @@ def _compare(args: argparse.Namespace, runner_args: tuple[Any, ...]) -> dict[str
     for i, settings in enumerate(configs):
         out[settings["name"]] = {
             "settings": {**settings, **info[i]["runtime"]}, "warmup_s": round(info[i]["warmup_s"], 1),
-            **_summary(steps[i], args.batch_size), "per_round_samples_per_s": per_round[i],
+            **_summary(steps[i], cpu[i], args.batch_size), "per_round_samples_per_s": per_round[i],
             "median_round_samples_per_s": statistics.median(per_round[i]),
         }
     out["speedup"] = round(out["chosen"]["samples_per_s"] / out["baseline"]["samples_per_s"], 2)

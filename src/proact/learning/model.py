@@ -104,6 +104,9 @@ class TwistTransformer(nn.Module):
             for _ in range(cfg.n_layers)
         )
         self.head = nn.Linear(d, cfg.out_dim)
+        # Training goes through `_layer_train` (same function, faster); False: the modules' own
+        # forward (what `proact bench train --compare` measures as the baseline).
+        self.fast_train = True
         # `_layer_train` re-implements exactly this layer kind: post-norm, batch first, ReLU.
         assert all(not lay.norm_first and lay.self_attn.batch_first and lay.activation is F.relu
                    for lay in self.layers)
@@ -122,7 +125,7 @@ class TwistTransformer(nn.Module):
         path_tokens = self.path_proj(path) + self.pos_path
         query = (self.query_tokens + self.pos_query).unsqueeze(0).expand(batch, -1, -1)
         x = torch.cat((history_tokens, path_tokens, query), dim=1)
-        if self.training and torch.is_grad_enabled():
+        if self.fast_train and self.training and torch.is_grad_enabled():
             # Training: the same layers through `_layer_train` (same function, cheaper on CPU).
             for layer in self.layers[:-1]:
                 x = _layer_train(layer, x)
