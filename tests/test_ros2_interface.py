@@ -29,11 +29,14 @@ def rig():
     import dataclasses
 
     robot = resolve_robot_file("mmo700_ur10e")
-    robot = dataclasses.replace(robot, domain_id=100 + (os.getpid() * 17 + 7) % 130)
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:] or 0) % 4
+    robot = dataclasses.replace(robot, domain_id=220 + worker)  # apart from test_ros2_loopback's 100..219
     bridge = DdsRobotInterface(robot, loopback=True)
     dp = participant(robot.domain_id, loopback=True)
     writers = {r: make_writer(dp, robot.topics[r]) for r in SENSOR_TOPICS}
     readers = {r: make_reader(dp, robot.topics[r]) for r in ("arm_command", "base_command")}
+    _repeat_until_seen(robot, bridge, writers, T0)  # discovery done, t = 0 at T0 (each test may run alone)
+    bridge.start()
     return robot, bridge, writers, readers
 
 
@@ -89,10 +92,8 @@ def _repeat_until_seen(robot, bridge, w, t_ns, **kw):
 
 def test_observation_units_frames_and_order(rig):
     robot, bridge, w, _ = rig
-    _repeat_until_seen(robot, bridge, w, T0, joint_order=[6, 5, 4, 3, 2, 1, 0])  # any order, extra joints
-    bridge.start()
     t1 = T0 + 2_000_000
-    _publish(robot, w, t1, yaw=0.3)
+    _publish(robot, w, t1, yaw=0.3, joint_order=[6, 5, 4, 3, 2, 1, 0])  # any order, extra joints
     _poll_until(bridge, t1)
     assert bridge.health() is None
     obs = bridge.read()

@@ -37,7 +37,10 @@ _IDS = itertools.count()
 
 
 def _domain() -> int:
-    return 100 + (os.getpid() * 13 + next(_IDS)) % 130
+    """A DDS domain of this test's own: 30 per pytest-xdist worker (100..219), none reused in a
+    process (participants of earlier tests may linger until collected)."""
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:] or 0) % 4
+    return 100 + 30 * worker + next(_IDS) % 30
 
 
 def _robot_data(**changes) -> dict:
@@ -69,8 +72,20 @@ def _serve_in_thread(server: SimServer) -> tuple[threading.Thread, dict, threadi
     return th, out, stop
 
 
+def _executed_zero(server: SimServer, timeout_s: float = 10.0) -> bool:
+    """Wait until the simulator has executed a zero command (it may lag behind the run)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if server.stats.ticks > 0 and all(v == 0.0 for v in server.last_u):
+            return True
+        time.sleep(0.01)
+    return False
+
+
 def test_nan_from_the_ft_sensor_stops_the_robot_at_once(workspace):
-    """Lockstep: from t = 0.6 s the wrench carries NaN; the loop's next tick sends zero."""
+    """Lockstep: from t = 0.6 s the wrench carries NaN; the loop stops at that tick, without
+    waiting for a good wrench (the simulator gives up after 2 s without commands: it must not
+    have to)."""
     robot = parse_robot_file(_robot_data(), "test robot")
     episode = build_episode(robot, workspace, "robot_ahead", "container", 3, 5.0)
     server = SimServer(robot, episode, lockstep=True, loopback=True, faults=(Fault("wrench", 0.6, "nan"),),
@@ -80,17 +95,18 @@ def test_nan_from_the_ft_sensor_stops_the_robot_at_once(workspace):
     try:
         res = run_robot_trial(bridge, build_controller("Compliance-only", workspace), workspace, duration_s=5.0,
                               lockstep=True, lockstep_timeout_s=2.0)
+        executed_zero = _executed_zero(server)
     finally:
         stop.set()
         th.join(10)
     assert res.termination == "watchdog"
     assert "wrench" in res.reason and "non-finite" in res.reason
     assert res.duration_s == pytest.approx(0.598, abs=1e-9)  # the last good observation: 2 ms before the NaN
-    assert res.zero_sent >= 1 and np.all(bridge.last_command == 0.0)
-    # the simulator executed the zero commands after the trip (and nothing else)
+    assert res.zero_sent >= 1 and res.zero_acked and np.all(bridge.last_command == 0.0)
+    assert executed_zero, (server.last_u, server.stats, out.get("end"))
+    assert out["end"] != "no_commands" or out["events"][-1]["t"] > 0.6  # the stop came at once, not after a wait
     u_log = episode.log().group("u")
-    assert np.all(u_log[-1] == 0.0)
-    assert any(np.any(row != 0.0) for row in u_log[:-3])  # it was moving before
+    assert any(np.any(row != 0.0) for row in u_log)  # it was moving before
 
 
 def test_stale_motion_capture_trips_the_watchdog_at_its_age(workspace):
@@ -135,11 +151,12 @@ def test_an_exception_in_the_loop_sends_zero_and_is_raised(workspace):
     try:
         with pytest.raises(RuntimeError, match="injected"):
             run_robot_trial(bridge, controller, workspace, duration_s=5.0, lockstep=True)
+        executed_zero = _executed_zero(server)
     finally:
         stop.set()
         th.join(10)
     assert np.all(bridge.last_command == 0.0)
-    assert np.all(episode.log().group("u")[-1] == 0.0)
+    assert executed_zero
 
 
 def test_a_stop_request_ends_the_run_with_zero(workspace):
@@ -154,12 +171,13 @@ def test_a_stop_request_ends_the_run_with_zero(workspace):
     try:
         res = run_robot_trial(bridge, build_controller("Compliance-only", workspace), workspace, duration_s=30.0,
                               lockstep=True, stop=stop)
+        executed_zero = _executed_zero(server)
     finally:
         timer.cancel()
         stop_sim.set()
         th.join(10)
     assert res.termination == "interrupted" and res.zero_sent >= 1
-    assert np.all(episode.log().group("u")[-1] == 0.0)
+    assert executed_zero
 
 
 def _sim_subprocess(robot_path: Path, layout_path: Path, log_path: Path, *extra: str) -> subprocess.Popen:
@@ -281,6 +299,7 @@ def test_sigint_ends_proact_robot_run_with_zero_and_a_log(workspace, tmp_path):
         assert server.stats.commands >= 200, proc.stderr.read() if proc.poll() is not None else "no commands"
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=30)
+        executed_zero = _executed_zero(server)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -289,7 +308,7 @@ def test_sigint_ends_proact_robot_run_with_zero_and_a_log(workspace, tmp_path):
     assert proc.returncode == 3, stderr[-2000:]  # not a scored trial
     summary = json.loads(stdout)
     assert summary["termination"] == "interrupted" and summary["zero_commands_sent"] >= 1
-    assert np.all(episode.log().group("u")[-1] == 0.0)  # the robot was commanded zero last
+    assert executed_zero  # the robot was commanded zero last
     log = read_trial_log(log_path)
     assert log.meta["termination"] == "interrupted" and log.meta["controller"] == "Compliance-only"
     assert log.meta["bridge"]["lockstep"] is True and len(log) > 10

@@ -45,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="MPC/PROACT's update inside the 500 Hz tick as in the study (default: a worker thread)")
     parser.add_argument("--layout", default="evaluation", help="built-in layout or file (default evaluation)")
     parser.add_argument("--robot", default="mmo700_ur10e", help="robot file or shipped name (default mmo700_ur10e)")
-    parser.add_argument("--domain-id", type=int, default=None, help="DDS domain (default: one from the process id)")
+    parser.add_argument("--domain-id", type=int, default=None, help="DDS domain (default: 60..99, from the process id)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--seconds must be > 0, got {args.seconds}")
     path = Path(args.robot) if Path(args.robot).is_file() else builtin_robot_file(args.robot)
     data = copy.deepcopy(read_mapping_file(path, "robot file"))
-    data["domain_id"] = args.domain_id if args.domain_id is not None else 150 + os.getpid() % 80
+    data["domain_id"] = args.domain_id if args.domain_id is not None else 60 + os.getpid() % 40  # apart from the tests' 100+
     robot = parse_robot_file(data, str(path))
     workspace = load_layout(args.layout)
     controller = build_controller(args.controller, workspace, async_source=not args.sync_source)

@@ -102,6 +102,7 @@ class DdsRobotInterface:
         self.n_scaled_commands = 0
         self.last_command = np.zeros(9)
         self.last_command_scaled = False
+        self.stop_errors: list[str] = []  # write failures during `stop_robot`
 
     # ----------------------------------------------------------------------------- receiving
 
@@ -184,10 +185,14 @@ class DdsRobotInterface:
 
     def wait_for_new(self, roles: tuple[str, ...], newer_than_ns: dict[str, int | None], timeout_s: float) -> bool:
         """Block until every stream in `roles` has a good message stamped later than
-        ``newer_than_ns[role]`` (None: any), or `timeout_s` passes; True if they all have."""
+        ``newer_than_ns[role]`` (None: any), or `timeout_s` passes; True if they all have. A
+        stream whose latest message is bad (a fault) ends the wait at once, returning True: the
+        caller's `health` check names the fault (waiting would only delay the stop)."""
         deadline = time.monotonic() + timeout_s
         while True:
             self.poll()
+            if any(self.streams[r].fault is not None for r in roles):
+                return True
             pending = [r for r in roles if self.streams[r].stamp_ns is None
                        or (newer_than_ns.get(r) is not None and self.streams[r].stamp_ns <= newer_than_ns[r])]
             if not pending:
@@ -316,9 +321,35 @@ class DdsRobotInterface:
         self.last_command = cmd
         self.n_sent += 1
 
+    def stop_robot(self, repeats: int = 5, ack_timeout_s: float = 0.05, max_rounds: int = 10) -> bool:
+        """Zero commands, `repeats` times one period apart (each writer on its own: one failing
+        write must not keep the other's zero back), then wait until every matched reliable
+        reader (the drivers) has acknowledged them; a round that is not acknowledged within
+        `ack_timeout_s` is sent again, up to `max_rounds`. True once acknowledged; never raises
+        (it is the last thing a run does)."""
+        arm = msgs.Float64MultiArray(data=[0.0] * 6)
+        base = msgs.Twist(linear=msgs.Vector3(0.0, 0.0, 0.0), angular=msgs.Vector3(0.0, 0.0, 0.0))
+        writers = ((self._arm_writer, arm), (self._base_writer, base))
+        self.last_command = np.zeros(9)
+        for _ in range(max_rounds):
+            for _ in range(repeats):
+                for writer, msg in writers:
+                    try:
+                        writer.write(msg)
+                    except Exception as exc:  # noqa: BLE001 -- keep trying: this is the stop
+                        self.stop_errors.append(f"{type(exc).__name__}: {exc}")
+                self.n_sent += 1
+                time.sleep(self.robot.control_dt)
+            try:
+                if all(writer.wait_for_acks(int(ack_timeout_s * 1e9)) for writer, _ in writers):
+                    return True
+            except Exception as exc:  # noqa: BLE001
+                self.stop_errors.append(f"{type(exc).__name__}: {exc}")
+        return False
+
     def close(self) -> None:
-        """Send a last zero command (a driver holds its last command) and drop the waitsets."""
+        """Stop the robot (a driver holds its last command) and drop the waitsets."""
         try:
-            self.send_zero()
+            self.stop_robot(repeats=1, max_rounds=2)
         finally:
             self._waitsets.clear()

@@ -176,7 +176,8 @@ def _run_robot(args: argparse.Namespace) -> int:
                 close()
     summary = {"termination": result.termination, "reason": result.reason,
                "completion_time_s": result.completion_time_s, "duration_s": round(result.duration_s, 3),
-               **result.timing(), "zero_commands_sent": result.zero_sent, "events": result.events}
+               **result.timing(), "zero_commands_sent": result.zero_sent, "zero_acknowledged": result.zero_acked,
+               "events": result.events}
     if args.log is not None and result.rows:
         from proact.sim.objects import object_preset
         from proact.sim.trial_log import write_trial_log

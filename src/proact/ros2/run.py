@@ -29,7 +29,8 @@ packet must not leave a driver on its last velocity), the reason logged, the run
 ``termination = "watchdog"``. No automatic restart: a person is holding the object.
 
 **Every exit path sends zero**: the end, the watchdog, `stop`, an exception (re-raised after the
-zero), lost data.
+zero), lost data -- repeated until the drivers' reliable readers acknowledged it
+(``zero_acked``).
 
 **The log** is a trial log in the study's format (`proact.sim.trial_log`), from what the robot
 measures: ``pose7`` the object's mocap pose; ``twist_ee_body`` = ``J(q, base) [q̇, v_base]`` (the
@@ -82,6 +83,7 @@ class RunResult:
     events: list[dict[str, Any]] = field(default_factory=list)
     rows: list[list[float]] = field(default_factory=list)
     zero_sent: int = 0
+    zero_acked: bool = False  # every matched reliable command reader acknowledged the zero
     commands_scaled: int = 0
     commands_invalid: int = 0
     lockstep: bool = False
@@ -155,14 +157,18 @@ def _miss(res: RunResult, t: float, tick: int, late: float) -> None:
 
 
 def _stop_robot(bridge: DdsRobotInterface, result: RunResult) -> None:
-    """Zero commands, `ZERO_REPEATS` times one period apart; never raises."""
-    for _ in range(ZERO_REPEATS):
-        try:
-            bridge.send_zero()
-            result.zero_sent += 1
-        except Exception as exc:  # noqa: BLE001 -- keep trying: this is the stop
-            log.error("robot run: zero command failed: %s", exc)
-        time.sleep(bridge.robot.control_dt)
+    """Zero commands until the drivers acknowledged them (`DdsRobotInterface.stop_robot`); never
+    raises."""
+    n0 = bridge.n_sent
+    try:
+        result.zero_acked = bridge.stop_robot(ZERO_REPEATS)
+    except Exception as exc:  # noqa: BLE001 -- the stop must not raise over the run's own exception
+        log.error("robot run: zero command failed: %s", exc)
+    result.zero_sent = bridge.n_sent - n0
+    for err in bridge.stop_errors:
+        log.error("robot run: zero command write failed: %s", err)
+    if not result.zero_acked:
+        log.error("robot run: the zero command was not acknowledged by the drivers' readers")
 
 
 def run_robot_trial(
@@ -330,6 +336,7 @@ def robot_trial_log(result: RunResult, controller: Any, workspace: Any, meta: di
             "termination": result.termination, "outcome": result.termination, "duration_s": result.duration_s,
             "completion_time_s": result.completion_time_s, "unmeasured_columns": list(UNMEASURED),
             "bridge": {"reason": result.reason, **result.timing(), "zero_commands_sent": result.zero_sent,
+                       "zero_acknowledged": result.zero_acked,
                        "commands_scaled": result.commands_scaled, "commands_invalid": result.commands_invalid},
             "controller_info": controller.summary() if getattr(controller, "_started", False) else None}
     return rec.finish(full)

@@ -121,6 +121,7 @@ class SimServer:
         self.events: list[dict[str, Any]] = []
         self.end_reason: str | None = None
         self.ready = threading.Event()  # set once the first observation is out
+        self.last_u: list[float] = [0.0] * 9  # the command executed last (arm, base)
 
     # ----------------------------------------------------------------------------- publishing
 
@@ -270,7 +271,8 @@ class SimServer:
                         u_arm, u_base = [0.0] * 6, [0.0] * 3
                         self._event(ep.t, "command_timeout",
                                     f"no command for {self.robot.limits.command_timeout_s:g} s: robot stopped")
-                obs, done, _ = ep.step(u_arm + u_base)
+                self.last_u = u_arm + u_base
+                obs, done, _ = ep.step(self.last_u)
                 tick += 1
                 self.stats.ticks += 1
                 cap = obs.mocap.get("t_mocap")
@@ -291,4 +293,5 @@ class SimServer:
                 "ticks": s.ticks, "wall_s": s.wall_s, "real_time_factor": ep.t / s.wall_s if s.wall_s > 0 else None,
                 "published": dict(s.published), "commands": s.commands, "invalid_commands": s.invalid_commands,
                 "command_timeouts": s.command_timeouts, "overruns": s.overruns, "lockstep": self.lockstep,
+                "last_command": list(self.last_u),
                 "events": list(self.events)}
