@@ -7,7 +7,7 @@ Walls: the QP keeps the base footprint off them (`proact.control.obstacles.WallO
 default (`QPParams.obstacle_parts`), the arm's links and the grasped half of the carried object
 too (`proact.control.obstacles.CapsuleObstacles`): the arm's capsules come from the robot model,
 the object's from `set_carried_object` (the grasp and the box size, given by the caller at the
-start of a trial: `proact.study.controllers.TransportController.reset`).
+start of a trial: `proact.control.transport.TransportController.reset`).
 
 Safety contract: `tick` never raises. Non-finite input, a kinematics error, an infeasible QP or a
 solver failure all give a zero-velocity command with a `reason`, and the reason is logged (rate
