@@ -294,7 +294,9 @@ class WallObstacles:
         near_distance, margin = self.near_distance, self.margin
         vertices = self._vertex_points
         # per row: normal (2), clearance less the margin (never below 0, as `_reduced`), point (2)
-        values: list[float] = []
+        normals: list[float] = []
+        h_rows: list[float] = []
+        points: list[float] = []
         touching: list[int] = []  # into `near`
         escape_at: list[int] = []  # their rows
         g_rows = g_all.tolist()
@@ -302,9 +304,11 @@ class WallObstacles:
         for k, (r, h) in enumerate(zip(near, clearances)):
             if h <= DIRECTION_EPS:
                 touching.append(k)
-                escape_at.append(len(values) // 5)
+                escape_at.append(len(h_rows))
                 h_row = h - margin if margin > 0.0 else h
-                values += (0.0, 0.0, h_row if h_row > 0.0 else 0.0, 0.0, 0.0)
+                normals += (0.0, 0.0)
+                h_rows.append(h_row if h_row > 0.0 else 0.0)
+                points += (0.0, 0.0)
                 continue
             a, g = abs_rows[r], g_rows[r]
             a_start, a_end = a[:m], a[m: 2 * m]
@@ -318,9 +322,12 @@ class WallObstacles:
                 d = abs(gj)
                 if DIRECTION_EPS < d <= near_distance:
                     h_row = d - margin if margin > 0.0 else d
-                    values += (gj.real / d, gj.imag / d, h_row if h_row > 0.0 else 0.0, px, py)
-        rows = np.array(values).reshape(-1, 5)
-        normals_base, h_rows, points_base = rows[:, :2], rows[:, 2], rows[:, 3:]
+                    normals += (gj.real / d, gj.imag / d)
+                    h_rows.append(h_row if h_row > 0.0 else 0.0)
+                    points += (px, py)
+        k = len(h_rows)  # one array, three contiguous parts
+        rows = np.array(normals + h_rows + points)
+        normals_base, h_base, points_base = rows[: 2 * k].reshape(k, 2), rows[2 * k: 3 * k], rows[3 * k:].reshape(k, 2)
         if touching:
             walls = np.array([near[k] for k in touching], dtype=np.intp)
             flat = abs_all.argmin(axis=1) + proximity._flat_offsets
@@ -328,7 +335,7 @@ class WallObstacles:
             overlap[[r for r in walls.tolist() if _overlaps(side_rows[r], m)]] = True
             normals_base[escape_at] = self._escape_directions(walls, x, y, yaw)
             points_base[escape_at] = proximity._on_polygon((ends, t, flat, direction), g_all.take(flat), overlap, walls)
-        return ObstacleHalfPlanes._trusted(normals_base, h_rows, points_base)
+        return ObstacleHalfPlanes._trusted(normals_base, h_base, points_base)
 
     def _reduced(self, clearances: list[float] | NDArray[np.float64]) -> NDArray[np.float64]:
         """Clearances less the safety margin, never below 0 (zero stays feasible)."""
