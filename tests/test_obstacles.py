@@ -335,3 +335,28 @@ def test_the_safety_margin_comes_off_every_clearance_and_never_below_zero():
     assert QPParams.paper().is_paper_walls and not QPParams(obstacle_parts=False, obstacle_rotation_aware=False).is_paper_walls
     with pytest.raises(ValueError, match="obstacle_margin"):
         QPParams(obstacle_margin=float("nan"))
+
+
+def test_non_finite_candidates_give_a_nan_row_and_the_tick_stops():
+    """Finite walls whose candidates overflow (a wall 1e-160 m long: 1/|d|² is inf) give one NaN
+    row, not rows from NaN comparisons: the QP reports it and the tick commands zero."""
+    from proact.control.low_level import LowLevelController
+
+    tiny = np.array([[[0.7, 0.0], [0.7, 1e-160]]])
+    with np.errstate(over="ignore", invalid="ignore"):
+        for with_points in (False, True):
+            hp = WallObstacles(tiny, FOOTPRINT).halfplanes((0.0, 0.0, 0.0), with_points=with_points)
+            assert len(hp) == 1 and np.isnan(hp.clearances[0]) and np.all(np.isnan(hp.normals_base))
+            assert (hp.points_base is not None) == with_points
+        ctrl = LowLevelController(walls=tiny)
+        cmd = ctrl.tick(ctrl.robot.q_arm_nominal, np.zeros(3), np.zeros(6), np.zeros(6))
+    assert (cmd.ok, cmd.status) == (False, "non_finite_input") and not np.any(cmd.u)
+
+
+def test_a_wall_crossing_the_footprint_far_from_its_vertices_overlaps():
+    """The far-wall skip (every candidate longer than the footprint's diameter: no overlap) keeps
+    a long wall straight through the footprint's middle, whose end points are far away."""
+    wall = np.array([[[-20.0, 0.0], [20.0, 0.0]]])
+    for with_points in (False, True):
+        hp = WallObstacles(wall, FOOTPRINT, near_distance=0.1).halfplanes((0.0, 0.0, 0.0), with_points=with_points)
+        assert len(hp) == 1 and hp.clearances[0] == 0.0
