@@ -364,15 +364,18 @@ class PolygonSegmentProximity:
         same numbers."""
         ends, t, flat, direction = candidates
         m = self._m
+        d = direction[:, 2 * m]
+        inside = np.flatnonzero(overlap)
+        if inside.shape[0] == rows.shape[0]:  # all of `rows` overlap: only the first points inside are kept
+            s_xy = _as_real(ends[overlap, 0])
+            return self.polygon.first_points_inside(s_xy, s_xy + _as_real(d[overlap]))
         t_seg = self._t_template.copy()
         t_seg[:, 2 * m :] = t[:, 2 * m :]
-        d = direction[:, 2 * m]
         flat_rows = flat.take(rows)
         on_polygon = _as_real(ends[rows, 0] + t_seg.take(flat_rows) * d[rows]) + _as_real(g[rows])
-        if overlap.any():  # the first points inside, of all the overlapping segments at once (as `_solve`)
+        if inside.shape[0]:  # the first points inside, of all the overlapping segments at once (as `_solve`)
             s_xy = _as_real(ends[overlap, 0])
             point = self.polygon.first_points_inside(s_xy, s_xy + _as_real(d[overlap]))
-            inside = np.flatnonzero(overlap)
             on_polygon[np.searchsorted(rows, inside)] = point
         return on_polygon
 
