@@ -12,7 +12,9 @@ Reported:
   conversion, the controller's tick and the two command writes -- "from a published observation
   to the command it produced";
 - **deadline misses**: ticks whose work ended after their 2 ms period, of all ticks, and the
-  largest lateness; the tick work (poll + read + controller + send) p50 / p99;
+  largest lateness; the tick work (poll + read + controller + send) p50 / p99, split into the
+  controller's step and the rest (bridge and loop); with the clock trigger the **jitter** of the
+  loop's wake-up (actual minus scheduled start of a tick; a late tick starts at once);
 - the simulator's own overruns (its ticks late on the wall clock), which delay the readings.
 
 Target (issue 12): latency p99 <= 2 ms on this machine. A machine shared with other jobs adds
@@ -113,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
         "controller_ms_p99": timing["controller_ms_p99"],
         "bridge_ms_p50": timing["bridge_ms_p50"],
         "bridge_ms_p99": timing["bridge_ms_p99"],
+        "wake_jitter_ms_p50": timing["wake_jitter_ms_p50"],
+        "wake_jitter_ms_p99": timing["wake_jitter_ms_p99"],
         "events": [e for e in res.events if e["kind"] != "deadline_miss"][:10]
         + [e for e in res.events if e["kind"] == "deadline_miss"][:5],
         "sim_overruns": sim.get("overruns"),

@@ -35,7 +35,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet
+from cyclonedds.core import DDSException, InstanceState, ReadCondition, SampleState, ViewState, WaitSet
 from cyclonedds.domain import DomainParticipant
 from numpy.typing import ArrayLike, NDArray
 
@@ -63,6 +63,18 @@ class StreamState:
     recv_s: float | None = None  # monotonic receive time of the latest message
     fault: str | None = None  # what is wrong with the latest message (None: it was good)
     value: object = None  # the converted reading
+
+
+def _acked(writer: object, timeout_ns: int) -> bool:
+    """``dds_wait_for_acks`` on a writer: True if every matched reliable reader acknowledged all
+    it wrote within `timeout_ns`. (cyclonedds 11.0.1's ``DataWriter.wait_for_acks`` raises an
+    AttributeError instead of returning False on a timeout, so the C call is made directly.)"""
+    ret = writer._wait_for_acks(writer._ref, timeout_ns)
+    if ret == 0:
+        return True
+    if ret == DDSException.DDS_RETCODE_TIMEOUT:
+        return False
+    raise DDSException(ret, "while waiting for the command readers' acknowledgements")
 
 
 class DdsRobotInterface:
@@ -341,7 +353,7 @@ class DdsRobotInterface:
                 self.n_sent += 1
                 time.sleep(self.robot.control_dt)
             try:
-                if all(writer.wait_for_acks(int(ack_timeout_s * 1e9)) for writer, _ in writers):
+                if all(_acked(writer, int(ack_timeout_s * 1e9)) for writer, _ in writers):
                     return True
             except Exception as exc:  # noqa: BLE001
                 self.stop_errors.append(f"{type(exc).__name__}: {exc}")

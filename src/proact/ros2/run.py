@@ -80,6 +80,7 @@ class RunResult:
     latency_s: list[float] = field(default_factory=list)  # observation stamp → command written (wall clock)
     tick_work_s: list[float] = field(default_factory=list)  # wake-up (or data) → command written
     controller_s: list[float] = field(default_factory=list)  # controller.step alone
+    wake_jitter_s: list[float] = field(default_factory=list)  # clock trigger: wake-up minus the tick's scheduled start
     events: list[dict[str, Any]] = field(default_factory=list)
     rows: list[list[float]] = field(default_factory=list)
     zero_sent: int = 0
@@ -99,6 +100,7 @@ class RunResult:
         work = np.asarray(self.tick_work_s) * 1e3
         ctrl = np.asarray(self.controller_s) * 1e3
         bridge = work - ctrl if work.size == ctrl.size else np.zeros(0)
+        jitter = np.asarray(self.wake_jitter_s) * 1e3
 
         def pct(a: np.ndarray, p: float) -> float | None:
             return round(float(np.percentile(a, p)), 4) if a.size else None
@@ -111,7 +113,8 @@ class RunResult:
                 "tick_work_ms_p50": pct(work, 50), "tick_work_ms_p99": pct(work, 99),
                 "tick_work_ms_max": round(float(work.max()), 4) if work.size else None,
                 "controller_ms_p50": pct(ctrl, 50), "controller_ms_p99": pct(ctrl, 99),
-                "bridge_ms_p50": pct(bridge, 50), "bridge_ms_p99": pct(bridge, 99)}
+                "bridge_ms_p50": pct(bridge, 50), "bridge_ms_p99": pct(bridge, 99),
+                "wake_jitter_ms_p50": pct(jitter, 50), "wake_jitter_ms_p99": pct(jitter, 99)}
 
 
 class _GoalCheck:
@@ -281,6 +284,7 @@ def run_robot_trial(
                 if delay > 0:
                     time.sleep(delay)
                 t_work = time.perf_counter()
+                res.wake_jitter_s.append(t_work - next_t)
                 bridge.poll()
                 problem = bridge.health()
             if problem:
