@@ -76,8 +76,9 @@ def test_rule_raises_the_stride_until_min_epochs_fit():
 
 def test_rule_never_plans_fewer_than_min_epochs():
     plan = _plan(60.0, max_stride=5)  # even stride 5 (133 s per epoch) does not fit one epoch
-    assert not plan.fits and plan.stride == 5 and plan.epochs == 10
-    assert "stops at the budget" in plan.summary()
+    assert not plan.fits and plan.stride == 5 and plan.epochs == 10 and plan.epochs_that_fit == 0
+    assert "stops at the budget after ~0 epoch(s)" in plan.summary()
+    assert _plan(3 * 133.4 / SAFETY, max_stride=5).epochs_that_fit == 3
     with pytest.raises(ValueError, match="min_epochs"):
         _plan(60.0, min_epochs=0)
 
@@ -154,3 +155,8 @@ def test_proact_train_time_budget_records_the_plan_and_resumes_it(tmp_path, caps
     assert "resuming the plan" in capsys.readouterr().out
     with pytest.raises(ValueError, match="exclude each other"):
         args.func(parser.parse_args([*argv, "--stride", "2"]))
+    # a budget in which not even one epoch fits is refused, with the time it would need
+    tiny = [a if a != "10m" else "0.01s" for a in argv]
+    tiny[tiny.index(str(run))] = str(tmp_path / "tiny")
+    with pytest.raises(ValueError, match=r"one epoch at stride 4 takes .* give at least"):
+        args.func(parser.parse_args(tiny))

@@ -14,6 +14,7 @@ r"""Fit training into a wall-clock budget: measure throughput, then choose strid
    50). The cosine learning-rate schedule spans the chosen epochs.
 4. If ``min_epochs`` do not fit even at ``max_stride``, plan ``min_epochs`` there anyway and say
    so (``fits = False``): the deadline then stops the run after the last epoch that fits.
+   ``proact train`` refuses a budget in which not even one epoch fits (naming the time needed).
 
 Stride before epochs: windows one step (50 ms) apart overlap in 59 of 60 history steps, so a
 larger stride loses little information, while too few epochs leave the cosine schedule short
@@ -96,8 +97,12 @@ class BudgetPlan:
                 f"train + {self.n_val_windows} validation windows), ~{self.estimated_s:.0f} s")
         if not self.fits:
             head += (f"; {self.min_epochs} epochs do not fit even at stride {self.max_stride}: the run "
-                     f"stops at the budget after ~{int(self.available_s // self.epoch_s)} epoch(s)")
+                     f"stops at the budget after ~{self.epochs_that_fit} epoch(s)")
         return head
+
+    @property
+    def epochs_that_fit(self) -> int:
+        return int(max(self.available_s, 0.0) * SAFETY // self.epoch_s)
 
 
 def plan_budget(

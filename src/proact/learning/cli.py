@@ -176,6 +176,7 @@ def _budget_plan(args: argparse.Namespace, budget_s: float, t_start: float, mode
     from proact.learning.budget import (
         DEFAULT_MAX_STRIDE,
         DEFAULT_MIN_EPOCHS,
+        SAFETY,
         measure_throughput,
         plan_budget,
         windows_at_stride,
@@ -201,6 +202,12 @@ def _budget_plan(args: argparse.Namespace, budget_s: float, t_start: float, mode
         throughput=throughput, max_epochs=args.epochs,
         min_epochs=min(args.min_epochs or DEFAULT_MIN_EPOCHS, args.epochs),
         max_stride=args.max_stride or DEFAULT_MAX_STRIDE)
+    if chosen.epochs_that_fit < 1:
+        raise ValueError(
+            f"--time-budget {args.time_budget}: one epoch at stride {chosen.stride} takes ~{chosen.epoch_s:.0f} s "
+            f"({throughput.train_samples_per_s:.1f} training samples/s measured) but only "
+            f"{max(available, 0):.0f} s are left after loading and measuring; give at least "
+            f"~{budget_s - available + chosen.epoch_s / SAFETY:.0f} s, or a larger --max-stride")
     plan = {**chosen.to_dict(), "throughput": throughput.to_dict(),
             "settings": {"threads": train_cfg.num_threads, "compile": train_cfg.compile,
                          "fused_optimizer": train_cfg.fused_optimizer, "precision": train_cfg.precision,
