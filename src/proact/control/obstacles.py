@@ -131,6 +131,14 @@ class ObstacleHalfPlanes:
         return int(self.clearances.shape[0])
 
 
+# the 500 Hz path's rows when no wall is near (read-only, shared: `ObstacleHalfPlanes.empty` gives fresh ones)
+_NO_FOOTPRINT_ROWS = {False: ObstacleHalfPlanes.empty(False), True: ObstacleHalfPlanes.empty(True)}
+for _rows in _NO_FOOTPRINT_ROWS.values():
+    for _a in (_rows.normals_base, _rows.clearances, _rows.points_base):
+        if _a is not None:
+            _a.setflags(write=False)
+
+
 def footprint_world(footprint_base: ArrayLike, base_pose: ArrayLike) -> NDArray[np.float64]:
     """The footprint polygon ``(M, 2)`` in the world for the base at `base_pose` = (x, y, yaw) (m, m, rad)."""
     return transform_points_2d(footprint_base, _pose(base_pose))
@@ -216,7 +224,7 @@ class WallObstacles:
             self._update_candidates(x, y)
         proximity = self._candidates
         if proximity is None:
-            return ObstacleHalfPlanes.empty(with_points)
+            return _NO_FOOTPRINT_ROWS[with_points]
         candidates = proximity._candidates(x, y, yaw)
         abs_rows = candidates[5].tolist()
         side_rows = candidates[1].imag.tolist()
@@ -245,7 +253,7 @@ class WallObstacles:
                 near.append(r)
                 clearances.append(h)
         if not near:
-            return ObstacleHalfPlanes.empty(with_points)
+            return _NO_FOOTPRINT_ROWS[with_points]
         if with_points:
             return self._rotation_aware(proximity, candidates, abs_rows, side_rows, near, clearances, x, y, yaw)
         normals: list[tuple[float, float]] = []
