@@ -177,3 +177,30 @@ def test_commands_go_out_as_the_drivers_expect_them(rig):
     arm, base = _commands(readers)
     assert bridge.n_invalid_commands == n + 1
     assert list(arm.data) == [0.0] * 6 and base.linear.x == 0.0
+
+
+def test_failed_command_writes_are_counted_then_stop_the_robot(rig):
+    from cyclonedds.core import DDSException
+
+    from proact.ros2.interface import MAX_CONSECUTIVE_WRITE_FAILURES
+
+    robot, bridge, w, _ = rig
+
+    class Refusing:
+        def write(self, msg):
+            raise DDSException(DDSException.DDS_RETCODE_TIMEOUT, "acknowledgements overdue")
+
+    real = bridge._base_writer
+    bridge._base_writer = Refusing()
+    try:
+        t = T0 + 60 * 2_000_000
+        for k in range(MAX_CONSECUTIVE_WRITE_FAILURES):
+            _publish(robot, w, t + k * 2_000_000)
+            _poll_until(bridge, t + k * 2_000_000)
+            assert bridge.health() is None  # a failed write or a few are not a stop
+            bridge.send(np.zeros(9))  # does not raise
+        assert "commands" in bridge.health() and "acknowledgements overdue" in bridge.health()
+    finally:
+        bridge._base_writer = real
+    bridge.send(np.zeros(9))
+    assert bridge.consecutive_write_failures == 0 and bridge.n_write_failures == MAX_CONSECUTIVE_WRITE_FAILURES

@@ -46,7 +46,7 @@ LOOPBACK_CONFIG = (
     "<Peers><Peer address='127.0.0.1'/></Peers></Discovery></Domain></CycloneDDS>"
 )
 
-#: A reliable command write waits at most this long for acknowledgements (half a 2 ms period).
+#: A throttled reliable command write waits at most this long, then fails (half a 2 ms period).
 COMMAND_MAX_BLOCKING_S = 0.001
 
 _DOMAINS: dict[int, Domain] = {}  # loopback-configured domains of this process (one per id)
@@ -70,10 +70,11 @@ def participant(domain_id: int, *, loopback: bool = False) -> DomainParticipant:
 def topic_qos(spec: TopicSpec, max_blocking_s: float = 0.1) -> Qos:
     """The robot file's QoS for one topic (volatile, keep-last `depth`, XCDR1).
 
-    `max_blocking_s` bounds how long a reliable write may wait for acknowledgements (Cyclone
-    throttles a writer whose receivers lag). A keep-last command stream at 500 Hz passes
-    ``COMMAND_MAX_BLOCKING_S``: a command not acknowledged by then is superseded by the next one,
-    and on a loaded host the 100 ms default let single writes take milliseconds (docs/benchmarks.md)."""
+    `max_blocking_s` bounds how long a reliable write may wait when Cyclone throttles a writer
+    whose readers lag with their acknowledgements; then the write fails (DDSException, timeout).
+    The 500 Hz command stream passes ``COMMAND_MAX_BLOCKING_S``: the next command follows 2 ms
+    later anyway, and on a loaded host the 100 ms default let single writes take milliseconds
+    (docs/benchmarks.md)."""
     reliability = (Policy.Reliability.Reliable(max_blocking_time=int(max_blocking_s * 1e9))
                    if spec.reliability == "reliable" else Policy.Reliability.BestEffort)
     return Qos(reliability, Policy.History.KeepLast(spec.depth), Policy.Durability.Volatile, msgs.XCDR1_QOS)

@@ -50,6 +50,7 @@ __all__ = ["DdsRobotInterface", "StreamState"]
 Array = NDArray[np.float64]
 _TAKE_N = 64  # samples taken per poll and stream (more than arrive in 2 ms at any sane rate)
 _NEW = SampleState.NotRead | ViewState.Any | InstanceState.Any
+MAX_CONSECUTIVE_WRITE_FAILURES = 5  # ticks (10 ms) of failed command writes before the watchdog stops
 
 
 @dataclass
@@ -115,6 +116,9 @@ class DdsRobotInterface:
         self.last_command = np.zeros(9)
         self.last_command_scaled = False
         self.stop_errors: list[str] = []  # write failures during `stop_robot`
+        self.n_write_failures = 0
+        self.consecutive_write_failures = 0
+        self.last_write_error = ""
 
     # ----------------------------------------------------------------------------- receiving
 
@@ -266,6 +270,9 @@ class DdsRobotInterface:
     def health(self, now: float | None = None, *, stamp_clock: bool = False) -> str | None:
         """The first problem of the sensor streams in words, None if all are fresh and good."""
         now = time.monotonic() if now is None else now
+        if self.consecutive_write_failures >= MAX_CONSECUTIVE_WRITE_FAILURES:
+            return (f"commands: {self.consecutive_write_failures} ticks in a row failed to write "
+                    f"(the drivers do not acknowledge): {self.last_write_error}")
         ref = self.streams["joint_states"].stamp_ns
         for role, st in self.streams.items():
             if st.fault is not None:
@@ -327,9 +334,21 @@ class DdsRobotInterface:
         self._write(np.zeros(9))
 
     def _write(self, cmd: Array) -> None:
+        """Both command writes; a failed one (Cyclone gave up waiting for acknowledgements after
+        `COMMAND_MAX_BLOCKING_S`) is counted, not raised: the next command follows in 2 ms, and
+        `health` stops the robot after `MAX_CONSECUTIVE_WRITE_FAILURES` in a row."""
         c = cmd.tolist()
-        self._arm_writer.write(msgs.Float64MultiArray(data=c[:6]))
-        self._base_writer.write(msgs.Twist(linear=msgs.Vector3(c[6], c[7], 0.0), angular=msgs.Vector3(0.0, 0.0, c[8])))
+        ok = True
+        for writer, msg in ((self._arm_writer, msgs.Float64MultiArray(data=c[:6])),
+                            (self._base_writer, msgs.Twist(linear=msgs.Vector3(c[6], c[7], 0.0),
+                                                           angular=msgs.Vector3(0.0, 0.0, c[8])))):
+            try:
+                writer.write(msg)
+            except DDSException as exc:
+                ok = False
+                self.n_write_failures += 1
+                self.last_write_error = str(exc)
+        self.consecutive_write_failures = 0 if ok else self.consecutive_write_failures + 1
         self.last_command = cmd
         self.n_sent += 1
 

@@ -85,6 +85,7 @@ class RunResult:
     rows: list[list[float]] = field(default_factory=list)
     zero_sent: int = 0
     zero_acked: bool = False  # every matched reliable command reader acknowledged the zero
+    write_failures: int = 0  # command writes Cyclone refused (acknowledgements overdue)
     commands_scaled: int = 0
     commands_invalid: int = 0
     lockstep: bool = False
@@ -303,6 +304,7 @@ def run_robot_trial(
         _stop_robot(bridge, res)
         res.duration_s = t
         res.commands_invalid = bridge.n_invalid_commands
+        res.write_failures = bridge.n_write_failures
     return res
 
 
@@ -341,6 +343,7 @@ def robot_trial_log(result: RunResult, controller: Any, workspace: Any, meta: di
             "completion_time_s": result.completion_time_s, "unmeasured_columns": list(UNMEASURED),
             "bridge": {"reason": result.reason, **result.timing(), "zero_commands_sent": result.zero_sent,
                        "zero_acknowledged": result.zero_acked,
-                       "commands_scaled": result.commands_scaled, "commands_invalid": result.commands_invalid},
+                       "commands_scaled": result.commands_scaled, "commands_invalid": result.commands_invalid,
+                       "command_write_failures": result.write_failures},
             "controller_info": controller.summary() if getattr(controller, "_started", False) else None}
     return rec.finish(full)
