@@ -299,9 +299,10 @@ class WallObstacles:
         """
         ends, _, t, direction, g_all, abs_all = candidates
         m = proximity._m
-        near_distance, margin = self.near_distance, self.margin
+        near_distance, margin, eps = self.near_distance, self.margin, DIRECTION_EPS
         vertices = self._vertex_points
-        # per row: normal (2), clearance less the margin (never below 0, as `_reduced`), point (2)
+        # per row: normal (2), clearance less the margin, never below 0 (as `_reduced`; with no
+        # margin d - 0.0 is d), point (2)
         normals: list[float] = []
         h_rows: list[float] = []
         points: list[float] = []
@@ -310,31 +311,35 @@ class WallObstacles:
         g_rows = g_all.tolist()
         end_rows = ends[:, : 2 * m: m].tolist()  # each wall's start and end, polygon frame
         for k, (r, h) in enumerate(zip(near, clearances)):
-            if h <= DIRECTION_EPS:
+            if h <= eps:
                 touching.append(k)
                 escape_at.append(len(h_rows))
-                h_row = h - margin if margin > 0.0 else h
+                h_row = h - margin
                 normals += (0.0, 0.0)
                 h_rows.append(h_row if h_row > 0.0 else 0.0)
                 points += (0.0, 0.0)
                 continue
             a, g = abs_rows[r], g_rows[r]
-            a_start, a_end = a[:m], a[m: 2 * m]
-            g_start = g[a_start.index(min(a_start))]  # the first closest edge, as numpy's argmin
-            g_end = g[m + a_end.index(min(a_end))]
-            e_start, e_end = end_rows[r]
-            p_start, p_end = e_start + g_start, e_end + g_end
-            pairs = zip(g[2 * m:] + [g_start, g_end],
-                        vertices + [(p_start.real, p_start.imag), (p_end.real, p_end.imag)])
-            for gj, (px, py) in pairs:
+            for gj, vertex in zip(g[2 * m:], vertices):  # each vertex against its closest wall point
                 d = abs(gj)
-                if DIRECTION_EPS < d <= near_distance:
-                    h_row = d - margin if margin > 0.0 else d
+                if eps < d <= near_distance:
+                    h_row = d - margin
                     normals += (gj.real / d, gj.imag / d)
                     h_rows.append(h_row if h_row > 0.0 else 0.0)
-                    points += (px, py)
+                    points += vertex
+            a_start, a_end = a[:m], a[m: 2 * m]
+            g_start = g[a_start.index(min(a_start))]  # each wall end's first closest edge (numpy's argmin)
+            g_end = g[m + a_end.index(min(a_end))]
+            for gj, wall_end in zip((g_start, g_end), end_rows[r]):
+                d = abs(gj)
+                if eps < d <= near_distance:
+                    h_row = d - margin
+                    point = wall_end + gj
+                    normals += (gj.real / d, gj.imag / d)
+                    h_rows.append(h_row if h_row > 0.0 else 0.0)
+                    points += (point.real, point.imag)
         k = len(h_rows)  # one array, three contiguous parts
-        rows = np.array(normals + h_rows + points)
+        rows = np.fromiter(normals + h_rows + points, float, 5 * k)
         normals_base, h_base, points_base = rows[: 2 * k].reshape(k, 2), rows[2 * k: 3 * k], rows[3 * k:].reshape(k, 2)
         if touching:
             walls = np.array([near[k] for k in touching], dtype=np.intp)
