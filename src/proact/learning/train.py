@@ -150,26 +150,32 @@ def make_optimizer(model: nn.Module, cfg: TrainConfig) -> torch.optim.AdamW:
 
 
 # glibc mallopt parameters (malloc.h)
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD, _M_MMAP_MAX = -1, -3, -4
 _GLIBC_MMAP_THRESHOLD_MAX = 32 * 1024 * 1024  # the largest value glibc accepts on 64-bit
 
 
 def tune_glibc_allocator() -> bool:
     """Let glibc malloc reuse freed activation buffers instead of returning them to the kernel.
 
-    Each training step allocates and frees tens of MB-sized activation tensors. By default glibc
-    serves blocks above its mmap threshold with fresh ``mmap`` pages and trims freed heap memory,
-    so every step pays page faults that zero-fill those pages again (measured: ~0.1 s of system
-    time per step of the paper-size model at batch 64). Raising the mmap threshold to its maximum
-    (32 MiB) and disabling trimming keeps the memory in the process. Process-wide, irreversible,
-    harmless for a training process (its peak memory stays allocated). Returns False (and changes
-    nothing) where the C library is not glibc.
+    Each training step allocates and frees many activation tensors of several MB (at batch 256
+    the attention weights are 99 MB a layer). By default glibc serves blocks above its mmap
+    threshold (at most 32 MiB) with fresh ``mmap`` pages and trims freed heap memory, so every
+    step pays page faults that zero-fill those pages again: measured 1.4-1.9 s of system time per
+    step of the paper-size model at batch 256 (0.1 s at batch 64), ~20 % of the step. With mmap
+    off (``M_MMAP_MAX = 0``; glibc still falls back to mmap if the heap cannot grow) and no
+    trimming, the heap keeps the memory and the next step reuses it: no page faults, about the
+    same peak memory. Process-wide and irreversible: the process keeps its peak heap until it
+    exits, right for a training process. Returns False (and changes nothing) where the C
+    library is not glibc.
     """
     if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
         return False
     try:
         libc = ctypes.CDLL(None)
+        # a fixed (maximal) threshold also stops glibc's dynamic threshold from lowering the
+        # trim threshold again; measured: without it ~26k page faults per step remain at batch 256
         ok = libc.mallopt(_M_MMAP_THRESHOLD, _GLIBC_MMAP_THRESHOLD_MAX) == 1
+        ok = libc.mallopt(_M_MMAP_MAX, 0) == 1 and ok
         ok = libc.mallopt(_M_TRIM_THRESHOLD, 2**31 - 1) == 1 and ok
     except (OSError, AttributeError):
         return False
