@@ -639,37 +639,63 @@ class CapsuleObstacles:
         dw·(p_e - w0) >= 0 and |dw|² - dw·(p_e - w0) >= 0; at w0 -dw·g >= 0; at w1 dw·g >= 0.
         """
         p = len(pairs.items)
-        A = np.zeros((6 * p, 6 * m))
-        b = np.zeros(6 * p)
-        b[4 * p:] = 1.0
-        param = np.zeros(p)
+        ncol = 6 * m
+        # the entries as flat indices and values, written at once: the numbers of writing them
+        # block by block (±1 and ±0 from the identity's signs, sign * 0.0; products and sums of
+        # plain floats), and a line pair's g offset -n nᵀ w0 from numpy's 2x2 matrix product (it
+        # may fuse multiply-adds, so not plain Python), all line pairs in one stacked product
+        at_A: list[int] = []
+        in_A: list[float] = []
+        at_b: list[int] = []
+        in_b: list[float] = []
+        line_nn: list[list[list[float]]] = []
+        line_w0: list[tuple[float, float]] = []
+        line_at: list[int] = []
+        param = [0.0] * p
         for j, (item, feature, end) in enumerate(zip(pairs.items, pairs.feature, pairs.end)):
             if feature == _GENERAL:
                 continue
             c, w, w0, dw, _, w1 = item
             e = 3 * (2 * c + end)  # the end point's x column
             sign = 1.0 if end == 0 else -1.0
+            neg = -sign
             param[j] = float(end)
-            rows = slice(2 * p + 2 * j, 2 * p + 2 * j + 2)
-            A[rows, 6 * c: 6 * c + 2] = -sign * np.eye(2)
-            A[rows, 6 * c + 3: 6 * c + 5] = sign * np.eye(2)
+            # σd: -σ I on the capsule's start (x, y), σ I on its end (-sign * eye(2), sign * eye(2))
+            r0 = (2 * p + 2 * j) * ncol + 6 * c
+            r1 = r0 + ncol
+            at_A += (r0, r0 + 1, r1, r1 + 1, r0 + 3, r0 + 4, r1 + 3, r1 + 4)
+            in_A += (neg * 1.0, neg * 0.0, neg * 0.0, neg * 1.0, sign * 1.0, sign * 0.0, sign * 0.0, sign * 1.0)
+            g0 = 2 * j * ncol + e
+            g1 = g0 + ncol
+            k0 = (4 * p + 2 * j) * ncol + e
             dwx, dwy = dw.real, dw.imag
             if feature == _LINE:
                 n = self._normals[w]
-                nn = np.array([[n.real * n.real, n.real * n.imag], [n.imag * n.real, n.imag * n.imag]])
-                A[2 * j: 2 * j + 2, e: e + 2] = nn
-                b[2 * j: 2 * j + 2] = -nn @ np.array([w0.real, w0.imag])
+                nn = [[n.real * n.real, n.real * n.imag], [n.imag * n.real, n.imag * n.imag]]
+                line_nn.append(nn)
+                line_w0.append((w0.real, w0.imag))
+                line_at += (2 * j, 2 * j + 1)
                 along = dwx * w0.real + dwy * w0.imag
-                A[4 * p + 2 * j, e: e + 2] = (dwx, dwy)
-                A[4 * p + 2 * j + 1, e: e + 2] = (-dwx, -dwy)
-                b[4 * p + 2 * j: 4 * p + 2 * j + 2] = (-along, dwx * dwx + dwy * dwy + along)
+                at_A += (g0, g0 + 1, g1, g1 + 1, k0, k0 + 1, k0 + ncol, k0 + ncol + 1)
+                in_A += (nn[0][0], nn[0][1], nn[1][0], nn[1][1], dwx, dwy, -dwx, -dwy)
+                at_b += (4 * p + 2 * j, 4 * p + 2 * j + 1)
+                in_b += (-along, dwx * dwx + dwy * dwy + along)
             else:
                 corner = w0 if feature == _WALL_START else w1
-                A[2 * j, e] = A[2 * j + 1, e + 1] = 1.0
-                b[2 * j: 2 * j + 2] = (-corner.real, -corner.imag)
                 side = -1.0 if feature == _WALL_START else 1.0
-                A[4 * p + 2 * j, e: e + 2] = (side * dwx, side * dwy)
-                b[4 * p + 2 * j] = -side * (dwx * corner.real + dwy * corner.imag)
+                at_A += (g0, g1 + 1, k0, k0 + 1)
+                in_A += (1.0, 1.0, side * dwx, side * dwy)
+                at_b += (2 * j, 2 * j + 1, 4 * p + 2 * j)
+                in_b += (-corner.real, -corner.imag, -side * (dwx * corner.real + dwy * corner.imag))
+        A = np.zeros((6 * p, ncol))
+        b = np.zeros(6 * p)
+        b[4 * p:] = 1.0  # the general pairs' k (and the wall-end pairs' second one)
+        if at_A:
+            A.put(at_A, in_A)
+            b.put(at_b, in_b)
+        if line_at:
+            b.put(line_at, (-np.array(line_nn) @ np.array(line_w0)[:, :, None]).ravel())
+        param = np.array(param)
         pairs.linear = _Linear(A, b, param)
         pairs.weights[:] = 0.0
         pairs.slot = pairs.at_start + np.array([e if f != _GENERAL else 0 for f, e in zip(pairs.feature, pairs.end)],
