@@ -95,6 +95,16 @@ def test_measure_throughput_is_positive_for_a_tiny_model():
     assert tp.train_samples_per_s > 0 and tp.val_samples_per_s > 0 and tp.startup_s > 0
 
 
+def test_choose_threads_takes_the_fastest_candidate(monkeypatch):
+    import proact.learning.budget as budget
+
+    speed = {1: 30.0, 2: 12.0, 3: 20.0}  # a loaded machine: one thread wins
+    monkeypatch.setattr(budget, "measure_throughput",
+                        lambda m, cfg, *a, **k: Throughput(speed[cfg.num_threads], 100.0, 0.1, 0.2))
+    best, rates = budget.choose_threads(SMALL, TrainConfig(), None, None, None, candidates=(1, 2, 3))
+    assert best == 1 and sorted(rates) == [1, 2, 3] and rates[3].train_samples_per_s == 20.0
+
+
 def test_deadline_stops_after_a_finished_epoch_with_a_loadable_checkpoint_and_resumes(tmp_path):
     w_train, w_val = _windows(96), _windows(32, seed=1)
     cfg = TrainConfig(epochs=4, batch_size=16, num_threads=1)
@@ -126,9 +136,15 @@ def test_deadline_during_an_epoch_drops_that_epoch(tmp_path, monkeypatch):
     assert torch.load(tmp_path / "last.pt", weights_only=True)["epoch"] == 1
 
 
-def test_proact_train_time_budget_records_the_plan_and_resumes_it(tmp_path, capsys):
+def test_proact_train_time_budget_records_the_plan_and_resumes_it(tmp_path, capsys, monkeypatch):
     pytest.importorskip("proact.data.preprocess")
+    import proact.learning.budget as budget
     from proact.learning import cli
+
+    # without --threads the plan measures thread counts; here only 1 (keeps the test fast)
+    real_choose, chose = budget.choose_threads, []
+    monkeypatch.setattr(budget, "choose_threads",
+                        lambda *a, **k: chose.append(1) or real_choose(*a, candidates=(1,)))
     from test_training import _write_dataset  # pytest puts tests/ on sys.path (no package)
 
     data, run = tmp_path / "data", tmp_path / "run"
@@ -136,7 +152,7 @@ def test_proact_train_time_budget_records_the_plan_and_resumes_it(tmp_path, caps
     parser = argparse.ArgumentParser()
     cli.add_parser(parser.add_subparsers(dest="command"))
     argv = ["train", "--data", str(data), "--out", str(run), "--history", "8", "--horizon", "4",
-            "--path-points", "10", "--epochs", "2", "--batch-size", "128", "--threads", "1",
+            "--path-points", "10", "--epochs", "2", "--batch-size", "128",
             "--time-budget", "10m", "--min-epochs", "1", "--max-stride", "4",
             "--no-progress", "--no-tensorboard", "--json"]
     args = parser.parse_args(argv)
@@ -145,6 +161,8 @@ def test_proact_train_time_budget_records_the_plan_and_resumes_it(tmp_path, caps
     plan = summary["time_budget"]
     assert plan["budget_s"] == 600 and plan["fits"] and plan["stride"] == 1 and plan["epochs"] == 2
     assert plan["throughput"]["train_samples_per_s"] > 0 and plan["settings"]["fused_optimizer"] is True
+    assert chose == [1] and plan["settings"]["threads"] == 1  # measured: no --threads given
+    assert read_config(run)["train"]["num_threads"] == plan["settings"]["threads"]
     assert summary["epochs"] == 2 and not summary["stopped_at_budget"]
     config = read_config(run)
     assert config["time_budget"]["stride"] == 1 and config["window"]["stride"] == 1

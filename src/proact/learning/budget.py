@@ -4,7 +4,9 @@ r"""Fit training into a wall-clock budget: measure throughput, then choose strid
 
 1. Measure this machine: a few full optimiser steps of the actual model and settings on the
    actual windows give training samples/s; one validation batch gives inference samples/s. The
-   first steps (and a ``torch.compile``) are timed separately as start-up cost.
+   first steps (and a ``torch.compile``) are timed separately as start-up cost. Without a
+   thread count given, 1 thread and all cores are measured and the faster is used
+   (`choose_threads`).
 2. An epoch at stride ``s`` takes ``n_train(s) / r_train + n_val(s) / r_val + overhead`` seconds,
    where ``n(s)`` counts the windows whose start is a multiple of ``s`` steps (the windows
    ``build_windows`` would cut at that stride).
@@ -148,6 +150,25 @@ def windows_at_stride(t_index: np.ndarray, history: int, stride: int) -> np.ndar
     is kept exactly when ``(t - T) % s == 0``.
     """
     return (np.asarray(t_index) - history) % stride == 0
+
+
+def choose_threads(model_cfg: Any, train_cfg: Any, state: np.ndarray, path: np.ndarray, future: np.ndarray,
+                   candidates: tuple[int, ...] | None = None) -> tuple[int, dict[int, Throughput]]:
+    """The thread count with the most training samples/s, measured, and every candidate's numbers.
+
+    Candidates default to 1 and all cores. On a machine shared with other jobs one thread can be
+    twice as fast as two (measured here at load 3-4: 25.0 vs 13.6 samples/s): an OpenMP team of
+    two waits at every barrier for whichever thread the scheduler has preempted.
+    """
+    import os
+    from dataclasses import replace
+
+    if candidates is None:
+        candidates = tuple(sorted({1, os.cpu_count() or 1}))
+    rates = {t: measure_throughput(model_cfg, replace(train_cfg, num_threads=t), state, path, future, steps=3,
+                                   warmup=1) for t in candidates}
+    best = max(rates, key=lambda t: rates[t].train_samples_per_s)
+    return best, rates
 
 
 def measure_throughput(model_cfg: Any, train_cfg: Any, state: np.ndarray, path: np.ndarray, future: np.ndarray,

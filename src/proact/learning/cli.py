@@ -8,7 +8,8 @@ top-level commands. torch and the data layer are imported inside the command fun
 with `proact.data.preprocess.build_windows` (reference path per layout from the layout files),
 splits them by participant pair 75/25 (paper §IV-A) and trains; rerunning the same command
 resumes an interrupted run. ``--time-budget 60m`` measures this machine's throughput and picks
-stride and epochs to fit (`proact.learning.budget`), records the plan in RUN/plan.json and the
+stride and epochs to fit (`proact.learning.budget`; without --threads it also measures 1 thread
+against all cores and takes the faster), records the plan in RUN/plan.json and the
 checkpoint's config.json, and stops cleanly at the budget; rerunning resumes the same plan.
 """
 
@@ -56,7 +57,9 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--train-frac", type=float, default=0.75, help="fraction of pairs for training (default 0.75)")
     p.add_argument("--seed", type=int, default=0, help="seed of the pair split, init and shuffling (default 0)")
     p.add_argument("--device", default="cpu", help="cpu or cuda[:N] (default cpu)")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch CPU threads (default: torch's choice; with --time-budget: the faster of 1 and "
+                        "all cores, measured)")
     p.add_argument("--compile", action="store_true",
                    help="torch.compile the training step (inductor; compiles for a minute or more first)")
     p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
@@ -126,7 +129,7 @@ def run_train(args: argparse.Namespace) -> int:
     if budget_s is not None:
         plan = _budget_plan(args, budget_s, t_start, model_cfg, train_cfg, w_train, w_val)
         window_cfg = replace(window_cfg, stride=plan["stride"])
-        train_cfg = replace(train_cfg, epochs=plan["epochs"])
+        train_cfg = replace(train_cfg, epochs=plan["epochs"], num_threads=plan["settings"]["threads"])
         if plan["stride"] > 1:
             from proact.learning.budget import windows_at_stride
 
@@ -177,6 +180,7 @@ def _budget_plan(args: argparse.Namespace, budget_s: float, t_start: float, mode
         DEFAULT_MAX_STRIDE,
         DEFAULT_MIN_EPOCHS,
         SAFETY,
+        choose_threads,
         measure_throughput,
         plan_budget,
         windows_at_stride,
@@ -191,7 +195,15 @@ def _budget_plan(args: argparse.Namespace, budget_s: float, t_start: float, mode
             print(f"resuming the plan of {plan_path}: stride {plan['stride']}, {plan['epochs']} epochs "
                   f"(this call stops {budget_s:.0f} s after it started)")
         return plan
-    throughput = measure_throughput(model_cfg, train_cfg, w_train.state, w_train.path, w_train.future)
+    if train_cfg.num_threads is None:
+        threads, rates = choose_threads(model_cfg, train_cfg, w_train.state, w_train.path, w_train.future)
+        if not args.json and len(rates) > 1:
+            print("threads: " + ", ".join(f"{t}: {r.train_samples_per_s:.1f} samples/s" for t, r in rates.items())
+                  + f" -> {threads}")
+        throughput = rates[threads]
+        train_cfg = replace(train_cfg, num_threads=threads)
+    else:
+        throughput = measure_throughput(model_cfg, train_cfg, w_train.state, w_train.path, w_train.future)
     # train() starts up again (model, compile from inductor's cache): reserve the probe's start-up.
     available = budget_s - (time.monotonic() - t_start) - throughput.startup_s
     T = model_cfg.history
