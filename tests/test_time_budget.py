@@ -141,7 +141,7 @@ def test_proact_train_time_budget_records_the_plan_and_resumes_it(tmp_path, caps
     import proact.learning.budget as budget
     from proact.learning import cli
 
-    # without --threads the plan measures thread counts; here only 1 (keeps the test fast)
+    # without --threads, proact train measures thread counts; here only 1 (keeps the test fast)
     real_choose, chose = budget.choose_threads, []
     monkeypatch.setattr(budget, "choose_threads",
                         lambda *a, **k: chose.append(1) or real_choose(*a, candidates=(1,)))

@@ -7,9 +7,9 @@ top-level commands. torch and the data layer are imported inside the command fun
 ``proact train --data DIR --out RUN`` reads the dataset's "train" split, cuts it into windows
 with `proact.data.preprocess.build_windows` (reference path per layout from the layout files),
 splits them by participant pair 75/25 (paper §IV-A) and trains; rerunning the same command
-resumes an interrupted run. ``--time-budget 60m`` measures this machine's throughput and picks
-stride and epochs to fit (`proact.learning.budget`; without --threads it also measures 1 thread
-against all cores and takes the faster), records the plan in RUN/plan.json and the
+resumes an interrupted run. Without ``--threads`` a few steps with 1 thread and with all cores
+choose the faster (on a shared machine one thread often wins). ``--time-budget 60m`` measures this machine's throughput and picks
+stride and epochs to fit (`proact.learning.budget`), records the plan in RUN/plan.json and the
 checkpoint's config.json, and stops cleanly at the budget; rerunning resumes the same plan.
 """
 
@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -58,8 +59,8 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the pair split, init and shuffling (default 0)")
     p.add_argument("--device", default="cpu", help="cpu or cuda[:N] (default cpu)")
     p.add_argument("--threads", type=int, default=None,
-                   help="torch CPU threads (default: torch's choice; with --time-budget: the faster of 1 and "
-                        "all cores, measured)")
+                   help="torch CPU threads (default: the faster of 1 and all cores, measured with a few "
+                        "steps at the start)")
     p.add_argument("--compile", action="store_true",
                    help="torch.compile the training step (inductor; compiles for a minute or more first)")
     p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32",
@@ -125,11 +126,21 @@ def run_train(args: argparse.Namespace) -> int:
     w_train, w_val = windows.split_by_pair(frac_train=args.train_frac, seed=args.seed)
     model_cfg = ModelConfig(history=window_cfg.history, horizon=window_cfg.horizon,
                             path_points=window_cfg.path_points)
+    measured = None
+    if args.threads is None and train_cfg.device == "cpu" and (os.cpu_count() or 1) > 1:
+        from proact.learning.budget import choose_threads
+
+        threads, rates = choose_threads(model_cfg, train_cfg, w_train.state, w_train.path, w_train.future)
+        if not args.json:
+            print("threads: " + ", ".join(f"{t}: {r.train_samples_per_s:.1f} samples/s" for t, r in rates.items())
+                  + f" -> {threads} (measured; --threads N fixes it)")
+        train_cfg = replace(train_cfg, num_threads=threads)
+        measured = rates[threads]
     plan = None
     if budget_s is not None:
-        plan = _budget_plan(args, budget_s, t_start, model_cfg, train_cfg, w_train, w_val)
+        plan = _budget_plan(args, budget_s, t_start, model_cfg, train_cfg, w_train, w_val, measured)
         window_cfg = replace(window_cfg, stride=plan["stride"])
-        train_cfg = replace(train_cfg, epochs=plan["epochs"], num_threads=plan["settings"]["threads"])
+        train_cfg = replace(train_cfg, epochs=plan["epochs"])
         if plan["stride"] > 1:
             from proact.learning.budget import windows_at_stride
 
@@ -171,8 +182,9 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def _budget_plan(args: argparse.Namespace, budget_s: float, t_start: float, model_cfg: Any, train_cfg: Any,
-                 w_train: Any, w_val: Any) -> dict[str, Any]:
-    """The stride/epochs plan of a --time-budget run: RUN/plan.json when resuming, else measured."""
+                 w_train: Any, w_val: Any, throughput: Any = None) -> dict[str, Any]:
+    """The stride/epochs plan of a --time-budget run: RUN/plan.json when resuming, else from
+    `throughput` (already measured with `train_cfg`'s settings) or a measurement."""
     import time
 
     from proact.io_atomic import write_text
@@ -180,7 +192,6 @@ def _budget_plan(args: argparse.Namespace, budget_s: float, t_start: float, mode
         DEFAULT_MAX_STRIDE,
         DEFAULT_MIN_EPOCHS,
         SAFETY,
-        choose_threads,
         measure_throughput,
         plan_budget,
         windows_at_stride,
@@ -195,14 +206,7 @@ def _budget_plan(args: argparse.Namespace, budget_s: float, t_start: float, mode
             print(f"resuming the plan of {plan_path}: stride {plan['stride']}, {plan['epochs']} epochs "
                   f"(this call stops {budget_s:.0f} s after it started)")
         return plan
-    if train_cfg.num_threads is None:
-        threads, rates = choose_threads(model_cfg, train_cfg, w_train.state, w_train.path, w_train.future)
-        if not args.json and len(rates) > 1:
-            print("threads: " + ", ".join(f"{t}: {r.train_samples_per_s:.1f} samples/s" for t, r in rates.items())
-                  + f" -> {threads}")
-        throughput = rates[threads]
-        train_cfg = replace(train_cfg, num_threads=threads)
-    else:
+    if throughput is None:
         throughput = measure_throughput(model_cfg, train_cfg, w_train.state, w_train.path, w_train.future)
     # train() starts up again (model, compile from inductor's cache): reserve the probe's start-up.
     available = budget_s - (time.monotonic() - t_start) - throughput.startup_s
