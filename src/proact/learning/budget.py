@@ -38,7 +38,7 @@ _UNITS = {"s": 1.0, "m": 60.0, "h": 3600.0}
 DEFAULT_MIN_EPOCHS = 10
 DEFAULT_MAX_STRIDE = 20  # K: at this stride consecutive windows' predicted futures still touch
 EPOCH_OVERHEAD_S = 2.0  # checkpoint, metrics, last.pt per epoch (measured < 1 s here)
-SAFETY = 0.97  # plan for 97 % of the time left: throughput on a shared machine drifts
+SAFETY = 0.9  # plan for 90 % of the time left: throughput on a shared machine drifts (seen: +44 %)
 
 
 def parse_duration(text: str) -> float:
