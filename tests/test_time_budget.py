@@ -168,9 +168,9 @@ def test_proact_train_time_budget_records_the_plan_and_resumes_it(tmp_path, caps
     assert config["time_budget"]["stride"] == 1 and config["window"]["stride"] == 1
     assert json.loads((run / "plan.json").read_text())["epochs"] == 2
 
-    # a rerun resumes with the stored plan instead of measuring again
+    # a rerun resumes with the stored plan instead of measuring again (finished: no thread probe)
     assert args.func(parser.parse_args(argv[:-1])) == 0
-    assert "resuming the plan" in capsys.readouterr().out
+    assert "resuming the plan" in capsys.readouterr().out and chose == [1]
     with pytest.raises(ValueError, match="exclude each other"):
         args.func(parser.parse_args([*argv, "--stride", "2"]))
     # a budget in which not even one epoch fits is refused, with the time it would need

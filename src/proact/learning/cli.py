@@ -8,8 +8,8 @@ top-level commands. torch and the data layer are imported inside the command fun
 with `proact.data.preprocess.build_windows` (reference path per layout from the layout files),
 splits them by participant pair 75/25 (paper §IV-A) and trains; rerunning the same command
 resumes an interrupted run. Without ``--threads`` a few steps with 1 thread and with all cores
-choose the faster (on a shared machine one thread often wins). ``--time-budget 60m`` measures this machine's throughput and picks
-stride and epochs to fit (`proact.learning.budget`), records the plan in RUN/plan.json and the
+choose the faster (on a shared machine one thread often wins). ``--time-budget 60m`` measures
+this machine's throughput and picks stride and epochs to fit (`proact.learning.budget`), records the plan in RUN/plan.json and the
 checkpoint's config.json, and stops cleanly at the budget; rerunning resumes the same plan.
 """
 
@@ -127,7 +127,8 @@ def run_train(args: argparse.Namespace) -> int:
     model_cfg = ModelConfig(history=window_cfg.history, horizon=window_cfg.horizon,
                             path_points=window_cfg.path_points)
     measured = None
-    if args.threads is None and train_cfg.device == "cpu" and (os.cpu_count() or 1) > 1:
+    if (args.threads is None and train_cfg.device == "cpu" and (os.cpu_count() or 1) > 1
+            and not _finished(args, budget_s is not None)):
         from proact.learning.budget import choose_threads
 
         threads, rates = choose_threads(model_cfg, train_cfg, w_train.state, w_train.path, w_train.future)
@@ -179,6 +180,27 @@ def run_train(args: argparse.Namespace) -> int:
               f"{summary['val_mae_linear']:.4f} m/s, {summary['val_mae_angular']:.4f} rad/s -> "
               f"{result.out_dir}{stop}; {summary['wall_s']:.0f} s")
     return 0
+
+
+def _finished(args: argparse.Namespace, budgeted: bool) -> bool:
+    """Whether RUN already holds the finished run this call would resume (nothing to measure)."""
+    from proact.learning.train import LAST_FILE
+
+    out = Path(args.out)
+    if args.no_resume or not (out / LAST_FILE).is_file():
+        return False
+    epochs = args.epochs
+    if budgeted:
+        if not (out / PLAN_FILE).is_file():
+            return False
+        epochs = int(json.loads((out / PLAN_FILE).read_text())["epochs"])
+    import torch
+
+    try:
+        state = torch.load(out / LAST_FILE, map_location="cpu", weights_only=True)
+    except Exception:  # unreadable: let train() report it
+        return False
+    return isinstance(state, dict) and int(state.get("epoch", 0)) >= epochs
 
 
 def _budget_plan(args: argparse.Namespace, budget_s: float, t_start: float, model_cfg: Any, train_cfg: Any,
