@@ -10,12 +10,7 @@ from proact.learning.model import ModelConfig, TwistTransformer, count_parameter
 TINY = ModelConfig(history=7, horizon=4, path_points=5, d_model=16, n_heads=4, n_layers=2, d_ff=32, dropout=0.0)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _inputs(cfg: ModelConfig, batch: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:

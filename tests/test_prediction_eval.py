@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from matplotlib.image import imread
 
 import proact.data.preprocess as preprocess
@@ -26,11 +25,7 @@ TINY = PredictionConfig(horizons=HORIZONS, history=20, epochs=1, train_stride=3,
                         model={"d_model": 16, "n_heads": 2, "n_layers": 1, "d_ff": 32})
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("torch_threads_restored")
 
 
 @pytest.fixture(scope="module")

@@ -18,11 +18,7 @@ from proact.learning.predictor import BACKENDS, Predictor, resolve_backend
 TINY = ModelConfig(history=6, horizon=4, path_points=5, d_model=16, n_heads=2, n_layers=2, d_ff=32, dropout=0.1)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("torch_threads_restored")
 
 
 def _normalization(seed: int = 0) -> Normalization:
