@@ -46,7 +46,7 @@ def motion_samples(dataset: Dataset, split: str, rate_hz: float = DEFAULT_RATE_H
         low = downsample(trial, rate_hz)
         if low.n_samples < 2:
             continue
-        twists = object_twists(np.stack([pose7_to_matrix(p) for p in low.pose7]), 1.0 / rate_hz)
+        twists = object_twists(pose7_to_matrix(low.pose7), 1.0 / rate_hz)
         speed.append(np.hypot(twists[:, 0], twists[:, 1]))
         yaw_rate.append(np.abs(twists[:, 5]))
     if not speed:
