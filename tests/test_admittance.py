@@ -54,7 +54,9 @@ def test_step_response_matches_discrete_closed_form_and_continuous_solution():
     lower = np.abs(w / D) * k * (h**2 / 2 - h**3 / 6) * a ** (k - 1)
     rounding = 1e-13 * np.abs(w / D)  # float64 rounding accumulated by the recursion
     assert np.all(np.abs(err) <= upper * (1 + 1e-9) + rounding)
-    resolved = lower > 1e3 * rounding  # where the error is well above rounding (it decays like k·a^k)
+    resolved = (
+        lower > 1e3 * rounding
+    )  # where the error is well above rounding (it decays like k·a^k)
     assert resolved[:50].all()
     assert np.all(np.abs(err)[resolved] >= lower[resolved] * (1 - 1e-9))
     assert np.all((np.sign(err) == np.sign(w))[resolved])  # a < e^{−h}: Euler approaches w/D faster
@@ -86,8 +88,12 @@ def test_decay_without_input():
 def test_deadband_hard_by_default_and_shrinkage_on_request():
     x = np.array([4.9, -4.9, 5.0, 7.0, -7.0, 5.0 + 1e-9])
     np.testing.assert_array_equal(deadband(x, 5.0), [0.0, 0.0, 0.0, 7.0, -7.0, 5.0 + 1e-9])
-    np.testing.assert_allclose(deadband(x, 5.0, "shrink"), [0.0, 0.0, 0.0, 2.0, -2.0, 1e-9], atol=1e-15)
-    np.testing.assert_allclose(deadband([0.9, -0.9, 1.5, -1.5], 1.0, "shrink"), [0.0, 0.0, 0.5, -0.5])
+    np.testing.assert_allclose(
+        deadband(x, 5.0, "shrink"), [0.0, 0.0, 0.0, 2.0, -2.0, 1e-9], atol=1e-15
+    )
+    np.testing.assert_allclose(
+        deadband([0.9, -0.9, 1.5, -1.5], 1.0, "shrink"), [0.0, 0.0, 0.5, -0.5]
+    )
     for mode in ("hard", "shrink"):
         np.testing.assert_array_equal(deadband([3.0, -2.0], 0.0, mode), [3.0, -2.0])
     with pytest.raises(ValueError, match="mode"):
@@ -237,13 +243,16 @@ def test_non_finite_input_raises_and_leaves_state_unchanged(bad):
     for _ in range(300):
         twin.update([30.0, -10.0, 0.0, 2.0, 0.0, 0.0], np.zeros(6))
     for _ in range(3):
-        np.testing.assert_array_equal(layer.update([1.0, 8.0, 0, 0, 0, 0], np.zeros(6)),
-                                      twin.update([1.0, 8.0, 0, 0, 0, 0], np.zeros(6)))
+        np.testing.assert_array_equal(
+            layer.update([1.0, 8.0, 0, 0, 0, 0], np.zeros(6)),
+            twin.update([1.0, 8.0, 0, 0, 0, 0], np.zeros(6)),
+        )
 
 
 def test_overflow_raises_and_leaves_state_unchanged():
-    tiny = AdmittanceParams(M_diag=(1e-300,) * 6, D_diag=(1e-300,) * 6, deadband_force=0.0,
-                            deadband_torque=0.0)
+    tiny = AdmittanceParams(
+        M_diag=(1e-300,) * 6, D_diag=(1e-300,) * 6, deadband_force=0.0, deadband_torque=0.0
+    )
     layer = AdmittanceLayer(tiny)
     with pytest.raises(ValueError, match="overflow"):
         layer.update(np.full(6, 1e12), np.zeros(6))
@@ -305,8 +314,9 @@ def test_layer_update_equals_filter_then_admittance_bit_for_bit():
 
 def test_layer_overflow_in_either_stage_raises_and_leaves_both_states_unchanged():
     # admittance stage: a finite filtered wrench whose step overflows (M⁻¹ w > 1.8e308)
-    tiny_mass = AdmittanceParams(M_diag=(1e-300,) * 6, D_diag=(1e-300,) * 6, deadband_force=0.0,
-                                 deadband_torque=0.0)
+    tiny_mass = AdmittanceParams(
+        M_diag=(1e-300,) * 6, D_diag=(1e-300,) * 6, deadband_force=0.0, deadband_torque=0.0
+    )
     layer = AdmittanceLayer(tiny_mass)
     layer.update(np.full(6, 1e-3), np.zeros(6))
     v_before, lp_before = layer.v_adm, layer.filter.lowpassed

@@ -27,8 +27,15 @@ def _case_id(case: dict) -> str:
 
 
 def _tree(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file() and "__pycache__" not in p.parts} if root.exists() else {}
+    return (
+        {
+            str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*"))
+            if p.is_file() and "__pycache__" not in p.parts
+        }
+        if root.exists()
+        else {}
+    )
 
 
 def _check_streams(err: str) -> list[str]:
@@ -48,12 +55,17 @@ def _run(argv: list[str], capsys) -> tuple[int, str, str]:
 
 @pytest.mark.parametrize("case", CASES, ids=[_case_id(c) for c in CASES])
 def test_bad_input(case: dict, tmp_path: Path, capsys) -> None:
-    files = [str(HERE / f) for f in (case["file"] if isinstance(case["file"], list) else [case["file"]])]
+    files = [
+        str(HERE / f) for f in (case["file"] if isinstance(case["file"], list) else [case["file"]])
+    ]
     expect, fragment = case["expect"], case.get("fragment", "")
     assert expect in ("accepted", "warned", "rejected")
     before = _tree(HERE)
 
-    if case["run"] in ("cohort", "study"):  # library loaders: a rejected file must not start a study
+    if case["run"] in (
+        "cohort",
+        "study",
+    ):  # library loaders: a rejected file must not start a study
         from proact.sim.cohort import load_cohort
         from proact.study.config import load_study_config
 
@@ -70,7 +82,9 @@ def test_bad_input(case: dict, tmp_path: Path, capsys) -> None:
         lines = _check_streams(err)
         assert expect == "rejected"
         assert rc == 2 and out == ""
-        assert len(lines) == 1 and lines[0].startswith("proact: error: ") and fragment in lines[0], err
+        assert (
+            len(lines) == 1 and lines[0].startswith("proact: error: ") and fragment in lines[0]
+        ), err
         return
 
     assert case["run"] == "import"
@@ -101,27 +115,46 @@ def test_bad_input(case: dict, tmp_path: Path, capsys) -> None:
     assert not list(out_dir.rglob("*.tmp")), "temporary files left behind"
 
     # the same import with --json -q: nothing on stderr, the summary lists the warnings
-    rc, out, err = _run(["-q", *argv[:argv.index("--out") + 1], str(tmp_path / "ds_json"), *argv[argv.index("--out") + 2:], "--json"], capsys)
+    rc, out, err = _run(
+        [
+            "-q",
+            *argv[: argv.index("--out") + 1],
+            str(tmp_path / "ds_json"),
+            *argv[argv.index("--out") + 2 :],
+            "--json",
+        ],
+        capsys,
+    )
     assert rc == 0 and err == "", err
     summary = json.loads(out)
     assert summary["imported"] == case["trials"]
     listed = [w["message"] for w in summary["warnings"]]
-    assert listed == [w[len("proact: warning: "):] for w in warnings_]
+    assert listed == [w[len("proact: warning: ") :] for w in warnings_]
     for w in summary["warnings"]:
         assert w["category"] == "DataWarning" and w["file"] and "\n" not in w["message"]
 
 
 def test_rejected_file_leaves_an_existing_dataset_unchanged(tmp_path: Path, capsys) -> None:
     out_dir = tmp_path / "ds"
-    assert cli.main(["data", "import", str(HERE / "csv/good.csv"), "--out", str(out_dir), "--pair", "p1"]) == 0
+    assert (
+        cli.main(
+            ["data", "import", str(HERE / "csv/good.csv"), "--out", str(out_dir), "--pair", "p1"]
+        )
+        == 0
+    )
     before = _tree(out_dir)
-    rc, _, err = _run(["data", "import", str(HERE / "csv/time_ms.csv"), "--out", str(out_dir), "--pair", "p2"], capsys)
+    rc, _, err = _run(
+        ["data", "import", str(HERE / "csv/time_ms.csv"), "--out", str(out_dir), "--pair", "p2"],
+        capsys,
+    )
     assert rc == 2 and "--time-unit ms" in err
     assert _tree(out_dir) == before
 
 
 def test_quiet_after_the_subcommand_and_warning_counts(tmp_path: Path, capsys) -> None:
-    rc, _, err = _run(["data", "import", str(HERE / "csv/gap.csv"), "--out", str(tmp_path / "a"), "-q"], capsys)
+    rc, _, err = _run(
+        ["data", "import", str(HERE / "csv/gap.csv"), "--out", str(tmp_path / "a"), "-q"], capsys
+    )
     assert rc == 0 and err == ""
     # the same warning twice (two sources with one text) is printed once with a count
     import warnings
@@ -132,8 +165,15 @@ def test_quiet_after_the_subcommand_and_warning_counts(tmp_path: Path, capsys) -
         warnings.showwarning = sink.showwarning
         for _ in range(3):
             warnings.warn("x.csv: line 3: something was repaired", UserWarning)
-    assert sink.as_json() == [{"message": "x.csv: line 3: something was repaired", "category": "UserWarning",
-                               "file": None, "line": None, "count": 3}]
+    assert sink.as_json() == [
+        {
+            "message": "x.csv: line 3: something was repaired",
+            "category": "UserWarning",
+            "file": None,
+            "line": None,
+            "count": 3,
+        }
+    ]
 
 
 def test_corpus_files_are_what_make_corpus_writes(tmp_path: Path, monkeypatch) -> None:
@@ -153,22 +193,36 @@ def test_corpus_files_are_what_make_corpus_writes(tmp_path: Path, monkeypatch) -
     assert set(expected) == {k for k in _tree(HERE) if k not in ("cases.yaml", "make_corpus.py")}
 
 
-def test_rosbag_with_a_tracking_glitch_is_split_with_the_message_number(tmp_path: Path, capsys) -> None:
+def test_rosbag_with_a_tracking_glitch_is_split_with_the_message_number(
+    tmp_path: Path, capsys
+) -> None:
     """Bags are binary, so this one is written here; the same checks apply (message numbers)."""
     import numpy as np
+
     from test_importers import carry, pose_msg, write_bag
 
     t, pose = carry(n=300, t0=50.0)
     pose[120, 1] += 0.9  # one message out and back
     bag = tmp_path / "take_bag"
-    write_bag(bag, "mcap", [("/box", "geometry_msgs/msg/PoseStamped", int(tk * 1e9), pose_msg(tk, pk))
-                            for tk, pk in zip(t, pose)])
-    rc, out, err = _run(["data", "import", str(bag), "--out", str(tmp_path / "ds"), "--pair", "p1", "--json"], capsys)
+    write_bag(
+        bag,
+        "mcap",
+        [
+            ("/box", "geometry_msgs/msg/PoseStamped", int(tk * 1e9), pose_msg(tk, pk))
+            for tk, pk in zip(t, pose)
+        ],
+    )
+    rc, out, err = _run(
+        ["data", "import", str(bag), "--out", str(tmp_path / "ds"), "--pair", "p1", "--json"],
+        capsys,
+    )
     lines = _check_streams(err)
     assert rc == 0 and any("message 120: position jump of 0.901 m" in ln for ln in lines), err
     summary = json.loads(out)
     assert summary["imported"] == 2 and summary["warnings"][0]["line"] == "message 120"
-    rc, _, err = _run(["data", "import", str(bag), "--out", str(tmp_path / "ds2"), "--on-jump", "reject"], capsys)
+    rc, _, err = _run(
+        ["data", "import", str(bag), "--out", str(tmp_path / "ds2"), "--on-jump", "reject"], capsys
+    )
     assert rc == 2 and "message 120, columns 'position.x'..'orientation.w': position jump" in err
     assert not (tmp_path / "ds2").exists()
     assert np.isfinite(pose).all()

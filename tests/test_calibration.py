@@ -38,8 +38,13 @@ def _records(scale: dict[str, float], n_fail: dict[str, int] | None = None) -> p
                 for r in range(9):
                     ok = k >= n_fail.get(ctrl, 0)
                     k += 1
-                    row = {"user": user, "controller": ctrl, "configuration": config, "trial": f"{user}{config}{r}{ctrl}",
-                           "success": ok}
+                    row = {
+                        "user": user,
+                        "controller": ctrl,
+                        "configuration": config,
+                        "trial": f"{user}{config}{r}{ctrl}",
+                        "success": ok,
+                    }
                     for m in METRIC_NAMES:
                         v = PAPER_TABLE_I[ctrl][m][0] * scale.get(m, 1.0)
                         row[m] = v * t_factor if m == "time_s" else v
@@ -48,10 +53,14 @@ def _records(scale: dict[str, float], n_fail: dict[str, int] | None = None) -> p
 
 
 def test_targets_are_success_and_twenty_percent_per_metric() -> None:
-    check = calibration_check(_records({"avg_force": 1.19, "interaction_work": 1.21}, n_fail={"MPC": 3})).set_index(
-        ["controller", "quantity"])
+    check = calibration_check(
+        _records({"avg_force": 1.19, "interaction_work": 1.21}, n_fail={"MPC": 3})
+    ).set_index(["controller", "quantity"])
     assert bool(check.at[("Compliance-only", "Success"), "met"])  # 36/36
-    assert check.at[("MPC", "Success"), "simulation"] == "33/36" and not check.at[("MPC", "Success"), "met"]
+    assert (
+        check.at[("MPC", "Success"), "simulation"] == "33/36"
+        and not check.at[("MPC", "Success"), "met"]
+    )
     assert check.at[("MPC", "Success"), "target"].startswith(">= 34/36")
     assert check.at[("Compliance-only", "Avg. Force (N) ↓"), "deviation"] == pytest.approx(0.19)
     assert bool(check.at[("Compliance-only", "Avg. Force (N) ↓"), "met"])
@@ -59,17 +68,24 @@ def test_targets_are_success_and_twenty_percent_per_metric() -> None:
     assert not check.at[("MPC", "Int. Work (J) ↓"), "met"]
     assert METRIC_TOLERANCE == 0.20
     shown = calibration_display(_records({})).set_index(["Controller", "Quantity"])
-    assert shown.at[("MPC", "Time (s) ↓"), "Deviation"] == "+0.0 %" and shown.at[("MPC", "Success"), "Met"] == "yes"
+    assert (
+        shown.at[("MPC", "Time (s) ↓"), "Deviation"] == "+0.0 %"
+        and shown.at[("MPC", "Success"), "Met"] == "yes"
+    )
 
 
 def test_success_target_scales_with_the_number_of_trials() -> None:
     small = _records({})
     small = small[small["user"] == "a"]  # 18 trials per controller: 35/36 -> at least 18 of 18
-    check = calibration_check(small.assign(success=[i % 18 != 0 for i in range(len(small))])).set_index(
-        ["controller", "quantity"])
+    check = calibration_check(
+        small.assign(success=[i % 18 != 0 for i in range(len(small))])
+    ).set_index(["controller", "quantity"])
     assert check.at[("Compliance-only", "Success"), "target"].startswith(">= 18/18")
     assert not check.at[("Compliance-only", "Success"), "met"]
-    assert check.at[("MPC", "Success"), "target"].startswith(">= 17/18") and check.at[("MPC", "Success"), "met"]
+    assert (
+        check.at[("MPC", "Success"), "target"].startswith(">= 17/18")
+        and check.at[("MPC", "Success"), "met"]
+    )
 
 
 def test_configuration_check_is_the_behind_vs_ahead_time_change() -> None:
@@ -89,7 +105,9 @@ def test_proact_is_never_a_calibration_controller() -> None:
 
 def test_a_frozen_cohort_is_held_to_its_hash(tmp_path) -> None:
     cohort = tmp_path / "mine.yaml"
-    cohort.write_text("name: mine\npopulation:\n  preferred_speed: {dist: uniform, min: 0.6, max: 0.7}\n")
+    cohort.write_text(
+        "name: mine\npopulation:\n  preferred_speed: {dist: uniform, min: 0.6, max: 0.7}\n"
+    )
     record = calibration_record(_records({}), cohort, seed=1000, command="proact study --calibrate")
     assert record["all_targets_met"] and record["cohort_sha256"] == file_sha256(cohort)
     path = freeze_cohort(record, cohort)

@@ -8,11 +8,19 @@ import numpy as np
 import pytest
 import torch
 
-from proact.learning.checkpoint import CONFIG_FILE, WEIGHTS_FILE, load_checkpoint, read_config, save_checkpoint
+from proact.learning.checkpoint import (
+    CONFIG_FILE,
+    WEIGHTS_FILE,
+    load_checkpoint,
+    read_config,
+    save_checkpoint,
+)
 from proact.learning.model import ModelConfig, TwistTransformer
 from proact.learning.normalization import Normalization
 
-TINY = ModelConfig(history=6, horizon=3, path_points=4, d_model=16, n_heads=2, n_layers=1, d_ff=24, dropout=0.0)
+TINY = ModelConfig(
+    history=6, horizon=3, path_points=4, d_model=16, n_heads=2, n_layers=1, d_ff=24, dropout=0.0
+)
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -23,7 +31,9 @@ def saved(tmp_path):
     torch.manual_seed(0)
     model = TwistTransformer(TINY).eval()
     norm = Normalization.identity()
-    save_checkpoint(tmp_path, model, {"normalization": norm.to_dict(), "data_fingerprint": "abc123", "epoch": 4})
+    save_checkpoint(
+        tmp_path, model, {"normalization": norm.to_dict(), "data_fingerprint": "abc123", "epoch": 4}
+    )
     return tmp_path, model
 
 
@@ -32,7 +42,7 @@ def _edit_config(directory, **changes):
     config = json.loads(path.read_text())
     for key, value in changes.items():
         if key.startswith("model."):
-            config["model"][key[len("model."):]] = value
+            config["model"][key[len("model.") :]] = value
         else:
             config[key] = value
     path.write_text(json.dumps(config))
@@ -101,7 +111,9 @@ def test_config_from_other_code_is_refused(saved):
 def test_parameter_shape_mismatch_names_the_tensor(saved):
     directory, _ = saved
     _edit_config(directory, **{"model.d_ff": 48})  # weights still for d_ff = 24
-    with pytest.raises(ValueError, match=r"tensor 'layers.0.linear1.weight' has shape \(24, 16\).*\(48, 16\)"):
+    with pytest.raises(
+        ValueError, match=r"tensor 'layers.0.linear1.weight' has shape \(24, 16\).*\(48, 16\)"
+    ):
         load_checkpoint(directory)
 
 
@@ -117,7 +129,9 @@ def test_weights_not_matching_config_hash(saved):
     other = TwistTransformer(TINY)
     from safetensors.torch import save_file
 
-    save_file({k: v.contiguous() for k, v in other.state_dict().items()}, str(directory / WEIGHTS_FILE))
+    save_file(
+        {k: v.contiguous() for k, v in other.state_dict().items()}, str(directory / WEIGHTS_FILE)
+    )
     with pytest.raises(ValueError, match="does not match the hash"):
         load_checkpoint(directory)
 
@@ -138,13 +152,19 @@ def test_normalization_round_trip_and_floor(monkeypatch):
     rng = np.random.default_rng(0)
     state = rng.normal(1.0, 2.0, (50, 6, 13))
     state[..., 2] = 0.0  # a constant feature (z in a planar carry)
-    norm = Normalization.from_windows(state, rng.normal(size=(50, 4, 2)), rng.normal(size=(50, 3, 6)))
+    norm = Normalization.from_windows(
+        state, rng.normal(size=(50, 4, 2)), rng.normal(size=(50, 3, 6))
+    )
     assert norm.state_std[2] == pytest.approx(1e-3)  # floored, not 0
-    np.testing.assert_allclose(norm.state_mean, state.reshape(-1, 13).mean(0), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        norm.state_mean, state.reshape(-1, 13).mean(0), rtol=1e-12, atol=1e-12
+    )
     np.testing.assert_allclose(norm.state_std[3:], state.reshape(-1, 13).std(0)[3:], rtol=1e-12)
     back = Normalization.from_dict(json.loads(json.dumps(norm.to_dict())))
     np.testing.assert_array_equal(back.state_std, norm.state_std)
     twist = rng.normal(size=(3, 6))
-    np.testing.assert_allclose(norm.denormalize_twist(norm.normalize_twist(twist)), twist, atol=1e-5)
+    np.testing.assert_allclose(
+        norm.denormalize_twist(norm.normalize_twist(twist)), twist, atol=1e-5
+    )
     with pytest.raises(ValueError, match="twist_std"):
         Normalization.from_dict({**norm.to_dict(), "twist_std": [0.0] * 6})

@@ -32,8 +32,19 @@ def test_study_cohort_is_calibrated_within_the_published_ranges() -> None:
         if (d.low, d.high) != (ref.low, ref.high):
             narrowed.append(name)
     # the two calibrations narrowed these, nothing else (docs/study.md, "Calibration")
-    assert sorted(narrowed) == sorted(["preferred_speed", "max_accel", "max_decel", "lateral_accel", "lookahead",
-                                       "sway_amplitude", "bob_amplitude", "adapt_gain", "steer_lead"])
+    assert sorted(narrowed) == sorted(
+        [
+            "preferred_speed",
+            "max_accel",
+            "max_decel",
+            "lateral_accel",
+            "lookahead",
+            "sway_amplitude",
+            "bob_amplitude",
+            "adapt_gain",
+            "steer_lead",
+        ]
+    )
     assert dict(study.trial_variation) == dict(default.trial_variation)
 
 
@@ -44,7 +55,10 @@ def test_draw_persons_are_distinct_in_range_and_reproducible() -> None:
     assert len({p.preferred_speed for p in people}) == 20
     for p in people:
         for name, d in c.distributions.items():
-            assert d.low - 1e-12 <= getattr(p, name) <= d.high + 1e-12 or name in ("max_speed", "follower_yield_time")
+            assert d.low - 1e-12 <= getattr(p, name) <= d.high + 1e-12 or name in (
+                "max_speed",
+                "follower_yield_time",
+            )
     again = c.draw_persons(20, np.random.default_rng(3))
     assert again == people
     assert c.draw_persons(20, np.random.default_rng(4)) != people
@@ -57,7 +71,9 @@ def test_draw_pairs_assigns_roles_and_never_reuses_a_person() -> None:
     assert [p.pair_id for p in pairs] == [f"pair{k:02d}" for k in range(1, 7)]
     assert all(p.leader.role == "leader" and p.follower.role == "follower" for p in pairs)
     later = default_cohort().draw_pairs(2, np.random.default_rng(0), first_index=7)
-    assert {p.pair_id for p in later} == {"pair07", "pair08"} and not set(later[0].person_ids) & set(ids)
+    assert {p.pair_id for p in later} == {"pair07", "pair08"} and not set(
+        later[0].person_ids
+    ) & set(ids)
 
 
 def test_trial_variant_is_the_same_person_slightly_changed() -> None:
@@ -67,7 +83,9 @@ def test_trial_variant_is_the_same_person_slightly_changed() -> None:
     speeds = np.array([v.preferred_speed for v in variants])
     assert all(v.person_id == base.person_id and v.role == base.role for v in variants)
     assert np.std(speeds) > 0 and np.all(np.abs(speeds / base.preferred_speed - 1) < 0.1)
-    assert np.all(np.abs(np.array([v.reaction_delay for v in variants]) / base.reaction_delay - 1) < 0.3)
+    assert np.all(
+        np.abs(np.array([v.reaction_delay for v in variants]) / base.reaction_delay - 1) < 0.3
+    )
     assert all(v.body_radius == base.body_radius for v in variants)  # cv 0 in the default cohort
 
 
@@ -78,7 +96,10 @@ def _write(tmp_path: Path, data: dict, name: str = "c.yaml") -> Path:
 
 
 def _minimal() -> dict:
-    return {"name": "mine", "population": {"preferred_speed": {"dist": "uniform", "min": 0.7, "max": 0.9}}}
+    return {
+        "name": "mine",
+        "population": {"preferred_speed": {"dist": "uniform", "min": 0.7, "max": 0.9}},
+    }
 
 
 def test_explicit_individuals_and_pairs_come_first(tmp_path: Path) -> None:
@@ -94,7 +115,9 @@ def test_explicit_individuals_and_pairs_come_first(tmp_path: Path) -> None:
     assert pairs[0].pair_id == "ab" and pairs[0].leader.person_id == "alice"
     assert pairs[0].leader.preferred_speed == 0.95 and pairs[0].leader.arm_stiffness == 500.0
     assert 0.7 <= pairs[0].follower.preferred_speed <= 0.9  # drawn from the population
-    assert pairs[0].follower.arm_stiffness == PersonParams().arm_stiffness  # not in the population: default
+    assert (
+        pairs[0].follower.arm_stiffness == PersonParams().arm_stiffness
+    )  # not in the population: default
     assert len({pid for p in pairs for pid in p.person_ids}) == 6
     assert c.behaviour("quickly").speed_factor == 1.4 and c.behaviour("quickly").accel_factor == 1.3
     assert c.behaviour("carefully").speed_factor == 0.7
@@ -106,27 +129,59 @@ def test_explicit_individuals_and_pairs_come_first(tmp_path: Path) -> None:
     ("mutate", "message"),
     [
         (lambda d: d.pop("population"), r"population: missing field"),
-        (lambda d: d["population"].update(arm_stiffness={"dist": "uniform", "min": -5, "max": 100}),
-         r"population\.arm_stiffness\.min: must be > 0 \(N/m\), got -5"),
-        (lambda d: d["population"].update(follower_mass={"dist": "fixed", "value": -2.0}),
-         r"population\.follower_mass\.value: must be > 0 \(kg\)"),
-        (lambda d: d["population"].update(lookahead={"dist": "uniform", "min": 3.0, "max": 1.0}),
-         r"population\.lookahead: min \(3\) > max \(1\)"),
-        (lambda d: d["population"].update(lookahead={"dist": "uniform", "min": 1.0}),
-         r"population\.lookahead\.max: missing field"),
-        (lambda d: d["population"].update(lookahead={"dist": "beta", "min": 1.0, "max": 2.0}),
-         r"population\.lookahead\.dist: unknown distribution 'beta'"),
-        (lambda d: d["population"].update(charisma={"dist": "fixed", "value": 1.0}),
-         r"population\.charisma: unknown parameter"),
-        (lambda d: d.update(individuals=[{"person_id": "a", "role": "captain"}]),
-         r"individuals\[0\]\.role: unknown role 'captain'"),
-        (lambda d: d.update(individuals=[{"role": "leader"}]), r"individuals\[0\]\.person_id: missing field"),
-        (lambda d: d.update(individuals=[{"person_id": "a", "arm_damping": -1.0}]),
-         r"individuals\[0\]\.arm_damping: must be >= 0"),
-        (lambda d: d.update(individuals=[{"person_id": "a"}], pairs=[{"pair_id": "x", "leader": "a", "follower": "zed"}]),
-         r"pairs\[0\]\.follower: unknown person 'zed'"),
-        (lambda d: d.update(trial_variation={"preferred_speed": 2.0}), r"trial_variation\.preferred_speed: must be"),
-        (lambda d: d.update(behaviours={"quickly": {"speed_factor": -1}}), r"behaviours\.quickly: field 'speed_factor'"),
+        (
+            lambda d: d["population"].update(
+                arm_stiffness={"dist": "uniform", "min": -5, "max": 100}
+            ),
+            r"population\.arm_stiffness\.min: must be > 0 \(N/m\), got -5",
+        ),
+        (
+            lambda d: d["population"].update(follower_mass={"dist": "fixed", "value": -2.0}),
+            r"population\.follower_mass\.value: must be > 0 \(kg\)",
+        ),
+        (
+            lambda d: d["population"].update(lookahead={"dist": "uniform", "min": 3.0, "max": 1.0}),
+            r"population\.lookahead: min \(3\) > max \(1\)",
+        ),
+        (
+            lambda d: d["population"].update(lookahead={"dist": "uniform", "min": 1.0}),
+            r"population\.lookahead\.max: missing field",
+        ),
+        (
+            lambda d: d["population"].update(lookahead={"dist": "beta", "min": 1.0, "max": 2.0}),
+            r"population\.lookahead\.dist: unknown distribution 'beta'",
+        ),
+        (
+            lambda d: d["population"].update(charisma={"dist": "fixed", "value": 1.0}),
+            r"population\.charisma: unknown parameter",
+        ),
+        (
+            lambda d: d.update(individuals=[{"person_id": "a", "role": "captain"}]),
+            r"individuals\[0\]\.role: unknown role 'captain'",
+        ),
+        (
+            lambda d: d.update(individuals=[{"role": "leader"}]),
+            r"individuals\[0\]\.person_id: missing field",
+        ),
+        (
+            lambda d: d.update(individuals=[{"person_id": "a", "arm_damping": -1.0}]),
+            r"individuals\[0\]\.arm_damping: must be >= 0",
+        ),
+        (
+            lambda d: d.update(
+                individuals=[{"person_id": "a"}],
+                pairs=[{"pair_id": "x", "leader": "a", "follower": "zed"}],
+            ),
+            r"pairs\[0\]\.follower: unknown person 'zed'",
+        ),
+        (
+            lambda d: d.update(trial_variation={"preferred_speed": 2.0}),
+            r"trial_variation\.preferred_speed: must be",
+        ),
+        (
+            lambda d: d.update(behaviours={"quickly": {"speed_factor": -1}}),
+            r"behaviours\.quickly: field 'speed_factor'",
+        ),
         (lambda d: d.update(colour="red"), r"unknown key\(s\) \['colour'\]"),
     ],
 )

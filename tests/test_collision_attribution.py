@@ -33,24 +33,41 @@ from proact.workspace import Pose2D, Workspace, builtin_workspace
 BESIDE = {
     "base_ahead": [[6.0, 2.6], [6.6, 2.6]],  # the base footprint (y >= 2.675, x 5.84..6.83)
     "base_behind": [[3.4, 2.6], [3.9, 2.6]],  # the base footprint in robot_behind (x 3.17..4.16)
-    "arm_ahead": [[5.42, 2.75], [5.78, 2.75]],  # between the cup and the base: only the arm passes over
+    "arm_ahead": [
+        [5.42, 2.75],
+        [5.78, 2.75],
+    ],  # between the cup and the base: only the arm passes over
     "half_A": [[5.10, 2.75], [5.30, 2.75]],  # the object's +x half (y >= 2.806)
     "half_B": [[4.70, 2.75], [4.90, 2.75]],  # the object's -x half
-    "person_ahead": [[4.2, 2.72], [4.4, 2.72]],  # the person's body circle (centre (4.31, 3.0), r 0.22)
+    "person_ahead": [
+        [4.2, 2.72],
+        [4.4, 2.72],
+    ],  # the person's body circle (centre (4.31, 3.0), r 0.22)
 }
 
 
 def box(wall) -> Workspace:
-    return Workspace.from_geometry(name="box", boundary=[[0, 0], [10, 0], [10, 6], [0, 6]], start=Pose2D(5, 3, 0),
-                                   goal=Pose2D(8, 3, 0), walls=[wall], reference_path=[[5, 3], [8, 3]], clearance=0.05)
+    return Workspace.from_geometry(
+        name="box",
+        boundary=[[0, 0], [10, 0], [10, 6], [0, 6]],
+        start=Pose2D(5, 3, 0),
+        goal=Pose2D(8, 3, 0),
+        walls=[wall],
+        reference_path=[[5, 3], [8, 3]],
+        clearance=0.05,
+    )
 
 
 def drive_sideways(case: str, configuration: str, **kw) -> Episode:
-    ep = Episode(box(BESIDE[case]), PersonParams(person_id="p7"), configuration, seed=0, max_time_s=3.0, **kw)
+    ep = Episode(
+        box(BESIDE[case]), PersonParams(person_id="p7"), configuration, seed=0, max_time_s=3.0, **kw
+    )
     ep.reset()
     ep.set_person_agent(FixedGripWrench(ep.obj, ep.person_end))
     u = np.zeros(9)
-    u[7] = 0.15 if configuration == "robot_ahead" else -0.15  # base y: world -y (the robot ahead faces -x)
+    u[7] = (
+        0.15 if configuration == "robot_ahead" else -0.15
+    )  # base y: world -y (the robot ahead faces -x)
     done = False
     while not done:
         _, done, _ = ep.step(u)
@@ -89,19 +106,31 @@ def test_the_body_that_touches_a_wall_and_the_wall_are_named(case, configuration
     if body in ("base", "arm"):
         assert e.geom.startswith("robot/")
     d = e.to_dict()
-    assert d["body"] == body and d["wall"] == 4 and d["xy"] == [round(e.xy[0], 4), round(e.xy[1], 4)]
+    assert (
+        d["body"] == body and d["wall"] == 4 and d["xy"] == [round(e.xy[0], 4), round(e.xy[1], 4)]
+    )
     assert collision_attribution(d)["robot_caused"] is (body in ("base", "arm", "object_robot_end"))
 
 
 def test_robot_geoms_are_base_or_arm():
     ep = Episode(box(BESIDE["base_ahead"]), PersonParams(), "robot_ahead", max_time_s=1.0)
     robot, m = ep.sim_robot, ep.model
-    part = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g): p for g, p in robot.geom_part.items()}
-    assert set(part) == {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in robot.robot_geoms}
+    part = {
+        mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g): p for g, p in robot.geom_part.items()
+    }
+    assert set(part) == {
+        mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in robot.robot_geoms
+    }
     for name in ("robot/base_body", "robot/cabinet", "robot/ur_base"):  # not moved by an arm joint
         assert part[name] == "base"
-    for name in ("robot/shoulder", "robot/upper_arm", "robot/forearm", "robot/wrist_3", "robot/vg10_body",
-                 "robot/suction_cup"):
+    for name in (
+        "robot/shoulder",
+        "robot/upper_arm",
+        "robot/forearm",
+        "robot/wrist_3",
+        "robot/vg10_body",
+        "robot/suction_cup",
+    ):
         assert part[name] == "arm"
     # the scene maps every wall box to its segment
     assert sorted(ep.scene.wall_segment.values()) == list(range(len(ep.walls)))
@@ -109,17 +138,32 @@ def test_robot_geoms_are_base_or_arm():
 
 def test_wall_names_follow_the_layout_geometry():
     names = wall_names(builtin_workspace("evaluation"))
-    assert names[:4] == ["south outer wall", "east outer wall", "north outer wall", "west outer wall"]
-    assert names[4:8] == ["obstacle 0, south face", "obstacle 0, east face", "obstacle 0, north face",
-                          "obstacle 0, west face"]
+    assert names[:4] == [
+        "south outer wall",
+        "east outer wall",
+        "north outer wall",
+        "west outer wall",
+    ]
+    assert names[4:8] == [
+        "obstacle 0, south face",
+        "obstacle 0, east face",
+        "obstacle 0, north face",
+        "obstacle 0, west face",
+    ]
     assert names[8] == "obstacle 1, south face" and len(names) == 12
     assert wall_names(box(BESIDE["half_A"]))[4] == "free-standing wall"
 
 
 def test_a_resting_contact_is_one_onset_and_the_person_check_holds(tmp_path):
     # logged on past the first touch: contact chatter within 0.1 s is not a new collision
-    ep = Episode(box(BESIDE["base_ahead"]), PersonParams(), "robot_ahead", seed=0, max_time_s=1.5,
-                 terminate_on_collision=False)
+    ep = Episode(
+        box(BESIDE["base_ahead"]),
+        PersonParams(),
+        "robot_ahead",
+        seed=0,
+        max_time_s=1.5,
+        terminate_on_collision=False,
+    )
     ep.reset()
     ep.set_person_agent(FixedGripWrench(ep.obj, ep.person_end))
     u = np.zeros(9)
@@ -138,20 +182,33 @@ def test_a_resting_contact_is_one_onset_and_the_person_check_holds(tmp_path):
 
 
 def test_old_events_without_attribution_still_read():
-    old = [{"t": 2.0, "kind": "command_saturated", "detail": "clipped"},
-           {"t": 3.25, "kind": "collision", "detail": "robot-wall (robot/base_body)"},
-           {"t": 3.5, "kind": "collision", "detail": "person-wall"}]
+    old = [
+        {"t": 2.0, "kind": "command_saturated", "detail": "clipped"},
+        {"t": 3.25, "kind": "collision", "detail": "robot-wall (robot/base_body)"},
+        {"t": 3.5, "kind": "collision", "detail": "person-wall"},
+    ]
     a = collision_attribution(old[1])
     assert a["body"] == "robot" and a["wall"] is None and a["robot_caused"] is True
-    assert collision_attribution({"t": 1, "kind": "collision", "detail": "object-wall"})["robot_caused"] is None
+    assert (
+        collision_attribution({"t": 1, "kind": "collision", "detail": "object-wall"})[
+            "robot_caused"
+        ]
+        is None
+    )
     assert collision_attribution(old[2])["robot_caused"] is False
     rec = collision_record(old)
     assert list(rec) == list(RECORD_COLUMNS)
-    assert rec["collision_body"] == "robot" and rec["collision_t"] == 3.25 and rec["n_collisions"] == 2
+    assert (
+        rec["collision_body"] == "robot" and rec["collision_t"] == 3.25 and rec["n_collisions"] == 2
+    )
     assert math.isnan(rec["collision_x"]) and rec["collision_wall"] is None
     assert describe_collision(a) == "collision of the robot with a wall at 3.2 s"
     none = collision_record([{"t": 9.0, "kind": "goal", "detail": ""}])
-    assert none["collision_body"] is None and none["robot_caused"] is False and none["n_collisions"] == 0
+    assert (
+        none["collision_body"] is None
+        and none["robot_caused"] is False
+        and none["n_collisions"] == 0
+    )
     with pytest.raises(ValueError, match="collision event"):
         collision_attribution(old[0])
 
@@ -165,19 +222,31 @@ def test_study_records_and_the_failure_line_name_body_wall_and_time(tmp_path):
     rec = study_records(paths)
     assert set(RECORD_COLUMNS) <= set(rec.columns)
     base, person = rec.iloc[0], rec.iloc[1]
-    assert base["outcome"] == "collision" and base["collision_body"] == "base" and base["collision_wall"] == 4
+    assert (
+        base["outcome"] == "collision"
+        and base["collision_body"] == "base"
+        and base["collision_wall"] == 4
+    )
     assert bool(base["robot_caused"]) is True
     assert person["collision_body"] == "person" and bool(person["robot_caused"]) is False
     assert base["collision_wall_name"] == "free-standing wall" and 0.2 < base["collision_t"] < 2.0
     assert base["collision_y"] == pytest.approx(2.6, abs=0.02)
     t = base["collision_t"]
     assert base["failure"] == f"collision of the base with wall 4 (free-standing wall) at {t:.1f} s"
-    assert failure_line(base) == f"p7 robot_ahead MPC: collision of the base with wall 4 (free-standing wall) at {t:.1f} s"
-    assert failure_lines(rec)[1].startswith("p7 robot_ahead MPC: collision of the person with wall 4")
+    assert (
+        failure_line(base)
+        == f"p7 robot_ahead MPC: collision of the base with wall 4 (free-standing wall) at {t:.1f} s"
+    )
+    assert failure_lines(rec)[1].startswith(
+        "p7 robot_ahead MPC: collision of the person with wall 4"
+    )
     # the progress bar's outcome names the side
     assert _collision_outcome("collision", True) == "robot_collision"
     assert _collision_outcome("collision", False) == "person_collision"
-    assert _collision_outcome("collision", None) == "collision" and _collision_outcome("goal", False) == "goal"
+    assert (
+        _collision_outcome("collision", None) == "collision"
+        and _collision_outcome("goal", False) == "goal"
+    )
 
 
 def _records(rows) -> pd.DataFrame:
@@ -185,29 +254,66 @@ def _records(rows) -> pd.DataFrame:
     out = []
     for i, (ctrl, cfg, outcome, body) in enumerate(rows):
         ok = outcome == "goal"
-        out.append({"user": f"u{i % 2}", "controller": ctrl, "configuration": cfg, "trial": f"t{i}", "success": ok,
-                    "outcome": outcome, "time_s": 10.0 if ok else math.nan, "avg_speed": 0.5, "avg_accel": 0.5,
-                    "avg_force": 10.0, "avg_torque": 2.0, "interaction_work": 50.0,
-                    **collision_record([] if body is None else [{"t": 1.0, "kind": "collision", "detail": "x",
-                                                                 "body": body, "wall": 3}])})
+        out.append(
+            {
+                "user": f"u{i % 2}",
+                "controller": ctrl,
+                "configuration": cfg,
+                "trial": f"t{i}",
+                "success": ok,
+                "outcome": outcome,
+                "time_s": 10.0 if ok else math.nan,
+                "avg_speed": 0.5,
+                "avg_accel": 0.5,
+                "avg_force": 10.0,
+                "avg_torque": 2.0,
+                "interaction_work": 50.0,
+                **collision_record(
+                    []
+                    if body is None
+                    else [{"t": 1.0, "kind": "collision", "detail": "x", "body": body, "wall": 3}]
+                ),
+            }
+        )
     return pd.DataFrame(out)
 
 
 def test_report_counts_failures_by_attributed_body(tmp_path):
-    rows = [("MPC", "robot_ahead", "collision", "base"), ("MPC", "robot_ahead", "collision", "person"),
-            ("MPC", "robot_ahead", "goal", None), ("MPC", "robot_behind", "grasp_loss", None),
-            ("PROACT", "robot_ahead", "collision", "object_robot_end"), ("PROACT", "robot_ahead", "timeout", None),
-            ("PROACT", "robot_behind", "collision", "object_person_end"), ("PROACT", "robot_behind", "collision", "arm")]
+    rows = [
+        ("MPC", "robot_ahead", "collision", "base"),
+        ("MPC", "robot_ahead", "collision", "person"),
+        ("MPC", "robot_ahead", "goal", None),
+        ("MPC", "robot_behind", "grasp_loss", None),
+        ("PROACT", "robot_ahead", "collision", "object_robot_end"),
+        ("PROACT", "robot_ahead", "timeout", None),
+        ("PROACT", "robot_behind", "collision", "object_person_end"),
+        ("PROACT", "robot_behind", "collision", "arm"),
+    ]
     records = _records(rows)
     table = failure_attribution_table(records)
     assert list(table["Controller"]) == ["MPC", "MPC", "PROACT", "PROACT", "All"]
     mpc_ahead = table.iloc[0]
-    assert (mpc_ahead["Trials"], mpc_ahead["Failed"], mpc_ahead["Base"], mpc_ahead["Person"], mpc_ahead["Robot-caused"]) == (3, 2, 1, 1, 1)
+    assert (
+        mpc_ahead["Trials"],
+        mpc_ahead["Failed"],
+        mpc_ahead["Base"],
+        mpc_ahead["Person"],
+        mpc_ahead["Robot-caused"],
+    ) == (3, 2, 1, 1, 1)
     total = table.iloc[-1]
-    assert [total[h] for h in ("Base", "Arm", "Object, robot end", "Object, person end", "Person")] == [1, 1, 1, 1, 1]
-    assert (total["Grasp loss"], total["Timeout"], total["Robot-caused"], total["Failed"]) == (1, 1, 3, 7)
+    assert [
+        total[h] for h in ("Base", "Arm", "Object, robot end", "Object, person end", "Person")
+    ] == [1, 1, 1, 1, 1]
+    assert (total["Grasp loss"], total["Timeout"], total["Robot-caused"], total["Failed"]) == (
+        1,
+        1,
+        3,
+        7,
+    )
     assert "Unattributed" not in table.columns
-    report = write_report(tmp_path / "run", records, settings={"title": "attribution"}, controllers=("MPC", "PROACT"))
+    report = write_report(
+        tmp_path / "run", records, settings={"title": "attribution"}, controllers=("MPC", "PROACT")
+    )
     text = report.read_text()
     assert "## Failures by attributed body" in text and "| Object, robot end |" in text
     assert "**3 of 5 collision(s) robot-attributed**" in text and "2 at the person's side" in text

@@ -29,11 +29,22 @@ WS = builtin_workspace("evaluation")
 
 def tiny_checkpoint(directory, history: int = 12, horizon: int = 6, path_points: int = 10):
     torch.manual_seed(0)
-    cfg = ModelConfig(history=history, horizon=horizon, path_points=path_points, d_model=16, n_heads=2,
-                      n_layers=1, d_ff=32, dropout=0.0)
+    cfg = ModelConfig(
+        history=history,
+        horizon=horizon,
+        path_points=path_points,
+        d_model=16,
+        n_heads=2,
+        n_layers=1,
+        d_ff=32,
+        dropout=0.0,
+    )
     window = WindowConfig(history=history, horizon=horizon, path_points=path_points).to_dict()
-    save_checkpoint(directory, TwistTransformer(cfg).eval(),
-                    {"normalization": Normalization.identity().to_dict(), "window": window})
+    save_checkpoint(
+        directory,
+        TwistTransformer(cfg).eval(),
+        {"normalization": Normalization.identity().to_dict(), "window": window},
+    )
     return directory
 
 
@@ -68,13 +79,24 @@ def standing_observations(n_ticks: int, freeze_mocap_after: float = np.inf):
     for k in range(n_ticks):
         t = k * DT
         t_cap = min(np.floor(t * 120.0 + 1e-9) / 120.0, freeze_mocap_after)
-        yield RobotObservation(t=t, q_arm=q, qdot_arm=np.zeros(6), base_pose_odom=base.copy(),
-                               base_twist=np.zeros(3), wrench_ee=np.zeros(6),
-                               mocap={"object": obj7, "robot_base": base7, "t_mocap": float(t_cap)}), T_ee_obj
+        yield (
+            RobotObservation(
+                t=t,
+                q_arm=q,
+                qdot_arm=np.zeros(6),
+                base_pose_odom=base.copy(),
+                base_twist=np.zeros(3),
+                wrench_ee=np.zeros(6),
+                mocap={"object": obj7, "robot_base": base7, "t_mocap": float(t_cap)},
+            ),
+            T_ee_obj,
+        )
 
 
 def run_standing(source: TwistSource, n_ticks: int, **kwargs):
-    ctrl = TransportController("test", source, LowLevelController(robot=ROBOT), WS.reference_path, WS.goal)
+    ctrl = TransportController(
+        "test", source, LowLevelController(robot=ROBOT), WS.reference_path, WS.goal
+    )
     nominal, times = [], []
     T_ee_obj = None
     for k, (obs, T_ee_obj) in enumerate(standing_observations(n_ticks, **kwargs)):
@@ -124,7 +146,9 @@ def test_stale_prediction_decays_to_zero_and_is_logged() -> None:
     full = adjoint(T_ee_obj) @ twist_obj
     last_pred = 0.25  # the last prediction is made from the pose at t = 0.25 s
     fresh = t <= last_pred + 0.150
-    np.testing.assert_allclose(nominal[fresh], np.broadcast_to(full, nominal[fresh].shape), atol=1e-12)
+    np.testing.assert_allclose(
+        nominal[fresh], np.broadcast_to(full, nominal[fresh].shape), atol=1e-12
+    )
     ramp = (t > last_pred + 0.150) & (t < last_pred + 0.150 + 0.2)
     scale = nominal[ramp] @ full / (full @ full)
     assert np.all(np.diff(scale) < 0) and 0 < scale[-1] < 0.05  # linear ramp down
@@ -137,7 +161,9 @@ def test_stale_prediction_decays_to_zero_and_is_logged() -> None:
 
 def test_frozen_mocap_makes_the_prediction_stale() -> None:
     twist_obj = np.array([0.4, 0.0, 0.0, 0.0, 0.0, 0.0])
-    ctrl, t, nominal, _ = run_standing(Scripted(lambda t, obs: twist_obj), 300, freeze_mocap_after=0.2)
+    ctrl, t, nominal, _ = run_standing(
+        Scripted(lambda t, obs: twist_obj), 300, freeze_mocap_after=0.2
+    )
     assert np.linalg.norm(nominal[-1]) == 0.0 and np.linalg.norm(nominal[100]) > 0.3
     assert [e.kind for e in ctrl.events] == ["stale_prediction"]
 
@@ -151,7 +177,9 @@ def test_non_finite_prediction_is_compliance_only_for_that_cycle() -> None:
     cycle = (t >= 0.1 - 1e-9) & (t < 0.15 - 1e-9)  # ticks 50..74
     assert cycle.sum() == 25
     np.testing.assert_allclose(nominal[cycle], 0.0, atol=0)
-    np.testing.assert_allclose(nominal[~cycle], np.broadcast_to(full, nominal[~cycle].shape), atol=1e-12)
+    np.testing.assert_allclose(
+        nominal[~cycle], np.broadcast_to(full, nominal[~cycle].shape), atol=1e-12
+    )
     events = [(e.t, e.kind) for e in ctrl.events]
     assert events == [(pytest.approx(0.1), "non_finite_prediction")]
 
@@ -159,8 +187,15 @@ def test_non_finite_prediction_is_compliance_only_for_that_cycle() -> None:
 def test_compliance_only_robot_follows_the_person_pushing_along_the_route() -> None:
     """Closed loop through the robot interface: the person behind pushes the object along the
     route (start heading +x); the compliant robot ahead of it moves along too."""
-    ep = Episode(WS, PersonParams(), "robot_ahead", "container", seed=3, max_time_s=3.0,
-                 controller_name="Compliance-only")
+    ep = Episode(
+        WS,
+        PersonParams(),
+        "robot_ahead",
+        "container",
+        seed=3,
+        max_time_s=3.0,
+        controller_name="Compliance-only",
+    )
     ctrl = make_controller("Compliance-only", WS, robot=ROBOT)
     ep.reset()
     robot = SimRobotInterface(ep)
@@ -168,7 +203,9 @@ def test_compliance_only_robot_follows_the_person_pushing_along_the_route() -> N
     ctrl.reset(obs0)
     true_T_world_ee = ROBOT.ee_pose(obs0.q_arm, ep.sim_robot.joint_positions()[6:9])
     true_T_world_obj = pose7_to_matrix(ep.log().pose7[0])
-    np.testing.assert_allclose(ctrl.T_ee_obj, inverse(true_T_world_ee) @ true_T_world_obj, atol=2e-3)
+    np.testing.assert_allclose(
+        ctrl.T_ee_obj, inverse(true_T_world_ee) @ true_T_world_obj, atol=2e-3
+    )
     base_err = []
     while not robot.done:
         robot.send(ctrl.step(robot.read()))
@@ -200,7 +237,15 @@ def test_learned_source_runs_in_the_loop_on_its_real_inputs(tmp_path) -> None:
 
     inner = Learned.from_checkpoint(tiny_checkpoint(tmp_path / "m"), backend="torch")
     src = Recording(inner.predictor)
-    ep = Episode(WS, PersonParams(), "robot_behind", "container", seed=1, max_time_s=1.0, controller_name="PROACT")
+    ep = Episode(
+        WS,
+        PersonParams(),
+        "robot_behind",
+        "container",
+        seed=1,
+        max_time_s=1.0,
+        controller_name="PROACT",
+    )
     ctrl = make_controller("PROACT", WS, source=src, robot=ROBOT)
     ep.reset()
     robot = SimRobotInterface(ep)
@@ -216,11 +261,15 @@ def test_learned_source_runs_in_the_loop_on_its_real_inputs(tmp_path) -> None:
     assert len(seen) == 20 == ctrl.n_updates  # 1 s at 20 Hz
     first, last = seen[0], seen[-1]
     assert first.T_world_obj_hist.shape == (13, 4, 4)
-    np.testing.assert_allclose(first.T_world_obj_hist, np.broadcast_to(first.T_world_obj, (13, 4, 4)))
+    np.testing.assert_allclose(
+        first.T_world_obj_hist, np.broadcast_to(first.T_world_obj, (13, 4, 4))
+    )
     np.testing.assert_array_equal(last.reference_path, WS.reference_path)
     # the newest pose of every input is the mocap capture at that 20 Hz instant, 50 ms apart
     for inp in seen:
-        np.testing.assert_allclose(matrix_to_pose7(inp.T_world_obj)[:3], captures[round(inp.t, 6)][:3], atol=1e-12)
+        np.testing.assert_allclose(
+            matrix_to_pose7(inp.T_world_obj)[:3], captures[round(inp.t, 6)][:3], atol=1e-12
+        )
     np.testing.assert_allclose(np.diff([inp.t for inp in seen]), 0.05, atol=1e-9)
     summary = ctrl.summary()
     assert summary["timing"]["updates"] == 20 and summary["timing"]["source_mean_s"] > 0
@@ -230,8 +279,15 @@ def test_learned_source_runs_in_the_loop_on_its_real_inputs(tmp_path) -> None:
 def test_a_person_steering_from_behind_takes_a_compliant_robot_round_the_first_corner() -> None:
     """robot_ahead, Compliance-only: the person at the rear steers the robot's end into the first
     (left) turn of the evaluation layout before the base reaches the east wall."""
-    ep = Episode(WS, PersonParams(), "robot_ahead", "container", seed=3, max_time_s=12.0,
-                 controller_name="Compliance-only")
+    ep = Episode(
+        WS,
+        PersonParams(),
+        "robot_ahead",
+        "container",
+        seed=3,
+        max_time_s=12.0,
+        controller_name="Compliance-only",
+    )
     ctrl = make_controller("Compliance-only", WS, robot=ROBOT)
     from proact.study.runner import drive_episode
 

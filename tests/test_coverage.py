@@ -14,7 +14,9 @@ from proact.data.coverage import coverage, motion_samples
 from proact.data.trial import Trial, open_dataset, trial_file, write_dataset_index, write_trial
 
 
-def _arc_trial(trial_id: str, split: str, speed: float, yaw_rate: float, seconds: float = 6.0) -> Trial:
+def _arc_trial(
+    trial_id: str, split: str, speed: float, yaw_rate: float, seconds: float = 6.0
+) -> Trial:
     """The object on a circular arc at constant speed and yaw rate, 200 Hz, after 1 s at rest."""
     t = np.arange(int(seconds * 200) + 1) / 200.0
     moving = np.clip(t - 1.0, 0.0, None)
@@ -23,10 +25,28 @@ def _arc_trial(trial_id: str, split: str, speed: float, yaw_rate: float, seconds
         x, y = speed / yaw_rate * np.sin(yaw), speed / yaw_rate * (1.0 - np.cos(yaw))
     else:
         x, y = speed * moving, np.zeros_like(t)
-    pose = np.column_stack([x + 1.0, y + 1.0, np.full_like(t, 0.75), np.zeros_like(t), np.zeros_like(t),
-                            np.sin(yaw / 2.0), np.cos(yaw / 2.0)])
-    meta = {"pair": f"pair_{trial_id}", "persons": ["a", "b"], "layout": "open", "behaviour": "normal",
-            "object": "box", "seed": 0, "rate_hz": 200.0, "split": split, "source": "synthetic"}
+    pose = np.column_stack(
+        [
+            x + 1.0,
+            y + 1.0,
+            np.full_like(t, 0.75),
+            np.zeros_like(t),
+            np.zeros_like(t),
+            np.sin(yaw / 2.0),
+            np.cos(yaw / 2.0),
+        ]
+    )
+    meta = {
+        "pair": f"pair_{trial_id}",
+        "persons": ["a", "b"],
+        "layout": "open",
+        "behaviour": "normal",
+        "object": "box",
+        "seed": 0,
+        "rate_hz": 200.0,
+        "split": split,
+        "source": "synthetic",
+    }
     return Trial(trial_id, t, pose, meta)
 
 
@@ -64,12 +84,18 @@ def test_not_covered_when_the_test_turns_faster(tmp_path: Path) -> None:
     assert "NO" in cov.table()
 
 
-def test_command_prints_json_writes_the_figure_and_strict_fails(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+def test_command_prints_json_writes_the_figure_and_strict_fails(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
     root = _dataset(tmp_path / "d", [(0.6, 0.3)], [(0.6, 1.4)])
     fig = tmp_path / "cov.png"
     assert main(["data", "coverage", str(root), "--json", "--figure", str(fig)]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["all_covered"] is False and out["covered"]["yaw_rate"] is False and fig.stat().st_size > 10_000
+    assert (
+        out["all_covered"] is False
+        and out["covered"]["yaw_rate"] is False
+        and fig.stat().st_size > 10_000
+    )
     assert main(["data", "coverage", str(root), "--strict"]) == 1
 
 

@@ -31,7 +31,9 @@ def predictor() -> Predictor:
 
 
 @pytest.mark.parametrize("layout", ["evaluation", "evaluation_doorway"])
-def test_a_team_at_rest_at_the_start_is_predicted_at_rest(predictor: Predictor, layout: str) -> None:
+def test_a_team_at_rest_at_the_start_is_predicted_at_rest(
+    predictor: Predictor, layout: str
+) -> None:
     ws = builtin_workspace(layout)
     cfg = WindowConfig()
     rng = np.random.default_rng(0)

@@ -13,7 +13,13 @@ from proact.sim.cohort import default_cohort
 from proact.sim.dyad import MOCAP_POS_STD, MOCAP_ROT_STD_DEG, simulate_dyad
 from proact.sim.objects import object_preset
 from proact.sim.person import PersonParams
-from proact.sim.scene import GRIP_SITE, PHYSICS_TIMESTEP, Scene, build_scene_spec, circle_wall_clearance
+from proact.sim.scene import (
+    GRIP_SITE,
+    PHYSICS_TIMESTEP,
+    Scene,
+    build_scene_spec,
+    circle_wall_clearance,
+)
 from proact.workspace import Pose2D, Workspace, builtin_workspace
 
 
@@ -29,7 +35,17 @@ def eval_trials(evaluation: Workspace) -> list:
     rng = np.random.default_rng(11)
     out = []
     for k, pair in enumerate(cohort.draw_pairs(3, rng)):
-        out.append(simulate_dyad(evaluation, "container", pair.leader, pair.follower, "normal", seed=k, max_time_s=40.0))
+        out.append(
+            simulate_dyad(
+                evaluation,
+                "container",
+                pair.leader,
+                pair.follower,
+                "normal",
+                seed=k,
+                max_time_s=40.0,
+            )
+        )
     return out
 
 
@@ -54,7 +70,9 @@ def test_scene_is_built_from_the_workspace(evaluation: Workspace) -> None:
     mujoco.mj_forward(m, scene.data)
     for end, name in GRIP_SITE.items():
         sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, name)
-        expected = np.array([evaluation.start.x, evaluation.start.y, obj.com_height]) + np.array(obj.grip_offset(end))
+        expected = np.array([evaluation.start.x, evaluation.start.y, obj.com_height]) + np.array(
+            obj.grip_offset(end)
+        )
         assert scene.data.site_xpos[sid] == pytest.approx(expected)
     # a robot can be attached to the same spec later, and the scene still finds the object
     child = mujoco.MjSpec()
@@ -73,7 +91,9 @@ def test_scene_state_velocity_is_world_frame(evaluation: Workspace) -> None:
     q = Rotation.from_euler("x", 90, degrees=True).as_quat()
     scene.set_object_pose([1.0, 1.0, 1.0, *q], twist_world=[0.1, 0.0, 0.0, 0.0, 0.0, 0.5])
     st = scene.object_state()
-    assert st[12:15] == pytest.approx((0.1, 0.0, 0.0)) and st[15:18] == pytest.approx((0.0, 0.0, 0.5))
+    assert st[12:15] == pytest.approx((0.1, 0.0, 0.0)) and st[15:18] == pytest.approx(
+        (0.0, 0.0, 0.5)
+    )
     assert scene.object_pose7() == pytest.approx([1.0, 1.0, 1.0, *q])
 
 
@@ -90,7 +110,9 @@ def test_evaluation_trials_are_human_like(eval_trials: list, evaluation: Workspa
         assert accel.mean() < 1.5  # paper's object accelerations 0.5-0.84 m/s^2
         for person in (r.leader, r.follower):
             f_h = np.linalg.norm(person.wrench[:, :2], axis=1)
-            assert 1.0 <= f_h.mean() <= 40.0  # dyadic interaction forces ~10-30 N (Sawers et al. 2017)
+            assert (
+                1.0 <= f_h.mean() <= 40.0
+            )  # dyadic interaction forces ~10-30 N (Sawers et al. 2017)
             assert f_h.max() <= 120.0 + 1e-6  # the cohort's force limit
             assert circle_wall_clearance(person.body[:, :2], evaluation.walls, 0.2).min() > 0.0
         euler = Rotation.from_quat(r.pose7_true[:, 3:]).as_euler("xyz", degrees=True)
@@ -124,21 +146,38 @@ def test_a_seed_reproduces_a_trial_exactly() -> None:
 
 def test_leader_may_hold_the_rear_end() -> None:
     ws = builtin_workspace("train_open")
-    r = simulate_dyad(ws, "container", PersonParams("a"), PersonParams("b", role="follower"), seed=1,
-                      max_time_s=30.0, leader_end="B")
+    r = simulate_dyad(
+        ws,
+        "container",
+        PersonParams("a"),
+        PersonParams("b", role="follower"),
+        seed=1,
+        max_time_s=30.0,
+        leader_end="B",
+    )
     assert r.leader.end == "B" and r.follower.end == "A"
     assert r.outcome == "goal"
 
 
 def test_collisions_are_reported() -> None:
     ws = Workspace.from_geometry(
-        "box", [[0.0, 0.0], [6.0, 0.0], [6.0, 3.0], [0.0, 3.0]], Pose2D(1.5, 1.5, 0.0), Pose2D(4.5, 1.5, 0.0),
+        "box",
+        [[0.0, 0.0], [6.0, 0.0], [6.0, 3.0], [0.0, 3.0]],
+        Pose2D(1.5, 1.5, 0.0),
+        Pose2D(4.5, 1.5, 0.0),
         clearance=0.45,
     )
     # a route that leads through the north wall: the team walks the object into it
     route = np.array([[1.5, 1.5], [3.0, 1.5], [3.0, 4.0]])
-    r = simulate_dyad(ws, "stretcher", PersonParams("a"), PersonParams("b", role="follower"), seed=0,
-                      max_time_s=8.0, route=route)
+    r = simulate_dyad(
+        ws,
+        "stretcher",
+        PersonParams("a"),
+        PersonParams("b", role="follower"),
+        seed=0,
+        max_time_s=8.0,
+        route=route,
+    )
     kinds = {(e.kind, e.detail.split(" ")[0]) for e in r.events}
     assert ("collision", "object-wall") in kinds and ("collision", "person-wall") in kinds
     assert r.outcome == "collision" and not r.success
@@ -152,6 +191,9 @@ def test_dyad_statistics_summarise_simulated_demonstrations() -> None:
     stats = dyad_statistics("small", every=8, seed=0)
     assert stats["n"] == 2 and sum(stats["outcomes"].values()) == 2
     assert 0.2 < stats["speed_mps"]["mean"] < 1.5  # carrying pace
-    assert stats["force_leader_n"]["mean"] > 0.0 and stats["abs_wz_radps"]["p95"] >= stats["abs_wz_radps"]["p50"]
+    assert (
+        stats["force_leader_n"]["mean"] > 0.0
+        and stats["abs_wz_radps"]["p95"] >= stats["abs_wz_radps"]["p50"]
+    )
     with pytest.raises(ValueError, match="preset"):
         dyad_statistics("nope")

@@ -6,13 +6,23 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from proact.study.effects import EFFECT_COLUMNS, effect_sizes, effect_sizes_markdown, study_effect_sizes
+from proact.study.effects import (
+    EFFECT_COLUMNS,
+    effect_sizes,
+    effect_sizes_markdown,
+    study_effect_sizes,
+)
 from proact.study.metrics import METRIC_NAMES
 from proact.study.table import CONTROLLERS, relative_changes
 
 
-def synthetic_records(n_users: int = 30, shift: float = -10.0, seed: int = 0, sd_user: float = 10.0,
-                      sd_noise: float = 2.0) -> pd.DataFrame:
+def synthetic_records(
+    n_users: int = 30,
+    shift: float = -10.0,
+    seed: int = 0,
+    sd_user: float = 10.0,
+    sd_noise: float = 2.0,
+) -> pd.DataFrame:
     """Every metric: a user level ~ N(100, sd_user), each trial level + noise; PROACT's trials shifted
     by `shift`, the baselines not. Two configurations, two trials each."""
     rng = np.random.default_rng(seed)
@@ -23,9 +33,16 @@ def synthetic_records(n_users: int = 30, shift: float = -10.0, seed: int = 0, sd
             for cfg in ("robot_ahead", "robot_behind"):
                 for rep in (1, 2):
                     value = level + (shift if ctrl == "PROACT" else 0.0) + rng.normal(0, sd_noise)
-                    rows.append({"user": f"u{u:02d}", "controller": ctrl, "configuration": cfg,
-                                 "trial": f"u{u:02d}_{cfg}_r{rep}_{ctrl}", "success": True,
-                                 **{m: value for m in METRIC_NAMES}})
+                    rows.append(
+                        {
+                            "user": f"u{u:02d}",
+                            "controller": ctrl,
+                            "configuration": cfg,
+                            "trial": f"u{u:02d}_{cfg}_r{rep}_{ctrl}",
+                            "success": True,
+                            **dict.fromkeys(METRIC_NAMES, value),
+                        }
+                    )
     return pd.DataFrame(rows)
 
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from proact.data.trial import read_trial
-from proact.sim.episode import Episode, FixedGripWrench, run_episode
 from proact.robot.interface import RobotInterface, RobotObservation
+from proact.sim.episode import Episode, FixedGripWrench, run_episode
 from proact.sim.interface import SimRobotInterface
 from proact.sim.person import PersonParams
 from proact.sim.trial_log import COLUMNS, read_trial_log, write_trial_log
@@ -39,9 +39,13 @@ def test_reset_places_object_robot_and_person_as_documented(evaluation):
     assert isinstance(obs, RobotObservation) and obs.t == 0.0
     start = evaluation.start
     obj = obs.mocap["object"]
-    assert obj[:2] == pytest.approx([start.x, start.y], abs=2e-3)  # at the start (mocap noise 0.2 mm)
+    assert obj[:2] == pytest.approx(
+        [start.x, start.y], abs=2e-3
+    )  # at the start (mocap noise 0.2 mm)
     # carried at the robot's nominal cup height; robot ahead: it faces back along the travel direction
-    assert obj[2] + ep.obj.grip_offset("A")[2] == pytest.approx(ep.robot_model.ee_pose(ep.robot_model.q_arm_nominal, np.zeros(3))[2, 3], abs=5e-3)
+    assert obj[2] + ep.obj.grip_offset("A")[2] == pytest.approx(
+        ep.robot_model.ee_pose(ep.robot_model.q_arm_nominal, np.zeros(3))[2, 3], abs=5e-3
+    )
     yaw = obs.base_pose_odom[2]
     assert math.cos(yaw - (start.yaw + math.pi)) == pytest.approx(1.0, abs=1e-4)
     T_ee = ep.robot_model.ee_pose(obs.q_arm, obs.base_pose_odom)
@@ -62,7 +66,9 @@ def test_robot_behind_is_moved_forward_until_the_robot_clears_the_walls(evaluati
     assert ep.person_end == "A"
     assert math.cos(obs.base_pose_odom[2] - evaluation.start.yaw) > 0.99
     base_x = obs.base_pose_odom[0]
-    assert base_x - 0.495 > 0.05  # the footprint's rear edge clears the west wall by START_CLEARANCE
+    assert (
+        base_x - 0.495 > 0.05
+    )  # the footprint's rear edge clears the west wall by START_CLEARANCE
 
 
 def run_log(ep, controller, seconds):
@@ -91,8 +97,15 @@ def test_a_seed_reproduces_an_episode_bit_for_bit(evaluation):
 
 
 def test_log_round_trips_and_reads_as_a_trial(evaluation, tmp_path):
-    ep = Episode(evaluation, PersonParams(person_id="p99"), "robot_ahead", seed=5, max_time_s=0.3,
-                 controller_name="zero", trial_id="ep_roundtrip")
+    ep = Episode(
+        evaluation,
+        PersonParams(person_id="p99"),
+        "robot_ahead",
+        seed=5,
+        max_time_s=0.3,
+        controller_name="zero",
+        trial_id="ep_roundtrip",
+    )
     log = run_episode(ep, zero)
     assert ep.termination == "timeout" and log.meta["termination"] == "timeout"
     assert len(log) == 0.3 * 100 + 1  # 100 Hz rows (log_every 5) and the t = 0 row
@@ -111,23 +124,54 @@ def test_log_round_trips_and_reads_as_a_trial(evaluation, tmp_path):
         from proact.data.trial import Trial, write_trial
 
         other = tmp_path / "dyad.parquet"
-        write_trial(other, Trial("d1", trial.t, trial.pose7, {**{k: trial.meta[k] for k in ("pair", "persons", "layout", "behaviour", "object", "seed", "rate_hz", "split", "source")}}))
+        write_trial(
+            other,
+            Trial(
+                "d1",
+                trial.t,
+                trial.pose7,
+                {
+                    **{
+                        k: trial.meta[k]
+                        for k in (
+                            "pair",
+                            "persons",
+                            "layout",
+                            "behaviour",
+                            "object",
+                            "seed",
+                            "rate_hz",
+                            "split",
+                            "source",
+                        )
+                    }
+                },
+            ),
+        )
         read_trial_log(other)
     with pytest.raises(FileNotFoundError):
         read_trial_log(tmp_path / "missing.parquet")
 
 
 def test_termination_goal_yaw_and_timeout():
-    ws = Workspace.from_geometry(name="box", boundary=[[0, 0], [6, 0], [6, 4], [0, 4]],
-                                 start=Pose2D(3.0, 2.0, 0.0), goal=Pose2D(3.05, 2.0, 0.0),
-                                 reference_path=[[3.0, 2.0], [3.05, 2.0]])
+    ws = Workspace.from_geometry(
+        name="box",
+        boundary=[[0, 0], [6, 0], [6, 4], [0, 4]],
+        start=Pose2D(3.0, 2.0, 0.0),
+        goal=Pose2D(3.05, 2.0, 0.0),
+        reference_path=[[3.0, 2.0], [3.05, 2.0]],
+    )
     ep = Episode(ws, PersonParams(), "robot_ahead", seed=0, max_time_s=0.2)
     run_episode(ep, zero)
     assert ep.termination == "goal" and ep.t == pytest.approx(0.002)
     # the same place with the goal heading reversed is not the goal pose: it runs to the timeout
-    ws2 = Workspace.from_geometry(name="box", boundary=[[0, 0], [6, 0], [6, 4], [0, 4]],
-                                  start=Pose2D(3.0, 2.0, 0.0), goal=Pose2D(3.05, 2.0, math.pi),
-                                  reference_path=[[3.0, 2.0], [3.05, 2.0]])
+    ws2 = Workspace.from_geometry(
+        name="box",
+        boundary=[[0, 0], [6, 0], [6, 4], [0, 4]],
+        start=Pose2D(3.0, 2.0, 0.0),
+        goal=Pose2D(3.05, 2.0, math.pi),
+        reference_path=[[3.0, 2.0], [3.05, 2.0]],
+    )
     ep2 = Episode(ws2, PersonParams(), "robot_ahead", seed=0, max_time_s=0.2)
     run_episode(ep2, zero)
     assert ep2.termination == "timeout" and ep2.t == pytest.approx(0.2)
@@ -155,7 +199,14 @@ def test_robot_commanded_into_a_wall_is_stopped_by_collision_reporting(evaluatio
 
 
 def test_object_and_person_wall_collisions_are_detected(evaluation):
-    ep = Episode(evaluation, PersonParams(), "robot_ahead", seed=0, max_time_s=2.0, terminate_on_collision=False)
+    ep = Episode(
+        evaluation,
+        PersonParams(),
+        "robot_ahead",
+        seed=0,
+        max_time_s=2.0,
+        terminate_on_collision=False,
+    )
     ep.reset()
     ep.set_person_agent(FixedGripWrench(ep.obj, ep.person_end))
     u = np.zeros(9)
@@ -166,7 +217,9 @@ def test_object_and_person_wall_collisions_are_detected(evaluation):
     assert not done  # collisions are logged, the episode goes on
     kinds = [(e.kind, e.detail) for e in ep.events]
     details = [d for k, d in kinds if k == "collision"]
-    assert any(d.startswith("person-wall") for d in details) and any(d.startswith("object-wall") for d in details)
+    assert any(d.startswith("person-wall") for d in details) and any(
+        d.startswith("object-wall") for d in details
+    )
     t_person = next(e.t for e in ep.events if e.detail.startswith("person-wall"))
     t_object = next(e.t for e in ep.events if e.detail.startswith("object-wall"))
     assert t_person < t_object  # the person's body reaches the wall before the object's corner
@@ -193,7 +246,9 @@ def test_sim_robot_interface_is_what_a_controller_needs(evaluation):
         robot.send(np.zeros(9))
         n += 1
         t_mocap.add(obs.mocap["t_mocap"])
-        assert obs.q_arm.shape == (6,) and obs.wrench_ee.shape == (6,) and obs.base_twist.shape == (3,)
+        assert (
+            obs.q_arm.shape == (6,) and obs.wrench_ee.shape == (6,) and obs.base_twist.shape == (3,)
+        )
         assert obs.mocap["object"].shape == (7,) and obs.mocap["robot_base"].shape == (7,)
     assert n == 50 and robot.info["termination"] == "timeout"
     assert 11 <= len(t_mocap) <= 14  # 120 Hz over 0.1 s
@@ -218,7 +273,9 @@ def test_logged_twists_match_the_kinematics_and_the_poses(evaluation):
 
     ep = Episode(evaluation, PersonParams(), "robot_behind", seed=3, max_time_s=1.0, log_every=1)
     ep.reset()
-    u = np.array([0.2, -0.1, 0.15, 0.0, 0.1, 0.05, 0.0, 0.0, 0.0])  # arm only: the base stays away from walls
+    u = np.array(
+        [0.2, -0.1, 0.15, 0.0, 0.1, 0.05, 0.0, 0.0, 0.0]
+    )  # arm only: the base stays away from walls
     while not ep.done:
         obs, done, _ = ep.step(u)
     log = ep.log()

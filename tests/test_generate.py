@@ -32,8 +32,21 @@ def small_dataset(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]
     out = tmp_path_factory.mktemp("gen") / "small"
     parser = argparse.ArgumentParser(prog="proact data")
     add_generate_parser(parser.add_subparsers(dest="data_command"))
-    args = parser.parse_args(["generate", "--out", str(out), "--preset", "small", "--seed", "3", "--workers", "2",
-                              "--no-progress", "--json"])
+    args = parser.parse_args(
+        [
+            "generate",
+            "--out",
+            str(out),
+            "--preset",
+            "small",
+            "--seed",
+            "3",
+            "--workers",
+            "2",
+            "--no-progress",
+            "--json",
+        ]
+    )
     printed: list[str] = []
     assert args.func(args, echo=printed.append) == 0
     return out, json.loads(printed[0])
@@ -59,7 +72,11 @@ def test_small_preset_is_a_valid_dataset(small_dataset: tuple[Path, dict]) -> No
     assert (md["rate_hz"] == 200.0).all() and ds.info["preset"] == "small" and ds.info["seed"] == 3
     for trial in ds.trials():
         assert np.diff(trial.t) == pytest.approx(0.005)
-        assert trial.meta["source"] == "sim" and trial.meta["outcome"] in ("goal", "collision", "timeout")
+        assert trial.meta["source"] == "sim" and trial.meta["outcome"] in (
+            "goal",
+            "collision",
+            "timeout",
+        )
     outcomes = ds.info["outcomes"]
     assert outcomes.get("goal", 0) >= 0.8 * len(ds)  # simulated dyads mostly succeed
 
@@ -78,15 +95,23 @@ def test_layouts_carry_the_average_demonstrated_path(small_dataset: tuple[Path, 
         # the average of the trials' object paths of that layout (first point ~ where the team
         # starts: the end of the rest padding, during which the persons settle their hold)
         trials = [t for t in ds.trials() if t.meta["layout"] == name]
-        starts = np.array([t.pose7[int(round(t.meta["rest_before_s"] / 0.005)), :2] for t in trials])
+        starts = np.array(
+            [t.pose7[int(round(t.meta["rest_before_s"] / 0.005)), :2] for t in trials]
+        )
         assert path[0] == pytest.approx(starts.mean(axis=0), abs=0.01)
         assert np.linalg.norm(path[-1] - [ws.goal.x, ws.goal.y]) < 0.2
 
 
-def test_same_seed_same_dataset_whatever_the_worker_count(small_dataset: tuple[Path, dict], tmp_path: Path) -> None:
+def test_same_seed_same_dataset_whatever_the_worker_count(
+    small_dataset: tuple[Path, dict], tmp_path: Path
+) -> None:
     out, summary = small_dataset  # made with 2 workers
     again = generate_dataset(tmp_path / "again", "small", seed=3, workers=1, progress=False)
-    assert open_dataset(again).fingerprint() == summary["fingerprint"] == open_dataset(out).fingerprint()
+    assert (
+        open_dataset(again).fingerprint()
+        == summary["fingerprint"]
+        == open_dataset(out).fingerprint()
+    )
 
 
 def test_jobs_and_trials_are_deterministic() -> None:
@@ -100,8 +125,16 @@ def test_jobs_and_trials_are_deterministic() -> None:
     assert len(train) == 31 * 16 and len(test) == 22
     layouts = train_layouts(PRESETS["default"])
     assert len(layouts) >= 8 and not any(n.startswith("evaluation") for n in layouts)
-    assert {"train_corner", "train_corner_right", "train_zigzag", "train_uturn", "train_doorway"} <= set(layouts)
-    assert {j.object_name for j in test} == {"container"} and {j.layout for j in test} == {"evaluation"}
+    assert {
+        "train_corner",
+        "train_corner_right",
+        "train_zigzag",
+        "train_uturn",
+        "train_doorway",
+    } <= set(layouts)
+    assert {j.object_name for j in test} == {"container"} and {j.layout for j in test} == {
+        "evaluation"
+    }
 
 
 def test_default_design_is_balanced() -> None:
@@ -110,12 +143,17 @@ def test_default_design_is_balanced() -> None:
     train = [j for j in plan_jobs(spec, default_cohort(), seed=0) if j.split == "train"]
     layouts = train_layouts(spec)
     for pair in {j.pair_id for j in train}:
-        assert {j.layout.removesuffix(REVERSE_SUFFIX) for j in train if j.pair_id == pair} == set(layouts)
+        assert {j.layout.removesuffix(REVERSE_SUFFIX) for j in train if j.pair_id == pair} == set(
+            layouts
+        )
     counts: dict[tuple[str, str], int] = {}
     for j in train:
         counts[(j.layout, j.behaviour)] = counts.get((j.layout, j.behaviour), 0) + 1
     n_combos = 2 * len(layouts) * len(spec.behaviours)
-    assert len(counts) == n_combos and set(counts.values()) <= {len(train) // n_combos, len(train) // n_combos + 1}
+    assert len(counts) == n_combos and set(counts.values()) <= {
+        len(train) // n_combos,
+        len(train) // n_combos + 1,
+    }
     assert all(j.rest_s == REST_PADDING_S for j in plan_jobs(spec, default_cohort(), seed=0))
 
 
@@ -134,11 +172,15 @@ def test_recordings_start_and_end_at_rest(small_dataset: tuple[Path, dict]) -> N
         # standing, the persons settle their hold and turn the object onto their route's heading
         # (up to ~0.1 m/s where the route leaves at an angle), then rest before the go
         assert slow[: n_rest - 1].max() < 3 * GOAL_SPEED, trial.trial_id
-        assert slow[n_rest - 1 - min(n_rest - 1, 20): n_rest - 1].max() < GOAL_SPEED, trial.trial_id
+        assert slow[n_rest - 1 - min(n_rest - 1, 20) : n_rest - 1].max() < GOAL_SPEED, (
+            trial.trial_id
+        )
         start = next(e["t"] for e in trial.meta["events"] if e["kind"] == "motion_start")
         assert start >= rest and trial.meta["rest_before_s"] == pytest.approx(rest)
         if trial.meta["outcome"] == "goal":
-            assert slow[-(n_rest - 1):].max() < 1.5 * GOAL_SPEED, trial.trial_id  # swaying below GOAL_SPEED
+            assert slow[-(n_rest - 1) :].max() < 1.5 * GOAL_SPEED, (
+                trial.trial_id
+            )  # swaying below GOAL_SPEED
         assert speed.size == trial.n_samples - 1
 
 

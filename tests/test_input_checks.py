@@ -52,12 +52,16 @@ def test_jump_split_or_rejected_with_line_and_value():
     t, pose = carry(100.0, seconds=3.0)
     pose[150:, 0] += 1.0
     labels = [f"line {i + 2}" for i in range(len(t))]
-    with pytest.warns(DataWarning, match=r"line 152: position jump of 1.01 m in 0.01 s after line 151 \(101 m/s") as rec:
+    with pytest.warns(
+        DataWarning, match=r"line 152: position jump of 1.01 m in 0.01 s after line 151 \(101 m/s"
+    ) as rec:
         segs = validate_and_clean(t, pose, "f.csv", row_labels=labels)
     assert [len(s[0]) for s in segs] == [150, 150]
     w = rec[0].message
     assert (w.source, w.line) == ("f.csv", "line 152")
-    with pytest.raises(ValueError, match=r"f.csv: line 152, columns 'x'..'qw': position jump of 1.01 m"):
+    with pytest.raises(
+        ValueError, match=r"f.csv: line 152, columns 'x'..'qw': position jump of 1.01 m"
+    ):
         validate_and_clean(t, pose, "f.csv", row_labels=labels, on_jump="reject")
 
 
@@ -74,10 +78,14 @@ def test_sustained_speed_and_acceleration_are_rejected():
     t, pose = carry(500.0, seconds=3.0)
     fast = pose.copy()
     fast[:, 0] = 6.0 * t  # 6 m/s over 1.2 cm steps: not jumps, but far too fast
-    with pytest.raises(ValueError, match=r"row \d+ to row \d+, columns 'x'..'z': the object moves .* \(6.01 m/s"):
+    with pytest.raises(
+        ValueError, match=r"row \d+ to row \d+, columns 'x'..'z': the object moves .* \(6.01 m/s"
+    ):
         validate_and_clean(t, fast, "src")
     jerk = pose.copy()
-    jerk[:, 0] = np.where(t < 1.5, 0.0, 1.5 * (t - 1.5) * 3)  # 0 -> 4.5 m/s at once: > 10 m/s^2 over 0.1 s
+    jerk[:, 0] = np.where(
+        t < 1.5, 0.0, 1.5 * (t - 1.5) * 3
+    )  # 0 -> 4.5 m/s at once: > 10 m/s^2 over 0.1 s
     with pytest.raises(ValueError, match=r"acceleration .* m/s\^2 over 0.1 s windows"):
         validate_and_clean(t, jerk, "src")
 
@@ -118,11 +126,15 @@ def test_duplicate_keys_rejected_merge_keys_allowed(tmp_path):
     assert loads_yaml_strict("b: &b {x: 1, y: 2}\nd:\n  <<: *b\n  y: 3\n")["d"] == {"x": 1, "y": 3}
     f = tmp_path / "layout.yml"
     f.write_text("name: a\nname: b\n")
-    with pytest.raises(ValueError, match=r"layout.yml: workspace file: line 2: duplicate key 'name'"):
+    with pytest.raises(
+        ValueError, match=r"layout.yml: workspace file: line 2: duplicate key 'name'"
+    ):
         read_mapping_file(f, "workspace file")
     g = tmp_path / "bad.json"
     g.write_text('{"a": 1,\n "b": }')
-    with pytest.raises(ValueError, match=r"bad.json: line 2, column 7: not valid JSON, cannot parse"):
+    with pytest.raises(
+        ValueError, match=r"bad.json: line 2, column 7: not valid JSON, cannot parse"
+    ):
         read_mapping_file(g, "study config file")
 
 
@@ -154,8 +166,13 @@ def test_cli_warning_format_for_python_and_logging_warnings(capsys):
     summary = json.loads(out)
     assert summary["ok"] is True
     assert [w["count"] for w in summary["warnings"]] == [1, 1, 2]
-    assert summary["warnings"][0] == {"message": "a.csv: line 7: normalised", "category": "DataWarning",
-                                      "file": "a.csv", "line": "line 7", "count": 1}
+    assert summary["warnings"][0] == {
+        "message": "a.csv: line 7: normalised",
+        "category": "DataWarning",
+        "file": "a.csv",
+        "line": "line 7",
+        "count": 1,
+    }
 
 
 def test_cli_quiet_and_errors(capsys):
@@ -187,7 +204,9 @@ def test_worker_processes_print_the_same_one_line_format():
     code = "import proact, warnings; warnings.warn('two\\nlines', RuntimeWarning)"
     for mode, expected in (("line", "proact: warning: RuntimeWarning: two lines\n"), ("quiet", "")):
         env = {**os.environ, cli.WORKER_ENV: mode}
-        res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+        res = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60
+        )
         assert res.returncode == 0 and res.stderr == expected
 
 
@@ -197,8 +216,12 @@ def test_run_command_sets_and_restores_the_worker_variable(monkeypatch):
 
     monkeypatch.delenv(cli.WORKER_ENV, raising=False)
     seen = {}
-    cli.run_command(argparse.Namespace(func=lambda a: seen.setdefault("v", os.environ.get(cli.WORKER_ENV)) and 0),
-                    cli.CliWarnings(quiet=True))
+    cli.run_command(
+        argparse.Namespace(
+            func=lambda a: seen.setdefault("v", os.environ.get(cli.WORKER_ENV)) and 0
+        ),
+        cli.CliWarnings(quiet=True),
+    )
     assert seen["v"] == "quiet" and cli.WORKER_ENV not in os.environ
 
 

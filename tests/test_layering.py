@@ -19,8 +19,19 @@ SRC = Path(__file__).resolve().parent.parent / "src" / "proact"
 ARCHITECTURE = Path(__file__).resolve().parent.parent / "docs" / "architecture.md"
 
 #: The layers, inside out: a package may import its own layer and those before it.
-LAYERS = ("geometry", "workspace", "robot", "data", "learning", "planning", "control", "sim", "ros2", "study",
-          "bench")
+LAYERS = (
+    "geometry",
+    "workspace",
+    "robot",
+    "data",
+    "learning",
+    "planning",
+    "control",
+    "sim",
+    "ros2",
+    "study",
+    "bench",
+)
 #: Top-level modules every layer may use (they import no layer): file writing, config reading, and
 #: the package root itself (``from proact import __version__``).
 BASE = ("io_atomic", "config_files", "models")
@@ -28,16 +39,32 @@ BASE = ("io_atomic", "config_files", "models")
 #: ``__init__`` installs the CLI's warning format in worker processes).
 TOP = ("__init__", "cli", "demo")
 
-RANK = {name: i for i, name in enumerate(LAYERS)} | {name: -1 for name in BASE} | {name: len(LAYERS) for name in TOP}
+RANK = (
+    {name: i for i, name in enumerate(LAYERS)}
+    | dict.fromkeys(BASE, -1)
+    | {name: len(LAYERS) for name in TOP}
+)
 
 #: (importing file relative to src/proact, imported module or package prefix) → why it is allowed.
 ALLOWED: dict[tuple[str, str], str] = {
-    ("workspace/team_check.py", "proact.sim"): "the team's geometry is the simulator's (persons, object, "
-                                               "placement); imported inside its functions, docs/architecture.md",
-    ("workspace/cli.py", "proact.sim.cohort"): "`proact workspace check --cohort` loads the persons to fit",
-    ("data/cli.py", "proact.sim.generate"): "`proact data generate` is registered with the data commands but "
-                                            "lives with the simulator that produces the demonstrations",
-    ("bench/control.py", "proact.demo"): "`proact bench control` times the stack demo's start configuration",
+    (
+        "workspace/team_check.py",
+        "proact.sim",
+    ): "the team's geometry is the simulator's (persons, object, "
+    "placement); imported inside its functions, docs/architecture.md",
+    (
+        "workspace/cli.py",
+        "proact.sim.cohort",
+    ): "`proact workspace check --cohort` loads the persons to fit",
+    (
+        "data/cli.py",
+        "proact.sim.generate",
+    ): "`proact data generate` is registered with the data commands but "
+    "lives with the simulator that produces the demonstrations",
+    (
+        "bench/control.py",
+        "proact.demo",
+    ): "`proact bench control` times the stack demo's start configuration",
 }
 #: Entries that are expected to disappear while another change lands: not reported as stale.
 PENDING: set[tuple[str, str]] = set()
@@ -52,8 +79,10 @@ class Violation:
     imported_layer: str
 
     def __str__(self) -> str:
-        return (f"src/proact/{self.path}:{self.line}: imports {self.module} "
-                f"({self.imported_layer} is above {self.importer_layer})")
+        return (
+            f"src/proact/{self.path}:{self.line}: imports {self.module} "
+            f"({self.imported_layer} is above {self.importer_layer})"
+        )
 
 
 def layer_of_path(path: str) -> str:
@@ -61,14 +90,20 @@ def layer_of_path(path: str) -> str:
     parts = Path(path).parts
     name = parts[0] if len(parts) > 1 else Path(parts[0]).stem
     if name not in RANK:
-        raise ValueError(f"src/proact/{path}: package {name!r} is in no layer; add it to LAYERS "
-                         "and to docs/architecture.md's table")
+        raise ValueError(
+            f"src/proact/{path}: package {name!r} is in no layer; add it to LAYERS "
+            "and to docs/architecture.md's table"
+        )
     return name
 
 
 def _package_of(path: str) -> list[str]:
     parts = list(Path(path).with_suffix("").parts)
-    return ["proact", *(parts[:-1] if parts[-1] != "__init__" else parts[:-1])] if len(parts) > 1 else ["proact"]
+    return (
+        ["proact", *(parts[:-1] if parts[-1] != "__init__" else parts[:-1])]
+        if len(parts) > 1
+        else ["proact"]
+    )
 
 
 def imported_modules(source: str, path: str) -> list[tuple[int, str]]:
@@ -91,7 +126,9 @@ def imported_modules(source: str, path: str) -> list[tuple[int, str]]:
     return [(line, m) for line, m in out if m == "proact" or m.startswith("proact.")]
 
 
-def upward_imports(source: str, path: str, allowed: dict[tuple[str, str], str] | None = None) -> list[Violation]:
+def upward_imports(
+    source: str, path: str, allowed: dict[tuple[str, str], str] | None = None
+) -> list[Violation]:
     """The imports in `source` (the module at `path`, relative to src/proact) of a higher layer,
     less those `allowed` (importing file, module prefix)."""
     allowed = ALLOWED if allowed is None else allowed
@@ -103,8 +140,10 @@ def upward_imports(source: str, path: str, allowed: dict[tuple[str, str], str] |
         if target in RANK:
             rank = RANK[target]
         elif (SRC / target).is_dir() or (SRC / f"{target}.py").is_file():
-            raise ValueError(f"src/proact/{path}:{line}: imports {module}, whose package {target!r} is in no "
-                             "layer; add it to LAYERS and to docs/architecture.md's table")
+            raise ValueError(
+                f"src/proact/{path}:{line}: imports {module}, whose package {target!r} is in no "
+                "layer; add it to LAYERS and to docs/architecture.md's table"
+            )
         else:  # the package root or one of its names (``import proact``, ``from proact import __version__``)
             rank = -1
         if rank <= RANK[layer]:
@@ -123,7 +162,9 @@ def test_no_module_imports_a_higher_layer() -> None:
     violations = []
     for f in _modules():
         violations += upward_imports(f.read_text(encoding="utf-8"), f.relative_to(SRC).as_posix())
-    assert not violations, "upward imports (docs/architecture.md, 'Layers'):\n" + "\n".join(map(str, violations))
+    assert not violations, "upward imports (docs/architecture.md, 'Layers'):\n" + "\n".join(
+        map(str, violations)
+    )
 
 
 def test_every_allowed_upward_import_still_exists() -> None:
@@ -134,7 +175,11 @@ def test_every_allowed_upward_import_still_exists() -> None:
         if (path, prefix) in PENDING:
             continue
         file = SRC / path
-        hits = [m for _, m in imported_modules(file.read_text(encoding="utf-8"), path)] if file.is_file() else []
+        hits = (
+            [m for _, m in imported_modules(file.read_text(encoding="utf-8"), path)]
+            if file.is_file()
+            else []
+        )
         if not any(m == prefix or m.startswith(prefix + ".") for m in hits):
             stale.append(f"{path} -> {prefix}")
     assert not stale, f"allow-list entries without their import any more (remove them): {stale}"
@@ -144,30 +189,40 @@ def test_the_checker_finds_upward_imports_at_any_depth() -> None:
     source = (
         "from __future__ import annotations\n"
         "import numpy as np\n"
-        "from proact.geometry.lie import adjoint\n"          # down: fine
+        "from proact.geometry.lie import adjoint\n"  # down: fine
         "from proact.control.low_level import LowLevelController\n"  # same layer: fine
-        "import proact.sim.objects as objects\n"              # line 5: up
+        "import proact.sim.objects as objects\n"  # line 5: up
         "def f():\n"
-        "    from proact.study.runner import run_trial\n"     # line 7: up, inside a function
-        "    from proact import bench\n"                      # line 8: up, via the package root
-        "    from proact import io_atomic, __version__\n"      # base and root: fine
+        "    from proact.study.runner import run_trial\n"  # line 7: up, inside a function
+        "    from proact import bench\n"  # line 8: up, via the package root
+        "    from proact import io_atomic, __version__\n"  # base and root: fine
         "class C:\n"
         "    def g(self):\n"
-        "        from ..ros2 import mcap_export\n"             # line 12: up, relative
-        "        from .qp import WholeBodyQP\n"                # relative, same layer: fine
+        "        from ..ros2 import mcap_export\n"  # line 12: up, relative
+        "        from .qp import WholeBodyQP\n"  # relative, same layer: fine
     )
     found = upward_imports(source, "control/transport.py", allowed={})
     assert [(v.line, v.module) for v in found] == [
-        (5, "proact.sim.objects"), (7, "proact.study.runner"), (8, "proact.bench"), (12, "proact.ros2")]
+        (5, "proact.sim.objects"),
+        (7, "proact.study.runner"),
+        (8, "proact.bench"),
+        (12, "proact.ros2"),
+    ]
     assert "src/proact/control/transport.py:7: imports proact.study.runner" in str(found[1])
     # an allow-list entry covers exactly its file and module prefix
     allowed = {("control/transport.py", "proact.sim"): "test"}
-    assert [v.line for v in upward_imports(source, "control/transport.py", allowed=allowed)] == [7, 8, 12]
+    assert [v.line for v in upward_imports(source, "control/transport.py", allowed=allowed)] == [
+        7,
+        8,
+        12,
+    ]
     assert len(upward_imports(source, "control/other.py", allowed=allowed)) == 4
     # the same source is legal higher up
     assert upward_imports(source, "bench/x.py", allowed={}) == []
     assert upward_imports("from proact.cli import main\n", "demo.py", allowed={}) == []
-    assert [v.module for v in upward_imports("from proact.demo import x\n", "study/x.py", allowed={})] == ["proact.demo"]
+    assert [
+        v.module for v in upward_imports("from proact.demo import x\n", "study/x.py", allowed={})
+    ] == ["proact.demo"]
 
 
 def test_a_package_in_no_layer_is_an_error() -> None:
@@ -176,8 +231,12 @@ def test_a_package_in_no_layer_is_an_error() -> None:
 
 
 def test_the_architecture_table_lists_the_layers_in_this_order() -> None:
-    rows = re.findall(r"^\| `proact\.(\w+)` \|", ARCHITECTURE.read_text(encoding="utf-8"), flags=re.M)
-    assert tuple(rows) == LAYERS, f"docs/architecture.md's layer table: {rows}, the test's LAYERS: {list(LAYERS)}"
+    rows = re.findall(
+        r"^\| `proact\.(\w+)` \|", ARCHITECTURE.read_text(encoding="utf-8"), flags=re.M
+    )
+    assert tuple(rows) == LAYERS, (
+        f"docs/architecture.md's layer table: {rows}, the test's LAYERS: {list(LAYERS)}"
+    )
 
 
 def test_the_control_layers_container_size_is_the_simulators() -> None:

@@ -14,8 +14,22 @@ from proact.geometry import lie
 
 # Rotation angles that exercise every branch: zero, the Taylor-series region, the switch at
 # SERIES_THETA, generic angles and the neighbourhood of π.
-ANGLES = [0.0, 1e-12, 1e-8, 1e-4, 0.05, lie.SERIES_THETA * (1 - 1e-9), lie.SERIES_THETA,
-          lie.SERIES_THETA * (1 + 1e-9), 0.5, 1.0, 2.0, 3.0, np.pi - 1e-3, np.pi - 1e-6]
+ANGLES = [
+    0.0,
+    1e-12,
+    1e-8,
+    1e-4,
+    0.05,
+    lie.SERIES_THETA * (1 - 1e-9),
+    lie.SERIES_THETA,
+    lie.SERIES_THETA * (1 + 1e-9),
+    0.5,
+    1.0,
+    2.0,
+    3.0,
+    np.pi - 1e-3,
+    np.pi - 1e-6,
+]
 
 
 def hat6(xi: np.ndarray) -> np.ndarray:
@@ -46,7 +60,9 @@ def test_so3_exp_log_against_pinocchio_and_round_trip(rng):
     for omega in twists_with_angles(rng, ANGLES)[:, 3:]:
         R = lie.so3_exp(omega)
         np.testing.assert_allclose(R, pin.exp3(omega), atol=1e-14)
-        np.testing.assert_allclose(lie.so3_log(R), omega, atol=1e-9 if np.linalg.norm(omega) > 3.1 else 1e-14)
+        np.testing.assert_allclose(
+            lie.so3_log(R), omega, atol=1e-9 if np.linalg.norm(omega) > 3.1 else 1e-14
+        )
         np.testing.assert_allclose(lie.so3_log(R), pin.log3(R), atol=1e-9)
 
 
@@ -72,7 +88,9 @@ def test_se3_log_matches_logm(rng):
     for xi in twists_with_angles(rng, [1e-6, 0.05, 0.3, 1.0, 2.5]):
         T = lie.se3_exp(xi)
         X = np.real(scipy.linalg.logm(T))
-        np.testing.assert_allclose(lie.se3_log(T), np.r_[X[:3, 3], X[2, 1], X[0, 2], X[1, 0]], atol=1e-9)
+        np.testing.assert_allclose(
+            lie.se3_log(T), np.r_[X[:3, 3], X[2, 1], X[0, 2], X[1, 0]], atol=1e-9
+        )
 
 
 def test_se3_log_matches_pinocchio_per_sample(rng):
@@ -101,8 +119,9 @@ def test_batched_equals_single(rng):
     T = lie.se3_exp(xis)
     assert T.shape == (2, 3, 4, 4)
     omegas = twists_with_angles(rng, ANGLES)[:, 3:]
-    np.testing.assert_allclose(lie.so3_log(lie.so3_exp(omegas)),
-                               [lie.so3_log(lie.so3_exp(w)) for w in omegas], atol=1e-9)
+    np.testing.assert_allclose(
+        lie.so3_log(lie.so3_exp(omegas)), [lie.so3_log(lie.so3_exp(w)) for w in omegas], atol=1e-9
+    )
     for i in np.ndindex(2, 3):
         np.testing.assert_allclose(T[i], lie.se3_exp(xis[i]), atol=1e-15)
     logs = lie.se3_log(T)
@@ -124,7 +143,9 @@ def test_inverse_and_adjoint_match_pinocchio():
     for _ in range(10):
         M = pin.SE3.Random()
         np.testing.assert_allclose(lie.inverse(M.homogeneous), M.inverse().homogeneous, atol=1e-14)
-        np.testing.assert_allclose(lie.inverse(M.homogeneous) @ M.homogeneous, np.eye(4), atol=1e-14)
+        np.testing.assert_allclose(
+            lie.inverse(M.homogeneous) @ M.homogeneous, np.eye(4), atol=1e-14
+        )
         np.testing.assert_allclose(lie.adjoint(M.homogeneous), M.action, atol=1e-14)
 
 
@@ -132,15 +153,23 @@ def test_transform_twist_and_wrench_match_pinocchio(rng):
     for _ in range(10):
         M = pin.SE3.Random()
         twist, wrench = rng.normal(size=6), rng.normal(size=6)
-        np.testing.assert_allclose(lie.transform_twist(M.homogeneous, twist),
-                                   M.act(pin.Motion(twist)).vector, atol=1e-14)
-        np.testing.assert_allclose(lie.transform_twist(M.homogeneous, twist),
-                                   lie.adjoint(M.homogeneous) @ twist, atol=1e-14)
-        np.testing.assert_allclose(lie.transform_wrench(M.homogeneous, wrench),
-                                   M.act(pin.Force(wrench)).vector, atol=1e-14)
+        np.testing.assert_allclose(
+            lie.transform_twist(M.homogeneous, twist), M.act(pin.Motion(twist)).vector, atol=1e-14
+        )
+        np.testing.assert_allclose(
+            lie.transform_twist(M.homogeneous, twist),
+            lie.adjoint(M.homogeneous) @ twist,
+            atol=1e-14,
+        )
+        np.testing.assert_allclose(
+            lie.transform_wrench(M.homogeneous, wrench), M.act(pin.Force(wrench)).vector, atol=1e-14
+        )
         # documented identity: wrench_a = Ad(T_b_a)^T wrench_b
-        np.testing.assert_allclose(lie.transform_wrench(M.homogeneous, wrench),
-                                   lie.adjoint(lie.inverse(M.homogeneous)).T @ wrench, atol=1e-13)
+        np.testing.assert_allclose(
+            lie.transform_wrench(M.homogeneous, wrench),
+            lie.adjoint(lie.inverse(M.homogeneous)).T @ wrench,
+            atol=1e-13,
+        )
 
 
 def test_power_is_invariant_through_the_grasp(rng):
@@ -148,8 +177,9 @@ def test_power_is_invariant_through_the_grasp(rng):
     twist_obj, wrench_ee = rng.normal(size=(50, 6)), rng.normal(size=(50, 6))
     twist_ee = lie.transform_twist(T_ee_obj, twist_obj)
     wrench_obj = lie.transform_wrench(lie.inverse(T_ee_obj), wrench_ee)
-    np.testing.assert_allclose(np.sum(wrench_ee * twist_ee, axis=1),
-                               np.sum(wrench_obj * twist_obj, axis=1), atol=1e-12)
+    np.testing.assert_allclose(
+        np.sum(wrench_ee * twist_ee, axis=1), np.sum(wrench_obj * twist_obj, axis=1), atol=1e-12
+    )
     # ... and the transformed twist is not trivially equal to the original
     assert np.abs(twist_ee - twist_obj).max() > 0.1
 
@@ -159,7 +189,9 @@ def test_adjoint_maps_body_twist_to_rigidly_attached_frame(rng):
     twist_obj = np.array([0.4, -0.1, 0.05, 0.2, -0.3, 0.8])
     T_obj_ee = lie.se3_exp(rng.normal(size=6))
     dt = 0.05
-    T_world_obj = lie.se3_exp(rng.normal(size=6)) @ lie.se3_exp(np.arange(30)[:, None] * dt * twist_obj)
+    T_world_obj = lie.se3_exp(rng.normal(size=6)) @ lie.se3_exp(
+        np.arange(30)[:, None] * dt * twist_obj
+    )
     twists_ee = lie.body_twists_from_poses(T_world_obj @ T_obj_ee, dt)
     expected = lie.transform_twist(lie.inverse(T_obj_ee), twist_obj)
     np.testing.assert_allclose(twists_ee, np.broadcast_to(expected, twists_ee.shape), atol=1e-10)
@@ -267,9 +299,13 @@ def test_planar_pose_and_yaw():
     np.testing.assert_allclose(lie.yaw_from_matrix(T), yaws, atol=1e-15)
     np.testing.assert_allclose(T[:, :3, 3], np.c_[np.arange(5.0), np.full(5, 2.0), np.full(5, 0.3)])
     np.testing.assert_allclose(T[2], np.r_[np.c_[np.eye(3), [2.0, 2.0, 0.3]], [[0, 0, 0, 1]]])
-    np.testing.assert_allclose(T[:, :3, :3], Rotation.from_euler("z", yaws[:, None]).as_matrix(), atol=1e-15)
+    np.testing.assert_allclose(
+        T[:, :3, :3], Rotation.from_euler("z", yaws[:, None]).as_matrix(), atol=1e-15
+    )
     # wraps into (-π, π], works on 3x3 blocks, and ignores roll/pitch of a z-y-x decomposition
-    assert lie.yaw_from_matrix(lie.planar_pose_matrix(0, 0, 2 * np.pi + 0.25)) == pytest.approx(0.25)
+    assert lie.yaw_from_matrix(lie.planar_pose_matrix(0, 0, 2 * np.pi + 0.25)) == pytest.approx(
+        0.25
+    )
     R = Rotation.from_euler("ZYX", [1.2, 0.3, -0.4]).as_matrix()
     assert lie.yaw_from_matrix(R) == pytest.approx(1.2)
 

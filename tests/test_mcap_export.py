@@ -41,11 +41,19 @@ def synthetic_log() -> TrialLog:
     data[:, col["grasp_attached"]] = (np.arange(N_ROWS) < 9).astype(float)
     data[0, [col[n] for n in COLUMN_GROUPS["u"]]] = 0.0  # row 0: no command yet
     meta = {
-        "trial_id": "synthetic", "layout": "evaluation", "configuration": "robot_ahead", "controller": "PROACT",
-        "outcome": "success", "control_rate_hz": 500.0, "log_rate_hz": 100.0,
+        "trial_id": "synthetic",
+        "layout": "evaluation",
+        "configuration": "robot_ahead",
+        "controller": "PROACT",
+        "outcome": "success",
+        "control_rate_hz": 500.0,
+        "log_rate_hz": 100.0,
         "events": [{"t": 0.05, "kind": "collision", "detail": "robot-wall"}],
         "controller_info": {
-            "nominal_trace": {"t": [0.0, 0.05, 0.1], "twist_obj": rng.normal(size=(3, 6)).round(6).tolist()},
+            "nominal_trace": {
+                "t": [0.0, 0.05, 0.1],
+                "twist_obj": rng.normal(size=(3, 6)).round(6).tolist(),
+            },
             "events": [{"t": 0.1, "kind": "stale_prediction", "detail": "160 ms"}],
         },
     }
@@ -67,8 +75,17 @@ def stamp_s(msg) -> float:
 
 
 def pose7_of(p) -> np.ndarray:
-    return np.array([p.position.x, p.position.y, p.position.z,
-                     p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w])
+    return np.array(
+        [
+            p.position.x,
+            p.position.y,
+            p.position.z,
+            p.orientation.x,
+            p.orientation.y,
+            p.orientation.z,
+            p.orientation.w,
+        ]
+    )
 
 
 def vec6(a, b) -> np.ndarray:
@@ -98,7 +115,11 @@ def test_an_episode_log_becomes_a_bag_of_standard_messages_equal_to_the_log(tmp_
     write_trial_log(src, log)
     log = read_trial_log(src)
     summary = export_mcap(src)
-    assert summary.out == tmp_path / "trial.mcap" and summary.out.is_file() and summary.kind == "episode"
+    assert (
+        summary.out == tmp_path / "trial.mcap"
+        and summary.out.is_file()
+        and summary.kind == "episode"
+    )
     types, msgs = read_bag(summary.out)
 
     assert types == {s.topic: s.msgtype for s in TOPICS}
@@ -117,25 +138,43 @@ def test_an_episode_log_becomes_a_bag_of_standard_messages_equal_to_the_log(tmp_
         np.testing.assert_array_equal(pose7_of(msg.pose), g("pose7")[i])
     for i, (_, msg) in enumerate(msgs["/object/twist"]):
         assert msg.header.frame_id == "object"
-        np.testing.assert_array_equal(vec6(msg.twist.linear, msg.twist.angular), g("twist_obj_body")[i])
+        np.testing.assert_array_equal(
+            vec6(msg.twist.linear, msg.twist.angular), g("twist_obj_body")[i]
+        )
     for i, (_, msg) in enumerate(msgs["/ee/pose"]):
         np.testing.assert_array_equal(pose7_of(msg.pose), g("ee_pose7")[i])
     for i, (_, msg) in enumerate(msgs["/ee/wrench"]):
         assert msg.header.frame_id == "ee"
         np.testing.assert_array_equal(vec6(msg.wrench.force, msg.wrench.torque), g("wrench_ee")[i])
     for i, (_, msg) in enumerate(msgs["/ee/wrench_true"]):
-        np.testing.assert_array_equal(vec6(msg.wrench.force, msg.wrench.torque), g("wrench_ee_true")[i])
+        np.testing.assert_array_equal(
+            vec6(msg.wrench.force, msg.wrench.torque), g("wrench_ee_true")[i]
+        )
     for i, (_, msg) in enumerate(msgs["/person/wrench"]):
-        np.testing.assert_array_equal(vec6(msg.wrench.force, msg.wrench.torque), g("person_wrench")[i])
+        np.testing.assert_array_equal(
+            vec6(msg.wrench.force, msg.wrench.torque), g("person_wrench")[i]
+        )
     for i, (_, msg) in enumerate(msgs["/joint_states"]):
-        assert list(msg.name) == list(ARM_JOINTS) == ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-                                                      "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+        assert (
+            list(msg.name)
+            == list(ARM_JOINTS)
+            == [
+                "shoulder_pan_joint",
+                "shoulder_lift_joint",
+                "elbow_joint",
+                "wrist_1_joint",
+                "wrist_2_joint",
+                "wrist_3_joint",
+            ]
+        )
         np.testing.assert_array_equal(msg.position, g("q_arm")[i])
         assert len(msg.velocity) == 0  # not logged: not invented
     for i, (_, msg) in enumerate(msgs["/base/pose"]):
         x, y, yaw = g("base_pose")[i]
         p = pose7_of(msg.pose)
-        np.testing.assert_allclose(p, [x, y, 0.0, 0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)], atol=1e-15)
+        np.testing.assert_allclose(
+            p, [x, y, 0.0, 0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)], atol=1e-15
+        )
     for i, (_, msg) in enumerate(msgs["/person/position"]):
         assert (msg.point.x, msg.point.y, msg.point.z) == (*g("person_xy")[i], 0.0)
     for i, (_, msg) in enumerate(msgs["/grasp/attached"]):
@@ -143,8 +182,9 @@ def test_an_episode_log_becomes_a_bag_of_standard_messages_equal_to_the_log(tmp_
     np.testing.assert_array_equal([m.data for _, m in msgs["/grasp/load"]], g("grasp")[:, 0])
 
     # commands: rows 1.., stamped one control period before the row (when they were sent)
-    for k, ((ns_a, arm), (ns_b, base)) in enumerate(zip(msgs["/forward_velocity_controller/commands"],
-                                                        msgs["/cmd_vel"]), start=1):
+    for k, ((ns_a, arm), (ns_b, base)) in enumerate(
+        zip(msgs["/forward_velocity_controller/commands"], msgs["/cmd_vel"]), start=1
+    ):
         assert ns_a == ns_b == round((t[k] - DT_CONTROL) * 1e9)
         np.testing.assert_array_equal(arm.data, g("u")[k, :6])
         assert (base.linear.x, base.linear.y, base.angular.z) == tuple(g("u")[k, 6:])
@@ -155,7 +195,9 @@ def test_an_episode_log_becomes_a_bag_of_standard_messages_equal_to_the_log(tmp_
         assert ns == round(tt * 1e9) and msg.header.frame_id == "object"
         np.testing.assert_array_equal(vec6(msg.twist.linear, msg.twist.angular), v)
     assert [(ns, m.data) for ns, m in msgs["/events"]] == [
-        (50_000_000, "episode: collision: robot-wall"), (100_000_000, "controller: stale_prediction: 160 ms")]
+        (50_000_000, "episode: collision: robot-wall"),
+        (100_000_000, "controller: stale_prediction: 160 ms"),
+    ]
 
     # TF: map -> odom -> base_link is the true base pose, odom -> base_link the odometry,
     # base_link -> ee puts the ee at its world pose, map -> object the object
@@ -163,16 +205,27 @@ def test_an_episode_log_becomes_a_bag_of_standard_messages_equal_to_the_log(tmp_
 
     for i, (_, msg) in enumerate(msgs["/tf"]):
         tfs = {(tr.header.frame_id, tr.child_frame_id): tr for tr in msg.transforms}
-        assert set(tfs) == {("map", "odom"), ("odom", "base_link"), ("base_link", "ee"), ("map", "object"),
-                            ("map", "person")}
+        assert set(tfs) == {
+            ("map", "odom"),
+            ("odom", "base_link"),
+            ("base_link", "ee"),
+            ("map", "object"),
+            ("map", "person"),
+        }
         assert all(stamp_s(tr) == pytest.approx(t[i], abs=1e-9) for tr in msg.transforms)
         map_base = tf_matrix(tfs["map", "odom"]) @ tf_matrix(tfs["odom", "base_link"])
         np.testing.assert_allclose(map_base, planar_matrix(*g("base_pose")[i]), atol=1e-12)
-        np.testing.assert_allclose(tf_matrix(tfs["odom", "base_link"]), planar_matrix(*g("base_pose_odom")[i]),
-                                   atol=1e-12)
-        np.testing.assert_allclose(map_base @ tf_matrix(tfs["base_link", "ee"]), pose7_to_matrix(g("ee_pose7")[i]),
-                                   atol=1e-12)
-        np.testing.assert_allclose(tf_matrix(tfs["map", "object"]), pose7_to_matrix(g("pose7")[i]), atol=1e-12)
+        np.testing.assert_allclose(
+            tf_matrix(tfs["odom", "base_link"]), planar_matrix(*g("base_pose_odom")[i]), atol=1e-12
+        )
+        np.testing.assert_allclose(
+            map_base @ tf_matrix(tfs["base_link", "ee"]),
+            pose7_to_matrix(g("ee_pose7")[i]),
+            atol=1e-12,
+        )
+        np.testing.assert_allclose(
+            tf_matrix(tfs["map", "object"]), pose7_to_matrix(g("pose7")[i]), atol=1e-12
+        )
 
     # bag order is time order (ros2 bag play and the viewers expect it)
     with Reader(summary.out) as reader:
@@ -189,9 +242,18 @@ def test_a_simulated_trial_exports_as_a_bag_directory(tmp_path) -> None:
     from proact.workspace import builtin_workspace
 
     ws = builtin_workspace("evaluation")
-    episode = Episode(ws, PersonParams(), "robot_behind", "container", seed=0, max_time_s=0.3,
-                      controller_name="Compliance-only")
-    controller = make_controller("Compliance-only", ws, robot=episode.robot_model, object_size=episode.obj.size)
+    episode = Episode(
+        ws,
+        PersonParams(),
+        "robot_behind",
+        "container",
+        seed=0,
+        max_time_s=0.3,
+        controller_name="Compliance-only",
+    )
+    controller = make_controller(
+        "Compliance-only", ws, robot=episode.robot_model, object_size=episode.obj.size
+    )
     drive_episode(episode, controller)
     log = episode.log()
     log.meta["controller_info"] = controller.summary()
@@ -202,7 +264,9 @@ def test_a_simulated_trial_exports_as_a_bag_directory(tmp_path) -> None:
     summary = export_mcap(src, out)
     assert (out / "metadata.yaml").is_file() and summary.mcap_file == out / "bag.mcap"
     types, msgs = read_bag(out)
-    assert len(msgs["/object/pose"]) == len(msgs["/joint_states"]) == len(log) == 31  # 0.3 s at 100 Hz + row 0
+    assert (
+        len(msgs["/object/pose"]) == len(msgs["/joint_states"]) == len(log) == 31
+    )  # 0.3 s at 100 Hz + row 0
     assert len(msgs["/controller/nominal_twist"]) == controller.summary()["timing"]["updates"] == 6
     np.testing.assert_array_equal(pose7_of(msgs["/object/pose"][-1][1].pose), log.pose7[-1])
     np.testing.assert_array_equal(msgs["/joint_states"][-1][1].position, log.group("q_arm")[-1])
@@ -210,8 +274,12 @@ def test_a_simulated_trial_exports_as_a_bag_directory(tmp_path) -> None:
     import yaml
 
     info = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert info["storage_identifier"] == "mcap" and info["message_count"] == sum(summary.counts.values())
-    assert info["custom_data"]["proact.controller"] == "Compliance-only"  # the trial's identity travels along
+    assert info["storage_identifier"] == "mcap" and info["message_count"] == sum(
+        summary.counts.values()
+    )
+    assert (
+        info["custom_data"]["proact.controller"] == "Compliance-only"
+    )  # the trial's identity travels along
     assert info["custom_data"]["proact.trial_id"] == log.trial_id
 
 
@@ -220,8 +288,17 @@ def test_a_dyad_trial_gives_the_object_topics_only(tmp_path) -> None:
     n = 5
     q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
     pose7 = np.column_stack([rng.normal(size=(n, 3)), q])
-    meta = {"pair": "p01-p02", "persons": ["p01", "p02"], "layout": "corridor", "behaviour": "normal",
-            "object": "stretcher", "seed": 0, "rate_hz": 200.0, "split": "train", "source": "test"}
+    meta = {
+        "pair": "p01-p02",
+        "persons": ["p01", "p02"],
+        "layout": "corridor",
+        "behaviour": "normal",
+        "object": "stretcher",
+        "seed": 0,
+        "rate_hz": 200.0,
+        "split": "train",
+        "source": "test",
+    }
     src = tmp_path / "dyad.parquet"
     write_trial(src, Trial("dyad_000", np.arange(n) / 200.0, pose7, meta))
     assert read_trial(src).n_samples == n
@@ -229,7 +306,9 @@ def test_a_dyad_trial_gives_the_object_topics_only(tmp_path) -> None:
     types, msgs = read_bag(summary.out)
     assert summary.kind == "dyad" and set(types) == set(DYAD_TOPICS)
     assert [len(msgs[t]) for t in DYAD_TOPICS] == [n, n]
-    np.testing.assert_array_equal(np.array([pose7_of(m.pose) for _, m in msgs["/object/pose"]]), pose7)
+    np.testing.assert_array_equal(
+        np.array([pose7_of(m.pose) for _, m in msgs["/object/pose"]]), pose7
+    )
 
 
 def test_errors_name_the_file_and_nothing_half_written_is_left(tmp_path) -> None:
@@ -246,7 +325,10 @@ def test_errors_name_the_file_and_nothing_half_written_is_left(tmp_path) -> None
     write_trial_log(bad, log)
     with pytest.raises(ValueError, match=r"bad.parquet: controller_info.nominal_trace at t=0.05"):
         export_mcap(bad, tmp_path / "out.mcap")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.parquet", "junk.parquet"]  # no output, no temp
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "bad.parquet",
+        "junk.parquet",
+    ]  # no output, no temp
 
     good = tmp_path / "good.parquet"
     write_trial_log(good, synthetic_log())
@@ -263,7 +345,9 @@ def test_errors_name_the_file_and_nothing_half_written_is_left(tmp_path) -> None
     export_mcap(good, tmp_path / "was_a_file", overwrite=True)  # a file replaced by a bag directory
     assert (tmp_path / "was_a_file" / "was_a_file.mcap").is_file()
     (tmp_path / "dir.mcap").mkdir()
-    with pytest.raises(ValueError, match="dir.mcap: is a directory"):  # never a file over a directory
+    with pytest.raises(
+        ValueError, match="dir.mcap: is a directory"
+    ):  # never a file over a directory
         export_mcap(good, tmp_path / "dir.mcap", overwrite=True)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left behind
 
@@ -271,9 +355,16 @@ def test_errors_name_the_file_and_nothing_half_written_is_left(tmp_path) -> None
 def test_cli_log_export(tmp_path, capsys) -> None:
     src = tmp_path / "trial.parquet"
     write_trial_log(src, synthetic_log())
-    assert cli_main(["log", "export", str(src), "--mcap", "-o", str(tmp_path / "x.mcap"), "--json"]) == 0
+    assert (
+        cli_main(["log", "export", str(src), "--mcap", "-o", str(tmp_path / "x.mcap"), "--json"])
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
-    assert out["kind"] == "episode" and out["counts"]["/tf"] == N_ROWS and out["mcap_file"].endswith("x.mcap")
+    assert (
+        out["kind"] == "episode"
+        and out["counts"]["/tf"] == N_ROWS
+        and out["mcap_file"].endswith("x.mcap")
+    )
     assert cli_main(["log", "export", str(tmp_path / "nope.parquet"), "--mcap"]) == 2
     assert "nope.parquet: no such trial log" in capsys.readouterr().err
     with pytest.raises(SystemExit):  # the format is named explicitly
@@ -287,7 +378,9 @@ def test_cli_log_export(tmp_path, capsys) -> None:
 def test_the_docs_topic_table_is_the_exports() -> None:
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parent.parent / "docs" / "robot_bridge.md").read_text(encoding="utf-8")
-    section = text[text.index("## Trial logs as ROS 2 bags"):]
+    text = (Path(__file__).resolve().parent.parent / "docs" / "robot_bridge.md").read_text(
+        encoding="utf-8"
+    )
+    section = text[text.index("## Trial logs as ROS 2 bags") :]
     rows = re.findall(r"^\| `(/[\w/]+)` \| `(\w+/\w+)` \|", section, flags=re.M)
     assert rows == [(s.topic, s.msgtype.replace("/msg/", "/")) for s in TOPICS]

@@ -41,12 +41,20 @@ def world_to_body(theta: np.ndarray, v_world_xy: np.ndarray) -> np.ndarray:
     return twist
 
 
-def run(t, v_world_xy, *, theta=None, wrench=None, twist_ee=None, outcome="goal", **kw) -> TrialMetrics:
+def run(
+    t, v_world_xy, *, theta=None, wrench=None, twist_ee=None, outcome="goal", **kw
+) -> TrialMetrics:
     theta = np.full(t.shape, 0.5) if theta is None else theta  # yawed: body ≠ world coordinates
     zeros = np.zeros((t.shape[0], 6))
-    return compute_metrics(t, yaw_pose7(theta), world_to_body(theta, v_world_xy),
-                           zeros if wrench is None else wrench, zeros if twist_ee is None else twist_ee,
-                           outcome, **kw)
+    return compute_metrics(
+        t,
+        yaw_pose7(theta),
+        world_to_body(theta, v_world_xy),
+        zeros if wrench is None else wrench,
+        zeros if twist_ee is None else twist_ee,
+        outcome,
+        **kw,
+    )
 
 
 def times(n: int, dt: float = DT) -> np.ndarray:
@@ -188,7 +196,9 @@ def test_force_and_torque_are_means_of_norms_from_first_motion() -> None:
     t = times(200)
     v = np.column_stack([np.where(t >= 0.5 - 1e-9, 0.3, 0.0), np.zeros_like(t)])
     wrench = np.zeros((t.size, 6))
-    wrench[:, :3] = np.where(t[:, None] < 0.5 - 1e-9, [50.0, 0, 0], [6.0, 0.0, -8.0])  # 10 N in motion
+    wrench[:, :3] = np.where(
+        t[:, None] < 0.5 - 1e-9, [50.0, 0, 0], [6.0, 0.0, -8.0]
+    )  # 10 N in motion
     wrench[:, 3:] = [0.0, 3.0, 4.0]  # 5 N·m
     m = run(t, v, wrench=wrench)
     assert m.avg_force == pytest.approx(10.0, rel=1e-12)
@@ -292,9 +302,16 @@ def make_log(meta_overrides: dict | None = None) -> tuple[TrialLog, dict[str, np
     for name, block in groups.items():
         cols = [COLUMNS.index(c) for c in COLUMN_GROUPS[name]]
         data[:, cols] = block
-    meta = {"trial_id": "u1-proact-0", "person": {"person_id": "u1"}, "controller": "PROACT",
-            "configuration": "robot_ahead", "termination": "goal", "outcome": "goal",
-            "events": [{"t": 1.5, "kind": "goal", "detail": ""}], "completion_time_s": 1.5}
+    meta = {
+        "trial_id": "u1-proact-0",
+        "person": {"person_id": "u1"},
+        "controller": "PROACT",
+        "configuration": "robot_ahead",
+        "termination": "goal",
+        "outcome": "goal",
+        "events": [{"t": 1.5, "kind": "goal", "detail": ""}],
+        "completion_time_s": 1.5,
+    }
     meta |= meta_overrides or {}
     return TrialLog(data=data, meta=meta), groups
 
@@ -311,7 +328,10 @@ def test_metrics_from_log_matches_compute_metrics() -> None:
 
 
 def test_goal_after_a_logged_collision_is_a_failure() -> None:
-    events = [{"t": 0.8, "kind": "collision", "detail": "object-wall"}, {"t": 1.5, "kind": "goal", "detail": ""}]
+    events = [
+        {"t": 0.8, "kind": "collision", "detail": "object-wall"},
+        {"t": 1.5, "kind": "goal", "detail": ""},
+    ]
     log, _ = make_log({"events": events})
     assert log_outcome(log.meta) == ("collision", None)
     m = metrics_from_log(log)
@@ -329,8 +349,12 @@ def test_records_from_logs_reads_parquet(tmp_path) -> None:
     path = tmp_path / "trial.parquet"
     write_trial_log(path, log)
     records = records_from_logs([path, log])
-    assert list(records[["user", "controller", "configuration", "trial"]].iloc[0]) == \
-        ["u1", "PROACT", "robot_ahead", "u1-proact-0"]
+    assert list(records[["user", "controller", "configuration", "trial"]].iloc[0]) == [
+        "u1",
+        "PROACT",
+        "robot_ahead",
+        "u1-proact-0",
+    ]
     assert records["success"].tolist() == [True, True]
     np.testing.assert_allclose(records["time_s"], [1.3, 1.3])
     assert DEFAULT_WINDOW_S == 0.05

@@ -7,7 +7,9 @@ import torch
 
 from proact.learning.model import ModelConfig, TwistTransformer, count_parameters
 
-TINY = ModelConfig(history=7, horizon=4, path_points=5, d_model=16, n_heads=4, n_layers=2, d_ff=32, dropout=0.0)
+TINY = ModelConfig(
+    history=7, horizon=4, path_points=5, d_model=16, n_heads=4, n_layers=2, d_ff=32, dropout=0.0
+)
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -15,7 +17,9 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 def _inputs(cfg: ModelConfig, batch: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
     g = torch.Generator().manual_seed(seed)
-    return torch.randn(batch, cfg.history, 13, generator=g), torch.randn(batch, cfg.path_points, 2, generator=g)
+    return torch.randn(batch, cfg.history, 13, generator=g), torch.randn(
+        batch, cfg.path_points, 2, generator=g
+    )
 
 
 def test_paper_size_model_matches_section_iv_a():
@@ -26,7 +30,8 @@ def test_paper_size_model_matches_section_iv_a():
     per_layer = (3 * d * d + 3 * d) + (d * d + d) + (d * ff + ff) + (ff * d + d) + 2 * (2 * d)
     expected = (
         L * per_layer
-        + (13 * d + d) + (2 * d + d)  # state and path projections
+        + (13 * d + d)
+        + (2 * d + d)  # state and path projections
         + (cfg.history + cfg.path_points + 2 * cfg.horizon) * d  # 3 positional groups + K queries
         + (d * 6 + 6)  # head
     )

@@ -18,11 +18,20 @@ DT = 0.05
 TIMELESS = MPCParams(time_limit_s=1.0)
 STRAIGHT = np.column_stack([np.linspace(0.0, 6.0, 61), np.zeros(61)])
 # An S with 0.5 m corners, like the evaluation layout's turns.
-S_CURVE = fillet(np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.8], [0.5, 1.8], [0.5, 3.6], [3.5, 3.6]]), 0.5)
+S_CURVE = fillet(
+    np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.8], [0.5, 1.8], [0.5, 3.6], [3.5, 3.6]]), 0.5
+)
 
 
-def closed_loop(mpc: MPC, path: np.ndarray, steps: int, start: np.ndarray | None = None, goal: Pose2D | None = None,
-                twist0: np.ndarray | None = None, history: int = 3):
+def closed_loop(
+    mpc: MPC,
+    path: np.ndarray,
+    steps: int,
+    start: np.ndarray | None = None,
+    goal: Pose2D | None = None,
+    twist0: np.ndarray | None = None,
+    history: int = 3,
+):
     """Move the object by the MPC's first twist every 50 ms. Returns poses (steps+1, 4, 4), the
     first twists (steps, 6), the plans' world velocities (steps, K, 3), the measured planar
     velocities at each update (steps, 3) and the infos."""
@@ -32,12 +41,20 @@ def closed_loop(mpc: MPC, path: np.ndarray, steps: int, start: np.ndarray | None
     twists = list(body_twists_from_poses(np.stack(poses), DT))
     firsts, plans, measured, infos = [], [], [], []
     for k in range(steps):
-        obs = SourceInput(np.stack(poses[-history - 1:]), np.stack(twists[-history:]), path, goal, t=k * DT)
+        obs = SourceInput(
+            np.stack(poses[-history - 1 :]), np.stack(twists[-history:]), path, goal, t=k * DT
+        )
         xi = mpc.predict(obs)
         assert xi.shape == (mpc.horizon, 6)
         psi = float(yaw_from_matrix(poses[-1]))
         v = twists[-1]
-        measured.append([math.cos(psi) * v[0] - math.sin(psi) * v[1], math.sin(psi) * v[0] + math.cos(psi) * v[1], v[5]])
+        measured.append(
+            [
+                math.cos(psi) * v[0] - math.sin(psi) * v[1],
+                math.sin(psi) * v[0] + math.cos(psi) * v[1],
+                v[5],
+            ]
+        )
         firsts.append(xi[0])
         plans.append(mpc.planned_world_velocities())
         infos.append(mpc.last_info)
@@ -54,23 +71,32 @@ def test_straight_path_steady_progress_then_stop_at_the_goal() -> None:
     t = np.arange(240) * DT
     speed = np.hypot(firsts[:, 0], firsts[:, 1])
     cruise = (t > 2.0) & (t < 5.0)
-    face = p.v_max * math.cos(math.pi / p.polygon_sides)  # the polygon face along the path direction
+    face = p.v_max * math.cos(
+        math.pi / p.polygon_sides
+    )  # the polygon face along the path direction
     assert speed[cruise].min() > 0.98 * face and speed[cruise].max() <= p.v_max + 1e-3
     assert speed[cruise].std() < 0.01  # steady
-    assert np.abs(poses[:, 1, 3]).max() < 1e-3 and np.abs(firsts[:, 1]).max() < 1e-3  # on the path, no sideways
+    assert (
+        np.abs(poses[:, 1, 3]).max() < 1e-3 and np.abs(firsts[:, 1]).max() < 1e-3
+    )  # on the path, no sideways
     assert np.abs(yaw_from_matrix(poses)).max() < 1e-3
     x = poses[1:, 0, 3]
     assert abs(x[-1] - 6.0) < 0.03 and speed[-20:].max() < 0.01  # stopped at the goal
     assert x.max() < 6.0 + 0.03  # no overshoot
     # Slows before the goal: the speed keeps to the stopping profile sqrt(2 a_stop d) (one step's slack).
     d_goal = 6.0 - x
-    assert np.all(speed[d_goal < 0.8] <= np.sqrt(2 * p.a_stop * np.maximum(d_goal[d_goal < 0.8], 0)) + p.a_max * DT + 1e-3)
+    assert np.all(
+        speed[d_goal < 0.8]
+        <= np.sqrt(2 * p.a_stop * np.maximum(d_goal[d_goal < 0.8], 0)) + p.a_max * DT + 1e-3
+    )
     assert speed[(d_goal > 0.1) & (d_goal < 0.3)].max() < 0.75 * face  # well below cruising
 
 
 def test_converges_to_the_path_and_stops_at_an_early_goal() -> None:
     start = planar_pose_matrix(0.2, 0.3, 0.2)  # 0.3 m beside the path, turned by 0.2 rad
-    poses, firsts, _, _, infos = closed_loop(MPC(TIMELESS), STRAIGHT, 200, start=start, goal=Pose2D(4.0, 0.0))
+    poses, firsts, _, _, infos = closed_loop(
+        MPC(TIMELESS), STRAIGHT, 200, start=start, goal=Pose2D(4.0, 0.0)
+    )
     assert all(i.ok for i in infos)
     after = poses[60:]  # from 3 s on
     assert np.abs(after[:, 1, 3]).max() < 0.02 and np.abs(yaw_from_matrix(after)).max() < 0.05
@@ -83,9 +109,13 @@ def test_limits_hold_on_a_winding_path() -> None:
     assert all(i.ok for i in infos)
     tol = 1e-3  # OSQP's constraint tolerance is 1e-4 relative
     speed = np.hypot(plans[..., 0], plans[..., 1])
-    assert speed.max() <= p.v_max + tol and speed.max() > 0.95 * p.v_max  # reaches but respects the limit
+    assert (
+        speed.max() <= p.v_max + tol and speed.max() > 0.95 * p.v_max
+    )  # reaches but respects the limit
     assert np.abs(plans[..., 2]).max() <= p.omega_max + tol
-    with_meas = np.concatenate([measured[:, None, :], plans], axis=1)  # step 0 is limited against the measurement
+    with_meas = np.concatenate(
+        [measured[:, None, :], plans], axis=1
+    )  # step 0 is limited against the measurement
     accel = np.hypot(*np.moveaxis(np.diff(with_meas[..., :2], axis=1), -1, 0)) / DT
     alpha = np.abs(np.diff(with_meas[..., 2], axis=1)) / DT
     assert accel.max() <= p.a_max + tol / DT and alpha.max() <= p.alpha_max + tol / DT
@@ -142,7 +172,9 @@ def test_an_object_carried_backwards_is_not_turned_around() -> None:
     assert all(i.ok for i in infos)
     yaw = np.unwrap(yaw_from_matrix(poses))
     assert np.abs(yaw - math.pi).max() < 0.01
-    assert poses[-1, 0, 3] > 2.0 and firsts[-1, 0] < -0.7  # moving along the path, backwards in its body frame
+    assert (
+        poses[-1, 0, 3] > 2.0 and firsts[-1, 0] < -0.7
+    )  # moving along the path, backwards in its body frame
 
 
 def test_params_are_validated() -> None:

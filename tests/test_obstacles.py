@@ -33,7 +33,9 @@ def shapely_wall(seg: np.ndarray):
 def random_walls(rng: np.random.Generator, n: int) -> np.ndarray:
     centres = rng.uniform(-3.0, 3.0, size=(n, 2))
     angles = rng.uniform(0, np.pi, n)
-    half = 0.5 * rng.uniform(0.0, 2.0, n)[:, None] * np.stack((np.cos(angles), np.sin(angles)), axis=1)
+    half = (
+        0.5 * rng.uniform(0.0, 2.0, n)[:, None] * np.stack((np.cos(angles), np.sin(angles)), axis=1)
+    )
     return np.stack((centres - half, centres + half), axis=1)
 
 
@@ -55,7 +57,9 @@ def test_wall_ahead_gives_the_expected_row_in_the_base_frame():
     walls = np.array([[[1.0, -2.0], [1.0, 2.0]]])  # a wall along world y at x = 1
     hp = obstacle_halfplanes(walls, FOOTPRINT, (0.0, 0.0, 0.0))
     np.testing.assert_allclose(hp.clearances, [0.5])
-    np.testing.assert_allclose(hp.normals_base, [[-1.0, 0.0]], atol=1e-15)  # from the wall toward the base
+    np.testing.assert_allclose(
+        hp.normals_base, [[-1.0, 0.0]], atol=1e-15
+    )  # from the wall toward the base
     # turned by 90°: the wall is now to the base's right (-y of the base), 0.65 m from the long side
     hp = obstacle_halfplanes(walls, FOOTPRINT, (0.0, 0.0, np.pi / 2))
     np.testing.assert_allclose(hp.clearances, [0.65])
@@ -110,7 +114,10 @@ def test_far_walls_and_no_walls_give_no_rows():
     [
         ({"walls_world": np.zeros((2, 3, 2))}, "walls_world"),
         ({"walls_world": np.full((1, 2, 2), np.nan)}, "walls_world"),
-        ({"footprint_base": np.array([[0, 0], [2, 0], [1, 0.2], [2, 2], [0, 2]], dtype=float)}, "footprint_base"),
+        (
+            {"footprint_base": np.array([[0, 0], [2, 0], [1, 0.2], [2, 2], [0, 2]], dtype=float)},
+            "footprint_base",
+        ),
         ({"near_distance": -1.0}, "near_distance"),
     ],
 )
@@ -144,13 +151,17 @@ def test_halfplanes_are_fast_for_thirty_walls():
 # --------------------------------------------------------------------------- prefilter and points
 
 
-def reference_halfplanes(walls: np.ndarray, pose: np.ndarray, near_distance: float) -> ObstacleHalfPlanes:
+def reference_halfplanes(
+    walls: np.ndarray, pose: np.ndarray, near_distance: float
+) -> ObstacleHalfPlanes:
     """The half-planes from every wall, without the prefilter: separation, near test, normals, escapes."""
     separation, clearance, _ = PolygonSegmentProximity(FOOTPRINT, walls).separation(pose)
     near = clearance <= near_distance
     separation, clearance = separation[near], clearance[near]
     touching = clearance <= DIRECTION_EPS
-    normals = np.divide(separation, clearance[:, None], out=np.zeros_like(separation), where=~touching[:, None])
+    normals = np.divide(
+        separation, clearance[:, None], out=np.zeros_like(separation), where=~touching[:, None]
+    )
     if touching.any():
         R = rotation(pose[2])  # row form of R^T (p - t)
         hit = walls[near][touching]
@@ -165,7 +176,11 @@ def test_prefilter_drops_no_near_wall_along_a_walk(seed):
     the cached candidate set gives exactly the half-planes of all walls."""
     rng = np.random.default_rng(30 + seed)
     walls = random_walls(rng, 60) * 2.0
-    walls[:3] = [[[-3.0, 0.2], [3.0, 0.2]], [[0.5, -3.0], [0.5, 3.0]], [[-1.0, -1.0], [-1.0, -1.0]]]  # crossing, touching, a point
+    walls[:3] = [
+        [[-3.0, 0.2], [3.0, 0.2]],
+        [[0.5, -3.0], [0.5, 3.0]],
+        [[-1.0, -1.0], [-1.0, -1.0]],
+    ]  # crossing, touching, a point
     near_distance = [DEFAULT_NEAR_DISTANCE, 0.4, 3.0][seed]
     obstacles = WallObstacles(walls, FOOTPRINT, near_distance)
     pose = np.zeros(3)
@@ -191,6 +206,7 @@ def test_prefilter_margin_is_positive_and_far_walls_are_not_computed():
     hp = obstacles.halfplanes((0.0, 0.0, 0.3))
     assert len(hp) == 1 and obstacles._candidate_rows.tolist() == [1]
     assert len(WallObstacles(far[:1], FOOTPRINT).halfplanes((0.0, 0.0, 0.0), with_points=True)) == 0
+
 
 @pytest.mark.parametrize("seed", range(4))
 def test_rotation_aware_rows_cover_every_pair_that_can_become_closest(seed):
@@ -218,8 +234,16 @@ def test_rotation_aware_rows_cover_every_pair_that_can_become_closest(seed):
     for p, h, n in rows:
         assert footprint.buffer(1e-9).covers(Point(p))
         # a vertex row: at h from a wall; a wall-end row: at h from that wall's end
-        assert min(min(abs(wb.distance(Point(p)) - h), *(abs(Point(e).distance(Point(p)) - h) for e in wb.coords))
-                   for wb in walls_base) < 1e-9
+        assert (
+            min(
+                min(
+                    abs(wb.distance(Point(p)) - h),
+                    *(abs(Point(e).distance(Point(p)) - h) for e in wb.coords),
+                )
+                for wb in walls_base
+            )
+            < 1e-9
+        )
         assert abs(np.hypot(*n) - 1.0) < 1e-9
     for wb in walls_base:
         d = footprint.distance(wb)
@@ -245,14 +269,25 @@ def reference_rotation_aware_rows(walls: np.ndarray, pose: np.ndarray, near: flo
     touching = [i for i in near_walls if (0.0 if overlap[i] else distance[i]) <= DIRECTION_EPS]
     if touching:  # the escape directions of all touching walls at once, as the 500 Hz path
         R = rotation(yaw)
-        escape = dict(zip(touching, footprint.escape_directions((walls[touching, 0] - pose[:2]) @ R,
-                                                                (walls[touching, 1] - pose[:2]) @ R)))
+        escape = dict(
+            zip(
+                touching,
+                footprint.escape_directions(
+                    (walls[touching, 0] - pose[:2]) @ R, (walls[touching, 1] - pose[:2]) @ R
+                ),
+            )
+        )
     rows = []
     for i in near_walls:
         if i in touching:
-            rows.append((tuple(escape[i]), 0.0 if overlap[i] else float(distance[i]), tuple(on_polygon[i])))
+            rows.append(
+                (tuple(escape[i]), 0.0 if overlap[i] else float(distance[i]), tuple(on_polygon[i]))
+            )
             continue
-        for g, p in zip(g_vertex[i].tolist() + g_end[i].tolist(), vertices + [(c.real, c.imag) for c in p_end[i].tolist()]):
+        for g, p in zip(
+            g_vertex[i].tolist() + g_end[i].tolist(),
+            vertices + [(c.real, c.imag) for c in p_end[i].tolist()],
+        ):
             d = abs(g)
             if DIRECTION_EPS < d <= near:
                 rows.append(((g.real / d, g.imag / d), d, p))
@@ -301,11 +336,18 @@ def test_a_turning_footprint_never_closes_on_a_wall_faster_than_kappa(seed):
         pose = np.array([0.0, 0.0, yaw])
         gap = rng.uniform(0.002, 0.3)
         slope = np.tan(rng.normal(0.0, 0.03))  # within a few degrees of parallel to the +y edge
-        wall_base = np.array([[-2.0, 0.35 + gap - 2.0 * abs(slope)], [2.0, 0.35 + gap + 2.0 * slope - 2.0 * abs(slope) + 2.0 * abs(slope)]])
+        wall_base = np.array(
+            [
+                [-2.0, 0.35 + gap - 2.0 * abs(slope)],
+                [2.0, 0.35 + gap + 2.0 * slope - 2.0 * abs(slope) + 2.0 * abs(slope)],
+            ]
+        )
         wall = wall_base @ rotation(yaw).T
         obstacles = WallObstacles(wall[None], FOOTPRINT, near_distance=1.5)
         hp = obstacles.halfplanes(pose, with_points=True)
-        A = np.column_stack((hp.normals_base, obstacle_omega_coefficients(hp.normals_base, hp.points_base)))
+        A = np.column_stack(
+            (hp.normals_base, obstacle_omega_coefficients(hp.normals_base, hp.points_base))
+        )
         before = Polygon(footprint_world(FOOTPRINT, pose)).distance(shapely_wall(wall))
         if before <= 1e-4:
             continue
@@ -324,15 +366,24 @@ def test_a_turning_footprint_never_closes_on_a_wall_faster_than_kappa(seed):
 def test_the_safety_margin_comes_off_every_clearance_and_never_below_zero():
     from proact.control.params import QPParams
 
-    walls = np.array([[[-2.0, 0.37], [2.0, 0.37]], [[-2.0, -1.0], [2.0, -1.0]]])  # 2 cm and 65 cm from the footprint
+    walls = np.array(
+        [[[-2.0, 0.37], [2.0, 0.37]], [[-2.0, -1.0], [2.0, -1.0]]]
+    )  # 2 cm and 65 cm from the footprint
     plain = WallObstacles(walls, FOOTPRINT).halfplanes((0.0, 0.0, 0.0), with_points=True)
-    kept = WallObstacles(walls, FOOTPRINT, margin=0.03).halfplanes((0.0, 0.0, 0.0), with_points=True)
+    kept = WallObstacles(walls, FOOTPRINT, margin=0.03).halfplanes(
+        (0.0, 0.0, 0.0), with_points=True
+    )
     np.testing.assert_allclose(kept.clearances, np.maximum(plain.clearances - 0.03, 0.0))
-    assert kept.clearances.min() == 0.0 and kept.clearances.max() > 0.5  # the near wall: no approach at all
+    assert (
+        kept.clearances.min() == 0.0 and kept.clearances.max() > 0.5
+    )  # the near wall: no approach at all
     with pytest.raises(ValueError, match="margin"):
         WallObstacles(walls, FOOTPRINT, margin=-0.01)
     assert QPParams().obstacle_margin == 0.03 and QPParams.paper().obstacle_margin == 0.0
-    assert QPParams.paper().is_paper_walls and not QPParams(obstacle_parts=False, obstacle_rotation_aware=False).is_paper_walls
+    assert (
+        QPParams.paper().is_paper_walls
+        and not QPParams(obstacle_parts=False, obstacle_rotation_aware=False).is_paper_walls
+    )
     with pytest.raises(ValueError, match="obstacle_margin"):
         QPParams(obstacle_margin=float("nan"))
 
@@ -358,5 +409,7 @@ def test_a_wall_crossing_the_footprint_far_from_its_vertices_overlaps():
     a long wall straight through the footprint's middle, whose end points are far away."""
     wall = np.array([[[-20.0, 0.0], [20.0, 0.0]]])
     for with_points in (False, True):
-        hp = WallObstacles(wall, FOOTPRINT, near_distance=0.1).halfplanes((0.0, 0.0, 0.0), with_points=with_points)
+        hp = WallObstacles(wall, FOOTPRINT, near_distance=0.1).halfplanes(
+            (0.0, 0.0, 0.0), with_points=with_points
+        )
         assert len(hp) == 1 and hp.clearances[0] == 0.0

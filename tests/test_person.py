@@ -50,16 +50,24 @@ def test_unknown_preset_lists_valid_names() -> None:
 
 
 def test_custom_preset_is_validated_with_source_and_field() -> None:
-    box = preset_from_dict({"name": "box", "size": [0.5, 0.4, 0.3], "mass": 5.0}, source="objs.yaml: objects[0]")
-    assert box.grip_offset("A") == (0.25, 0.0, 0.0) and box.inertia[0] == pytest.approx(5 / 12 * (0.16 + 0.09))
+    box = preset_from_dict(
+        {"name": "box", "size": [0.5, 0.4, 0.3], "mass": 5.0}, source="objs.yaml: objects[0]"
+    )
+    assert box.grip_offset("A") == (0.25, 0.0, 0.0) and box.inertia[0] == pytest.approx(
+        5 / 12 * (0.16 + 0.09)
+    )
     with pytest.raises(ValueError, match=r"objs.yaml: objects\[1\]: field 'mass' must be positive"):
-        preset_from_dict({"name": "bad", "size": [0.5, 0.4, 0.3], "mass": -1.0}, source="objs.yaml: objects[1]")
+        preset_from_dict(
+            {"name": "bad", "size": [0.5, 0.4, 0.3], "mass": -1.0}, source="objs.yaml: objects[1]"
+        )
     with pytest.raises(ValueError, match="objs.yaml: field 'size' must be positive"):
         preset_from_dict({"name": "bad", "size": [0.5, 0.0, 0.3], "mass": 1.0}, source="objs.yaml")
     with pytest.raises(ValueError, match="objs.yaml: missing field 'mass'"):
         preset_from_dict({"name": "bad", "size": [0.5, 0.4, 0.3]}, source="objs.yaml")
     with pytest.raises(ValueError, match="grip_offset_b"):
-        preset_from_dict({"name": "bad", "size": [0.5, 0.4, 0.3], "mass": 1.0, "grip_offset_b": [0.1, 0, 0]})
+        preset_from_dict(
+            {"name": "bad", "size": [0.5, 0.4, 0.3], "mass": 1.0, "grip_offset_b": [0.1, 0, 0]}
+        )
 
 
 # --------------------------------------------------------------------------- parameters, behaviours
@@ -88,8 +96,14 @@ def test_behaviours_modify_intent_as_documented() -> None:
     smooth = apply_behaviour(base, BEHAVIOURS["smoothly"])
     careful = apply_behaviour(base, BEHAVIOURS["avoiding_obstacles"])
     assert quick.preferred_speed > base.preferred_speed and quick.max_accel > base.max_accel
-    assert smooth.max_accel < base.max_accel and smooth.max_jerk < base.max_jerk and smooth.noise_std < base.noise_std
-    assert careful.lookahead > base.lookahead and BEHAVIOURS["avoiding_obstacles"].clearance_margin > 0
+    assert (
+        smooth.max_accel < base.max_accel
+        and smooth.max_jerk < base.max_jerk
+        and smooth.noise_std < base.noise_std
+    )
+    assert (
+        careful.lookahead > base.lookahead and BEHAVIOURS["avoiding_obstacles"].clearance_margin > 0
+    )
     assert apply_behaviour(base, BEHAVIOURS["normal"]) == base
     with pytest.raises(ValueError, match="valid behaviours"):
         behaviour_by_name("sneakily")
@@ -102,7 +116,11 @@ def test_behaviours_modify_intent_as_documented() -> None:
 
 def _arc_route(radius: float = 1.0) -> np.ndarray:
     """3 m straight east, a 90 degree left turn of `radius`, 3 m straight north."""
-    return fillet(np.array([[0.0, 0.0], [3.0 + radius, 0.0], [3.0 + radius, 3.0 + radius]]), radius, spacing=0.1)
+    return fillet(
+        np.array([[0.0, 0.0], [3.0 + radius, 0.0], [3.0 + radius, 3.0 + radius]]),
+        radius,
+        spacing=0.1,
+    )
 
 
 def test_route_straight_lookup_and_projection() -> None:
@@ -112,7 +130,9 @@ def test_route_straight_lookup_and_projection() -> None:
     assert (x, y, tx, ty, psi, k) == pytest.approx((2.0, 0.0, 1.0, 0.0, 0.0, 0.0), abs=1e-9)
     s, _ = route.project(3.3, 0.4, hint=0)
     assert s == pytest.approx(3.3, abs=1e-9)
-    assert route.lookup(-1.0)[0] == pytest.approx(0.0) and route.lookup(9.0)[0] == pytest.approx(5.0)
+    assert route.lookup(-1.0)[0] == pytest.approx(0.0) and route.lookup(9.0)[0] == pytest.approx(
+        5.0
+    )
 
 
 def test_route_keeps_end_points_and_heading_follows_turn() -> None:
@@ -135,7 +155,9 @@ def test_speed_profile_slows_before_turns() -> None:
     s_arc = s[arc][0]
     before = (s < s_arc) & (s > s_arc - 3.0)
     # deceleration-feasible approach: v_cap(s)^2 <= v_turn^2 + 2 a_dec (s_arc - s)
-    assert np.all(cap[before] ** 2 <= math.sqrt(0.5 / 0.9) ** 2 + 2 * 0.5 * (s_arc - s[before]) + 1e-6)
+    assert np.all(
+        cap[before] ** 2 <= math.sqrt(0.5 / 0.9) ** 2 + 2 * 0.5 * (s_arc - s[before]) + 1e-6
+    )
     assert cap[0] == pytest.approx(1.3)  # far from the turn: the speed limit
 
 
@@ -144,7 +166,9 @@ def test_speed_profile_slows_before_turns() -> None:
 
 def _person(role: str = "leader", end: str = "A", **kw) -> tuple[Person, tuple]:
     obj = object_preset("stretcher")
-    params = PersonParams("x", role=role, noise_std=0.0, sway_amplitude=0.0, bob_amplitude=0.0, speed_noise=0.0, **kw)
+    params = PersonParams(
+        "x", role=role, noise_std=0.0, sway_amplitude=0.0, bob_amplitude=0.0, speed_noise=0.0, **kw
+    )
     route = Route(np.array([[0.0, 0.0], [6.0, 0.0]]), half_chord=0.5 * obj.grip_separation)
     person = Person(params, route, obj, end, DT, np.random.default_rng(0))
     state = object_state([0.0, 0.0, obj.com_height, 0, 0, 0, 1], np.zeros(6))
@@ -162,7 +186,9 @@ def test_holding_still_carries_the_weight_share() -> None:
 
 def test_force_and_torque_saturate() -> None:
     person, _ = _person(max_force=70.0, max_torque=6.0)
-    far = object_state([-2.0, 1.5, 0.75, 0, 0, 0, 1], np.zeros(6))  # grip 2.5 m from the hand target
+    far = object_state(
+        [-2.0, 1.5, 0.75, 0, 0, 0, 1], np.zeros(6)
+    )  # grip 2.5 m from the hand target
     fx, fy, fz, *_ = person.update(0.0, far)
     assert math.hypot(fx, fy) == pytest.approx(70.0)
     rolled = Rotation.from_euler("x", 60, degrees=True).as_quat()
@@ -184,10 +210,14 @@ def test_follower_reacts_to_felt_force_only_after_its_delay() -> None:
     pulled = object_state([0.05, 0.0, 0.75, 0, 0, 0, 1], np.zeros(6))
     hand0 = (person.hx, person.hy)
     fx0, *_ = person.update(0.0, pulled)
-    assert fx0 == pytest.approx(person.params.arm_stiffness * -0.05, rel=1e-6)  # intrinsic, no delay
+    assert fx0 == pytest.approx(
+        person.params.arm_stiffness * -0.05, rel=1e-6
+    )  # intrinsic, no delay
     for k in range(1, n_delay):
         person.update(k * DT, pulled)
-        assert (person.hx, person.hy) == pytest.approx(hand0, abs=1e-12)  # ... the voluntary part waits
+        assert (person.hx, person.hy) == pytest.approx(
+            hand0, abs=1e-12
+        )  # ... the voluntary part waits
     for k in range(n_delay, n_delay + 40):
         person.update(k * DT, pulled)
     assert person.hx > hand0[0] + 1e-3  # then the follower yields toward the pull
@@ -215,8 +245,14 @@ def test_object_state_rotation_matches_scipy() -> None:
 
 def test_stiff_follower_with_light_admittance_stays_stable() -> None:
     # D_f dt / M_f = 800 * 0.8 * 0.005 / 0.5 = 6.4: explicit Euler would diverge, the exact step does not
-    person, _ = _person(role="follower", end="B", arm_stiffness=800.0, follower_yield_time=0.8, follower_mass=0.5,
-                        start_delay=100.0)
+    person, _ = _person(
+        role="follower",
+        end="B",
+        arm_stiffness=800.0,
+        follower_yield_time=0.8,
+        follower_mass=0.5,
+        start_delay=100.0,
+    )
     pulled = object_state([0.05, 0.0, 0.75, 0, 0, 0, 1], np.zeros(6))
     forces = [abs(person.update(k * DT, pulled)[0]) for k in range(600)]
     assert max(forces) < person.params.max_force
@@ -247,14 +283,24 @@ def test_a_rear_leader_steering_its_partner_pushes_toward_the_turn_early() -> No
     """Route turning left just ahead of the front grip: the plain leader still pushes along the
     straight; the one steering its partner from behind already turns the object's axis left."""
     obj = object_preset("container")
-    path = fillet(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 3.0]]), 0.6, spacing=0.1)  # arc from x = 0.4
+    path = fillet(
+        np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 3.0]]), 0.6, spacing=0.1
+    )  # arc from x = 0.4
     route = Route(path, half_chord=0.5 * obj.grip_separation)
     state = object_state([0.0, 0.0, obj.com_height, 0, 0, 0, 1], np.zeros(6))
     out = {}
     for steers in (False, True):
-        params = PersonParams("x", noise_std=0.0, sway_amplitude=0.0, bob_amplitude=0.0, speed_noise=0.0,
-                              start_delay=0.0)
-        person = Person(params, route, obj, "B", DT, np.random.default_rng(0), steers_partner=steers)
+        params = PersonParams(
+            "x",
+            noise_std=0.0,
+            sway_amplitude=0.0,
+            bob_amplitude=0.0,
+            speed_noise=0.0,
+            start_delay=0.0,
+        )
+        person = Person(
+            params, route, obj, "B", DT, np.random.default_rng(0), steers_partner=steers
+        )
         person.reset(state)
         for k in range(100):  # 0.5 s against an object held still: the intent advances
             wrench = person.update(k * DT, state)
@@ -312,7 +358,9 @@ def test_a_person_keeps_its_body_off_a_wall_beside_it() -> None:
     wall = np.array([[[body_x - 1.0, 0.2], [body_x + 1.0, 0.2]]])  # north of the body centre
     forces = {}
     for walls in (None, wall):
-        person, obj, _ = _straight_person(walls=walls, start_delay=10.0, wall_clearance=0.1, arm_damping=0.0)
+        person, obj, _ = _straight_person(
+            walls=walls, start_delay=10.0, wall_clearance=0.1, arm_damping=0.0
+        )
         state = _moving(obj, 0.0)
         person.reset(state)
         forces[walls is None] = person.update(0.0, state)
@@ -347,8 +395,9 @@ def test_a_leader_takes_over_the_tempo_of_a_partner_that_agrees() -> None:
     tempo and keeps up (small force); the same motion 0.5 m off its path is not adopted."""
     results = {}
     for offset in (0.0, 0.5):
-        person, obj, _ = _straight_person(start_delay=0.0, preferred_speed=0.6, max_speed=1.3, adapt_gain=1.0,
-                                          agree_tolerance=0.2)
+        person, obj, _ = _straight_person(
+            start_delay=0.0, preferred_speed=0.6, max_speed=1.3, adapt_gain=1.0, agree_tolerance=0.2
+        )
         person.reset(_moving(obj, 0.0, offset))
         forces = []
         for k in range(int(6.0 / DT)):

@@ -25,7 +25,13 @@ from proact.workspace.planner import PLAN_MARGIN, QUAD_SEGS
 
 def _room(w, h, start, goal, obstacles=(), walls=None, clearance=0.5, name="room"):
     return Workspace.from_geometry(
-        name, [[0, 0], [w, 0], [w, h], [0, h]], start, goal, obstacles=obstacles, walls=walls, clearance=clearance
+        name,
+        [[0, 0], [w, 0], [w, h], [0, h]],
+        start,
+        goal,
+        obstacles=obstacles,
+        walls=walls,
+        clearance=clearance,
     )
 
 
@@ -53,7 +59,9 @@ def test_planned_path_keeps_clearance_and_poses(name):
     # The path leaves along the start yaw and arrives along the goal yaw.
     assert heading_at(path, 0.0) == pytest.approx(ws.start.yaw, abs=math.radians(1))
     end_heading = heading_at(path, arc_length(path))
-    assert math.remainder(end_heading - ws.goal.yaw, 2 * math.pi) == pytest.approx(0.0, abs=math.radians(1))
+    assert math.remainder(end_heading - ws.goal.yaw, 2 * math.pi) == pytest.approx(
+        0.0, abs=math.radians(1)
+    )
 
 
 def test_requested_clearance_is_kept():
@@ -67,13 +75,19 @@ def test_requested_clearance_is_kept():
 def test_blocked_room_raises_naming_layout_and_clearance():
     # A wall from the south to the north boundary cuts the room in two.
     ws = _room(6, 3, Pose2D(1, 1.5), Pose2D(5, 1.5), walls=[[[3, 0], [3, 3]]], name="cut")
-    with pytest.raises(NoRouteError, match=r"workspace 'cut'.*no route from start \(1, 1.5\) to goal \(5, 1.5\) with clearance 0.5 m"):
+    with pytest.raises(
+        NoRouteError,
+        match=r"workspace 'cut'.*no route from start \(1, 1.5\) to goal \(5, 1.5\) with clearance 0.5 m",
+    ):
         plan_reference_path(ws)
 
 
 def test_narrow_passage_depends_on_clearance():
     # A 0.8 m gap between two obstacles: passable at 0.3 m clearance, not at 0.5 m.
-    obstacles = [[[2.8, 0], [3.2, 0], [3.2, 1.1], [2.8, 1.1]], [[2.8, 1.9], [3.2, 1.9], [3.2, 3], [2.8, 3]]]
+    obstacles = [
+        [[2.8, 0], [3.2, 0], [3.2, 1.1], [2.8, 1.1]],
+        [[2.8, 1.9], [3.2, 1.9], [3.2, 3], [2.8, 3]],
+    ]
     ws = _room(6, 3, Pose2D(1, 1.5), Pose2D(5, 1.5), obstacles=obstacles, clearance=0.3, name="gap")
     with pytest.raises(NoRouteError, match="clearance 0.5 m"):
         plan_reference_path(ws, clearance=0.5)
@@ -85,7 +99,10 @@ def test_narrow_passage_depends_on_clearance():
 
 def test_start_closer_than_planner_clearance():
     ws = _room(6, 3, Pose2D(0.6, 1.5), Pose2D(5, 1.5), clearance=0.5, name="tight")
-    with pytest.raises(NoRouteError, match=r"start \(0.6, 1.5\) is 0.600 m from the nearest wall, less than the planner clearance 0.8 m"):
+    with pytest.raises(
+        NoRouteError,
+        match=r"start \(0.6, 1.5\) is 0.600 m from the nearest wall, less than the planner clearance 0.8 m",
+    ):
         plan_reference_path(ws, clearance=0.8)
     with pytest.raises(ValueError, match="clearance"):
         plan_reference_path(ws, clearance=-1.0)
@@ -97,8 +114,15 @@ def test_shortest_route_around_a_square_matches_geometry():
     # Square obstacle, slightly below the start-goal line: the route passes over it, tangent to
     # circles of radius rho around its two top corners and along its top side at height rho.
     a, delta, half = 0.6, 0.1, 3.0
-    square = [[5 - a, 3 - a - delta], [5 + a, 3 - a - delta], [5 + a, 3 + a - delta], [5 - a, 3 + a - delta]]
-    ws = _room(10, 6, Pose2D(5 - half, 3.0), Pose2D(5 + half, 3.0), obstacles=[square], clearance=0.5)
+    square = [
+        [5 - a, 3 - a - delta],
+        [5 + a, 3 - a - delta],
+        [5 + a, 3 + a - delta],
+        [5 - a, 3 + a - delta],
+    ]
+    ws = _room(
+        10, 6, Pose2D(5 - half, 3.0), Pose2D(5 + half, 3.0), obstacles=[square], clearance=0.5
+    )
     route = shortest_route(ws, lead_in=0.0)
     corner = np.array([-a, a - delta])  # relative to the square centre (5, 3)
     start = np.array([-half, 0.0])
@@ -123,7 +147,9 @@ def test_shortest_route_around_a_square_matches_geometry():
 def test_free_region_of_empty_room():
     ws = _room(4, 3, Pose2D(1, 1), Pose2D(3, 2))
     inflate = 0.5 / math.cos(math.pi / (4 * QUAD_SEGS))
-    assert free_region(ws, 0.5).area == pytest.approx((4 - 2 * inflate) * (3 - 2 * inflate), rel=1e-9)
+    assert free_region(ws, 0.5).area == pytest.approx(
+        (4 - 2 * inflate) * (3 - 2 * inflate), rel=1e-9
+    )
 
 
 def test_open_room_straight_route_when_yaw_points_at_goal():

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from proact.geometry.polyline import (
+    Polyline,
     arc_length,
     closest_point,
     closest_points,
@@ -14,7 +15,6 @@ from proact.geometry.polyline import (
     cumulative_arc_length,
     curvature,
     fillet,
-    Polyline,
     heading_at,
     local_segment,
     local_segments,
@@ -131,7 +131,9 @@ def test_local_segment_shape_spacing_and_behind():
     np.testing.assert_allclose(np.linalg.norm(np.diff(seg, axis=0), axis=1), 0.1, atol=1e-12)
     behind = local_segment(path, [1.0, 0.3], n_points=20, spacing=0.1, behind=0.5)
     np.testing.assert_allclose(behind[0], [0.5, 0.0], atol=1e-12)
-    np.testing.assert_allclose(behind[5], [1.0, 0.0], atol=1e-12)  # index behind/spacing = closest point
+    np.testing.assert_allclose(
+        behind[5], [1.0, 0.0], atol=1e-12
+    )  # index behind/spacing = closest point
     # Across the corner the points follow the path, not a straight line.
     around = local_segment(path, [2.8, 0.0], n_points=6, spacing=0.1)
     np.testing.assert_allclose(around[-1], [3.0, 0.3], atol=1e-12)
@@ -169,19 +171,25 @@ def test_polyline_object_matches_functions():
     q = np.array([[1.0, 0.3], [3.3, 2.2]])
     for got, want in zip(poly.closest_points(q), closest_points(path, q)):
         np.testing.assert_allclose(got, want)
-    np.testing.assert_allclose(local_segments(poly, q, 8, 0.2, behind=0.2), local_segments(path, q, 8, 0.2, behind=0.2))
+    np.testing.assert_allclose(
+        local_segments(poly, q, 8, 0.2, behind=0.2), local_segments(path, q, 8, 0.2, behind=0.2)
+    )
     assert Polyline.of(poly) is poly
     with pytest.raises(ValueError):
         poly.points[0, 0] = 1.0  # read-only
     single = Polyline([[1.0, 2.0]])
     np.testing.assert_allclose(single.point_at([0.0, 5.0]), [[1.0, 2.0], [1.0, 2.0]])
-    np.testing.assert_allclose(local_segment(single, [0.0, 0.0], 3, 0.1), np.tile([1.0, 2.0], (3, 1)))
+    np.testing.assert_allclose(
+        local_segment(single, [0.0, 0.0], 3, 0.1), np.tile([1.0, 2.0], (3, 1))
+    )
     with pytest.raises(ValueError, match="heading is undefined"):
         single.heading_at(0.0)
 
 
 def test_local_segment_is_fast():
-    path = Polyline(resample(np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [0.0, 3.0], [0.0, 6.0]]), 0.1))
+    path = Polyline(
+        resample(np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [0.0, 3.0], [0.0, 6.0]]), 0.1)
+    )
     t0 = time.perf_counter()
     for k in range(500):
         local_segment(path, [2.0 + 0.001 * k, 0.2], n_points=30, spacing=0.1, behind=0.5)
@@ -195,7 +203,9 @@ def test_curvature_of_circle(radius):
     ccw = radius * np.stack((np.cos(phi), np.sin(phi)), axis=1)
     np.testing.assert_allclose(curvature(ccw), 1.0 / radius, rtol=1e-9)
     np.testing.assert_allclose(curvature(ccw[::-1]), -1.0 / radius, rtol=1e-9)
-    np.testing.assert_allclose(curvature(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]])), 0.0)
+    np.testing.assert_allclose(
+        curvature(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]])), 0.0
+    )
     assert curvature(np.array([[0.0, 0.0], [1.0, 0.0]])).tolist() == [0.0, 0.0]
 
 
@@ -206,7 +216,9 @@ def test_fillet_rounds_corners_with_the_radius():
     assert arc_length(path) == pytest.approx(9.0 - 2 * (2 - math.pi / 2) * r, rel=2e-3)
     kappa = curvature(path)
     # Mid-arc of the first corner (centre (2.2, 0.8)) has curvature 1/r; the straight parts none.
-    mid = np.argmin(np.linalg.norm(path - (np.array([2.2, 0.8]) + r * np.array([1, -1]) / math.sqrt(2)), axis=1))
+    mid = np.argmin(
+        np.linalg.norm(path - (np.array([2.2, 0.8]) + r * np.array([1, -1]) / math.sqrt(2)), axis=1)
+    )
     assert kappa[mid] == pytest.approx(1 / r, rel=0.02)
     assert abs(kappa[np.argmin(np.linalg.norm(path - [1.0, 0.0], axis=1))]) < 1e-6
     # The path stays on the inside of the polygon corner at distance r (1 - 1/sqrt 2) * ... from it.
@@ -238,11 +250,15 @@ def test_segments_min_distance_against_dense_sampling():
         assert np.all(got[i] >= dense - 0.02)
     crossing = segments_min_distance(np.array([[[0, 0], [1, 1]]]), np.array([[[0, 1], [1, 0]]]))
     assert crossing[0, 0] == 0.0
-    parallel = segments_min_distance(np.array([[[0, 0], [1, 0]]]), np.array([[[0.5, 0.3], [2, 0.3]]]))
+    parallel = segments_min_distance(
+        np.array([[[0, 0], [1, 0]]]), np.array([[[0.5, 0.3], [2, 0.3]]])
+    )
     assert parallel[0, 0] == pytest.approx(0.3)
 
 
 def test_closest_points_on_segments_zero_length_segment():
-    closest, dist, t = closest_points_on_segments(np.array([[1.0, 1.0]]), np.array([[[0.0, 0.0], [0.0, 0.0]]]))
+    closest, dist, t = closest_points_on_segments(
+        np.array([[1.0, 1.0]]), np.array([[[0.0, 0.0], [0.0, 0.0]]])
+    )
     np.testing.assert_allclose(closest[0, 0], [0.0, 0.0])
     assert dist[0, 0] == pytest.approx(math.sqrt(2))

@@ -54,7 +54,9 @@ def test_vectorised_holm_matches_the_studys_holm() -> None:
 def test_power_grows_with_the_number_of_users() -> None:
     ns = [4, 8, 12, 16, 24, 32]
     curve = power_curve(Effect("interaction_work", "MPC"), ns, n_sim=600, seed=1)
-    assert np.all(np.diff(curve) >= -0.02)  # nested draws: monotone up to the exact test's discreteness
+    assert np.all(
+        np.diff(curve) >= -0.02
+    )  # nested draws: monotone up to the exact test's discreteness
     assert curve[0] < 0.2 and curve[-1] > 0.85
     assert power_curve(TIME, [1], n_sim=10)[0] == 0.0
     # nested draws: the power at N does not depend on which other N are asked for

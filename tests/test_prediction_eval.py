@@ -20,9 +20,18 @@ from proact.study import cli as study_cli
 from proact.study.prediction import PredictionConfig, run_prediction_benchmark
 
 HORIZONS = (5, 10)
-TINY = PredictionConfig(horizons=HORIZONS, history=20, epochs=1, train_stride=3, eval_stride=5, batch_size=128,
-                        threads=1, backend="torch", qualitative_horizon=10,
-                        model={"d_model": 16, "n_heads": 2, "n_layers": 1, "d_ff": 32})
+TINY = PredictionConfig(
+    horizons=HORIZONS,
+    history=20,
+    epochs=1,
+    train_stride=3,
+    eval_stride=5,
+    batch_size=128,
+    threads=1,
+    backend="torch",
+    qualitative_horizon=10,
+    model={"d_model": 16, "n_heads": 2, "n_layers": 1, "d_ff": 32},
+)
 
 
 pytestmark = pytest.mark.usefixtures("torch_threads_restored")
@@ -44,8 +53,16 @@ def trained_run(small: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[
 
 def test_benchmark_writes_table_json_and_figures(trained_run: tuple[Path, dict]) -> None:
     run, summary = trained_run
-    for name in ("prediction.json", "prediction.md", "mae_vs_horizon.png", "qualitative.png",
-                 "models/K05/config.json", "models/K10/best.safetensors", "results/K05.json", "results/K10.json"):
+    for name in (
+        "prediction.json",
+        "prediction.md",
+        "mae_vs_horizon.png",
+        "qualitative.png",
+        "models/K05/config.json",
+        "models/K10/best.safetensors",
+        "results/K05.json",
+        "results/K10.json",
+    ):
         assert (run / name).is_file(), name
     on_disk = json.loads((run / "prediction.json").read_text())
     assert on_disk["horizons"] == list(HORIZONS) and on_disk["results"].keys() == {"5", "10"}
@@ -65,14 +82,18 @@ def test_benchmark_writes_table_json_and_figures(trained_run: tuple[Path, dict])
     assert q["horizon"] == 10 and len(q["future_twists"]) == 10 and len(q["history_xy"]) == 21
     assert set(q["rollout_xy"]) == {"learned", "constant_twist", "mpc"}
     md = (run / "prediction.md").read_text()
-    assert "| K | horizon (s) | windows |" in md and "\n| 5 | 0.25 |" in md and "\n| 10 | 0.50 |" in md
+    assert (
+        "| K | horizon (s) | windows |" in md and "\n| 5 | 0.25 |" in md and "\n| 10 | 0.50 |" in md
+    )
     assert "Training budget: [1] epoch(s) per horizon (paper: 50)" in md
     for fig in ("mae_vs_horizon.png", "qualitative.png"):
         img = imread(run / fig)
         assert img.shape[0] > 300 and img.shape[1] > 600 and img.std() > 0.05  # drawn, not blank
 
 
-def test_metrics_match_an_independent_computation(small: Path, trained_run: tuple[Path, dict]) -> None:
+def test_metrics_match_an_independent_computation(
+    small: Path, trained_run: tuple[Path, dict]
+) -> None:
     """Constant Twist's MAE and MPC's error on the components it does not model (it predicts 0),
     recomputed here from the raw test trials."""
     _, summary = trained_run
@@ -109,33 +130,66 @@ def test_rerun_skips_finished_horizons_and_checkpoints_load(
     with monkeypatch.context() as m:
         m.setattr(prediction, "evaluate_horizon", no_evaluation)
         m.setattr(preprocess, "build_windows", no_windows)
-        again = run_prediction_benchmark(small, run, TINY, train=True, progress=False, command="test")
+        again = run_prediction_benchmark(
+            small, run, TINY, train=True, progress=False, command="test"
+        )
     assert again["results"] == first["results"]
     assert all(t["epochs"] == 1 for t in again["training"].values())
     # The trained models loaded by pattern into a fresh run give the same numbers.
-    loaded = run_prediction_benchmark(small, tmp_path / "loaded", TINY, checkpoints=str(run / "models" / "K{K:02d}"),
-                                      progress=False)
+    loaded = run_prediction_benchmark(
+        small,
+        tmp_path / "loaded",
+        TINY,
+        checkpoints=str(run / "models" / "K{K:02d}"),
+        progress=False,
+    )
     for K in HORIZONS:
         for source in ("learned", "constant_twist", "mpc"):
             a = loaded["results"][str(K)]["sources"][source]["mae_translation"]
-            assert a == pytest.approx(first["results"][str(K)]["sources"][source]["mae_translation"], rel=1e-6)
+            assert a == pytest.approx(
+                first["results"][str(K)]["sources"][source]["mae_translation"], rel=1e-6
+            )
     assert loaded["training"]["5"]["source"] == "loaded"
-    assert loaded["budget"]["train_stride"] == TINY.train_stride and loaded["budget"]["epochs"] == [1]  # from the checkpoints
+    assert loaded["budget"]["train_stride"] == TINY.train_stride and loaded["budget"]["epochs"] == [
+        1
+    ]  # from the checkpoints
     with pytest.raises(FileNotFoundError, match="K = 5"):
         run_prediction_benchmark(small, tmp_path / "empty", TINY, progress=False)
     with pytest.raises(ValueError, match=r"\{K\}"):
-        run_prediction_benchmark(small, tmp_path / "x", TINY, checkpoints=str(run / "models"), progress=False)
+        run_prediction_benchmark(
+            small, tmp_path / "x", TINY, checkpoints=str(run / "models"), progress=False
+        )
 
 
-def test_cli_eval_prediction_prints_json(small: Path, trained_run: tuple[Path, dict], tmp_path: Path,
-                                         capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_eval_prediction_prints_json(
+    small: Path, trained_run: tuple[Path, dict], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     run, _ = trained_run
     parser = argparse.ArgumentParser(prog="proact")
     study_cli.add_parser(parser.add_subparsers(dest="command"))
     out = tmp_path / "cli"
-    args = parser.parse_args(["eval", "prediction", "--data", str(small), "--horizons", "5",
-                              "--checkpoints", str(run / "models" / "K{K:02d}"), "--history", "20",
-                              "--eval-stride", "5", "--backend", "torch", "--out", str(out), "--no-progress", "--json"])
+    args = parser.parse_args(
+        [
+            "eval",
+            "prediction",
+            "--data",
+            str(small),
+            "--horizons",
+            "5",
+            "--checkpoints",
+            str(run / "models" / "K{K:02d}"),
+            "--history",
+            "20",
+            "--eval-stride",
+            "5",
+            "--backend",
+            "torch",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--json",
+        ]
+    )
     assert args.func(args) == 0
     printed = json.loads(capsys.readouterr().out)
     assert printed["command"].startswith("proact eval prediction --data ")

@@ -15,7 +15,9 @@ from proact.learning.model import ModelConfig, TwistTransformer
 from proact.learning.normalization import Normalization, NormalizedModel
 from proact.learning.predictor import BACKENDS, Predictor, resolve_backend
 
-TINY = ModelConfig(history=6, horizon=4, path_points=5, d_model=16, n_heads=2, n_layers=2, d_ff=32, dropout=0.1)
+TINY = ModelConfig(
+    history=6, horizon=4, path_points=5, d_model=16, n_heads=2, n_layers=2, d_ff=32, dropout=0.1
+)
 
 
 pytestmark = pytest.mark.usefixtures("torch_threads_restored")
@@ -32,7 +34,9 @@ def _normalization(seed: int = 0) -> Normalization:
 
 def _inputs(batch: int, seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
-    return rng.normal(0.3, 0.5, (batch, TINY.history, 13)), rng.normal(1.0, 2.0, (batch, TINY.path_points, 2))
+    return rng.normal(0.3, 0.5, (batch, TINY.history, 13)), rng.normal(
+        1.0, 2.0, (batch, TINY.path_points, 2)
+    )
 
 
 @pytest.fixture
@@ -40,15 +44,23 @@ def checkpoint(tmp_path):
     torch.manual_seed(0)
     model = TwistTransformer(TINY).eval()
     norm = _normalization()
-    save_checkpoint(tmp_path / "run", model, {"normalization": norm.to_dict(), "window": None,
-                                              "data_fingerprint": "fp"})
+    save_checkpoint(
+        tmp_path / "run",
+        model,
+        {"normalization": norm.to_dict(), "window": None, "data_fingerprint": "fp"},
+    )
     return tmp_path / "run", model, norm
 
 
-def _reference(model: TwistTransformer, norm: Normalization, state: np.ndarray, path: np.ndarray) -> np.ndarray:
+def _reference(
+    model: TwistTransformer, norm: Normalization, state: np.ndarray, path: np.ndarray
+) -> np.ndarray:
     """Normalise, run the network, de-normalise: what every backend must compute."""
     with torch.no_grad():
-        out = model(torch.from_numpy(norm.normalize_state(state)), torch.from_numpy(norm.normalize_path(path)))
+        out = model(
+            torch.from_numpy(norm.normalize_state(state)),
+            torch.from_numpy(norm.normalize_path(path)),
+        )
     return norm.denormalize_twist(out.numpy().astype(np.float64))
 
 
@@ -67,7 +79,9 @@ def test_backends_compute_the_normalised_model_in_si_units(checkpoint, backend):
     np.testing.assert_allclose(first, ref[0], atol=1e-5)  # an earlier result is not overwritten
     np.testing.assert_allclose(predictor.predict_batch(state, path), ref, atol=1e-5)
     # dropout is off at inference: repeated calls agree exactly
-    np.testing.assert_array_equal(predictor.predict(state[2], path[2]), predictor.predict(state[2], path[2]))
+    np.testing.assert_array_equal(
+        predictor.predict(state[2], path[2]), predictor.predict(state[2], path[2])
+    )
 
 
 def test_onnx_file_agrees_with_pytorch(checkpoint, tmp_path):
@@ -79,14 +93,18 @@ def test_onnx_file_agrees_with_pytorch(checkpoint, tmp_path):
     assert [i.name for i in session.get_inputs()] == ["state", "path"]
     for batch in (1, 5):  # dynamic batch axis
         state, path = _inputs(batch, seed=batch)
-        out = session.run(None, {"state": state.astype(np.float32), "path": path.astype(np.float32)})[0]
+        out = session.run(
+            None, {"state": state.astype(np.float32), "path": path.astype(np.float32)}
+        )[0]
         assert out.shape == (batch, 4, 6)
         np.testing.assert_allclose(out, _reference(model, norm, state, path), atol=1e-4)
     meta = read_onnx_metadata(path_onnx)
     assert meta["model"] == TINY.to_dict() and meta["data_fingerprint"] == "fp"
     from_file = Predictor.from_onnx(path_onnx)
     state, path = _inputs(1, seed=9)
-    np.testing.assert_allclose(from_file.predict(state[0], path[0]), _reference(model, norm, state, path)[0], atol=1e-4)
+    np.testing.assert_allclose(
+        from_file.predict(state[0], path[0]), _reference(model, norm, state, path)[0], atol=1e-4
+    )
 
 
 def test_export_refuses_old_opsets_and_files_without_metadata(checkpoint, tmp_path):
@@ -133,10 +151,14 @@ def test_predict_from_history_uses_the_training_token_builder(checkpoint):
     predictor = Predictor.from_checkpoint(directory, backend="torch")
     # object driving along a gentle arc at 20 Hz, reference path along the same arc
     yaw = np.linspace(0.0, 0.3, TINY.history)
-    T_hist = np.stack([planar_pose_matrix(0.05 * k, 0.01 * k * k, yaw[k], z=0.8) for k in range(TINY.history)])
+    T_hist = np.stack(
+        [planar_pose_matrix(0.05 * k, 0.01 * k * k, yaw[k], z=0.8) for k in range(TINY.history)]
+    )
     twists = np.tile([0.9, 0.0, 0.0, 0.0, 0.0, 0.1], (TINY.history, 1))
     ref_path = np.column_stack([np.linspace(-1.0, 3.0, 41), 0.05 * np.linspace(-1.0, 3.0, 41) ** 2])
-    state_tokens, path_tokens = preprocess.make_model_inputs(T_hist, twists, ref_path, path_points=TINY.path_points)
+    state_tokens, path_tokens = preprocess.make_model_inputs(
+        T_hist, twists, ref_path, path_points=TINY.path_points
+    )
     np.testing.assert_allclose(
         predictor.predict_from_history(T_hist, twists, ref_path),
         _reference(model, norm, state_tokens[None], path_tokens[None])[0],
@@ -148,9 +170,13 @@ def test_checkpoint_window_config_must_match_the_model(tmp_path):
     pytest.importorskip("proact.data.preprocess")
     model = TwistTransformer(TINY)
     window = {"history": 60, "horizon": 4, "path_points": 5}
-    save_checkpoint(tmp_path, model, {"normalization": _normalization().to_dict(), "window": window})
+    save_checkpoint(
+        tmp_path, model, {"normalization": _normalization().to_dict(), "window": window}
+    )
     predictor = Predictor.from_checkpoint(tmp_path, backend="torch")
-    with pytest.raises(ValueError, match=r"window config \(T, K, P\) = \(60, 4, 5\) does not match"):
+    with pytest.raises(
+        ValueError, match=r"window config \(T, K, P\) = \(60, 4, 5\) does not match"
+    ):
         predictor.predict_from_poses(np.tile(np.eye(4), (7, 1, 1)), np.zeros((5, 2)))
 
 
@@ -159,8 +185,19 @@ def test_bench_predictor_reports_percentiles(checkpoint, capsys):
 
     parser = argparse.ArgumentParser()
     bench_predictor.add_arguments(parser)
-    args = parser.parse_args(["--checkpoint", str(checkpoint[0]), "--backend", "all", "--iters", "20",
-                              "--warmup", "2", "--json"])
+    args = parser.parse_args(
+        [
+            "--checkpoint",
+            str(checkpoint[0]),
+            "--backend",
+            "all",
+            "--iters",
+            "20",
+            "--warmup",
+            "2",
+            "--json",
+        ]
+    )
     assert bench_predictor.run(args) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["threads"] == 1 and out["sizes"]["history"] == 6

@@ -28,8 +28,17 @@ XI = np.array([0.5, 0.05, 0.01, 0.02, -0.03, 0.25])  # a constant body twist (m/
 
 
 def meta(pair="pair01", layout="lab", rate=RATE):
-    return {"pair": pair, "persons": [], "layout": layout, "behaviour": "normal", "object": "stretcher",
-            "seed": 0, "rate_hz": rate, "split": "train", "source": "test"}
+    return {
+        "pair": pair,
+        "persons": [],
+        "layout": layout,
+        "behaviour": "normal",
+        "object": "stretcher",
+        "seed": 0,
+        "rate_hz": rate,
+        "split": "train",
+        "source": "test",
+    }
 
 
 def constant_twist_trial(trial_id="c", n=3001, rate=RATE, xi=XI, pair="pair01", T0=None):
@@ -42,7 +51,9 @@ def constant_twist_trial(trial_id="c", n=3001, rate=RATE, xi=XI, pair="pair01", 
     return Trial(trial_id, np.arange(n) / rate, pose, meta(pair, rate=rate))
 
 
-def arc_trial(trial_id, radius=3.0, offset=0.0, n=2001, speed=0.7, pair="pair01", noise=0.0, seed=0):
+def arc_trial(
+    trial_id, radius=3.0, offset=0.0, n=2001, speed=0.7, pair="pair01", noise=0.0, seed=0
+):
     """Object centre on a quarter circle of `radius` + `offset` about the origin, heading along it."""
     rng = np.random.default_rng(seed)
     r = radius + offset
@@ -51,7 +62,9 @@ def arc_trial(trial_id, radius=3.0, offset=0.0, n=2001, speed=0.7, pair="pair01"
     pos = np.column_stack([r * np.cos(phi), r * np.sin(phi), np.full(n, 0.8)])
     pos[:, :2] += rng.normal(0.0, noise, (n, 2))
     yaw = phi + np.pi / 2
-    q = quat_make_continuous(Rotation.from_rotvec(np.column_stack([np.zeros(n), np.zeros(n), yaw])).as_quat())
+    q = quat_make_continuous(
+        Rotation.from_rotvec(np.column_stack([np.zeros(n), np.zeros(n), yaw])).as_quat()
+    )
     t = np.arange(n) * (r * np.pi / 2 / speed) / (n - 1)
     return Trial(trial_id, t, np.column_stack([pos, q]), meta(pair, rate=1 / (t[1] - t[0])))
 
@@ -95,19 +108,25 @@ def test_object_twists_recover_a_constant_twist():
 
 
 def test_constant_twist_gives_constant_twists_in_every_window():
-    T0 = pose7_to_matrix(np.array([2.0, -1.0, 0.8, *Rotation.from_rotvec([0.1, -0.2, 1.0]).as_quat()]))
+    T0 = pose7_to_matrix(
+        np.array([2.0, -1.0, 0.8, *Rotation.from_rotvec([0.1, -0.2, 1.0]).as_quat()])
+    )
     tr = constant_twist_trial(n=3001, T0=T0)  # 15 s at 200 Hz
     path = np.column_stack([np.linspace(-10, 10, 201), np.zeros(201)])
     ws = build_windows([tr], {"lab": path})
     assert len(ws) == 301 - 60 - 20
     xi32 = XI.astype(np.float32)
-    np.testing.assert_allclose(ws.state[..., 7:], np.broadcast_to(xi32, ws.state[..., 7:].shape), atol=1e-5)
+    np.testing.assert_allclose(
+        ws.state[..., 7:], np.broadcast_to(xi32, ws.state[..., 7:].shape), atol=1e-5
+    )
     np.testing.assert_allclose(ws.future, np.broadcast_to(xi32, ws.future.shape), atol=1e-5)
     # With a constant body twist the relative poses T_cur^-1 T_k = exp((k - t) Δt ξ) are the same in
     # every window.
     expected = matrix_to_pose7(se3_exp((np.arange(-59, 1)[:, None]) * XI / 20.0))
     expected[:, 3:] = quat_make_continuous(expected[::-1, 3:])[::-1]
-    np.testing.assert_allclose(ws.state[:, :, :7], np.broadcast_to(expected, (len(ws), 60, 7)), atol=1e-5)
+    np.testing.assert_allclose(
+        ws.state[:, :, :7], np.broadcast_to(expected, (len(ws), 60, 7)), atol=1e-5
+    )
 
 
 def test_state_and_path_frames_round_trip():
@@ -130,7 +149,9 @@ def test_state_and_path_frames_round_trip():
         yaw = np.arctan2(T_cur[1, 0], T_cur[0, 0])
         R2 = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
         world = ws.path[i].astype(np.float64) @ R2.T + T_cur[:2, 3]
-        expected = local_segments(ref, T_cur[None, :2, 3], cfg.path_points, cfg.path_spacing, cfg.path_behind)[0]
+        expected = local_segments(
+            ref, T_cur[None, :2, 3], cfg.path_points, cfg.path_spacing, cfg.path_behind
+        )[0]
         np.testing.assert_allclose(world, expected, atol=2e-5)
         # The local path starts behind the object and runs forward (+x of the object frame).
         assert ws.path[i, 0, 0] < 0 and np.all(np.diff(ws.path[i, :, 0]) >= -1e-6)
@@ -181,7 +202,11 @@ def test_window_counts(n, stride):
     assert len(ws) == expected
     np.testing.assert_array_equal(ws.t_index, 60 + stride * np.arange(expected))
     assert ws.t_index[-1] + 20 <= n20 - 1
-    assert ws.state.shape == (expected, 60, 13) and ws.path.shape == (expected, 30, 2) and ws.future.shape == (expected, 20, 6)
+    assert (
+        ws.state.shape == (expected, 60, 13)
+        and ws.path.shape == (expected, 30, 2)
+        and ws.future.shape == (expected, 20, 6)
+    )
 
 
 def test_short_trials_are_skipped():
@@ -198,7 +223,11 @@ def test_short_trials_are_skipped():
 
 def test_split_by_pair_is_disjoint_and_75_25():
     path = np.column_stack([np.linspace(-30, 30, 601), np.zeros(601)])
-    trials = [constant_twist_trial(f"p{p}_t{k}", n=1001 + 100 * k, pair=f"pair{p:02d}") for p in range(8) for k in range(2)]
+    trials = [
+        constant_twist_trial(f"p{p}_t{k}", n=1001 + 100 * k, pair=f"pair{p:02d}")
+        for p in range(8)
+        for k in range(2)
+    ]
     ws = build_windows(trials, {"lab": path})
     train, val = ws.split_by_pair(0.75, seed=0)
     assert len(train.pairs()) == 6 and len(val.pairs()) == 2
@@ -214,7 +243,9 @@ def test_split_by_pair_is_disjoint_and_75_25():
 
 def test_window_set_save_load(tmp_path):
     path = np.column_stack([np.linspace(0, 30, 301), np.zeros(301)])
-    ws = build_windows([constant_twist_trial(n=1001)], {"lab": path}, WindowConfig(history=10, horizon=5))
+    ws = build_windows(
+        [constant_twist_trial(n=1001)], {"lab": path}, WindowConfig(history=10, horizon=5)
+    )
     ws.save(tmp_path / "w.npz")
     back = WindowSet.load(tmp_path / "w.npz")
     assert back.cfg == ws.cfg
@@ -233,7 +264,9 @@ def test_reference_path_is_the_average_of_demonstrations():
     outer = Trial("out", outer.t, outer.pose7[::-1].copy(), outer.meta)
     still = np.repeat(inner.pose7[:1], 400, axis=0)
     still[:, :2] += np.random.default_rng(3).normal(0, 0.002, (400, 2))
-    inner = Trial("in", np.arange(400 + inner.n_samples) * 0.005, np.vstack([still, inner.pose7]), inner.meta)
+    inner = Trial(
+        "in", np.arange(400 + inner.n_samples) * 0.005, np.vstack([still, inner.pose7]), inner.meta
+    )
     ref = reference_path_from_trials([inner, outer], spacing=0.1)
     radius = np.linalg.norm(ref, axis=1)
     assert np.abs(radius - 3.0).max() < 0.01

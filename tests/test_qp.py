@@ -12,7 +12,12 @@ from hypothesis import strategies as st
 from shapely.geometry import LineString, Polygon
 
 from proact.control.low_level import LowLevelController
-from proact.control.obstacles import CapsuleHalfPlanes, ObstacleHalfPlanes, WallObstacles, footprint_world
+from proact.control.obstacles import (
+    CapsuleHalfPlanes,
+    ObstacleHalfPlanes,
+    WallObstacles,
+    footprint_world,
+)
 from proact.control.params import QPParams
 from proact.control.qp import STATUSES, WholeBodyQP
 from proact.control.qp_measure import measure_solvers
@@ -20,7 +25,6 @@ from proact.control.qp_terms import (
     ALPHA,
     EPS,
     N_Z,
-    U,
     ArmPostureCost,
     BaseSpeedPolygon,
     CommandLimits,
@@ -33,6 +37,7 @@ from proact.control.qp_terms import (
     TwistScaleReward,
     TwistSlackCost,
     TwistTrackingConstraint,
+    U,
 )
 
 # the paper's §V values, written out here independently of params.py
@@ -88,8 +93,11 @@ def random_inputs(rng: np.random.Generator, n_halfplanes: int = 5) -> QPInputs:
         q_arm=Q_NOM + rng.normal(size=6),
         q_arm_nominal=Q_NOM,
         # closest footprint points too: the default program is rotation-aware
-        halfplanes=ObstacleHalfPlanes(normals, rng.uniform(0.0, 1.5, n_halfplanes),
-                                      rng.uniform(-1.0, 1.0, (n_halfplanes, 2)) * FOOTPRINT[0]),
+        halfplanes=ObstacleHalfPlanes(
+            normals,
+            rng.uniform(0.0, 1.5, n_halfplanes),
+            rng.uniform(-1.0, 1.0, (n_halfplanes, 2)) * FOOTPRINT[0],
+        ),
     )
 
 
@@ -101,11 +109,24 @@ def z_of(res) -> np.ndarray:
     return np.concatenate((res.u, res.epsilon, [res.alpha]))
 
 
-def solve_loop(qp: WholeBodyQP, J, target, obstacles, pose=(0.0, 0.0, 0.0), ticks=600, q_arm=Q_NOM, u0=None):
+def solve_loop(
+    qp: WholeBodyQP, J, target, obstacles, pose=(0.0, 0.0, 0.0), ticks=600, q_arm=Q_NOM, u0=None
+):
     """Closed loop on the QP alone (J and pose fixed): u_prev is the previous command."""
     u = np.zeros(9) if u0 is None else np.asarray(u0, dtype=float)
     for _ in range(ticks):
-        res = qp.solve(QPInputs(J, target, u, q_arm, Q_NOM, obstacles, base_pose=np.array(pose), footprint_base=FOOTPRINT))
+        res = qp.solve(
+            QPInputs(
+                J,
+                target,
+                u,
+                q_arm,
+                Q_NOM,
+                obstacles,
+                base_pose=np.array(pose),
+                footprint_base=FOOTPRINT,
+            )
+        )
         assert res.status == "ok", res.reason
         u = res.u
     return res
@@ -139,7 +160,10 @@ def test_params_defaults_are_the_papers():
     np.testing.assert_array_equal(p.eps_max, EPS_MAX)
     assert (p.w_alpha, p.v_max, p.kappa, p.kappa_body) == (W_ALPHA, V_MAX, KAPPA, KAPPA_BODY)
     assert p.kappa_footprint == KAPPA_BODY and QPParams.paper().kappa_footprint == KAPPA
-    assert p.near_distance == pytest.approx(V_MAX / KAPPA) and QPParams(obstacle_near_distance=2.0).near_distance == 2.0
+    assert (
+        p.near_distance == pytest.approx(V_MAX / KAPPA)
+        and QPParams(obstacle_near_distance=2.0).near_distance == 2.0
+    )
     assert p.interface == "direct" and QPParams(solver="proxqp").interface == "qpsolvers"
 
 
@@ -190,7 +214,9 @@ def test_command_smoothing_cost_is_the_norm_up_to_a_constant():
     H, c = term.compute_qp_objective(inputs)
     constant = np.sum((W_S * inputs.u_prev) ** 2)
     for z in rng.normal(size=(5, N_Z)):
-        assert quadratic(H, c, z) + constant == pytest.approx(np.sum((W_S * (z[U] - inputs.u_prev)) ** 2), rel=1e-12)
+        assert quadratic(H, c, z) + constant == pytest.approx(
+            np.sum((W_S * (z[U] - inputs.u_prev)) ** 2), rel=1e-12
+        )
 
 
 def test_arm_posture_cost_is_the_norm_around_the_clipped_command():
@@ -218,7 +244,9 @@ def test_twist_slack_cost_and_scale_reward():
     H_a, c_a = TwistScaleReward(W_ALPHA, 1e-6).compute_qp_objective(inputs)
     for z in rng.normal(size=(5, N_Z)):
         assert quadratic(H_e, c_e, z) == pytest.approx(np.sum((W_EPS * z[EPS]) ** 2), rel=1e-12)
-        assert quadratic(H_a, c_a, z) == pytest.approx(-W_ALPHA * z[ALPHA] + 1e-6 * z[ALPHA] ** 2, rel=1e-12)
+        assert quadratic(H_a, c_a, z) == pytest.approx(
+            -W_ALPHA * z[ALPHA] + 1e-6 * z[ALPHA] ** 2, rel=1e-12
+        )
 
 
 def test_twist_tracking_constraint_encodes_the_equation():
@@ -302,13 +330,19 @@ def test_solution_is_the_optimum_found_by_other_solvers(seed):
     p = qp.build(inputs)
     # ProxQP through qpsolvers, with its own KKT certificate
     problem = qpsolvers.Problem(p.H, p.c, p.G, p.h, p.A, p.b, p.lb, p.ub)
-    ref = qpsolvers.solve_problem(problem, solver="proxqp", backend="dense", eps_abs=1e-10, eps_rel=0.0)
+    ref = qpsolvers.solve_problem(
+        problem, solver="proxqp", backend="dense", eps_abs=1e-10, eps_rel=0.0
+    )
     assert ref.found and ref.is_optimal(1e-7)
     np.testing.assert_allclose(z, ref.x, atol=1e-6)
     # z is feasible (checked by solve) and no worse than the reference, up to what the reference's
     # own constraint violation r can buy: at most sum |multipliers| * r below the true optimum
-    slack = (np.abs(ref.y).sum() + np.abs(ref.z).sum() + np.abs(ref.z_box).sum()) * ref.primal_residual()
-    assert quadratic(p.H, p.c, z) <= quadratic(p.H, p.c, ref.x) + slack + 1e-12 * abs(quadratic(p.H, p.c, z))
+    slack = (
+        np.abs(ref.y).sum() + np.abs(ref.z).sum() + np.abs(ref.z_box).sum()
+    ) * ref.primal_residual()
+    assert quadratic(p.H, p.c, z) <= quadratic(p.H, p.c, ref.x) + slack + 1e-12 * abs(
+        quadratic(p.H, p.c, z)
+    )
     # and the same stack solved by OSQP and ProxQP through WholeBodyQP
     for solver in ("osqp", "proxqp"):
         other = WholeBodyQP(solver=solver).solve(inputs)
@@ -395,13 +429,29 @@ def inputs_of(args: list) -> QPInputs:
     """`QPInputs` from `good_args`' list [J, target, u_prev, q_arm, q_arm_nominal, base_pose, walls or
     half-planes, footprint] (a list, so that one entry at a time can be spoilt by index)."""
     J, target, u_prev, q_arm, q_nom, pose, obstacles, *footprint = args
-    return QPInputs(J, target, u_prev, q_arm, q_nom, obstacles, base_pose=pose,
-                    footprint_base=footprint[0] if footprint else None)
+    return QPInputs(
+        J,
+        target,
+        u_prev,
+        q_arm,
+        q_nom,
+        obstacles,
+        base_pose=pose,
+        footprint_base=footprint[0] if footprint else None,
+    )
 
 
 def good_args(rng: np.random.Generator) -> list:
-    return [arm_like_jacobian(rng), rng.normal(size=6) * 0.3, np.zeros(9), Q_NOM.copy(), Q_NOM.copy(),
-            np.zeros(3), np.array([[[1.0, -1.0], [1.0, 1.0]]]), FOOTPRINT.copy()]
+    return [
+        arm_like_jacobian(rng),
+        rng.normal(size=6) * 0.3,
+        np.zeros(9),
+        Q_NOM.copy(),
+        Q_NOM.copy(),
+        np.zeros(3),
+        np.array([[[1.0, -1.0], [1.0, 1.0]]]),
+        FOOTPRINT.copy(),
+    ]
 
 
 @pytest.mark.parametrize("index", range(8))
@@ -499,13 +549,19 @@ def random_scene(rng: np.random.Generator):
     n = int(rng.integers(0, 25))
     centres = pose[:2] + rng.uniform(-2.5, 2.5, size=(n, 2))
     angles = rng.uniform(0, np.pi, n)
-    half = 0.5 * rng.uniform(0.0, 3.0, n)[:, None] * np.stack((np.cos(angles), np.sin(angles)), axis=1)
+    half = (
+        0.5 * rng.uniform(0.0, 3.0, n)[:, None] * np.stack((np.cos(angles), np.sin(angles)), axis=1)
+    )
     return pose, np.stack((centres - half, centres + half), axis=1).reshape(n, 2, 2)
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 2**32 - 1), target_scale=st.floats(0.0, 2.0), random_prev=st.booleans(),
-       generic_jacobian=st.booleans())
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    target_scale=st.floats(0.0, 2.0),
+    random_prev=st.booleans(),
+    generic_jacobian=st.booleans(),
+)
 def test_property_limits_and_walls_hold(seed, target_scale, random_prev, generic_jacobian):
     rng = np.random.default_rng(seed)
     J = rng.normal(size=(6, 9)) if generic_jacobian else arm_like_jacobian(rng)
@@ -514,7 +570,9 @@ def test_property_limits_and_walls_hold(seed, target_scale, random_prev, generic
     u_prev = rng.uniform(-1, 1, 9) * U_MAX if random_prev else np.zeros(9)
     q_arm = Q_NOM + rng.normal(size=6)
     pose, walls = random_scene(rng)
-    res = WholeBodyQP(PAPER).solve(QPInputs(J, target, u_prev, q_arm, Q_NOM, walls, base_pose=pose, footprint_base=FOOTPRINT))
+    res = WholeBodyQP(PAPER).solve(
+        QPInputs(J, target, u_prev, q_arm, Q_NOM, walls, base_pose=pose, footprint_base=FOOTPRINT)
+    )
     assert res.status == "ok", res.reason  # zero is always feasible, so a solution must come back
     assert np.all(np.abs(res.u) <= U_MAX + TOL)
     assert np.linalg.norm(res.u[6:8]) <= V_MAX + TOL
@@ -527,7 +585,11 @@ def test_property_limits_and_walls_hold(seed, target_scale, random_prev, generic
     base = footprint_world(FOOTPRINT, pose)
     dt = 1e-7
     for wall in walls:
-        shp_wall = LineString(wall) if not np.array_equal(wall[0], wall[1]) else LineString([wall[0], wall[0] + 1e-12])
+        shp_wall = (
+            LineString(wall)
+            if not np.array_equal(wall[0], wall[1])
+            else LineString([wall[0], wall[0] + 1e-12])
+        )
         h = Polygon(base).distance(shp_wall)
         if h < 0.05:
             continue  # touching walls are checked through n·v >= 0 below; FD is unreliable there
@@ -541,7 +603,12 @@ finite_or_not = st.sampled_from([np.nan, np.inf, -np.inf, 1.0])
 
 
 @settings(max_examples=150, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), index=st.integers(0, 7), bad=finite_or_not, use_halfplanes=st.booleans())
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    index=st.integers(0, 7),
+    bad=finite_or_not,
+    use_halfplanes=st.booleans(),
+)
 def test_property_never_raises_on_numbers(seed, index, bad, use_halfplanes):
     rng = np.random.default_rng(seed)
     args = good_args(rng)
@@ -553,8 +620,11 @@ def test_property_never_raises_on_numbers(seed, index, bad, use_halfplanes):
         args[6] = WallObstacles(walls, FOOTPRINT).halfplanes(pose, with_points=True)
         if index == 6:
             hp = args[6]
-            args[6] = ObstacleHalfPlanes(np.vstack((hp.normals_base, [[1.0, 0.0]])), np.append(hp.clearances, bad),
-                                         np.vstack((hp.points_base, [[0.0, 0.0]])))
+            args[6] = ObstacleHalfPlanes(
+                np.vstack((hp.normals_base, [[1.0, 0.0]])),
+                np.append(hp.clearances, bad),
+                np.vstack((hp.points_base, [[0.0, 0.0]])),
+            )
     if not (use_halfplanes and index == 6) and not np.isfinite(bad):
         args[index] = np.array(args[index], dtype=float)
         args[index].flat[rng.integers(args[index].size)] = bad
@@ -595,9 +665,16 @@ def random_capsule_rows(rng: np.random.Generator, k: int) -> CapsuleHalfPlanes:
 
 
 @settings(max_examples=120, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), k=st.integers(0, 9), rotation_aware=st.booleans(), repeat=st.booleans(),
-       n_capsules=st.integers(0, 12))
-def test_property_reused_workspace_is_a_fresh_build_bit_for_bit(seed, k, rotation_aware, repeat, n_capsules):
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    k=st.integers(0, 9),
+    rotation_aware=st.booleans(),
+    repeat=st.booleans(),
+    n_capsules=st.integers(0, 12),
+)
+def test_property_reused_workspace_is_a_fresh_build_bit_for_bit(
+    seed, k, rotation_aware, repeat, n_capsules
+):
     """The tick's cached workspace, rewritten tick after tick, holds exactly what a fresh `build` of
     the same inputs holds (footprint and robot-part rows included: no stale entry survives), and DAQP
     solves both the same."""
@@ -606,16 +683,26 @@ def test_property_reused_workspace_is_a_fresh_build_bit_for_bit(seed, k, rotatio
     rng = np.random.default_rng(seed)
     qp = WholeBodyQP(QPParams(obstacle_rotation_aware=rotation_aware))
     for _ in range(3 if repeat else 1):  # a reused workspace is fully rewritten
-        inputs = random_inputs(rng)._replace(halfplanes=random_halfplanes(rng, k, rotation_aware),
-                                             u_prev=rng.uniform(-1, 1, 9) * U_MAX * rng.integers(0, 2),
-                                             capsules=random_capsule_rows(rng, n_capsules))
+        inputs = random_inputs(rng)._replace(
+            halfplanes=random_halfplanes(rng, k, rotation_aware),
+            u_prev=rng.uniform(-1, 1, 9) * U_MAX * rng.integers(0, 2),
+            capsules=random_capsule_rows(rng, n_capsules),
+        )
         ws = qp.workspace(inputs)
         ref = qp.build(inputs)
         for name, a, b in zip(ws.problem._fields, ws.problem, ref):
             assert a.shape == b.shape, name
             np.testing.assert_array_equal(a, b, err_msg=name)
-        fresh = QPWorkspace(ref.H, ref.lb, ref.ub, qp.objectives, qp.inequalities, qp.equalities,
-                            (16, k, n_capsules), (6,))
+        fresh = QPWorkspace(
+            ref.H,
+            ref.lb,
+            ref.ub,
+            qp.objectives,
+            qp.inequalities,
+            qp.equalities,
+            (16, k, n_capsules),
+            (6,),
+        )
         fresh.write(inputs)
         x_ws, what = qp._backend(ws)
         x_fresh, what_fresh = qp._backend(fresh)
@@ -628,7 +715,9 @@ def test_each_term_writes_only_its_block():
     """A term's `compute_qp_*` (its piece alone) is its block of the stacked program."""
     rng = np.random.default_rng(21)
     qp = WholeBodyQP()
-    inputs = random_inputs(rng)._replace(halfplanes=random_halfplanes(rng, 4, True), capsules=random_capsule_rows(rng, 3))
+    inputs = random_inputs(rng)._replace(
+        halfplanes=random_halfplanes(rng, 4, True), capsules=random_capsule_rows(rng, 3)
+    )
     p = qp.build(inputs)
     blocks = [term.compute_qp_inequalities(inputs) for term in qp.inequalities]
     np.testing.assert_array_equal(p.G, np.vstack([G for G, _ in blocks]))
@@ -668,7 +757,11 @@ def test_stock_layers_are_replaced_the_public_way():
     walls = np.array([[[2.0, -1.0], [2.0, 1.0]]])
     stock, custom = LowLevelController(walls=walls), LowLevelController(walls=walls)
     custom.admittance = Doubling()
-    q, pose, nominal = stock.robot.q_arm_nominal.copy(), np.zeros(3), np.array([0.05, 0, 0, 0, 0, 0])
+    q, pose, nominal = (
+        stock.robot.q_arm_nominal.copy(),
+        np.zeros(3),
+        np.array([0.05, 0, 0, 0, 0, 0]),
+    )
     for _ in range(3):
         a, b = stock.tick(q, pose, np.zeros(6), nominal), custom.tick(q, pose, np.zeros(6), nominal)
     np.testing.assert_array_equal(b.twist_ee_target, 2.0 * a.twist_ee_target)
@@ -684,7 +777,9 @@ def test_quick_feasibility_check_defers_to_the_full_one():
     x, _ = qp._backend(ws)
     assert ws.max_excess(x) <= TOL and _violation(ws.problem, x, TOL) == ""
     assert ws.max_excess(np.full(N_Z, 0.5)) > TOL and _violation(ws.problem, np.full(N_Z, 0.5), TOL)
-    assert np.isnan(ws.max_excess(np.full(N_Z, np.nan))) and _violation(ws.problem, np.full(N_Z, np.nan), TOL)
+    assert np.isnan(ws.max_excess(np.full(N_Z, np.nan))) and _violation(
+        ws.problem, np.full(N_Z, np.nan), TOL
+    )
 
 
 def scripted_inputs(rng: np.random.Generator, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -692,19 +787,40 @@ def scripted_inputs(rng: np.random.Generator, n: int) -> list[tuple[np.ndarray, 
     out, wrench, nominal = [], np.zeros(6), np.zeros(6)
     for k in range(n):
         if k % 50 == 0:
-            wrench = np.array([rng.normal(0, 10), -25.0 * rng.uniform(0.5, 1.5), rng.normal(0, 3), 0.0, 0.0,
-                               rng.normal(0, 3)]) * (k % 200 < 150)
+            wrench = np.array(
+                [
+                    rng.normal(0, 10),
+                    -25.0 * rng.uniform(0.5, 1.5),
+                    rng.normal(0, 3),
+                    0.0,
+                    0.0,
+                    rng.normal(0, 3),
+                ]
+            ) * (k % 200 < 150)
             nominal = np.concatenate((rng.normal(0, 0.1, 3), rng.normal(0, 0.1, 3)))
         out.append((wrench + rng.normal(0, 1, 6), nominal))
     return out
 
 
-def reference_tick(ref: LowLevelController, q_arm, base_pose, wrench, nominal) -> tuple[np.ndarray, str, float]:
+def reference_tick(
+    ref: LowLevelController, q_arm, base_pose, wrench, nominal
+) -> tuple[np.ndarray, str, float]:
     """The tick through the public, validating entry points only (what `tick` did before its fast path)."""
     target = ref.admittance.update(wrench, nominal)
     _, J = ref.robot.kinematics(q_arm, base_pose)
-    res = ref.qp.solve(QPInputs(J, target, ref.u_prev, q_arm, ref.robot.q_arm_nominal, ref.walls,
-                                ref.capsule_halfplanes(q_arm, base_pose), base_pose, ref.robot.footprint_base))
+    res = ref.qp.solve(
+        QPInputs(
+            J,
+            target,
+            ref.u_prev,
+            q_arm,
+            ref.robot.q_arm_nominal,
+            ref.walls,
+            ref.capsule_halfplanes(q_arm, base_pose),
+            base_pose,
+            ref.robot.footprint_base,
+        )
+    )
     ref.u_prev = res.u if res.ok else np.zeros(9)
     return res.u, res.status, res.alpha
 
@@ -732,8 +848,12 @@ def test_tick_fast_path_equals_the_validating_path(variant):
 
     rng = np.random.default_rng(18)
     robot = RobotModel()
-    walls = np.array([[[-3.0, 0.0], [6.0, 0.0]], [[-3.0, 3.0], [6.0, 3.0]], [[1.2, 0.1], [1.2, 0.6]]])
-    params = {"paper": PAPER, "rotation_aware": QPParams(obstacle_parts=False)}.get(variant, QPParams())
+    walls = np.array(
+        [[[-3.0, 0.0], [6.0, 0.0]], [[-3.0, 3.0], [6.0, 3.0]], [[1.2, 0.1], [1.2, 0.6]]]
+    )
+    params = {"paper": PAPER, "rotation_aware": QPParams(obstacle_parts=False)}.get(
+        variant, QPParams()
+    )
     fast = LowLevelController(robot=robot, walls=walls, qp=params)
     ref = LowLevelController(robot=RobotModel(), walls=walls, qp=params)
     if variant == "default_carrying":
@@ -769,7 +889,11 @@ def test_tick_fast_path_equals_the_validating_path(variant):
         ({"wrench_ee": [1.0, 2.0, 3.0]}, "bad_input", "wrench_ee"),
         ({"twist_ee_nominal": np.full(6, -np.inf)}, "non_finite_input", "twist_ee_nominal"),
         ({"q_arm": np.zeros(6), "wrench_ee": np.zeros((2, 3))}, "bad_input", "wrench_ee"),
-        ({"q_arm": np.array([np.nan] * 6), "wrench_ee": "not a number"}, "non_finite_input", "q_arm"),
+        (
+            {"q_arm": np.array([np.nan] * 6), "wrench_ee": "not a number"},
+            "non_finite_input",
+            "q_arm",
+        ),
         ({"wrench_ee": "not a number"}, "exception", "ValueError"),
     ],
 )
@@ -777,8 +901,13 @@ def test_tick_names_the_first_bad_input_as_before(change, status, name):
     from proact.robot.model import RobotModel
 
     robot = RobotModel()
-    args = {"q_arm": robot.q_arm_nominal.copy(), "base_pose": np.zeros(3), "wrench_ee": np.zeros(6),
-            "twist_ee_nominal": np.zeros(6), **change}
+    args = {
+        "q_arm": robot.q_arm_nominal.copy(),
+        "base_pose": np.zeros(3),
+        "wrench_ee": np.zeros(6),
+        "twist_ee_nominal": np.zeros(6),
+        **change,
+    }
     controller = LowLevelController(robot=robot, walls=np.array([[[1.0, -1.0], [1.0, 1.0]]]))
     cmd = controller.tick(**args)
     assert (cmd.ok, cmd.status) == (False, status) and name in cmd.reason
@@ -788,8 +917,11 @@ def test_tick_names_the_first_bad_input_as_before(change, status, name):
 def test_tick_with_huge_finite_inputs_takes_the_validating_path_and_agrees():
     from proact.robot.model import RobotModel
 
-    for wrench, nominal in [(np.full(6, 1e305), np.zeros(6)), (np.zeros(6), np.full(6, 1e300)),
-                            (np.array([1.7e308, 1.7e308, 0, 0, 0, 0]), np.zeros(6))]:
+    for wrench, nominal in [
+        (np.full(6, 1e305), np.zeros(6)),
+        (np.zeros(6), np.full(6, 1e300)),
+        (np.array([1.7e308, 1.7e308, 0, 0, 0, 0]), np.zeros(6)),
+    ]:
         fast = LowLevelController(robot=RobotModel(), walls=np.array([[[1.0, -1.0], [1.0, 1.0]]]))
         ref = LowLevelController(robot=RobotModel(), walls=fast.walls)
         q, pose = fast.robot.q_arm_nominal.copy(), np.zeros(3)
@@ -814,16 +946,24 @@ def test_rotation_aware_row_constrains_the_closest_point_velocity():
         v, omega = z[6:8], z[8]
         # the base-frame velocity of p is v + ω ẑ × p = v + ω (-p_y, p_x)
         velocity = v + omega * np.stack((-hp.points_base[:, 1], hp.points_base[:, 0]), axis=1)
-        np.testing.assert_allclose(G @ z - h, -np.einsum("ij,ij->i", hp.normals_base, velocity) - KAPPA * hp.clearances,
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            G @ z - h,
+            -np.einsum("ij,ij->i", hp.normals_base, velocity) - KAPPA * hp.clearances,
+            atol=1e-12,
+        )
     assert np.all(G[:, :6] == 0.0) and np.all(G[:, 9:] == 0.0)
     with pytest.raises(ValueError, match="points_base"):
         ObstacleConstraint(KAPPA, rotation_aware=True).compute_qp_inequalities(
-            random_inputs(rng)._replace(halfplanes=random_halfplanes(rng, 3, with_points=False)))
+            random_inputs(rng)._replace(halfplanes=random_halfplanes(rng, 3, with_points=False))
+        )
     with pytest.raises(ValueError, match="points_base"):
         plain = random_inputs(rng)
-        without_points = ObstacleHalfPlanes(plain.halfplanes.normals_base, plain.halfplanes.clearances)
-        WholeBodyQP(QPParams(obstacle_rotation_aware=True)).solve(plain._replace(halfplanes=without_points))
+        without_points = ObstacleHalfPlanes(
+            plain.halfplanes.normals_base, plain.halfplanes.clearances
+        )
+        WholeBodyQP(QPParams(obstacle_rotation_aware=True)).solve(
+            plain._replace(halfplanes=without_points)
+        )
 
 
 def test_default_is_rotation_aware_with_part_rows_and_paper_walls_drop_both():
@@ -847,7 +987,9 @@ def test_default_is_rotation_aware_with_part_rows_and_paper_walls_drop_both():
     # closest points at the base origin: turning does not move them, so the programs coincide
     # (at the same gain)
     at_origin = ObstacleHalfPlanes(hp.normals_base, hp.clearances, np.zeros((6, 2)))
-    plain = WholeBodyQP(QPParams.paper(kappa=KAPPA_BODY)).solve(inputs._replace(halfplanes=at_origin))
+    plain = WholeBodyQP(QPParams.paper(kappa=KAPPA_BODY)).solve(
+        inputs._replace(halfplanes=at_origin)
+    )
     turned = aware.solve(inputs._replace(halfplanes=at_origin))
     assert plain.ok and turned.ok
     np.testing.assert_array_equal(plain.u, turned.u)
@@ -874,12 +1016,18 @@ def test_rotation_aware_keeps_the_scripted_footprint_off_the_wall():
     phases = DEFAULT_PHASES[:3]  # pull forward, turn, push toward the wall
     assert phases[2].name.startswith("push toward wall")
     overlaps = {}
-    for aware, params in ((False, PAPER), (True, QPParams(obstacle_parts=False)), ("default", QPParams())):
+    for aware, params in (
+        (False, PAPER),
+        (True, QPParams(obstacle_parts=False)),
+        ("default", QPParams()),
+    ):
         controller, start = demo_start()
         controller = LowLevelController(robot=controller.robot, walls=controller.walls, qp=params)
         log = run_scripted(controller, start, phases)
         assert log.ok.all()
-        overlaps[aware] = footprint_overlaps(controller.walls, controller.robot.footprint_base, log.base_pose)
+        overlaps[aware] = footprint_overlaps(
+            controller.walls, controller.robot.footprint_base, log.base_pose
+        )
     push = np.array(log.phase) == phases[2].name
     assert overlaps[False][push].sum() > 100  # the paper's program: the corner enters the wall
     assert not overlaps[True].any()  # rotation-aware: never
@@ -898,19 +1046,40 @@ def test_property_rotation_aware_clearance_rate_holds_for_the_rigid_motion(seed,
     target *= target_scale / max(np.linalg.norm(target), 1e-12)
     pose, walls = random_scene(rng)
     qp = WholeBodyQP(QPParams(obstacle_rotation_aware=True))
-    res = qp.solve(QPInputs(J, target, rng.uniform(-1, 1, 9) * U_MAX, Q_NOM, Q_NOM, walls, base_pose=pose,
-                            footprint_base=FOOTPRINT))
+    res = qp.solve(
+        QPInputs(
+            J,
+            target,
+            rng.uniform(-1, 1, 9) * U_MAX,
+            Q_NOM,
+            Q_NOM,
+            walls,
+            base_pose=pose,
+            footprint_base=FOOTPRINT,
+        )
+    )
     assert res.status == "ok", res.reason
-    hp = WallObstacles(walls, FOOTPRINT, QPParams().near_distance).halfplanes(pose, with_points=True)
+    hp = WallObstacles(walls, FOOTPRINT, QPParams().near_distance).halfplanes(
+        pose, with_points=True
+    )
     v, omega = res.u[6:8], res.u[8]
     point_velocity = v + omega * np.stack((-hp.points_base[:, 1], hp.points_base[:, 0]), axis=1)
-    assert np.all(np.einsum("ij,ij->i", hp.normals_base, point_velocity) >= -KAPPA_BODY * hp.clearances - TOL)
+    assert np.all(
+        np.einsum("ij,ij->i", hp.normals_base, point_velocity) >= -KAPPA_BODY * hp.clearances - TOL
+    )
     dt = 1e-7
     c, s = np.cos(pose[2]), np.sin(pose[2])
     moved_pose = pose + dt * np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], omega])
-    base, moved = Polygon(footprint_world(FOOTPRINT, pose)), Polygon(footprint_world(FOOTPRINT, moved_pose))
+    base, moved = (
+        Polygon(footprint_world(FOOTPRINT, pose)),
+        Polygon(footprint_world(FOOTPRINT, moved_pose)),
+    )
     for wall in walls:
-        shp_wall = LineString(wall) if not np.array_equal(wall[0], wall[1]) else LineString([wall[0], wall[0] + 1e-12])
+        shp_wall = (
+            LineString(wall)
+            if not np.array_equal(wall[0], wall[1])
+            else LineString([wall[0], wall[0] + 1e-12])
+        )
         h = base.distance(shp_wall)
         if h < 0.05:
             continue  # touching walls are checked through the rows above; FD is unreliable there

@@ -22,7 +22,16 @@ import pytest
 
 FIXTURE = Path(__file__).resolve().parent / "data" / "qp_regression_commands.npz"
 STRIDE = 10  # keep every 10th tick's command (the loop's later ticks depend on every earlier one)
-SNAPSHOT_TICKS = (40, 1300, 2400, 2600, 2900, 3300, 3700, 5000)  # QP inputs kept for the open-loop check
+SNAPSHOT_TICKS = (
+    40,
+    1300,
+    2400,
+    2600,
+    2900,
+    3300,
+    3700,
+    5000,
+)  # QP inputs kept for the open-loop check
 VARIANTS = ("default", "paper")
 ATOL = 1e-12
 
@@ -35,7 +44,9 @@ def _controller(variant: str):
 
     controller, start = demo_start()
     if variant == "paper":
-        controller = LowLevelController(robot=controller.robot, walls=controller.walls, qp=QPParams.paper())
+        controller = LowLevelController(
+            robot=controller.robot, walls=controller.walls, qp=QPParams.paper()
+        )
     else:
         controller.set_carried_object(*container_grasp())
     return controller, start
@@ -47,15 +58,26 @@ def _qp_inputs(controller, state, u_prev, target) -> dict[str, np.ndarray]:
 
     robot, params = controller.robot, controller.qp.params
     _, J = robot.kinematics(state.q_arm, state.base_pose)
-    radius = float(np.sqrt((robot.footprint_base ** 2).sum(axis=1).max()))
-    walls = WallObstacles(controller.walls, robot.footprint_base, params.near_distance_for(radius),
-                          params.obstacle_margin)
+    radius = float(np.sqrt((robot.footprint_base**2).sum(axis=1).max()))
+    walls = WallObstacles(
+        controller.walls,
+        robot.footprint_base,
+        params.near_distance_for(radius),
+        params.obstacle_margin,
+    )
     hp = walls.halfplanes(state.base_pose, with_points=params.obstacle_rotation_aware)
     caps = controller.capsule_halfplanes(state.q_arm, state.base_pose)
-    out = {"jacobian": J, "twist_ee_target": np.array(target), "u_prev": np.array(u_prev),
-           "q_arm": state.q_arm.copy(), "base_pose": state.base_pose.copy(),
-           "normals_base": hp.normals_base, "clearances": hp.clearances,
-           "capsule_rates": caps.rates, "capsule_clearances": caps.clearances}
+    out = {
+        "jacobian": J,
+        "twist_ee_target": np.array(target),
+        "u_prev": np.array(u_prev),
+        "q_arm": state.q_arm.copy(),
+        "base_pose": state.base_pose.copy(),
+        "normals_base": hp.normals_base,
+        "clearances": hp.clearances,
+        "capsule_rates": caps.rates,
+        "capsule_clearances": caps.clearances,
+    }
     if hp.points_base is not None:  # the rotation-aware rows only
         out["points_base"] = hp.points_base
     return out
@@ -73,7 +95,9 @@ def run_variant(variant: str) -> dict[str, np.ndarray]:
         wrench_world = np.asarray(phase.wrench_world, dtype=float)
         nominal = np.asarray(phase.twist_ee_nominal, dtype=float)
         for _ in range(int(round(phase.duration_s / 0.002))):
-            wrench_ee = wrench_world_to_ee(robot.ee_pose(state.q_arm, state.base_pose), wrench_world)
+            wrench_ee = wrench_world_to_ee(
+                robot.ee_pose(state.q_arm, state.base_pose), wrench_world
+            )
             u_prev = controller.u_prev.copy()
             cmd = controller.tick(state.q_arm, state.base_pose, wrench_ee, nominal)
             assert cmd.ok, cmd.reason
@@ -89,8 +113,12 @@ def run_variant(variant: str) -> dict[str, np.ndarray]:
                 caps.append(len(snap["capsule_clearances"]))
             state = robot.integrate(state, cmd.u, 0.002)
             i += 1
-    out = {"u": np.array(u), "alpha": np.array(alpha), "footprint_rows": np.array(rows, dtype=np.int16),
-           "capsule_rows": np.array(caps, dtype=np.int16)}
+    out = {
+        "u": np.array(u),
+        "alpha": np.array(alpha),
+        "footprint_rows": np.array(rows, dtype=np.int16),
+        "capsule_rows": np.array(caps, dtype=np.int16),
+    }
     for k, snap in zip(SNAPSHOT_TICKS, snapshots):
         for name, value in snap.items():
             out[f"snap{k}_{name}"] = value
@@ -109,7 +137,9 @@ def record(path: Path = FIXTURE) -> None:
 @pytest.fixture(scope="module")
 def fixture():
     if not FIXTURE.exists():
-        pytest.fail(f"{FIXTURE} is missing: regenerate it with `.venv/bin/python {Path(__file__).name}`")
+        pytest.fail(
+            f"{FIXTURE} is missing: regenerate it with `.venv/bin/python {Path(__file__).name}`"
+        )
     with np.load(FIXTURE) as data:
         return dict(data)
 
@@ -121,8 +151,10 @@ def test_scripted_commands_are_unchanged(fixture, variant):
     expected = fixture[f"{variant}_u"]
     assert now["u"].shape == expected.shape
     diff = float(np.max(np.abs(now["u"] - expected)))
-    print(f"{variant}: max |u - u_recorded| = {diff:.3g} over {expected.shape[0]} ticks"
-          f" (bit-identical: {np.array_equal(now['u'], expected)})")
+    print(
+        f"{variant}: max |u - u_recorded| = {diff:.3g} over {expected.shape[0]} ticks"
+        f" (bit-identical: {np.array_equal(now['u'], expected)})"
+    )
     assert diff <= ATOL
     np.testing.assert_allclose(now["alpha"], fixture[f"{variant}_alpha"], rtol=0.0, atol=ATOL)
     # the trajectory exercises every kind of row (else the check would prove less than it claims)
@@ -138,13 +170,29 @@ def _solve(qp, snap: dict[str, np.ndarray], q_arm_nominal: np.ndarray):
     from proact.control.obstacles import CapsuleHalfPlanes, ObstacleHalfPlanes
     from proact.control.qp_terms import QPInputs
 
-    hp = ObstacleHalfPlanes(snap["normals_base"], snap["clearances"],
-                            snap.get("points_base"))
+    hp = ObstacleHalfPlanes(snap["normals_base"], snap["clearances"], snap.get("points_base"))
     k = len(snap["capsule_clearances"])
-    caps = CapsuleHalfPlanes(snap["capsule_rates"].reshape(k, 9), snap["capsule_clearances"], np.zeros(k, int),
-                             np.zeros(k, int)) if k else None
-    return qp.solve(QPInputs(snap["jacobian"], snap["twist_ee_target"], snap["u_prev"], snap["q_arm"], q_arm_nominal,
-                             hp, caps))
+    caps = (
+        CapsuleHalfPlanes(
+            snap["capsule_rates"].reshape(k, 9),
+            snap["capsule_clearances"],
+            np.zeros(k, int),
+            np.zeros(k, int),
+        )
+        if k
+        else None
+    )
+    return qp.solve(
+        QPInputs(
+            snap["jacobian"],
+            snap["twist_ee_target"],
+            snap["u_prev"],
+            snap["q_arm"],
+            q_arm_nominal,
+            hp,
+            caps,
+        )
+    )
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
@@ -158,12 +206,17 @@ def test_recorded_qp_inputs_give_the_recorded_commands(fixture, variant):
     q_nom = RobotModel().q_arm_nominal
     worst = 0.0
     for k in SNAPSHOT_TICKS:
-        snap = {name[len(f"{variant}_snap{k}_"):]: fixture[name] for name in fixture
-                if name.startswith(f"{variant}_snap{k}_")}
+        snap = {
+            name[len(f"{variant}_snap{k}_") :]: fixture[name]
+            for name in fixture
+            if name.startswith(f"{variant}_snap{k}_")
+        }
         res = _solve(qp, snap, q_nom)
         assert res.ok, res.reason
         worst = max(worst, float(np.max(np.abs(res.u - snap["u"]))))
-    print(f"{variant}: open-loop max |u - u_recorded| = {worst:.3g} over {len(SNAPSHOT_TICKS)} ticks")
+    print(
+        f"{variant}: open-loop max |u - u_recorded| = {worst:.3g} over {len(SNAPSHOT_TICKS)} ticks"
+    )
     assert worst <= ATOL
 
 

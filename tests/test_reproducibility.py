@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from proact.learning.model import ModelConfig, TwistTransformer
-from proact.learning.normalization import Normalization, NormalizedModel
+from proact.learning.normalization import Normalization
 from proact.learning.predictor import BACKENDS, Predictor
 from proact.planning.sources import ConstantTwist, Perturbed, SourceInput
 from proact.study.compare import compare_runs, comparison_markdown
@@ -27,7 +27,9 @@ def _predictor(backend: str) -> Predictor:
 
 def _inputs(n: int):
     rng = np.random.default_rng(3)
-    return rng.normal(size=(n, CFG.history, CFG.state_dim)), rng.normal(size=(n, CFG.path_points, CFG.path_dim))
+    return rng.normal(size=(n, CFG.history, CFG.state_dim)), rng.normal(
+        size=(n, CFG.path_points, CFG.path_dim)
+    )
 
 
 def test_deterministic_predictions_do_not_depend_on_the_kernel_that_computes_them():
@@ -41,7 +43,9 @@ def test_deterministic_predictions_do_not_depend_on_the_kernel_that_computes_the
     # it is float32's rounding of the float64 function, and close to the float32 model
     assert np.array_equal(one, one.astype(np.float32).astype(np.float64))
     fast = _predictor("torch")
-    np.testing.assert_allclose(np.stack([fast.predict(s, p) for s, p in zip(states, paths)]), one, atol=1e-5)
+    np.testing.assert_allclose(
+        np.stack([fast.predict(s, p) for s, p in zip(states, paths)]), one, atol=1e-5
+    )
     assert det.backend == "deterministic"
 
 
@@ -59,7 +63,9 @@ def _obs() -> SourceInput:
     n = 10
     poses = np.tile(np.eye(4), (n, 1, 1))
     poses[:, 0, 3] = np.arange(n) * 0.02
-    return SourceInput(poses, rng.normal(size=(n - 1, 6)), np.array([[0.0, 0.0], [5.0, 0.0]]), rate_hz=20.0)
+    return SourceInput(
+        poses, rng.normal(size=(n - 1, 6)), np.array([[0.0, 0.0], [5.0, 0.0]]), rate_hz=20.0
+    )
 
 
 def test_perturbed_source_adds_seeded_noise_of_the_given_size():
@@ -82,24 +88,33 @@ def test_perturbed_source_adds_seeded_noise_of_the_given_size():
 def test_a_perturbed_learned_source_gets_the_models_history_in_the_controller():
     """The controller sizes its history buffer from the source's ``history``: a perturbed learned
     model must get the model's T, not 1 (which made every prediction fail)."""
-    from proact.planning.sources import Learned
-    from proact.control.transport import TransportController
     from proact.control.low_level import LowLevelController
+    from proact.control.transport import TransportController
+    from proact.planning.sources import Learned
     from proact.workspace import builtin_workspace
 
     learned = Learned(_predictor("deterministic"))
     wrapped = Perturbed(learned, 1e-6, seed=1)
     assert wrapped.history == learned.history == CFG.history
     ws = builtin_workspace("evaluation")
-    ctrl = TransportController("PROACT", wrapped, LowLevelController(walls=ws.walls), ws.reference_path)
+    ctrl = TransportController(
+        "PROACT", wrapped, LowLevelController(walls=ws.walls), ws.reference_path
+    )
     assert ctrl.history == CFG.history
 
 
 def _records(success: list[bool], work: list[float]) -> pd.DataFrame:
     n = len(success)
-    return pd.DataFrame({"trial": [f"t{i}" for i in range(n)], "controller": ["PROACT"] * n,
-                         "success": success, "outcome": ["goal" if s else "timeout" for s in success],
-                         "interaction_work": work, "time_s": [20.0] * n})
+    return pd.DataFrame(
+        {
+            "trial": [f"t{i}" for i in range(n)],
+            "controller": ["PROACT"] * n,
+            "success": success,
+            "outcome": ["goal" if s else "timeout" for s in success],
+            "interaction_work": work,
+            "time_s": [20.0] * n,
+        }
+    )
 
 
 def test_compare_counts_flips_and_metric_changes():
@@ -121,12 +136,26 @@ def _study_records(proact_work_shift: float, n_users: int = 10, seed: int = 0) -
     rng = np.random.default_rng(seed)
     rows = []
     for u in range(n_users):
-        for controller, work in (("Compliance-only", 120.0), ("MPC", 100.0), ("PROACT", 100.0 + proact_work_shift)):
-            rows.append({"user": f"u{u:02d}", "controller": controller, "configuration": "robot_behind",
-                         "trial": f"u{u:02d}_{controller}", "success": True, "time_s": 20 + rng.normal(0, 1),
-                         "avg_speed": 0.45 + rng.normal(0, 0.01), "avg_accel": 0.5 + rng.normal(0, 0.05),
-                         "avg_force": 12 + rng.normal(0, 1), "avg_torque": 3 + rng.normal(0, 0.2),
-                         "interaction_work": work + rng.normal(0, 2)})
+        for controller, work in (
+            ("Compliance-only", 120.0),
+            ("MPC", 100.0),
+            ("PROACT", 100.0 + proact_work_shift),
+        ):
+            rows.append(
+                {
+                    "user": f"u{u:02d}",
+                    "controller": controller,
+                    "configuration": "robot_behind",
+                    "trial": f"u{u:02d}_{controller}",
+                    "success": True,
+                    "time_s": 20 + rng.normal(0, 1),
+                    "avg_speed": 0.45 + rng.normal(0, 0.01),
+                    "avg_accel": 0.5 + rng.normal(0, 0.05),
+                    "avg_force": 12 + rng.normal(0, 1),
+                    "avg_torque": 3 + rng.normal(0, 0.2),
+                    "interaction_work": work + rng.normal(0, 2),
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -139,10 +168,13 @@ def test_conclusions_name_the_best_controller_and_the_significant_differences():
     assert "PROACT < Compliance-only" in work.significant and "PROACT < MPC" in work.significant
     assert "MPC < Compliance-only" in work.significant
     # another seed of the same effects concludes the same on work; reversing PROACT's effect does not
-    table = compare_conclusions({"a": _study_records(-40.0), "b": _study_records(-40.0, seed=1),
-                                 "c": _study_records(+40.0)})
+    table = compare_conclusions(
+        {"a": _study_records(-40.0), "b": _study_records(-40.0, seed=1), "c": _study_records(+40.0)}
+    )
     row = table[(table.scope == "all") & (table.metric == "interaction_work")].iloc[0]
-    assert row["best: a"] == row["best: b"] == "PROACT" and row["best: c"] == "MPC" and not row["same"]
+    assert (
+        row["best: a"] == row["best: b"] == "PROACT" and row["best: c"] == "MPC" and not row["same"]
+    )
     same_seed = compare_conclusions({"a": _study_records(-40.0), "b": _study_records(-40.0)})
     assert same_seed["same"].all()
     assert "conclusions the same in every run" in conclusions_markdown(table)

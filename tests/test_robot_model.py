@@ -62,7 +62,9 @@ def test_limits_parsed_from_the_urdf(robot: RobotModel) -> None:
     np.testing.assert_array_equal(robot.q_arm_upper, upper)
     np.testing.assert_array_equal(robot.qdot_arm_max, velocity)
     # UR10e: +-2 pi everywhere except the elbow (+-pi); 120 deg/s base & shoulder, 180 deg/s others.
-    np.testing.assert_allclose(robot.q_arm_upper, [2 * np.pi, 2 * np.pi, np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi])
+    np.testing.assert_allclose(
+        robot.q_arm_upper, [2 * np.pi, 2 * np.pi, np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi]
+    )
     np.testing.assert_allclose(robot.q_arm_lower, -robot.q_arm_upper)
     np.testing.assert_allclose(np.degrees(robot.qdot_arm_max), [120, 120, 180, 180, 180, 180])
     with pytest.raises(ValueError):
@@ -108,7 +110,9 @@ def ur_dh_fk(q: np.ndarray) -> np.ndarray:
     return T
 
 
-def frame_in_world(robot: RobotModel, name: str, q_arm: np.ndarray, base_pose: np.ndarray) -> np.ndarray:
+def frame_in_world(
+    robot: RobotModel, name: str, q_arm: np.ndarray, base_pose: np.ndarray
+) -> np.ndarray:
     model = robot._model
     data = model.createData()
     pin.framesForwardKinematics(model, data, np.concatenate([base_pose, q_arm]))
@@ -124,14 +128,18 @@ def test_tool0_matches_ur_dh_forward_kinematics(robot: RobotModel) -> None:
         np.testing.assert_allclose(T_base_link_tool0, Rz_pi @ ur_dh_fk(q_arm), atol=1e-12)
     # The zero pose in UR's base frame: x = a2 + a3, y = -(d4 + d6), z = d1 - d5, tool z along -y.
     T0 = ur_dh_fk(np.zeros(6))
-    np.testing.assert_allclose(T0[:3, 3], [-0.6127 - 0.57155, -(0.17415 + 0.11655), 0.1807 - 0.11985], atol=1e-12)
+    np.testing.assert_allclose(
+        T0[:3, 3], [-0.6127 - 0.57155, -(0.17415 + 0.11655), 0.1807 - 0.11985], atol=1e-12
+    )
     np.testing.assert_allclose(T0[:3, 2], [0.0, -1.0, 0.0], atol=1e-12)
 
 
 def test_mounting_and_tool_offset(robot: RobotModel) -> None:
     q_arm, base_pose = np.zeros(6), np.array([1.0, -2.0, 0.4])
     T_world_base = robot.base_matrix(base_pose)
-    T_base_mount = np.linalg.inv(T_world_base) @ frame_in_world(robot, "base_link", q_arm, base_pose)
+    T_base_mount = np.linalg.inv(T_world_base) @ frame_in_world(
+        robot, "base_link", q_arm, base_pose
+    )
     c, s = math.cos(-np.pi / 2), math.sin(-np.pi / 2)
     expected = np.array([[c, -s, 0, 0.158], [s, c, 0, 0.0], [0, 0, 1, 0.766], [0, 0, 0, 1]])
     np.testing.assert_allclose(T_base_mount, expected, atol=1e-12)
@@ -140,12 +148,16 @@ def test_mounting_and_tool_offset(robot: RobotModel) -> None:
     np.testing.assert_allclose(robot.T_tool0_ee, expected_ee, atol=1e-12)
     for q_arm, base_pose in random_configs(3):
         T_world_tool0 = frame_in_world(robot, "tool0", q_arm, base_pose)
-        np.testing.assert_allclose(robot.ee_pose(q_arm, base_pose), T_world_tool0 @ robot.T_tool0_ee, atol=1e-12)
+        np.testing.assert_allclose(
+            robot.ee_pose(q_arm, base_pose), T_world_tool0 @ robot.T_tool0_ee, atol=1e-12
+        )
 
 
 def test_base_matrix_is_planar_pose() -> None:
     T = RobotModel.base_matrix([1.5, -0.5, np.pi / 2])
-    np.testing.assert_allclose(T, [[0, -1, 0, 1.5], [1, 0, 0, -0.5], [0, 0, 1, 0], [0, 0, 0, 1]], atol=1e-15)
+    np.testing.assert_allclose(
+        T, [[0, -1, 0, 1.5], [1, 0, 0, -0.5], [0, 0, 1, 0], [0, 0, 0, 1]], atol=1e-15
+    )
     with pytest.raises(ValueError):
         RobotModel.base_matrix([1.0, 2.0])
 
@@ -168,8 +180,12 @@ def test_fk_agrees_with_mujoco(robot: RobotModel) -> None:
             ("tool0", frame_in_world(robot, "tool0", q_arm, base_pose)),
             ("mobile_base_link", robot.base_matrix(base_pose)),
         ):
-            np.testing.assert_allclose(mj_data.body(body).xpos, T_pin[:3, 3], atol=1e-6, err_msg=body)
-            np.testing.assert_allclose(mj_data.body(body).xmat.reshape(3, 3), T_pin[:3, :3], atol=1e-6, err_msg=body)
+            np.testing.assert_allclose(
+                mj_data.body(body).xpos, T_pin[:3, 3], atol=1e-6, err_msg=body
+            )
+            np.testing.assert_allclose(
+                mj_data.body(body).xmat.reshape(3, 3), T_pin[:3, :3], atol=1e-6, err_msg=body
+            )
 
 
 # --- Jacobian ----------------------------------------------------------------------------------
@@ -190,7 +206,9 @@ def test_jacobian_matches_finite_differences(robot: RobotModel) -> None:
         for i in range(6):
             e = np.zeros(6)
             e[i] = h
-            fd = body_twist_fd(robot.ee_pose(q_arm - e, base_pose), robot.ee_pose(q_arm + e, base_pose), T0, h)
+            fd = body_twist_fd(
+                robot.ee_pose(q_arm - e, base_pose), robot.ee_pose(q_arm + e, base_pose), T0, h
+            )
             np.testing.assert_allclose(J[:, i], fd, atol=1e-6, err_msg=f"arm column {i}")
         # Base columns: motion along the base's own x and y axes (base frame), then yaw.
         yaw = base_pose[2]
@@ -201,7 +219,10 @@ def test_jacobian_matches_finite_differences(robot: RobotModel) -> None:
         }
         for col, d in directions.items():
             fd = body_twist_fd(
-                robot.ee_pose(q_arm, base_pose - h * d), robot.ee_pose(q_arm, base_pose + h * d), T0, h
+                robot.ee_pose(q_arm, base_pose - h * d),
+                robot.ee_pose(q_arm, base_pose + h * d),
+                T0,
+                h,
             )
             np.testing.assert_allclose(J[:, col], fd, atol=1e-6, err_msg=f"base column {col}")
 
@@ -224,7 +245,10 @@ def test_integrate_is_consistent_with_the_jacobian(robot: RobotModel) -> None:
         state = RobotState(q_arm=q_arm, base_pose=base_pose)
         T0, J = robot.kinematics(q_arm, base_pose)
         nxt = robot.integrate(state, u, dt)
-        twist = pin.log6(pin.SE3(np.linalg.inv(T0) @ robot.ee_pose(nxt.q_arm, nxt.base_pose))).vector / dt
+        twist = (
+            pin.log6(pin.SE3(np.linalg.inv(T0) @ robot.ee_pose(nxt.q_arm, nxt.base_pose))).vector
+            / dt
+        )
         np.testing.assert_allclose(twist, J @ u, atol=2e-4 * np.abs(J @ u).max() + 1e-9)
 
 
@@ -297,7 +321,9 @@ def test_bad_inputs_raise(robot: RobotModel, tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError):
         RobotModel(tmp_path / "missing.urdf")
     broken = tmp_path / "no_ee.urdf"
-    broken.write_text(generate_urdf.urdf_text().replace('"ee_link"', '"cup_link"'), encoding="utf-8")
+    broken.write_text(
+        generate_urdf.urdf_text().replace('"ee_link"', '"cup_link"'), encoding="utf-8"
+    )
     with pytest.raises(ValueError, match="ee_link"):
         RobotModel(broken)
     not_xml = tmp_path / "not_xml.urdf"
@@ -342,7 +368,9 @@ def test_capsule_points_read_the_last_forward_pass(robot: RobotModel) -> None:
     fallback._placements = fallback._J_world = None
     for q_arm, base_pose in random_configs(20, seed=RNG_SEED + 2):
         robot._jacobian(q_arm, base_pose)
-        np.testing.assert_array_equal(robot._placements, _placement_copy(robot._data, robot._model.njoints))
+        np.testing.assert_array_equal(
+            robot._placements, _placement_copy(robot._data, robot._model.njoints)
+        )
         np.testing.assert_array_equal(robot._J_world, robot._data.J)
         position, J = robot._capsule_points(resolved)
         for c, joint in enumerate(capsules.joints):

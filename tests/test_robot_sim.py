@@ -30,7 +30,9 @@ def evaluation():
 
 def free_robot():
     """The robot alone on an empty floor (the object lies far away)."""
-    spec = build_walls_spec(np.zeros((0, 2, 2)), object_preset("container"), start_xy_yaw=(-20.0, 0.0, 0.0))
+    spec = build_walls_spec(
+        np.zeros((0, 2, 2)), object_preset("container"), start_xy_yaw=(-20.0, 0.0, 0.0)
+    )
     drive = DriveParams()
     add_robot(spec, drive)
     model = spec.compile()
@@ -122,7 +124,11 @@ def test_servo_holds_against_a_load_and_keeps_a_bounded_following_error():
     model, data, robot, drive = free_robot()
     ee = robot.ee_body
     q0 = robot.joint_positions().copy()
-    data.xfrc_applied[ee, :3] = (0.0, 0.0, -100.0)  # 10 kg hanging from the cup (UR10e payload: 12.5 kg)
+    data.xfrc_applied[ee, :3] = (
+        0.0,
+        0.0,
+        -100.0,
+    )  # 10 kg hanging from the cup (UR10e payload: 12.5 kg)
     robot.set_command(np.zeros(9))
     for _ in range(300):
         tick(model, data, robot)
@@ -158,7 +164,9 @@ def test_grasp_utilisation_is_one_at_each_documented_limit():
     assert grasp_utilisation((0, 0, -fv, 0, 0, 0), p) == pytest.approx(1.0)  # pull-off
     assert grasp_utilisation((0, 0, 0, fv * a, 0, 0), p) == pytest.approx(1.0)  # peel (bending)
     assert grasp_utilisation((mu * fv, 0, 0, 0, 0, 0), p) == pytest.approx(1.0)  # slip
-    assert grasp_utilisation((0, 0, 0, 0, 0, mu * fv * math.sqrt(2) * a), p) == pytest.approx(1.0)  # twist
+    assert grasp_utilisation((0, 0, 0, 0, 0, mu * fv * math.sqrt(2) * a), p) == pytest.approx(
+        1.0
+    )  # twist
     # pressing the cup on raises the friction capacity; pulling lowers it
     assert grasp_utilisation((0.9 * mu * fv, 0, 50.0, 0, 0, 0), p) < 0.9
     assert grasp_utilisation((0.9 * mu * fv, 0, -50.0, 0, 0, 0), p) > 1.0
@@ -210,7 +218,10 @@ def static_cup_wrench(ep, agent):
     com = np.array(ep.scene.object_state()[:3])
     w = np.asarray(agent.wrench)
     mg = np.array([0.0, 0.0, -ep.obj.mass * 9.81])
-    return np.r_[R_ee.T @ (w[:3] + mg), R_ee.T @ (np.cross(grip - p_ee, w[:3]) + w[3:] + np.cross(com - p_ee, mg))]
+    return np.r_[
+        R_ee.T @ (w[:3] + mg),
+        R_ee.T @ (np.cross(grip - p_ee, w[:3]) + w[3:] + np.cross(com - p_ee, mg)),
+    ]
 
 
 def test_known_wrench_at_the_person_grip_reads_at_the_ft_sensor(evaluation):
@@ -220,7 +231,9 @@ def test_known_wrench_at_the_person_grip_reads_at_the_ft_sensor(evaluation):
     dF, dT = np.array([15.0, -8.0, 5.0]), np.array([0.0, 0.0, 1.0])
     run(ep, 1500, extra=lambda k: np.r_[dF, dT] * min(1.0, (k + 1) / 500), agent=agent)
     readings, static = [], []
-    for _ in range(20):  # average over the last 0.4 s: the sensor noise and what is left of the swing
+    for _ in range(
+        20
+    ):  # average over the last 0.4 s: the sensor noise and what is left of the swing
         out = run(ep, 10)
         readings += [o.wrench_ee for o, _ in out]
         static.append(static_cup_wrench(ep, agent))
@@ -230,7 +243,9 @@ def test_known_wrench_at_the_person_grip_reads_at_the_ft_sensor(evaluation):
     expected = np.mean(static, axis=0) - held
     assert measured[:3] == pytest.approx(expected[:3], abs=0.5)  # N: noise 0.4, drift 0.05/sqrt(s)
     assert measured[3:] == pytest.approx(expected[3:], abs=0.06)  # N m
-    assert np.linalg.norm(expected[:3]) > 15 and np.linalg.norm(expected[3:]) > 5  # not trivially small
+    assert (
+        np.linalg.norm(expected[:3]) > 15 and np.linalg.norm(expected[3:]) > 5
+    )  # not trivially small
     # to first order it is the extra wrench moved to the cup; in the world the force reading
     # points the way the person pushes (the sign the admittance layer needs)
     p_ee, R_ee, grip = ee_geometry(ep)
@@ -244,7 +259,10 @@ def test_ft_sensor_noise_bias_and_zeroing():
     true = np.array([10.0, -3.0, 2.0, 0.5, 0.0, -0.2])
     raw = np.array([sensor.read(true) for _ in range(500)])
     # before zeroing the reading carries the initial bias, within the accuracy
-    assert np.all(np.abs(raw.mean(axis=0) - true) <= np.r_[[params.bias_force] * 3, [params.bias_torque] * 3] + 0.1)
+    assert np.all(
+        np.abs(raw.mean(axis=0) - true)
+        <= np.r_[[params.bias_force] * 3, [params.bias_torque] * 3] + 0.1
+    )
     assert raw[:, :3].std(axis=0) == pytest.approx([params.noise_force] * 3, rel=0.2)
     sensor.zero()
     after = np.array([sensor.read(true) for _ in range(500)])
@@ -259,7 +277,12 @@ def ramp_pull(ep, agent, fraction, n):
     _, R_ee, _ = ee_geometry(ep)
     axis = R_ee[:, 2]  # cup z: out of the cup into the object; pulling away = along +z
     fv = ep.grasp_params.vacuum_force
-    return run(ep, n, extra=lambda k: np.r_[axis * fv * fraction * min(1.0, (k + 1) / 500), 0, 0, 0], agent=agent)
+    return run(
+        ep,
+        n,
+        extra=lambda k: np.r_[axis * fv * fraction * min(1.0, (k + 1) / 500), 0, 0, 0],
+        agent=agent,
+    )
 
 
 def test_grasp_holds_below_its_limit(evaluation):
@@ -309,7 +332,9 @@ def test_mocap_samples_at_120_hz_with_hold_noise_and_latency():
         t = k * DT
         mocap.update(t, lambda: {"object": pose})
         s = mocap.latest()
-        assert s.t <= t - params.latency_s + 1e-9 or s.t == 0.0  # never newer than the latency allows
+        assert (
+            s.t <= t - params.latency_s + 1e-9 or s.t == 0.0
+        )  # never newer than the latency allows
         times.append(s.t)
         samples.append(s.poses["object"])
     distinct = sorted(set(times))
@@ -322,4 +347,6 @@ def test_mocap_samples_at_120_hz_with_hold_noise_and_latency():
     q = np.array([first[t][3:] for t in distinct])
     assert np.allclose(np.linalg.norm(q, axis=1), 1.0)
     angle = 2 * np.arccos(np.clip(np.abs(q @ pose[3:]), 0, 1))
-    assert np.degrees(angle).mean() == pytest.approx(params.rotation_std_deg * math.sqrt(8 / math.pi), rel=0.25)
+    assert np.degrees(angle).mean() == pytest.approx(
+        params.rotation_std_deg * math.sqrt(8 / math.pi), rel=0.25
+    )

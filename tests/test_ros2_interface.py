@@ -14,11 +14,11 @@ import pytest
 
 pytest.importorskip("cyclonedds")
 
-from proact.geometry.lie import adjoint  # noqa: E402
-from proact.ros2 import msgs as m  # noqa: E402
-from proact.ros2.dds import make_reader, make_writer, participant  # noqa: E402
-from proact.ros2.interface import DdsRobotInterface  # noqa: E402
-from proact.ros2.robot_file import SENSOR_TOPICS, resolve_robot_file  # noqa: E402
+from proact.geometry.lie import adjoint
+from proact.ros2 import msgs as m
+from proact.ros2.dds import make_reader, make_writer, participant
+from proact.ros2.interface import DdsRobotInterface
+from proact.ros2.robot_file import SENSOR_TOPICS, resolve_robot_file
 
 NS = 1_000_000_000
 T0 = 1_765_000_000 * NS + 123  # an epoch-sized stamp: t must come out exact
@@ -30,12 +30,16 @@ def rig():
 
     robot = resolve_robot_file("mmo700_ur10e")
     worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:] or 0) % 4
-    robot = dataclasses.replace(robot, domain_id=220 + worker)  # apart from test_ros2_loopback's 100..219
+    robot = dataclasses.replace(
+        robot, domain_id=220 + worker
+    )  # apart from test_ros2_loopback's 100..219
     bridge = DdsRobotInterface(robot, loopback=True)
     dp = participant(robot.domain_id, loopback=True)
     writers = {r: make_writer(dp, robot.topics[r]) for r in SENSOR_TOPICS}
     readers = {r: make_reader(dp, robot.topics[r]) for r in ("arm_command", "base_command")}
-    _repeat_until_seen(robot, bridge, writers, T0)  # discovery done, t = 0 at T0 (each test may run alone)
+    _repeat_until_seen(
+        robot, bridge, writers, T0
+    )  # discovery done, t = 0 at T0 (each test may run alone)
     bridge.start()
     return robot, bridge, writers, readers
 
@@ -44,8 +48,17 @@ def _header(t_ns, frame):
     return m.Header(stamp=m.stamp_from_ns(t_ns), frame_id=frame)
 
 
-def _publish(robot, w, t_ns, *, yaw=0.3, wrench_ft=(1.0, 2.0, 3.0, 0.1, 0.2, 0.3), joint_order=None,
-             odom_frame=None, nan_joint=False):
+def _publish(
+    robot,
+    w,
+    t_ns,
+    *,
+    yaw=0.3,
+    wrench_ft=(1.0, 2.0, 3.0, 0.1, 0.2, 0.3),
+    joint_order=None,
+    odom_frame=None,
+    nan_joint=False,
+):
     f = robot.frames
     names = list(robot.joints) + ["finger_joint"]
     q = [0.1 * (i + 1) for i in range(6)] + [9.0]
@@ -53,26 +66,51 @@ def _publish(robot, w, t_ns, *, yaw=0.3, wrench_ft=(1.0, 2.0, 3.0, 0.1, 0.2, 0.3
     if nan_joint:
         q[2] = float("nan")
     order = joint_order or list(range(7))
-    w["joint_states"].write(m.JointState(header=_header(t_ns, ""), name=[names[i] for i in order],
-                                         position=[q[i] for i in order], velocity=[qd[i] for i in order]))
-    w["odometry"].write(m.Odometry(
-        header=_header(t_ns, odom_frame or f.odom), child_frame_id=f.base,
-        pose=m.PoseWithCovariance(pose=m.Pose(position=m.Point(1.0, 2.0, 0.0), orientation=m.quaternion_from_yaw(yaw))),
-        twist=m.TwistWithCovariance(twist=m.Twist(m.Vector3(0.2, -0.1, 0.0), m.Vector3(0.0, 0.0, 0.05)))))
+    w["joint_states"].write(
+        m.JointState(
+            header=_header(t_ns, ""),
+            name=[names[i] for i in order],
+            position=[q[i] for i in order],
+            velocity=[qd[i] for i in order],
+        )
+    )
+    w["odometry"].write(
+        m.Odometry(
+            header=_header(t_ns, odom_frame or f.odom),
+            child_frame_id=f.base,
+            pose=m.PoseWithCovariance(
+                pose=m.Pose(position=m.Point(1.0, 2.0, 0.0), orientation=m.quaternion_from_yaw(yaw))
+            ),
+            twist=m.TwistWithCovariance(
+                twist=m.Twist(m.Vector3(0.2, -0.1, 0.0), m.Vector3(0.0, 0.0, 0.05))
+            ),
+        )
+    )
     fx, fy, fz, tx, ty, tz = wrench_ft
-    w["wrench"].write(m.WrenchStamped(header=_header(t_ns, f.ft_sensor),
-                                      wrench=m.Wrench(m.Vector3(fx, fy, fz), m.Vector3(tx, ty, tz))))
+    w["wrench"].write(
+        m.WrenchStamped(
+            header=_header(t_ns, f.ft_sensor),
+            wrench=m.Wrench(m.Vector3(fx, fy, fz), m.Vector3(tx, ty, tz)),
+        )
+    )
     for role, x in (("mocap_object", 3.0), ("mocap_robot_base", 1.0)):
-        w[role].write(m.PoseStamped(header=_header(t_ns - 4 * 1_000_000, f.world),
-                                    pose=m.Pose(m.Point(x, 2.0, 0.95), m.Quaternion(0.0, 0.0, 0.0, 1.0))))
+        w[role].write(
+            m.PoseStamped(
+                header=_header(t_ns - 4 * 1_000_000, f.world),
+                pose=m.Pose(m.Point(x, 2.0, 0.95), m.Quaternion(0.0, 0.0, 0.0, 1.0)),
+            )
+        )
 
 
 def _poll_until(bridge, t_ns, timeout=5.0):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         bridge.poll()
-        if bridge.streams["joint_states"].stamp_ns == t_ns and bridge.streams["wrench"].stamp_ns == t_ns \
-                and bridge.streams["odometry"].stamp_ns == t_ns:
+        if (
+            bridge.streams["joint_states"].stamp_ns == t_ns
+            and bridge.streams["wrench"].stamp_ns == t_ns
+            and bridge.streams["odometry"].stamp_ns == t_ns
+        ):
             return
         time.sleep(0.002)
     raise AssertionError(f"no data: {bridge.health()}")
@@ -106,14 +144,21 @@ def test_observation_units_frames_and_order(rig):
     expected = adjoint(robot.frames.T_ft_ee).T @ np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3])
     np.testing.assert_allclose(obs.wrench_ee, expected, atol=1e-12)
     f = np.array([1.0, 2.0, 3.0])
-    np.testing.assert_allclose(obs.wrench_ee[3:], [0.1, 0.2, 0.3] - np.cross([0, 0, 0.125], f), atol=1e-12)
+    np.testing.assert_allclose(
+        obs.wrench_ee[3:], [0.1, 0.2, 0.3] - np.cross([0, 0, 0.125], f), atol=1e-12
+    )
     np.testing.assert_allclose(obs.mocap["object"], [3.0, 2.0, 0.95, 0, 0, 0, 1])
     assert obs.mocap["t_mocap"] == pytest.approx(0.002 - 0.004, abs=1e-12)
 
 
 def test_odometry_yaw_stays_continuous_across_pi(rig):
     robot, bridge, w, _ = rig
-    yaws = [3.0, 3.1, -3.1, -3.0]  # the robot turns on past π: the message wraps, the reading must not
+    yaws = [
+        3.0,
+        3.1,
+        -3.1,
+        -3.0,
+    ]  # the robot turns on past π: the message wraps, the reading must not
     got = []
     for k, yaw in enumerate(yaws):
         t = T0 + (10 + k) * 2_000_000
@@ -203,4 +248,7 @@ def test_failed_command_writes_are_counted_then_stop_the_robot(rig):
     finally:
         bridge._base_writer = real
     bridge.send(np.zeros(9))
-    assert bridge.consecutive_write_failures == 0 and bridge.n_write_failures == MAX_CONSECUTIVE_WRITE_FAILURES
+    assert (
+        bridge.consecutive_write_failures == 0
+        and bridge.n_write_failures == MAX_CONSECUTIVE_WRITE_FAILURES
+    )

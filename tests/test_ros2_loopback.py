@@ -22,17 +22,21 @@ import yaml
 
 pytest.importorskip("cyclonedds")
 
-from proact.config_files import read_mapping_file  # noqa: E402
-from proact.ros2.interface import DdsRobotInterface  # noqa: E402
-from proact.ros2.robot_cli import build_controller, build_episode  # noqa: E402
-from proact.ros2.robot_file import builtin_robot_file, parse_robot_file  # noqa: E402
-from proact.ros2.run import robot_trial_log, run_robot_trial  # noqa: E402
-from proact.ros2.sim_server import Fault, SimServer  # noqa: E402
-from proact.workspace import parse_workspace  # noqa: E402
+from proact.config_files import read_mapping_file
+from proact.ros2.interface import DdsRobotInterface
+from proact.ros2.robot_cli import build_controller, build_episode
+from proact.ros2.robot_file import builtin_robot_file, parse_robot_file
+from proact.ros2.run import robot_trial_log, run_robot_trial
+from proact.ros2.sim_server import Fault, SimServer
+from proact.workspace import parse_workspace
 
-SHORT = {"name": "short_corridor", "clearance": 0.45,
-         "boundary": {"rectangle": {"xmin": 0.0, "ymin": 0.0, "xmax": 6.0, "ymax": 3.0}},
-         "start": {"x": 1.5, "y": 1.5, "yaw_deg": 0.0}, "goal": {"x": 3.0, "y": 1.5, "yaw_deg": 0.0}}
+SHORT = {
+    "name": "short_corridor",
+    "clearance": 0.45,
+    "boundary": {"rectangle": {"xmin": 0.0, "ymin": 0.0, "xmax": 6.0, "ymax": 3.0}},
+    "start": {"x": 1.5, "y": 1.5, "yaw_deg": 0.0},
+    "goal": {"x": 3.0, "y": 1.5, "yaw_deg": 0.0},
+}
 _IDS = itertools.count()
 
 
@@ -88,23 +92,39 @@ def test_nan_from_the_ft_sensor_stops_the_robot_at_once(workspace):
     have to)."""
     robot = parse_robot_file(_robot_data(), "test robot")
     episode = build_episode(robot, workspace, "robot_ahead", "container", 3, 5.0)
-    server = SimServer(robot, episode, lockstep=True, loopback=True, faults=(Fault("wrench", 0.6, "nan"),),
-                       lockstep_timeout_s=2.0)
+    server = SimServer(
+        robot,
+        episode,
+        lockstep=True,
+        loopback=True,
+        faults=(Fault("wrench", 0.6, "nan"),),
+        lockstep_timeout_s=2.0,
+    )
     bridge = DdsRobotInterface(robot, loopback=True)
     th, out, stop = _serve_in_thread(server)
     try:
-        res = run_robot_trial(bridge, build_controller("Compliance-only", workspace), workspace, duration_s=5.0,
-                              lockstep=True, lockstep_timeout_s=2.0)
+        res = run_robot_trial(
+            bridge,
+            build_controller("Compliance-only", workspace),
+            workspace,
+            duration_s=5.0,
+            lockstep=True,
+            lockstep_timeout_s=2.0,
+        )
         executed_zero = _executed_zero(server)
     finally:
         stop.set()
         th.join(10)
     assert res.termination == "watchdog"
     assert "wrench" in res.reason and "non-finite" in res.reason
-    assert res.duration_s == pytest.approx(0.598, abs=1e-9)  # the last good observation: 2 ms before the NaN
+    assert res.duration_s == pytest.approx(
+        0.598, abs=1e-9
+    )  # the last good observation: 2 ms before the NaN
     assert res.zero_sent >= 1 and res.zero_acked and np.all(bridge.last_command == 0.0)
     assert executed_zero, (server.last_u, server.stats, out.get("end"))
-    assert out["end"] != "no_commands" or out["events"][-1]["t"] > 0.6  # the stop came at once, not after a wait
+    assert (
+        out["end"] != "no_commands" or out["events"][-1]["t"] > 0.6
+    )  # the stop came at once, not after a wait
     u_log = episode.log().group("u")
     assert any(np.any(row != 0.0) for row in u_log)  # it was moving before
 
@@ -114,16 +134,25 @@ def test_stale_motion_capture_trips_the_watchdog_at_its_age(workspace):
     first tick its age exceeds limits.max_age_s.mocap_object (0.1 s)."""
     robot = parse_robot_file(_robot_data(), "test robot")
     episode = build_episode(robot, workspace, "robot_ahead", "container", 4, 5.0)
-    server = SimServer(robot, episode, lockstep=True, loopback=True, faults=(Fault("mocap_object", 0.5, "stop"),))
+    server = SimServer(
+        robot, episode, lockstep=True, loopback=True, faults=(Fault("mocap_object", 0.5, "stop"),)
+    )
     bridge = DdsRobotInterface(robot, loopback=True)
     th, out, stop = _serve_in_thread(server)
     try:
-        res = run_robot_trial(bridge, build_controller("Compliance-only", workspace), workspace, duration_s=5.0,
-                              lockstep=True)
+        res = run_robot_trial(
+            bridge,
+            build_controller("Compliance-only", workspace),
+            workspace,
+            duration_s=5.0,
+            lockstep=True,
+        )
     finally:
         stop.set()
         th.join(10)
-    assert res.termination == "watchdog" and "mocap_object" in res.reason and "max_age_s" in res.reason
+    assert (
+        res.termination == "watchdog" and "mocap_object" in res.reason and "max_age_s" in res.reason
+    )
     last_capture = (bridge.streams["mocap_object"].stamp_ns - bridge.t0_ns) / 1e9
     assert last_capture < 0.5
     trip_t = (bridge.streams["joint_states"].stamp_ns - bridge.t0_ns) / 1e9
@@ -169,8 +198,14 @@ def test_a_stop_request_ends_the_run_with_zero(workspace):
     timer = threading.Timer(1.5, stop.set)  # as SIGINT would (`stop_on_signals`)
     timer.start()
     try:
-        res = run_robot_trial(bridge, build_controller("Compliance-only", workspace), workspace, duration_s=30.0,
-                              lockstep=True, stop=stop)
+        res = run_robot_trial(
+            bridge,
+            build_controller("Compliance-only", workspace),
+            workspace,
+            duration_s=30.0,
+            lockstep=True,
+            stop=stop,
+        )
         executed_zero = _executed_zero(server)
     finally:
         timer.cancel()
@@ -180,10 +215,29 @@ def test_a_stop_request_ends_the_run_with_zero(workspace):
     assert executed_zero
 
 
-def _sim_subprocess(robot_path: Path, layout_path: Path, log_path: Path, *extra: str) -> subprocess.Popen:
-    cmd = [sys.executable, "-c", "import sys; from proact.cli import main; sys.exit(main())", "robot", "sim",
-           "--robot", str(robot_path), "--layout", str(layout_path), "--loopback", "--seed", "1",
-           "--max-time", "20", "--log", str(log_path), "--json", *extra]
+def _sim_subprocess(
+    robot_path: Path, layout_path: Path, log_path: Path, *extra: str
+) -> subprocess.Popen:
+    cmd = [
+        sys.executable,
+        "-c",
+        "import sys; from proact.cli import main; sys.exit(main())",
+        "robot",
+        "sim",
+        "--robot",
+        str(robot_path),
+        "--layout",
+        str(layout_path),
+        "--loopback",
+        "--seed",
+        "1",
+        "--max-time",
+        "20",
+        "--log",
+        str(log_path),
+        "--json",
+        *extra,
+    ]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -198,7 +252,9 @@ def test_a_trial_over_dds_has_the_outcome_of_the_in_process_trial(workspace, tmp
     robot_path.write_text(yaml.safe_dump(_robot_data()))
     layout_path.write_text(yaml.safe_dump(SHORT))
     robot = parse_robot_file(read_mapping_file(robot_path, "robot file"), str(robot_path))
-    proc = _sim_subprocess(robot_path, layout_path, tmp_path / "sim.parquet", "--lockstep", "--lockstep-timeout", "20")
+    proc = _sim_subprocess(
+        robot_path, layout_path, tmp_path / "sim.parquet", "--lockstep", "--lockstep-timeout", "20"
+    )
     try:
         # meanwhile, the reference: the same episode and controller in-process
         episode = build_episode(robot, workspace, "robot_ahead", "container", 1, 20.0)
@@ -208,8 +264,16 @@ def test_a_trial_over_dds_has_the_outcome_of_the_in_process_trial(workspace, tmp
 
         bridge = DdsRobotInterface(robot, loopback=True)
         controller = build_controller("Compliance-only", workspace)
-        res = run_robot_trial(bridge, controller, workspace, duration_s=20.0, lockstep=True, lockstep_timeout_s=1.0,
-                              wait_timeout_s=20.0, stop_at_goal=False)
+        res = run_robot_trial(
+            bridge,
+            controller,
+            workspace,
+            duration_s=20.0,
+            lockstep=True,
+            lockstep_timeout_s=1.0,
+            wait_timeout_s=20.0,
+            stop_at_goal=False,
+        )
         out, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
@@ -220,41 +284,81 @@ def test_a_trial_over_dds_has_the_outcome_of_the_in_process_trial(workspace, tmp
     assert summary["completion_time_s"] == pytest.approx(t_in, abs=1e-9)  # lockstep: the same trial
     # the run saw the simulator end (its data stopped) and stopped the robot
     assert res.termination == "watchdog" and "no new message" in res.reason
-    assert res.completion_time_s is not None and abs(res.completion_time_s - t_in) < 0.2  # its own goal test
+    assert (
+        res.completion_time_s is not None and abs(res.completion_time_s - t_in) < 0.2
+    )  # its own goal test
     sim_log = read_trial_log(tmp_path / "sim.parquet")
     assert sim_log.meta["termination"] == "goal"
     # the run's log is a study log: the metrics read it
     from proact.study.metrics import compute_metrics
 
-    meta = {"trial_id": "dds", "layout": workspace.name, "workspace": workspace.to_dict(), "person": {"person_id": "p"},
-            "configuration": "robot_ahead", "controller": "Compliance-only", "events": []}
+    meta = {
+        "trial_id": "dds",
+        "layout": workspace.name,
+        "workspace": workspace.to_dict(),
+        "person": {"person_id": "p"},
+        "configuration": "robot_ahead",
+        "controller": "Compliance-only",
+        "events": [],
+    }
     run_log = robot_trial_log(res, controller, workspace, meta)
-    assert run_log.meta["termination"] == "watchdog" and "person_xy" in run_log.meta["unmeasured_columns"]
+    assert (
+        run_log.meta["termination"] == "watchdog"
+        and "person_xy" in run_log.meta["unmeasured_columns"]
+    )
     # the logged object speed (encoders through the grasp) follows the simulator's true one
     t_sim, v_sim = sim_log.t, np.linalg.norm(sim_log.group("twist_obj_body")[:, :2], axis=1)
-    v_run = np.interp(t_sim, run_log.t, np.linalg.norm(run_log.group("twist_obj_body")[:, :2], axis=1))
+    v_run = np.interp(
+        t_sim, run_log.t, np.linalg.norm(run_log.group("twist_obj_body")[:, :2], axis=1)
+    )
     assert np.max(np.abs(v_run - v_sim)[t_sim < t_in - 0.1]) < 0.1
-    m = compute_metrics(run_log.t, run_log.pose7, run_log.group("twist_obj_body"), run_log.group("wrench_ee"),
-                        run_log.group("twist_ee_body"), "goal", t_goal=res.completion_time_s)
+    m = compute_metrics(
+        run_log.t,
+        run_log.pose7,
+        run_log.group("twist_obj_body"),
+        run_log.group("wrench_ee"),
+        run_log.group("twist_ee_body"),
+        "goal",
+        t_goal=res.completion_time_s,
+    )
     assert m.time_s > 0
 
 
-def test_the_simulator_in_real_time_stops_without_commands_and_the_watchdog_catches_lost_joint_states(workspace, tmp_path):
+def test_the_simulator_in_real_time_stops_without_commands_and_the_watchdog_catches_lost_joint_states(
+    workspace, tmp_path
+):
     """Real time, two processes: joint states stop at 1.0 s; the loop stops the robot within
     the configured age (plus a tick and this machine's scheduling slack); then the simulator,
     left without commands, zeroes the robot itself after limits.command_timeout_s."""
     robot_path, layout_path = tmp_path / "robot.yaml", tmp_path / "layout.yaml"
-    data = _robot_data(**{"limits.max_age_s.joint_states": 0.05, "limits.max_age_s.wrench": 0.1,
-                          "limits.max_age_s.odometry": 0.1})
+    data = _robot_data(
+        **{
+            "limits.max_age_s.joint_states": 0.05,
+            "limits.max_age_s.wrench": 0.1,
+            "limits.max_age_s.odometry": 0.1,
+        }
+    )
     robot_path.write_text(yaml.safe_dump(data))
     layout_path.write_text(yaml.safe_dump(SHORT))
     robot = parse_robot_file(data, str(robot_path))
     bridge = DdsRobotInterface(robot, loopback=True)
-    proc = _sim_subprocess(robot_path, layout_path, tmp_path / "sim.parquet", "--fault", "joint_states:1.0:stop",
-                           "--max-time", "2.5")
+    proc = _sim_subprocess(
+        robot_path,
+        layout_path,
+        tmp_path / "sim.parquet",
+        "--fault",
+        "joint_states:1.0:stop",
+        "--max-time",
+        "2.5",
+    )
     try:
-        res = run_robot_trial(bridge, build_controller("Compliance-only", workspace), workspace, duration_s=10.0,
-                              wait_timeout_s=30.0)
+        res = run_robot_trial(
+            bridge,
+            build_controller("Compliance-only", workspace),
+            workspace,
+            duration_s=10.0,
+            wait_timeout_s=30.0,
+        )
         out, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
@@ -262,7 +366,9 @@ def test_the_simulator_in_real_time_stops_without_commands_and_the_watchdog_catc
     assert proc.returncode == 0, err[-2000:]
     assert res.termination == "watchdog" and "joint_states" in res.reason, res.reason
     age = res.watchdog_wall_s - bridge.streams["joint_states"].recv_s
-    assert 0.05 < age < 0.05 + 0.1, age  # the configured 50 ms, plus a tick and this shared machine's slack (< 100 ms)
+    assert 0.05 < age < 0.05 + 0.1, (
+        age
+    )  # the configured 50 ms, plus a tick and this shared machine's slack (< 100 ms)
     summary = json.loads(out)
     assert summary["command_timeouts"] >= 1
     assert any(e["kind"] == "command_timeout" for e in summary["events"])
@@ -281,22 +387,47 @@ def test_sigint_ends_proact_robot_run_with_zero_and_a_log(workspace, tmp_path):
     from proact.sim.trial_log import read_trial_log
 
     data = _robot_data()
-    robot_path, layout_path, log_path = tmp_path / "robot.yaml", tmp_path / "layout.yaml", tmp_path / "run.parquet"
+    robot_path, layout_path, log_path = (
+        tmp_path / "robot.yaml",
+        tmp_path / "layout.yaml",
+        tmp_path / "run.parquet",
+    )
     robot_path.write_text(yaml.safe_dump(data))
     layout_path.write_text(yaml.safe_dump(SHORT))
     robot = parse_robot_file(data, str(robot_path))
     episode = build_episode(robot, workspace, "robot_ahead", "container", 7, 20.0)
     server = SimServer(robot, episode, lockstep=True, loopback=True, lockstep_timeout_s=30.0)
     th, out, stop = _serve_in_thread(server)
-    cmd = [sys.executable, "-c", "import sys; from proact.cli import main; sys.exit(main())", "robot", "run",
-           "--robot", str(robot_path), "--layout", str(layout_path), "--loopback", "--lockstep",
-           "--controller", "Compliance-only", "--duration", "20", "--log", str(log_path), "--json", "--wait", "30"]
+    cmd = [
+        sys.executable,
+        "-c",
+        "import sys; from proact.cli import main; sys.exit(main())",
+        "robot",
+        "run",
+        "--robot",
+        str(robot_path),
+        "--layout",
+        str(layout_path),
+        "--loopback",
+        "--lockstep",
+        "--controller",
+        "Compliance-only",
+        "--duration",
+        "20",
+        "--log",
+        str(log_path),
+        "--json",
+        "--wait",
+        "30",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         end = time.monotonic() + 60
         while server.stats.commands < 200 and time.monotonic() < end and proc.poll() is None:
             time.sleep(0.05)
-        assert server.stats.commands >= 200, proc.stderr.read() if proc.poll() is not None else "no commands"
+        assert server.stats.commands >= 200, (
+            proc.stderr.read() if proc.poll() is not None else "no commands"
+        )
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=30)
         executed_zero = _executed_zero(server)

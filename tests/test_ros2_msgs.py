@@ -28,8 +28,10 @@ def _r_vec(x, y, z):
 
 
 def _r_pose(p, q):
-    return T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=p[0], y=p[1], z=p[2]),
-                                       orientation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]))
+    return T["geometry_msgs/msg/Pose"](
+        position=T["geometry_msgs/msg/Point"](x=p[0], y=p[1], z=p[2]),
+        orientation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
+    )
 
 
 def _d_header(sec, nsec, frame):
@@ -78,11 +80,16 @@ def test_joint_state(n):
     pos = [float(v) for v in RNG.normal(size=n)]
     vel = [float(v) for v in RNG.normal(size=n)]
     eff = [float(v) for v in RNG.normal(size=max(0, n - 1))]  # lengths may differ (ROS allows it)
-    ours = m.JointState(header=_d_header(5, 6, "base"), name=names, position=pos, velocity=vel, effort=eff)
-    theirs = T["sensor_msgs/msg/JointState"](header=_r_header(5, 6, "base"), name=names,
-                                              position=np.array(pos, dtype=np.float64),
-                                              velocity=np.array(vel, dtype=np.float64),
-                                              effort=np.array(eff, dtype=np.float64))
+    ours = m.JointState(
+        header=_d_header(5, 6, "base"), name=names, position=pos, velocity=vel, effort=eff
+    )
+    theirs = T["sensor_msgs/msg/JointState"](
+        header=_r_header(5, 6, "base"),
+        name=names,
+        position=np.array(pos, dtype=np.float64),
+        velocity=np.array(vel, dtype=np.float64),
+        effort=np.array(eff, dtype=np.float64),
+    )
     _check(ours, theirs, "sensor_msgs/msg/JointState")
 
 
@@ -90,23 +97,38 @@ def test_joint_state(n):
 def test_odometry(frame, child):
     p, q = (1.5, -2.25, 0.0), (0.0, 0.0, 0.38268343, 0.92387953)
     lin, ang = (0.3, -0.1, 0.0), (0.0, 0.0, 0.7)
-    ours = m.Odometry(header=_d_header(9, 10, frame), child_frame_id=child,
-                      pose=m.PoseWithCovariance(pose=_d_pose(p, q), covariance=COV),
-                      twist=m.TwistWithCovariance(twist=m.Twist(m.Vector3(*lin), m.Vector3(*ang)), covariance=COV2))
+    ours = m.Odometry(
+        header=_d_header(9, 10, frame),
+        child_frame_id=child,
+        pose=m.PoseWithCovariance(pose=_d_pose(p, q), covariance=COV),
+        twist=m.TwistWithCovariance(
+            twist=m.Twist(m.Vector3(*lin), m.Vector3(*ang)), covariance=COV2
+        ),
+    )
     theirs = T["nav_msgs/msg/Odometry"](
-        header=_r_header(9, 10, frame), child_frame_id=child,
-        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=_r_pose(p, q), covariance=np.array(COV)),
+        header=_r_header(9, 10, frame),
+        child_frame_id=child,
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](
+            pose=_r_pose(p, q), covariance=np.array(COV)
+        ),
         twist=T["geometry_msgs/msg/TwistWithCovariance"](
-            twist=T["geometry_msgs/msg/Twist"](linear=_r_vec(*lin), angular=_r_vec(*ang)), covariance=np.array(COV2)))
+            twist=T["geometry_msgs/msg/Twist"](linear=_r_vec(*lin), angular=_r_vec(*ang)),
+            covariance=np.array(COV2),
+        ),
+    )
     _check(ours, theirs, "nav_msgs/msg/Odometry")
 
 
 @pytest.mark.parametrize("frame", ["tool0", "ft_sensor_link_"])
 def test_wrench_stamped(frame):
     f, tau = (1.0, -2.5, 30.125), (0.5, 0.25, -0.75)
-    ours = m.WrenchStamped(header=_d_header(1, 2, frame), wrench=m.Wrench(m.Vector3(*f), m.Vector3(*tau)))
+    ours = m.WrenchStamped(
+        header=_d_header(1, 2, frame), wrench=m.Wrench(m.Vector3(*f), m.Vector3(*tau))
+    )
     theirs = T["geometry_msgs/msg/WrenchStamped"](
-        header=_r_header(1, 2, frame), wrench=T["geometry_msgs/msg/Wrench"](force=_r_vec(*f), torque=_r_vec(*tau)))
+        header=_r_header(1, 2, frame),
+        wrench=T["geometry_msgs/msg/Wrench"](force=_r_vec(*f), torque=_r_vec(*tau)),
+    )
     _check(ours, theirs, "geometry_msgs/msg/WrenchStamped")
 
 
@@ -114,7 +136,9 @@ def test_wrench_stamped(frame):
 def test_pose_stamped(frame):
     p, q = (3.0, 4.0, 0.95), (0.1, -0.2, 0.3, 0.9)
     ours = m.PoseStamped(header=_d_header(100, 200, frame), pose=_d_pose(p, q))
-    theirs = T["geometry_msgs/msg/PoseStamped"](header=_r_header(100, 200, frame), pose=_r_pose(p, q))
+    theirs = T["geometry_msgs/msg/PoseStamped"](
+        header=_r_header(100, 200, frame), pose=_r_pose(p, q)
+    )
     _check(ours, theirs, "geometry_msgs/msg/PoseStamped")
 
 
@@ -125,17 +149,27 @@ def test_twist():
     _check(ours, theirs, "geometry_msgs/msg/Twist")
 
 
-@pytest.mark.parametrize("dims,n", [([], 0), ([("joints", 6, 6)], 6), ([("a", 2, 6), ("bcd", 3, 3)], 9)])
+@pytest.mark.parametrize(
+    "dims,n", [([], 0), ([("joints", 6, 6)], 6), ([("a", 2, 6), ("bcd", 3, 3)], 9)]
+)
 def test_float64_multi_array(dims, n):
     data = [float(v) for v in RNG.normal(size=n)]
     ours = m.Float64MultiArray(
-        layout=m.MultiArrayLayout(dim=[m.MultiArrayDimension(label=a, size=b, stride=c) for a, b, c in dims],
-                                  data_offset=3),
-        data=data)
+        layout=m.MultiArrayLayout(
+            dim=[m.MultiArrayDimension(label=a, size=b, stride=c) for a, b, c in dims],
+            data_offset=3,
+        ),
+        data=data,
+    )
     theirs = T["std_msgs/msg/Float64MultiArray"](
         layout=T["std_msgs/msg/MultiArrayLayout"](
-            dim=[T["std_msgs/msg/MultiArrayDimension"](label=a, size=b, stride=c) for a, b, c in dims], data_offset=3),
-        data=np.array(data, dtype=np.float64))
+            dim=[
+                T["std_msgs/msg/MultiArrayDimension"](label=a, size=b, stride=c) for a, b, c in dims
+            ],
+            data_offset=3,
+        ),
+        data=np.array(data, dtype=np.float64),
+    )
     _check(ours, theirs, "std_msgs/msg/Float64MultiArray")
 
 

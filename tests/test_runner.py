@@ -16,7 +16,6 @@ from proact.sim.trial_log import read_trial_log
 from proact.study.config import StudyConfig, load_study_config
 from proact.study.executors import LocalExecutor
 from proact.study.runner import plan_study, run_study, study_users, training_person_ids
-
 from test_controllers import tiny_checkpoint
 
 
@@ -29,15 +28,24 @@ def checkpoint(tmp_path_factory) -> Path:
 def training_data(tmp_path_factory) -> Path:
     """A stand-in for a generated dataset's metadata: its persons must not become study users."""
     d = tmp_path_factory.mktemp("data")
-    pd.DataFrame({"trial_id": ["pair01_t01", "pair02_t01"], "persons": ["p01;p02", "u02;p04"]}).to_parquet(
-        d / "metadata.parquet")
+    pd.DataFrame(
+        {"trial_id": ["pair01_t01", "pair02_t01"], "persons": ["p01;p02", "u02;p04"]}
+    ).to_parquet(d / "metadata.parquet")
     return d
 
 
 def tiny_config(out: Path, checkpoint: Path, training_data: Path, **changes) -> StudyConfig:
-    return StudyConfig(users=1, trials_per_condition=1, configurations=("robot_behind",), max_time_s=1.0,
-                       checkpoint=str(checkpoint), training_data=str(training_data), workers=2,
-                       out=str(out), **changes)
+    return StudyConfig(
+        users=1,
+        trials_per_condition=1,
+        configurations=("robot_behind",),
+        max_time_s=1.0,
+        checkpoint=str(checkpoint),
+        training_data=str(training_data),
+        workers=2,
+        out=str(out),
+        **changes,
+    )
 
 
 def test_config_validation_and_file(tmp_path) -> None:
@@ -50,14 +58,21 @@ def test_config_validation_and_file(tmp_path) -> None:
     f = tmp_path / "study.yaml"
     f.write_text("users: 2\ntrials_per_condition: 1\nexecutor: ray\nmax_time_s: 30\n")
     cfg = load_study_config(f)
-    assert (cfg.users, cfg.trials_per_condition, cfg.executor, cfg.max_time_s) == (2, 1, "ray", 30.0)
+    assert (cfg.users, cfg.trials_per_condition, cfg.executor, cfg.max_time_s) == (
+        2,
+        1,
+        "ray",
+        30.0,
+    )
     assert cfg.n_trials == 12
     f.write_text("users: 2\nrepetitions: 3\n")
     with pytest.raises(ValueError, match=r"study.yaml.*unknown field.*repetitions"):
         load_study_config(f)
     with pytest.raises(FileNotFoundError, match="checkpoint"):
         StudyConfig(checkpoint=str(tmp_path / "none")).checkpoint_dir()
-    assert StudyConfig().configurations == CONFIGURATIONS and StudyConfig().controllers == CONTROLLERS
+    assert (
+        StudyConfig().configurations == CONFIGURATIONS and StudyConfig().controllers == CONTROLLERS
+    )
 
 
 def test_users_are_distinct_from_the_training_pairs(training_data) -> None:
@@ -73,7 +88,9 @@ def test_users_are_distinct_from_the_training_pairs(training_data) -> None:
 
 
 def test_plan_is_deterministic_balanced_and_paired(tmp_path, checkpoint, training_data) -> None:
-    cfg = StudyConfig(users=3, checkpoint=str(checkpoint), training_data=str(training_data), out=str(tmp_path))
+    cfg = StudyConfig(
+        users=3, checkpoint=str(checkpoint), training_data=str(training_data), out=str(tmp_path)
+    )
     plan = plan_study(cfg)
     again = plan_study(cfg)
     assert [j.describe() for j in plan.jobs] == [j.describe() for j in again.jobs]
@@ -123,7 +140,9 @@ def test_runner_end_to_end_with_the_local_executor_and_resume(local_study) -> No
     assert set(rec["outcome"]) == {"timeout"} and not rec["success"].any()  # 1 s trials
     assert (rec["duration_s"] == 1.0).all() and (rec["real_time_factor"] > 0).all()
     logs = sorted((out / "trials").glob("*.parquet"))
-    assert [p.name for p in logs] == sorted(f"u01_robot_behind_r1_{s}.parquet" for s in ("compliance", "mpc", "proact"))
+    assert [p.name for p in logs] == sorted(
+        f"u01_robot_behind_r1_{s}.parquet" for s in ("compliance", "mpc", "proact")
+    )
     meta = read_trial_log(logs[-1]).meta
     assert meta["controller"] == "PROACT" and meta["controller_info"]["timing"]["updates"] == 20
     assert meta["study"]["signature"] and meta["timing"]["simulated_s"] == 1.0
@@ -152,18 +171,33 @@ def test_stale_trials_are_run_again_when_asked(local_study, tmp_path, capsys) ->
     result = run_study(changed, progress=False, report=False, rerun_stale=True)
     assert len(result.ran) == 1 and result.skipped == []
     assert "made with other settings" in capsys.readouterr().err
-    assert read_trial_log(copy / "trials" / "u01_robot_behind_r1_compliance.parquet").meta["timing"]["simulated_s"] == 1.5
+    assert (
+        read_trial_log(copy / "trials" / "u01_robot_behind_r1_compliance.parquet").meta["timing"][
+            "simulated_s"
+        ]
+        == 1.5
+    )
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed")
-def test_runner_with_a_local_ray_instance_gives_the_same_trials(tmp_path, local_study, checkpoint,
-                                                                   training_data) -> None:
+def test_runner_with_a_local_ray_instance_gives_the_same_trials(
+    tmp_path, local_study, checkpoint, training_data
+) -> None:
     cfg_local, local = local_study
     cfg = tiny_config(tmp_path / "study_ray", checkpoint, training_data, executor="ray")
     result = run_study(cfg, progress=False, report=False)
     assert len(result.ran) == 3
-    metrics = ["trial", "controller", "outcome", "time_s", "avg_speed", "avg_force", "interaction_work", "duration_s"]
+    metrics = [
+        "trial",
+        "controller",
+        "outcome",
+        "time_s",
+        "avg_speed",
+        "avg_force",
+        "interaction_work",
+        "duration_s",
+    ]
     a = local.records[metrics].sort_values("trial").reset_index(drop=True)
     b = result.records[metrics].sort_values("trial").reset_index(drop=True)
     pd.testing.assert_frame_equal(a, b)  # the same seeds give the same trials on any executor
@@ -193,10 +227,24 @@ def test_cli_flags_select_controllers_and_configurations(tmp_path) -> None:
 
     parser = argparse.ArgumentParser(prog="proact")
     add_study_parser(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(["study", "--controllers", "Compliance-only", "--configurations",
-                              "robot_behind, robot_ahead", "--users", "2", "--out", str(tmp_path)])
+    args = parser.parse_args(
+        [
+            "study",
+            "--controllers",
+            "Compliance-only",
+            "--configurations",
+            "robot_behind, robot_ahead",
+            "--users",
+            "2",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     cfg = config_from_args(args)
-    assert cfg.controllers == ("Compliance-only",) and cfg.configurations == ("robot_behind", "robot_ahead")
+    assert cfg.controllers == ("Compliance-only",) and cfg.configurations == (
+        "robot_behind",
+        "robot_ahead",
+    )
     assert cfg.n_trials == 2 * 1 * 2 * 3
     with pytest.raises(ValueError, match="'controllers'.*Compliance-only"):
         config_from_args(parser.parse_args(["study", "--controllers", "Compliance"]))
@@ -204,7 +252,9 @@ def test_cli_flags_select_controllers_and_configurations(tmp_path) -> None:
         parser.parse_args(["study", "--configurations", ","])
 
 
-def test_paper_walls_reach_every_controllers_qp_and_the_signature(tmp_path, checkpoint, training_data) -> None:
+def test_paper_walls_reach_every_controllers_qp_and_the_signature(
+    tmp_path, checkpoint, training_data
+) -> None:
     """Default: every controller's QP has the rotation-aware footprint rows and the robot-part rows;
     ``paper_walls`` (--paper-walls) gives the paper's rows, and the two are different studies."""
     from proact.control.factory import make_controller
@@ -221,7 +271,9 @@ def test_paper_walls_reach_every_controllers_qp_and_the_signature(tmp_path, chec
     ws = paper.jobs[0].workspace
     ctrl = make_controller("Compliance-only", ws, qp_params=paper.config.qp_params())
     assert ctrl.low_level.qp.params.is_paper_walls
-    assert make_controller("Compliance-only", ws).low_level.qp.params.obstacle_rotation_aware is True
+    assert (
+        make_controller("Compliance-only", ws).low_level.qp.params.obstacle_rotation_aware is True
+    )
 
 
 def test_the_signature_covers_the_trial_code(tmp_path, monkeypatch) -> None:

@@ -61,7 +61,9 @@ def test_transform_points_2d_rotates_then_translates():
 def test_segment_segment_matches_shapely_and_polyline(seed=3):
     rng = np.random.default_rng(seed)
     a, b = random_segments(rng, 36), random_segments(rng, 30)
-    b[:4] = a[6:10] + np.array([0.3, 0.0])  # horizontal pairs on a common line: collinear overlap or gap
+    b[:4] = a[6:10] + np.array(
+        [0.3, 0.0]
+    )  # horizontal pairs on a common line: collinear overlap or gap
     on_a, on_b, dist = segment_segment_closest_points(a, b)
     expected = np.array([[shapely_segment(x).distance(shapely_segment(y)) for y in b] for x in a])
     np.testing.assert_allclose(dist, expected, atol=1e-12)
@@ -92,7 +94,10 @@ def test_segment_segment_empty_inputs():
 
 def test_convex_polygon_stores_counter_clockwise_with_outward_normals():
     poly = ConvexPolygon(RECT[::-1])
-    area2 = np.sum(poly.vertices[:, 0] * np.roll(poly.vertices[:, 1], -1) - np.roll(poly.vertices[:, 0], -1) * poly.vertices[:, 1])
+    area2 = np.sum(
+        poly.vertices[:, 0] * np.roll(poly.vertices[:, 1], -1)
+        - np.roll(poly.vertices[:, 0], -1) * poly.vertices[:, 1]
+    )
     assert area2 > 0
     np.testing.assert_allclose(poly.centroid, [0.0, 0.0], atol=1e-15)
     mid = poly.vertices + 0.5 * poly.edges
@@ -161,7 +166,9 @@ def test_polygon_segment_closest_points_match_shapely(seed):
 
 
 def test_polygon_segment_functions_in_one_frame():
-    segs = np.array([[[1.0, -1.0], [1.0, 1.0]], [[0.0, 0.0], [0.1, 0.1]], [[-2.0, 2.0], [-1.0, 2.0]]])
+    segs = np.array(
+        [[[1.0, -1.0], [1.0, 1.0]], [[0.0, 0.0], [0.1, 0.1]], [[-2.0, 2.0], [-1.0, 2.0]]]
+    )
     on_poly, on_seg, dist = convex_polygon_segment_closest_points(RECT, segs)
     np.testing.assert_allclose(dist, [0.5, 0.0, np.hypot(0.5, 1.65)])
     np.testing.assert_allclose(on_poly[0, 0], 0.5)
@@ -172,12 +179,21 @@ def test_polygon_segment_functions_in_one_frame():
 
 
 def test_polygon_segment_no_segments():
-    on_poly, on_seg, dist, overlap = PolygonSegmentProximity(RECT, np.zeros((0, 2, 2))).query((1.0, 2.0, 3.0))
-    assert on_poly.shape == (0, 2) and on_seg.shape == (0, 2) and dist.shape == (0,) and overlap.shape == (0,)
+    on_poly, on_seg, dist, overlap = PolygonSegmentProximity(RECT, np.zeros((0, 2, 2))).query(
+        (1.0, 2.0, 3.0)
+    )
+    assert (
+        on_poly.shape == (0, 2)
+        and on_seg.shape == (0, 2)
+        and dist.shape == (0,)
+        and overlap.shape == (0,)
+    )
 
 
 def test_polygon_segment_touching_counts_as_overlap():
-    segs = np.array([[[0.5, -1.0], [0.5, 1.0]], [[0.5, 0.35], [1.0, 1.0]]])  # along an edge; at a corner
+    segs = np.array(
+        [[[0.5, -1.0], [0.5, 1.0]], [[0.5, 0.35], [1.0, 1.0]]]
+    )  # along an edge; at a corner
     _, _, dist, overlap = PolygonSegmentProximity(RECT, segs).query()
     np.testing.assert_array_equal(overlap, [True, True])
     np.testing.assert_array_equal(dist, [0.0, 0.0])
@@ -254,12 +270,21 @@ def test_escape_directions_equal_the_whole_array_reference(seed):
     poly = ConvexPolygon(random_convex_polygon(rng) if seed else RECT)
     segs = random_segments(rng, 120, scale=1.0)
     # exact ties: axis-aligned walls through the middle of a rectangle's sides
-    segs[:4] = [[[0.4, 0.0], [2.0, 0.0]], [[-2.0, 0.0], [2.0, 0.0]], [[0.0, -2.0], [0.0, 2.0]], [[0.3, 0.3], [0.3, 0.3]]]
+    segs[:4] = [
+        [[0.4, 0.0], [2.0, 0.0]],
+        [[-2.0, 0.0], [2.0, 0.0]],
+        [[0.0, -2.0], [0.0, 2.0]],
+        [[0.3, 0.3], [0.3, 0.3]],
+    ]
     s, e = segs[:, 0], segs[:, 1]
     np.testing.assert_array_equal(poly.escape_directions(s, e), poly._escape_directions_numpy(s, e))
     for k in range(0, 120, 17):  # one row at a time, as the controller asks
-        np.testing.assert_array_equal(poly.escape_directions(s[k : k + 1], e[k : k + 1]),
-                                      poly._escape_directions_numpy(s[k : k + 1], e[k : k + 1]))
+        np.testing.assert_array_equal(
+            poly.escape_directions(s[k : k + 1], e[k : k + 1]),
+            poly._escape_directions_numpy(s[k : k + 1], e[k : k + 1]),
+        )
     bad = s[:3].copy()
     bad[1, 0] = np.nan  # non-finite input: the reference's NaN rules
-    np.testing.assert_array_equal(poly.escape_directions(bad, e[:3]), poly._escape_directions_numpy(bad, e[:3]))
+    np.testing.assert_array_equal(
+        poly.escape_directions(bad, e[:3]), poly._escape_directions_numpy(bad, e[:3])
+    )

@@ -30,10 +30,22 @@ def episode_log(tmp_path_factory):
 def dyad_trial(path, layout="evaluation", n=16):
     t = np.arange(n) / 20.0
     x = 1.8 + 0.5 * t
-    pose = np.column_stack([x, np.full(n, 0.875), np.full(n, 0.59), np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n)])
-    meta = {"pair": "pair01", "persons": ["p01", "p02"], "layout": layout, "behaviour": "normal", "object": "container",
-            "seed": 0, "rate_hz": 20.0, "split": "test", "source": "sim",
-            "roles": {"p01": "leader", "p02": "follower"}, "events": [{"kind": "collision", "t": 0.5, "detail": "x"}]}
+    pose = np.column_stack(
+        [x, np.full(n, 0.875), np.full(n, 0.59), np.zeros(n), np.zeros(n), np.zeros(n), np.ones(n)]
+    )
+    meta = {
+        "pair": "pair01",
+        "persons": ["p01", "p02"],
+        "layout": layout,
+        "behaviour": "normal",
+        "object": "container",
+        "seed": 0,
+        "rate_hz": 20.0,
+        "split": "test",
+        "source": "sim",
+        "roles": {"p01": "leader", "p02": "follower"},
+        "events": [{"kind": "collision", "t": 0.5, "detail": "x"}],
+    }
     write_trial(path, Trial("p01_t00", t, pose, meta))
     return path
 
@@ -65,7 +77,10 @@ def test_show_writes_png_and_gif_for_an_episode_log(episode_log, tmp_path):
 def test_show_finds_the_layout_of_a_dyad_trial_in_its_dataset(tmp_path):
     root = tmp_path / "dataset"
     ws = builtin_workspace("train_open")
-    save_workspace(ws.with_reference_path([[0.5, 0.5], [2.0, 0.5]]) if ws.reference_path is None else ws, root / "layouts" / "custom_room.yaml")
+    save_workspace(
+        ws.with_reference_path([[0.5, 0.5], [2.0, 0.5]]) if ws.reference_path is None else ws,
+        root / "layouts" / "custom_room.yaml",
+    )
     trial = dyad_trial(root / "trials" / "p01_t00.parquet", layout="custom_room")
     data = load_show_data(trial)
     assert data.kind == "dyad" and data.workspace is not None and data.workspace.name == ws.name
@@ -100,7 +115,9 @@ def test_cli_sim_show(episode_log, tmp_path, capsys):
     assert str(out) in capsys.readouterr().out
 
 
-@pytest.mark.filterwarnings("ignore:.*DISPLAY", "ignore:.*GLFW library")  # GLFW on a headless machine without MUJOCO_GL
+@pytest.mark.filterwarnings(
+    "ignore:.*DISPLAY", "ignore:.*GLFW library"
+)  # GLFW on a headless machine without MUJOCO_GL
 def test_mujoco_render_where_a_gl_backend_exists(episode_log, tmp_path):
     data = load_show_data(episode_log)
     try:

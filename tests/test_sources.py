@@ -13,7 +13,15 @@ from proact.geometry.lie import matrix_to_pose7, planar_pose_matrix, quat_make_c
 from proact.learning.model import ModelConfig, TwistTransformer
 from proact.learning.normalization import Normalization
 from proact.learning.predictor import Predictor
-from proact.planning import CompliantOnly, ConstantTwist, Learned, SourceInput, TwistSource, Zero, trial_inputs
+from proact.planning import (
+    CompliantOnly,
+    ConstantTwist,
+    Learned,
+    SourceInput,
+    TwistSource,
+    Zero,
+    trial_inputs,
+)
 from proact.workspace import Pose2D
 
 RATE = 20.0
@@ -27,12 +35,22 @@ def curved_trial(n: int = 140, seed: int = 0) -> Trial:
     x = np.interp(s, np.linspace(0, 6, 61), PATH[:, 0])
     y = np.interp(s, np.linspace(0, 6, 61), PATH[:, 1])
     yaw = np.unwrap(np.arctan2(np.gradient(y), np.gradient(x)))
-    rot = Rotation.from_euler("zyx", np.column_stack([yaw, 0.02 * np.sin(np.arange(n) / 3.0),
-                                                     rng.normal(0, 0.01, n)]))
+    rot = Rotation.from_euler(
+        "zyx", np.column_stack([yaw, 0.02 * np.sin(np.arange(n) / 3.0), rng.normal(0, 0.01, n)])
+    )
     q = quat_make_continuous(rot.as_quat())
     pose7 = np.column_stack([x, y, 0.8 + 0.01 * np.sin(np.arange(n) / 4.0), q])
-    meta = {"pair": "pairA", "persons": [], "layout": "lab", "behaviour": "normal", "object": "container",
-            "seed": 0, "rate_hz": RATE, "split": "test", "source": "test"}
+    meta = {
+        "pair": "pairA",
+        "persons": [],
+        "layout": "lab",
+        "behaviour": "normal",
+        "object": "container",
+        "seed": 0,
+        "rate_hz": RATE,
+        "split": "test",
+        "source": "test",
+    }
     return Trial("curved", np.arange(n) / RATE, pose7, meta)
 
 
@@ -79,17 +97,23 @@ def test_source_input_twists_from_poses_match_the_training_definition() -> None:
     assert np.allclose(SourceInput(obs.T_world_obj_hist, obs.twists_hist, PATH).goal_xy(), PATH[-1])
 
 
-@pytest.mark.parametrize("field, kwargs, match", [
-    ("twists", {"twists_hist": np.zeros((3, 6))}, "twists_hist"),
-    ("poses", {"T_world_obj_hist": np.zeros((5, 3, 3))}, "T_world_obj_hist"),
-    ("path", {"reference_path": np.zeros((1, 2))}, "reference_path"),
-    ("nan", {"twists_hist": np.full((4, 6), np.nan)}, "non-finite"),
-    ("rate", {"rate_hz": 0.0}, "rate_hz"),
-    ("goal", {"goal": (1.0, 2.0)}, "goal"),
-])
+@pytest.mark.parametrize(
+    "field, kwargs, match",
+    [
+        ("twists", {"twists_hist": np.zeros((3, 6))}, "twists_hist"),
+        ("poses", {"T_world_obj_hist": np.zeros((5, 3, 3))}, "T_world_obj_hist"),
+        ("path", {"reference_path": np.zeros((1, 2))}, "reference_path"),
+        ("nan", {"twists_hist": np.full((4, 6), np.nan)}, "non-finite"),
+        ("rate", {"rate_hz": 0.0}, "rate_hz"),
+        ("goal", {"goal": (1.0, 2.0)}, "goal"),
+    ],
+)
 def test_source_input_rejects_bad_fields(field: str, kwargs: dict, match: str) -> None:
-    args = {"T_world_obj_hist": planar_pose_matrix(np.arange(5) * 0.1, 0.0, 0.0), "twists_hist": np.zeros((4, 6)),
-            "reference_path": PATH}
+    args = {
+        "T_world_obj_hist": planar_pose_matrix(np.arange(5) * 0.1, 0.0, 0.0),
+        "twists_hist": np.zeros((4, 6)),
+        "reference_path": PATH,
+    }
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         SourceInput(**args)
@@ -103,7 +127,9 @@ def test_trial_inputs_are_the_training_windows() -> None:
     assert len(pairs) == len(windows) > 100
     for i in (0, 57, len(windows) - 1):
         obs, future = pairs[i]
-        assert obs.T_world_obj_hist.shape == (13, 4, 4) and obs.t == pytest.approx(trial.t[windows.t_index[i]])
+        assert obs.T_world_obj_hist.shape == (13, 4, 4) and obs.t == pytest.approx(
+            trial.t[windows.t_index[i]]
+        )
         np.testing.assert_allclose(future, windows.future[i], atol=1e-5)
         np.testing.assert_allclose(obs.twists_hist, windows.state[i, :, 7:], atol=1e-5)
         # The online path (poses only) gives the same tokens as the training windows.
@@ -116,11 +142,20 @@ def test_trial_inputs_are_the_training_windows() -> None:
 
 def tiny_predictor(history: int = 12, horizon: int = 6, path_points: int = 10) -> Predictor:
     torch.manual_seed(0)
-    cfg = ModelConfig(history=history, horizon=horizon, path_points=path_points, d_model=16, n_heads=2,
-                      n_layers=1, d_ff=32, dropout=0.0)
+    cfg = ModelConfig(
+        history=history,
+        horizon=horizon,
+        path_points=path_points,
+        d_model=16,
+        n_heads=2,
+        n_layers=1,
+        d_ff=32,
+        dropout=0.0,
+    )
     window = WindowConfig(history=history, horizon=horizon, path_points=path_points).to_dict()
-    return Predictor.from_model(TwistTransformer(cfg).eval(), Normalization.identity(), backend="torch",
-                                window_cfg=window)
+    return Predictor.from_model(
+        TwistTransformer(cfg).eval(), Normalization.identity(), backend="torch", window_cfg=window
+    )
 
 
 def test_learned_uses_the_training_tokens() -> None:

@@ -10,7 +10,7 @@ import pytest
 from scipy import stats
 
 from proact.study.metrics import METRIC_NAMES
-from proact.study.stats import holm, min_wilcoxon_p, study_tests, significance_markdown
+from proact.study.stats import holm, min_wilcoxon_p, significance_markdown, study_tests
 from proact.study.table import (
     CONTROLLERS,
     configuration_changes,
@@ -24,19 +24,28 @@ from proact.study.table import (
 
 
 def record(user, controller, trial, success=True, configuration="robot_ahead", **metrics) -> dict:
-    row = {"user": user, "controller": controller, "configuration": configuration, "trial": trial,
-           "success": success}
+    row = {
+        "user": user,
+        "controller": controller,
+        "configuration": configuration,
+        "trial": trial,
+        "success": success,
+    }
     return row | {m: metrics.get(m, 1.0) for m in METRIC_NAMES}
 
 
 def three_user_records() -> pd.DataFrame:
     """PROACT trials of users A, B, C: times A 10, 12 (+ a failed 30), B 14, C 16, 18, 20.
     Participant means 11, 14, 18: mean 43/3, SD √(37/3)."""
-    rows = [record("A", "PROACT", "a1", time_s=10), record("A", "PROACT", "a2", time_s=12),
-            record("A", "PROACT", "a3", success=False, time_s=30, avg_force=math.nan),
-            record("B", "PROACT", "b1", time_s=14),
-            record("C", "PROACT", "c1", time_s=16), record("C", "PROACT", "c2", time_s=18),
-            record("C", "PROACT", "c3", time_s=20)]
+    rows = [
+        record("A", "PROACT", "a1", time_s=10),
+        record("A", "PROACT", "a2", time_s=12),
+        record("A", "PROACT", "a3", success=False, time_s=30, avg_force=math.nan),
+        record("B", "PROACT", "b1", time_s=14),
+        record("C", "PROACT", "c1", time_s=16),
+        record("C", "PROACT", "c2", time_s=18),
+        record("C", "PROACT", "c3", time_s=20),
+    ]
     return pd.DataFrame(rows)
 
 
@@ -59,7 +68,9 @@ def test_mean_sd_across_participant_means() -> None:
 def test_failed_trials_are_excluded_from_the_means() -> None:
     base = three_user_records()
     more = pd.concat([base, pd.DataFrame([record("B", "PROACT", "b2", success=False, time_s=1e6)])])
-    pd.testing.assert_frame_equal(summarize(base).drop(columns="n_trials"), summarize(more).drop(columns="n_trials"))
+    pd.testing.assert_frame_equal(
+        summarize(base).drop(columns="n_trials"), summarize(more).drop(columns="n_trials")
+    )
     assert summarize(more).loc[0, "n_trials"] == 8
     pm = participant_means(more)
     assert pm.set_index("user")["time_s"].to_dict() == {"A": 11.0, "B": 14.0, "C": 18.0}
@@ -67,8 +78,12 @@ def test_failed_trials_are_excluded_from_the_means() -> None:
 
 
 def test_user_without_success_is_left_out_and_controllers_keep_paper_order() -> None:
-    rows = [record("A", "MPC", "1", time_s=5), record("B", "MPC", "2", success=False, time_s=9),
-            record("A", "Compliance-only", "3", time_s=7), record("B", "Compliance-only", "4", time_s=9)]
+    rows = [
+        record("A", "MPC", "1", time_s=5),
+        record("B", "MPC", "2", success=False, time_s=9),
+        record("A", "Compliance-only", "3", time_s=7),
+        record("B", "Compliance-only", "4", time_s=9),
+    ]
     s = summarize(pd.DataFrame(rows))
     assert s["controller"].tolist() == ["Compliance-only", "MPC"]
     assert s["n_users"].tolist() == [2, 1]
@@ -77,10 +92,12 @@ def test_user_without_success_is_left_out_and_controllers_keep_paper_order() -> 
 
 
 def test_split_by_configuration() -> None:
-    rows = [record("A", "PROACT", "1", time_s=10, configuration="robot_ahead"),
-            record("A", "PROACT", "2", time_s=8, configuration="robot_behind"),
-            record("B", "PROACT", "3", time_s=12, configuration="robot_ahead"),
-            record("B", "PROACT", "4", time_s=6, configuration="robot_behind")]
+    rows = [
+        record("A", "PROACT", "1", time_s=10, configuration="robot_ahead"),
+        record("A", "PROACT", "2", time_s=8, configuration="robot_behind"),
+        record("B", "PROACT", "3", time_s=12, configuration="robot_ahead"),
+        record("B", "PROACT", "4", time_s=6, configuration="robot_behind"),
+    ]
     s = summarize(pd.DataFrame(rows), split_by_configuration=True)
     assert s["configuration"].tolist() == ["robot_ahead", "robot_behind"]
     np.testing.assert_allclose(s["time_s_mean"], [11.0, 7.0])
@@ -90,8 +107,14 @@ def test_split_by_configuration() -> None:
 
 
 #: Table I's means (Compliance-only, MPC, PROACT), to check the relative changes of §V-B's text.
-TABLE_I = {"time_s": (20.1, 18.8, 17.5), "avg_speed": (0.445, 0.478, 0.520), "avg_accel": (0.50, 0.84, 0.84),
-           "avg_force": (13.4, 9.3, 8.2), "avg_torque": (3.06, 2.56, 2.53), "interaction_work": (115.4, 59.2, 47.1)}
+TABLE_I = {
+    "time_s": (20.1, 18.8, 17.5),
+    "avg_speed": (0.445, 0.478, 0.520),
+    "avg_accel": (0.50, 0.84, 0.84),
+    "avg_force": (13.4, 9.3, 8.2),
+    "avg_torque": (3.06, 2.56, 2.53),
+    "interaction_work": (115.4, 59.2, 47.1),
+}
 
 
 def test_relative_changes_reproduce_the_papers_percentages() -> None:
@@ -103,18 +126,23 @@ def test_relative_changes_reproduce_the_papers_percentages() -> None:
         for user, f in (("A", 0.9), ("B", 1.1)):
             rows.append(record(user, c, f"{user}{i}", **{m: f * v[i] for m, v in TABLE_I.items()}))
     ch = relative_changes(pd.DataFrame(rows)).set_index("comparison").round(1)
-    assert ch.loc["PROACT vs Compliance-only", ["time_s", "avg_force", "avg_torque", "interaction_work"]].tolist() \
-        == [-12.9, -38.8, -17.3, -59.2]
-    assert ch.loc["PROACT vs MPC", ["time_s", "avg_force", "avg_torque", "interaction_work"]].tolist() \
-        == [-6.9, -11.8, -1.2, -20.4]
+    assert ch.loc[
+        "PROACT vs Compliance-only", ["time_s", "avg_force", "avg_torque", "interaction_work"]
+    ].tolist() == [-12.9, -38.8, -17.3, -59.2]
+    assert ch.loc[
+        "PROACT vs MPC", ["time_s", "avg_force", "avg_torque", "interaction_work"]
+    ].tolist() == [-6.9, -11.8, -1.2, -20.4]
 
 
 def test_configuration_change_averages_the_controllers() -> None:
     """Ahead: MPC 10, PROACT 20 (mean 15); behind: MPC 9, PROACT 15 (mean 12): −20 %. The extra
     PROACT-ahead trial of user B changes B's mean only, not the controllers' weights."""
-    rows = [record("A", "MPC", "1", time_s=10), record("A", "PROACT", "2", time_s=20),
-            record("A", "MPC", "3", time_s=9, configuration="robot_behind"),
-            record("A", "PROACT", "4", time_s=15, configuration="robot_behind")]
+    rows = [
+        record("A", "MPC", "1", time_s=10),
+        record("A", "PROACT", "2", time_s=20),
+        record("A", "MPC", "3", time_s=9, configuration="robot_behind"),
+        record("A", "PROACT", "4", time_s=15, configuration="robot_behind"),
+    ]
     ch = configuration_changes(pd.DataFrame(rows))
     assert ch.loc[0, "comparison"] == "robot_behind vs robot_ahead"
     assert ch.loc[0, "time_s"] == pytest.approx(-20.0)
@@ -138,7 +166,11 @@ def test_records_are_validated() -> None:
 
 def test_markdown_table_layout() -> None:
     md = markdown_table(pd.DataFrame({"Algorithm": ["MPC"], "x": ["1.0 (0.1)"], "y": [math.nan]}))
-    assert md.splitlines() == ["| Algorithm | x | y |", "|:---|---:|---:|", "| MPC | 1.0 (0.1) | n/a |"]
+    assert md.splitlines() == [
+        "| Algorithm | x | y |",
+        "|:---|---:|---:|",
+        "| MPC | 1.0 (0.1) | n/a |",
+    ]
 
 
 # ----------------------------------------------------------------------------- statistics
@@ -166,7 +198,9 @@ def study_records(seed: int = 0, n_users: int = 6) -> pd.DataFrame:
                 for k in range(3):
                     metrics = {m: 10.0 + rng.normal() for m in METRIC_NAMES}
                     metrics["time_s"] = 20.0 - 1.5 * i + rng.normal(scale=0.3)
-                    rows.append(record(f"u{u}", c, f"{u}-{c}-{cfg}-{k}", configuration=cfg, **metrics))
+                    rows.append(
+                        record(f"u{u}", c, f"{u}-{c}-{cfg}-{k}", configuration=cfg, **metrics)
+                    )
     return pd.DataFrame(rows)
 
 
@@ -176,15 +210,23 @@ def test_friedman_and_wilcoxon_match_scipy_on_participant_means() -> None:
     wide = participant_means(rec).pivot(index="user", columns="controller", values="avg_force")
     fr = res[(res["metric"] == "avg_force") & (res["test"] == "friedman")].iloc[0]
     ref = stats.friedmanchisquare(*(wide[c] for c in CONTROLLERS))
-    assert fr["statistic"] == pytest.approx(ref.statistic) and fr["p_value"] == pytest.approx(ref.pvalue)
+    assert fr["statistic"] == pytest.approx(ref.statistic) and fr["p_value"] == pytest.approx(
+        ref.pvalue
+    )
     assert fr["n_users"] == 6 and fr["dropped_users"] == ""
     wil = res[(res["metric"] == "avg_force") & (res["test"] == "wilcoxon")].set_index("comparison")
-    assert wil.index.tolist() == ["MPC vs Compliance-only", "PROACT vs Compliance-only", "PROACT vs MPC"]
+    assert wil.index.tolist() == [
+        "MPC vs Compliance-only",
+        "PROACT vs Compliance-only",
+        "PROACT vs MPC",
+    ]
     ps = []
     for a, b in (("MPC", "Compliance-only"), ("PROACT", "Compliance-only"), ("PROACT", "MPC")):
         ref = stats.wilcoxon(wide[a], wide[b])
         row = wil.loc[f"{a} vs {b}"]
-        assert row["statistic"] == pytest.approx(ref.statistic) and row["p_value"] == pytest.approx(ref.pvalue)
+        assert row["statistic"] == pytest.approx(ref.statistic) and row["p_value"] == pytest.approx(
+            ref.pvalue
+        )
         assert row["median_diff"] == pytest.approx(np.median(wide[a] - wide[b]))
         ps.append(ref.pvalue)
     np.testing.assert_allclose(wil["p_holm"], holm(ps))
@@ -203,7 +245,9 @@ def test_six_users_hit_the_exact_wilcoxon_floor() -> None:
     assert not wil["significant"].any()
     fr = res[(res["metric"] == "time_s") & (res["test"] == "friedman")].iloc[0]
     assert fr["statistic"] == pytest.approx(12.0)  # perfectly consistent ranks: χ² = N·(k − 1)
-    assert "2/2^N (N = 6: p ≥ 0.03125; after Holm over 3 pairs ≥ 0.0938)" in significance_markdown(res)
+    assert "2/2^N (N = 6: p ≥ 0.03125; after Holm over 3 pairs ≥ 0.0938)" in significance_markdown(
+        res
+    )
 
 
 def test_user_without_successes_is_dropped_from_the_paired_tests() -> None:
@@ -215,8 +259,14 @@ def test_user_without_successes_is_dropped_from_the_paired_tests() -> None:
     assert fr["n_users"] == 5 and fr["dropped_users"] == "u2"
     assert res.loc[("avg_torque", "wilcoxon", "PROACT vs MPC"), "dropped_users"] == "u2"
     assert res.loc[("avg_torque", "wilcoxon", "PROACT vs Compliance-only"), "n_users"] == 6
-    wide = participant_means(rec).pivot(index="user", columns="controller", values="avg_torque").dropna()
-    assert fr["p_value"] == pytest.approx(stats.friedmanchisquare(*(wide[c] for c in CONTROLLERS)).pvalue)
+    wide = (
+        participant_means(rec)
+        .pivot(index="user", columns="controller", values="avg_torque")
+        .dropna()
+    )
+    assert fr["p_value"] == pytest.approx(
+        stats.friedmanchisquare(*(wide[c] for c in CONTROLLERS)).pvalue
+    )
 
 
 def test_tests_per_configuration_and_degenerate_cases() -> None:

@@ -22,7 +22,9 @@ from proact.learning.checkpoint import load_checkpoint, read_config
 from proact.learning.model import ModelConfig
 from proact.learning.train import TrainConfig, train
 
-SMALL = ModelConfig(history=5, horizon=3, path_points=4, d_model=16, n_heads=2, n_layers=1, d_ff=16, dropout=0.1)
+SMALL = ModelConfig(
+    history=5, horizon=3, path_points=4, d_model=16, n_heads=2, n_layers=1, d_ff=16, dropout=0.1
+)
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -32,13 +34,19 @@ def _windows(n: int, seed: int = 0):
     from types import SimpleNamespace
 
     rng = np.random.default_rng(seed)
-    return SimpleNamespace(state=rng.normal(0, 1, (n, 5, 13)).astype(np.float32),
-                           path=rng.normal(0, 1, (n, 4, 2)).astype(np.float32),
-                           future=rng.normal(0, 0.3, (n, 3, 6)).astype(np.float32))
+    return SimpleNamespace(
+        state=rng.normal(0, 1, (n, 5, 13)).astype(np.float32),
+        path=rng.normal(0, 1, (n, 4, 2)).astype(np.float32),
+        future=rng.normal(0, 0.3, (n, 3, 6)).astype(np.float32),
+    )
 
 
 def test_parse_duration_accepts_s_m_h_and_names_bad_input():
-    assert parse_duration("60m") == 3600 and parse_duration("90s") == 90 and parse_duration("1.5h") == 5400
+    assert (
+        parse_duration("60m") == 3600
+        and parse_duration("90s") == 90
+        and parse_duration("1.5h") == 5400
+    )
     assert parse_duration("45") == 45 and parse_duration(" 2m ") == 120
     for bad in ("", "10 min", "-5m", "0s", "1d", "m"):
         with pytest.raises(ValueError, match="time budget"):
@@ -49,8 +57,15 @@ RATE = Throughput(train_samples_per_s=100.0, val_samples_per_s=300.0, startup_s=
 
 
 def _plan(available_s: float, n1: int = 60_000, **kw):
-    return plan_budget(available_s, available_s, lambda s: -(-n1 // s), lambda s: -(-n1 // (3 * s)), RATE,
-                       overhead_s=0.0, **kw)
+    return plan_budget(
+        available_s,
+        available_s,
+        lambda s: -(-n1 // s),
+        lambda s: -(-n1 // (3 * s)),
+        RATE,
+        overhead_s=0.0,
+        **kw,
+    )
 
 
 def test_rule_keeps_every_window_while_min_epochs_fit():
@@ -64,7 +79,9 @@ def test_rule_keeps_every_window_while_min_epochs_fit():
 
 def test_rule_raises_the_stride_until_min_epochs_fit():
     plan = _plan(3000.0)  # stride 1 fits 4 epochs, stride 3 (222 s) fits 13
-    assert plan.fits and plan.stride == 3 and plan.epochs == int(3000 * SAFETY // plan.epoch_s) >= 10
+    assert (
+        plan.fits and plan.stride == 3 and plan.epochs == int(3000 * SAFETY // plan.epoch_s) >= 10
+    )
     assert _plan(3000.0, min_epochs=4).stride == 1  # the minimum decides
     assert plan.estimated_s <= 3000.0
 
@@ -81,12 +98,33 @@ def test_rule_never_plans_fewer_than_min_epochs():
 def test_windows_at_stride_matches_build_windows_starts():
     t = np.concatenate([np.arange(60, 90), np.arange(60, 75)])  # two trials, T = 60, stride 1
     assert windows_at_stride(t, 60, 1).all()
-    assert t[windows_at_stride(t, 60, 4)].tolist() == [60, 64, 68, 72, 76, 80, 84, 88, 60, 64, 68, 72]
+    assert t[windows_at_stride(t, 60, 4)].tolist() == [
+        60,
+        64,
+        68,
+        72,
+        76,
+        80,
+        84,
+        88,
+        60,
+        64,
+        68,
+        72,
+    ]
 
 
 def test_measure_throughput_is_positive_for_a_tiny_model():
     w = _windows(8)
-    tp = measure_throughput(SMALL, TrainConfig(batch_size=16, num_threads=1), w.state, w.path, w.future, steps=1, warmup=1)
+    tp = measure_throughput(
+        SMALL,
+        TrainConfig(batch_size=16, num_threads=1),
+        w.state,
+        w.path,
+        w.future,
+        steps=1,
+        warmup=1,
+    )
     assert tp.train_samples_per_s > 0 and tp.val_samples_per_s > 0 and tp.startup_s > 0
 
 
@@ -94,9 +132,14 @@ def test_choose_threads_takes_the_fastest_candidate(monkeypatch):
     import proact.learning.budget as budget
 
     speed = {1: 30.0, 2: 12.0, 3: 20.0}  # a loaded machine: one thread wins
-    monkeypatch.setattr(budget, "measure_throughput",
-                        lambda m, cfg, *a, **k: Throughput(speed[cfg.num_threads], 100.0, 0.1, 0.2))
-    best, rates = budget.choose_threads(SMALL, TrainConfig(), None, None, None, candidates=(1, 2, 3))
+    monkeypatch.setattr(
+        budget,
+        "measure_throughput",
+        lambda m, cfg, *a, **k: Throughput(speed[cfg.num_threads], 100.0, 0.1, 0.2),
+    )
+    best, rates = budget.choose_threads(
+        SMALL, TrainConfig(), None, None, None, candidates=(1, 2, 3)
+    )
     assert best == 1 and sorted(rates) == [1, 2, 3] and rates[3].train_samples_per_s == 20.0
 
 
@@ -104,8 +147,18 @@ def test_deadline_stops_after_a_finished_epoch_with_a_loadable_checkpoint_and_re
     w_train, w_val = _windows(96), _windows(32, seed=1)
     cfg = TrainConfig(epochs=4, batch_size=16, num_threads=1)
     # a deadline already past: the first epoch still finishes (a run always leaves a checkpoint)
-    cut = train(w_train, w_val, SMALL, cfg, tmp_path, "fp", progress=False, tensorboard=False,
-                deadline=time.monotonic() - 1.0, extra_config={"time_budget": {"stride": 1, "epochs": 4}})
+    cut = train(
+        w_train,
+        w_val,
+        SMALL,
+        cfg,
+        tmp_path,
+        "fp",
+        progress=False,
+        tensorboard=False,
+        deadline=time.monotonic() - 1.0,
+        extra_config={"time_budget": {"stride": 1, "epochs": 4}},
+    )
     assert cut.stopped_at_deadline and cut.last_epoch == 1
     model, config = load_checkpoint(tmp_path)
     assert config["epoch"] == 1 and config["time_budget"] == {"stride": 1, "epochs": 4}
@@ -114,19 +167,34 @@ def test_deadline_stops_after_a_finished_epoch_with_a_loadable_checkpoint_and_re
     # rerun without a deadline: resumes and finishes, like an uninterrupted run
     done = train(w_train, w_val, SMALL, cfg, tmp_path, "fp", progress=False, tensorboard=False)
     assert done.resumed_from == 1 and done.last_epoch == 4 and not done.stopped_at_deadline
-    full = train(w_train, w_val, SMALL, cfg, tmp_path / "full", "fp", progress=False, tensorboard=False)
-    assert [r["val_loss"] for r in full.metrics] == pytest.approx([r["val_loss"] for r in done.metrics], rel=1e-6)
+    full = train(
+        w_train, w_val, SMALL, cfg, tmp_path / "full", "fp", progress=False, tensorboard=False
+    )
+    assert [r["val_loss"] for r in full.metrics] == pytest.approx(
+        [r["val_loss"] for r in done.metrics], rel=1e-6
+    )
 
 
 def test_deadline_during_an_epoch_drops_that_epoch(tmp_path, monkeypatch):
     w_train, w_val = _windows(96), _windows(32, seed=1)
     cfg = TrainConfig(epochs=3, batch_size=16, num_threads=1)
-    train(w_train, w_val, SMALL, TrainConfig(epochs=3, batch_size=16, num_threads=1), tmp_path, "fp",
-          progress=False, tensorboard=False, deadline=time.monotonic() - 1.0)  # leaves epoch 1
+    train(
+        w_train,
+        w_val,
+        SMALL,
+        TrainConfig(epochs=3, batch_size=16, num_threads=1),
+        tmp_path,
+        "fp",
+        progress=False,
+        tensorboard=False,
+        deadline=time.monotonic() - 1.0,
+    )  # leaves epoch 1
     # the next call's deadline falls inside its first epoch: it must stop without writing epoch 2
     clock = iter(np.arange(0.0, 1e4, 1.0))
     monkeypatch.setattr("proact.learning.train.time.monotonic", lambda: float(next(clock)))
-    cut = train(w_train, w_val, SMALL, cfg, tmp_path, "fp", progress=False, tensorboard=False, deadline=3.5)
+    cut = train(
+        w_train, w_val, SMALL, cfg, tmp_path, "fp", progress=False, tensorboard=False, deadline=3.5
+    )
     assert cut.stopped_at_deadline and cut.last_epoch == 1
     assert torch.load(tmp_path / "last.pt", weights_only=True)["epoch"] == 1
 
@@ -138,24 +206,52 @@ def test_proact_train_time_budget_records_the_plan_and_resumes_it(tmp_path, caps
 
     # without --threads, proact train measures thread counts; here only 1 (keeps the test fast)
     real_choose, chose = budget.choose_threads, []
-    monkeypatch.setattr(budget, "choose_threads",
-                        lambda *a, **k: chose.append(1) or real_choose(*a, candidates=(1,)))
+    monkeypatch.setattr(
+        budget,
+        "choose_threads",
+        lambda *a, **k: chose.append(1) or real_choose(*a, candidates=(1,)),
+    )
     from test_training import _write_dataset  # pytest puts tests/ on sys.path (no package)
 
     data, run = tmp_path / "data", tmp_path / "run"
     _write_dataset(data)
     parser = argparse.ArgumentParser()
     cli.add_parser(parser.add_subparsers(dest="command"))
-    argv = ["train", "--data", str(data), "--out", str(run), "--history", "8", "--horizon", "4",
-            "--path-points", "10", "--epochs", "2", "--batch-size", "128",
-            "--time-budget", "10m", "--min-epochs", "1", "--max-stride", "4",
-            "--no-progress", "--no-tensorboard", "--json"]
+    argv = [
+        "train",
+        "--data",
+        str(data),
+        "--out",
+        str(run),
+        "--history",
+        "8",
+        "--horizon",
+        "4",
+        "--path-points",
+        "10",
+        "--epochs",
+        "2",
+        "--batch-size",
+        "128",
+        "--time-budget",
+        "10m",
+        "--min-epochs",
+        "1",
+        "--max-stride",
+        "4",
+        "--no-progress",
+        "--no-tensorboard",
+        "--json",
+    ]
     args = parser.parse_args(argv)
     assert args.func(args) == 0
     summary = json.loads(capsys.readouterr().out)
     plan = summary["time_budget"]
     assert plan["budget_s"] == 600 and plan["fits"] and plan["stride"] == 1 and plan["epochs"] == 2
-    assert plan["throughput"]["train_samples_per_s"] > 0 and plan["settings"]["fused_optimizer"] is True
+    assert (
+        plan["throughput"]["train_samples_per_s"] > 0
+        and plan["settings"]["fused_optimizer"] is True
+    )
     assert chose == [1] and plan["settings"]["threads"] == 1  # measured: no --threads given
     assert read_config(run)["train"]["num_threads"] == plan["settings"]["threads"]
     assert summary["epochs"] == 2 and not summary["stopped_at_budget"]

@@ -18,8 +18,12 @@ from proact.learning.predictor import Predictor
 from proact.learning.train import METRICS_COLUMNS, TrainConfig, lr_at, train
 
 DT = 0.1  # s per step of the synthetic windows
-TINY = ModelConfig(history=8, horizon=6, path_points=12, d_model=32, n_heads=4, n_layers=1, d_ff=64, dropout=0.0)
-SMALL = ModelConfig(history=5, horizon=3, path_points=4, d_model=16, n_heads=2, n_layers=1, d_ff=16, dropout=0.1)
+TINY = ModelConfig(
+    history=8, horizon=6, path_points=12, d_model=32, n_heads=4, n_layers=1, d_ff=64, dropout=0.0
+)
+SMALL = ModelConfig(
+    history=5, horizon=3, path_points=4, d_model=16, n_heads=2, n_layers=1, d_ff=16, dropout=0.1
+)
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -49,8 +53,13 @@ def turning_windows(n: int, cfg: ModelConfig = TINY, seed: int = 0, radius: floa
     state[:, :, 7:] += rng.normal(0.0, 0.01, (n, T, 6))
     s = np.arange(P) * 0.1
     arc = np.maximum(s[None, :] - d[:, None], 0.0) / radius
-    path = np.stack([np.minimum(s[None, :], d[:, None]) + radius * np.sin(arc),
-                     turn[:, None] * radius * (1.0 - np.cos(arc))], axis=-1)
+    path = np.stack(
+        [
+            np.minimum(s[None, :], d[:, None]) + radius * np.sin(arc),
+            turn[:, None] * radius * (1.0 - np.cos(arc)),
+        ],
+        axis=-1,
+    )
     # future step k covers ((k-1) DT, k DT]: the turned fraction of it sets the mean yaw rate
     travelled = v[:, None] * np.arange(1, K + 1) * DT
     frac = np.clip((travelled - d[:, None]) / (v[:, None] * DT), 0.0, 1.0)
@@ -77,8 +86,16 @@ def test_learns_a_turn_that_constant_twist_cannot_anticipate(tmp_path):
     # constant twist: the most recent twist, repeated over the horizon (paper §V baseline)
     constant = np.repeat(w_val.state[:, -1:, 7:], TINY.horizon, axis=1)
     mae_constant = np.abs(constant - w_val.future)[..., 3:].mean()
-    result = train(w_train, w_val, TINY, TrainConfig(epochs=8, lr=3e-3, batch_size=64, num_threads=1),
-                   tmp_path, "turning", progress=False, tensorboard=False)
+    result = train(
+        w_train,
+        w_val,
+        TINY,
+        TrainConfig(epochs=8, lr=3e-3, batch_size=64, num_threads=1),
+        tmp_path,
+        "turning",
+        progress=False,
+        tensorboard=False,
+    )
     predictor = Predictor.from_checkpoint(tmp_path, backend="torch")
     pred = predictor.predict_batch(w_val.state, w_val.path)
     mae_model = np.abs(pred - w_val.future)[..., 3:].mean()
@@ -92,8 +109,17 @@ def test_learns_a_turn_that_constant_twist_cannot_anticipate(tmp_path):
 
 def test_run_directory_metrics_tensorboard_and_best_checkpoint(tmp_path):
     w_train, w_val = random_windows(96, seed=0), random_windows(40, seed=1, offset=0.5)
-    result = train(w_train, w_val, SMALL, TrainConfig(epochs=3, **FAST), tmp_path, "fp-1",
-                   progress=False, window_cfg={"history": 5}, extra_config={"data": {"pairs": ["p1"]}})
+    result = train(
+        w_train,
+        w_val,
+        SMALL,
+        TrainConfig(epochs=3, **FAST),
+        tmp_path,
+        "fp-1",
+        progress=False,
+        window_cfg={"history": 5},
+        extra_config={"data": {"pairs": ["p1"]}},
+    )
     with open(tmp_path / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
     assert tuple(rows[0]) == METRICS_COLUMNS and [int(r["epoch"]) for r in rows] == [1, 2, 3]
@@ -105,7 +131,9 @@ def test_run_directory_metrics_tensorboard_and_best_checkpoint(tmp_path):
     assert config["data_fingerprint"] == "fp-1" and config["window"] == {"history": 5}
     assert config["data"] == {"pairs": ["p1"]} and config["train"]["lr"] == 1e-3
     # normalisation from the training windows only (validation is shifted by +0.5)
-    np.testing.assert_allclose(config["normalization"]["state_mean"], w_train.state.reshape(-1, 13).mean(0), atol=1e-5)
+    np.testing.assert_allclose(
+        config["normalization"]["state_mean"], w_train.state.reshape(-1, 13).mean(0), atol=1e-5
+    )
     assert list((tmp_path / "tb").glob("events.out.tfevents.*"))
     assert float(rows[0]["lr"]) > float(rows[-1]["lr"])  # cosine decay
     state = torch.load(tmp_path / "last.pt", weights_only=True)
@@ -115,7 +143,9 @@ def test_run_directory_metrics_tensorboard_and_best_checkpoint(tmp_path):
 def test_interrupted_run_resumes_and_matches_an_uninterrupted_one(tmp_path, monkeypatch):
     w_train, w_val = random_windows(96, seed=0), random_windows(40, seed=1)
     cfg = TrainConfig(epochs=3, **FAST)  # dropout on: the RNG state must be restored too
-    full = train(w_train, w_val, SMALL, cfg, tmp_path / "full", "fp", progress=False, tensorboard=False)
+    full = train(
+        w_train, w_val, SMALL, cfg, tmp_path / "full", "fp", progress=False, tensorboard=False
+    )
 
     calls = {"n": 0}
     real_validate = train_mod._validate
@@ -133,60 +163,147 @@ def test_interrupted_run_resumes_and_matches_an_uninterrupted_one(tmp_path, monk
     with open(tmp_path / "cut" / "metrics.csv") as f:
         assert len(list(csv.DictReader(f))) == 1  # only the finished epoch was recorded
 
-    resumed = train(w_train, w_val, SMALL, cfg, tmp_path / "cut", "fp", progress=False, tensorboard=False)
+    resumed = train(
+        w_train, w_val, SMALL, cfg, tmp_path / "cut", "fp", progress=False, tensorboard=False
+    )
     assert resumed.resumed_from == 1 and resumed.last_epoch == 3
     keys = ("train_loss", "val_loss", "val_mae_linear", "val_mae_angular", "lr")
     for a, b in zip(full.metrics, resumed.metrics, strict=True):
         assert [a[k] for k in keys] == pytest.approx([b[k] for k in keys], rel=1e-6, abs=1e-9)
 
-    again = train(w_train, w_val, SMALL, cfg, tmp_path / "cut", "fp", progress=False, tensorboard=False)
+    again = train(
+        w_train, w_val, SMALL, cfg, tmp_path / "cut", "fp", progress=False, tensorboard=False
+    )
     assert again.resumed_from == 3 and len(again.metrics) == 3  # finished: nothing to do
 
 
 def test_resume_with_other_config_or_data_is_refused(tmp_path):
     w_train, w_val = random_windows(64, seed=0), random_windows(32, seed=1)
-    train(w_train, w_val, SMALL, TrainConfig(epochs=1, **FAST), tmp_path, "fp-a", progress=False, tensorboard=False)
+    train(
+        w_train,
+        w_val,
+        SMALL,
+        TrainConfig(epochs=1, **FAST),
+        tmp_path,
+        "fp-a",
+        progress=False,
+        tensorboard=False,
+    )
     with pytest.raises(ValueError, match=r"train\.lr: 0\.001 -> 0\.002"):
-        train(w_train, w_val, SMALL, TrainConfig(epochs=1, lr=2e-3, **FAST), tmp_path, "fp-a",
-              progress=False, tensorboard=False)
+        train(
+            w_train,
+            w_val,
+            SMALL,
+            TrainConfig(epochs=1, lr=2e-3, **FAST),
+            tmp_path,
+            "fp-a",
+            progress=False,
+            tensorboard=False,
+        )
     with pytest.raises(ValueError, match="data_fingerprint: 'fp-a' -> 'fp-b'"):
-        train(w_train, w_val, SMALL, TrainConfig(epochs=1, **FAST), tmp_path, "fp-b", progress=False, tensorboard=False)
+        train(
+            w_train,
+            w_val,
+            SMALL,
+            TrainConfig(epochs=1, **FAST),
+            tmp_path,
+            "fp-b",
+            progress=False,
+            tensorboard=False,
+        )
     # device / thread count are execution settings, not part of the run's identity
-    ok = train(w_train, w_val, SMALL, TrainConfig(epochs=1, batch_size=32, num_threads=2), tmp_path, "fp-a",
-               progress=False, tensorboard=False)
+    ok = train(
+        w_train,
+        w_val,
+        SMALL,
+        TrainConfig(epochs=1, batch_size=32, num_threads=2),
+        tmp_path,
+        "fp-a",
+        progress=False,
+        tensorboard=False,
+    )
     assert ok.resumed_from == 1
-    fresh = train(w_train, w_val, SMALL, TrainConfig(epochs=1, **FAST), tmp_path, "fp-b", resume=False,
-                  progress=False, tensorboard=False)
+    fresh = train(
+        w_train,
+        w_val,
+        SMALL,
+        TrainConfig(epochs=1, **FAST),
+        tmp_path,
+        "fp-b",
+        resume=False,
+        progress=False,
+        tensorboard=False,
+    )
     assert fresh.resumed_from is None and read_config(tmp_path)["data_fingerprint"] == "fp-b"
 
 
 def test_bad_windows_and_settings_are_refused(tmp_path):
     good = random_windows(16)
     with pytest.raises(ValueError, match=r"training windows: state must be \(N, 5, 13\)"):
-        train(random_windows(16, ModelConfig(history=6, horizon=3, path_points=4, d_model=16, n_heads=2)), good,
-              SMALL, TrainConfig(epochs=1), tmp_path, "x", progress=False, tensorboard=False)
+        train(
+            random_windows(
+                16, ModelConfig(history=6, horizon=3, path_points=4, d_model=16, n_heads=2)
+            ),
+            good,
+            SMALL,
+            TrainConfig(epochs=1),
+            tmp_path,
+            "x",
+            progress=False,
+            tensorboard=False,
+        )
     empty = Windows(good.state[:0], good.path[:0], good.future[:0])
     with pytest.raises(ValueError, match="validation windows are empty"):
-        train(good, empty, SMALL, TrainConfig(epochs=1), tmp_path, "x", progress=False, tensorboard=False)
+        train(
+            good,
+            empty,
+            SMALL,
+            TrainConfig(epochs=1),
+            tmp_path,
+            "x",
+            progress=False,
+            tensorboard=False,
+        )
     with pytest.raises(ValueError, match="lr_schedule"):
         TrainConfig(lr_schedule="step")
     if not torch.cuda.is_available():
         with pytest.raises(ValueError, match="CUDA is not available"):
-            train(good, good, SMALL, TrainConfig(epochs=1, device="cuda"), tmp_path, "x", progress=False)
+            train(
+                good,
+                good,
+                SMALL,
+                TrainConfig(epochs=1, device="cuda"),
+                tmp_path,
+                "x",
+                progress=False,
+            )
 
 
 def test_training_fast_path_is_the_encoder_layers_function():
     from proact.learning.model import TwistTransformer, _dropout, _encode_queries
 
     torch.manual_seed(0)
-    cfg = ModelConfig(history=7, horizon=3, path_points=5, d_model=32, n_heads=4, n_layers=2, d_ff=48, dropout=0.0)
-    model = TwistTransformer(cfg).double().train()  # float64: differences are then the function's, not rounding
-    state, path = torch.randn(5, 7, 13, dtype=torch.float64), torch.randn(5, 5, 2, dtype=torch.float64)
+    cfg = ModelConfig(
+        history=7, horizon=3, path_points=5, d_model=32, n_heads=4, n_layers=2, d_ff=48, dropout=0.0
+    )
+    model = (
+        TwistTransformer(cfg).double().train()
+    )  # float64: differences are then the function's, not rounding
+    state, path = (
+        torch.randn(5, 7, 13, dtype=torch.float64),
+        torch.randn(5, 5, 2, dtype=torch.float64),
+    )
 
     def reference(m):  # nn.TransformerEncoderLayer's own forward (its training path)
         b = state.shape[0]
-        x = torch.cat((m.state_proj(state) + m.pos_history, m.path_proj(path) + m.pos_path,
-                       (m.query_tokens + m.pos_query).unsqueeze(0).expand(b, -1, -1)), dim=1)
+        x = torch.cat(
+            (
+                m.state_proj(state) + m.pos_history,
+                m.path_proj(path) + m.pos_path,
+                (m.query_tokens + m.pos_query).unsqueeze(0).expand(b, -1, -1),
+            ),
+            dim=1,
+        )
         x = m.layers[0](x)
         return m.head(_encode_queries(m.layers[1], x, cfg.horizon))
 
@@ -219,7 +336,9 @@ def test_bench_train_reports_samples_per_second(capsys):
 
     parser = argparse.ArgumentParser()
     bench_train.add_arguments(parser)
-    args = parser.parse_args(["--batch-size", "4", "--steps", "2", "--warmup", "1", "--threads", "1", "--json"])
+    args = parser.parse_args(
+        ["--batch-size", "4", "--steps", "2", "--warmup", "1", "--threads", "1", "--json"]
+    )
     assert bench_train.run(args) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["parameters"] == 2_147_590 and out["batch_size"] == 4
@@ -232,16 +351,46 @@ def test_bench_train_compare_runs_baseline_and_chosen_in_alternating_rounds(caps
 
     parser = argparse.ArgumentParser()
     bench_train.add_arguments(parser)
-    args = parser.parse_args(["--compare", "--rounds", "2", "--batch-size", "2", "--steps", "1", "--warmup", "1",
-                              "--threads", "1", "--history", "4", "--horizon", "2", "--path-points", "3", "--json"])
+    args = parser.parse_args(
+        [
+            "--compare",
+            "--rounds",
+            "2",
+            "--batch-size",
+            "2",
+            "--steps",
+            "1",
+            "--warmup",
+            "1",
+            "--threads",
+            "1",
+            "--history",
+            "4",
+            "--horizon",
+            "2",
+            "--path-points",
+            "3",
+            "--json",
+        ]
+    )
     assert bench_train.run(args) == 0
     out = json.loads(capsys.readouterr().out)
     base, chosen = out["baseline"], out["chosen"]
-    assert base["settings"]["fused_optimizer"] is False and base["settings"]["allocator_tuned"] is False
-    assert base["settings"]["fast_train_layers"] is False and chosen["settings"]["fast_train_layers"] is True
-    assert chosen["settings"]["fused_optimizer"] is True and chosen["settings"]["torch_threads"] == 1
+    assert (
+        base["settings"]["fused_optimizer"] is False
+        and base["settings"]["allocator_tuned"] is False
+    )
+    assert (
+        base["settings"]["fast_train_layers"] is False
+        and chosen["settings"]["fast_train_layers"] is True
+    )
+    assert (
+        chosen["settings"]["fused_optimizer"] is True and chosen["settings"]["torch_threads"] == 1
+    )
     assert len(base["per_round_samples_per_s"]) == len(chosen["per_round_samples_per_s"]) == 2
-    assert out["speedup"] == pytest.approx(chosen["samples_per_s"] / base["samples_per_s"], rel=0.02)
+    assert out["speedup"] == pytest.approx(
+        chosen["samples_per_s"] / base["samples_per_s"], rel=0.02
+    )
 
 
 # ---------------------------------------------------------------------- `proact train` on a dataset
@@ -249,9 +398,10 @@ def test_bench_train_compare_runs_baseline_and_chosen_in_alternating_rounds(caps
 
 def _write_dataset(root, n_pairs: int = 4, n: int = 90, rate: float = 20.0) -> None:
     """One trial per pair: straight along x, then a left quarter turn of radius 1.5 m, 20 Hz."""
+    from scipy.spatial.transform import Rotation
+
     from proact.data.trial import Trial, write_dataset_index, write_trial
     from proact.geometry.lie import quat_make_continuous
-    from scipy.spatial.transform import Rotation
 
     trials = []
     for i in range(n_pairs):
@@ -263,8 +413,17 @@ def _write_dataset(root, n_pairs: int = 4, n: int = 90, rate: float = 20.0) -> N
         y = np.where(s < straight, 0.0, r * (1.0 - np.cos(phi)))
         q = quat_make_continuous(Rotation.from_euler("z", phi[:, None]).as_quat())
         pose = np.column_stack([x, y, np.full(n, 0.8), q])
-        meta = {"pair": f"pair{i:02d}", "persons": [f"a{i}", f"b{i}"], "layout": "lab", "behaviour": "normal",
-                "object": "stretcher", "seed": i, "rate_hz": rate, "split": "train", "source": "test"}
+        meta = {
+            "pair": f"pair{i:02d}",
+            "persons": [f"a{i}", f"b{i}"],
+            "layout": "lab",
+            "behaviour": "normal",
+            "object": "stretcher",
+            "seed": i,
+            "rate_hz": rate,
+            "split": "train",
+            "source": "test",
+        }
         trial = Trial(f"p{i:02d}_t01", np.arange(n) / rate, pose, meta)
         write_trial(root / "trials" / f"{trial.trial_id}.parquet", trial)
         trials.append(trial)
@@ -281,9 +440,28 @@ def test_proact_train_and_export_commands(tmp_path, capsys):
     _write_dataset(data)
     parser = argparse.ArgumentParser()
     cli.add_parser(parser.add_subparsers(dest="command"))
-    argv = ["train", "--data", str(data), "--out", str(run), "--history", "8", "--horizon", "4",
-            "--path-points", "10", "--epochs", "1", "--batch-size", "512", "--threads", "1",
-            "--no-progress", "--no-tensorboard", "--json"]
+    argv = [
+        "train",
+        "--data",
+        str(data),
+        "--out",
+        str(run),
+        "--history",
+        "8",
+        "--horizon",
+        "4",
+        "--path-points",
+        "10",
+        "--epochs",
+        "1",
+        "--batch-size",
+        "512",
+        "--threads",
+        "1",
+        "--no-progress",
+        "--no-tensorboard",
+        "--json",
+    ]
     args = parser.parse_args(argv)
     assert args.func(args) == 0
     summary = json.loads(capsys.readouterr().out)
@@ -291,7 +469,9 @@ def test_proact_train_and_export_commands(tmp_path, capsys):
     config = read_config(run)
     assert config["model"]["d_model"] == 256 and config["model"]["history"] == 8
     assert config["window"]["path_points"] == 10 and len(config["data"]["train_pairs"]) == 3
-    assert config["data"]["val_pairs"] and not set(config["data"]["val_pairs"]) & set(config["data"]["train_pairs"])
+    assert config["data"]["val_pairs"] and not set(config["data"]["val_pairs"]) & set(
+        config["data"]["train_pairs"]
+    )
 
     # the online path (poses -> tokens -> predictor) reproduces the training windows' path
     dataset = open_dataset(data)
@@ -309,7 +489,9 @@ def test_proact_train_and_export_commands(tmp_path, capsys):
     with pytest.raises(ValueError, match="history T: requested 60, checkpoint has 8"):
         Predictor.from_checkpoint(run, expect_history=60)
 
-    args = parser.parse_args(["export", "onnx", "--checkpoint", str(run), "--out", str(onnx_file), "--check"])
+    args = parser.parse_args(
+        ["export", "onnx", "--checkpoint", str(run), "--out", str(onnx_file), "--check"]
+    )
     assert args.func(args) == 0
     out = capsys.readouterr().out
     assert "max |difference|" in out

@@ -26,8 +26,15 @@ from proact.geometry.lie import quat_make_continuous
 
 def make_meta(**over):
     meta = {
-        "pair": "pair01", "persons": ["p01", "p02"], "layout": "train_open", "behaviour": "normal",
-        "object": "stretcher", "seed": 3, "rate_hz": 200.0, "split": "train", "source": "sim",
+        "pair": "pair01",
+        "persons": ["p01", "p02"],
+        "layout": "train_open",
+        "behaviour": "normal",
+        "object": "stretcher",
+        "seed": 3,
+        "rate_hz": 200.0,
+        "split": "train",
+        "source": "sim",
     }
     meta.update(over)
     return meta
@@ -69,8 +76,14 @@ def test_constructor_checks_shapes():
     [
         (lambda tr: tr.t.__setitem__(5, tr.t[4]), r"column 't' must be strictly increasing; row 5"),
         (lambda tr: tr.pose7.__setitem__((7, 1), np.nan), r"column 'y', row 7: non-finite"),
-        (lambda tr: tr.pose7.__setitem__((3, slice(3, 7)), [0, 0, 0, 2.0]), r"row 3: quaternion norm"),
-        (lambda tr: tr.pose7.__setitem__((9, slice(3, 7)), -tr.pose7[9, 3:]), r"row 9: quaternion sign flips"),
+        (
+            lambda tr: tr.pose7.__setitem__((3, slice(3, 7)), [0, 0, 0, 2.0]),
+            r"row 3: quaternion norm",
+        ),
+        (
+            lambda tr: tr.pose7.__setitem__((9, slice(3, 7)), -tr.pose7[9, 3:]),
+            r"row 9: quaternion sign flips",
+        ),
         (lambda tr: tr.meta.pop("layout"), r"missing required key 'layout'"),
         (lambda tr: tr.meta.__setitem__("split", "val"), r"meta\['split'\] must be one of"),
         (lambda tr: tr.meta.__setitem__("seed", 1.5), r"meta\['seed'\] = 1.5 has the wrong type"),
@@ -91,8 +104,17 @@ def test_bad_trial_id_is_rejected(tmp_path):
 
 def test_read_trial_reports_file_and_column(tmp_path):
     path = tmp_path / "bad.parquet"
-    table = pa.table({"t": [0.0, 0.1], "x": [0.0, 0.0], "y": [0.0, 0.0], "z": [0.0, 0.0],
-                      "qx": [0.0, 0.0], "qy": [0.0, 0.0], "qz": [0.0, 0.0]})
+    table = pa.table(
+        {
+            "t": [0.0, 0.1],
+            "x": [0.0, 0.0],
+            "y": [0.0, 0.0],
+            "z": [0.0, 0.0],
+            "qx": [0.0, 0.0],
+            "qy": [0.0, 0.0],
+            "qz": [0.0, 0.0],
+        }
+    )
     meta = {META_KEY: json.dumps({"trial_id": "bad", **make_meta()}).encode()}
     pq.write_table(table.replace_schema_metadata(meta), path)
     with pytest.raises(ValueError, match=r"bad.parquet: missing column\(s\) \['qw'\]"):
@@ -114,15 +136,26 @@ def write_dataset(root, trials, info=None):
 
 
 def test_dataset_directory_round_trip(tmp_path):
-    trials = [make_trial("p01_t00"), make_trial("p01_t01", split="test"),
-              make_trial("p02_t00", pair="pair02", persons=["p03", "p04"], n=80)]
+    trials = [
+        make_trial("p01_t00"),
+        make_trial("p01_t01", split="test"),
+        make_trial("p02_t00", pair="pair02", persons=["p03", "p04"], n=80),
+    ]
     write_dataset(tmp_path, trials)
     ds = open_dataset(tmp_path)
     assert len(ds) == 3
-    assert ds.info["format"] == "proact-dataset" and ds.info["version"] == 1 and ds.info["n_trials"] == 3
+    assert (
+        ds.info["format"] == "proact-dataset"
+        and ds.info["version"] == 1
+        and ds.info["n_trials"] == 3
+    )
     assert ds.info["preset"] == "tiny"
     row = ds.metadata.set_index("trial_id").loc["p02_t00"]
-    assert row["persons"] == "p03;p04" and row["n_samples"] == 80 and row["file"] == "trials/p02_t00.parquet"
+    assert (
+        row["persons"] == "p03;p04"
+        and row["n_samples"] == 80
+        and row["file"] == "trials/p02_t00.parquet"
+    )
     assert row["duration_s"] == pytest.approx(79 / 200.0)
     assert ds.trial_ids("test") == ["p01_t01"]
     assert [t.trial_id for t in ds.trials("train")] == ["p01_t00", "p02_t00"]
@@ -136,7 +169,11 @@ def test_fingerprint_is_stable_and_sees_changes(tmp_path):
     f1 = open_dataset(tmp_path).fingerprint()
     assert f1 == open_dataset(tmp_path).fingerprint() and len(f1) == 12
     write_trial(tmp_path / trial_file("b"), make_trial("b", n=60))  # same id, other content
-    write_dataset_index(tmp_path, [make_trial("a"), make_trial("b", n=60)], {"preset": "tiny", "seed": 1, "created_by": "test"})
+    write_dataset_index(
+        tmp_path,
+        [make_trial("a"), make_trial("b", n=60)],
+        {"preset": "tiny", "seed": 1, "created_by": "test"},
+    )
     assert open_dataset(tmp_path).fingerprint() != f1
 
 
@@ -150,10 +187,16 @@ def test_dataset_errors(tmp_path):
     with pytest.raises(ValueError, match="duplicate trial ids"):
         write_dataset_index(tmp_path, [tr, index_row(tr)], {})
     write_dataset_index(tmp_path, [tr], {})
-    (tmp_path / "dataset.json").write_text(json.dumps({"format": "proact-dataset", "version": 2, "n_trials": 1}))
+    (tmp_path / "dataset.json").write_text(
+        json.dumps({"format": "proact-dataset", "version": 2, "n_trials": 1})
+    )
     with pytest.raises(ValueError, match="unsupported dataset version 2"):
         open_dataset(tmp_path)
-    (tmp_path / "dataset.json").write_text(json.dumps({"format": "proact-dataset", "version": 1, "n_trials": 1}))
-    write_trial(tmp_path / trial_file("a"), make_trial("other"))  # file content disagrees with the index
+    (tmp_path / "dataset.json").write_text(
+        json.dumps({"format": "proact-dataset", "version": 1, "n_trials": 1})
+    )
+    write_trial(
+        tmp_path / trial_file("a"), make_trial("other")
+    )  # file content disagrees with the index
     with pytest.raises(ValueError, match="holds trial 'other' but the index says 'a'"):
         list(open_dataset(tmp_path).trials())

@@ -19,21 +19,33 @@ N = 400
 
 
 def _cohort(cv: float = 0.10):
-    return parse_cohort({
-        "name": "edges",
-        "population": {
-            "arm_stiffness": {"dist": "uniform", "min": 200.0, "max": 800.0},
-            "preferred_speed": {"dist": "uniform", "min": 0.6, "max": 0.65},
-            "route_knowledge": {"dist": "uniform", "min": 0.4, "max": 0.9},
+    return parse_cohort(
+        {
+            "name": "edges",
+            "population": {
+                "arm_stiffness": {"dist": "uniform", "min": 200.0, "max": 800.0},
+                "preferred_speed": {"dist": "uniform", "min": 0.6, "max": 0.65},
+                "route_knowledge": {"dist": "uniform", "min": 0.4, "max": 0.9},
+            },
+            "trial_variation": {
+                "default": 0.0,
+                "arm_stiffness": cv,
+                "preferred_speed": cv,
+                "route_knowledge": cv,
+            },
         },
-        "trial_variation": {"default": 0.0, "arm_stiffness": cv, "preferred_speed": cv, "route_knowledge": cv},
-    }, "edges.yaml")
+        "edges.yaml",
+    )
 
 
 def _log_ratios(cohort, person: PersonParams, name: str) -> np.ndarray:
     base = getattr(person, name)
-    return np.array([math.log(getattr(cohort.trial_variant(person, np.random.default_rng(k)), name) / base)
-                     for k in range(N)])
+    return np.array(
+        [
+            math.log(getattr(cohort.trial_variant(person, np.random.default_rng(k)), name) / base)
+            for k in range(N)
+        ]
+    )
 
 
 def test_an_individual_at_the_population_edge_varies_both_ways_like_one_inside() -> None:
@@ -42,11 +54,15 @@ def test_an_individual_at_the_population_edge_varies_both_ways_like_one_inside()
     inside = _log_ratios(c, PersonParams(arm_stiffness=500.0), "arm_stiffness")
     for edge in (200.0, 800.0):  # both edges of the population range
         r = _log_ratios(c, PersonParams(arm_stiffness=edge), "arm_stiffness")
-        np.testing.assert_allclose(r, inside, atol=1e-12)  # the same draws give the same relative variation
+        np.testing.assert_allclose(
+            r, inside, atol=1e-12
+        )  # the same draws give the same relative variation
         assert r.min() < -0.05 and r.max() > 0.05  # both ways, clearly
         assert 0.4 < np.mean(r > 0) < 0.6 and abs(np.median(r)) < 0.02  # symmetric
         assert np.all(np.abs(r) <= reach + 1e-12)
-        assert np.mean(r == 0.0) == 0.0  # no trial sits exactly on the individual (the old clip's point mass)
+        assert (
+            np.mean(r == 0.0) == 0.0
+        )  # no trial sits exactly on the individual (the old clip's point mass)
 
 
 def test_an_explicit_individual_outside_the_population_varies_both_ways() -> None:

@@ -25,10 +25,17 @@ from proact.control.obstacles import (
 )
 from proact.control.params import QPParams
 from proact.control.qp import WholeBodyQP
-from proact.control.qp_terms import EPS, N_Z, U, CapsuleObstacleConstraint, QPInputs
+from proact.control.qp_terms import EPS, N_Z, CapsuleObstacleConstraint, QPInputs, U
 from proact.geometry.lie import inverse, pose7_to_matrix
 from proact.geometry.segments import polygon_segments_distance
-from proact.robot.model import ARM_WALL_COLLISIONS, URDF_PATH, CapsuleKinematics, Capsules, RobotModel, RobotState
+from proact.robot.model import (
+    ARM_WALL_COLLISIONS,
+    URDF_PATH,
+    CapsuleKinematics,
+    Capsules,
+    RobotModel,
+    RobotState,
+)
 
 ROBOT = RobotModel()
 KAPPA = QPParams().kappa_body  # the default rows of the robot's body (footprint turning, parts)
@@ -82,7 +89,9 @@ def _surface_samples(geometry) -> np.ndarray:
         r, h = geometry.radius, geometry.halfLength
         angles = np.linspace(0, 2 * np.pi, 24, endpoint=False)
         rim = np.stack((r * np.cos(angles), r * np.sin(angles)), axis=1)
-        return np.array([[x, y, z] for z in np.linspace(-h, h, 7) for x, y in rim] + [[0, 0, -h], [0, 0, h]])
+        return np.array(
+            [[x, y, z] for z in np.linspace(-h, h, 7) for x, y in rim] + [[0, 0, -h], [0, 0, h]]
+        )
     raise AssertionError(f"unexpected collision geometry {name}")
 
 
@@ -105,8 +114,11 @@ def test_arm_capsules_cover_the_collision_geometry():
             mine = np.flatnonzero(cap_joints == obj.parentJoint)
             assert mine.size, obj.name
             for p in pts:
-                inside = [np.linalg.norm(p - closest_on_segment(p, caps.start[c], caps.end[c])) <= caps.radius[c] + 1e-9
-                          for c in mine]
+                inside = [
+                    np.linalg.norm(p - closest_on_segment(p, caps.start[c], caps.end[c]))
+                    <= caps.radius[c] + 1e-9
+                    for c in mine
+                ]
                 assert any(inside), (obj.name, p)
             checked += 1
         else:  # on the base or the pan joint: plan view inside the footprint, whatever the pan angle
@@ -149,8 +161,10 @@ def test_capsule_jacobians_match_finite_differences():
                 dpose[2] = h
             plus = ROBOT.capsule_kinematics(caps, q + dq, pose + dpose)
             minus = ROBOT.capsule_kinematics(caps, q - dq, pose - dpose)
-            for name, J, p_plus, p_minus in (("start", kin.J_start, plus.start_world, minus.start_world),
-                                             ("end", kin.J_end, plus.end_world, minus.end_world)):
+            for name, J, p_plus, p_minus in (
+                ("start", kin.J_start, plus.start_world, minus.start_world),
+                ("end", kin.J_end, plus.end_world, minus.end_world),
+            ):
                 fd = (p_plus[:, :2] - p_minus[:, :2]) / (2 * h)
                 np.testing.assert_allclose(J[:, :, j], fd, atol=2e-8, err_msg=f"{name}, column {j}")
 
@@ -166,7 +180,10 @@ def test_ee_capsules_follow_the_ee_formula():
         q, pose = random_configuration(rng)
         T, J = ROBOT.kinematics(q, pose)
         kin = ROBOT.capsule_kinematics(caps, q, pose)
-        for points, J_caps, world in ((start, kin.J_start, kin.start_world), (end, kin.J_end, kin.end_world)):
+        for points, J_caps, world in (
+            (start, kin.J_start, kin.start_world),
+            (end, kin.J_end, kin.end_world),
+        ):
             for p, J_p, w in zip(points, J_caps, world):
                 skew = np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
                 expected = (T[:3, :3] @ (J[:3] - skew @ J[3:]))[:2]
@@ -192,8 +209,12 @@ def test_grasped_half_capsule_covers_the_robot_side_of_the_box():
         stadium = LineString([s_obj[0, :2], e_obj[0, :2]]).buffer(b / 2, quad_segs=64)
         assert stadium.buffer(1e-9).contains(half)
         box = Polygon([(-a / 2, -b / 2), (a / 2, -b / 2), (a / 2, b / 2), (-a / 2, b / 2)])
-        beyond_face = Polygon([(side * a / 2, -b), (side * a, -b), (side * a, b), (side * a / 2, b)])
-        assert stadium.difference(box).difference(beyond_face).area < 1e-9  # outside the box: only in front of the face
+        beyond_face = Polygon(
+            [(side * a / 2, -b), (side * a, -b), (side * a, b), (side * a / 2, b)]
+        )
+        assert (
+            stadium.difference(box).difference(beyond_face).area < 1e-9
+        )  # outside the box: only in front of the face
     with pytest.raises(ValueError, match="T_ee_obj"):
         grasped_half_capsule(np.full((4, 4), np.nan), CONTAINER_SIZE)
     with pytest.raises(ValueError, match="object_size"):
@@ -209,7 +230,9 @@ def random_walls_near(rng: np.random.Generator, points: np.ndarray, n: int) -> n
     """Segments around random points of the robot (world xy): near, touching or crossing its parts."""
     centres = points[rng.integers(0, len(points), n)] + rng.normal(0.0, 0.35, (n, 2))
     angles = rng.uniform(0, np.pi, n)
-    half = 0.5 * rng.uniform(0.0, 2.0, n)[:, None] * np.stack((np.cos(angles), np.sin(angles)), axis=1)
+    half = (
+        0.5 * rng.uniform(0.0, 2.0, n)[:, None] * np.stack((np.cos(angles), np.sin(angles)), axis=1)
+    )
     return np.stack((centres - half, centres + half), axis=1)
 
 
@@ -222,48 +245,71 @@ def test_capsule_rows_match_shapely():
     for _ in range(60):
         m, n = int(rng.integers(1, 6)), int(rng.integers(0, 10))
         start = np.column_stack((rng.uniform(-1, 1, (m, 2)), rng.uniform(0, 2, m)))
-        end = start + np.column_stack((rng.normal(0, 0.4, (m, 2)) * (rng.uniform(size=(m, 1)) < 0.8), np.zeros(m)))
+        end = start + np.column_stack(
+            (rng.normal(0, 0.4, (m, 2)) * (rng.uniform(size=(m, 1)) < 0.8), np.zeros(m))
+        )
         radius = rng.uniform(0.0, 0.15, m)
         J_start, J_end = rng.normal(size=(m, 2, 9)), rng.normal(size=(m, 2, 9))
         walls = random_walls_near(rng, start[:, :2], n)
         degenerate = rng.uniform(size=n) < 0.1  # zero-length walls act as points
         walls[degenerate, 1] = walls[degenerate, 0]
-        rows = CapsuleObstacles(walls, near).halfplanes(CapsuleKinematics(start, end, J_start, J_end), radius, (0.0, 0.0))
-        expected = {(i, j): max(segment_distance(start[i, :2], end[i, :2], walls[j]) - radius[i], 0.0)
-                    for i in range(m) for j in range(n)}
+        rows = CapsuleObstacles(walls, near).halfplanes(
+            CapsuleKinematics(start, end, J_start, J_end), radius, (0.0, 0.0)
+        )
+        expected = {
+            (i, j): max(segment_distance(start[i, :2], end[i, :2], walls[j]) - radius[i], 0.0)
+            for i in range(m)
+            for j in range(n)
+        }
         expected = {k: h for k, h in expected.items() if h <= near}
-        got = {(int(i), int(j)): float(h) for i, j, h in zip(rows.capsule, rows.wall, rows.clearances)}
+        got = {
+            (int(i), int(j)): float(h) for i, j, h in zip(rows.capsule, rows.wall, rows.clearances)
+        }
         assert got.keys() == expected.keys()
         for k, h in expected.items():
             assert got[k] == pytest.approx(h, abs=1e-9)
         assert np.all(np.isfinite(rows.rates))
         # the rate is n · J_P: with J_P = [I 0] everywhere on the axis the rate's first two entries are n
         ones = CapsuleObstacles(walls, near).halfplanes(
-            CapsuleKinematics(start, end, np.tile(np.eye(2, 9), (m, 1, 1)), np.tile(np.eye(2, 9), (m, 1, 1))),
-            radius, (0.0, 0.0))
+            CapsuleKinematics(
+                start, end, np.tile(np.eye(2, 9), (m, 1, 1)), np.tile(np.eye(2, 9), (m, 1, 1))
+            ),
+            radius,
+            (0.0, 0.0),
+        )
         normals = ones.rates[:, :2]
         np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-12)
         for (i, j), nrm, h in zip(zip(ones.capsule, ones.wall), normals, ones.clearances):
             d = segment_distance(start[i, :2], end[i, :2], walls[j])
             if d > 1e-6:  # moving the whole capsule along n opens the distance at rate 1
-                moved = segment_distance(start[i, :2] + 1e-7 * nrm, end[i, :2] + 1e-7 * nrm, walls[j])
+                moved = segment_distance(
+                    start[i, :2] + 1e-7 * nrm, end[i, :2] + 1e-7 * nrm, walls[j]
+                )
                 assert (moved - d) / 1e-7 == pytest.approx(1.0, abs=1e-4)
 
 
 def test_touching_and_crossing_capsules_get_the_walls_normal_on_the_base_side():
-    walls = np.array([[[1.0, -1.0], [1.0, 1.0]]])  # along y at x = 1; the base at the origin is on -x
+    walls = np.array(
+        [[[1.0, -1.0], [1.0, 1.0]]]
+    )  # along y at x = 1; the base at the origin is on -x
     J = np.tile(np.eye(2, 9), (2, 1, 1))
     start = np.array([[0.5, 0.0, 1.0], [0.8, 0.5, 1.0]])
     end = np.array([[1.5, 0.0, 1.0], [1.0, 0.5, 1.0]])  # crossing; touching with its end point
-    rows = CapsuleObstacles(walls).halfplanes(CapsuleKinematics(start, end, J, J), np.zeros(2), (0.0, 0.0))
+    rows = CapsuleObstacles(walls).halfplanes(
+        CapsuleKinematics(start, end, J, J), np.zeros(2), (0.0, 0.0)
+    )
     np.testing.assert_array_equal(rows.clearances, [0.0, 0.0])
     np.testing.assert_allclose(rows.rates[:, :2], [[-1.0, 0.0], [-1.0, 0.0]], atol=1e-15)
     # the crossing point is the axis point constrained: J interpolated at t = 0.5
     J_end = np.tile(2.0 * np.eye(2, 9), (2, 1, 1))
-    rows = CapsuleObstacles(walls).halfplanes(CapsuleKinematics(start, end, J, J_end), np.zeros(2), (0.0, 0.0))
+    rows = CapsuleObstacles(walls).halfplanes(
+        CapsuleKinematics(start, end, J, J_end), np.zeros(2), (0.0, 0.0)
+    )
     np.testing.assert_allclose(rows.rates[0, :2], [-1.5, 0.0], atol=1e-12)
     # non-finite geometry: non-finite rows, never an exception (the QP turns them into a stop)
-    bad = CapsuleObstacles(walls).halfplanes(CapsuleKinematics(start * np.nan, end, J, J), np.zeros(2), (0.0, 0.0))
+    bad = CapsuleObstacles(walls).halfplanes(
+        CapsuleKinematics(start * np.nan, end, J, J), np.zeros(2), (0.0, 0.0)
+    )
     assert not np.all(np.isfinite(bad.clearances))
     with pytest.raises(ValueError, match="walls_world"):
         CapsuleObstacles(np.full((1, 2, 2), np.nan))
@@ -271,9 +317,18 @@ def test_touching_and_crossing_capsules_get_the_walls_normal_on_the_base_side():
 
 def test_capsule_constraint_piece():
     rng = np.random.default_rng(4)
-    rows = CapsuleHalfPlanes(rng.normal(size=(5, 9)), rng.uniform(0, 1, 5), np.arange(5), np.zeros(5))
-    inputs = QPInputs(np.zeros((6, 9)), np.zeros(6), np.zeros(9), np.zeros(6), np.zeros(6),
-                      WallObstacles(np.zeros((0, 2, 2)), ROBOT.footprint_base).halfplanes(np.zeros(3), True), rows)
+    rows = CapsuleHalfPlanes(
+        rng.normal(size=(5, 9)), rng.uniform(0, 1, 5), np.arange(5), np.zeros(5)
+    )
+    inputs = QPInputs(
+        np.zeros((6, 9)),
+        np.zeros(6),
+        np.zeros(9),
+        np.zeros(6),
+        np.zeros(6),
+        WallObstacles(np.zeros((0, 2, 2)), ROBOT.footprint_base).halfplanes(np.zeros(3), True),
+        rows,
+    )
     G, h = CapsuleObstacleConstraint(KAPPA).compute_qp_inequalities(inputs)
     np.testing.assert_array_equal(G[:, U], -rows.rates)
     assert np.all(G[:, EPS] == 0.0) and np.all(G[:, N_Z - 1] == 0.0)
@@ -284,12 +339,30 @@ def test_capsule_constraint_piece():
     # negative clearance asking for more than the limits: infeasible, zero command
     qp = WholeBodyQP()
     unreachable = CapsuleHalfPlanes(np.eye(1, 9, 6), [-10.0], [0], [0])
-    res = qp.solve(QPInputs(np.eye(6, 9), np.zeros(6), np.zeros(9), ROBOT.q_arm_nominal, ROBOT.q_arm_nominal,
-                            inputs.halfplanes, unreachable))
+    res = qp.solve(
+        QPInputs(
+            np.eye(6, 9),
+            np.zeros(6),
+            np.zeros(9),
+            ROBOT.q_arm_nominal,
+            ROBOT.q_arm_nominal,
+            inputs.halfplanes,
+            unreachable,
+        )
+    )
     assert res.status == "infeasible" and not np.any(res.u)
     nan_rows = CapsuleHalfPlanes(np.eye(1, 9, 6), [np.nan], [0], [0])
-    res = qp.solve(QPInputs(np.eye(6, 9), np.zeros(6), np.zeros(9), ROBOT.q_arm_nominal, ROBOT.q_arm_nominal,
-                            inputs.halfplanes, nan_rows))
+    res = qp.solve(
+        QPInputs(
+            np.eye(6, 9),
+            np.zeros(6),
+            np.zeros(9),
+            ROBOT.q_arm_nominal,
+            ROBOT.q_arm_nominal,
+            inputs.halfplanes,
+            nan_rows,
+        )
+    )
     assert res.status == "non_finite_input" and "capsule" in res.reason and not np.any(res.u)
 
 
@@ -300,21 +373,34 @@ def random_state_near_walls(rng: np.random.Generator):
     q, pose = random_configuration(rng)
     caps = carrying_capsules()
     kin = ROBOT.capsule_kinematics(caps, q, pose)
-    anchors = np.vstack((kin.start_world[:, :2], kin.end_world[:, :2], footprint_world(ROBOT.footprint_base, pose)))
+    anchors = np.vstack(
+        (kin.start_world[:, :2], kin.end_world[:, :2], footprint_world(ROBOT.footprint_base, pose))
+    )
     walls = random_walls_near(rng, anchors, int(rng.integers(1, 8)))
     return q, pose, walls
 
 
-def capsule_clearances(caps: Capsules, q: np.ndarray, pose: np.ndarray, walls: np.ndarray) -> np.ndarray:
+def capsule_clearances(
+    caps: Capsules, q: np.ndarray, pose: np.ndarray, walls: np.ndarray
+) -> np.ndarray:
     """(m, N) true clearances of the capsules (shapely), not clipped at 0."""
     kin = ROBOT.capsule_kinematics(caps, q, pose)
-    return np.array([[segment_distance(kin.start_world[i, :2], kin.end_world[i, :2], w) - caps.radius[i]
-                      for w in walls] for i in range(len(caps))])
+    return np.array(
+        [
+            [
+                segment_distance(kin.start_world[i, :2], kin.end_world[i, :2], w) - caps.radius[i]
+                for w in walls
+            ]
+            for i in range(len(caps))
+        ]
+    )
 
 
 def footprint_clearances(pose: np.ndarray, walls: np.ndarray) -> np.ndarray:
     poly = Polygon(footprint_world(ROBOT.footprint_base, pose))
-    return np.array([poly.distance(Point(w[0]) if np.array_equal(w[0], w[1]) else LineString(w)) for w in walls])
+    return np.array(
+        [poly.distance(Point(w[0]) if np.array_equal(w[0], w[1]) else LineString(w)) for w in walls]
+    )
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -332,7 +418,9 @@ def test_property_no_constrained_point_approaches_a_wall_faster_than_kappa_h(see
         q, pose, walls = random_state_near_walls(rng)
         ctrl = LowLevelController(robot=ROBOT, walls=walls)
         ctrl.set_carried_object(container_grasp(), CONTAINER_SIZE)
-        for _ in range(int(rng.integers(1, 4))):  # a few ticks: u_prev and the admittance state vary
+        for _ in range(
+            int(rng.integers(1, 4))
+        ):  # a few ticks: u_prev and the admittance state vary
             ctrl.u_prev = rng.uniform(-1, 1, 9) * np.array(QPParams().u_max) * rng.integers(0, 2)
             wrench = np.concatenate((rng.normal(0, 30, 3), rng.normal(0, 5, 3)))
             nominal = np.concatenate((rng.normal(0, 0.4, 3), rng.normal(0, 0.5, 3)))
@@ -341,16 +429,30 @@ def test_property_no_constrained_point_approaches_a_wall_faster_than_kappa_h(see
             u = cmd.u
             rows = ctrl.capsule_halfplanes(q, pose)
             assert np.all(rows.rates @ u >= -KAPPA * rows.clearances - TOL)
-            near = QPParams().near_distance_for(float(np.linalg.norm(ROBOT.footprint_base, axis=1).max()))
+            near = QPParams().near_distance_for(
+                float(np.linalg.norm(ROBOT.footprint_base, axis=1).max())
+            )
             hp = WallObstacles(walls, ROBOT.footprint_base, near).halfplanes(pose, with_points=True)
-            point_velocity = u[6:8] + u[8] * np.stack((-hp.points_base[:, 1], hp.points_base[:, 0]), axis=1)
-            assert np.all(np.einsum("ij,ij->i", hp.normals_base, point_velocity) >= -KAPPA * hp.clearances - TOL)
+            point_velocity = u[6:8] + u[8] * np.stack(
+                (-hp.points_base[:, 1], hp.points_base[:, 0]), axis=1
+            )
+            assert np.all(
+                np.einsum("ij,ij->i", hp.normals_base, point_velocity)
+                >= -KAPPA * hp.clearances - TOL
+            )
             checked_rows += len(rows) + len(hp)
             # independent: move the robot by u dt and measure the clearances with shapely
             moved = RobotModel.integrate(RobotState(q_arm=q, base_pose=pose), u, dt)
-            for before, after in ((capsule_clearances(caps, q, pose, walls),
-                                   capsule_clearances(caps, moved.q_arm, moved.base_pose, walls)),
-                                  (footprint_clearances(pose, walls)[None], footprint_clearances(moved.base_pose, walls)[None])):
+            for before, after in (
+                (
+                    capsule_clearances(caps, q, pose, walls),
+                    capsule_clearances(caps, moved.q_arm, moved.base_pose, walls),
+                ),
+                (
+                    footprint_clearances(pose, walls)[None],
+                    footprint_clearances(moved.base_pose, walls)[None],
+                ),
+            ):
                 far = before >= 0.05
                 rate = (after - before) / dt
                 assert np.all(rate[far] >= -KAPPA * before[far] - 1e-5), rate[far].min()
@@ -371,13 +473,19 @@ def test_non_finite_geometry_stops_the_tick():
 
     ctrl = LowLevelController(robot=BrokenRobot(), walls=np.array([[[1.2, -1.0], [1.2, 1.0]]]))
     cmd = ctrl.tick(q, pose, np.zeros(6), np.zeros(6))
-    assert (cmd.ok, cmd.status) == (False, "non_finite_input") and "capsule" in cmd.reason and not np.any(cmd.u)
+    assert (
+        (cmd.ok, cmd.status) == (False, "non_finite_input")
+        and "capsule" in cmd.reason
+        and not np.any(cmd.u)
+    )
 
 
 # --------------------------------------------------------------------------- the tick's fast path against a reference
 
 
-def reference_capsule_points(q: np.ndarray, pose: np.ndarray, caps: Capsules) -> tuple[np.ndarray, np.ndarray]:
+def reference_capsule_points(
+    q: np.ndarray, pose: np.ndarray, caps: Capsules
+) -> tuple[np.ndarray, np.ndarray]:
     """End points (m, 2, 3) and their planar Jacobians (m, 2, 2, 9) in u, the straightforward way:
     each point from its joint's placement, its velocity v_j + ω × r from Pinocchio's own
     LOCAL_WORLD_ALIGNED joint Jacobian, mapped to u by the base's rotation."""
@@ -435,7 +543,11 @@ def reference_capsule_rows(points, jacobians, radius, walls, near, base_xy) -> d
                 n = g / dist
             else:
                 wall = w1 - w0
-                n = np.array([-wall[1], wall[0]]) / np.linalg.norm(wall) if wall @ wall else np.zeros(2)
+                n = (
+                    np.array([-wall[1], wall[0]]) / np.linalg.norm(wall)
+                    if wall @ wall
+                    else np.zeros(2)
+                )
                 if not n.any():
                     to_base = np.asarray(base_xy) - w0
                     n = to_base / np.linalg.norm(to_base)
@@ -462,7 +574,9 @@ def test_tick_rows_and_commands_equal_a_straightforward_reference(seed):
     for _ in range(6):
         q, pose, walls = random_state_near_walls(rng)
         # and walls beyond the near distance, which the robot drifts toward (the prefilter's pairs)
-        far = pose[:2] + rng.uniform(2.6, 3.8, (4, 1)) * np.exp(1j * rng.uniform(0, 2 * np.pi, (4, 1))).view(float)
+        far = pose[:2] + rng.uniform(2.6, 3.8, (4, 1)) * np.exp(
+            1j * rng.uniform(0, 2 * np.pi, (4, 1))
+        ).view(float)
         walls = np.concatenate((walls, random_walls_near(rng, far, 4)))
         ctrl = LowLevelController(robot=RobotModel(), walls=walls)
         ctrl.set_carried_object(container_grasp(), CONTAINER_SIZE)
@@ -473,16 +587,24 @@ def test_tick_rows_and_commands_equal_a_straightforward_reference(seed):
         pairs_before: set = set()
         for k in range(60):
             if k % 20 == 19:  # a jump: the pairs looked up again
-                q, pose = q + rng.normal(0.0, 0.3, 6), pose + np.array([*rng.normal(0.0, 0.3, 2), rng.normal(0.0, 0.3)])
+                q, pose = (
+                    q + rng.normal(0.0, 0.3, 6),
+                    pose + np.array([*rng.normal(0.0, 0.3, 2), rng.normal(0.0, 0.3)]),
+                )
             else:
-                q, pose = q + step[:6] * rng.normal(size=6), pose + drift + step[6:] * rng.normal(size=3)
+                q, pose = (
+                    q + step[:6] * rng.normal(size=6),
+                    pose + drift + step[6:] * rng.normal(size=3),
+                )
             u_prev = ctrl.u_prev.copy()
             wrench = np.concatenate((rng.normal(0, 20, 3), rng.normal(0, 3, 3)))
             cmd = ctrl.tick(q, pose, wrench, np.zeros(6))
             assert cmd.ok, cmd.reason
             rows = ctrl.capsule_halfplanes(q, pose)  # the tick's geometry, its state included
             points, jacobians = reference_capsule_points(q, pose, caps)
-            expected = reference_capsule_rows(points, jacobians, radius, walls, geometry.near_distance, pose[:2])
+            expected = reference_capsule_rows(
+                points, jacobians, radius, walls, geometry.near_distance, pose[:2]
+            )
             got = list(zip(rows.capsule.tolist(), rows.wall.tolist()))
             assert got == sorted(expected)
             entered += len(set(got) - pairs_before)
@@ -493,11 +615,26 @@ def test_tick_rows_and_commands_equal_a_straightforward_reference(seed):
                 tolerance = 1e-12 + (1e-14 / distance if distance > 1e-9 else 0.0)
                 np.testing.assert_allclose(rate, rate_ref, rtol=0.0, atol=tolerance)
                 touching += h_ref == 0.0
-            reference = CapsuleHalfPlanes(np.array([expected[key][1] for key in got]).reshape(-1, 9),
-                                          np.array([expected[key][0] for key in got]), rows.capsule, rows.wall)
+            reference = CapsuleHalfPlanes(
+                np.array([expected[key][1] for key in got]).reshape(-1, 9),
+                np.array([expected[key][0] for key in got]),
+                rows.capsule,
+                rows.wall,
+            )
             _, J = ROBOT.kinematics(q, pose)
-            res = ctrl.qp.solve(QPInputs(J, cmd.twist_ee_target, u_prev, q, ROBOT.q_arm_nominal, walls, reference,
-                                         pose, ROBOT.footprint_base))
+            res = ctrl.qp.solve(
+                QPInputs(
+                    J,
+                    cmd.twist_ee_target,
+                    u_prev,
+                    q,
+                    ROBOT.q_arm_nominal,
+                    walls,
+                    reference,
+                    pose,
+                    ROBOT.footprint_base,
+                )
+            )
             assert res.ok
             np.testing.assert_allclose(cmd.u, res.u, rtol=0.0, atol=1e-12)
             checked += len(got)
@@ -508,8 +645,8 @@ def test_tick_rows_and_commands_equal_a_straightforward_reference(seed):
 
 
 def test_defaults_are_rotation_aware_with_parts_and_paper_walls_turn_both_off(tmp_path):
-    from proact.study.config import StudyConfig, load_study_config
     from proact.control.factory import make_controller
+    from proact.study.config import StudyConfig, load_study_config
     from proact.study.study_cli import add_study_parser, config_from_args
     from proact.workspace import builtin_workspace
 
@@ -521,7 +658,9 @@ def test_defaults_are_rotation_aware_with_parts_and_paper_walls_turn_both_off(tm
     parser = argparse.ArgumentParser()
     add_study_parser(parser.add_subparsers())
     assert config_from_args(parser.parse_args(["study"])).paper_walls is False
-    assert config_from_args(parser.parse_args(["study", "--paper-walls"])).qp_params().is_paper_walls
+    assert (
+        config_from_args(parser.parse_args(["study", "--paper-walls"])).qp_params().is_paper_walls
+    )
     with pytest.raises(SystemExit):  # the old option is gone: the default is what it turned on
         parser.parse_args(["study", "--rotation-aware-walls"])
     path = tmp_path / "study.yaml"
@@ -531,7 +670,9 @@ def test_defaults_are_rotation_aware_with_parts_and_paper_walls_turn_both_off(tm
     ws = builtin_workspace("evaluation")
     default = make_controller("Compliance-only", ws, robot=ROBOT)
     assert default.object_size == CONTAINER_SIZE  # the study's container unless told otherwise
-    assert len(default.low_level.capsules) == 5  # the arm until a trial starts (reset sets the grasp)
+    assert (
+        len(default.low_level.capsules) == 5
+    )  # the arm until a trial starts (reset sets the grasp)
     paper = make_controller("Compliance-only", ws, robot=ROBOT, qp_params=QPParams.paper())
     assert len(paper.low_level.capsules) == 0
     lone = LowLevelController(robot=ROBOT, qp=QPParams.paper())
@@ -542,17 +683,19 @@ def test_defaults_are_rotation_aware_with_parts_and_paper_walls_turn_both_off(tm
 # --------------------------------------------------------------------------- closed loop
 
 
-def push_at_the_wall(configuration: str, torque_z: float, qp: QPParams | None, max_time_s: float = 4.0):
+def push_at_the_wall(
+    configuration: str, torque_z: float, qp: QPParams | None, max_time_s: float = 4.0
+):
     """A Compliance-only episode in the evaluation layout whose person is a scripted push: 15 N toward
     the wall at y = 0 (0.875 m from the start line) and a yaw torque, both as felt at the robot's cup
     (the grip's torque compensates the lever, so the suction grasp holds). Returns the ticks with
     robot-wall contacts and with object-wall contacts at the robot's half, the least footprint
     clearance, the least clearance of the robot's parts (capsules, every 50 ms), the controller and
     the episode."""
+    from proact.control.factory import make_controller
     from proact.sim.episode import Episode, FixedGripWrench
     from proact.sim.interface import SimRobotInterface
     from proact.sim.person import PersonParams
-    from proact.control.factory import make_controller
     from proact.workspace import builtin_workspace
 
     class PushAtTheCup(FixedGripWrench):
@@ -563,15 +706,29 @@ def push_at_the_wall(configuration: str, torque_z: float, qp: QPParams | None, m
 
         def update(self, t, obj):
             R = np.asarray(obj[3:12]).reshape(3, 3)
-            self.set_extra(np.concatenate((self.force, self.torque - np.cross(R @ self.lever_obj, self.force))))
+            self.set_extra(
+                np.concatenate((self.force, self.torque - np.cross(R @ self.lever_obj, self.force)))
+            )
             return super().update(t, obj)
 
     ws = builtin_workspace("evaluation")
-    ep = Episode(ws, PersonParams(), configuration, "container", seed=0, max_time_s=max_time_s,
-                 terminate_on_collision=False, controller_name="Compliance-only")
-    ctrl = make_controller("Compliance-only", ws, robot=ep.robot_model, qp_params=qp, object_size=ep.obj.size)
+    ep = Episode(
+        ws,
+        PersonParams(),
+        configuration,
+        "container",
+        seed=0,
+        max_time_s=max_time_s,
+        terminate_on_collision=False,
+        controller_name="Compliance-only",
+    )
+    ctrl = make_controller(
+        "Compliance-only", ws, robot=ep.robot_model, qp_params=qp, object_size=ep.obj.size
+    )
     ep.reset()
-    ep.set_person_agent(PushAtTheCup(ep.obj, ep.person_end, ep.robot_end, (0.0, -15.0, 0.0), torque_z))
+    ep.set_person_agent(
+        PushAtTheCup(ep.obj, ep.person_end, ep.robot_end, (0.0, -15.0, 0.0), torque_z)
+    )
     robot = SimRobotInterface(ep)
     ctrl.reset(robot.read())
     caps = ctrl.low_level.capsules
@@ -583,16 +740,31 @@ def push_at_the_wall(configuration: str, torque_z: float, qp: QPParams | None, m
         robot.send(ctrl.step(robot.read()))
         robot_hits += bool(ep.sim_robot.wall_contacts(ep.scene.wall_geoms))
         to_obj = inverse(pose7_to_matrix(ep.scene.object_pose7()))
-        object_hits += any(robot_side * (to_obj @ np.append(p, 1.0))[0] > 0.0 for _, p in ep.scene.object_wall_contacts())
+        object_hits += any(
+            robot_side * (to_obj @ np.append(p, 1.0))[0] > 0.0
+            for _, p in ep.scene.object_wall_contacts()
+        )
         truth = ep.sim_robot.joint_positions()
         base = truth[6:9]
-        least_footprint = min(least_footprint, float(polygon_segments_distance(
-            footprint_world(ep.robot_model.footprint_base, base), ep.walls).min()))
+        least_footprint = min(
+            least_footprint,
+            float(
+                polygon_segments_distance(
+                    footprint_world(ep.robot_model.footprint_base, base), ep.walls
+                ).min()
+            ),
+        )
         tick += 1
         if len(caps) and tick % 25 == 0:
             kin = ep.robot_model.capsule_kinematics(caps, truth[:6], base)
-            least_part = min(least_part, min(segment_distance(s[:2], e[:2], w) - r for s, e, r in
-                                             zip(kin.start_world, kin.end_world, caps.radius) for w in ep.walls))
+            least_part = min(
+                least_part,
+                min(
+                    segment_distance(s[:2], e[:2], w) - r
+                    for s, e, r in zip(kin.start_world, kin.end_world, caps.radius)
+                    for w in ep.walls
+                ),
+            )
     return robot_hits, object_hits, least_footprint, least_part, ctrl, ep
 
 
@@ -600,17 +772,22 @@ def push_at_the_wall(configuration: str, torque_z: float, qp: QPParams | None, m
 def test_pushed_at_a_wall_the_robot_stops_short_of_it(configuration, torque_z):
     """The push drives the team at the wall, turning it: the robot's base, arm and half of the object
     never touch the wall, the footprint keeps a positive clearance, and no safety stop occurs."""
-    robot_hits, object_hits, least_footprint, least_part, ctrl, ep = push_at_the_wall(configuration, torque_z, None)
+    robot_hits, object_hits, least_footprint, least_part, ctrl, ep = push_at_the_wall(
+        configuration, torque_z, None
+    )
     assert ep.termination == "timeout", ep.events  # the grasp held for the 4 s
     assert robot_hits == 0 and object_hits == 0
     assert least_footprint > 0.0 and least_part > 0.0
-    assert min(least_footprint, least_part) < 0.15  # pushed close (the 3 cm margin included): the rows kept it off
+    assert (
+        min(least_footprint, least_part) < 0.15
+    )  # pushed close (the 3 cm margin included): the rows kept it off
     assert not any(e.kind == "safety_stop" for e in ctrl.events)
 
 
 def test_the_same_push_with_the_papers_rows_hits_the_wall():
     """The contrast that makes the test above meaningful: with --paper-walls the base centre's
     translation alone is bounded, and the turning robot behind the person swings into the wall."""
-    robot_hits, object_hits, least_footprint, _, _, _ = push_at_the_wall("robot_behind", -3.0, QPParams.paper(),
-                                                                         max_time_s=2.0)
+    robot_hits, object_hits, least_footprint, _, _, _ = push_at_the_wall(
+        "robot_behind", -3.0, QPParams.paper(), max_time_s=2.0
+    )
     assert robot_hits > 0 and least_footprint <= 0.0

@@ -53,15 +53,18 @@ WORKER_ENV = "PROACT_WARNINGS"
 def _is_own(message: object, category: type[Warning]) -> bool:
     """PROACT's warnings (and plain UserWarnings) print as they are; a library's other
     categories (DeprecationWarning, RuntimeWarning, ...) get their name in front."""
-    return (hasattr(message, "source") or category.__module__.startswith("proact")
-            or category is UserWarning)
+    return (
+        hasattr(message, "source")
+        or category.__module__.startswith("proact")
+        or category is UserWarning
+    )
 
 
 def install_worker_format(mode: str) -> None:
     """In a worker process: warnings as one ``proact: warning:`` line (``quiet``: none). Their
     warnings reach the worker's stderr only, not the parent's ``--json`` summary."""
 
-    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001
+    def show(message, category, filename, lineno, file=None, line=None):
         if mode == "quiet":
             return
         text = " ".join(str(message).split())
@@ -84,18 +87,29 @@ class CliWarnings:
     def _out(self) -> TextIO:
         return self.stream if self.stream is not None else sys.stderr
 
-    def add(self, message: str, category: str, file: str | None = None, line: str | None = None) -> None:
+    def add(
+        self, message: str, category: str, file: str | None = None, line: str | None = None
+    ) -> None:
         text = " ".join(str(message).split())  # one line, whatever the message held
         if text in self._index:
             self.entries[self._index[text]]["count"] += 1
             return
         self._index[text] = len(self.entries)
-        self.entries.append({"message": text, "category": category, "file": file, "line": line, "count": 1})
+        self.entries.append(
+            {"message": text, "category": category, "file": file, "line": line, "count": 1}
+        )
         if not self.quiet:
             print(WARNING_PREFIX + text, file=self._out())
 
-    def showwarning(self, message: Warning | str, category: type[Warning], filename: str, lineno: int,
-                    file: TextIO | None = None, line: str | None = None) -> None:
+    def showwarning(
+        self,
+        message: Warning | str,
+        category: type[Warning],
+        filename: str,
+        lineno: int,
+        file: TextIO | None = None,
+        line: str | None = None,
+    ) -> None:
         """Replacement for :func:`warnings.showwarning`: no source file, line number or code."""
         text = str(message)
         name = category.__name__
@@ -109,7 +123,10 @@ class CliWarnings:
             return
         for e in self.entries:
             if e["count"] > 1:
-                print(f"{WARNING_PREFIX}(the warning above repeated {e['count']} times) {e['message']}", file=self._out())
+                print(
+                    f"{WARNING_PREFIX}(the warning above repeated {e['count']} times) {e['message']}",
+                    file=self._out(),
+                )
 
     def as_json(self) -> list[dict[str, Any]]:
         return [dict(e) for e in self.entries]
@@ -143,9 +160,17 @@ def _add_quiet_everywhere(parser: argparse.ArgumentParser) -> None:
     for action in parser._actions:  # argparse has no public walk over subparsers
         if isinstance(action, argparse._SubParsersAction):
             for sub in action.choices.values():
-                if "-q" not in sub._option_string_actions and "--quiet" not in sub._option_string_actions:
-                    sub.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
-                                     help="no warning lines on stderr (--json summaries still list them)")
+                if (
+                    "-q" not in sub._option_string_actions
+                    and "--quiet" not in sub._option_string_actions
+                ):
+                    sub.add_argument(
+                        "-q",
+                        "--quiet",
+                        action="store_true",
+                        default=argparse.SUPPRESS,
+                        help="no warning lines on stderr (--json summaries still list them)",
+                    )
                 _add_quiet_everywhere(sub)
 
 
@@ -159,9 +184,16 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     parser.add_argument("--version", action="version", version=f"proact {__version__}")
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
-    parser.add_argument("-q", "--quiet", action="store_true", default=False,
-                        help="no warning lines on stderr (--json summaries still list them); also after a subcommand")
+    parser.add_argument(
+        "-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)"
+    )
+    parser.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        default=False,
+        help="no warning lines on stderr (--json summaries still list them); also after a subcommand",
+    )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).add_parser(subparsers)
@@ -198,7 +230,9 @@ def run_command(args: argparse.Namespace, sink: CliWarnings) -> int:
     os.environ[WORKER_ENV] = "quiet" if sink.quiet else "line"
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("always", UserWarning)  # every data warning, also on a re-run in one process
+            warnings.simplefilter(
+                "always", UserWarning
+            )  # every data warning, also on a re-run in one process
             warnings.showwarning = sink.showwarning
             try:
                 with contextlib.redirect_stdout(captured) if as_json else contextlib.nullcontext():

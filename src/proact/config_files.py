@@ -24,7 +24,9 @@ class _StrictSafeLoader(yaml.SafeLoader):
     """``yaml.SafeLoader`` that refuses duplicate mapping keys (merge keys ``<<`` excepted)."""
 
 
-def _construct_mapping(loader: _StrictSafeLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+def _construct_mapping(
+    loader: _StrictSafeLoader, node: yaml.MappingNode, deep: bool = False
+) -> dict:
     seen: dict[Any, int] = {}
     for key_node, _ in node.value:  # the keys written in this mapping (before `<<` merges)
         if key_node.tag == "tag:yaml.org,2002:merge":
@@ -44,12 +46,14 @@ def _construct_mapping(loader: _StrictSafeLoader, node: yaml.MappingNode, deep: 
     return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
 
 
-_StrictSafeLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+_StrictSafeLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping
+)
 
 
 def loads_yaml_strict(text: str) -> Any:
     """``yaml.safe_load`` that raises :class:`DuplicateKeyError` on a repeated key."""
-    return yaml.load(text, Loader=_StrictSafeLoader)  # noqa: S506 (a SafeLoader subclass)
+    return yaml.load(text, Loader=_StrictSafeLoader)
 
 
 def _pairs_hook(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
@@ -87,11 +91,15 @@ def read_mapping_file(path: str | Path, kind: str) -> Any:
     except DuplicateKeyError as exc:
         raise ValueError(f"{path}: {kind}: {exc}") from None
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: line {exc.lineno}, column {exc.colno}: not valid JSON, cannot parse: {exc.msg}") from None
+        raise ValueError(
+            f"{path}: line {exc.lineno}, column {exc.colno}: not valid JSON, cannot parse: {exc.msg}"
+        ) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
         what = "; ".join(x for x in (exc.context, exc.problem) if x)
         raise ValueError(f"{path}: {where}not valid YAML/JSON, cannot parse: {what}") from None
     except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML/JSON, cannot parse: {' '.join(str(exc).split())}") from None
+        raise ValueError(
+            f"{path}: not valid YAML/JSON, cannot parse: {' '.join(str(exc).split())}"
+        ) from None

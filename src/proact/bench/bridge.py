@@ -38,16 +38,38 @@ TARGET_P99_MS = 2.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--seconds", type=float, default=10.0, help="seconds of the 500 Hz loop (default 10)")
-    parser.add_argument("--controller", default="Compliance-only", choices=("Compliance-only", "MPC", "PROACT"),
-                        help="the study controller in the loop (default Compliance-only)")
-    parser.add_argument("--trigger", default="clock", choices=("clock", "data"),
-                        help="the loop paced by this host's clock (default) or by each arriving joint state")
-    parser.add_argument("--sync-source", action="store_true",
-                        help="MPC/PROACT's update inside the 500 Hz tick as in the study (default: a worker thread)")
-    parser.add_argument("--layout", default="evaluation", help="built-in layout or file (default evaluation)")
-    parser.add_argument("--robot", default="mmo700_ur10e", help="robot file or shipped name (default mmo700_ur10e)")
-    parser.add_argument("--domain-id", type=int, default=None, help="DDS domain (default: 60..99, from the process id)")
+    parser.add_argument(
+        "--seconds", type=float, default=10.0, help="seconds of the 500 Hz loop (default 10)"
+    )
+    parser.add_argument(
+        "--controller",
+        default="Compliance-only",
+        choices=("Compliance-only", "MPC", "PROACT"),
+        help="the study controller in the loop (default Compliance-only)",
+    )
+    parser.add_argument(
+        "--trigger",
+        default="clock",
+        choices=("clock", "data"),
+        help="the loop paced by this host's clock (default) or by each arriving joint state",
+    )
+    parser.add_argument(
+        "--sync-source",
+        action="store_true",
+        help="MPC/PROACT's update inside the 500 Hz tick as in the study (default: a worker thread)",
+    )
+    parser.add_argument(
+        "--layout", default="evaluation", help="built-in layout or file (default evaluation)"
+    )
+    parser.add_argument(
+        "--robot", default="mmo700_ur10e", help="robot file or shipped name (default mmo700_ur10e)"
+    )
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        help="DDS domain (default: 60..99, from the process id)",
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -64,7 +86,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--seconds must be > 0, got {args.seconds}")
     path = Path(args.robot) if Path(args.robot).is_file() else builtin_robot_file(args.robot)
     data = copy.deepcopy(read_mapping_file(path, "robot file"))
-    data["domain_id"] = args.domain_id if args.domain_id is not None else 60 + os.getpid() % 40  # apart from the tests' 100+
+    data["domain_id"] = (
+        args.domain_id if args.domain_id is not None else 60 + os.getpid() % 40
+    )  # apart from the tests' 100+
     robot = parse_robot_file(data, str(path))
     workspace = load_layout(args.layout)
     controller = build_controller(args.controller, workspace, async_source=not args.sync_source)
@@ -72,14 +96,32 @@ def run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         robot_path = Path(tmp) / "robot.yaml"
         robot_path.write_text(yaml.safe_dump(data), encoding="utf-8")
-        sim_cmd = [sys.executable, "-c", "import sys; from proact.cli import main; sys.exit(main())", "robot", "sim",
-                   "--robot", str(robot_path), "--layout", args.layout, "--loopback", "--json",
-                   "--max-time", f"{args.seconds + 2 * robot.ft_zero_s + 30:g}"]
+        sim_cmd = [
+            sys.executable,
+            "-c",
+            "import sys; from proact.cli import main; sys.exit(main())",
+            "robot",
+            "sim",
+            "--robot",
+            str(robot_path),
+            "--layout",
+            args.layout,
+            "--loopback",
+            "--json",
+            "--max-time",
+            f"{args.seconds + 2 * robot.ft_zero_s + 30:g}",
+        ]
         proc = subprocess.Popen(sim_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             bridge = DdsRobotInterface(robot, loopback=True)
-            res = run_robot_trial(bridge, controller, workspace, duration_s=args.seconds, wait_timeout_s=60.0,
-                                  trigger=args.trigger)
+            res = run_robot_trial(
+                bridge,
+                controller,
+                workspace,
+                duration_s=args.seconds,
+                wait_timeout_s=60.0,
+                trigger=args.trigger,
+            )
             bridge.close()
         finally:
             proc.terminate()  # SIGTERM: the simulator ends cleanly and prints its summary

@@ -8,12 +8,21 @@ import importlib
 # name -> (module, one-line help)
 BENCHMARKS = {
     "control": ("proact.bench.control", "the full 500 Hz tick: filter, admittance, kinematics, QP"),
-    "predictor": ("proact.bench.predictor", "batch-1 latency of the learned twist predictor, one thread"),
+    "predictor": (
+        "proact.bench.predictor",
+        "batch-1 latency of the learned twist predictor, one thread",
+    ),
     "train": ("proact.bench.train", "training throughput of the paper-size model (samples/s)"),
     "sim": ("proact.bench.sim", "simulated seconds per wall second of a human-robot episode"),
     "mpc": ("proact.bench.mpc", "solve latency of the MPC baseline (K = 20), one core"),
-    "study": ("proact.bench.study", "trials per minute of the closed-loop study, real-time factor of PROACT"),
-    "bridge": ("proact.bench.bridge", "ROS 2 bridge over DDS: observation-to-command latency, 500 Hz deadline misses"),
+    "study": (
+        "proact.bench.study",
+        "trials per minute of the closed-loop study, real-time factor of PROACT",
+    ),
+    "bridge": (
+        "proact.bench.bridge",
+        "ROS 2 bridge over DDS: observation-to-command latency, 500 Hz deadline misses",
+    ),
 }
 
 

@@ -26,13 +26,28 @@ TARGET_P99_US = 150.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--ticks", type=int, default=20000, help="number of timed 2 ms ticks (default 20000 = 40 s of control)")
-    parser.add_argument("--solver", default=None, help="qpsolvers backend (daqp, proxqp, osqp); default: the QP's default")
+    parser.add_argument(
+        "--ticks",
+        type=int,
+        default=20000,
+        help="number of timed 2 ms ticks (default 20000 = 40 s of control)",
+    )
+    parser.add_argument(
+        "--solver",
+        default=None,
+        help="qpsolvers backend (daqp, proxqp, osqp); default: the QP's default",
+    )
     parser.add_argument("--warmup", type=int, default=500, help="untimed ticks first (default 500)")
-    parser.add_argument("--paper-walls", action="store_true",
-                        help="the paper's wall rows only (no rotation term, no arm or object rows)")
-    parser.add_argument("--stages", action="store_true",
-                        help="also time the tick's stages (filter/admittance, kinematics, rows, solve) in a second run")
+    parser.add_argument(
+        "--paper-walls",
+        action="store_true",
+        help="the paper's wall rows only (no rotation term, no arm or object rows)",
+    )
+    parser.add_argument(
+        "--stages",
+        action="store_true",
+        help="also time the tick's stages (filter/admittance, kinematics, rows, solve) in a second run",
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -57,8 +72,9 @@ def _controller(args: argparse.Namespace):
 
     controller, start = demo_start(solver=args.solver)
     if args.paper_walls:
-        controller = LowLevelController(robot=controller.robot, walls=controller.walls, qp=QPParams.paper(),
-                                        solver=args.solver)
+        controller = LowLevelController(
+            robot=controller.robot, walls=controller.walls, qp=QPParams.paper(), solver=args.solver
+        )
     else:
         controller.set_carried_object(*container_grasp())
     return controller, start
@@ -81,7 +97,9 @@ def run(args: argparse.Namespace) -> int:
     result = {
         "benchmark": "control tick (500 Hz)",
         "solver": controller.qp.solver,
-        "walls": "paper" if controller.qp.params.is_paper_walls else "default (rotation-aware + arm and object capsules)",
+        "walls": "paper"
+        if controller.qp.params.is_paper_walls
+        else "default (rotation-aware + arm and object capsules)",
         "capsules": len(controller.capsules),
         "ticks": summary.pop("n"),
         "safety_stops": int((~log.ok[timed]).sum()),

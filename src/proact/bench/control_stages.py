@@ -29,7 +29,7 @@ import numpy as np
 from proact.control.latency import latency_summary
 from proact.control.low_level import LowLevelController, _checked_inputs
 from proact.control.obstacles import CapsuleHalfPlanes
-from proact.control.qp_terms import ALPHA, U, QPInputs
+from proact.control.qp_terms import ALPHA, QPInputs, U
 
 __all__ = ["STAGES", "staged_run"]
 
@@ -54,8 +54,13 @@ class _StagedController:
         self.times = np.zeros((n, len(STAGES)))
         self.i = 0
 
-    def tick(self, q_arm: np.ndarray, base_pose: np.ndarray, wrench_ee: np.ndarray,
-             twist_ee_nominal: np.ndarray) -> _Command:
+    def tick(
+        self,
+        q_arm: np.ndarray,
+        base_pose: np.ndarray,
+        wrench_ee: np.ndarray,
+        twist_ee_nominal: np.ndarray,
+    ) -> _Command:
         ctrl, qp, clock = self.controller, self.controller.qp, time.thread_time
         t0 = clock()
         checked = _checked_inputs(q_arm, base_pose, wrench_ee, twist_ee_nominal)
@@ -66,20 +71,31 @@ class _StagedController:
         t1 = clock()
         J = ctrl.robot._jacobian(q_arm, base_pose)
         geometry = ctrl._capsule_geometry()
-        points = ctrl.robot._capsule_points(ctrl._resolved) if ctrl._resolved is not None and geometry else None
+        points = (
+            ctrl.robot._capsule_points(ctrl._resolved)
+            if ctrl._resolved is not None and geometry
+            else None
+        )
         t2 = clock()
         halfplanes = qp._halfplanes(ctrl.walls, base_pose, ctrl.robot.footprint_base)
         t3 = clock()
-        capsules = (geometry._halfplanes(points[0], points[1], ctrl._row_radius, x, y) if points is not None
-                    else CapsuleHalfPlanes.empty())
+        capsules = (
+            geometry._halfplanes(points[0], points[1], ctrl._row_radius, x, y)
+            if points is not None
+            else CapsuleHalfPlanes.empty()
+        )
         t4 = clock()
         if isinstance(halfplanes, str):
             raise RuntimeError(f"staged tick: {halfplanes}")
-        ws = qp.workspace(QPInputs(J, target, ctrl.u_prev, q_arm, ctrl.robot.q_arm_nominal, halfplanes, capsules))
+        ws = qp.workspace(
+            QPInputs(J, target, ctrl.u_prev, q_arm, ctrl.robot.q_arm_nominal, halfplanes, capsules)
+        )
         t5 = clock()
         z, what = qp._backend(ws)
         if z is None or not ws.max_excess(z) <= qp.params.feasibility_tolerance:
-            raise RuntimeError(f"staged tick: the QP failed ({what}); the split covers the fast path only")
+            raise RuntimeError(
+                f"staged tick: the QP failed ({what}); the split covers the fast path only"
+            )
         t6 = clock()
         self.times[self.i] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5)
         self.i += 1
@@ -87,7 +103,9 @@ class _StagedController:
         return _Command(z[U], float(z[ALPHA]))
 
 
-def staged_run(make_controller, start, phases, reference_u: np.ndarray, timed: slice) -> dict[str, dict[str, float]]:
+def staged_run(
+    make_controller, start, phases, reference_u: np.ndarray, timed: slice
+) -> dict[str, dict[str, float]]:
     """Per-stage latency (µs) over the `timed` ticks of the scripted run of `phases` from `start`
     with a fresh controller from `make_controller()`; raises if a command differs from
     `reference_u` (N, 9), the real tick's along the same run."""
@@ -98,7 +116,9 @@ def staged_run(make_controller, start, phases, reference_u: np.ndarray, timed: s
     log = run_scripted(staged, start, phases)  # type: ignore[arg-type]
     if not np.array_equal(log.u, reference_u):
         bad = int(np.flatnonzero(np.any(log.u != reference_u, axis=1))[0])
-        raise RuntimeError(f"staged tick: command {bad} differs from the real tick's; the replica is stale")
+        raise RuntimeError(
+            f"staged tick: command {bad} differs from the real tick's; the replica is stale"
+        )
     times = staged.times[timed]
     out = {name: latency_summary(times[:, k]) for k, name in enumerate(STAGES)}
     out["rows"] = latency_summary(times[:, 2:5].sum(axis=1))

@@ -26,16 +26,26 @@ HISTORY = 60  # 3 s, the deployed model's history (§V)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--horizon", type=int, default=20, help="K, planned steps at 20 Hz (default 20)")
+    parser.add_argument(
+        "--horizon", type=int, default=20, help="K, planned steps at 20 Hz (default 20)"
+    )
     parser.add_argument("--iters", type=int, default=2000, help="timed updates (default 2000)")
     parser.add_argument("--warmup", type=int, default=20, help="untimed updates first (default 20)")
-    parser.add_argument("--layout", default="evaluation", help="built-in layout to move along (default evaluation)")
+    parser.add_argument(
+        "--layout", default="evaluation", help="built-in layout to move along (default evaluation)"
+    )
     parser.add_argument("--no-pin", action="store_true", help="do not pin the process to one CPU")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
-def carried_motion(path: np.ndarray, rate_hz: float = 20.0, v_cruise: float = 0.65, a_lat: float = 0.35,
-                   accel: float = 0.5, seed: int = 0):
+def carried_motion(
+    path: np.ndarray,
+    rate_hz: float = 20.0,
+    v_cruise: float = 0.65,
+    a_lat: float = 0.35,
+    accel: float = 0.5,
+    seed: int = 0,
+):
     """A dyad-like object trajectory along ``path`` (M, 2) as a `Trial` at ``rate_hz``.
 
     Speed: :math:`v(s) = \\min(v_{cruise}, \\sqrt{a_{lat}/|\\kappa(s)|}, \\sqrt{2 a s},
@@ -49,13 +59,17 @@ def carried_motion(path: np.ndarray, rate_hz: float = 20.0, v_cruise: float = 0.
 
     poly = Polyline(path)
     kappa = np.abs(curvature(poly.points))
-    kappa = np.convolve(kappa, np.ones(7) / 7, mode="same")  # mean over ±0.3 m: smooth speed in turns
+    kappa = np.convolve(
+        kappa, np.ones(7) / 7, mode="same"
+    )  # mean over ±0.3 m: smooth speed in turns
     s_grid = poly.s
     dt = 1.0 / rate_hz
     s, ss = 0.0, [0.0] * int(rate_hz)
     while s < poly.length - 1e-3:
         k = float(np.interp(s, s_grid, kappa))
-        v = min(v_cruise, np.sqrt(a_lat / max(k, 1e-6)), np.sqrt(2 * accel * max(poly.length - s, 0.0)))
+        v = min(
+            v_cruise, np.sqrt(a_lat / max(k, 1e-6)), np.sqrt(2 * accel * max(poly.length - s, 0.0))
+        )
         v = max(min(v, np.sqrt(2 * accel * s) + accel * dt), 0.02)
         s = min(s + v * dt, poly.length)
         ss.append(s)
@@ -115,8 +129,12 @@ def run(args: argparse.Namespace) -> int:
         os.sched_setaffinity(0, {pinned})
     times, infos = time_mpc(args.horizon, args.iters, args.warmup, args.layout)
     us = latency_summary(times)
-    ms = {"p50_ms": us["p50_us"] / 1e3, "p99_ms": us["p99_us"] / 1e3, "max_ms": us["max_us"] / 1e3,
-          "mean_ms": us["mean_us"] / 1e3}
+    ms = {
+        "p50_ms": us["p50_us"] / 1e3,
+        "p99_ms": us["p99_us"] / 1e3,
+        "max_ms": us["max_us"] / 1e3,
+        "mean_ms": us["mean_us"] / 1e3,
+    }
     qp_iters = np.array([i.qp_iterations for i in infos])
     result = {
         "benchmark": "MPC update (20 Hz)",
@@ -124,8 +142,11 @@ def run(args: argparse.Namespace) -> int:
         "layout": args.layout,
         "updates": us["n"],
         "fallbacks": int(sum(i.fallback for i in infos)),
-        "osqp_iterations": {"p50": float(np.percentile(qp_iters, 50)), "p99": float(np.percentile(qp_iters, 99)),
-                            "max": int(qp_iters.max())},
+        "osqp_iterations": {
+            "p50": float(np.percentile(qp_iters, 50)),
+            "p99": float(np.percentile(qp_iters, 99)),
+            "max": int(qp_iters.max()),
+        },
         "latency": ms,
         "target_p99_ms": TARGET_P99_MS,
         "target_met": ms["p99_ms"] <= TARGET_P99_MS,

@@ -19,12 +19,27 @@ TARGET_P99_MS = 5.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--checkpoint", default=None, help="training run directory (default: paper-size model, random weights)")
-    parser.add_argument("--backend", default="auto", choices=("auto", "torch", "torchscript", "onnx", "all"),
-                        help="inference backend, or 'all' to compare them (default auto)")
-    parser.add_argument("--iters", type=int, default=1000, help="timed calls per backend (default 1000)")
+    parser.add_argument(
+        "--checkpoint",
+        default=None,
+        help="training run directory (default: paper-size model, random weights)",
+    )
+    parser.add_argument(
+        "--backend",
+        default="auto",
+        choices=("auto", "torch", "torchscript", "onnx", "all"),
+        help="inference backend, or 'all' to compare them (default auto)",
+    )
+    parser.add_argument(
+        "--iters", type=int, default=1000, help="timed calls per backend (default 1000)"
+    )
     parser.add_argument("--warmup", type=int, default=50, help="untimed calls first (default 50)")
-    parser.add_argument("--threads", type=int, default=1, help="inference threads (default 1, the deployment setting)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="inference threads (default 1, the deployment setting)",
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -39,8 +54,13 @@ def _build(backend: str, checkpoint: str | None, threads: int):
 
     torch.manual_seed(0)
     model = TwistTransformer(ModelConfig()).eval()
-    return Predictor.from_model(model, Normalization.identity(), backend=backend, num_threads=threads,
-                                source="paper-size model, random weights")
+    return Predictor.from_model(
+        model,
+        Normalization.identity(),
+        backend=backend,
+        num_threads=threads,
+        source="paper-size model, random weights",
+    )
 
 
 def time_predictor(predictor, iters: int, warmup: int, seed: int = 0) -> np.ndarray:
@@ -63,8 +83,10 @@ def run(args: argparse.Namespace) -> int:
     from proact.learning.predictor import BACKENDS, resolve_backend
 
     if args.iters < 10 or args.warmup < 0 or args.threads < 1:
-        raise ValueError(f"--iters >= 10, --warmup >= 0, --threads >= 1 needed, got {args.iters}, "
-                         f"{args.warmup}, {args.threads}")
+        raise ValueError(
+            f"--iters >= 10, --warmup >= 0, --threads >= 1 needed, got {args.iters}, "
+            f"{args.warmup}, {args.threads}"
+        )
     backends = BACKENDS if args.backend == "all" else (resolve_backend(args.backend),)
     results = {}
     predictor = None
@@ -83,7 +105,10 @@ def run(args: argparse.Namespace) -> int:
     result = {
         "benchmark": "predictor batch-1 latency",
         "model": predictor.source,
-        "sizes": {k: predictor.cfg.to_dict()[k] for k in ("history", "horizon", "path_points", "d_model", "n_layers")},
+        "sizes": {
+            k: predictor.cfg.to_dict()[k]
+            for k in ("history", "horizon", "path_points", "d_model", "n_layers")
+        },
         "threads": args.threads,
         **results,
         "target_p99_ms": TARGET_P99_MS,

@@ -13,8 +13,12 @@ __all__ = ["latency_summary", "machine_info", "print_result"]
 def machine_info() -> dict[str, str]:
     import os
 
-    return {"machine": platform.machine(), "processor": platform.processor() or platform.machine(),
-            "cpus": str(os.cpu_count()), "python": platform.python_version()}
+    return {
+        "machine": platform.machine(),
+        "processor": platform.processor() or platform.machine(),
+        "cpus": str(os.cpu_count()),
+        "python": platform.python_version(),
+    }
 
 
 def print_result(result: dict, as_json: bool) -> None:

@@ -23,12 +23,27 @@ TARGET_REALTIME_FACTOR = 20.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per repeat (default 20)")
-    parser.add_argument("--repeats", type=int, default=3, help="episodes timed; the best is reported (default 3)")
-    parser.add_argument("--layout", default="evaluation", help="built-in layout (default evaluation)")
-    parser.add_argument("--configuration", default="robot_ahead", choices=("robot_ahead", "robot_behind"))
-    parser.add_argument("--log-every", type=int, default=5, help="log every n-th tick (default 5, the episode default)")
-    parser.add_argument("--pin-cpu", action="store_true", help="pin the process to one CPU (sched_setaffinity)")
+    parser.add_argument(
+        "--seconds", type=float, default=20.0, help="simulated seconds per repeat (default 20)"
+    )
+    parser.add_argument(
+        "--repeats", type=int, default=3, help="episodes timed; the best is reported (default 3)"
+    )
+    parser.add_argument(
+        "--layout", default="evaluation", help="built-in layout (default evaluation)"
+    )
+    parser.add_argument(
+        "--configuration", default="robot_ahead", choices=("robot_ahead", "robot_behind")
+    )
+    parser.add_argument(
+        "--log-every",
+        type=int,
+        default=5,
+        help="log every n-th tick (default 5, the episode default)",
+    )
+    parser.add_argument(
+        "--pin-cpu", action="store_true", help="pin the process to one CPU (sched_setaffinity)"
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -54,8 +69,15 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
     pinned = _pin_one_cpu() if args.pin_cpu else "not pinned (single-threaded: one core busy)"
     workspace = builtin_workspace(args.layout)
-    episode = Episode(workspace, PersonParams(), args.configuration, seed=0, max_time_s=args.seconds,
-                      controller_name="zero (benchmark)", log_every=args.log_every)
+    episode = Episode(
+        workspace,
+        PersonParams(),
+        args.configuration,
+        seed=0,
+        max_time_s=args.seconds,
+        controller_name="zero (benchmark)",
+        log_every=args.log_every,
+    )
     u = np.zeros(9)
     runs = []
     for rep in range(args.repeats):
@@ -68,7 +90,9 @@ def run(args: argparse.Namespace) -> int:
             ticks += 1
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         sim_s = ticks * CONTROL_DT
-        runs.append({"sim_s": sim_s, "wall_s": wall, "cpu_s": cpu, "termination": episode.termination})
+        runs.append(
+            {"sim_s": sim_s, "wall_s": wall, "cpu_s": cpu, "termination": episode.termination}
+        )
     best = min(runs, key=lambda r: r["wall_s"])
     factor = best["sim_s"] / best["wall_s"]
     result = {

@@ -30,14 +30,31 @@ TARGET_REALTIME_FACTOR = 5.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--workers", type=int, default=2, help="worker processes for the batch (default 2)")
-    parser.add_argument("--max-time", type=float, default=20.0, dest="max_time_s",
-                        help="timeout of each batch trial in s (default 20)")
-    parser.add_argument("--rtf-seconds", type=float, default=20.0,
-                        help="simulated length (timeout) of the PROACT real-time-factor trial (default 20)")
-    parser.add_argument("--configuration", default="robot_behind", choices=("robot_ahead", "robot_behind"),
-                        help="starting configuration of the real-time-factor trial (default robot_behind)")
-    parser.add_argument("--checkpoint", default=None, help="paper-size model (default: the shipped default model)")
+    parser.add_argument(
+        "--workers", type=int, default=2, help="worker processes for the batch (default 2)"
+    )
+    parser.add_argument(
+        "--max-time",
+        type=float,
+        default=20.0,
+        dest="max_time_s",
+        help="timeout of each batch trial in s (default 20)",
+    )
+    parser.add_argument(
+        "--rtf-seconds",
+        type=float,
+        default=20.0,
+        help="simulated length (timeout) of the PROACT real-time-factor trial (default 20)",
+    )
+    parser.add_argument(
+        "--configuration",
+        default="robot_behind",
+        choices=("robot_ahead", "robot_behind"),
+        help="starting configuration of the real-time-factor trial (default robot_behind)",
+    )
+    parser.add_argument(
+        "--checkpoint", default=None, help="paper-size model (default: the shipped default model)"
+    )
     parser.add_argument("--skip-batch", action="store_true", help="only the real-time factor")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
@@ -55,9 +72,18 @@ def _paper_size_source(checkpoint: str | None) -> tuple[Any, str]:
     if (path / "config.json").is_file():
         source = Learned.from_checkpoint(path, backend="auto", num_threads=1)
         cfg = source.predictor.cfg
-        if (cfg.history, cfg.horizon, cfg.d_model, cfg.n_layers, cfg.n_heads, cfg.d_ff) != (60, 20, 256, 4, 8, 512):
-            raise ValueError(f"checkpoint {path}: not the paper-size model (T={cfg.history}, K={cfg.horizon}, "
-                             f"d={cfg.d_model}, layers={cfg.n_layers}, heads={cfg.n_heads}, ff={cfg.d_ff})")
+        if (cfg.history, cfg.horizon, cfg.d_model, cfg.n_layers, cfg.n_heads, cfg.d_ff) != (
+            60,
+            20,
+            256,
+            4,
+            8,
+            512,
+        ):
+            raise ValueError(
+                f"checkpoint {path}: not the paper-size model (T={cfg.history}, K={cfg.horizon}, "
+                f"d={cfg.d_model}, layers={cfg.n_layers}, heads={cfg.n_heads}, ff={cfg.d_ff})"
+            )
         return source, str(path)
     if checkpoint is not None:
         raise FileNotFoundError(f"checkpoint {path}: no config.json")
@@ -65,15 +91,21 @@ def _paper_size_source(checkpoint: str | None) -> tuple[Any, str]:
 
     torch.manual_seed(0)
     model = TwistTransformer(ModelConfig()).eval()  # the paper-size defaults
-    predictor = Predictor.from_model(model, Normalization.identity(), backend="auto", num_threads=1,
-                                     window_cfg=WindowConfig().to_dict(), source="random init")
+    predictor = Predictor.from_model(
+        model,
+        Normalization.identity(),
+        backend="auto",
+        num_threads=1,
+        window_cfg=WindowConfig().to_dict(),
+        source="random init",
+    )
     return Learned(predictor), "random-init paper-size model (no default checkpoint)"
 
 
 def _rtf_trial(args: argparse.Namespace) -> dict[str, Any]:
+    from proact.control.factory import make_controller
     from proact.sim.cohort import study_cohort
     from proact.sim.episode import Episode
-    from proact.control.factory import make_controller
     from proact.study.runner import OBJECT, drive_episode, study_users
     from proact.workspace import builtin_workspace
 
@@ -83,10 +115,19 @@ def _rtf_trial(args: argparse.Namespace) -> dict[str, Any]:
     workspace = builtin_workspace("evaluation")
     person = study_users(study_cohort(), 1, seed=0)[0]
     random_init = weights.startswith("random-init")
-    episode = Episode(workspace, person, args.configuration, OBJECT, seed=0, max_time_s=args.rtf_seconds,
-                      controller_name="PROACT", terminate_on_collision=not random_init)
-    controller = make_controller("PROACT", workspace, source=source, robot=episode.robot_model,
-                                 object_size=episode.obj.size)
+    episode = Episode(
+        workspace,
+        person,
+        args.configuration,
+        OBJECT,
+        seed=0,
+        max_time_s=args.rtf_seconds,
+        controller_name="PROACT",
+        terminate_on_collision=not random_init,
+    )
+    controller = make_controller(
+        "PROACT", workspace, source=source, robot=episode.robot_model, object_size=episode.obj.size
+    )
     tm = drive_episode(episode, controller)
     ticks = max(1, tm["ticks"])
     us = 1e6 / ticks
@@ -124,8 +165,14 @@ def _batch(args: argparse.Namespace) -> dict[str, Any]:
         if checkpoint is None and not (default_checkpoint() / "config.json").is_file():
             # no shipped model: a random-init paper-size checkpoint, so PROACT costs what it will
             checkpoint = _random_checkpoint(Path(tmp) / "model")
-        cfg = StudyConfig(users=1, trials_per_condition=1, max_time_s=args.max_time_s, workers=args.workers,
-                          checkpoint=checkpoint, out=str(Path(tmp) / "study"))
+        cfg = StudyConfig(
+            users=1,
+            trials_per_condition=1,
+            max_time_s=args.max_time_s,
+            workers=args.workers,
+            checkpoint=checkpoint,
+            out=str(Path(tmp) / "study"),
+        )
         t0 = time.perf_counter()
         result = run_study(cfg, progress=False, report=False)
         wall = time.perf_counter() - t0
@@ -137,7 +184,10 @@ def _batch(args: argparse.Namespace) -> dict[str, Any]:
         "wall_s": round(wall, 2),
         "trials_per_minute": round(60.0 * len(result.ran) / wall, 2),
         "simulated_s_per_trial": round(sim / max(1, len(result.ran)), 2),
-        "outcomes": {o: sum(r["outcome"] == o for r in result.ran) for o in sorted({r["outcome"] for r in result.ran})},
+        "outcomes": {
+            o: sum(r["outcome"] == o for r in result.ran)
+            for o in sorted({r["outcome"] for r in result.ran})
+        },
         "trial_realtime_factors": [round(r["real_time_factor"], 2) for r in result.ran],
     }
 
@@ -151,8 +201,11 @@ def _random_checkpoint(directory: Path) -> str:
     from proact.learning.normalization import Normalization
 
     torch.manual_seed(0)
-    save_checkpoint(directory, TwistTransformer(ModelConfig()).eval(),
-                    {"normalization": Normalization.identity().to_dict(), "window": WindowConfig().to_dict()})
+    save_checkpoint(
+        directory,
+        TwistTransformer(ModelConfig()).eval(),
+        {"normalization": Normalization.identity().to_dict(), "window": WindowConfig().to_dict()},
+    )
     return str(directory)
 
 
@@ -161,7 +214,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     if not (args.max_time_s > 0 and args.rtf_seconds > 0):
         raise ValueError("--max-time and --rtf-seconds must be > 0")
-    result: dict[str, Any] = {"benchmark": "closed-loop study: trials per minute, real-time factor of PROACT"}
+    result: dict[str, Any] = {
+        "benchmark": "closed-loop study: trials per minute, real-time factor of PROACT"
+    }
     if not args.skip_batch:
         result["batch"] = _batch(args)
     rtf = _rtf_trial(args)

@@ -25,10 +25,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "DEADBAND_MODES",
     "Admittance",
     "AdmittanceLayer",
     "AdmittanceParams",
-    "DEADBAND_MODES",
     "WrenchFilter",
     "deadband",
     "lowpass_alpha",
@@ -76,21 +76,29 @@ class AdmittanceParams:
 
     def __post_init__(self) -> None:
         if self.deadband_mode not in DEADBAND_MODES:
-            raise ValueError(f"AdmittanceParams.deadband_mode: expected one of {DEADBAND_MODES}, "
-                             f"got {self.deadband_mode!r}")
+            raise ValueError(
+                f"AdmittanceParams.deadband_mode: expected one of {DEADBAND_MODES}, "
+                f"got {self.deadband_mode!r}"
+            )
         for name in ("M_diag", "D_diag"):
             values = tuple(float(v) for v in np.asarray(getattr(self, name), dtype=float).ravel())
             if len(values) != 6 or not all(math.isfinite(v) and v > 0.0 for v in values):
-                raise ValueError(f"AdmittanceParams.{name}: expected 6 positive finite values, got {values}")
+                raise ValueError(
+                    f"AdmittanceParams.{name}: expected 6 positive finite values, got {values}"
+                )
             object.__setattr__(self, name, values)
         for name in ("dt", "cutoff_hz"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"AdmittanceParams.{name}: expected a positive finite value, got {value!r}")
+                raise ValueError(
+                    f"AdmittanceParams.{name}: expected a positive finite value, got {value!r}"
+                )
         for name in ("deadband_force", "deadband_torque"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"AdmittanceParams.{name}: expected a non-negative finite value, got {value!r}")
+                raise ValueError(
+                    f"AdmittanceParams.{name}: expected a non-negative finite value, got {value!r}"
+                )
         nyquist_hz = 0.5 / self.dt
         if self.cutoff_hz >= nyquist_hz:
             raise ValueError(
@@ -199,7 +207,9 @@ class Admittance:
         with np.errstate(over="ignore", invalid="ignore"):  # overflow is checked just below
             v_next = self._M_inv * (w - self._D * self._v_adm) * self.params.dt + self._v_adm
         if not np.all(np.isfinite(v_next)):
-            raise ValueError(f"wrench_ee_filtered: admittance state overflows with input {w.tolist()}")
+            raise ValueError(
+                f"wrench_ee_filtered: admittance state overflows with input {w.tolist()}"
+            )
         self._v_adm = v_next
         return v_next.copy()
 
@@ -267,13 +277,20 @@ class AdmittanceLayer:
         if self._hard:
             filtered = [y if abs(y) > d else 0.0 for y, d in zip(lowpassed, self._width)]
         else:
-            filtered = [((y > 0.0) - (y < 0.0)) * max(abs(y) - d, 0.0) for y, d in zip(lowpassed, self._width)]
+            filtered = [
+                ((y > 0.0) - (y < 0.0)) * max(abs(y) - d, 0.0)
+                for y, d in zip(lowpassed, self._width)
+            ]
         # Admittance.step: v = M⁻¹ (w - D v) Δt + v
         dt = self.params.dt
-        v_next = [m * (w - d * v) * dt + v
-                  for m, w, d, v in zip(self._M_inv, filtered, self._D, self.admittance._v_adm.tolist())]
+        v_next = [
+            m * (w - d * v) * dt + v
+            for m, w, d, v in zip(self._M_inv, filtered, self._D, self.admittance._v_adm.tolist())
+        ]
         if not _finite(v_next):
-            raise ValueError(f"wrench_ee_filtered: admittance state overflows with input {filtered}")
+            raise ValueError(
+                f"wrench_ee_filtered: admittance state overflows with input {filtered}"
+            )
         self.filter._lowpassed = np.array(lowpassed)
         v_adm = np.array(v_next)
         self.admittance._v_adm = v_adm

@@ -43,11 +43,18 @@ def controller_slug(name: str) -> str:
     try:
         return _SLUGS[name]
     except KeyError:
-        raise ValueError(f"controller: must be one of {', '.join(CONTROLLERS)}, got {name!r}") from None
+        raise ValueError(
+            f"controller: must be one of {', '.join(CONTROLLERS)}, got {name!r}"
+        ) from None
 
 
-def make_source(name: str, checkpoint: str | Path | None = None, *, backend: str = "auto",
-                mpc_params: Any = None) -> TwistSource:
+def make_source(
+    name: str,
+    checkpoint: str | Path | None = None,
+    *,
+    backend: str = "auto",
+    mpc_params: Any = None,
+) -> TwistSource:
     """The twist source of controller `name`: `Zero` (Compliance-only), `MPC` or `Learned` from
     `checkpoint` (PROACT; one inference thread, the deployment setting)."""
     controller_slug(name)
@@ -58,10 +65,14 @@ def make_source(name: str, checkpoint: str | Path | None = None, *, backend: str
 
         return MPC(mpc_params)
     if checkpoint is None:
-        raise ValueError("PROACT needs a model checkpoint (a directory with config.json and best.safetensors)")
+        raise ValueError(
+            "PROACT needs a model checkpoint (a directory with config.json and best.safetensors)"
+        )
     directory = Path(checkpoint)
     if not (directory / "config.json").is_file():
-        raise FileNotFoundError(f"checkpoint {directory}: no config.json there (train one with `proact train`)")
+        raise FileNotFoundError(
+            f"checkpoint {directory}: no config.json there (train one with `proact train`)"
+        )
     from proact.planning.sources import Learned
 
     return Learned.from_checkpoint(directory, backend=backend, num_threads=1)
@@ -86,7 +97,18 @@ def make_controller(
     carried box's (x, y, z) in m (default: the study's container, `CONTAINER_SIZE_M`), whose
     grasped half the QP keeps off the walls."""
     controller_slug(name)
-    src = source if source is not None else make_source(name, checkpoint, backend=backend, mpc_params=mpc_params)
+    src = (
+        source
+        if source is not None
+        else make_source(name, checkpoint, backend=backend, mpc_params=mpc_params)
+    )
     low = LowLevelController(robot=robot, walls=workspace.walls, qp=qp_params)
-    return TransportController(name, src, low, workspace.reference_path_or_plan(), workspace.goal, params=params,
-                               object_size=CONTAINER_SIZE_M if object_size is None else object_size)
+    return TransportController(
+        name,
+        src,
+        low,
+        workspace.reference_path_or_plan(),
+        workspace.goal,
+        params=params,
+        object_size=CONTAINER_SIZE_M if object_size is None else object_size,
+    )

@@ -57,8 +57,9 @@ class Command:
     compute_time_s: float = 0.0
 
 
-def _checked_inputs(q_arm: np.ndarray, base_pose: np.ndarray, wrench_ee: object, twist_ee_nominal: object
-                    ) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]] | None:
+def _checked_inputs(
+    q_arm: np.ndarray, base_pose: np.ndarray, wrench_ee: object, twist_ee_nominal: object
+) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]] | None:
     """(wrench, nominal, pose) if all four inputs have their shapes and are finite with
     magnitudes adding up to at most `_FAST_INPUT_BOUND`, else None. Never raises."""
     try:
@@ -66,12 +67,23 @@ def _checked_inputs(q_arm: np.ndarray, base_pose: np.ndarray, wrench_ee: object,
         nominal = np.asarray(twist_ee_nominal, dtype=float)
     except Exception:  # left to the input-by-input checks, which report it in the right order
         return None
-    if not (q_arm.shape == (6,) and base_pose.shape == (3,) and wrench.shape == (6,) and nominal.shape == (6,)):
+    if not (
+        q_arm.shape == (6,)
+        and base_pose.shape == (3,)
+        and wrench.shape == (6,)
+        and nominal.shape == (6,)
+    ):
         return None
     x, y, yaw = base_pose.tolist()
     # one pass: NaN and inf make the sum non-finite (the comparison False), and it bounds every magnitude
-    size = (sum(map(abs, q_arm.tolist())) + abs(x) + abs(y) + abs(yaw) + sum(map(abs, wrench.tolist()))
-            + sum(map(abs, nominal.tolist())))
+    size = (
+        sum(map(abs, q_arm.tolist()))
+        + abs(x)
+        + abs(y)
+        + abs(yaw)
+        + sum(map(abs, wrench.tolist()))
+        + sum(map(abs, nominal.tolist()))
+    )
     return (wrench, nominal, (x, y, yaw)) if size <= _FAST_INPUT_BOUND else None
 
 
@@ -79,8 +91,9 @@ def _checked_inputs(q_arm: np.ndarray, base_pose: np.ndarray, wrench_ee: object,
 OBJECT_CAPSULE_NAME = "object_robot_half"
 
 
-def grasped_half_capsule(T_ee_obj: np.ndarray, object_size: tuple[float, float, float]
-                         ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+def grasped_half_capsule(
+    T_ee_obj: np.ndarray, object_size: tuple[float, float, float]
+) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
     """The grasped half of a carried box as one capsule in ``ee`` coordinates.
 
     The box (size ``(a, b, c)`` m along the object's x, y, z, centred on the object frame) is held at
@@ -99,9 +112,13 @@ def grasped_half_capsule(T_ee_obj: np.ndarray, object_size: tuple[float, float, 
     T = np.asarray(T_ee_obj, dtype=float)
     size = np.asarray(object_size, dtype=float).reshape(-1)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise ValueError(f"T_ee_obj: expected a finite (4, 4) transform, got {T.tolist() if T.size <= 16 else T.shape}")
+        raise ValueError(
+            f"T_ee_obj: expected a finite (4, 4) transform, got {T.tolist() if T.size <= 16 else T.shape}"
+        )
     if size.shape != (3,) or not np.all(np.isfinite(size)) or np.any(size <= 0.0):
-        raise ValueError(f"object_size: expected three positive box dimensions in m, got {size.tolist()}")
+        raise ValueError(
+            f"object_size: expected three positive box dimensions in m, got {size.tolist()}"
+        )
     a, b, c = (float(v) for v in size)
     R, t = T[:3, :3], T[:3, 3]
     ee_in_obj = -R.T @ t  # the EE's position in the object frame
@@ -145,10 +162,16 @@ class LowLevelController:
         solver: str | None = None,
     ) -> None:
         self.robot = robot if robot is not None else RobotModel()
-        self.walls = np.zeros((0, 2, 2)) if walls is None else np.asarray(walls, dtype=float).reshape(-1, 2, 2)
+        self.walls = (
+            np.zeros((0, 2, 2))
+            if walls is None
+            else np.asarray(walls, dtype=float).reshape(-1, 2, 2)
+        )
         self.admittance = AdmittanceLayer(admittance or AdmittanceParams())
         qp_params = qp or QPParams()
-        self.qp = WholeBodyQP(qp_params) if solver is None else WholeBodyQP(qp_params, solver=solver)
+        self.qp = (
+            WholeBodyQP(qp_params) if solver is None else WholeBodyQP(qp_params, solver=solver)
+        )
         self.u_prev = ZERO_U.copy()
         self.events: list[tuple[int, str]] = []  # (tick index, reason) of every safety stop
         self.n_ticks = 0
@@ -166,7 +189,9 @@ class LowLevelController:
         """The robot parts the QP keeps off the walls beyond the footprint (none with `obstacle_parts` off)."""
         return self._capsules
 
-    def set_carried_object(self, T_ee_obj: np.ndarray, object_size: tuple[float, float, float]) -> None:
+    def set_carried_object(
+        self, T_ee_obj: np.ndarray, object_size: tuple[float, float, float]
+    ) -> None:
         """Keep the grasped half of the carried box (`grasped_half_capsule`) off the walls too.
 
         `T_ee_obj` (4, 4) is the grasp, `object_size` the box's (x, y, z) dimensions in m. Ignored
@@ -186,7 +211,9 @@ class LowLevelController:
             self._capsules = Capsules.join(self.robot.arm_capsules, self._object_capsules)
         else:
             self._capsules = Capsules.empty()
-        self._resolved = self.robot._resolve_capsules(self._capsules) if len(self._capsules) else None
+        self._resolved = (
+            self.robot._resolve_capsules(self._capsules) if len(self._capsules) else None
+        )
         # the rows keep each part the safety margin off the walls, as the footprint's (read-only: the
         # geometry then knows the radii unchanged from one tick to the next, `CapsuleObstacles`)
         self._row_radius = self._capsules.radius + self.qp.params.obstacle_margin
@@ -198,7 +225,9 @@ class LowLevelController:
         if self._capsule_walls is not self.walls:
             self._capsule_walls = self.walls
             finite = bool(np.all(np.isfinite(self.walls)))
-            self._capsule_obstacles = CapsuleObstacles(self.walls, self._part_near_distance) if finite else None
+            self._capsule_obstacles = (
+                CapsuleObstacles(self.walls, self._part_near_distance) if finite else None
+            )
         return self._capsule_obstacles
 
     def capsule_halfplanes(self, q_arm: np.ndarray, base_pose: np.ndarray) -> CapsuleHalfPlanes:
@@ -245,8 +274,19 @@ class LowLevelController:
                 twist_ee_target = self.admittance._update(wrench, nominal)
                 jacobian = self.robot._jacobian(q_arm, base_pose)
                 capsules = self._capsule_rows(pose[0], pose[1])
-                result = self.qp.solve(QPInputs(jacobian, twist_ee_target, self.u_prev, q_arm, self.robot.q_arm_nominal,
-                                                self.walls, capsules, base_pose, self.robot.footprint_base))
+                result = self.qp.solve(
+                    QPInputs(
+                        jacobian,
+                        twist_ee_target,
+                        self.u_prev,
+                        q_arm,
+                        self.robot.q_arm_nominal,
+                        self.walls,
+                        capsules,
+                        base_pose,
+                        self.robot.footprint_base,
+                    )
+                )
                 return self._command(result, twist_ee_target, start)
             # something is off: check input by input, in order, to name the first culprit
             for name, value, size in (
@@ -257,14 +297,26 @@ class LowLevelController:
             ):
                 value = np.asarray(value, dtype=float)
                 if value.shape != (size,):
-                    return self._stop("bad_input", f"{name} has shape {value.shape}, expected ({size},)", start)
+                    return self._stop(
+                        "bad_input", f"{name} has shape {value.shape}, expected ({size},)", start
+                    )
                 if not np.all(np.isfinite(value)):
                     return self._stop("non_finite_input", f"{name} is not finite: {value}", start)
             twist_ee_target = self.admittance.update(wrench_ee, twist_ee_nominal)
             _, jacobian = self.robot.kinematics(q_arm, base_pose)
-            result = self.qp.solve(QPInputs(jacobian, twist_ee_target, self.u_prev, q_arm, self.robot.q_arm_nominal,
-                                            self.walls, self.capsule_halfplanes(q_arm, base_pose), base_pose,
-                                            self.robot.footprint_base))
+            result = self.qp.solve(
+                QPInputs(
+                    jacobian,
+                    twist_ee_target,
+                    self.u_prev,
+                    q_arm,
+                    self.robot.q_arm_nominal,
+                    self.walls,
+                    self.capsule_halfplanes(q_arm, base_pose),
+                    base_pose,
+                    self.robot.footprint_base,
+                )
+            )
         except Exception as exc:  # the tick must never raise: anything unexpected is a safety stop
             return self._stop("exception", f"{type(exc).__name__}: {exc}", start)
         return self._command(result, twist_ee_target, start)
@@ -272,9 +324,11 @@ class LowLevelController:
     def _layers_are_stock(self) -> bool:
         """True if the layers' public entry points are the stock ones, so their fast paths give the
         same result (a subclass or stand-in that overrides one is called the public way)."""
-        return (type(self.admittance).update is AdmittanceLayer.update
-                and type(self.robot).kinematics is RobotModel.kinematics
-                and type(self.robot).capsule_kinematics is RobotModel.capsule_kinematics)
+        return (
+            type(self.admittance).update is AdmittanceLayer.update
+            and type(self.robot).kinematics is RobotModel.kinematics
+            and type(self.robot).capsule_kinematics is RobotModel.capsule_kinematics
+        )
 
     def _command(self, result, twist_ee_target: np.ndarray, start: float) -> Command:
         if result.status != "ok":
@@ -294,5 +348,10 @@ class LowLevelController:
         self._log.warn(message)
         self.events.append((self.n_ticks, message))
         self.u_prev = ZERO_U.copy()  # the robot executes zero, so smoothing starts from zero
-        return Command(u=ZERO_U.copy(), ok=False, status=status, reason=reason,
-                       compute_time_s=time.perf_counter() - start)
+        return Command(
+            u=ZERO_U.copy(),
+            ok=False,
+            status=status,
+            reason=reason,
+            compute_time_s=time.perf_counter() - start,
+        )

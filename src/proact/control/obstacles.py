@@ -110,7 +110,9 @@ class ObstacleHalfPlanes:
         if self.points_base is not None:
             p = np.asarray(self.points_base, dtype=float)
             if p.shape != n.shape:
-                raise ValueError(f"ObstacleHalfPlanes: expected points_base {n.shape}, got {p.shape}")
+                raise ValueError(
+                    f"ObstacleHalfPlanes: expected points_base {n.shape}, got {p.shape}"
+                )
             object.__setattr__(self, "points_base", p)
 
     @classmethod
@@ -118,8 +120,12 @@ class ObstacleHalfPlanes:
         return cls(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2)) if with_points else None)
 
     @classmethod
-    def _trusted(cls, normals_base: NDArray[np.float64], clearances: NDArray[np.float64],
-                 points_base: NDArray[np.float64] | None) -> ObstacleHalfPlanes:
+    def _trusted(
+        cls,
+        normals_base: NDArray[np.float64],
+        clearances: NDArray[np.float64],
+        points_base: NDArray[np.float64] | None,
+    ) -> ObstacleHalfPlanes:
         """Construction without the checks, for float arrays of the right shapes (the 500 Hz path)."""
         hp = object.__new__(cls)
         object.__setattr__(hp, "normals_base", normals_base)
@@ -164,21 +170,44 @@ class WallObstacles:
     Keeps the last candidate set (see the module docstring), so an instance is not thread-safe.
     """
 
-    def __init__(self, walls_world: ArrayLike, footprint_base: ArrayLike,
-                 near_distance: float = DEFAULT_NEAR_DISTANCE, margin: float = 0.0) -> None:
-        if not (isinstance(near_distance, (int, float)) and math.isfinite(near_distance) and near_distance > 0):
-            raise ValueError(f"near_distance: expected a positive finite distance in m, got {near_distance!r}")
-        if not (isinstance(margin, (int, float)) and math.isfinite(margin) and 0.0 <= margin < near_distance):
-            raise ValueError(f"margin: expected a distance in m in [0, near_distance), got {margin!r}")
+    def __init__(
+        self,
+        walls_world: ArrayLike,
+        footprint_base: ArrayLike,
+        near_distance: float = DEFAULT_NEAR_DISTANCE,
+        margin: float = 0.0,
+    ) -> None:
+        if not (
+            isinstance(near_distance, (int, float))
+            and math.isfinite(near_distance)
+            and near_distance > 0
+        ):
+            raise ValueError(
+                f"near_distance: expected a positive finite distance in m, got {near_distance!r}"
+            )
+        if not (
+            isinstance(margin, (int, float))
+            and math.isfinite(margin)
+            and 0.0 <= margin < near_distance
+        ):
+            raise ValueError(
+                f"margin: expected a distance in m in [0, near_distance), got {margin!r}"
+            )
         self.near_distance = float(near_distance)
         self.margin = float(margin)
-        self.walls_world: NDArray[np.float64] = np.array(_as_segments(walls_world, "walls_world"), dtype=float)
+        self.walls_world: NDArray[np.float64] = np.array(
+            _as_segments(walls_world, "walls_world"), dtype=float
+        )
         self.walls_world.setflags(write=False)
         self.footprint = ConvexPolygon(footprint_base, "footprint_base")
         self._proximity = PolygonSegmentProximity(self.footprint, self.walls_world)
         # every footprint point lies within this radius of the base origin
-        self._radius = float(np.max(np.hypot(self.footprint.vertices[:, 0], self.footprint.vertices[:, 1])))
-        self._vertex_points: list[tuple[float, float]] = [tuple(v) for v in self.footprint.vertices.tolist()]
+        self._radius = float(
+            np.max(np.hypot(self.footprint.vertices[:, 0], self.footprint.vertices[:, 1]))
+        )
+        self._vertex_points: list[tuple[float, float]] = [
+            tuple(v) for v in self.footprint.vertices.tolist()
+        ]
         # A wall that touches or enters the footprint at q has every vertex within the footprint's
         # diameter of q, so a vertex-to-wall candidate at most that long: a wall whose candidates
         # are all longer (with slack for their rounding) neither overlaps nor is near
@@ -217,7 +246,9 @@ class WallObstacles:
         else:
             self._candidates = self._proximity._subset(rows)
 
-    def _halfplanes(self, x: float, y: float, yaw: float, with_points: bool = False) -> ObstacleHalfPlanes:
+    def _halfplanes(
+        self, x: float, y: float, yaw: float, with_points: bool = False
+    ) -> ObstacleHalfPlanes:
         """`halfplanes` for a pose already known to be three finite floats (the 500 Hz path)."""
         at = self._candidates_at
         if at is None or (x - at[0]) ** 2 + (y - at[1]) ** 2 > PREFILTER_MARGIN**2:
@@ -231,8 +262,11 @@ class WallObstacles:
         # walls and pose are finite, so the candidates are unless something overflowed: then a NaN
         # row, which the QP reports (a zero command), instead of NaN rules in the selection below
         if not math.isfinite(sum(map(sum, abs_rows)) + sum(map(sum, side_rows))):
-            return ObstacleHalfPlanes._trusted(np.full((1, 2), np.nan), np.full(1, np.nan),
-                                               np.full((1, 2), np.nan) if with_points else None)
+            return ObstacleHalfPlanes._trusted(
+                np.full((1, 2), np.nan),
+                np.full(1, np.nan),
+                np.full((1, 2), np.nan) if with_points else None,
+            )
         # a few candidate walls of 3M candidates each: the selection is plain Python, which at
         # this size is cheaper than numpy's per-call cost (the numbers are the candidates' own:
         # comparisons, Python's abs as before, real divisions and complex sums, so bit for bit
@@ -245,7 +279,9 @@ class WallObstacles:
         cannot_overlap = self._cannot_overlap
         for r, (a, side) in enumerate(zip(abs_rows, side_rows)):
             h = min(a)
-            if h > cannot_overlap:  # (a segment that touches the footprint has a vertex pair this close)
+            if (
+                h > cannot_overlap
+            ):  # (a segment that touches the footprint has a vertex pair this close)
                 continue
             if _overlaps(side, m):
                 h = 0.0
@@ -255,7 +291,9 @@ class WallObstacles:
         if not near:
             return _NO_FOOTPRINT_ROWS[with_points]
         if with_points:
-            return self._rotation_aware(proximity, candidates, abs_rows, side_rows, near, clearances, x, y, yaw)
+            return self._rotation_aware(
+                proximity, candidates, abs_rows, side_rows, near, clearances, x, y, yaw
+            )
         normals: list[tuple[float, float]] = []
         touching: list[int] = []
         for k, (r, h) in enumerate(zip(near, clearances)):
@@ -271,8 +309,9 @@ class WallObstacles:
             normals_base[touching] = self._escape_directions([near[k] for k in touching], x, y, yaw)
         return ObstacleHalfPlanes._trusted(normals_base, self._reduced(clearances), None)
 
-    def _escape_directions(self, rows: list[int] | NDArray[np.intp], x: float, y: float,
-                           yaw: float) -> NDArray[np.float64]:
+    def _escape_directions(
+        self, rows: list[int] | NDArray[np.intp], x: float, y: float, yaw: float
+    ) -> NDArray[np.float64]:
         """The footprint's minimum-translation directions (base frame) out of candidate walls `rows`."""
         walls = self._candidate_walls[rows]
         c, s = math.cos(yaw), math.sin(yaw)
@@ -281,9 +320,18 @@ class WallObstacles:
         start, end = (walls[:, 0] - position) @ to_base, (walls[:, 1] - position) @ to_base
         return self.footprint.escape_directions(start, end)
 
-    def _rotation_aware(self, proximity: PolygonSegmentProximity, candidates: tuple[NDArray, ...],
-                        abs_rows: list[list[float]], side_rows: list[list[float]], near: list[int],
-                        clearances: list[float], x: float, y: float, yaw: float) -> ObstacleHalfPlanes:
+    def _rotation_aware(
+        self,
+        proximity: PolygonSegmentProximity,
+        candidates: tuple[NDArray, ...],
+        abs_rows: list[list[float]],
+        side_rows: list[list[float]],
+        near: list[int],
+        clearances: list[float],
+        x: float,
+        y: float,
+        yaw: float,
+    ) -> ObstacleHalfPlanes:
         """Rotation-aware rows for every pair that can become a near wall's closest pair.
 
         One row at the closest point does not bound a turn: with an edge nearly parallel to a wall
@@ -309,7 +357,7 @@ class WallObstacles:
         touching: list[int] = []  # into `near`
         escape_at: list[int] = []  # their rows
         g_rows = g_all.tolist()
-        end_rows = ends[:, : 2 * m: m].tolist()  # each wall's start and end, polygon frame
+        end_rows = ends[:, : 2 * m : m].tolist()  # each wall's start and end, polygon frame
         for k, (r, h) in enumerate(zip(near, clearances)):
             if h <= eps:
                 touching.append(k)
@@ -320,15 +368,19 @@ class WallObstacles:
                 points += (0.0, 0.0)
                 continue
             a, g = abs_rows[r], g_rows[r]
-            for gj, vertex in zip(g[2 * m:], vertices):  # each vertex against its closest wall point
+            for gj, vertex in zip(
+                g[2 * m :], vertices
+            ):  # each vertex against its closest wall point
                 d = abs(gj)
                 if eps < d <= near_distance:
                     h_row = d - margin
                     normals += (gj.real / d, gj.imag / d)
                     h_rows.append(h_row if h_row > 0.0 else 0.0)
                     points += vertex
-            a_start, a_end = a[:m], a[m: 2 * m]
-            g_start = g[a_start.index(min(a_start))]  # each wall end's first closest edge (numpy's argmin)
+            a_start, a_end = a[:m], a[m : 2 * m]
+            g_start = g[
+                a_start.index(min(a_start))
+            ]  # each wall end's first closest edge (numpy's argmin)
             g_end = g[m + a_end.index(min(a_end))]
             for gj, wall_end in zip((g_start, g_end), end_rows[r]):
                 d = abs(gj)
@@ -340,14 +392,20 @@ class WallObstacles:
                     points += (point.real, point.imag)
         k = len(h_rows)  # one array, three contiguous parts
         rows = np.fromiter(normals + h_rows + points, float, 5 * k)
-        normals_base, h_base, points_base = rows[: 2 * k].reshape(k, 2), rows[2 * k: 3 * k], rows[3 * k:].reshape(k, 2)
+        normals_base, h_base, points_base = (
+            rows[: 2 * k].reshape(k, 2),
+            rows[2 * k : 3 * k],
+            rows[3 * k :].reshape(k, 2),
+        )
         if touching:
             walls = np.array([near[k] for k in touching], dtype=np.intp)
             flat = abs_all.argmin(axis=1) + proximity._flat_offsets
             overlap = np.zeros(flat.shape[0], dtype=bool)  # (only touching walls can overlap)
             overlap[[r for r in walls.tolist() if _overlaps(side_rows[r], m)]] = True
             normals_base[escape_at] = self._escape_directions(walls, x, y, yaw)
-            points_base[escape_at] = proximity._on_polygon((ends, t, flat, direction), g_all.take(flat), overlap, walls)
+            points_base[escape_at] = proximity._on_polygon(
+                (ends, t, flat, direction), g_all.take(flat), overlap, walls
+            )
         return ObstacleHalfPlanes._trusted(normals_base, h_base, points_base)
 
     def _reduced(self, clearances: list[float] | NDArray[np.float64]) -> NDArray[np.float64]:
@@ -363,20 +421,27 @@ def _overlaps(side: list[float], m: int) -> bool:
     `PolygonSegmentProximity._candidates`; finite): no separating axis, neither an edge with both
     of the segment's end points strictly outside it nor the segment's line with all vertices
     strictly on one side (`PolygonSegmentProximity._solve`'s test, one segment)."""
-    for start_side, end_side in zip(side[:m], side[m: 2 * m]):
+    for start_side, end_side in zip(side[:m], side[m : 2 * m]):
         if start_side < 0.0 and end_side < 0.0:
             return False
     first = side[2 * m]
-    for vertex_side in side[2 * m:]:
+    for vertex_side in side[2 * m :]:
         if not vertex_side * first > 0.0:
             return True
     return False
 
 
-def obstacle_halfplanes(walls_world: ArrayLike, footprint_base: ArrayLike, base_pose: ArrayLike,
-                        near_distance: float = DEFAULT_NEAR_DISTANCE, with_points: bool = False) -> ObstacleHalfPlanes:
+def obstacle_halfplanes(
+    walls_world: ArrayLike,
+    footprint_base: ArrayLike,
+    base_pose: ArrayLike,
+    near_distance: float = DEFAULT_NEAR_DISTANCE,
+    with_points: bool = False,
+) -> ObstacleHalfPlanes:
     """One-off `WallObstacles(walls_world, footprint_base, near_distance).halfplanes(base_pose, with_points)`."""
-    return WallObstacles(walls_world, footprint_base, near_distance).halfplanes(base_pose, with_points)
+    return WallObstacles(walls_world, footprint_base, near_distance).halfplanes(
+        base_pose, with_points
+    )
 
 
 @dataclass(frozen=True)
@@ -420,8 +485,13 @@ class CapsuleHalfPlanes:
         return _EMPTY_CAPSULE_ROWS
 
     @classmethod
-    def _trusted(cls, rates: NDArray[np.float64], clearances: NDArray[np.float64], capsule: NDArray[np.intp],
-                 wall: NDArray[np.intp]) -> CapsuleHalfPlanes:
+    def _trusted(
+        cls,
+        rates: NDArray[np.float64],
+        clearances: NDArray[np.float64],
+        capsule: NDArray[np.intp],
+        wall: NDArray[np.intp],
+    ) -> CapsuleHalfPlanes:
         """Construction without the checks, for arrays of the right shapes and types (the 500 Hz path)."""
         hp = object.__new__(cls)
         object.__setattr__(hp, "rates", rates)
@@ -434,10 +504,15 @@ class CapsuleHalfPlanes:
         return int(self.clearances.shape[0])
 
 
-_EMPTY_CAPSULE_ROWS = CapsuleHalfPlanes(np.zeros((0, 9)), np.zeros(0), np.zeros(0, dtype=np.intp),
-                                        np.zeros(0, dtype=np.intp))
-for _a in (_EMPTY_CAPSULE_ROWS.rates, _EMPTY_CAPSULE_ROWS.clearances, _EMPTY_CAPSULE_ROWS.capsule,
-           _EMPTY_CAPSULE_ROWS.wall):
+_EMPTY_CAPSULE_ROWS = CapsuleHalfPlanes(
+    np.zeros((0, 9)), np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+)
+for _a in (
+    _EMPTY_CAPSULE_ROWS.rates,
+    _EMPTY_CAPSULE_ROWS.clearances,
+    _EMPTY_CAPSULE_ROWS.capsule,
+    _EMPTY_CAPSULE_ROWS.wall,
+):
     _a.setflags(write=False)
 
 
@@ -453,16 +528,18 @@ class _Linear:
     """The linear map of the pairs' end points to Y = [g (2p), σd (2p), k (2p)] (`CapsuleObstacles._linearize`),
     the axis parameters of their capsule points, and views of Y and of the KKT products for the tick."""
 
-    def __init__(self, A: NDArray[np.float64], b: NDArray[np.float64], param: NDArray[np.float64]) -> None:
+    def __init__(
+        self, A: NDArray[np.float64], b: NDArray[np.float64], param: NDArray[np.float64]
+    ) -> None:
         p = param.shape[0]
         self.A, self.b, self.param = A, b, param
         values = np.empty(7 * p)  # Y, then g·σd per pair
         self.Y = values[: 6 * p]
-        self.g_xy, self.sd_xy = values[: 2 * p], values[2 * p: 4 * p]
+        self.g_xy, self.sd_xy = values[: 2 * p], values[2 * p : 4 * p]
         self.g = self.g_xy.view(np.complex128)
-        self.k = values[4 * p: 6 * p].reshape(p, 2)
-        self.g_sd = values[6 * p:]
-        self.checks = values[4 * p:]
+        self.k = values[4 * p : 6 * p].reshape(p, 2)
+        self.g_sd = values[6 * p :]
+        self.checks = values[4 * p :]
         self.product = np.empty(2 * p)
         self.product_x, self.product_y = self.product[0::2], self.product[1::2]
 
@@ -471,15 +548,24 @@ class _CapsulePairs:
     """The candidate capsule-wall pairs of one lookup (`CapsuleObstacles._lookup`), in order of
     (capsule, wall), and how each is computed (`CapsuleObstacles._halfplanes`)."""
 
-    def __init__(self, at: NDArray[np.float64], radius: NDArray[np.float64], capsule: NDArray[np.intp],
-                 wall: NDArray[np.intp], items: list[tuple], near_distance: float) -> None:
+    def __init__(
+        self,
+        at: NDArray[np.float64],
+        radius: NDArray[np.float64],
+        capsule: NDArray[np.intp],
+        wall: NDArray[np.intp],
+        items: list[tuple],
+        near_distance: float,
+    ) -> None:
         self.at = at  # the end points (2m, 3) where the pairs were looked up
         self.moved = np.empty_like(at)
         self.readonly = not radius.flags.writeable
         self.radius = radius if self.readonly else radius.copy()
         # the radii's bytes, for `holds`' quick check (only finite radii: a NaN is equal to nothing)
         self._radius_bytes = radius.tobytes() if bool(np.isfinite(radius).all()) else None
-        self.items = items  # per pair: capsule, wall, w0, dw, conj(dw)/|dw|², w1 (plain Python numbers)
+        self.items = (
+            items  # per pair: capsule, wall, w0, dw, conj(dw)/|dw|², w1 (plain Python numbers)
+        )
         p = len(items)
         self.capsule, self.wall = capsule, wall
         for a in (capsule, wall):
@@ -487,7 +573,9 @@ class _CapsulePairs:
         self.radius_pair = radius[capsule]
         self.threshold = near_distance + self.radius_pair
         self.feature = [_GENERAL] * p
-        self.end = [0] * p  # a linear pair's capsule end point (0 start, 1 end); a general one's last kind (2, 3)
+        self.end = (
+            [0] * p
+        )  # a linear pair's capsule end point (0 start, 1 end); a general one's last kind (2, 3)
         self.general = list(range(p))
         self.linear: _Linear | None = None
         # the weights ((1 - t) n, t n) of the rows' rates on (J_start; J_end) of their capsule, and
@@ -510,8 +598,16 @@ class _CapsulePairs:
         return bool(np.array_equal(radius, self.radius))
 
 
-def _closest_candidate(a: complex, b: complex, d: complex, dual_d: complex, w0: complex, dw: complex,
-                       dual_w: complex, w1: complex) -> tuple[int, float, complex, float, bool]:
+def _closest_candidate(
+    a: complex,
+    b: complex,
+    d: complex,
+    dual_d: complex,
+    w0: complex,
+    dw: complex,
+    dual_w: complex,
+    w1: complex,
+) -> tuple[int, float, complex, float, bool]:
     """The closest of the four end-point-to-segment candidates of axis a→b (d = b - a, dual_d =
     conj(d)/|d|², 0 for a point) and wall w0→w1 (dw, dual_w likewise): ``(kind, distance, g, axis
     parameter, crossing)``, kind 0/1 the axis's start/end against the wall, 2/3 the wall's start/end
@@ -569,9 +665,17 @@ class CapsuleObstacles:
     closest pair it had, `_halfplanes`): not thread-safe.
     """
 
-    def __init__(self, walls_world: ArrayLike, near_distance: float = DEFAULT_NEAR_DISTANCE) -> None:
-        if not (isinstance(near_distance, (int, float)) and math.isfinite(near_distance) and near_distance > 0):
-            raise ValueError(f"near_distance: expected a positive finite distance in m, got {near_distance!r}")
+    def __init__(
+        self, walls_world: ArrayLike, near_distance: float = DEFAULT_NEAR_DISTANCE
+    ) -> None:
+        if not (
+            isinstance(near_distance, (int, float))
+            and math.isfinite(near_distance)
+            and near_distance > 0
+        ):
+            raise ValueError(
+                f"near_distance: expected a positive finite distance in m, got {near_distance!r}"
+            )
         self.near_distance = float(near_distance)
         walls = np.array(_as_segments(walls_world, "walls_world"), dtype=float)
         if not np.all(np.isfinite(walls)):
@@ -583,7 +687,9 @@ class CapsuleObstacles:
         len2 = (dw * dw.conj()).real
         inv_len2 = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 0)
         self._w0, self._dw = w0, dw
-        self._dual = dw.conj() * inv_len2  # conj(dw) / |dw|²: (p - w0)·dual = along the wall + i its side
+        self._dual = (
+            dw.conj() * inv_len2
+        )  # conj(dw) / |dw|²: (p - w0)·dual = along the wall + i its side
         length = np.sqrt(len2)
         # unit normal of each wall (left of its direction); a zero-length wall has none
         self._normal = np.divide(1j * dw, length, out=np.zeros_like(dw), where=length > 0)
@@ -596,9 +702,20 @@ class CapsuleObstacles:
         `radius` (m,), the base centre at `base_xy` (world, m) giving the robot's side of a wall."""
         r = np.asarray(radius, dtype=float).reshape(-1)
         m = r.shape[0]
-        start, end = np.asarray(kinematics.start_world, dtype=float), np.asarray(kinematics.end_world, dtype=float)
-        J_start, J_end = np.asarray(kinematics.J_start, dtype=float), np.asarray(kinematics.J_end, dtype=float)
-        if start.shape != (m, 3) or end.shape != (m, 3) or J_start.shape != (m, 2, 9) or J_end.shape != (m, 2, 9):
+        start, end = (
+            np.asarray(kinematics.start_world, dtype=float),
+            np.asarray(kinematics.end_world, dtype=float),
+        )
+        J_start, J_end = (
+            np.asarray(kinematics.J_start, dtype=float),
+            np.asarray(kinematics.J_end, dtype=float),
+        )
+        if (
+            start.shape != (m, 3)
+            or end.shape != (m, 3)
+            or J_start.shape != (m, 2, 9)
+            or J_end.shape != (m, 2, 9)
+        ):
             raise ValueError(f"CapsuleObstacles.halfplanes: kinematics do not match {m} radii")
         bx, by = (float(v) for v in np.asarray(base_xy, dtype=float).reshape(2))
         position = np.empty((2 * m, 3))
@@ -610,16 +727,23 @@ class CapsuleObstacles:
         that were candidates before keep how they were computed."""
         points = position[:, 0] + 1j * position[:, 1]
         a, b = points[0::2], points[1::2]
-        rel = (0.5 * (a + b))[:, None] - self._w0  # (m, N) from each wall's start to each axis's midpoint
+        rel = (0.5 * (a + b))[
+            :, None
+        ] - self._w0  # (m, N) from each wall's start to each axis's midpoint
         t = np.clip((rel * self._dual).real, 0.0, 1.0)
         lower = np.abs(rel - t * self._dw) - (0.5 * np.abs(b - a) + radius)[:, None]
-        capsule, wall = np.nonzero(lower <= self.near_distance + PREFILTER_MARGIN + _PREFILTER_SLACK)
+        capsule, wall = np.nonzero(
+            lower <= self.near_distance + PREFILTER_MARGIN + _PREFILTER_SLACK
+        )
         walls = self._walls
         items = [(c, w) + walls[w] for c, w in zip(capsule.tolist(), wall.tolist())]
         pairs = _CapsulePairs(position.copy(), radius, capsule, wall, items, self.near_distance)
         before = self._pairs
         if before is not None and before.holds(radius):
-            known = {(item[0], item[1]): (f, e) for item, f, e in zip(before.items, before.feature, before.end)}
+            known = {
+                (item[0], item[1]): (f, e)
+                for item, f, e in zip(before.items, before.feature, before.end)
+            }
             for j, item in enumerate(items):
                 pairs.feature[j], pairs.end[j] = known.get((item[0], item[1]), (_GENERAL, 0))
             pairs.general = [j for j, f in enumerate(pairs.feature) if f == _GENERAL]
@@ -664,7 +788,16 @@ class CapsuleObstacles:
             r0 = (2 * p + 2 * j) * ncol + 6 * c
             r1 = r0 + ncol
             at_A += (r0, r0 + 1, r1, r1 + 1, r0 + 3, r0 + 4, r1 + 3, r1 + 4)
-            in_A += (neg * 1.0, neg * 0.0, neg * 0.0, neg * 1.0, sign * 1.0, sign * 0.0, sign * 0.0, sign * 1.0)
+            in_A += (
+                neg * 1.0,
+                neg * 0.0,
+                neg * 0.0,
+                neg * 1.0,
+                sign * 1.0,
+                sign * 0.0,
+                sign * 0.0,
+                sign * 1.0,
+            )
             g0 = 2 * j * ncol + e
             g1 = g0 + ncol
             k0 = (4 * p + 2 * j) * ncol + e
@@ -686,10 +819,14 @@ class CapsuleObstacles:
                 at_A += (g0, g1 + 1, k0, k0 + 1)
                 in_A += (1.0, 1.0, side * dwx, side * dwy)
                 at_b += (2 * j, 2 * j + 1, 4 * p + 2 * j)
-                in_b += (-corner.real, -corner.imag, -side * (dwx * corner.real + dwy * corner.imag))
+                in_b += (
+                    -corner.real,
+                    -corner.imag,
+                    -side * (dwx * corner.real + dwy * corner.imag),
+                )
         A = np.zeros((6 * p, ncol))
         b = np.zeros(6 * p)
-        b[4 * p:] = 1.0  # the general pairs' k (and the wall-end pairs' second one)
+        b[4 * p :] = 1.0  # the general pairs' k (and the wall-end pairs' second one)
         if at_A:
             A.put(at_A, in_A)
             b.put(at_b, in_b)
@@ -698,12 +835,18 @@ class CapsuleObstacles:
         param = np.array(param)
         pairs.linear = _Linear(A, b, param)
         pairs.weights[:] = 0.0
-        pairs.slot = pairs.at_start + np.array([e if f != _GENERAL else 0 for f, e in zip(pairs.feature, pairs.end)],
-                                               dtype=np.intp)
+        pairs.slot = pairs.at_start + np.array(
+            [e if f != _GENERAL else 0 for f, e in zip(pairs.feature, pairs.end)], dtype=np.intp
+        )
 
     @staticmethod
-    def _in_full(pairs: _CapsulePairs, position: NDArray[np.float64], full: list[int], g: NDArray[np.complex128],
-                 param: NDArray[np.float64]) -> list[int]:
+    def _in_full(
+        pairs: _CapsulePairs,
+        position: NDArray[np.float64],
+        full: list[int],
+        g: NDArray[np.complex128],
+        param: NDArray[np.float64],
+    ) -> list[int]:
         """Pairs `full` with all four candidates (`_closest_candidate`): their g and axis parameter
         written into `g` and `param`, how each is computed next updated (linearized again where
         that changed). Returns the crossing pairs (their distance is 0)."""
@@ -712,7 +855,7 @@ class CapsuleObstacles:
         crossing = []
         for j in full:
             c, w, w0, dw, dual_w, w1 = items[j]
-            (ax, ay, _), (ex, ey, _) = position[2 * c: 2 * c + 2].tolist()
+            (ax, ay, _), (ex, ey, _) = position[2 * c : 2 * c + 2].tolist()
             a, e = complex(ax, ay), complex(ex, ey)
             d = e - a
             len2 = d.real * d.real + d.imag * d.imag
@@ -735,8 +878,13 @@ class CapsuleObstacles:
                 feature, end = _GENERAL, 0
             elif kind < 2:  # the capsule's end point and the wall's line or one of its end points
                 t = (((a if kind == 0 else e) - w0) * dual_w).real
-                feature, end = (_WALL_START if t <= 0.0 else (_WALL_END if t >= 1.0 else _LINE)), kind
-            elif 0.0 < pj < 1.0:  # a wall end point and the inside of the axis (general; `end` the kind)
+                feature, end = (
+                    (_WALL_START if t <= 0.0 else (_WALL_END if t >= 1.0 else _LINE)),
+                    kind,
+                )
+            elif (
+                0.0 < pj < 1.0
+            ):  # a wall end point and the inside of the axis (general; `end` the kind)
                 feature, end = _GENERAL, kind
             else:  # a wall end point and one of the axis's end points
                 feature, end = (_WALL_START if kind == 2 else _WALL_END), (0 if pj <= 0.0 else 1)
@@ -747,8 +895,14 @@ class CapsuleObstacles:
             pairs.linear = None
         return crossing
 
-    def _halfplanes(self, position: NDArray[np.float64], J: NDArray[np.float64], radius: NDArray[np.float64],
-                    bx: float, by: float) -> CapsuleHalfPlanes:
+    def _halfplanes(
+        self,
+        position: NDArray[np.float64],
+        J: NDArray[np.float64],
+        radius: NDArray[np.float64],
+        bx: float,
+        by: float,
+    ) -> CapsuleHalfPlanes:
         """`halfplanes` from the end points (2m, 3), capsule by capsule (start, end), and their planar
         Jacobians (m, 4, 9), rows (start x, start y, end x, end y) per capsule (the 500 Hz path,
         `RobotModel._capsule_points`). Non-finite input gives non-finite rows (reported by the QP),
@@ -778,8 +932,12 @@ class CapsuleObstacles:
             moved = np.vdot(moved, moved)
         if not moved <= PREFILTER_MARGIN**2:
             if not (bool(np.isfinite(position).all()) and math.isfinite(bx + by)):
-                return CapsuleHalfPlanes._trusted(np.full((1, 9), np.nan), np.full(1, np.nan),
-                                                  np.zeros(1, dtype=np.intp), np.zeros(1, dtype=np.intp))
+                return CapsuleHalfPlanes._trusted(
+                    np.full((1, 9), np.nan),
+                    np.full(1, np.nan),
+                    np.zeros(1, dtype=np.intp),
+                    np.zeros(1, dtype=np.intp),
+                )
             pairs = self._lookup(position, radius)
         items = pairs.items
         p = len(items)
@@ -819,7 +977,9 @@ class CapsuleObstacles:
                     normal[j] = to_base / abs(to_base) if to_base != 0.0 else to_base
         # the rate n·J_P at the constrained axis point P = a + t (b - a): J_P is affine in it, so
         # n·J_P = ((1 - t) n, t n) · (J_a; J_b)
-        weights = pairs.weights  # (p, 2m) complex: pair j's at its capsule's start and end, zero elsewhere
+        weights = (
+            pairs.weights
+        )  # (p, 2m) complex: pair j's at its capsule's start and end, zero elsewhere
         np.put(weights, pairs.slot, normal)  # a linear pair's is n at its end point
         for j in full:
             c, t, n = items[j][0], float(param[j]), complex(normal[j])
@@ -830,5 +990,6 @@ class CapsuleObstacles:
         rows = (dist <= pairs.threshold).nonzero()[0]  # (crossing pairs are at distance 0)
         if rows.shape[0] == p:
             return CapsuleHalfPlanes._trusted(rates, h, pairs.capsule, pairs.wall)
-        return CapsuleHalfPlanes._trusted(rates.take(rows, axis=0), h.take(rows), pairs.capsule.take(rows),
-                                          pairs.wall.take(rows))
+        return CapsuleHalfPlanes._trusted(
+            rates.take(rows, axis=0), h.take(rows), pairs.capsule.take(rows), pairs.wall.take(rows)
+        )

@@ -48,12 +48,13 @@ with a lag τ (80 ms for the base, `proact.sim.robot_sim`), and a clearance obey
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
-__all__ = ["QPParams", "SOLVER_INTERFACES"]
+__all__ = ["SOLVER_INTERFACES", "QPParams"]
 
 #: "direct": call the solver's own Python API (DAQP only); "qpsolvers": `qpsolvers.solve_problem`
 #: (any installed backend); "auto": direct where implemented, else qpsolvers.
@@ -64,7 +65,12 @@ _LENGTHS = {"W_u_diag": 9, "W_s_diag": 9, "W_p_diag": 6, "W_eps_diag": 6, "u_max
 
 
 def _positive(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0.0
+    return (
+        isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+        and value > 0.0
+    )
 
 
 @dataclass(frozen=True)
@@ -139,11 +145,15 @@ class QPParams:
             raw = np.asarray(getattr(self, name), dtype=float).ravel()
             values = tuple(float(v) for v in raw)
             if len(values) != n or not all(math.isfinite(v) and v >= 0.0 for v in values):
-                raise ValueError(f"QPParams.{name}: expected {n} finite non-negative values, got {values}")
+                raise ValueError(
+                    f"QPParams.{name}: expected {n} finite non-negative values, got {values}"
+                )
             object.__setattr__(self, name, values)
         for name in ("u_max", "eps_max", "W_eps_diag"):
             if min(getattr(self, name)) <= 0.0:
-                raise ValueError(f"QPParams.{name}: every entry must be > 0, got {getattr(self, name)}")
+                raise ValueError(
+                    f"QPParams.{name}: every entry must be > 0, got {getattr(self, name)}"
+                )
         # each command component needs some quadratic weight, else the Hessian is singular in it
         hess_u = np.square(self.W_u_diag) + np.square(self.W_s_diag)
         hess_u[:6] += np.square(self.W_p_diag)
@@ -155,24 +165,41 @@ class QPParams:
         for name in ("w_alpha", "posture_gain", "posture_velocity_max"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"QPParams.{name}: expected a finite non-negative number, got {value!r}")
-        for name in ("v_max", "kappa", "kappa_body", "alpha_regularization", "feasibility_tolerance"):
+                raise ValueError(
+                    f"QPParams.{name}: expected a finite non-negative number, got {value!r}"
+                )
+        for name in (
+            "v_max",
+            "kappa",
+            "kappa_body",
+            "alpha_regularization",
+            "feasibility_tolerance",
+        ):
             value = getattr(self, name)
             if not _positive(value):
-                raise ValueError(f"QPParams.{name}: expected a positive finite number, got {value!r}")
+                raise ValueError(
+                    f"QPParams.{name}: expected a positive finite number, got {value!r}"
+                )
         if self.obstacle_near_distance is not None and not _positive(self.obstacle_near_distance):
             raise ValueError(
                 f"QPParams.obstacle_near_distance: expected None or a positive finite distance in m, "
                 f"got {self.obstacle_near_distance!r}"
             )
         margin = self.obstacle_margin
-        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (
-                math.isfinite(margin) and 0.0 <= margin < self.near_distance):
-            raise ValueError(f"QPParams.obstacle_margin: expected a distance in m in [0, near distance), got {margin!r}")
+        if (
+            isinstance(margin, bool)
+            or not isinstance(margin, (int, float))
+            or not (math.isfinite(margin) and 0.0 <= margin < self.near_distance)
+        ):
+            raise ValueError(
+                f"QPParams.obstacle_margin: expected a distance in m in [0, near distance), got {margin!r}"
+            )
         object.__setattr__(self, "obstacle_margin", float(margin))
         sides = self.speed_polygon_sides
         if isinstance(sides, bool) or not isinstance(sides, (int, np.integer)) or sides < 4:
-            raise ValueError(f"QPParams.speed_polygon_sides: expected an integer >= 4, got {sides!r}")
+            raise ValueError(
+                f"QPParams.speed_polygon_sides: expected an integer >= 4, got {sides!r}"
+            )
         object.__setattr__(self, "speed_polygon_sides", int(sides))
         for name in ("obstacle_rotation_aware", "obstacle_parts"):
             value = getattr(self, name)
@@ -210,7 +237,9 @@ class QPParams:
         :math:`v_{\max} + \omega_{\max} r`, so walls up to that speed over :math:`\kappa_b` can bind."""
         if self.obstacle_near_distance is not None or not self.obstacle_rotation_aware:
             return self.near_distance
-        return (float(self.v_max) + float(self.u_max[8]) * float(footprint_radius)) / float(self.kappa_body)
+        return (float(self.v_max) + float(self.u_max[8]) * float(footprint_radius)) / float(
+            self.kappa_body
+        )
 
     @property
     def kappa_footprint(self) -> float:
@@ -226,7 +255,14 @@ class QPParams:
     def paper(cls, **overrides: Any) -> QPParams:
         """The paper's wall rows (`obstacle_rotation_aware` and `obstacle_parts` off), other fields
         as given or default (``proact study --paper-walls``)."""
-        return cls(**{"obstacle_rotation_aware": False, "obstacle_parts": False, "obstacle_margin": 0.0, **overrides})
+        return cls(
+            **{
+                "obstacle_rotation_aware": False,
+                "obstacle_parts": False,
+                "obstacle_margin": 0.0,
+                **overrides,
+            }
+        )
 
     @property
     def interface(self) -> str:

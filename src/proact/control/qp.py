@@ -27,8 +27,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -40,7 +41,6 @@ from proact.control.qp_terms import (
     ALPHA,
     EPS,
     N_Z,
-    U,
     ArmPostureCost,
     BaseSpeedPolygon,
     CapsuleObstacleConstraint,
@@ -54,10 +54,11 @@ from proact.control.qp_terms import (
     TwistScaleReward,
     TwistSlackCost,
     TwistTrackingConstraint,
+    U,
 )
 from proact.control.qp_workspace import QPWorkspace, StackedQP
 
-__all__ = ["QPInputs", "QPResult", "StackedQP", "STATUSES", "WholeBodyQP"]
+__all__ = ["STATUSES", "QPInputs", "QPResult", "StackedQP", "WholeBodyQP"]
 
 Array = NDArray[np.float64]
 
@@ -121,14 +122,19 @@ class WholeBodyQP:
         solver_interface: overrides `params.solver_interface` ("auto" when only `solver` is given).
     """
 
-    def __init__(self, params: QPParams | None = None, solver: str | None = None,
-                 solver_interface: str | None = None) -> None:
+    def __init__(
+        self,
+        params: QPParams | None = None,
+        solver: str | None = None,
+        solver_interface: str | None = None,
+    ) -> None:
         params = params if params is not None else QPParams()
         if solver is not None or solver_interface is not None:
             params = dataclasses.replace(
                 params,
                 solver=params.solver if solver is None else solver,
-                solver_interface=solver_interface if solver_interface is not None
+                solver_interface=solver_interface
+                if solver_interface is not None
                 else ("auto" if solver is not None else params.solver_interface),
             )
         self.params = params
@@ -141,9 +147,11 @@ class WholeBodyQP:
             TwistScaleReward(p.w_alpha, p.alpha_regularization),
         )
         self.equalities = (TwistTrackingConstraint(),)
-        self.inequalities = (BaseSpeedPolygon(p.v_max, p.speed_polygon_sides),
-                             ObstacleConstraint(p.kappa_footprint, p.obstacle_rotation_aware),
-                             CapsuleObstacleConstraint(p.kappa_body))
+        self.inequalities = (
+            BaseSpeedPolygon(p.v_max, p.speed_polygon_sides),
+            ObstacleConstraint(p.kappa_footprint, p.obstacle_rotation_aware),
+            CapsuleObstacleConstraint(p.kappa_body),
+        )
         self.bounds = (CommandLimits(p.u_min, p.u_max), SlackLimits(p.eps_max), ScaleLimits())
         self._row_terms = (*self.inequalities, *self.equalities)
         self._rotation_aware = p.obstacle_rotation_aware
@@ -157,7 +165,8 @@ class WholeBodyQP:
             a.setflags(write=False)
         self._interface = p.interface
         self._backend: Callable[[QPWorkspace], tuple[Array | None, str]] = (
-            DaqpBackend() if p.interface == "direct" else QpsolversBackend(p.solver))
+            DaqpBackend() if p.interface == "direct" else QpsolversBackend(p.solver)
+        )
         self._walls_key: tuple[bytes, tuple[int, ...], bytes, tuple[int, ...]] | None = None
         self._walls: WallObstacles | None = None
         self._workspaces: dict[tuple[int, ...], QPWorkspace] = {}
@@ -165,7 +174,11 @@ class WholeBodyQP:
     @property
     def solver(self) -> str:
         """The solver and how it is called, e.g. "daqp" or "proxqp (qpsolvers)"."""
-        return self.params.solver if self._interface == "direct" else f"{self.params.solver} (qpsolvers)"
+        return (
+            self.params.solver
+            if self._interface == "direct"
+            else f"{self.params.solver} (qpsolvers)"
+        )
 
     # --- the terms' rows ----------------------------------------------------------------------------
     def _layout(self, inputs: QPInputs) -> tuple[int, ...]:
@@ -174,8 +187,16 @@ class WholeBodyQP:
 
     def _new_workspace(self, layout: tuple[int, ...]) -> QPWorkspace:
         n = len(self.inequalities)
-        return QPWorkspace(self._H, self._lb, self._ub, self.objectives, self.inequalities, self.equalities,
-                           layout[:n], layout[n:])
+        return QPWorkspace(
+            self._H,
+            self._lb,
+            self._ub,
+            self.objectives,
+            self.inequalities,
+            self.equalities,
+            layout[:n],
+            layout[n:],
+        )
 
     def workspace(self, inputs: QPInputs) -> QPWorkspace:
         """The (cached) workspace for `inputs`' row layout, written with `inputs` (resolved half-planes)."""
@@ -193,8 +214,10 @@ class WholeBodyQP:
         checked, as `solve` does), in fresh arrays: the tick's term code run into a new workspace.
         H, lb and ub are the shared, read-only constants."""
         if not isinstance(inputs.halfplanes, ObstacleHalfPlanes):
-            raise ValueError(f"WholeBodyQP.build: halfplanes must be ObstacleHalfPlanes, got "
-                             f"{type(inputs.halfplanes).__name__} (solve computes them from walls)")
+            raise ValueError(
+                f"WholeBodyQP.build: halfplanes must be ObstacleHalfPlanes, got "
+                f"{type(inputs.halfplanes).__name__} (solve computes them from walls)"
+            )
         ws = self._new_workspace(self._layout(inputs))
         ws.write(inputs)
         return ws.problem._replace(H=self._H, lb=self._lb, ub=self._ub)
@@ -214,9 +237,20 @@ class WholeBodyQP:
         q = _shaped("q_arm", inputs.q_arm, (6,))
         q_nom = _shaped("q_arm_nominal", inputs.q_arm_nominal, (6,))
         # NaN and inf propagate through a sum; only on failure look for the culprit
-        if not math.isfinite(float(J.sum()) + sum(target.tolist()) + sum(u_prev.tolist()) + sum(q.tolist())
-                             + sum(q_nom.tolist())):
-            named = {"jacobian": J, "twist_ee_target": target, "u_prev": u_prev, "q_arm": q, "q_arm_nominal": q_nom}
+        if not math.isfinite(
+            float(J.sum())
+            + sum(target.tolist())
+            + sum(u_prev.tolist())
+            + sum(q.tolist())
+            + sum(q_nom.tolist())
+        ):
+            named = {
+                "jacobian": J,
+                "twist_ee_target": target,
+                "u_prev": u_prev,
+                "q_arm": q,
+                "q_arm_nominal": q_nom,
+            }
             return self._failure("non_finite_input", _non_finite_reason(named), start)
         halfplanes = self._halfplanes(inputs.halfplanes, inputs.base_pose, inputs.footprint_base)
         if isinstance(halfplanes, str):
@@ -225,34 +259,51 @@ class WholeBodyQP:
         if capsules is None:
             capsules = CapsuleHalfPlanes.empty()
         elif not isinstance(capsules, CapsuleHalfPlanes):
-            raise ValueError(f"WholeBodyQP.solve: capsules must be CapsuleHalfPlanes or None, got {type(capsules).__name__}")
+            raise ValueError(
+                f"WholeBodyQP.solve: capsules must be CapsuleHalfPlanes or None, got {type(capsules).__name__}"
+            )
         elif len(capsules):
             if not self.params.obstacle_parts:
-                raise ValueError("WholeBodyQP.solve: robot-part (capsule) rows given with QPParams.obstacle_parts off")
+                raise ValueError(
+                    "WholeBodyQP.solve: robot-part (capsule) rows given with QPParams.obstacle_parts off"
+                )
             if not math.isfinite(float(capsules.rates.sum()) + sum(capsules.clearances.tolist())):
-                return self._failure("non_finite_input", "non-finite robot-part (capsule) half-planes", start)
+                return self._failure(
+                    "non_finite_input", "non-finite robot-part (capsule) half-planes", start
+                )
         ws = self.workspace(QPInputs(J, target, u_prev, q, q_nom, halfplanes, capsules))
         try:
             x, what = self._backend(ws)
-        except Exception as exc:  # a solver raising on a numerical problem is a failure, not a crash
-            return self._failure("solver_failure", f"{self.solver} raised {type(exc).__name__}: {exc}", start)
+        except (
+            Exception
+        ) as exc:  # a solver raising on a numerical problem is a failure, not a crash
+            return self._failure(
+                "solver_failure", f"{self.solver} raised {type(exc).__name__}: {exc}", start
+            )
         if x is None:
             return self._failure(*self._no_solution(ws.problem, what), start)
         tol = self.params.feasibility_tolerance
         if not (x.shape == (N_Z,) and ws.max_excess(x) <= _QUICK_ACCEPT * tol):  # NaN fails too
             violation = _violation(ws.problem, x, tol)
             if violation:
-                return self._failure("solver_failure", f"{self.solver} returned an invalid solution: {violation}", start)
+                return self._failure(
+                    "solver_failure",
+                    f"{self.solver} returned an invalid solution: {violation}",
+                    start,
+                )
         # x is the solver's fresh array: views into it are the result's own
         return QPResult(x[U], x[EPS], float(x[ALPHA]), "ok", "", time.perf_counter() - start)
 
-    def _halfplanes(self, obstacles: Any, base_pose: ArrayLike | None,
-                    footprint_base: ArrayLike | None) -> ObstacleHalfPlanes | str:
+    def _halfplanes(
+        self, obstacles: Any, base_pose: ArrayLike | None, footprint_base: ArrayLike | None
+    ) -> ObstacleHalfPlanes | str:
         """The tick's half-planes, or a string saying which input is non-finite."""
         if isinstance(obstacles, ObstacleHalfPlanes):
             hp = obstacles
             if self._rotation_aware and hp.points_base is None and len(hp):
-                raise ValueError("WholeBodyQP.solve: obstacle_rotation_aware needs ObstacleHalfPlanes with points_base")
+                raise ValueError(
+                    "WholeBodyQP.solve: obstacle_rotation_aware needs ObstacleHalfPlanes with points_base"
+                )
         else:
             if base_pose is None:
                 raise ValueError("WholeBodyQP.solve: base_pose is required with walls")
@@ -275,7 +326,9 @@ class WholeBodyQP:
             total += sum(hp.points_base.ravel().tolist())
         return hp if math.isfinite(total) else "non-finite obstacle half-planes"
 
-    def _wall_obstacles(self, walls_world: ArrayLike, footprint_base: ArrayLike | None) -> WallObstacles | str:
+    def _wall_obstacles(
+        self, walls_world: ArrayLike, footprint_base: ArrayLike | None
+    ) -> WallObstacles | str:
         """A `WallObstacles` for these walls and footprint, rebuilt only when their values change."""
         if footprint_base is None:
             raise ValueError("WholeBodyQP.solve: footprint_base is required with walls")
@@ -289,12 +342,19 @@ class WholeBodyQP:
         if not np.all(np.isfinite(footprint)):
             return "non-finite footprint_base"
         radius = float(np.sqrt((footprint.reshape(-1, 2) ** 2).sum(axis=1).max()))
-        self._walls = WallObstacles(walls, footprint, self.params.near_distance_for(radius), self.params.obstacle_margin)
+        self._walls = WallObstacles(
+            walls, footprint, self.params.near_distance_for(radius), self.params.obstacle_margin
+        )
         self._walls_key = key
         return self._walls
 
     def _no_solution(self, p: StackedQP, what: str) -> tuple[str, str]:
-        zero_feasible = bool(np.all(p.h >= 0.0) and np.all(p.b == 0.0) and np.all(p.lb <= 0.0) and np.all(p.ub >= 0.0))
+        zero_feasible = bool(
+            np.all(p.h >= 0.0)
+            and np.all(p.b == 0.0)
+            and np.all(p.lb <= 0.0)
+            and np.all(p.ub >= 0.0)
+        )
         if zero_feasible:
             return "solver_failure", f"{self.solver}: {what} although u = 0 is feasible"
         return "infeasible", f"{self.solver}: {what}; u = 0 is infeasible too (negative clearance?)"
@@ -309,14 +369,15 @@ def _violation(p: StackedQP, x: Array, tol: float) -> str:
         return f"non-finite or mis-shaped solution {x!r}"
     # one pass over lb <= x <= ub, G x <= h, A x = b (as b <= A x <= b)
     y = np.concatenate((x, p.G @ x, p.A @ x))
-    excess = np.concatenate((p.lb - x, y[N_Z:] - np.concatenate((p.h, p.b)), p.b - y[N_Z + p.G.shape[0]:]))
+    excess = np.concatenate(
+        (p.lb - x, y[N_Z:] - np.concatenate((p.h, p.b)), p.b - y[N_Z + p.G.shape[0] :])
+    )
     excess[:N_Z] = np.maximum(excess[:N_Z], x - p.ub)
     if excess.max(initial=0.0) <= tol:
         return ""
     worst = {
         "bounds": float(excess[:N_Z].max()),
-        "inequalities": float(excess[N_Z: N_Z + p.G.shape[0]].max(initial=0.0)),
-        "equalities": float(excess[N_Z + p.G.shape[0]:].max()),
+        "inequalities": float(excess[N_Z : N_Z + p.G.shape[0]].max(initial=0.0)),
+        "equalities": float(excess[N_Z + p.G.shape[0] :].max()),
     }
     return ", ".join(f"{k} violated by {v:.3g}" for k, v in worst.items() if v > tol)
-

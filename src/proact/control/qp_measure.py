@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,8 +23,12 @@ Array = NDArray[np.float64]
 
 
 def measure_solvers(
-    solvers: tuple[tuple[str, str], ...] = (("daqp", "direct"), ("daqp", "qpsolvers"), ("proxqp", "qpsolvers"),
-                                            ("osqp", "qpsolvers")),
+    solvers: tuple[tuple[str, str], ...] = (
+        ("daqp", "direct"),
+        ("daqp", "qpsolvers"),
+        ("proxqp", "qpsolvers"),
+        ("osqp", "qpsolvers"),
+    ),
     n_solves: int = 2000,
     n_walls: int = 20,
     seed: int = 0,
@@ -51,7 +56,10 @@ def measure_solvers(
     robot = RobotModel()
     footprint = robot.footprint_base
     obstacles = WallObstacles(_random_walls(rng, footprint, n_walls), footprint)
-    qps = [WholeBodyQP(QPParams(solver=solver, solver_interface=interface)) for solver, interface in solvers]
+    qps = [
+        WholeBodyQP(QPParams(solver=solver, solver_interface=interface))
+        for solver, interface in solvers
+    ]
     state = RobotState(q_arm=robot.q_arm_nominal.copy(), base_pose=np.zeros(3))
     dt, tau = 0.002, 0.5
     drive = np.zeros(6)
@@ -66,7 +74,9 @@ def measure_solvers(
             target = np.concatenate((_clip_norm(drive[:3], 1.0), _clip_norm(drive[3:], 1.0)))
         _, J = robot.kinematics(state.q_arm, state.base_pose)
         t0 = timer()
-        hp = obstacles.halfplanes(state.base_pose, with_points=True)  # the default program is rotation-aware
+        hp = obstacles.halfplanes(
+            state.base_pose, with_points=True
+        )  # the default program is rotation-aware
         hp_times.append(timer() - t0)
         n_rows.append(len(hp))
         t0 = timer()
@@ -94,11 +104,19 @@ def measure_solvers(
         return {**latency_summary(seconds[skip:]), "quiet_mean_us": quiet}
 
     out: dict[str, Any] = {
-        "n_solves": n_solves, "n_walls": n_walls, "mean_halfplanes": float(np.mean(n_rows)),
-        "mean_alpha": float(np.mean(alphas)), "halfplanes_us": summary(hp_times), "build_us": summary(build_times),
+        "n_solves": n_solves,
+        "n_walls": n_walls,
+        "mean_halfplanes": float(np.mean(n_rows)),
+        "mean_alpha": float(np.mean(alphas)),
+        "halfplanes_us": summary(hp_times),
+        "build_us": summary(build_times),
     }
     for name in times:
-        out[name] = {**summary(times[name]), "failures": failures[name], "max_abs_u_diff": float(np.max(diffs[name]))}
+        out[name] = {
+            **summary(times[name]),
+            "failures": failures[name],
+            "max_abs_u_diff": float(np.max(diffs[name])),
+        }
     return out
 
 
@@ -117,7 +135,12 @@ def _random_walls(rng: np.random.Generator, footprint: Array, n: int) -> Array:
     from proact.geometry.segments import polygon_segments_distance
 
     reach = float(np.max(np.linalg.norm(footprint, axis=1))) + 0.3 * math.sqrt(2.0)
-    disc = np.array([[reach * math.cos(a), reach * math.sin(a)] for a in np.linspace(0, 2 * np.pi, 24, endpoint=False)])
+    disc = np.array(
+        [
+            [reach * math.cos(a), reach * math.sin(a)]
+            for a in np.linspace(0, 2 * np.pi, 24, endpoint=False)
+        ]
+    )
     walls: list[Array] = []
     while len(walls) < n:
         centre = _random_ball(rng, 2, 3.0)

@@ -18,7 +18,13 @@ from numpy.typing import NDArray
 
 from proact.control.qp_workspace import QPWorkspace, StackedQP
 
-__all__ = ["DAQP_SETTINGS", "QPSOLVERS_SETTINGS", "SPARSE_SOLVERS", "DaqpBackend", "QpsolversBackend"]
+__all__ = [
+    "DAQP_SETTINGS",
+    "QPSOLVERS_SETTINGS",
+    "SPARSE_SOLVERS",
+    "DaqpBackend",
+    "QpsolversBackend",
+]
 
 Array = NDArray[np.float64]
 
@@ -36,8 +42,14 @@ QPSOLVERS_SETTINGS: dict[str, dict[str, Any]] = {
 #: Backends that want sparse (CSC) matrices: H is converted once, G and A every solve.
 SPARSE_SOLVERS = ("osqp",)
 _DAQP_EXITFLAGS = {
-    1: "optimal", 2: "soft optimal", -1: "primal infeasible", -2: "cycling detected", -3: "unbounded",
-    -4: "iteration limit reached", -5: "nonconvex problem", -6: "initial working set overdetermined",
+    1: "optimal",
+    2: "soft optimal",
+    -1: "primal infeasible",
+    -2: "cycling detected",
+    -3: "unbounded",
+    -4: "iteration limit reached",
+    -5: "nonconvex problem",
+    -6: "initial working set overdetermined",
 }
 
 
@@ -50,7 +62,9 @@ class DaqpBackend:
         self._settings = DAQP_SETTINGS
 
     def __call__(self, ws: QPWorkspace) -> tuple[Array | None, str]:
-        x, _, exitflag, _ = daqp.solve(ws.H, ws.c, ws.rows, ws.upper, ws.lower, ws.sense, **self._settings)
+        x, _, exitflag, _ = daqp.solve(
+            ws.H, ws.c, ws.rows, ws.upper, ws.lower, ws.sense, **self._settings
+        )
         if exitflag in (1, 2):
             return x, ""
         return None, f"DAQP exit flag {exitflag} ({_DAQP_EXITFLAGS.get(exitflag, 'unknown')})"

@@ -55,7 +55,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from proact.control.obstacles import CapsuleHalfPlanes, ObstacleHalfPlanes
+from proact.control.obstacles import CapsuleHalfPlanes
 
 __all__ = [
     "ALPHA",
@@ -64,7 +64,6 @@ __all__ = [
     "BASE_XY",
     "EPS",
     "N_Z",
-    "U",
     "ArmPostureCost",
     "BaseSpeedPolygon",
     "BoundsTerm",
@@ -82,6 +81,7 @@ __all__ = [
     "TwistScaleReward",
     "TwistSlackCost",
     "TwistTrackingConstraint",
+    "U",
     "obstacle_omega_coefficients",
 ]
 
@@ -250,12 +250,16 @@ class ArmPostureCost(_Objective):
 
     def posture_velocity(self, q_arm: Array, q_arm_nominal: Array) -> Array:
         r""":math:`\dot q^{posture}` (6,), rad/s."""
-        return np.minimum(np.maximum(self.gain * (q_arm_nominal - q_arm), -self.velocity_max), self.velocity_max)
+        return np.minimum(
+            np.maximum(self.gain * (q_arm_nominal - q_arm), -self.velocity_max), self.velocity_max
+        )
 
     def add_qp_objective(self, inputs: QPInputs, c: list[float]) -> None:
         """c_arm += -2 W_p² q̇_posture (`posture_velocity` joint by joint: the same operations)."""
         gain, limit = self.gain, self.velocity_max
-        for j, (w, qn, q) in enumerate(zip(self._minus_2w2, inputs.q_arm_nominal.tolist(), inputs.q_arm.tolist())):
+        for j, (w, qn, q) in enumerate(
+            zip(self._minus_2w2, inputs.q_arm_nominal.tolist(), inputs.q_arm.tolist())
+        ):
             c[j] += w * min(max(gain * (qn - q), -limit), limit)
 
 
@@ -414,8 +418,12 @@ class ObstacleConstraint(_Inequality):
         np.negative(hp.normals_base, out=G[:, BASE_XY])
         if self.rotation_aware:
             if hp.points_base is None:
-                raise ValueError("ObstacleConstraint: rotation_aware needs half-planes with points_base")
-            np.negative(obstacle_omega_coefficients(hp.normals_base, hp.points_base), out=G[:, BASE_OMEGA])
+                raise ValueError(
+                    "ObstacleConstraint: rotation_aware needs half-planes with points_base"
+                )
+            np.negative(
+                obstacle_omega_coefficients(hp.normals_base, hp.points_base), out=G[:, BASE_OMEGA]
+            )
         np.multiply(self.kappa, hp.clearances, out=h)
 
 

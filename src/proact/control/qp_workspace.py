@@ -23,8 +23,9 @@ No two of the paper's cost terms share one.)
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from ctypes import c_int
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -64,9 +65,17 @@ class QPWorkspace:
         inequality_rows, equality_rows: each term's number of rows in this layout.
     """
 
-    def __init__(self, H: Array, lb: Array, ub: Array, objectives: Sequence[ObjectiveTerm],
-                 inequalities: Sequence[InequalityTerm], equalities: Sequence[EqualityTerm],
-                 inequality_rows: Sequence[int], equality_rows: Sequence[int]) -> None:
+    def __init__(
+        self,
+        H: Array,
+        lb: Array,
+        ub: Array,
+        objectives: Sequence[ObjectiveTerm],
+        inequalities: Sequence[InequalityTerm],
+        equalities: Sequence[EqualityTerm],
+        inequality_rows: Sequence[int],
+        equality_rows: Sequence[int],
+    ) -> None:
         self.objectives = tuple(term for term in objectives if term.varies)
         n_ineq, n_eq = int(sum(inequality_rows)), int(sum(equality_rows))
         self.n_ineq, self.n_eq = n_ineq, n_eq
@@ -77,9 +86,9 @@ class QPWorkspace:
         self.upper = np.zeros(N_Z + n_ineq + n_eq)
         self.lower = np.zeros(N_Z + n_ineq + n_eq)
         self.upper[:N_Z], self.lower[:N_Z] = ub, lb
-        self.lower[N_Z: N_Z + n_ineq] = -DAQP_INF
+        self.lower[N_Z : N_Z + n_ineq] = -DAQP_INF
         self.sense = np.zeros(N_Z + n_ineq + n_eq, dtype=c_int)
-        self.sense[N_Z + n_ineq:] = DAQP_EQUALITY
+        self.sense[N_Z + n_ineq :] = DAQP_EQUALITY
         self.H = np.array(H, dtype=float)
         self.c = np.zeros(N_Z)
         # c is summed in plain floats (`ObjectiveTerm`), from the constant terms' part
@@ -92,9 +101,9 @@ class QPWorkspace:
         self.y = np.zeros(N_Z + n_ineq + n_eq)  # scratch for the feasibility check: [z; rows z]
         self._rhs_varies = any(term.rhs_varies for term in equalities)
         self.excess = np.zeros(N_Z + n_ineq + n_eq)
-        G, h = self.rows[:n_ineq], self.upper[N_Z: N_Z + n_ineq]
-        A, b = self.rows[n_ineq:], self.upper[N_Z + n_ineq:]
-        self._b, self._b_lower = b, self.lower[N_Z + n_ineq:]
+        G, h = self.rows[:n_ineq], self.upper[N_Z : N_Z + n_ineq]
+        A, b = self.rows[n_ineq:], self.upper[N_Z + n_ineq :]
+        self._b, self._b_lower = b, self.lower[N_Z + n_ineq :]
         inequality_blocks = tuple(_blocks(inequalities, inequality_rows, G, h))
         equality_blocks = tuple(_blocks(equalities, equality_rows, A, b))
         for term, G_k, h_k in inequality_blocks:
@@ -102,10 +111,16 @@ class QPWorkspace:
         for term, A_k, b_k in equality_blocks:
             term.init_qp_equalities(A_k, b_k)
         # the tick writes only the varying terms (and none of an empty block)
-        self.inequality_blocks = tuple(blk for blk in inequality_blocks if blk[0].varies and blk[2].shape[0])
-        self.equality_blocks = tuple(blk for blk in equality_blocks if blk[0].varies and blk[2].shape[0])
+        self.inequality_blocks = tuple(
+            blk for blk in inequality_blocks if blk[0].varies and blk[2].shape[0]
+        )
+        self.equality_blocks = tuple(
+            blk for blk in equality_blocks if blk[0].varies and blk[2].shape[0]
+        )
         self._b_lower[:] = b
-        self.problem = StackedQP(H=self.H, c=self.c, G=G, h=h, A=A, b=b, lb=self.lower[:N_Z], ub=self.upper[:N_Z])
+        self.problem = StackedQP(
+            H=self.H, c=self.c, G=G, h=h, A=A, b=b, lb=self.lower[:N_Z], ub=self.upper[:N_Z]
+        )
 
     def write(self, inputs: QPInputs) -> None:
         """Write this tick's program: c from the cost terms, the constraints' per-tick entries."""
@@ -126,7 +141,9 @@ class QPWorkspace:
         y = [z; rows z] (an inequality's -1e30 lower side never binds for a z within its bounds).
         NaN in z gives NaN."""
         y, excess = self.y, self.excess
-        np.matmul(self._rows_with_identity, z, out=y)  # [z; rows z] (1·z_i plus zeros is z_i exactly)
+        np.matmul(
+            self._rows_with_identity, z, out=y
+        )  # [z; rows z] (1·z_i plus zeros is z_i exactly)
         np.subtract(y, self.upper, out=excess)
         np.subtract(self.lower, y, out=y)
         np.maximum(excess, y, out=excess)
@@ -142,5 +159,5 @@ def _blocks(terms, rows, M: Array, v: Array):
         raise ValueError(f"QPWorkspace: {len(terms)} terms but {len(rows)} row counts")
     start = 0
     for term, n in zip(terms, rows):
-        yield term, M[start: start + n], v[start: start + n]
+        yield term, M[start : start + n], v[start : start + n]
         start += n

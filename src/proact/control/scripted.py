@@ -9,8 +9,8 @@ simulated person lives in `proact.sim`.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -76,8 +76,15 @@ def run_scripted(
     schedule = [(p, int(round(p.duration_s / dt))) for p in phases]
     n = sum(k for _, k in schedule)
     log = ScriptedLog(
-        t=np.arange(n) * dt, u=np.zeros((n, 9)), base_pose=np.zeros((n, 3)), ee_position=np.zeros((n, 3)),
-        alpha=np.zeros(n), ok=np.zeros(n, bool), status=[], phase=[], tick_time_s=np.zeros(n),
+        t=np.arange(n) * dt,
+        u=np.zeros((n, 9)),
+        base_pose=np.zeros((n, 3)),
+        ee_position=np.zeros((n, 3)),
+        alpha=np.zeros(n),
+        ok=np.zeros(n, bool),
+        status=[],
+        phase=[],
+        tick_time_s=np.zeros(n),
         tick_cpu_s=np.zeros(n),
     )
     state = start

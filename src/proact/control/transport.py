@@ -94,12 +94,19 @@ class ControllerParams:
     def __post_init__(self) -> None:
         for name in ("control_rate_hz", "source_rate_hz", "stale_after_s", "stale_decay_s"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or v <= 0
+            ):
                 raise ValueError(f"ControllerParams.{name}: must be a positive number, got {v!r}")
         ratio = self.control_rate_hz / self.source_rate_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ValueError(f"ControllerParams: control_rate_hz / source_rate_hz must be a whole number "
-                             f"of ticks, got {self.control_rate_hz:g} / {self.source_rate_hz:g}")
+            raise ValueError(
+                f"ControllerParams: control_rate_hz / source_rate_hz must be a whole number "
+                f"of ticks, got {self.control_rate_hz:g} / {self.source_rate_hz:g}"
+            )
 
     @property
     def ticks_per_update(self) -> int:
@@ -174,10 +181,19 @@ class TransportController:
         if not isinstance(source, TwistSource):
             raise ValueError(f"source: expected a TwistSource, got {type(source).__name__}")
         if not isinstance(low_level, LowLevelController):
-            raise ValueError(f"low_level: expected a LowLevelController, got {type(low_level).__name__}")
+            raise ValueError(
+                f"low_level: expected a LowLevelController, got {type(low_level).__name__}"
+            )
         path = np.asarray(reference_path, dtype=float)
-        if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] < 2 or not np.all(np.isfinite(path)):
-            raise ValueError(f"reference_path: expected finite (M, 2) points with M >= 2, got shape {path.shape}")
+        if (
+            path.ndim != 2
+            or path.shape[1] != 2
+            or path.shape[0] < 2
+            or not np.all(np.isfinite(path))
+        ):
+            raise ValueError(
+                f"reference_path: expected finite (M, 2) points with M >= 2, got shape {path.shape}"
+            )
         hist = int(history if history is not None else getattr(source, "history", 1))
         if hist < 1:
             raise ValueError(f"history: must be >= 1 twist, got {hist}")
@@ -189,14 +205,20 @@ class TransportController:
         self.goal = goal
         self.history = hist
         self.params = params or ControllerParams()
-        self._T_ee_obj_given = None if T_ee_obj is None else np.asarray(T_ee_obj, dtype=float).copy()
+        self._T_ee_obj_given = (
+            None if T_ee_obj is None else np.asarray(T_ee_obj, dtype=float).copy()
+        )
         if self._T_ee_obj_given is not None and self._T_ee_obj_given.shape != (4, 4):
-            raise ValueError(f"T_ee_obj: expected a (4, 4) transform, got shape {self._T_ee_obj_given.shape}")
+            raise ValueError(
+                f"T_ee_obj: expected a (4, 4) transform, got shape {self._T_ee_obj_given.shape}"
+            )
         self.object_size: tuple[float, float, float] | None = None
         if object_size is not None:
             size = np.asarray(object_size, dtype=float).reshape(-1)
             if size.shape != (3,) or not np.all(np.isfinite(size)) or np.any(size <= 0.0):
-                raise ValueError(f"object_size: expected three positive box dimensions in m, got {size.tolist()}")
+                raise ValueError(
+                    f"object_size: expected three positive box dimensions in m, got {size.tolist()}"
+                )
             self.object_size = (float(size[0]), float(size[1]), float(size[2]))
         self.T_ee_obj: Array | None = None
         self.events: list[ControllerEvent] = []
@@ -209,9 +231,13 @@ class TransportController:
         the grasp, fill the history with the initial pose, reset the source and the low layer."""
         T_world_obj = self._mocap_matrix(obs, "object")
         if T_world_obj is None:
-            raise ValueError("TransportController.reset: the observation has no finite mocap pose of the object")
+            raise ValueError(
+                "TransportController.reset: the observation has no finite mocap pose of the object"
+            )
         self._tick = 0
-        self._odom_ring: deque[tuple[float, float, float, float]] = deque(maxlen=ODOMETRY_RING_TICKS)
+        self._odom_ring: deque[tuple[float, float, float, float]] = deque(
+            maxlen=ODOMETRY_RING_TICKS
+        )
         self._anchor_t = None
         self._anchor = None
         self._anchor_odom = None
@@ -256,7 +282,7 @@ class TransportController:
         t = float(obs.t)
         try:
             base_pose = self._base_pose(obs)
-        except Exception as exc:  # noqa: BLE001 -- a bad reading must not stop the loop
+        except Exception as exc:
             self._event(t, "bad_observation", f"base pose: {type(exc).__name__}: {exc}")
             base_pose = np.asarray(obs.base_pose_odom, dtype=float)
         self.base_pose_estimate = base_pose
@@ -291,7 +317,9 @@ class TransportController:
         T_world_obj = self._mocap_matrix(obs, "object")
         t_pose = float(obs.mocap.get("t_mocap", t)) if T_world_obj is not None else None
         if T_world_obj is None:
-            self._event(t, "bad_observation", "no finite mocap pose of the object: history not advanced")
+            self._event(
+                t, "bad_observation", "no finite mocap pose of the object: history not advanced"
+            )
         else:
             self._hist[:-1] = self._hist[1:]
             self._hist[-1] = T_world_obj
@@ -299,10 +327,15 @@ class TransportController:
         start = time.perf_counter()
         try:
             # a copy: the buffer shifts at the next update, and a source may keep its input
-            inp = SourceInput.from_poses(self._hist.copy(), self.reference_path, self.goal, t=self._hist_t,
-                                         rate_hz=self.params.source_rate_hz)
+            inp = SourceInput.from_poses(
+                self._hist.copy(),
+                self.reference_path,
+                self.goal,
+                t=self._hist_t,
+                rate_hz=self.params.source_rate_hz,
+            )
             twists = np.asarray(self.source.predict(inp), dtype=float)
-        except Exception as exc:  # noqa: BLE001 -- the loop keeps the last prediction, which ages
+        except Exception as exc:
             self.timing.source_times_s.append(time.perf_counter() - start)
             self._event(t, "source_error", f"{type(exc).__name__}: {exc}")
             self._record_trace(t)
@@ -312,11 +345,19 @@ class TransportController:
         info = getattr(self.source, "last_info", None)
         if info is not None and getattr(info, "fallback", False):
             self._event(t, "source_fallback", f"{getattr(info, 'status', '')}")
-        if twists.ndim != 2 or twists.shape[0] < 1 or twists.shape[1] != 6 or not np.all(np.isfinite(twists[0])):
+        if (
+            twists.ndim != 2
+            or twists.shape[0] < 1
+            or twists.shape[1] != 6
+            or not np.all(np.isfinite(twists[0]))
+        ):
             # Compliance-only for this cycle: a zero nominal, fresh (it is not a stale prediction)
-            self._event(t, "non_finite_prediction",
-                        f"first predicted twist {twists[0] if twists.ndim == 2 and len(twists) else twists.shape} "
-                        "-> zero nominal this cycle")
+            self._event(
+                t,
+                "non_finite_prediction",
+                f"first predicted twist {twists[0] if twists.ndim == 2 and len(twists) else twists.shape} "
+                "-> zero nominal this cycle",
+            )
             self._twist_obj = np.zeros(6)
         else:
             first = twists[0].copy()
@@ -337,9 +378,12 @@ class TransportController:
             return self._twist_ee_full
         if not self._stale:
             self._stale = True
-            self._event(t, "stale_prediction",
-                        f"prediction {1000 * age:.0f} ms old (> {1000 * p.stale_after_s:.0f} ms): "
-                        f"nominal ramps to zero over {1000 * p.stale_decay_s:.0f} ms")
+            self._event(
+                t,
+                "stale_prediction",
+                f"prediction {1000 * age:.0f} ms old (> {1000 * p.stale_after_s:.0f} ms): "
+                f"nominal ramps to zero over {1000 * p.stale_decay_s:.0f} ms",
+            )
         scale = max(0.0, 1.0 - (age - p.stale_after_s) / p.stale_decay_s)
         return self._twist_ee_full * scale
 
@@ -394,7 +438,10 @@ class TransportController:
         bx, by, byaw = self._anchor_odom
         c, s = math.cos(byaw), math.sin(byaw)
         dx, dy = ox - bx, oy - by
-        lx, ly = c * dx + s * dy, -s * dx + c * dy  # the increment in the odometry frame at the capture
+        lx, ly = (
+            c * dx + s * dy,
+            -s * dx + c * dy,
+        )  # the increment in the odometry frame at the capture
         ca, sa = math.cos(ayaw), math.sin(ayaw)
         return np.array([ax + ca * lx - sa * ly, ay + sa * lx + ca * ly, ayaw + (oyaw - byaw)])
 
@@ -430,6 +477,8 @@ class TransportController:
                 "source_max_s": float(src.max()) if src.size else float("nan"),
                 "controller_total_s": tm.step_s,
             },
-            "nominal_trace": {"t": [round(x, 4) for x in self._trace_t],
-                              "twist_obj": [[round(v, 6) for v in row] for row in self._trace]},
+            "nominal_trace": {
+                "t": [round(x, 4) for x in self._trace_t],
+                "twist_obj": [[round(v, 6) for v in row] for row in self._trace],
+            },
         }

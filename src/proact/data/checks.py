@@ -74,16 +74,16 @@ __all__ = [
     "MAX_OBJECT_ANGULAR_SPEED",
     "MAX_OBJECT_SPEED",
     "MIN_TIME_STEP_S",
-    "PLAUSIBILITY_WINDOW_S",
-    "TIME_UNITS",
     "MM_MEDIAN_NORM",
     "MM_MEDIAN_SPEED",
+    "PLAUSIBILITY_WINDOW_S",
+    "TIME_UNITS",
     "CleanOptions",
     "DataWarning",
-    "safe_trial_id",
-    "segments_to_trials",
     "estimate_rate_hz",
     "looks_like_millimetres",
+    "safe_trial_id",
+    "segments_to_trials",
     "to_z_up",
     "validate_and_clean",
 ]
@@ -154,7 +154,11 @@ def suggest_time_unit(median_step: float, unit: str = "s") -> str | None:
     column read as ``unit``) is a usual motion-capture rate (20 Hz to 1 kHz), if another unit than
     ``unit`` is the only one that fits."""
     raw = median_step / TIME_UNITS[unit]
-    fits = [u for u, scale in TIME_UNITS.items() if 1e-3 * (1 - 1e-9) <= raw * scale <= 0.05 * (1 + 1e-9)]
+    fits = [
+        u
+        for u, scale in TIME_UNITS.items()
+        if 1e-3 * (1 - 1e-9) <= raw * scale <= 0.05 * (1 + 1e-9)
+    ]
     return fits[0] if len(fits) == 1 and fits[0] != unit else None
 
 
@@ -174,7 +178,11 @@ def looks_like_millimetres(t: np.ndarray, p: np.ndarray) -> tuple[bool, float, f
         median_speed = float(np.median(speed))
     else:
         median_speed = 0.0
-    return (median_norm > MM_MEDIAN_NORM or median_speed > MM_MEDIAN_SPEED), median_norm, median_speed
+    return (
+        (median_norm > MM_MEDIAN_NORM or median_speed > MM_MEDIAN_SPEED),
+        median_norm,
+        median_speed,
+    )
 
 
 #: World-from-source rotation of a Y-up frame: +90° about x takes the source's up axis (y) to z
@@ -249,7 +257,9 @@ def validate_and_clean(
     src = source_name
     cols = list(columns) if columns is not None else list(COLUMNS)
     if len(cols) != 8:
-        raise ValueError(f"{src}: columns must name 8 columns (t and the 7 pose values), got {cols}")
+        raise ValueError(
+            f"{src}: columns must name 8 columns (t and the 7 pose values), got {cols}"
+        )
     if on_gap not in ("split", "reject"):
         raise ValueError(f"on_gap must be 'split' or 'reject', got {on_gap!r}")
     if on_jump not in ("split", "reject"):
@@ -257,11 +267,15 @@ def validate_and_clean(
     if units not in ("auto", "m", "mm"):
         raise ValueError(f"units must be 'auto', 'm' or 'mm', got {units!r}")
     if not (gap_threshold_s > 0 and quat_norm_tol >= 0):
-        raise ValueError(f"gap_threshold_s must be > 0 and quat_norm_tol >= 0, got {gap_threshold_s}, {quat_norm_tol}")
+        raise ValueError(
+            f"gap_threshold_s must be > 0 and quat_norm_tol >= 0, got {gap_threshold_s}, {quat_norm_tol}"
+        )
     t = np.asarray(t, dtype=np.float64)
     pose7 = np.array(pose7, dtype=np.float64, copy=True)
     if t.ndim != 1 or pose7.shape != (t.shape[0], 7):
-        raise ValueError(f"{src}: expected t (N,) and pose7 (N, 7), got {t.shape} and {pose7.shape}")
+        raise ValueError(
+            f"{src}: expected t (N,) and pose7 (N, 7), got {t.shape} and {pose7.shape}"
+        )
     if t.shape[0] == 0:
         raise ValueError(f"{src}: no samples")
     if row_labels is not None and len(row_labels) != t.shape[0]:
@@ -293,7 +307,10 @@ def validate_and_clean(
     if units == "mm":
         pose7[:, :3] /= 1000.0
     elif mm and units == "auto":
-        _warn(f"{src}: positions look like millimetres ({evidence}); converted to metres (--units m refuses, --units mm states it)", src)
+        _warn(
+            f"{src}: positions look like millimetres ({evidence}); converted to metres (--units m refuses, --units mm states it)",
+            src,
+        )
         pose7[:, :3] /= 1000.0
     elif mm:
         raise ValueError(
@@ -326,7 +343,8 @@ def validate_and_clean(
         _warn(
             f"{src}: {_label(row_labels, k)}: {int(np.sum(dev > QUAT_SILENT_TOL))} quaternion(s) not unit "
             f"(largest deviation {dev[k]:.3g} here); normalised",
-            src, _label(row_labels, k),
+            src,
+            _label(row_labels, k),
         )
     pose7[:, 3:] /= norms[:, None]
 
@@ -344,7 +362,8 @@ def validate_and_clean(
             f"{src}: {_label(row_labels, k + 1)}: {gaps.size} gap(s) longer than {gap_threshold_s} s "
             f"(first {dt[k]:.3f} s after {_label(row_labels, k)}, longest {dt[gaps].max():.3f} s); "
             f"split into {gaps.size + 1} segments",
-            src, _label(row_labels, k + 1),
+            src,
+            _label(row_labels, k + 1),
         )
 
     jumps = _find_jumps(pose7, dt, gap_threshold_s)
@@ -361,7 +380,8 @@ def validate_and_clean(
         _warn(
             f"{src}: {_label(row_labels, k + 1)}: {jumped}, a marker swap or tracking glitch?; "
             f"{len(jumps)} jump(s) in total, the trial is split at each like at a gap",
-            src, _label(row_labels, k + 1),
+            src,
+            _label(row_labels, k + 1),
         )
     jump_steps = {k for k, _ in jumps}
     cuts = sorted(set(int(g) for g in gaps) | jump_steps)
@@ -376,7 +396,9 @@ def validate_and_clean(
             dropped.append((a, b - a, f"fewer than {min_samples} samples"))
             continue
         if next_to_jump and t[b - 1] - t[a] < GLITCH_MAX_S:
-            dropped.append((a, b - a, f"shorter than {GLITCH_MAX_S} s next to a jump: the glitch itself"))
+            dropped.append(
+                (a, b - a, f"shorter than {GLITCH_MAX_S} s next to a jump: the glitch itself")
+            )
             continue
         _check_sustained(src, t[a:b], pose7[a:b, :3], cols, row_labels, a)
         q_seg = pose7[a:b, 3:]
@@ -391,7 +413,8 @@ def validate_and_clean(
         _warn(
             f"{src}: {_label(row_labels, a)}: dropped {len(dropped)} piece(s) between gaps/jumps "
             f"({sum(d[1] for d in dropped)} sample(s) in all); the first, {n} sample(s) from here, is {why}",
-            src, _label(row_labels, a),
+            src,
+            _label(row_labels, a),
         )
     if not segments:
         raise ValueError(
@@ -402,8 +425,13 @@ def validate_and_clean(
 
 
 def _check_time_steps(
-    src: str, col: str, dt: np.ndarray, gap_threshold_s: float, time_unit: str | None,
-    row_labels: Sequence[str] | None, t: np.ndarray,
+    src: str,
+    col: str,
+    dt: np.ndarray,
+    gap_threshold_s: float,
+    time_unit: str | None,
+    row_labels: Sequence[str] | None,
+    t: np.ndarray,
 ) -> None:
     """One clear error when the time column's unit is wrong (every step a gap, or > 10 kHz)."""
     median = float(np.median(dt))
@@ -414,20 +442,22 @@ def _check_time_steps(
     guess = suggest_time_unit(median, unit)
     raw = t / TIME_UNITS[unit]
     if np.allclose(np.diff(raw), 1.0) and np.allclose(raw, np.round(raw)):
-        fix = ("the column counts frames (0, 1, 2, ...), it is not a time: map the time column "
-               "(--columns t=NAME) or convert frames to seconds (frame / rate)")
+        fix = (
+            "the column counts frames (0, 1, 2, ...), it is not a time: map the time column "
+            "(--columns t=NAME) or convert frames to seconds (frame / rate)"
+        )
     elif guess is not None:
         names = {"s": "seconds", "ms": "milliseconds", "us": "microseconds", "ns": "nanoseconds"}
-        fix = (
-            f"the column looks like {names[guess]}: pass --time-unit {guess}"
-            + (f" (time_unit={guess!r})" if time_unit is not None else "")
+        fix = f"the column looks like {names[guess]}: pass --time-unit {guess}" + (
+            f" (time_unit={guess!r})" if time_unit is not None else ""
         )
     elif median > gap_threshold_s:
         fix = f"is the time column in another unit, or is the gap threshold (--gap-threshold, now {gap_threshold_s} s) too small?"
     else:
         fix = "is the time column in another unit?"
     what = (
-        f"every step would be a gap (threshold {gap_threshold_s} s)" if median > gap_threshold_s
+        f"every step would be a gap (threshold {gap_threshold_s} s)"
+        if median > gap_threshold_s
         else f"that is faster than {1 / MIN_TIME_STEP_S:g} Hz, no motion-capture rate"
     )
     raise ValueError(
@@ -436,7 +466,9 @@ def _check_time_steps(
     )
 
 
-def _find_jumps(pose7: np.ndarray, dt: np.ndarray, gap_threshold_s: float) -> list[tuple[int, tuple[str, str]]]:
+def _find_jumps(
+    pose7: np.ndarray, dt: np.ndarray, gap_threshold_s: float
+) -> list[tuple[int, tuple[str, str]]]:
     """(step index k: sample k -> k+1, description) of every implausible single step."""
     if dt.size == 0:
         return []
@@ -451,11 +483,16 @@ def _find_jumps(pose7: np.ndarray, dt: np.ndarray, gap_threshold_s: float) -> li
     for k in np.flatnonzero((lin | ang) & (dt <= gap_threshold_s)):
         k = int(k)
         if lin[k]:
-            what = (f"position jump of {step[k]:.3g} m in {dt[k]:.3g} s", f"{speed[k]:.3g} m/s; a carried "
-                    f"object stays below {MAX_OBJECT_SPEED:g} m/s")
+            what = (
+                f"position jump of {step[k]:.3g} m in {dt[k]:.3g} s",
+                f"{speed[k]:.3g} m/s; a carried object stays below {MAX_OBJECT_SPEED:g} m/s",
+            )
         else:
-            what = (f"orientation jump of {np.rad2deg(angle[k]):.3g} deg in {dt[k]:.3g} s", f"{rate[k]:.3g} rad/s; "
-                    f"a carried object stays below {MAX_OBJECT_ANGULAR_SPEED:g} rad/s")
+            what = (
+                f"orientation jump of {np.rad2deg(angle[k]):.3g} deg in {dt[k]:.3g} s",
+                f"{rate[k]:.3g} rad/s; "
+                f"a carried object stays below {MAX_OBJECT_ANGULAR_SPEED:g} rad/s",
+            )
         out.append((k, what))
     return out
 
@@ -466,7 +503,10 @@ MAX_JUMP_RUN = 3
 
 
 def _check_jump_runs(
-    src: str, jumps: list[tuple[int, tuple[str, str]]], cols: Sequence[str], row_labels: Sequence[str] | None,
+    src: str,
+    jumps: list[tuple[int, tuple[str, str]]],
+    cols: Sequence[str],
+    row_labels: Sequence[str] | None,
 ) -> None:
     """Error when the 'jumps' are a run of consecutive steps (the whole motion is too fast)."""
     ks = [k for k, _ in jumps]
@@ -486,7 +526,12 @@ def _check_jump_runs(
 
 
 def _check_sustained(
-    src: str, t: np.ndarray, p: np.ndarray, cols: Sequence[str], row_labels: Sequence[str] | None, offset: int,
+    src: str,
+    t: np.ndarray,
+    p: np.ndarray,
+    cols: Sequence[str],
+    row_labels: Sequence[str] | None,
+    offset: int,
 ) -> None:
     """Error when speed over :data:`PLAUSIBILITY_WINDOW_S` or the acceleration between
     consecutive windows exceeds the carried-object limits (names the line and the value)."""
@@ -500,8 +545,10 @@ def _check_sustained(
     v = (p[j] - p[i]) / span[:, None]
     speed = np.linalg.norm(v, axis=1)
     where_cols = f"columns {cols[1]!r}..{cols[3]!r}"
-    hint = ("wrong units (--units, --time-unit), or a glitch the exporter interpolated over several "
-            "samples: cut it out of the recording")
+    hint = (
+        "wrong units (--units, --time-unit), or a glitch the exporter interpolated over several "
+        "samples: cut it out of the recording"
+    )
     if np.any(speed > MAX_OBJECT_SPEED):
         m = int(np.argmax(speed))
         a, b = offset + int(i[m]), offset + int(j[m])

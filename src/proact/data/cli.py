@@ -24,7 +24,9 @@ def _parse_mapping(text: str | None) -> dict[str, str] | None:
     out = {}
     for item in text.split(","):
         if "=" not in item:
-            raise ValueError(f"--columns: expected FIELD=COLUMN items separated by ',', got {item!r}")
+            raise ValueError(
+                f"--columns: expected FIELD=COLUMN items separated by ',', got {item!r}"
+            )
         key, value = item.split("=", 1)
         out[key.strip()] = value.strip()
     return out
@@ -52,11 +54,15 @@ def _expand_sources(sources: list[str], fmt: str) -> list[tuple[Path, str]]:
             raise FileNotFoundError(f"{p}: not found")
         if p.is_dir() and not (p / "dataset.json").is_file() and not is_rosbag(p):
             children = sorted(
-                c for c in p.iterdir()
-                if (c.is_file() and c.suffix.lower() in (".csv", ".mcap", ".db3")) or (c.is_dir() and is_rosbag(c))
+                c
+                for c in p.iterdir()
+                if (c.is_file() and c.suffix.lower() in (".csv", ".mcap", ".db3"))
+                or (c.is_dir() and is_rosbag(c))
             )
             if not children:
-                raise ValueError(f"{p}: directory holds no .csv, .mcap, .db3 files or bag directories")
+                raise ValueError(
+                    f"{p}: directory holds no .csv, .mcap, .db3 files or bag directories"
+                )
             out.extend((c, detect_format(c) if fmt == "auto" else fmt) for c in children)
         else:
             out.append((p, detect_format(p) if fmt == "auto" else fmt))
@@ -74,18 +80,35 @@ def _read_source(path: Path, fmt: str, args: argparse.Namespace, meta: dict[str,
             tr.meta.update(meta)
         return trials
     if fmt == "csv":
-        return import_csv(path, _parse_mapping(args.columns), time_unit=args.time_unit,
-                          up_axis=args.up_axis or "z", delimiter=_parse_delimiter(args.delimiter),
-                          clean=clean, meta=meta)
+        return import_csv(
+            path,
+            _parse_mapping(args.columns),
+            time_unit=args.time_unit,
+            up_axis=args.up_axis or "z",
+            delimiter=_parse_delimiter(args.delimiter),
+            clean=clean,
+            meta=meta,
+        )
     if fmt == "motive":
-        return import_motive_csv(path, args.rigid_body, up_axis=args.up_axis or "y", clean=clean, meta=meta)
+        return import_motive_csv(
+            path, args.rigid_body, up_axis=args.up_axis or "y", clean=clean, meta=meta
+        )
     if fmt == "rosbag":
-        return import_rosbag(path, args.topic, args.frame, args.child_frame, time_source=args.time_source,
-                             clean=clean, meta=meta)
+        return import_rosbag(
+            path,
+            args.topic,
+            args.frame,
+            args.child_frame,
+            time_source=args.time_source,
+            clean=clean,
+            meta=meta,
+        )
     raise ValueError(f"unknown format {fmt!r}")
 
 
-def _build_layouts(out: Path, trials: list[Any], sources: list[tuple[Path, str]], workspace_file: str | None) -> list[Any]:
+def _build_layouts(
+    out: Path, trials: list[Any], sources: list[tuple[Path, str]], workspace_file: str | None
+) -> list[Any]:
     """The workspace of every layout (written to ``layouts/<layout>.yaml`` by the caller, after
     everything has been checked, so a bad workspace file leaves nothing half-written), with the
     average demonstrated path as its reference path. The geometry comes from (first found): ``--workspace FILE``, the output's
@@ -96,7 +119,13 @@ def _build_layouts(out: Path, trials: list[Any], sources: list[tuple[Path, str]]
     from proact.data.checks import data_warning
     from proact.data.preprocess import reference_path_from_trials
     from proact.geometry.polyline import arc_length, heading_at
-    from proact.workspace import Pose2D, Workspace, builtin_workspace, list_builtin_workspaces, load_workspace
+    from proact.workspace import (
+        Pose2D,
+        Workspace,
+        builtin_workspace,
+        list_builtin_workspaces,
+        load_workspace,
+    )
 
     built = []
     layouts = sorted({tr.meta["layout"] for tr in trials})
@@ -114,7 +143,8 @@ def _build_layouts(out: Path, trials: list[Any], sources: list[tuple[Path, str]]
             lo, hi = xy.min(axis=0) - 1.0, xy.max(axis=0) + 1.0
             L = arc_length(path)
             ws = Workspace(
-                name=name, walls=np.zeros((0, 2, 2)),
+                name=name,
+                walls=np.zeros((0, 2, 2)),
                 start=Pose2D(float(path[0, 0]), float(path[0, 1]), float(heading_at(path, 0.0))),
                 goal=Pose2D(float(path[-1, 0]), float(path[-1, 1]), float(heading_at(path, L))),
                 bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
@@ -125,9 +155,11 @@ def _build_layouts(out: Path, trials: list[Any], sources: list[tuple[Path, str]]
         try:
             ws = ws.with_reference_path(path)
         except ValueError as exc:
-            data_warning(str(out / "layouts" / f"{name}.yaml"),
-                         f"layout {name!r}: average demonstrated path rejected by the workspace ({exc}); "
-                         "layout written without it")
+            data_warning(
+                str(out / "layouts" / f"{name}.yaml"),
+                f"layout {name!r}: average demonstrated path rejected by the workspace ({exc}); "
+                "layout written without it",
+            )
             ws = ws.with_reference_path(None)
         built.append(ws)
     return built
@@ -162,9 +194,13 @@ def cmd_import(args: argparse.Namespace) -> int:
     ids = [tr.trial_id for tr in new]
     clashes += sorted({i for i in ids if ids.count(i) > 1})
     if clashes:
-        raise ValueError(f"{out}: trial id(s) {clashes} already taken; rename the source files or import into another directory")
+        raise ValueError(
+            f"{out}: trial id(s) {clashes} already taken; rename the source files or import into another directory"
+        )
     everything = existing + new
-    workspaces = _build_layouts(out, everything, sources, args.workspace)  # may refuse: before any write
+    workspaces = _build_layouts(
+        out, everything, sources, args.workspace
+    )  # may refuse: before any write
     for tr in new:
         write_trial(out / trial_file(tr.trial_id), tr)
     for ws in workspaces:
@@ -173,15 +209,20 @@ def cmd_import(args: argparse.Namespace) -> int:
     info["sources"] = sorted(set(info.get("sources", [])) | {str(p) for p, _ in sources})
     write_dataset_index(out, everything, info)
     summary = {
-        "out": str(out), "imported": len(new), "n_trials": len(everything),
-        "trial_ids": [tr.trial_id for tr in new], "layouts": layouts,
+        "out": str(out),
+        "imported": len(new),
+        "n_trials": len(everything),
+        "trial_ids": [tr.trial_id for tr in new],
+        "layouts": layouts,
         "duration_s": round(sum(tr.duration_s for tr in new), 3),
     }
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"imported {len(new)} trial(s), {summary['duration_s']:.1f} s, into {out} "
-              f"({len(everything)} trials, layouts {', '.join(layouts)})")
+        print(
+            f"imported {len(new)} trial(s), {summary['duration_s']:.1f} s, into {out} "
+            f"({len(everything)} trials, layouts {', '.join(layouts)})"
+        )
     return 0
 
 
@@ -196,35 +237,85 @@ def add_import(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("src", nargs="+", metavar="SRC", help="input file(s) or directory(ies)")
-    p.add_argument("--out", required=True, metavar="DIR", help="dataset directory to write (created or extended)")
-    p.add_argument("--format", default="auto", choices=["auto", "dataset", "csv", "motive", "rosbag"])
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="dataset directory to write (created or extended)",
+    )
+    p.add_argument(
+        "--format", default="auto", choices=["auto", "dataset", "csv", "motive", "rosbag"]
+    )
     g = p.add_argument_group("metadata (applies to every imported trial)")
     g.add_argument("--layout", help="workspace layout name (a built-in name reuses its walls)")
-    g.add_argument("--workspace", metavar="FILE", help="workspace file of the layout (walls, start, goal)")
-    g.add_argument("--pair", metavar="ID", help="participant pair id (the train/validation split is by pair)")
+    g.add_argument(
+        "--workspace", metavar="FILE", help="workspace file of the layout (walls, start, goal)"
+    )
+    g.add_argument(
+        "--pair", metavar="ID", help="participant pair id (the train/validation split is by pair)"
+    )
     g.add_argument("--persons", metavar="A,B", help="person ids, comma separated")
     g.add_argument("--behaviour", help="instruction condition, e.g. normal, quickly")
     g.add_argument("--object", help="carried object, e.g. stretcher, container")
     g.add_argument("--split", choices=["train", "test"])
     g = p.add_argument_group("checks")
-    g.add_argument("--on-gap", default="split", choices=["split", "reject"],
-                   help="at a gap in the time stamps: split the trial there (warning) or reject the file (default: split)")
-    g.add_argument("--on-jump", default="split", choices=["split", "reject"],
-                   help="at a jump (one step faster than 5 m/s over > 2 cm, or 10 rad/s over > 20 deg: a marker swap "
-                        "or tracking glitch): split there like at a gap, dropping the glitch (warning), or reject "
-                        "the file (default: split). Sustained implausible motion is always rejected")
-    g.add_argument("--gap-threshold", type=float, default=0.1, metavar="S", help="a time step longer than this is a gap (s)")
-    g.add_argument("--units", default="auto", choices=["auto", "m", "mm"], help="position unit (auto: detect millimetres)")
-    g.add_argument("--quat-tol", type=float, default=0.05, metavar="TOL", help="largest |‖q‖-1| that is normalised, not rejected")
+    g.add_argument(
+        "--on-gap",
+        default="split",
+        choices=["split", "reject"],
+        help="at a gap in the time stamps: split the trial there (warning) or reject the file (default: split)",
+    )
+    g.add_argument(
+        "--on-jump",
+        default="split",
+        choices=["split", "reject"],
+        help="at a jump (one step faster than 5 m/s over > 2 cm, or 10 rad/s over > 20 deg: a marker swap "
+        "or tracking glitch): split there like at a gap, dropping the glitch (warning), or reject "
+        "the file (default: split). Sustained implausible motion is always rejected",
+    )
+    g.add_argument(
+        "--gap-threshold",
+        type=float,
+        default=0.1,
+        metavar="S",
+        help="a time step longer than this is a gap (s)",
+    )
+    g.add_argument(
+        "--units",
+        default="auto",
+        choices=["auto", "m", "mm"],
+        help="position unit (auto: detect millimetres)",
+    )
+    g.add_argument(
+        "--quat-tol",
+        type=float,
+        default=0.05,
+        metavar="TOL",
+        help="largest |‖q‖-1| that is normalised, not rejected",
+    )
     g = p.add_argument_group("CSV")
-    g.add_argument("--columns", metavar="MAP", help="column mapping, e.g. t=time,x=px,y=py,z=pz,qx=qx,qy=qy,qz=qz,qw=qw")
-    g.add_argument("--time-unit", default="s", choices=["s", "ms", "us", "ns"],
-                   help="unit of the CSV time column (default: s); a wrong unit is reported with the one that fits")
-    g.add_argument("--delimiter", default=",", metavar="CHAR",
-                   help="CSV field separator: one character, or 'tab' (default: ','); a header that splits with "
-                        "another separator is reported with the option to pass")
+    g.add_argument(
+        "--columns",
+        metavar="MAP",
+        help="column mapping, e.g. t=time,x=px,y=py,z=pz,qx=qx,qy=qy,qz=qz,qw=qw",
+    )
+    g.add_argument(
+        "--time-unit",
+        default="s",
+        choices=["s", "ms", "us", "ns"],
+        help="unit of the CSV time column (default: s); a wrong unit is reported with the one that fits",
+    )
+    g.add_argument(
+        "--delimiter",
+        default=",",
+        metavar="CHAR",
+        help="CSV field separator: one character, or 'tab' (default: ','); a header that splits with "
+        "another separator is reported with the option to pass",
+    )
     g.add_argument("--rigid-body", metavar="NAME", help="Motive rigid body name")
-    g.add_argument("--up-axis", choices=["y", "z"], help="source up axis (default: z for CSV, y for Motive)")
+    g.add_argument(
+        "--up-axis", choices=["y", "z"], help="source up axis (default: z for CSV, y for Motive)"
+    )
     g = p.add_argument_group("ROS 2 bags")
     g.add_argument("--topic", help="PoseStamped, TransformStamped or TF topic")
     g.add_argument("--frame", help="parent frame (TF) / expected header frame (PoseStamped)")
@@ -243,11 +334,18 @@ def cmd_coverage(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({**cov.to_dict(), "figure": str(figure) if figure else None}, indent=2))
     else:
-        print(f"{args.data}: {cov.n_samples['train']} train and {cov.n_samples['test']} test samples at 20 Hz")
+        print(
+            f"{args.data}: {cov.n_samples['train']} train and {cov.n_samples['test']} test samples at 20 Hz"
+        )
         print(cov.table())
-        print("test range (p1-p99) inside the training range (p0.1-p99.9): "
-              + ("yes, for every quantity" if cov.all_covered else
-                 "NO for " + ", ".join(q for q, ok in cov.covered.items() if not ok)))
+        print(
+            "test range (p1-p99) inside the training range (p0.1-p99.9): "
+            + (
+                "yes, for every quantity"
+                if cov.all_covered
+                else "NO for " + ", ".join(q for q, ok in cov.covered.items() if not ok)
+            )
+        )
         if figure:
             print(f"figure: {figure}")
     return 0 if cov.all_covered or not args.strict else 1
@@ -265,9 +363,15 @@ def add_coverage(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("data", metavar="DIR", help="dataset directory (with train and test trials)")
-    p.add_argument("--figure", metavar="PNG", help="also write histograms of both splits to this image")
-    p.add_argument("--strict", action="store_true", help="exit with status 1 when a quantity is not covered")
-    p.add_argument("--json", action="store_true", help="print the percentiles and the check as JSON")
+    p.add_argument(
+        "--figure", metavar="PNG", help="also write histograms of both splits to this image"
+    )
+    p.add_argument(
+        "--strict", action="store_true", help="exit with status 1 when a quantity is not covered"
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print the percentiles and the check as JSON"
+    )
     p.set_defaults(func=cmd_coverage)
 
 
@@ -279,7 +383,11 @@ def add_generate(subparsers: argparse._SubParsersAction) -> None:
     add_generate_parser(subparsers)
 
 
-DATA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [add_generate, add_import, add_coverage]
+DATA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    add_generate,
+    add_import,
+    add_coverage,
+]
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:

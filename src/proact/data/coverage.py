@@ -39,7 +39,9 @@ _TEST_RANGE = (1.0, 99.0)  # percentiles of the test split that must be covered
 _TRAIN_RANGE = (0.1, 99.9)  # percentiles of the training split that cover
 
 
-def motion_samples(dataset: Dataset, split: str, rate_hz: float = DEFAULT_RATE_HZ) -> dict[str, NDArray[np.float64]]:
+def motion_samples(
+    dataset: Dataset, split: str, rate_hz: float = DEFAULT_RATE_HZ
+) -> dict[str, NDArray[np.float64]]:
     """``{quantity: samples}`` over all trials of `split` at `rate_hz` (see the module doc)."""
     speed, yaw_rate = [], []
     for trial in dataset.trials(split):
@@ -70,18 +72,33 @@ class Coverage:
         return all(self.covered.values())
 
     def to_dict(self) -> dict[str, Any]:
-        return {"percentiles": self.percentiles, "covered": self.covered, "all_covered": self.all_covered,
-                "n_samples": self.n_samples, "test_range": list(_TEST_RANGE), "train_range": list(_TRAIN_RANGE)}
+        return {
+            "percentiles": self.percentiles,
+            "covered": self.covered,
+            "all_covered": self.all_covered,
+            "n_samples": self.n_samples,
+            "test_range": list(_TEST_RANGE),
+            "train_range": list(_TRAIN_RANGE),
+        }
 
     def table(self) -> str:
         """Plain-text table: quantity, train and test percentiles, covered."""
-        head = f"{'quantity':<10} {'split':<6} {'p1':>7} {'p50':>7} {'p90':>7} {'p99':>7} {'max':>7}"
+        head = (
+            f"{'quantity':<10} {'split':<6} {'p1':>7} {'p50':>7} {'p90':>7} {'p99':>7} {'max':>7}"
+        )
         lines = [head]
         for q, unit in QUANTITIES:
             for split in ("train", "test"):
                 p = self.percentiles[split][q]
-                lines.append(f"{q:<10} {split:<6} " + " ".join(f"{p[k]:7.3f}" for k in ("p1", "p50", "p90", "p99", "max"))
-                             + (f"  ({unit})" if split == "train" else f"  covered: {'yes' if self.covered[q] else 'NO'}"))
+                lines.append(
+                    f"{q:<10} {split:<6} "
+                    + " ".join(f"{p[k]:7.3f}" for k in ("p1", "p50", "p90", "p99", "max"))
+                    + (
+                        f"  ({unit})"
+                        if split == "train"
+                        else f"  covered: {'yes' if self.covered[q] else 'NO'}"
+                    )
+                )
         return "\n".join(lines)
 
 
@@ -121,7 +138,9 @@ def plot_coverage(cov: Coverage, path: str | Path) -> Path:
         ax.hist(train, bins=bins, density=True, alpha=0.55, label=f"train ({train.size} samples)")
         ax.hist(test, bins=bins, density=True, alpha=0.55, label=f"test ({test.size} samples)")
         ax.axvline(cov.percentiles["test"][q]["p99"], color="C1", ls="--", lw=1, label="test p99")
-        ax.axvline(cov.percentiles["train"][q]["p99.9"], color="C0", ls=":", lw=1, label="train p99.9")
+        ax.axvline(
+            cov.percentiles["train"][q]["p99.9"], color="C0", ls=":", lw=1, label="train p99.9"
+        )
         ax.set_xlabel(f"{q.replace('_', ' ')} ({unit})")
         ax.set_title(f"{q}: {'covered' if cov.covered[q] else 'NOT covered'}", fontsize=10)
         ax.set_yscale("log")

@@ -169,7 +169,9 @@ def _thin(points: np.ndarray, min_step: float) -> np.ndarray:
     return points[kept]
 
 
-def reference_path_from_trials(trials: Iterable[Trial], spacing: float = DEFAULT_PATH_SPACING) -> np.ndarray:
+def reference_path_from_trials(
+    trials: Iterable[Trial], spacing: float = DEFAULT_PATH_SPACING
+) -> np.ndarray:
     r"""The average of the demonstrated object paths, resampled at ``spacing`` (m): ``(M, 2)``.
 
     1. Each trial's object xy path, taken at (at most) 20 Hz (every m-th sample, as
@@ -197,7 +199,11 @@ def reference_path_from_trials(trials: Iterable[Trial], spacing: float = DEFAULT
             continue
         paths.append(xy)
     if skipped:
-        warnings.warn(f"reference path: skipped {len(skipped)} trial(s) that barely move: {skipped[:5]}", DataWarning, stacklevel=2)
+        warnings.warn(
+            f"reference path: skipped {len(skipped)} trial(s) that barely move: {skipped[:5]}",
+            DataWarning,
+            stacklevel=2,
+        )
     if not paths:
         raise ValueError("reference path: no trial moves the object more than the path spacing")
     start_ref, end_ref = paths[0][0], paths[0][-1]
@@ -214,7 +220,9 @@ def reference_path_from_trials(trials: Iterable[Trial], spacing: float = DEFAULT
 
 
 def reference_paths_by_layout(
-    source: Dataset | Iterable[Trial], spacing: float = DEFAULT_PATH_SPACING, use_layout_files: bool = True
+    source: Dataset | Iterable[Trial],
+    spacing: float = DEFAULT_PATH_SPACING,
+    use_layout_files: bool = True,
 ) -> dict[str, np.ndarray]:
     """Reference path of every layout in ``source``.
 
@@ -246,7 +254,9 @@ def _dataset_reference_paths(
         missing.append(name)
     if missing:
         pool = trials if trials is not None else ds.trials()
-        out.update(reference_paths_by_layout([tr for tr in pool if tr.meta["layout"] in missing], spacing))
+        out.update(
+            reference_paths_by_layout([tr for tr in pool if tr.meta["layout"] in missing], spacing)
+        )
     return out
 
 
@@ -323,7 +333,12 @@ def make_model_inputs(
         raise ValueError(f"T_world_obj_hist: expected shape (T, 4, 4), got {T_hist.shape}")
     pose = matrix_to_pose7(T_hist)  # validates the transforms
     state, path = model_inputs_batch(
-        pose[None], np.asarray(twists_hist)[None], reference_path, path_points, path_spacing, path_behind
+        pose[None],
+        np.asarray(twists_hist)[None],
+        reference_path,
+        path_points,
+        path_spacing,
+        path_behind,
     )
     return state[0], path[0]
 
@@ -338,9 +353,13 @@ def make_model_inputs_from_poses(
     cfg = cfg or WindowConfig()
     T_seq = np.asarray(T_world_obj, dtype=np.float64)
     if T_seq.shape != (cfg.history + 1, 4, 4):
-        raise ValueError(f"T_world_obj: expected the last history + 1 = {cfg.history + 1} poses (T+1, 4, 4), got {T_seq.shape}")
+        raise ValueError(
+            f"T_world_obj: expected the last history + 1 = {cfg.history + 1} poses (T+1, 4, 4), got {T_seq.shape}"
+        )
     xi = object_twists(T_seq, 1.0 / cfg.rate_hz)
-    return make_model_inputs(T_seq[1:], xi, reference_path, cfg.path_points, cfg.path_spacing, cfg.path_behind)
+    return make_model_inputs(
+        T_seq[1:], xi, reference_path, cfg.path_points, cfg.path_spacing, cfg.path_behind
+    )
 
 
 # --------------------------------------------------------------------------- windows
@@ -367,7 +386,11 @@ class WindowConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"WindowConfig.{name} must be a positive number, got {v!r}")
-        if not (isinstance(self.path_behind, (int, float)) and np.isfinite(self.path_behind) and self.path_behind >= 0):
+        if not (
+            isinstance(self.path_behind, (int, float))
+            and np.isfinite(self.path_behind)
+            and self.path_behind >= 0
+        ):
             raise ValueError(f"WindowConfig.path_behind must be >= 0, got {self.path_behind!r}")
 
     @property
@@ -404,7 +427,9 @@ class WindowSet:
         n = self.state.shape[0]
         for name in ("path", "future", "trial_id", "pair", "t_index"):
             if getattr(self, name).shape[0] != n:
-                raise ValueError(f"WindowSet.{name} has {getattr(self, name).shape[0]} rows, state has {n}")
+                raise ValueError(
+                    f"WindowSet.{name} has {getattr(self, name).shape[0]} rows, state has {n}"
+                )
 
     def __len__(self) -> int:
         return int(self.state.shape[0])
@@ -424,7 +449,9 @@ class WindowSet:
             raise ValueError(f"frac_train must be in (0, 1), got {frac_train!r}")
         pairs = self.pairs()
         if len(pairs) < 2:
-            raise ValueError(f"cannot split by pair: the windows come from {len(pairs)} pair(s) {pairs}")
+            raise ValueError(
+                f"cannot split by pair: the windows come from {len(pairs)} pair(s) {pairs}"
+            )
         n_train = min(max(int(round(frac_train * len(pairs))), 1), len(pairs) - 1)
         order = np.random.default_rng(seed).permutation(len(pairs))
         train_pairs = {pairs[i] for i in order[:n_train]}
@@ -482,7 +509,9 @@ def build_windows(
         if reference_paths is None:
             everything = list(source.trials())  # read once: paths may need the other split too
             reference_paths = _dataset_reference_paths(source, everything, cfg.path_spacing, True)
-            trials: Iterable[Trial] = [tr for tr in everything if split is None or tr.meta["split"] == split]
+            trials: Iterable[Trial] = [
+                tr for tr in everything if split is None or tr.meta["split"] == split
+            ]
         else:
             trials = source.trials(split)
     else:
@@ -500,21 +529,32 @@ def build_windows(
     for trial in trials:
         layout = str(trial.meta.get("layout", "unknown"))
         if layout not in reference_paths:
-            raise ValueError(f"trial {trial.trial_id!r}: no reference path for layout {layout!r} (have {sorted(reference_paths)})")
+            raise ValueError(
+                f"trial {trial.trial_id!r}: no reference path for layout {layout!r} (have {sorted(reference_paths)})"
+            )
         tr = downsample(trial, cfg.rate_hz)
         if tr.n_samples < cfg.min_samples:
             short.append(trial.trial_id)
             continue
         kept.append((tr, _window_indices(tr.n_samples, cfg), layout))
     if short:
-        log.info("build_windows: skipped %d trial(s) shorter than %d samples at %g Hz", len(short), cfg.min_samples, cfg.rate_hz)
+        log.info(
+            "build_windows: skipped %d trial(s) shorter than %d samples at %g Hz",
+            len(short),
+            cfg.min_samples,
+            cfg.rate_hz,
+        )
     n = sum(cur.shape[0] for _, cur, _ in kept)
     id_len = max([len(tr.trial_id) for tr, _, _ in kept], default=1)
     pair_len = max([len(str(tr.meta.get("pair", "unknown"))) for tr, _, _ in kept], default=1)
     out = WindowSet(
-        state=np.empty((n, T, STATE_DIM), np.float32), path=np.empty((n, P, 2), np.float32),
-        future=np.empty((n, K, 6), np.float32), trial_id=np.empty(n, f"<U{id_len}"),
-        pair=np.empty(n, f"<U{pair_len}"), t_index=np.empty(n, np.int64), cfg=cfg,
+        state=np.empty((n, T, STATE_DIM), np.float32),
+        path=np.empty((n, P, 2), np.float32),
+        future=np.empty((n, K, 6), np.float32),
+        trial_id=np.empty(n, f"<U{id_len}"),
+        pair=np.empty(n, f"<U{pair_len}"),
+        t_index=np.empty(n, np.int64),
+        cfg=cfg,
     )
     # Pass 2: fill.
     i0 = 0
@@ -524,7 +564,12 @@ def build_windows(
         hist = cur[:, None] + np.arange(-T + 1, 1)[None, :]  # pose indices t-T+1..t
         fut = cur[:, None] + np.arange(K)[None, :]  # xi indices of ξ_{t+1..t+K}
         out.state[i0:i1], out.path[i0:i1] = model_inputs_batch(
-            tr.pose7[hist], xi[hist - 1], reference_paths[layout], cfg.path_points, cfg.path_spacing, cfg.path_behind
+            tr.pose7[hist],
+            xi[hist - 1],
+            reference_paths[layout],
+            cfg.path_points,
+            cfg.path_spacing,
+            cfg.path_behind,
         )
         out.future[i0:i1] = xi[fut]
         out.trial_id[i0:i1] = tr.trial_id

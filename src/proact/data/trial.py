@@ -84,8 +84,18 @@ REQUIRED_META: dict[str, type | tuple[type, ...]] = {
 }
 
 INDEX_COLUMNS = (
-    "trial_id", "file", "pair", "persons", "layout", "behaviour", "object", "seed", "rate_hz",
-    "split", "n_samples", "duration_s",
+    "trial_id",
+    "file",
+    "pair",
+    "persons",
+    "layout",
+    "behaviour",
+    "object",
+    "seed",
+    "rate_hz",
+    "split",
+    "n_samples",
+    "duration_s",
 )
 
 #: Stored quaternions must be unit to this tolerance (|‖q‖ − 1|). Importers normalise
@@ -165,7 +175,9 @@ def validate_trial(trial: Trial, where: str | None = None) -> None:
     bad = ~np.isfinite(data)
     if bad.any():
         row, col = np.argwhere(bad)[0]
-        raise ValueError(f"{w}: column {COLUMNS[col]!r}, row {row}: non-finite value {data[row, col]}")
+        raise ValueError(
+            f"{w}: column {COLUMNS[col]!r}, row {row}: non-finite value {data[row, col]}"
+        )
     dt = np.diff(trial.t)
     if np.any(dt <= 0):
         k = _first_bad_row(dt <= 0) + 1
@@ -229,7 +241,9 @@ def write_trial(path: str | Path, trial: Trial) -> None:
         pq.write_table(table, tmp)
 
 
-def read_table_with_header(path: str | Path, key: bytes, kind: str, hint: str = "") -> tuple[pa.Table, dict]:
+def read_table_with_header(
+    path: str | Path, key: bytes, kind: str, hint: str = ""
+) -> tuple[pa.Table, dict]:
     """A Parquet table and the JSON object stored under schema-metadata `key` (trial files and
     episode logs share this layout); errors name the file and say which `kind` of file was expected."""
     path = Path(path)
@@ -242,7 +256,9 @@ def read_table_with_header(path: str | Path, key: bytes, kind: str, hint: str = 
     raw = (table.schema.metadata or {}).get(key)
     if raw is None:
         article = "an" if kind[0] in "aeiou" else "a"
-        raise ValueError(f"{path}: Parquet schema metadata has no {key.decode()!r} key (not {article} {kind}{hint})")
+        raise ValueError(
+            f"{path}: Parquet schema metadata has no {key.decode()!r} key (not {article} {kind}{hint})"
+        )
     try:
         header = json.loads(raw)
     except json.JSONDecodeError as exc:
@@ -318,9 +334,13 @@ def write_dataset_index(
         if isinstance(row["persons"], (list, tuple)):
             row["persons"] = ";".join(row["persons"])
         if row["split"] not in SPLITS:
-            raise ValueError(f"{directory}: trial {row['trial_id']!r}: split {row['split']!r} not in {SPLITS}")
+            raise ValueError(
+                f"{directory}: trial {row['trial_id']!r}: split {row['split']!r} not in {SPLITS}"
+            )
         if not (directory / row["file"]).is_file():
-            raise FileNotFoundError(f"{directory}: trial {row['trial_id']!r}: file {row['file']!r} does not exist")
+            raise FileNotFoundError(
+                f"{directory}: trial {row['trial_id']!r}: file {row['file']!r} does not exist"
+            )
         rows.append({c: row[c] for c in INDEX_COLUMNS})
     ids = [r["trial_id"] for r in rows]
     dupes = sorted({i for i in ids if ids.count(i) > 1})
@@ -381,7 +401,9 @@ class Dataset:
         path = self.root / file
         trial = read_trial(path)
         if trial.trial_id != trial_id:
-            raise ValueError(f"{path}: holds trial {trial.trial_id!r} but the index says {trial_id!r}")
+            raise ValueError(
+                f"{path}: holds trial {trial.trial_id!r} but the index says {trial_id!r}"
+            )
         return trial
 
     def layout_names(self) -> list[str]:
@@ -438,7 +460,9 @@ def open_dataset(directory: str | Path) -> Dataset:
     if not isinstance(info, dict) or info.get("format") != DATASET_FORMAT:
         raise ValueError(f"{info_path}: 'format' must be {DATASET_FORMAT!r}")
     if info.get("version") != DATASET_VERSION:
-        raise ValueError(f"{info_path}: unsupported dataset version {info.get('version')!r} (this code reads {DATASET_VERSION})")
+        raise ValueError(
+            f"{info_path}: unsupported dataset version {info.get('version')!r} (this code reads {DATASET_VERSION})"
+        )
     index_path = root / "metadata.parquet"
     if not index_path.is_file():
         raise FileNotFoundError(f"{root}: missing metadata.parquet")
@@ -452,10 +476,14 @@ def open_dataset(directory: str | Path) -> Dataset:
     bad_split = ~metadata["split"].isin(SPLITS)
     if bad_split.any():
         row = int(np.flatnonzero(bad_split.to_numpy())[0])
-        raise ValueError(f"{index_path}: column 'split', row {row}: {metadata['split'].iloc[row]!r} not in {SPLITS}")
+        raise ValueError(
+            f"{index_path}: column 'split', row {row}: {metadata['split'].iloc[row]!r} not in {SPLITS}"
+        )
     if metadata["trial_id"].duplicated().any():
         dupes = sorted(set(metadata["trial_id"][metadata["trial_id"].duplicated()]))
         raise ValueError(f"{index_path}: duplicate trial ids {dupes}")
     if info.get("n_trials") != len(metadata):
-        raise ValueError(f"{info_path}: n_trials = {info.get('n_trials')!r} but the index has {len(metadata)} rows")
+        raise ValueError(
+            f"{info_path}: n_trials = {info.get('n_trials')!r} but the index has {len(metadata)} rows"
+        )
     return Dataset(root, info, metadata.reset_index(drop=True))

@@ -146,7 +146,9 @@ def _exp_coeffs(theta: Array) -> tuple[Array, Array]:
     small = theta < SERIES_THETA
     t = np.where(small, 1.0, theta)  # harmless denominator where the series is used instead
     t2 = theta * theta
-    B = np.where(small, 1 / 2 - t2 / 24 + t2**2 / 720 - t2**3 / 40320, 2 * np.sin(t / 2) ** 2 / t**2)
+    B = np.where(
+        small, 1 / 2 - t2 / 24 + t2**2 / 720 - t2**3 / 40320, 2 * np.sin(t / 2) ** 2 / t**2
+    )
     C = np.where(small, 1 / 6 - t2 / 120 + t2**2 / 5040 - t2**3 / 362880, (t - np.sin(t)) / t**3)
     return B, C
 

@@ -105,7 +105,7 @@ class Polyline:
         length: total length (m).
     """
 
-    __slots__ = ("points", "s", "length", "_a", "_ab", "_inv_len2", "_seg_len", "_heading")
+    __slots__ = ("_a", "_ab", "_heading", "_inv_len2", "_seg_len", "length", "points", "s")
 
     def __init__(self, points: ArrayLike) -> None:
         pts = remove_duplicates(_as_points(points, "polyline"))
@@ -122,7 +122,7 @@ class Polyline:
         self.length = float(self.s[-1])
 
     @classmethod
-    def of(cls, polyline: "ArrayLike | Polyline") -> "Polyline":
+    def of(cls, polyline: ArrayLike | Polyline) -> Polyline:
         return polyline if isinstance(polyline, Polyline) else cls(polyline)
 
     def __len__(self) -> int:
@@ -144,9 +144,13 @@ class Polyline:
         At a vertex the following segment's heading is returned (the last segment's at ``s >= L``).
         """
         if self.points.shape[0] < 2:
-            raise ValueError("polyline: a single point (or all points coincide): the heading is undefined")
+            raise ValueError(
+                "polyline: a single point (or all points coincide): the heading is undefined"
+            )
         s_arr = np.asarray(s, dtype=float)
-        idx = np.clip(np.searchsorted(self.s, s_arr, side="right") - 1, 0, self._heading.shape[0] - 1)
+        idx = np.clip(
+            np.searchsorted(self.s, s_arr, side="right") - 1, 0, self._heading.shape[0] - 1
+        )
         out = self._heading[idx]
         return float(out) if out.ndim == 0 else out
 
@@ -199,9 +203,13 @@ class Polyline:
         if int(n_points) != n_points or n_points < 1:
             raise ValueError(f"n_points: must be a positive integer, got {n_points!r}")
         if not (np.isfinite(spacing) and spacing > 0):
-            raise ValueError(f"spacing: must be a positive finite number of metres, got {spacing!r}")
+            raise ValueError(
+                f"spacing: must be a positive finite number of metres, got {spacing!r}"
+            )
         if not (np.isfinite(behind) and behind >= 0):
-            raise ValueError(f"behind: must be a non-negative finite number of metres, got {behind!r}")
+            raise ValueError(
+                f"behind: must be a non-negative finite number of metres, got {behind!r}"
+            )
         _, _, s0 = self.closest_points(points, s_range=s_range)
         s = (s0 - behind)[:, None] + spacing * np.arange(int(n_points))[None, :]
         return self.point_at(s)
@@ -279,7 +287,12 @@ def closest_points_on_segments(
     ab = (seg[:, 1, :] - seg[:, 0, :])[None]
     len2 = np.einsum("...i,...i->...", ab, ab)
     ap = p[:, None, :] - a
-    t = np.divide(np.einsum("...i,...i->...", ap, ab), len2, out=np.zeros((p.shape[0], seg.shape[0])), where=len2 > 0)
+    t = np.divide(
+        np.einsum("...i,...i->...", ap, ab),
+        len2,
+        out=np.zeros((p.shape[0], seg.shape[0])),
+        where=len2 > 0,
+    )
     t = np.clip(t, 0.0, 1.0)
     closest = a + t[..., None] * ab
     dist = np.linalg.norm(p[:, None, :] - closest, axis=-1)
@@ -326,7 +339,9 @@ def local_segments(
     s_range: tuple[float, float] | None = None,
 ) -> NDArray[np.float64]:
     """Batched `local_segment`: ``(K, n_points, 2)`` for ``(K, 2)`` query points."""
-    return Polyline.of(polyline).local_segments(points, n_points, spacing, behind=behind, s_range=s_range)
+    return Polyline.of(polyline).local_segments(
+        points, n_points, spacing, behind=behind, s_range=s_range
+    )
 
 
 def local_segment(
@@ -345,7 +360,9 @@ def local_segment(
     ``behind / spacing`` is always the closest point.
     """
     q = np.asarray(p, dtype=float).reshape(1, -1)
-    return Polyline.of(polyline).local_segments(q, n_points, spacing, behind=behind, s_range=s_range)[0]
+    return Polyline.of(polyline).local_segments(
+        q, n_points, spacing, behind=behind, s_range=s_range
+    )[0]
 
 
 def fillet(waypoints: ArrayLike, radius: float, spacing: float = 0.1) -> NDArray[np.float64]:
@@ -407,7 +424,9 @@ def segments_min_distance(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     dist = np.minimum(np.minimum(d_a0, d_a1), np.minimum(d_b0, d_b1).T)
 
     def orient(p: NDArray, q: NDArray, r: NDArray) -> NDArray:
-        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (
+            r[..., 0] - p[..., 0]
+        )
 
     a0, a1 = sa[:, None, 0], sa[:, None, 1]
     b0, b1 = sb[None, :, 0], sb[None, :, 1]

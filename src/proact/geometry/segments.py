@@ -86,7 +86,9 @@ def segment_segment_closest_points(
     dist = np.stack((d_a0, d_a1, d_b0.T, d_b1.T))  # (4, n, m)
     end_a = np.broadcast_to(sa[:, None, :, :], (n, m, 2, 2))
     end_b = np.broadcast_to(sb[None, :, :, :], (n, m, 2, 2))
-    on_a_cand = np.stack((end_a[:, :, 0], end_a[:, :, 1], c_b0.transpose(1, 0, 2), c_b1.transpose(1, 0, 2)))
+    on_a_cand = np.stack(
+        (end_a[:, :, 0], end_a[:, :, 1], c_b0.transpose(1, 0, 2), c_b1.transpose(1, 0, 2))
+    )
     on_b_cand = np.stack((c_a0, c_a1, end_b[:, :, 0], end_b[:, :, 1]))
     k = np.argmin(dist, axis=0)[None, :, :]
     distance = np.take_along_axis(dist, k, axis=0)[0]
@@ -101,7 +103,10 @@ def segment_segment_closest_points(
     if np.any(crossing):
         # a0 + s da is on b's line where the side of b changes sign: s = o3 / (o3 - o4)
         s = o3[crossing] / (o3[crossing] - o4[crossing])
-        point = np.broadcast_to(a0, (n, m, 2))[crossing] + s[:, None] * np.broadcast_to(da, (n, m, 2))[crossing]
+        point = (
+            np.broadcast_to(a0, (n, m, 2))[crossing]
+            + s[:, None] * np.broadcast_to(da, (n, m, 2))[crossing]
+        )
         on_a[crossing] = point
         on_b[crossing] = point
         distance[crossing] = 0.0
@@ -119,7 +124,9 @@ class ConvexPolygon:
     def __init__(self, vertices: ArrayLike, name: str = "polygon") -> None:
         v = np.array(vertices, dtype=float)
         if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3:
-            raise ValueError(f"{name}: expected an (M, 2) array of M >= 3 vertices, got shape {v.shape}")
+            raise ValueError(
+                f"{name}: expected an (M, 2) array of M >= 3 vertices, got shape {v.shape}"
+            )
         if not np.all(np.isfinite(v)):
             raise ValueError(f"{name}: vertices contain non-finite values: {v.tolist()}")
         edges = np.roll(v, -1, axis=0) - v
@@ -141,16 +148,25 @@ class ConvexPolygon:
         self.vertices: NDArray[np.float64] = v
         self.edges: NDArray[np.float64] = edges
         # outward normal of a counter-clockwise edge (dx, dy) is (dy, -dx)
-        self.normals: NDArray[np.float64] = np.stack((edges[:, 1], -edges[:, 0]), axis=1) / np.linalg.norm(
-            edges, axis=1, keepdims=True
-        )
+        self.normals: NDArray[np.float64] = np.stack(
+            (edges[:, 1], -edges[:, 0]), axis=1
+        ) / np.linalg.norm(edges, axis=1, keepdims=True)
         self.offsets: NDArray[np.float64] = np.einsum("ij,ij->i", self.normals, v)
         self._min_along_normals = (v @ self.normals.T).min(axis=0)  # min_k ν_j·V_k
         self._negated_normals = -self.normals
         self._min_along_normals_list: list[float] = self._min_along_normals.tolist()
         self._offsets_list: list[float] = self.offsets.tolist()
-        self.centroid: NDArray[np.float64] = ((v + nxt) * _cross(v, nxt)[:, None]).sum(axis=0) / (3.0 * area2)
-        for arr in (self.vertices, self.edges, self.normals, self.offsets, self.centroid, self._negated_normals):
+        self.centroid: NDArray[np.float64] = ((v + nxt) * _cross(v, nxt)[:, None]).sum(axis=0) / (
+            3.0 * area2
+        )
+        for arr in (
+            self.vertices,
+            self.edges,
+            self.normals,
+            self.offsets,
+            self.centroid,
+            self._negated_normals,
+        ):
             arr.setflags(write=False)
 
     def first_points_inside(self, start: ArrayLike, end: ArrayLike) -> NDArray[np.float64]:
@@ -162,7 +178,9 @@ class ConvexPolygon:
         """
         s, e = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
         d = e - s
-        slack = self.offsets - s @ self.normals.T  # >= 0 where the start is inside edge j's half-plane
+        slack = (
+            self.offsets - s @ self.normals.T
+        )  # >= 0 where the start is inside edge j's half-plane
         rate = d @ self.normals.T
         entering = rate < 0  # moving inward across edge j's line: t >= slack / rate
         t_enter = np.divide(slack, rate, out=np.zeros_like(slack), where=entering)
@@ -188,7 +206,12 @@ class ConvexPolygon:
         d = e - s
         length = np.hypot(d[:, 0], d[:, 1]).tolist()
         # the segment's unit normal (dy, -dx)/|d| (zero for a point)
-        m = np.array([(dy / ln, -dx / ln) if ln > 0 else (0.0, 0.0) for (dx, dy), ln in zip(d.tolist(), length)])
+        m = np.array(
+            [
+                (dy / ln, -dx / ln) if ln > 0 else (0.0, 0.0)
+                for (dx, dy), ln in zip(d.tolist(), length)
+            ]
+        )
         m = m.reshape(-1, 2)
         v_m = m @ self.vertices.T  # (K, M): the polygon along the segment normal
         s_m = np.einsum("ij,ij->i", m, s)  # both end points project to the same value
@@ -200,7 +223,9 @@ class ConvexPolygon:
             # along an edge normal the polygon spans [min_k ν·V_k, o_j]: +ν pushes, then -ν pushes
             push = [max(a, b) - lo for a, b, lo in zip(sn, en, lows)]
             push += [hi - min(a, b) for a, b, hi in zip(sn, en, highs)]
-            push += [sm - min(vm), max(vm) - sm] if ln != 0.0 else [math.inf, math.inf]  # a point has no normal
+            push += (
+                [sm - min(vm), max(vm) - sm] if ln != 0.0 else [math.inf, math.inf]
+            )  # a point has no normal
             if math.isnan(sum(push)):  # only for non-finite input: numpy's NaN rules decide
                 return self._escape_directions_numpy(s, e)
             axis = push.index(min(push))
@@ -212,24 +237,42 @@ class ConvexPolygon:
                 out[row] = m[row] if axis == 2 * n_edges else -m[row]
         return out
 
-    def _escape_directions_numpy(self, s: NDArray[np.float64], e: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _escape_directions_numpy(
+        self, s: NDArray[np.float64], e: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         """`escape_directions` in whole-array numpy (the reference; NaN-propagating)."""
         nu = self.normals
         s_nu, e_nu = s @ nu.T, e @ nu.T  # (K, M)
-        push_nu = np.concatenate((np.maximum(s_nu, e_nu) - self._min_along_normals,
-                                  self.offsets - np.minimum(s_nu, e_nu)), axis=1)  # (K, 2M): +ν, -ν
+        push_nu = np.concatenate(
+            (
+                np.maximum(s_nu, e_nu) - self._min_along_normals,
+                self.offsets - np.minimum(s_nu, e_nu),
+            ),
+            axis=1,
+        )  # (K, 2M): +ν, -ν
         d = e - s
         length = np.hypot(d[:, 0], d[:, 1])
-        m = np.divide(np.stack((d[:, 1], -d[:, 0]), axis=1), length[:, None], out=np.zeros_like(d),
-                      where=length[:, None] > 0)
+        m = np.divide(
+            np.stack((d[:, 1], -d[:, 0]), axis=1),
+            length[:, None],
+            out=np.zeros_like(d),
+            where=length[:, None] > 0,
+        )
         v_m = m @ self.vertices.T  # (K, M): the polygon along the segment normal
         s_m = np.einsum("ij,ij->i", m, s)  # both end points project to the same value
         push_m = np.stack((s_m - v_m.min(axis=1), v_m.max(axis=1) - s_m), axis=1)  # +m, -m
         push_m[length == 0] = np.inf  # a point has no normal
         best = np.argmin(np.concatenate((push_nu, push_m), axis=1), axis=1)
         k = s.shape[0]
-        axes = np.concatenate((np.broadcast_to(nu, (k,) + nu.shape), np.broadcast_to(-nu, (k,) + nu.shape),
-                               m[:, None], -m[:, None]), axis=1)  # (K, 2M+2), in the order of the pushes
+        axes = np.concatenate(
+            (
+                np.broadcast_to(nu, (k,) + nu.shape),
+                np.broadcast_to(-nu, (k,) + nu.shape),
+                m[:, None],
+                -m[:, None],
+            ),
+            axis=1,
+        )  # (K, 2M+2), in the order of the pushes
         return axes[np.arange(k), best]
 
 
@@ -259,7 +302,9 @@ class PolygonSegmentProximity:
         start, end = _as_complex(seg[:, 0]), _as_complex(seg[:, 1])
         d = end - start
         len2 = (d * d.conj()).real
-        inv_len2 = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 0)  # zero-length: t = 0
+        inv_len2 = np.divide(
+            1.0, len2, out=np.zeros_like(len2), where=len2 > 0
+        )  # zero-length: t = 0
         v = _as_complex(self.polygon.vertices)
         e = _as_complex(self.polygon.edges)
         e_dual = e.conj() / (e * e.conj()).real  # conj(e)/|e|²: conj(e) w/|e|² = (e·w + i e×w)/|e|²
@@ -270,11 +315,17 @@ class PolygonSegmentProximity:
         # per segment (rows), in the column layout of the class docstring; world-frame where the
         # value moves with the polygon's pose, polygon-frame where it is fixed to the polygon
         self._m = m
-        self._points_world = np.concatenate((tile(start[:, None]), tile(end[:, None]), tile(start[:, None])), axis=1)
+        self._points_world = np.concatenate(
+            (tile(start[:, None]), tile(end[:, None]), tile(start[:, None])), axis=1
+        )
         self._dir_world = np.concatenate((tile(-e), tile(-e), tile(d[:, None])), axis=1)
-        self._dual_world = np.concatenate((tile(-e_dual), tile(-e_dual), tile((d.conj() * inv_len2)[:, None])), axis=1)
+        self._dual_world = np.concatenate(
+            (tile(-e_dual), tile(-e_dual), tile((d.conj() * inv_len2)[:, None])), axis=1
+        )
         # segment parameter of each candidate's segment point (the last block is filled per query)
-        self._t_template = np.concatenate((np.zeros((n, m)), np.ones((n, m)), np.zeros((n, m))), axis=1)
+        self._t_template = np.concatenate(
+            (np.zeros((n, m)), np.ones((n, m)), np.zeros((n, m))), axis=1
+        )
         # per column: the polygon point, and the rotation factor of δ (1: fixed to the polygon)
         self._poly_points = np.concatenate((v, v, v))
         self._ones_edges = [1.0 + 0.0j] * (2 * m)
@@ -282,7 +333,9 @@ class PolygonSegmentProximity:
 
     def _set_rows(self, n: int) -> None:
         self._n = n
-        self._flat_offsets = np.arange(n) * (3 * self._m)  # row starts in the flattened (N, 3M) arrays
+        self._flat_offsets = np.arange(n) * (
+            3 * self._m
+        )  # row starts in the flattened (N, 3M) arrays
 
     def _subset(self, rows: NDArray[np.intp]) -> PolygonSegmentProximity:
         """The same query restricted to ``segments[rows]`` (rows in increasing order), without redoing the setup."""
@@ -319,8 +372,9 @@ class PolygonSegmentProximity:
         g_all = w - t * direction
         return ends, z, t, direction, g_all, np.abs(g_all)
 
-    def _solve(self, x: float, y: float, yaw: float, with_points: bool, with_pairs: bool = False
-               ) -> tuple[NDArray, ...]:
+    def _solve(
+        self, x: float, y: float, yaw: float, with_points: bool, with_pairs: bool = False
+    ) -> tuple[NDArray, ...]:
         """The closest candidate of every segment: ``g`` (N,) complex polygon point minus segment
         point (polygon frame; meaningless where `overlap`), ``distance`` (N,) = |g| (not yet zeroed
         where they overlap), ``overlap`` (N,) and, with `with_points`, ``on_polygon (N, 2)`` and
@@ -340,8 +394,14 @@ class PolygonSegmentProximity:
         side_b = side[:, 2 * m :]
         separated |= (side_b * side_b[:, :1]).min(axis=1) > 0.0
         overlap = ~separated
-        if with_pairs and not with_points:  # the points later, for the segments that need them (`_on_polygon`)
-            return (g, distance, overlap) + self._pairs(ends, g_all, abs_all) + ((ends, t, flat, direction),)
+        if (
+            with_pairs and not with_points
+        ):  # the points later, for the segments that need them (`_on_polygon`)
+            return (
+                (g, distance, overlap)
+                + self._pairs(ends, g_all, abs_all)
+                + ((ends, t, flat, direction),)
+            )
         pairs = self._pairs(ends, g_all, abs_all) if with_pairs else ()
         if not with_points:
             return (g, distance, overlap) + pairs
@@ -357,8 +417,9 @@ class PolygonSegmentProximity:
             on_segment[overlap] = point
         return (g, distance, overlap, on_polygon, on_segment) + pairs
 
-    def _on_polygon(self, candidates: tuple[NDArray, ...], g: NDArray, overlap: NDArray,
-                    rows: NDArray[np.intp]) -> NDArray[np.float64]:
+    def _on_polygon(
+        self, candidates: tuple[NDArray, ...], g: NDArray, overlap: NDArray, rows: NDArray[np.intp]
+    ) -> NDArray[np.float64]:
         """`_solve`'s ``on_polygon`` for the segments `rows` only (all the overlapping ones among them),
         from the candidates `_solve` returned with `with_pairs` alone: the same operations, so the
         same numbers."""
@@ -366,20 +427,26 @@ class PolygonSegmentProximity:
         m = self._m
         d = direction[:, 2 * m]
         inside = np.flatnonzero(overlap)
-        if inside.shape[0] == rows.shape[0]:  # all of `rows` overlap: only the first points inside are kept
+        if (
+            inside.shape[0] == rows.shape[0]
+        ):  # all of `rows` overlap: only the first points inside are kept
             s_xy = _as_real(ends[overlap, 0])
             return self.polygon.first_points_inside(s_xy, s_xy + _as_real(d[overlap]))
         t_seg = self._t_template.copy()
         t_seg[:, 2 * m :] = t[:, 2 * m :]
         flat_rows = flat.take(rows)
         on_polygon = _as_real(ends[rows, 0] + t_seg.take(flat_rows) * d[rows]) + _as_real(g[rows])
-        if inside.shape[0]:  # the first points inside, of all the overlapping segments at once (as `_solve`)
+        if inside.shape[
+            0
+        ]:  # the first points inside, of all the overlapping segments at once (as `_solve`)
             s_xy = _as_real(ends[overlap, 0])
             point = self.polygon.first_points_inside(s_xy, s_xy + _as_real(d[overlap]))
             on_polygon[np.searchsorted(rows, inside)] = point
         return on_polygon
 
-    def _pairs(self, ends: NDArray, g_all: NDArray, abs_all: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    def _pairs(
+        self, ends: NDArray, g_all: NDArray, abs_all: NDArray
+    ) -> tuple[NDArray, NDArray, NDArray]:
         """`_solve_pairs`' ``(g_vertex, g_end, p_end)`` from `_solve`'s candidates."""
         m = self._m
         rows = np.arange(g_all.shape[0])

@@ -45,7 +45,9 @@ def parse_duration(text: str) -> float:
     """'90s', '60m', '1.5h', '3600' (seconds) -> seconds; anything else is a ValueError."""
     m = re.fullmatch(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*([smh]?)\s*", str(text))
     if not m:
-        raise ValueError(f"time budget {text!r}: expected a number with unit s, m or h (e.g. 90s, 60m, 1.5h)")
+        raise ValueError(
+            f"time budget {text!r}: expected a number with unit s, m or h (e.g. 90s, 60m, 1.5h)"
+        )
     seconds = float(m.group(1)) * _UNITS[m.group(2) or "s"]
     if not seconds > 0:
         raise ValueError(f"time budget {text!r} must be positive")
@@ -94,12 +96,16 @@ class BudgetPlan:
         return d
 
     def summary(self) -> str:
-        head = (f"time budget {self.budget_s:.0f} s ({self.available_s:.0f} s left for epochs): stride "
-                f"{self.stride}, {self.epochs} epochs of ~{self.epoch_s:.0f} s ({self.n_train_windows} "
-                f"train + {self.n_val_windows} validation windows), ~{self.estimated_s:.0f} s")
+        head = (
+            f"time budget {self.budget_s:.0f} s ({self.available_s:.0f} s left for epochs): stride "
+            f"{self.stride}, {self.epochs} epochs of ~{self.epoch_s:.0f} s ({self.n_train_windows} "
+            f"train + {self.n_val_windows} validation windows), ~{self.estimated_s:.0f} s"
+        )
         if not self.fits:
-            head += (f"; {self.min_epochs} epochs do not fit even at stride {self.max_stride}: the run "
-                     f"stops at the budget after ~{self.epochs_that_fit} epoch(s)")
+            head += (
+                f"; {self.min_epochs} epochs do not fit even at stride {self.max_stride}: the run "
+                f"stops at the budget after ~{self.epochs_that_fit} epoch(s)"
+            )
         return head
 
     @property
@@ -119,28 +125,61 @@ def plan_budget(
     overhead_s: float = EPOCH_OVERHEAD_S,
 ) -> BudgetPlan:
     """Stride and epochs for `available_s` seconds of training (the rule in the module docstring)."""
-    if not (isinstance(min_epochs, int) and isinstance(max_epochs, int) and 1 <= min_epochs <= max_epochs):
+    if not (
+        isinstance(min_epochs, int)
+        and isinstance(max_epochs, int)
+        and 1 <= min_epochs <= max_epochs
+    ):
         raise ValueError(f"need 1 <= min_epochs <= max_epochs, got {min_epochs}, {max_epochs}")
     if not (isinstance(max_stride, int) and max_stride >= 1):
         raise ValueError(f"max_stride must be a positive integer, got {max_stride!r}")
     if not (throughput.train_samples_per_s > 0 and throughput.val_samples_per_s > 0):
         raise ValueError(f"throughput must be positive, got {throughput}")
     usable = max(available_s, 0.0) * SAFETY
-    rule = (f"smallest stride in 1..{max_stride} at which >= {min_epochs} epochs fit in {SAFETY:.0%} of the "
-            f"time left; epochs = as many as fit there, at most {max_epochs}")
+    rule = (
+        f"smallest stride in 1..{max_stride} at which >= {min_epochs} epochs fit in {SAFETY:.0%} of the "
+        f"time left; epochs = as many as fit there, at most {max_epochs}"
+    )
 
     def epoch_s(stride: int) -> float:
-        return (n_train_at(stride) / throughput.train_samples_per_s
-                + n_val_at(stride) / throughput.val_samples_per_s + overhead_s)
+        return (
+            n_train_at(stride) / throughput.train_samples_per_s
+            + n_val_at(stride) / throughput.val_samples_per_s
+            + overhead_s
+        )
 
     for stride in range(1, max_stride + 1):
         per_epoch = epoch_s(stride)
         fit = int(usable // per_epoch)
         if fit >= min_epochs:
-            return BudgetPlan(budget_s, available_s, stride, min(fit, max_epochs), per_epoch, n_train_at(stride),
-                              n_val_at(stride), True, min_epochs, max_epochs, max_stride, rule)
-    return BudgetPlan(budget_s, available_s, max_stride, min_epochs, epoch_s(max_stride), n_train_at(max_stride),
-                      n_val_at(max_stride), False, min_epochs, max_epochs, max_stride, rule)
+            return BudgetPlan(
+                budget_s,
+                available_s,
+                stride,
+                min(fit, max_epochs),
+                per_epoch,
+                n_train_at(stride),
+                n_val_at(stride),
+                True,
+                min_epochs,
+                max_epochs,
+                max_stride,
+                rule,
+            )
+    return BudgetPlan(
+        budget_s,
+        available_s,
+        max_stride,
+        min_epochs,
+        epoch_s(max_stride),
+        n_train_at(max_stride),
+        n_val_at(max_stride),
+        False,
+        min_epochs,
+        max_epochs,
+        max_stride,
+        rule,
+    )
 
 
 def windows_at_stride(t_index: np.ndarray, history: int, stride: int) -> np.ndarray:
@@ -152,8 +191,14 @@ def windows_at_stride(t_index: np.ndarray, history: int, stride: int) -> np.ndar
     return (np.asarray(t_index) - history) % stride == 0
 
 
-def choose_threads(model_cfg: Any, train_cfg: Any, state: np.ndarray, path: np.ndarray, future: np.ndarray,
-                   candidates: tuple[int, ...] | None = None) -> tuple[int, dict[int, Throughput]]:
+def choose_threads(
+    model_cfg: Any,
+    train_cfg: Any,
+    state: np.ndarray,
+    path: np.ndarray,
+    future: np.ndarray,
+    candidates: tuple[int, ...] | None = None,
+) -> tuple[int, dict[int, Throughput]]:
     """The thread count with the most training samples/s, measured, and every candidate's numbers.
 
     Candidates default to 1 and all cores. On a machine shared with other jobs one thread can be
@@ -165,14 +210,25 @@ def choose_threads(model_cfg: Any, train_cfg: Any, state: np.ndarray, path: np.n
 
     if candidates is None:
         candidates = tuple(sorted({1, os.cpu_count() or 1}))
-    rates = {t: measure_throughput(model_cfg, replace(train_cfg, num_threads=t), state, path, future, steps=3,
-                                   warmup=1) for t in candidates}
+    rates = {
+        t: measure_throughput(
+            model_cfg, replace(train_cfg, num_threads=t), state, path, future, steps=3, warmup=1
+        )
+        for t in candidates
+    }
     best = max(rates, key=lambda t: rates[t].train_samples_per_s)
     return best, rates
 
 
-def measure_throughput(model_cfg: Any, train_cfg: Any, state: np.ndarray, path: np.ndarray, future: np.ndarray,
-                       steps: int = 4, warmup: int = 2) -> Throughput:
+def measure_throughput(
+    model_cfg: Any,
+    train_cfg: Any,
+    state: np.ndarray,
+    path: np.ndarray,
+    future: np.ndarray,
+    steps: int = 4,
+    warmup: int = 2,
+) -> Throughput:
     """Samples/s of full training steps and of validation forwards, as `train` would run them.
 
     Uses `train_cfg`'s execution settings (threads, compile, fused AdamW, precision) on the
@@ -184,15 +240,24 @@ def measure_throughput(model_cfg: Any, train_cfg: Any, state: np.ndarray, path: 
     from torch import nn
 
     from proact.learning.model import TwistTransformer
-    from proact.learning.train import configure_cpu_runtime, make_optimizer, make_step_fn, resolve_device
+    from proact.learning.train import (
+        configure_cpu_runtime,
+        make_optimizer,
+        make_step_fn,
+        resolve_device,
+    )
 
     t_probe = time.perf_counter()
     device = resolve_device(train_cfg.device)
     configure_cpu_runtime(train_cfg)
     n = min(train_cfg.batch_size, state.shape[0])
     reps = math.ceil(train_cfg.batch_size / n)  # a small set: repeat it to a full batch
-    s, p, f = (torch.from_numpy(np.ascontiguousarray(np.concatenate([a[:n]] * reps)[:train_cfg.batch_size]))
-               .to(device) for a in (state, path, future))
+    s, p, f = (
+        torch.from_numpy(
+            np.ascontiguousarray(np.concatenate([a[:n]] * reps)[: train_cfg.batch_size])
+        ).to(device)
+        for a in (state, path, future)
+    )
     model = TwistTransformer(model_cfg).to(device)
     optimizer = make_optimizer(model, train_cfg)
     step = make_step_fn(model, optimizer, nn.SmoothL1Loss(beta=train_cfg.huber_beta), train_cfg)

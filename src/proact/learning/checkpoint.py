@@ -31,8 +31,17 @@ FORMAT_VERSION = 1
 WEIGHTS_FILE = "best.safetensors"
 CONFIG_FILE = "config.json"
 # Keys save_checkpoint owns; a caller's cfg_dict may not set them.
-_RESERVED = ("format", "format_version", "model_code_version", "model", "weights_file",
-             "weights_sha256", "torch_version", "proact_version", "n_parameters")
+_RESERVED = (
+    "format",
+    "format_version",
+    "model_code_version",
+    "model",
+    "weights_file",
+    "weights_sha256",
+    "torch_version",
+    "proact_version",
+    "n_parameters",
+)
 
 
 def _sha256(path: Path) -> str:
@@ -43,7 +52,9 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def save_checkpoint(directory: str | Path, model: TwistTransformer, cfg_dict: dict[str, Any]) -> Path:
+def save_checkpoint(
+    directory: str | Path, model: TwistTransformer, cfg_dict: dict[str, Any]
+) -> Path:
     """Write `model`'s weights and config (model config + `cfg_dict`) into `directory`.
 
     Returns the config path. `cfg_dict` must be JSON-serialisable.
@@ -81,13 +92,17 @@ def read_config(directory: str | Path) -> dict[str, Any]:
         raise FileNotFoundError(f"checkpoint directory {directory} does not exist")
     path = directory / CONFIG_FILE
     if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {directory} has no {CONFIG_FILE} (not a finished training run?)")
+        raise FileNotFoundError(
+            f"checkpoint {directory} has no {CONFIG_FILE} (not a finished training run?)"
+        )
     try:
         config = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise ValueError(f"{path} is not valid JSON: {exc}") from exc
     if not isinstance(config, dict) or config.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path}: 'format' must be {CHECKPOINT_FORMAT!r}, got {config.get('format')!r}")
+        raise ValueError(
+            f"{path}: 'format' must be {CHECKPOINT_FORMAT!r}, got {config.get('format')!r}"
+        )
     if config.get("format_version") != FORMAT_VERSION:
         raise ValueError(
             f"{path}: checkpoint format version {config.get('format_version')!r}, "
@@ -103,15 +118,18 @@ def read_config(directory: str | Path) -> dict[str, Any]:
     return config
 
 
-def _check_expected(directory: Path, cfg: ModelConfig, expect_history: int | None,
-                    expect_horizon: int | None) -> None:
+def _check_expected(
+    directory: Path, cfg: ModelConfig, expect_history: int | None, expect_horizon: int | None
+) -> None:
     problems = []
     if expect_history is not None and expect_history != cfg.history:
         problems.append(f"history T: requested {expect_history}, checkpoint has {cfg.history}")
     if expect_horizon is not None and expect_horizon != cfg.horizon:
         problems.append(f"horizon K: requested {expect_horizon}, checkpoint has {cfg.horizon}")
     if problems:
-        raise ValueError(f"checkpoint {directory} does not match the request: " + "; ".join(problems))
+        raise ValueError(
+            f"checkpoint {directory} does not match the request: " + "; ".join(problems)
+        )
 
 
 def load_checkpoint(
@@ -149,7 +167,9 @@ def load_checkpoint(
     missing = sorted(set(expected) - set(tensors))
     unexpected = sorted(set(tensors) - set(expected))
     if missing or unexpected:
-        raise ValueError(f"{weights}: tensors do not match the model code: missing {missing}, unexpected {unexpected}")
+        raise ValueError(
+            f"{weights}: tensors do not match the model code: missing {missing}, unexpected {unexpected}"
+        )
     for name, ref in expected.items():
         if tuple(tensors[name].shape) != tuple(ref.shape):
             raise ValueError(

@@ -31,8 +31,12 @@ INPUT_NAMES = ("state", "path")
 OUTPUT_NAME = "twist"
 
 
-def onnx_bytes(model: nn.Module, cfg: ModelConfig, opset: int = ONNX_OPSET,
-               metadata: dict[str, Any] | None = None) -> bytes:
+def onnx_bytes(
+    model: nn.Module,
+    cfg: ModelConfig,
+    opset: int = ONNX_OPSET,
+    metadata: dict[str, Any] | None = None,
+) -> bytes:
     """Serialise `model` (forward(state, path) -> twists, e.g. a NormalizedModel) to ONNX."""
     import onnx
 
@@ -40,16 +44,28 @@ def onnx_bytes(model: nn.Module, cfg: ModelConfig, opset: int = ONNX_OPSET,
         raise ValueError(f"ONNX opset must be >= 17 (LayerNormalization), got {opset}")
     was_training = model.training
     model.eval()
-    example = (torch.zeros(1, cfg.history, cfg.state_dim), torch.zeros(1, cfg.path_points, cfg.path_dim))
+    example = (
+        torch.zeros(1, cfg.history, cfg.state_dim),
+        torch.zeros(1, cfg.path_points, cfg.path_dim),
+    )
     buf = io.BytesIO()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", category=DeprecationWarning)
             warnings.simplefilter("ignore", category=torch.jit.TracerWarning)
             torch.onnx.export(
-                model, example, buf, dynamo=False, opset_version=opset,
-                input_names=list(INPUT_NAMES), output_names=[OUTPUT_NAME],
-                dynamic_axes={"state": {0: "batch"}, "path": {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
+                model,
+                example,
+                buf,
+                dynamo=False,
+                opset_version=opset,
+                input_names=list(INPUT_NAMES),
+                output_names=[OUTPUT_NAME],
+                dynamic_axes={
+                    "state": {0: "batch"},
+                    "path": {0: "batch"},
+                    OUTPUT_NAME: {0: "batch"},
+                },
             )
     finally:
         model.train(was_training)
@@ -64,11 +80,13 @@ def onnx_bytes(model: nn.Module, cfg: ModelConfig, opset: int = ONNX_OPSET,
 def export_onnx(checkpoint_dir: str | Path, out_path: str | Path, opset: int = ONNX_OPSET) -> Path:
     """Export the checkpoint in `checkpoint_dir` (a training run) to the ONNX file `out_path`."""
     from proact.learning.checkpoint import load_checkpoint
-    from proact.learning.normalization import NormalizedModel, Normalization
+    from proact.learning.normalization import Normalization, NormalizedModel
 
     model, config = load_checkpoint(checkpoint_dir)
     if "normalization" not in config:
-        raise ValueError(f"checkpoint {checkpoint_dir} has no normalisation statistics in its config.json")
+        raise ValueError(
+            f"checkpoint {checkpoint_dir} has no normalisation statistics in its config.json"
+        )
     wrapped = NormalizedModel(model, Normalization.from_dict(config["normalization"]))
     data = onnx_bytes(wrapped, model.cfg, opset=opset, metadata=config)
     out_path = Path(out_path)
@@ -84,4 +102,6 @@ def read_onnx_metadata(path: str | Path) -> dict[str, Any]:
     for entry in proto.metadata_props:
         if entry.key == METADATA_KEY:
             return json.loads(entry.value)
-    raise ValueError(f"{path} has no {METADATA_KEY!r} metadata (not exported by proact export onnx)")
+    raise ValueError(
+        f"{path} has no {METADATA_KEY!r} metadata (not exported by proact export onnx)"
+    )

@@ -99,7 +99,11 @@ class TwistTransformer(nn.Module):
         # Independently initialised layers (nn.TransformerEncoder would start all from one copy).
         self.layers = nn.ModuleList(
             nn.TransformerEncoderLayer(
-                d_model=d, nhead=cfg.n_heads, dim_feedforward=cfg.d_ff, dropout=cfg.dropout, batch_first=True
+                d_model=d,
+                nhead=cfg.n_heads,
+                dim_feedforward=cfg.d_ff,
+                dropout=cfg.dropout,
+                batch_first=True,
             )
             for _ in range(cfg.n_layers)
         )
@@ -108,8 +112,10 @@ class TwistTransformer(nn.Module):
         # forward (what `proact bench train --compare` measures as the baseline).
         self.fast_train = True
         # `_layer_train` re-implements exactly this layer kind: post-norm, batch first, ReLU.
-        assert all(not lay.norm_first and lay.self_attn.batch_first and lay.activation is F.relu
-                   for lay in self.layers)
+        assert all(
+            not lay.norm_first and lay.self_attn.batch_first and lay.activation is F.relu
+            for lay in self.layers
+        )
         for p in (self.query_tokens, self.pos_history, self.pos_path, self.pos_query):
             nn.init.normal_(p, std=0.02)
 
@@ -117,9 +123,13 @@ class TwistTransformer(nn.Module):
         """state (B, T, 13), path (B, P, 2) -> twists (B, K, 6)."""
         cfg = self.cfg
         if state.dim() != 3 or tuple(state.shape[1:]) != (cfg.history, cfg.state_dim):
-            raise ValueError(f"state must be (B, {cfg.history}, {cfg.state_dim}), got {tuple(state.shape)}")
+            raise ValueError(
+                f"state must be (B, {cfg.history}, {cfg.state_dim}), got {tuple(state.shape)}"
+            )
         if path.dim() != 3 or tuple(path.shape[1:]) != (cfg.path_points, cfg.path_dim):
-            raise ValueError(f"path must be (B, {cfg.path_points}, {cfg.path_dim}), got {tuple(path.shape)}")
+            raise ValueError(
+                f"path must be (B, {cfg.path_points}, {cfg.path_dim}), got {tuple(path.shape)}"
+            )
         batch = state.shape[0]
         history_tokens = self.state_proj(state) + self.pos_history
         path_tokens = self.path_proj(path) + self.pos_path
@@ -135,7 +145,9 @@ class TwistTransformer(nn.Module):
         return self.head(_encode_queries(self.layers[-1], x, cfg.horizon))
 
 
-def _encode_queries(layer: nn.TransformerEncoderLayer, x: torch.Tensor, n_query: int) -> torch.Tensor:
+def _encode_queries(
+    layer: nn.TransformerEncoderLayer, x: torch.Tensor, n_query: int
+) -> torch.Tensor:
     """``layer(x)[:, -n_query:]`` computed only where it is used.
 
     Only the query tokens' outputs of the last layer reach the head, so its attention queries,
@@ -161,7 +173,9 @@ def _dropout(x: torch.Tensor, p: float) -> torch.Tensor:
     return x * torch.rand_like(x).ge_(p).mul_(1.0 / (1.0 - p))
 
 
-def _layer_train(layer: nn.TransformerEncoderLayer, x: torch.Tensor, n_query: int | None = None) -> torch.Tensor:
+def _layer_train(
+    layer: nn.TransformerEncoderLayer, x: torch.Tensor, n_query: int | None = None
+) -> torch.Tensor:
     """Training forward of a post-norm ReLU encoder layer, ``layer(x)`` (or its last `n_query` rows).
 
     The same function as ``nn.TransformerEncoderLayer.forward`` in training mode -- packed
@@ -186,8 +200,16 @@ def _layer_train(layer: nn.TransformerEncoderLayer, x: torch.Tensor, n_query: in
         q, k, v = qkv[0], qkv[1], qkv[2]  # (B, H, L, d_head)
     else:
         residual = x[:, -n_query:]
-        q = F.linear(residual, w_in[:d], b_in[:d]).view(batch, n_query, heads, d_head).transpose(1, 2)
-        kv = F.linear(x, w_in[d:], b_in[d:]).view(batch, length, 2, heads, d_head).permute(2, 0, 3, 1, 4)
+        q = (
+            F.linear(residual, w_in[:d], b_in[:d])
+            .view(batch, n_query, heads, d_head)
+            .transpose(1, 2)
+        )
+        kv = (
+            F.linear(x, w_in[d:], b_in[d:])
+            .view(batch, length, 2, heads, d_head)
+            .permute(2, 0, 3, 1, 4)
+        )
         k, v = kv[0], kv[1]
     weights = torch.matmul(q * (1.0 / math.sqrt(d_head)), k.transpose(-2, -1)).softmax(dim=-1)
     o = torch.matmul(_dropout(weights, attn.dropout), v).transpose(1, 2).reshape(batch, -1, d)

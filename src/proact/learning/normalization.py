@@ -61,7 +61,12 @@ class Normalization:
     twist_std: np.ndarray  # (6,)
 
     _FIELDS: ClassVar[tuple[str, ...]] = (
-        "state_mean", "state_std", "path_mean", "path_std", "twist_mean", "twist_std"
+        "state_mean",
+        "state_std",
+        "path_mean",
+        "path_std",
+        "twist_mean",
+        "twist_std",
     )
 
     @classmethod
@@ -95,7 +100,9 @@ class Normalization:
         arrays = {k: np.asarray(d[k], dtype=np.float64) for k in cls._FIELDS}
         for k, a in arrays.items():
             if a.ndim != 1 or not np.all(np.isfinite(a)):
-                raise ValueError(f"normalisation field {k!r} must be a finite 1-D list, got {d[k]!r}")
+                raise ValueError(
+                    f"normalisation field {k!r} must be a finite 1-D list, got {d[k]!r}"
+                )
             if k.endswith("_std") and np.any(a <= 0):
                 raise ValueError(f"normalisation field {k!r} must be positive, got {d[k]!r}")
         for prefix in ("state", "path", "twist"):

@@ -30,14 +30,15 @@ backends -- a process-wide setting -- and as ONNX Runtime's intra-op thread coun
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
 
 from proact.learning.model import ModelConfig, TwistTransformer
-from proact.learning.normalization import NormalizedModel, Normalization
+from proact.learning.normalization import Normalization, NormalizedModel
 
 BACKENDS = ("torch", "torchscript", "onnx", "deterministic")
 # Fastest first, from `proact bench predictor --backend all` (docs/model.md).
@@ -80,14 +81,20 @@ def _deterministic_runner(module: torch.nn.Module) -> Runner:
 
     def run(state: np.ndarray, path: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
-            out = module64(torch.from_numpy(state.astype(np.float64)), torch.from_numpy(path.astype(np.float64)))
+            out = module64(
+                torch.from_numpy(state.astype(np.float64)),
+                torch.from_numpy(path.astype(np.float64)),
+            )
         return out.numpy().astype(np.float32)
 
     return run
 
 
 def _torchscript_module(module: torch.nn.Module, cfg: ModelConfig) -> torch.jit.ScriptModule:
-    example = (torch.zeros(1, cfg.history, cfg.state_dim), torch.zeros(1, cfg.path_points, cfg.path_dim))
+    example = (
+        torch.zeros(1, cfg.history, cfg.state_dim),
+        torch.zeros(1, cfg.path_points, cfg.path_dim),
+    )
     # Traced without autograd so the encoder's fused inference kernels are what gets recorded;
     # the sanity re-trace would differ only in that choice, hence check_trace=False. The tracer
     # warns about the shape checks in forward(): shapes other than the batch are fixed anyway.
@@ -118,8 +125,14 @@ def _onnx_runner(model_bytes: bytes, num_threads: int) -> Runner:
 class Predictor:
     """Batch-1 twist prediction in SI units for the 20 Hz loop. Build with a `from_*` factory."""
 
-    def __init__(self, cfg: ModelConfig, runner: Runner, backend: str,
-                 window_cfg: dict[str, Any] | None = None, source: str = "") -> None:
+    def __init__(
+        self,
+        cfg: ModelConfig,
+        runner: Runner,
+        backend: str,
+        window_cfg: dict[str, Any] | None = None,
+        source: str = "",
+    ) -> None:
         self.cfg = cfg
         self.backend = backend
         self.window_cfg = dict(window_cfg) if window_cfg else None
@@ -131,16 +144,24 @@ class Predictor:
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
-    def from_model(cls, model: TwistTransformer, normalization: Normalization, backend: str = "torch",
-                   num_threads: int = 1, window_cfg: dict[str, Any] | None = None,
-                   source: str = "in-memory model") -> Predictor:
+    def from_model(
+        cls,
+        model: TwistTransformer,
+        normalization: Normalization,
+        backend: str = "torch",
+        num_threads: int = 1,
+        window_cfg: dict[str, Any] | None = None,
+        source: str = "in-memory model",
+    ) -> Predictor:
         """Wrap a model trained on data normalised with `normalization`."""
         if num_threads < 1:
             raise ValueError(f"num_threads must be >= 1, got {num_threads}")
         cfg = model.cfg
         if normalization.dims() != (cfg.state_dim, cfg.path_dim, cfg.out_dim):
-            raise ValueError(f"normalisation has dims {normalization.dims()}, the model needs "
-                             f"{(cfg.state_dim, cfg.path_dim, cfg.out_dim)}")
+            raise ValueError(
+                f"normalisation has dims {normalization.dims()}, the model needs "
+                f"{(cfg.state_dim, cfg.path_dim, cfg.out_dim)}"
+            )
         backend = resolve_backend(backend)
         wrapped = NormalizedModel(model, normalization).eval()
         if backend == "onnx":
@@ -157,17 +178,31 @@ class Predictor:
         return cls(cfg, runner, backend, window_cfg, source)
 
     @classmethod
-    def from_checkpoint(cls, directory: str | Path, backend: str = "auto", num_threads: int = 1,
-                        expect_history: int | None = None, expect_horizon: int | None = None) -> Predictor:
+    def from_checkpoint(
+        cls,
+        directory: str | Path,
+        backend: str = "auto",
+        num_threads: int = 1,
+        expect_history: int | None = None,
+        expect_horizon: int | None = None,
+    ) -> Predictor:
         """Load a training run's best checkpoint (see `proact.learning.checkpoint`)."""
         from proact.learning.checkpoint import load_checkpoint
 
         model, config = load_checkpoint(directory, expect_history, expect_horizon)
         if "normalization" not in config:
-            raise ValueError(f"checkpoint {directory} has no normalisation statistics in its config.json")
+            raise ValueError(
+                f"checkpoint {directory} has no normalisation statistics in its config.json"
+            )
         norm = Normalization.from_dict(config["normalization"])
-        return cls.from_model(model, norm, backend=backend, num_threads=num_threads,
-                              window_cfg=config.get("window"), source=str(directory))
+        return cls.from_model(
+            model,
+            norm,
+            backend=backend,
+            num_threads=num_threads,
+            window_cfg=config.get("window"),
+            source=str(directory),
+        )
 
     @classmethod
     def from_onnx(cls, path: str | Path, num_threads: int = 1) -> Predictor:
@@ -179,7 +214,13 @@ class Predictor:
             raise FileNotFoundError(f"ONNX model {path} does not exist")
         config = read_onnx_metadata(path)
         cfg = ModelConfig.from_dict(config["model"])
-        return cls(cfg, _onnx_runner(path.read_bytes(), num_threads), "onnx", config.get("window"), str(path))
+        return cls(
+            cfg,
+            _onnx_runner(path.read_bytes(), num_threads),
+            "onnx",
+            config.get("window"),
+            str(path),
+        )
 
     # ---- inference ----------------------------------------------------------------------
     @property
@@ -217,7 +258,9 @@ class Predictor:
         state = np.ascontiguousarray(state, dtype=np.float32)
         path = np.ascontiguousarray(path, dtype=np.float32)
         if state.ndim != 3 or path.ndim != 3 or state.shape[0] != path.shape[0]:
-            raise ValueError(f"state (B,T,13) and path (B,P,2) need one batch size, got {state.shape}, {path.shape}")
+            raise ValueError(
+                f"state (B,T,13) and path (B,P,2) need one batch size, got {state.shape}, {path.shape}"
+            )
         self._check("state", state, (state.shape[0],) + self._state.shape[1:])
         self._check("path", path, (path.shape[0],) + self._path.shape[1:])
         return self._run(state, path).astype(np.float64)
@@ -232,16 +275,21 @@ class Predictor:
         if self.window_cfg:
             wcfg = WindowConfig.from_dict(self.window_cfg)
         else:
-            wcfg = WindowConfig(history=self.cfg.history, horizon=self.cfg.horizon, path_points=self.cfg.path_points)
+            wcfg = WindowConfig(
+                history=self.cfg.history, horizon=self.cfg.horizon, path_points=self.cfg.path_points
+            )
         got = (wcfg.history, wcfg.horizon, wcfg.path_points)
         if got != (self.cfg.history, self.cfg.horizon, self.cfg.path_points):
-            raise ValueError(f"{self.source}: window config (T, K, P) = {got} does not match the model's "
-                             f"{(self.cfg.history, self.cfg.horizon, self.cfg.path_points)}")
+            raise ValueError(
+                f"{self.source}: window config (T, K, P) = {got} does not match the model's "
+                f"{(self.cfg.history, self.cfg.horizon, self.cfg.path_points)}"
+            )
         self._window = wcfg
         return wcfg
 
-    def predict_from_history(self, T_world_obj_hist: np.ndarray, twists_hist: np.ndarray,
-                             reference_path: np.ndarray) -> np.ndarray:
+    def predict_from_history(
+        self, T_world_obj_hist: np.ndarray, twists_hist: np.ndarray, reference_path: np.ndarray
+    ) -> np.ndarray:
         """Raw history -> twists (K, 6): object poses (T, 4, 4) in the world, oldest first, their
         body twists (T, 6), the layout's reference path (M, 2) in the world (m). Tokens come from
         the same `make_model_inputs` that built the training windows, with the checkpoint's
@@ -249,8 +297,14 @@ class Predictor:
         from proact.data.preprocess import make_model_inputs
 
         w = self.window_config()
-        state_tokens, path_tokens = make_model_inputs(T_world_obj_hist, twists_hist, reference_path,
-                                                      w.path_points, w.path_spacing, w.path_behind)
+        state_tokens, path_tokens = make_model_inputs(
+            T_world_obj_hist,
+            twists_hist,
+            reference_path,
+            w.path_points,
+            w.path_spacing,
+            w.path_behind,
+        )
         return self.predict(state_tokens, path_tokens)
 
     def predict_from_poses(self, T_world_obj: np.ndarray, reference_path: np.ndarray) -> np.ndarray:
@@ -258,8 +312,15 @@ class Predictor:
         twists (K, 6); history twists from consecutive poses exactly as in training."""
         from proact.data.preprocess import make_model_inputs_from_poses
 
-        state_tokens, path_tokens = make_model_inputs_from_poses(T_world_obj, reference_path, self.window_config())
+        state_tokens, path_tokens = make_model_inputs_from_poses(
+            T_world_obj, reference_path, self.window_config()
+        )
         return self.predict(state_tokens, path_tokens)
 
     def describe(self) -> dict[str, Any]:
-        return {"backend": self.backend, "source": self.source, "model": self.cfg.to_dict(), "window": self.window_cfg}
+        return {
+            "backend": self.backend,
+            "source": self.source,
+            "model": self.cfg.to_dict(),
+            "window": self.window_cfg,
+        }

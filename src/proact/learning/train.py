@@ -52,7 +52,16 @@ LAST_FILE = "last.pt"
 METRICS_FILE = "metrics.csv"
 TENSORBOARD_DIR = "tb"
 RESUME_FORMAT = 1
-METRICS_COLUMNS = ("epoch", "train_loss", "val_loss", "val_mae_linear", "val_mae_angular", "lr", "seconds", "is_best")
+METRICS_COLUMNS = (
+    "epoch",
+    "train_loss",
+    "val_loss",
+    "val_mae_linear",
+    "val_mae_angular",
+    "lr",
+    "seconds",
+    "is_best",
+)
 # TrainConfig fields that change how fast a run goes, not what it computes: allowed to differ on resume.
 # (fused AdamW and torch.compile round differently and compile draws other dropout masks: a run
 # switched between them mid-way continues validly, not bit for bit.)
@@ -98,21 +107,33 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig.{name} must be a positive integer, got {v!r}")
         for name in ("lr", "huber_beta", "std_floor"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"TrainConfig.{name} must be positive, got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"TrainConfig.{name} must be positive, got {getattr(self, name)!r}"
+                )
         if self.weight_decay < 0:
             raise ValueError(f"TrainConfig.weight_decay must be >= 0, got {self.weight_decay!r}")
         if self.lr_schedule not in ("cosine", "constant"):
-            raise ValueError(f"TrainConfig.lr_schedule must be 'cosine' or 'constant', got {self.lr_schedule!r}")
+            raise ValueError(
+                f"TrainConfig.lr_schedule must be 'cosine' or 'constant', got {self.lr_schedule!r}"
+            )
         if not 0 <= self.min_lr_ratio <= 1:
-            raise ValueError(f"TrainConfig.min_lr_ratio must be in [0, 1], got {self.min_lr_ratio!r}")
+            raise ValueError(
+                f"TrainConfig.min_lr_ratio must be in [0, 1], got {self.min_lr_ratio!r}"
+            )
         if self.grad_clip_norm is not None and not self.grad_clip_norm > 0:
-            raise ValueError(f"TrainConfig.grad_clip_norm must be positive or None, got {self.grad_clip_norm!r}")
+            raise ValueError(
+                f"TrainConfig.grad_clip_norm must be positive or None, got {self.grad_clip_norm!r}"
+            )
         if self.num_threads is not None and not self.num_threads > 0:
-            raise ValueError(f"TrainConfig.num_threads must be positive or None, got {self.num_threads!r}")
+            raise ValueError(
+                f"TrainConfig.num_threads must be positive or None, got {self.num_threads!r}"
+            )
         if not (self.device == "cpu" or self.device.startswith("cuda")):
             raise ValueError(f"TrainConfig.device must be 'cpu' or 'cuda[:N]', got {self.device!r}")
         if self.precision not in PRECISIONS:
-            raise ValueError(f"TrainConfig.precision must be one of {PRECISIONS}, got {self.precision!r}")
+            raise ValueError(
+                f"TrainConfig.precision must be one of {PRECISIONS}, got {self.precision!r}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -131,7 +152,9 @@ class TrainResult:
 
 def resolve_device(device: str) -> torch.device:
     if device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"device {device!r} requested but CUDA is not available (torch {torch.__version__})")
+        raise ValueError(
+            f"device {device!r} requested but CUDA is not available (torch {torch.__version__})"
+        )
     return torch.device(device)
 
 
@@ -140,13 +163,19 @@ def lr_at(step: int, total_steps: int, cfg: TrainConfig) -> float:
     if cfg.lr_schedule == "constant" or total_steps <= 1:
         return cfg.lr
     progress = min(step / (total_steps - 1), 1.0)
-    return cfg.lr * (cfg.min_lr_ratio + (1.0 - cfg.min_lr_ratio) * 0.5 * (1.0 + math.cos(math.pi * progress)))
+    return cfg.lr * (
+        cfg.min_lr_ratio + (1.0 - cfg.min_lr_ratio) * 0.5 * (1.0 + math.cos(math.pi * progress))
+    )
 
 
 def make_optimizer(model: nn.Module, cfg: TrainConfig) -> torch.optim.AdamW:
     """AdamW; ``fused_optimizer`` runs the same update as one fused kernel (differs in rounding only)."""
-    return torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay,
-                             fused=True if cfg.fused_optimizer else None)
+    return torch.optim.AdamW(
+        model.parameters(),
+        lr=cfg.lr,
+        weight_decay=cfg.weight_decay,
+        fused=True if cfg.fused_optimizer else None,
+    )
 
 
 # glibc mallopt parameters (malloc.h)
@@ -187,15 +216,21 @@ def configure_cpu_runtime(cfg: TrainConfig) -> dict[str, Any]:
     if cfg.num_threads is not None:
         torch.set_num_threads(cfg.num_threads)
     allocator = tune_glibc_allocator() if cfg.tune_allocator else False
-    return {"torch_threads": torch.get_num_threads(), "allocator_tuned": allocator,
-            "compile": cfg.compile, "fused_optimizer": cfg.fused_optimizer, "precision": cfg.precision}
+    return {
+        "torch_threads": torch.get_num_threads(),
+        "allocator_tuned": allocator,
+        "compile": cfg.compile,
+        "fused_optimizer": cfg.fused_optimizer,
+        "precision": cfg.precision,
+    }
 
 
 StepFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 
 
-def make_step_fn(model: nn.Module, optimizer: torch.optim.Optimizer, loss_fn: nn.Module,
-                 cfg: TrainConfig) -> StepFn:
+def make_step_fn(
+    model: nn.Module, optimizer: torch.optim.Optimizer, loss_fn: nn.Module, cfg: TrainConfig
+) -> StepFn:
     """``step(state, path, target) -> detached loss`` with `cfg`'s compile and precision settings.
 
     With ``compile`` the model's forward (and, through AOTAutograd, its backward) is compiled by
@@ -236,7 +271,9 @@ def _check_windows(name: str, w: Windows, cfg: ModelConfig) -> None:
         if a is None:
             raise ValueError(f"{name} windows have no {attr!r} array")
         if a.ndim != 3 or tuple(a.shape[1:]) != tail:
-            raise ValueError(f"{name} windows: {attr} must be (N, {tail[0]}, {tail[1]}), got {tuple(a.shape)}")
+            raise ValueError(
+                f"{name} windows: {attr} must be (N, {tail[0]}, {tail[1]}), got {tuple(a.shape)}"
+            )
         if n is not None and a.shape[0] != n:
             raise ValueError(f"{name} windows: {attr} has {a.shape[0]} windows, state has {n}")
         n = a.shape[0]
@@ -265,8 +302,9 @@ def _to_tensors(w: Windows, norm: Normalization, device: torch.device) -> _Tenso
     )
 
 
-def _validate(model: nn.Module, data: _Tensors, loss_fn: nn.Module, norm: Normalization,
-              batch_size: int) -> tuple[float, float, float]:
+def _validate(
+    model: nn.Module, data: _Tensors, loss_fn: nn.Module, norm: Normalization, batch_size: int
+) -> tuple[float, float, float]:
     """(val loss in normalised units, MAE linear m/s, MAE angular rad/s) over all windows and steps."""
     model.eval()
     std = torch.as_tensor(norm.twist_std, dtype=torch.float32, device=data.state.device)
@@ -284,11 +322,17 @@ def _validate(model: nn.Module, data: _Tensors, loss_fn: nn.Module, norm: Normal
     return loss_sum / data.n, float(per_component[:3].mean()), float(per_component[3:].mean())
 
 
-def _signature(model_cfg: ModelConfig, train_cfg: TrainConfig, data_fingerprint: str) -> dict[str, Any]:
+def _signature(
+    model_cfg: ModelConfig, train_cfg: TrainConfig, data_fingerprint: str
+) -> dict[str, Any]:
     """What must be equal for a resumed run to be the same run."""
     train = {k: v for k, v in train_cfg.to_dict().items() if k not in _EXECUTION_FIELDS}
-    return {"model": model_cfg.to_dict(), "train": train, "data_fingerprint": data_fingerprint,
-            "model_code_version": MODEL_CODE_VERSION}
+    return {
+        "model": model_cfg.to_dict(),
+        "train": train,
+        "data_fingerprint": data_fingerprint,
+        "model_code_version": MODEL_CODE_VERSION,
+    }
 
 
 def _signature_diff(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
@@ -380,8 +424,9 @@ def train(
     device = resolve_device(train_cfg.device)
     configure_cpu_runtime(train_cfg)
 
-    norm = Normalization.from_windows(windows_train.state, windows_train.path, windows_train.future,
-                                      std_floor=train_cfg.std_floor)
+    norm = Normalization.from_windows(
+        windows_train.state, windows_train.path, windows_train.future, std_floor=train_cfg.std_floor
+    )
     data_train = _to_tensors(windows_train, norm, device)
     data_val = _to_tensors(windows_val, norm, device)
 
@@ -401,7 +446,11 @@ def train(
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         _set_rng_state(state["rng"])
-        start_epoch, best_val, best_epoch = int(state["epoch"]), float(state["best_val_loss"]), int(state["best_epoch"])
+        start_epoch, best_val, best_epoch = (
+            int(state["epoch"]),
+            float(state["best_val_loss"]),
+            int(state["best_epoch"]),
+        )
         rows = [dict(r) for r in state["metrics"]]
         resumed_from = start_epoch
 
@@ -423,8 +472,14 @@ def train(
 
         # purge_step hides events an interrupted attempt logged after its last finished epoch.
         writer = SummaryWriter(str(out_dir / TENSORBOARD_DIR), purge_step=start_epoch + 1)
-    bar = tqdm(total=total_steps, initial=start_epoch * steps_per_epoch, disable=not progress,
-               unit="step", desc="train", dynamic_ncols=True)
+    bar = tqdm(
+        total=total_steps,
+        initial=start_epoch * steps_per_epoch,
+        disable=not progress,
+        unit="step",
+        desc="train",
+        dynamic_ncols=True,
+    )
     stopped = False
     # epoch-time estimate for the deadline: this call's slowest epoch, at first the last recorded one
     slowest_epoch_s = float(rows[-1]["seconds"]) if rows else 0.0
@@ -432,8 +487,12 @@ def train(
         model.train()
         for epoch in range(start_epoch + 1, train_cfg.epochs + 1):
             if deadline is not None and rows and time.monotonic() + slowest_epoch_s > deadline:
-                log.info("deadline: stopping after epoch %d of %d (an epoch takes ~%.0f s)",
-                         epoch - 1, train_cfg.epochs, slowest_epoch_s)
+                log.info(
+                    "deadline: stopping after epoch %d of %d (an epoch takes ~%.0f s)",
+                    epoch - 1,
+                    train_cfg.epochs,
+                    slowest_epoch_s,
+                )
                 stopped = True
                 break
             t0 = time.perf_counter()
@@ -448,30 +507,58 @@ def train(
                 lr = lr_at(step, total_steps, train_cfg)
                 for group in optimizer.param_groups:
                     group["lr"] = lr
-                idx = order[b * train_cfg.batch_size:(b + 1) * train_cfg.batch_size]
+                idx = order[b * train_cfg.batch_size : (b + 1) * train_cfg.batch_size]
                 loss = step_fn(data_train.state[idx], data_train.path[idx], data_train.target[idx])
                 loss_sum += loss.double() * idx.numel()
                 bar.update(1)
-                if deadline is not None and rows and b < steps_per_epoch - 1 and time.monotonic() > deadline:
+                if (
+                    deadline is not None
+                    and rows
+                    and b < steps_per_epoch - 1
+                    and time.monotonic() > deadline
+                ):
                     abandoned = True
                     break
             if abandoned:  # the files stay those of the last finished epoch
-                log.info("deadline passed during epoch %d: it is dropped, the run stays at epoch %d",
-                         epoch, epoch - 1)
+                log.info(
+                    "deadline passed during epoch %d: it is dropped, the run stays at epoch %d",
+                    epoch,
+                    epoch - 1,
+                )
                 stopped = True
                 break
             train_loss = float(loss_sum) / data_train.n
-            val_loss, mae_lin, mae_ang = _validate(model, data_val, loss_fn, norm, max(train_cfg.batch_size, 1024))
+            val_loss, mae_lin, mae_ang = _validate(
+                model, data_val, loss_fn, norm, max(train_cfg.batch_size, 1024)
+            )
             if not math.isfinite(train_loss) or not math.isfinite(val_loss):
-                raise ValueError(f"training diverged at epoch {epoch}: train loss {train_loss}, val loss {val_loss}")
+                raise ValueError(
+                    f"training diverged at epoch {epoch}: train loss {train_loss}, val loss {val_loss}"
+                )
             is_best = val_loss < best_val
             if is_best:
                 best_val, best_epoch = val_loss, epoch
-                save_checkpoint(out_dir, model, {**checkpoint_extra, "epoch": epoch, "val_loss": val_loss,
-                                                 "val_mae_linear": mae_lin, "val_mae_angular": mae_ang})
-            row = {"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss, "val_mae_linear": mae_lin,
-                   "val_mae_angular": mae_ang, "lr": lr, "seconds": time.perf_counter() - t0,
-                   "is_best": int(is_best)}
+                save_checkpoint(
+                    out_dir,
+                    model,
+                    {
+                        **checkpoint_extra,
+                        "epoch": epoch,
+                        "val_loss": val_loss,
+                        "val_mae_linear": mae_lin,
+                        "val_mae_angular": mae_ang,
+                    },
+                )
+            row = {
+                "epoch": epoch,
+                "train_loss": train_loss,
+                "val_loss": val_loss,
+                "val_mae_linear": mae_lin,
+                "val_mae_angular": mae_ang,
+                "lr": lr,
+                "seconds": time.perf_counter() - t0,
+                "is_best": int(is_best),
+            }
             rows.append(row)
             _write_metrics(out_dir / METRICS_FILE, rows)
             if writer is not None:
@@ -479,16 +566,32 @@ def train(
                     writer.add_scalar(key, row[key], epoch)
                 writer.flush()
             with atomic_path(last_path) as tmp:
-                torch.save({"resume_format": RESUME_FORMAT, "signature": signature, "epoch": epoch,
-                            "model": model.state_dict(), "optimizer": optimizer.state_dict(),
-                            "rng": _rng_state(), "best_val_loss": best_val, "best_epoch": best_epoch,
-                            "metrics": rows}, tmp)
+                torch.save(
+                    {
+                        "resume_format": RESUME_FORMAT,
+                        "signature": signature,
+                        "epoch": epoch,
+                        "model": model.state_dict(),
+                        "optimizer": optimizer.state_dict(),
+                        "rng": _rng_state(),
+                        "best_val_loss": best_val,
+                        "best_epoch": best_epoch,
+                        "metrics": rows,
+                    },
+                    tmp,
+                )
             bar.set_postfix(epoch=epoch, train=f"{train_loss:.4f}", val=f"{val_loss:.4f}")
             slowest_epoch_s = max(slowest_epoch_s, time.perf_counter() - t0)
     finally:
         bar.close()
         if writer is not None:
             writer.close()
-    return TrainResult(out_dir=out_dir, best_epoch=best_epoch, best_val_loss=best_val,
-                       last_epoch=int(rows[-1]["epoch"]) if rows else 0,
-                       resumed_from=resumed_from, metrics=rows, stopped_at_deadline=stopped)
+    return TrainResult(
+        out_dir=out_dir,
+        best_epoch=best_epoch,
+        best_val_loss=best_val,
+        last_epoch=int(rows[-1]["epoch"]) if rows else 0,
+        resumed_from=resumed_from,
+        metrics=rows,
+        stopped_at_deadline=stopped,
+    )

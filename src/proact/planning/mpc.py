@@ -138,9 +138,21 @@ class MPCParams:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"MPCParams.{name}: must be a positive integer, got {v!r}")
         if self.polygon_sides < 4 or self.polygon_sides % 2:
-            raise ValueError(f"MPCParams.polygon_sides: must be an even number >= 4, got {self.polygon_sides!r}")
-        positive = ("rate_hz", "v_max", "omega_max", "a_max", "alpha_max", "a_stop", "eps_abs", "eps_rel",
-                    "time_limit_s", "heading_symmetry")
+            raise ValueError(
+                f"MPCParams.polygon_sides: must be an even number >= 4, got {self.polygon_sides!r}"
+            )
+        positive = (
+            "rate_hz",
+            "v_max",
+            "omega_max",
+            "a_max",
+            "alpha_max",
+            "a_stop",
+            "eps_abs",
+            "eps_rel",
+            "time_limit_s",
+            "heading_symmetry",
+        )
         for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -149,9 +161,13 @@ class MPCParams:
             if f.name.startswith("w_") or f.name.startswith("search_") or f.name == "goal_search":
                 v = getattr(self, f.name)
                 if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                    raise ValueError(f"MPCParams.{f.name}: must be a non-negative number, got {v!r}")
+                    raise ValueError(
+                        f"MPCParams.{f.name}: must be a non-negative number, got {v!r}"
+                    )
         if self.w_reg <= 0:
-            raise ValueError(f"MPCParams.w_reg: must be positive (keeps the QP strictly convex), got {self.w_reg!r}")
+            raise ValueError(
+                f"MPCParams.w_reg: must be positive (keeps the QP strictly convex), got {self.w_reg!r}"
+            )
 
     @property
     def dt(self) -> float:
@@ -187,7 +203,9 @@ class MPC(TwistSource):
         K, dt = self.horizon, p.dt
         self._L = np.tril(np.full((K, K), dt))  # positions after step k: p_{k+1} = p_0 + (L u)_k
         angles = np.pi * np.arange(p.polygon_sides // 2) / (p.polygon_sides // 2)
-        self._normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)  # half the polygon: two-sided rows
+        self._normals = np.stack(
+            [np.cos(angles), np.sin(angles)], axis=1
+        )  # half the polygon: two-sided rows
         self._cos = math.cos(math.pi / p.polygon_sides)  # face distance / vertex radius
         self._A = self._constraint_matrix()
         self._P_const = self._constant_hessian()
@@ -213,7 +231,9 @@ class MPC(TwistSource):
         vals: list[float] = []
 
         def put(r: int, c: int, v: float) -> None:
-            rows.append(r); cols.append(c); vals.append(v)
+            rows.append(r)
+            cols.append(c)
+            vals.append(v)
 
         r = 0
         for k in range(K):  # X_k − X_{k−1} − Δt U_k = 0  (X_{−1} = current pose: in the bounds)
@@ -225,15 +245,20 @@ class MPC(TwistSource):
                 r += 1
         for k in range(K):  # n_i · v_k
             for i in range(m):
-                put(r, U0 + 3 * k, self._normals[i, 0]); put(r, U0 + 3 * k + 1, self._normals[i, 1]); r += 1
+                put(r, U0 + 3 * k, self._normals[i, 0])
+                put(r, U0 + 3 * k + 1, self._normals[i, 1])
+                r += 1
         for k in range(K):  # n_i · (v_k − v_{k−1})
             for i in range(m):
-                put(r, U0 + 3 * k, self._normals[i, 0]); put(r, U0 + 3 * k + 1, self._normals[i, 1])
+                put(r, U0 + 3 * k, self._normals[i, 0])
+                put(r, U0 + 3 * k + 1, self._normals[i, 1])
                 if k > 0:
-                    put(r, U0 + 3 * k - 3, -self._normals[i, 0]); put(r, U0 + 3 * k - 2, -self._normals[i, 1])
+                    put(r, U0 + 3 * k - 3, -self._normals[i, 0])
+                    put(r, U0 + 3 * k - 2, -self._normals[i, 1])
                 r += 1
         for k in range(K):  # ω_k
-            put(r, U0 + 3 * k + 2, 1.0); r += 1
+            put(r, U0 + 3 * k + 2, 1.0)
+            r += 1
         for k in range(K):  # ω_k − ω_{k−1}
             put(r, U0 + 3 * k + 2, 1.0)
             if k > 0:
@@ -273,7 +298,9 @@ class MPC(TwistSource):
         return np.array(rows), np.array(cols), np.array(indptr)
 
     def _hessian_csc(self, P: Array) -> sp.csc_matrix:
-        return sp.csc_matrix((P[self._P_rows, self._P_cols], self._P_rows, self._P_indptr), shape=P.shape)
+        return sp.csc_matrix(
+            (P[self._P_rows, self._P_cols], self._P_rows, self._P_indptr), shape=P.shape
+        )
 
     # ------------------------------------------------------------------ state between updates
 
@@ -288,7 +315,8 @@ class MPC(TwistSource):
 
     def _set_path(self, obs: SourceInput) -> None:
         if self._path_src is obs.reference_path or (
-            self._path_src is not None and self._path_src.shape == obs.reference_path.shape
+            self._path_src is not None
+            and self._path_src.shape == obs.reference_path.shape
             and np.array_equal(self._path_src, obs.reference_path)
         ):
             self._path_src = obs.reference_path
@@ -317,7 +345,9 @@ class MPC(TwistSource):
         t0 = time.perf_counter()
         p, K, dt = self.params, self.horizon, self.params.dt
         if abs(obs.rate_hz - p.rate_hz) > 1e-9:
-            raise ValueError(f"MPC: planned at {p.rate_hz:g} Hz, the input is sampled at {obs.rate_hz:g} Hz")
+            raise ValueError(
+                f"MPC: planned at {p.rate_hz:g} Hz, the input is sampled at {obs.rate_hz:g} Hz"
+            )
         self._set_path(obs)
         path = self._path
         assert path is not None
@@ -334,13 +364,19 @@ class MPC(TwistSource):
             d = psi0 - float(path.heading_at(s0))
             self._heading_offset = p.heading_symmetry * round(_wrap(d) / p.heading_symmetry)
         shifted = self._shifted_plan(steps)
-        u_ws = shifted if shifted is not None else np.repeat(self._clip_to_limits(u_meas)[None], K, axis=0)
+        u_ws = (
+            shifted
+            if shifted is not None
+            else np.repeat(self._clip_to_limits(u_meas)[None], K, axis=0)
+        )
 
         qp_iters, qp_time, status, solved = 0, 0.0, "not run", None
         u_lin = u_ws
         for _ in range(p.sqp_iterations):
             sol, st, iters, secs = self._solve_qp(p0, psi0, u_meas, u_lin, s0, s_goal, g)
-            qp_iters += iters; qp_time += secs; status = st
+            qp_iters += iters
+            qp_time += secs
+            status = st
             if sol is None:
                 break
             solved = u_lin = sol
@@ -352,8 +388,15 @@ class MPC(TwistSource):
         self._u_prev_plan = u_plan
         self._t_prev = float(obs.t)
         twists = self._body_twists(p0, psi0, u_plan)
-        self.last_info = MPCInfo(ok=ok, status=status, fallback=not ok, sqp_iterations=p.sqp_iterations,
-                                 qp_iterations=qp_iters, qp_time_s=qp_time, total_time_s=time.perf_counter() - t0)
+        self.last_info = MPCInfo(
+            ok=ok,
+            status=status,
+            fallback=not ok,
+            sqp_iterations=p.sqp_iterations,
+            qp_iterations=qp_iters,
+            qp_time_s=qp_time,
+            total_time_s=time.perf_counter() - t0,
+        )
         return twists
 
     def _measured_velocity(self, obs: SourceInput, psi0: float) -> Array:
@@ -375,8 +418,10 @@ class MPC(TwistSource):
             _, _, s = path.closest_points(p0[None])
         else:
             ahead = self.params.v_max * steps * self.params.dt * 2.0 + self.params.search_margin
-            _, _, s = path.closest_points(p0[None], s_range=(self._s_prev - self.params.search_back - 0.5,
-                                                             self._s_prev + ahead))
+            _, _, s = path.closest_points(
+                p0[None],
+                s_range=(self._s_prev - self.params.search_back - 0.5, self._s_prev + ahead),
+            )
         self._s_prev = float(s[0])
         return self._s_prev
 
@@ -389,8 +434,16 @@ class MPC(TwistSource):
         u = self._u_prev_plan
         return np.vstack([u[steps:], np.repeat(u[-1:], steps, axis=0)])
 
-    def _solve_qp(self, p0: Array, psi0: float, u_meas: Array, u_lin: Array, s0: float, s_goal: float,
-                  g: Array) -> tuple[Array | None, str, int, float]:
+    def _solve_qp(
+        self,
+        p0: Array,
+        psi0: float,
+        u_meas: Array,
+        u_lin: Array,
+        s0: float,
+        s_goal: float,
+        g: Array,
+    ) -> tuple[Array | None, str, int, float]:
         """Linearise around the rollout of ``u_lin`` and solve once: (u (K, 3) or None, status,
         OSQP iterations, solve time)."""
         p, K, dt, L = self.params, self.horizon, self.params.dt, self._L
@@ -405,7 +458,9 @@ class MPC(TwistSource):
         tx, ty = np.cos(tangent), np.sin(tangent)
         nx, ny = -ty, tx
         theta = tangent + float(self._heading_offset or 0.0)
-        theta += 2.0 * np.pi * np.round((psi_ws - theta) / (2.0 * np.pi))  # unwrap next to the rollout
+        theta += (
+            2.0 * np.pi * np.round((psi_ws - theta) / (2.0 * np.pi))
+        )  # unwrap next to the rollout
         before_goal = s_ws < s_goal - 1e-6
 
         # Cost ½ wᵀPw + qᵀw on w = [X; U].
@@ -449,17 +504,32 @@ class MPC(TwistSource):
         acc_centre[:m] = self._normals @ u_meas[:2]
         dw_centre = np.zeros(K)
         dw_centre[0] = u_meas[2]
-        lo = np.concatenate([dyn, -np.repeat(v_bound, m), acc_centre - a_bound, -w_bound, dw_centre - alpha_bound])
-        hi = np.concatenate([dyn, np.repeat(v_bound, m), acc_centre + a_bound, w_bound, dw_centre + alpha_bound])
+        lo = np.concatenate(
+            [dyn, -np.repeat(v_bound, m), acc_centre - a_bound, -w_bound, dw_centre - alpha_bound]
+        )
+        hi = np.concatenate(
+            [dyn, np.repeat(v_bound, m), acc_centre + a_bound, w_bound, dw_centre + alpha_bound]
+        )
         x_ws = np.concatenate([np.column_stack([pos, psi_ws]).reshape(-1), u_lin.reshape(-1)])
 
         t_start = time.perf_counter()
         try:
             if self._solver is None:
                 self._solver = osqp.OSQP()
-                self._solver.setup(self._hessian_csc(P), q, self._A, lo, hi, verbose=False, warm_starting=True,
-                                   polishing=p.polish, eps_abs=p.eps_abs, eps_rel=p.eps_rel,
-                                   max_iter=p.max_iter, time_limit=p.time_limit_s)
+                self._solver.setup(
+                    self._hessian_csc(P),
+                    q,
+                    self._A,
+                    lo,
+                    hi,
+                    verbose=False,
+                    warm_starting=True,
+                    polishing=p.polish,
+                    eps_abs=p.eps_abs,
+                    eps_rel=p.eps_rel,
+                    max_iter=p.max_iter,
+                    time_limit=p.time_limit_s,
+                )
             else:
                 self._solver.update(q=q, l=lo, u=hi, Px=P[self._P_rows, self._P_cols])
             self._solver.warm_start(x=x_ws)

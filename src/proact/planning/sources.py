@@ -89,18 +89,30 @@ class SourceInput:
         xi = np.asarray(self.twists_hist, dtype=np.float64)
         path = np.asarray(self.reference_path, dtype=np.float64)
         if T.ndim != 3 or T.shape[1:] != (4, 4) or T.shape[0] < 2:
-            raise ValueError(f"SourceInput.T_world_obj_hist: expected shape (T+1, 4, 4) with T >= 1, got {T.shape}")
+            raise ValueError(
+                f"SourceInput.T_world_obj_hist: expected shape (T+1, 4, 4) with T >= 1, got {T.shape}"
+            )
         if xi.shape != (T.shape[0] - 1, 6):
-            raise ValueError(f"SourceInput.twists_hist: expected shape ({T.shape[0] - 1}, 6) to match "
-                             f"{T.shape[0]} poses, got {xi.shape}")
+            raise ValueError(
+                f"SourceInput.twists_hist: expected shape ({T.shape[0] - 1}, 6) to match "
+                f"{T.shape[0]} poses, got {xi.shape}"
+            )
         if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] < 2:
-            raise ValueError(f"SourceInput.reference_path: expected shape (M, 2) with M >= 2, got {path.shape}")
-        for name, a in (("T_world_obj_hist", T[-1]), ("twists_hist", xi[-1]), ("reference_path", path)):
+            raise ValueError(
+                f"SourceInput.reference_path: expected shape (M, 2) with M >= 2, got {path.shape}"
+            )
+        for name, a in (
+            ("T_world_obj_hist", T[-1]),
+            ("twists_hist", xi[-1]),
+            ("reference_path", path),
+        ):
             # The current pose and twist are what every source reads; full checks belong upstream.
             if not np.all(np.isfinite(a)):
                 raise ValueError(f"SourceInput.{name}: contains non-finite values")
         if self.goal is not None and not isinstance(self.goal, Pose2D):
-            raise ValueError(f"SourceInput.goal: expected a Pose2D or None, got {type(self.goal).__name__}")
+            raise ValueError(
+                f"SourceInput.goal: expected a Pose2D or None, got {type(self.goal).__name__}"
+            )
         if not (np.isfinite(self.t)):
             raise ValueError(f"SourceInput.t: must be finite, got {self.t!r}")
         if not (np.isfinite(self.rate_hz) and self.rate_hz > 0):
@@ -148,7 +160,14 @@ class SourceInput:
         T = np.asarray(T_world_obj, dtype=np.float64)
         if T.ndim != 3 or T.shape[1:] != (4, 4) or T.shape[0] < 2:
             raise ValueError(f"T_world_obj: expected shape (T+1, 4, 4) with T >= 1, got {T.shape}")
-        return cls(T, object_twists(T, 1.0 / rate_hz), np.asarray(reference_path, dtype=np.float64), goal, t, rate_hz)
+        return cls(
+            T,
+            object_twists(T, 1.0 / rate_hz),
+            np.asarray(reference_path, dtype=np.float64),
+            goal,
+            t,
+            rate_hz,
+        )
 
     @classmethod
     def from_pose7(
@@ -186,14 +205,18 @@ def trial_inputs(
     if history < 1 or horizon < 0:
         raise ValueError(f"history must be >= 1 and horizon >= 0, got {history}, {horizon}")
     if steps_arr.size and (steps_arr.min() < history or steps_arr.max() > n - 1 - horizon):
-        raise ValueError(f"trial {trial.trial_id!r}: steps must lie in [{history}, {n - 1 - horizon}] "
-                         f"for T = {history}, K = {horizon} and {n} samples")
+        raise ValueError(
+            f"trial {trial.trial_id!r}: steps must lie in [{history}, {n - 1 - horizon}] "
+            f"for T = {history}, K = {horizon} and {n} samples"
+        )
     rate = float(trial.meta.get("rate_hz", SOURCE_RATE_HZ))
     T_all = pose7_to_matrix(trial.pose7)
     xi = object_twists(T_all, 1.0 / rate)  # xi[j] = ξ_{j+1}
     path = np.asarray(reference_path, dtype=np.float64)
     for t in steps_arr.tolist():
-        obs = SourceInput(T_all[t - history : t + 1], xi[t - history : t], path, goal, float(trial.t[t]), rate)
+        obs = SourceInput(
+            T_all[t - history : t + 1], xi[t - history : t], path, goal, float(trial.t[t]), rate
+        )
         yield obs, xi[t : t + horizon]
 
 
@@ -259,7 +282,11 @@ class ConstantTwist(TwistSource):
         return np.repeat(obs.twists_hist[-1:].astype(np.float64), self.horizon, axis=0)
 
     def predict_many(self, observations: Sequence[SourceInput]) -> Array:
-        last = np.stack([obs.twists_hist[-1] for obs in observations]) if observations else np.zeros((0, 6))
+        last = (
+            np.stack([obs.twists_hist[-1] for obs in observations])
+            if observations
+            else np.zeros((0, 6))
+        )
         return np.repeat(last[:, None, :], self.horizon, axis=1)
 
 
@@ -314,7 +341,9 @@ class Learned(TwistSource):
         self._window = predictor.window_config()
 
     @classmethod
-    def from_checkpoint(cls, directory: str | Path, backend: str = "auto", num_threads: int = 1) -> Learned:
+    def from_checkpoint(
+        cls, directory: str | Path, backend: str = "auto", num_threads: int = 1
+    ) -> Learned:
         from proact.learning.predictor import Predictor
 
         return cls(Predictor.from_checkpoint(directory, backend=backend, num_threads=num_threads))
@@ -326,12 +355,21 @@ class Learned(TwistSource):
         w = self._window
         for obs in observations:
             if obs.history < T:
-                raise ValueError(f"Learned: the model needs {T} history steps, the input has {obs.history}")
+                raise ValueError(
+                    f"Learned: the model needs {T} history steps, the input has {obs.history}"
+                )
             if abs(obs.rate_hz - w.rate_hz) > 1e-9:
-                raise ValueError(f"Learned: the model runs at {w.rate_hz:g} Hz, the input is at {obs.rate_hz:g} Hz")
+                raise ValueError(
+                    f"Learned: the model runs at {w.rate_hz:g} Hz, the input is at {obs.rate_hz:g} Hz"
+                )
         path = observations[0].reference_path
-        if any(obs.reference_path is not path and not np.array_equal(obs.reference_path, path) for obs in observations):
-            raise ValueError("Learned.predict_many: all inputs of one batch must share the reference path")
+        if any(
+            obs.reference_path is not path and not np.array_equal(obs.reference_path, path)
+            for obs in observations
+        ):
+            raise ValueError(
+                "Learned.predict_many: all inputs of one batch must share the reference path"
+            )
         pose7 = matrix_to_pose7(np.stack([obs.T_world_obj_hist[-T:] for obs in observations]))
         xi = np.stack([obs.twists_hist[-T:] for obs in observations])
         return model_inputs_batch(pose7, xi, path, w.path_points, w.path_spacing, w.path_behind)

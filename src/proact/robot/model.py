@@ -51,14 +51,14 @@ __all__ = [
     "ARM_JOINTS",
     "ARM_WALL_COLLISIONS",
     "BASE_JOINTS",
-    "CapsuleKinematics",
-    "Capsules",
     "EE_FRAME",
     "N_ARM",
     "N_U",
     "Q_ARM_NOMINAL",
     "TOOL0_FRAME",
     "URDF_PATH",
+    "CapsuleKinematics",
+    "Capsules",
     "RobotModel",
     "RobotState",
 ]
@@ -148,8 +148,16 @@ class Capsules:
 
     def __post_init__(self) -> None:
         names, joints = tuple(str(n) for n in self.names), tuple(str(j) for j in self.joints)
-        start = np.array(self.start, dtype=float).reshape(-1, 3) if np.size(self.start) else np.zeros((0, 3))
-        end = np.array(self.end, dtype=float).reshape(-1, 3) if np.size(self.end) else np.zeros((0, 3))
+        start = (
+            np.array(self.start, dtype=float).reshape(-1, 3)
+            if np.size(self.start)
+            else np.zeros((0, 3))
+        )
+        end = (
+            np.array(self.end, dtype=float).reshape(-1, 3)
+            if np.size(self.end)
+            else np.zeros((0, 3))
+        )
         radius = np.array(self.radius, dtype=float).reshape(-1)
         m = len(names)
         if len(joints) != m or start.shape != (m, 3) or end.shape != (m, 3) or radius.shape != (m,):
@@ -157,7 +165,9 @@ class Capsules:
                 f"Capsules: expected {m} joints, start and end (m, 3) and radius (m,), got {len(joints)}, "
                 f"{np.shape(self.start)}, {np.shape(self.end)} and {np.shape(self.radius)}"
             )
-        if not (np.all(np.isfinite(start)) and np.all(np.isfinite(end)) and np.all(np.isfinite(radius))):
+        if not (
+            np.all(np.isfinite(start)) and np.all(np.isfinite(end)) and np.all(np.isfinite(radius))
+        ):
             raise ValueError(f"Capsules {names}: non-finite start, end or radius")
         if np.any(radius < 0.0):
             raise ValueError(f"Capsules {names}: negative radius {radius.tolist()}")
@@ -180,8 +190,10 @@ class Capsules:
         if not sets:
             return cls.empty()
         return cls(
-            tuple(n for c in sets for n in c.names), tuple(j for c in sets for j in c.joints),
-            np.concatenate([c.start for c in sets]), np.concatenate([c.end for c in sets]),
+            tuple(n for c in sets for n in c.names),
+            tuple(j for c in sets for j in c.joints),
+            np.concatenate([c.start for c in sets]),
+            np.concatenate([c.end for c in sets]),
             np.concatenate([c.radius for c in sets]),
         )
 
@@ -199,17 +211,26 @@ def _live_views(model: pin.Model, data: pin.Data) -> tuple[Array | None, Array |
     first = data.oMi[0].rotation
     base = first.__array_interface__["data"][0]
     size = _PLACEMENT * first.itemsize
-    placements = np.lib.stride_tricks.as_strided(first, shape=(model.njoints, _PLACEMENT), strides=(size, 8),
-                                                 writeable=False)
+    placements = np.lib.stride_tricks.as_strided(
+        first, shape=(model.njoints, _PLACEMENT), strides=(size, 8), writeable=False
+    )
     for j in range(model.njoints):
         R, t = data.oMi[j].rotation, data.oMi[j].translation
-        if (R.dtype != np.float64 or R.strides != (8, 24) or t.strides != (8,)
-                or R.__array_interface__["data"][0] != base + size * j
-                or t.__array_interface__["data"][0] != base + size * j + 9 * 8):
+        if (
+            R.dtype != np.float64
+            or R.strides != (8, 24)
+            or t.strides != (8,)
+            or R.__array_interface__["data"][0] != base + size * j
+            or t.__array_interface__["data"][0] != base + size * j + 9 * 8
+        ):
             placements = None
             break
-    pin.computeJointJacobians(model, data, np.linspace(0.3, 1.1, model.nq))  # a configuration moving every joint
-    if placements is not None and not np.array_equal(placements, _placement_copy(data, model.njoints)):
+    pin.computeJointJacobians(
+        model, data, np.linspace(0.3, 1.1, model.nq)
+    )  # a configuration moving every joint
+    if placements is not None and not np.array_equal(
+        placements, _placement_copy(data, model.njoints)
+    ):
         placements = None
     if not (isinstance(J, np.ndarray) and np.array_equal(J, data.J) and np.any(J)):
         J = None
@@ -218,8 +239,12 @@ def _live_views(model: pin.Model, data: pin.Data) -> tuple[Array | None, Array |
 
 def _placement_copy(data: pin.Data, njoints: int) -> Array:
     """``data.oMi`` as (njoints, 12), read joint by joint (where `_live_views` finds no view)."""
-    return np.array([np.concatenate((data.oMi[j].rotation.ravel(order="F"), data.oMi[j].translation))
-                     for j in range(njoints)])
+    return np.array(
+        [
+            np.concatenate((data.oMi[j].rotation.ravel(order="F"), data.oMi[j].translation))
+            for j in range(njoints)
+        ]
+    )
 
 
 class _ResolvedCapsules:
@@ -250,28 +275,32 @@ class _ResolvedCapsules:
         position = np.zeros((n_e, 3, model.njoints, _PLACEMENT))
         for e, (j, o) in enumerate(zip(joints.tolist(), offsets)):
             for i in range(3):
-                position[e, i, j, i: 9: 3] = o
+                position[e, i, j, i:9:3] = o
                 position[e, i, j, 9 + i] = 1.0
         position = position.reshape(3 * n_e, -1)
         x, y, z = position[0::3], position[1::3], position[2::3]
         lever = np.zeros((n_e, 2, 6, position.shape[1]))
         lever[:, 0, 4], lever[:, 0, 5], lever[:, 1, 3], lever[:, 1, 5] = z, -y, -z, x
-        self.map = np.vstack((position, lever.reshape(-1, position.shape[1])))  # (3·2m + 4m·6, njoints·12)
+        self.map = np.vstack(
+            (position, lever.reshape(-1, position.shape[1]))
+        )  # (3·2m + 4m·6, njoints·12)
         constant = np.zeros((n_e, 2, 6))
         constant[:, 0, 0] = constant[:, 1, 1] = 1.0
         self.constant = np.concatenate((np.zeros(3 * n_e), constant.ravel()))
         self.values = np.empty(self.map.shape[0])
         self.position = self.values[: 3 * n_e].reshape(n_e, 3)
-        self.lever = self.values[3 * n_e:].reshape(2 * n_e, 6)
+        self.lever = self.values[3 * n_e :].reshape(2 * n_e, 6)
         # the u columns that move each point: those of the joints supporting its joint (the base's always)
         mask = np.zeros((n_e, 2, N_U))
         for e, j in enumerate(joints.tolist()):
             support = np.zeros(model.nv, dtype=bool)
             for k in list(model.supports[j])[1:]:
-                support[model.idx_vs[k]: model.idx_vs[k] + model.nvs[k]] = True
+                support[model.idx_vs[k] : model.idx_vs[k] + model.nvs[k]] = True
             moved = u_pattern[support].any(axis=0)
             if np.any(moved & u_pattern[~support].any(axis=0)):
-                raise ValueError(f"Capsules: a command component moves joint {model.names[j]!r} only in part")
+                raise ValueError(
+                    f"Capsules: a command component moves joint {model.names[j]!r} only in part"
+                )
             mask[e] = moved
         self.mask = mask.reshape(2 * n_e, N_U)
         self.jacobian = np.empty((2 * n_e, N_U))
@@ -318,7 +347,9 @@ def _bounding_capsule(geometry: ET.Element, where: str) -> tuple[Array, Array, f
     raise ValueError(f"{where}: only cylinder, box and sphere collisions can be wall capsules")
 
 
-def _capsules_from_urdf(root: ET.Element, model: pin.Model, names: tuple[str, ...], path: Path) -> Capsules:
+def _capsules_from_urdf(
+    root: ET.Element, model: pin.Model, names: tuple[str, ...], path: Path
+) -> Capsules:
     """The bounding capsules of the URDF collisions `names`, in the frames of the joints that move them."""
     found: dict[str, tuple[str, Array, Array, float]] = {}
     for link in root.iter("link"):
@@ -332,8 +363,14 @@ def _capsules_from_urdf(root: ET.Element, model: pin.Model, names: tuple[str, ..
                 raise ValueError(f"{where}: no geometry")
             a, b, r = _bounding_capsule(geometry, where)
             origin = collision.find("origin")
-            xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
-            rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+            xyz = [
+                float(v)
+                for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()
+            ]
+            rpy = [
+                float(v)
+                for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()
+            ]
             frame = model.frames[model.getFrameId(link.get("name"))]
             # collision frame in the joint frame: (link in joint) * (collision in link)
             R = frame.placement.rotation @ _rpy_matrix(rpy)
@@ -342,8 +379,13 @@ def _capsules_from_urdf(root: ET.Element, model: pin.Model, names: tuple[str, ..
     missing = [n for n in names if n not in found]
     if missing:
         raise ValueError(f"{path}: collision(s) {missing} not found")
-    return Capsules(names, tuple(found[n][0] for n in names), np.array([found[n][1] for n in names]),
-                    np.array([found[n][2] for n in names]), np.array([found[n][3] for n in names]))
+    return Capsules(
+        names,
+        tuple(found[n][0] for n in names),
+        np.array([found[n][1] for n in names]),
+        np.array([found[n][2] for n in names]),
+        np.array([found[n][3] for n in names]),
+    )
 
 
 @dataclass(frozen=True)
@@ -373,14 +415,26 @@ def _footprint_from_urdf(root: ET.Element, path: Path) -> Array:
             box = collision.find("geometry/box")
             origin = collision.find("origin")
             if box is None:
-                raise ValueError(f"{path}: collision {FOOTPRINT_COLLISION!r} of {BASE_LINK!r} is not a box")
+                raise ValueError(
+                    f"{path}: collision {FOOTPRINT_COLLISION!r} of {BASE_LINK!r} is not a box"
+                )
             size = [float(v) for v in box.get("size", "").split()]
-            xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
-            rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+            xyz = [
+                float(v)
+                for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()
+            ]
+            rpy = [
+                float(v)
+                for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()
+            ]
             if len(size) != 3 or min(size) <= 0.0 or len(xyz) != 3:
-                raise ValueError(f"{path}: collision {FOOTPRINT_COLLISION!r}: bad box size {size} or origin {xyz}")
+                raise ValueError(
+                    f"{path}: collision {FOOTPRINT_COLLISION!r}: bad box size {size} or origin {xyz}"
+                )
             if any(abs(a) > 1e-12 for a in rpy):
-                raise ValueError(f"{path}: collision {FOOTPRINT_COLLISION!r}: rotated box (rpy {rpy}) unsupported")
+                raise ValueError(
+                    f"{path}: collision {FOOTPRINT_COLLISION!r}: rotated box (rpy {rpy}) unsupported"
+                )
             hx, hy = size[0] / 2, size[1] / 2
             corners = np.array([[hx, -hy], [hx, hy], [-hx, hy], [-hx, -hy]])
             return corners + np.array(xyz[:2])
@@ -411,7 +465,9 @@ def _load(path_str: str) -> _Description:
     tool0 = model.frames[model.getFrameId(TOOL0_FRAME)]
     ee = model.frames[ee_frame]
     if tool0.parentJoint != ee.parentJoint:
-        raise ValueError(f"{path}: {EE_FRAME!r} and {TOOL0_FRAME!r} must hang on the same joint (a fixed offset)")
+        raise ValueError(
+            f"{path}: {EE_FRAME!r} and {TOOL0_FRAME!r} must hang on the same joint (a fixed offset)"
+        )
     arm = slice(3, 3 + N_ARM)
     return _Description(
         model=model,
@@ -514,14 +570,17 @@ class RobotModel:
         """The joint the ``ee`` frame is fixed to (what the EE carries moves with it)."""
         return self._model.names[self._model.frames[self._desc.ee_frame].parentJoint]
 
-    def ee_capsules(self, names: tuple[str, ...], start_ee: ArrayLike, end_ee: ArrayLike,
-                    radius: ArrayLike) -> Capsules:
+    def ee_capsules(
+        self, names: tuple[str, ...], start_ee: ArrayLike, end_ee: ArrayLike, radius: ArrayLike
+    ) -> Capsules:
         """Capsules given in ``ee`` coordinates (m), e.g. the carried object's edges, fixed to the EE's joint."""
         start = np.asarray(start_ee, dtype=float).reshape(-1, 3)
         end = np.asarray(end_ee, dtype=float).reshape(-1, 3)
         T = self._desc.T_joint_ee
         R, t = T[:3, :3], T[:3, 3]
-        return Capsules(tuple(names), (self.ee_joint,) * len(names), start @ R.T + t, end @ R.T + t, radius)
+        return Capsules(
+            tuple(names), (self.ee_joint,) * len(names), start @ R.T + t, end @ R.T + t, radius
+        )
 
     # --- kinematics -------------------------------------------------------------------------------
     def _set_q(self, q_arm: ArrayLike, base_pose: ArrayLike) -> Array:
@@ -563,7 +622,9 @@ class RobotModel:
         M[1, 7] = c
         return M
 
-    def capsule_kinematics(self, capsules: Capsules, q_arm: ArrayLike, base_pose: ArrayLike) -> CapsuleKinematics:
+    def capsule_kinematics(
+        self, capsules: Capsules, q_arm: ArrayLike, base_pose: ArrayLike
+    ) -> CapsuleKinematics:
         r"""World end points and planar Jacobians (u ↦ ṗ_xy) of `capsules` for arm joints `q_arm`
         [rad] and `base_pose` (x, y, yaw) [m, m, rad] (see the module docstring)."""
         if not isinstance(capsules, Capsules):
@@ -582,7 +643,9 @@ class RobotModel:
         """`capsule_kinematics` from the joint placements and Jacobians already in this model's
         data, and the base map M of the same configuration (after `kinematics` or `_jacobian`)."""
         position, J = self._capsule_points(resolved)
-        return CapsuleKinematics(position[0::2].copy(), position[1::2].copy(), J[:, :2].copy(), J[:, 2:].copy())
+        return CapsuleKinematics(
+            position[0::2].copy(), position[1::2].copy(), J[:, :2].copy(), J[:, 2:].copy()
+        )
 
     def _capsule_points(self, resolved: _ResolvedCapsules) -> tuple[Array, Array]:
         r"""All capsule end points, capsule by capsule (start, end): world positions (2m, 3) and
@@ -602,7 +665,9 @@ class RobotModel:
             J_world = self._data.J
         values = np.dot(resolved.map, placements.ravel(), out=resolved.values)
         values += resolved.constant
-        J = np.dot(resolved.lever, np.dot(J_world, self._u_from_v), out=resolved.jacobian)  # (4m, 9)
+        J = np.dot(
+            resolved.lever, np.dot(J_world, self._u_from_v), out=resolved.jacobian
+        )  # (4m, 9)
         np.multiply(J, resolved.mask, out=J)
         return resolved.position, J.reshape(resolved.m, 4, N_U)
 

@@ -70,7 +70,7 @@ class AsyncSource(TwistSource):
                 out = np.asarray(self.inner.predict(inp), dtype=float)
                 with self._cv:
                     self._result = (float(inp.t), out)
-            except Exception as exc:  # noqa: BLE001 -- handed to the caller at its next predict
+            except Exception as exc:
                 with self._cv:
                     self._error = exc
             finally:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import threading
 from typing import Any
 
-from cyclonedds.core import Qos, Policy
+from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
@@ -25,8 +25,16 @@ from cyclonedds.topic import Topic
 from proact.ros2 import msgs
 from proact.ros2.robot_file import TopicSpec
 
-__all__ = ["COMMAND_MAX_BLOCKING_S", "LOOPBACK_CONFIG", "MSG_CLASSES", "describe", "make_reader", "make_writer",
-           "participant", "topic_qos"]
+__all__ = [
+    "COMMAND_MAX_BLOCKING_S",
+    "LOOPBACK_CONFIG",
+    "MSG_CLASSES",
+    "describe",
+    "make_reader",
+    "make_writer",
+    "participant",
+    "topic_qos",
+]
 
 #: The message class of each topic role (`proact.ros2.robot_file.TOPIC_TYPES` names them).
 MSG_CLASSES = {
@@ -75,9 +83,14 @@ def topic_qos(spec: TopicSpec, max_blocking_s: float = 0.1) -> Qos:
     The 500 Hz command stream passes ``COMMAND_MAX_BLOCKING_S``: the next command follows 2 ms
     later anyway, and on a loaded host the 100 ms default let single writes take milliseconds
     (docs/benchmarks.md)."""
-    reliability = (Policy.Reliability.Reliable(max_blocking_time=int(max_blocking_s * 1e9))
-                   if spec.reliability == "reliable" else Policy.Reliability.BestEffort)
-    return Qos(reliability, Policy.History.KeepLast(spec.depth), Policy.Durability.Volatile, msgs.XCDR1_QOS)
+    reliability = (
+        Policy.Reliability.Reliable(max_blocking_time=int(max_blocking_s * 1e9))
+        if spec.reliability == "reliable"
+        else Policy.Reliability.BestEffort
+    )
+    return Qos(
+        reliability, Policy.History.KeepLast(spec.depth), Policy.Durability.Volatile, msgs.XCDR1_QOS
+    )
 
 
 def _topic(dp: DomainParticipant, spec: TopicSpec) -> Topic:
@@ -94,5 +107,12 @@ def make_writer(dp: DomainParticipant, spec: TopicSpec, max_blocking_s: float = 
 
 def describe(spec: TopicSpec) -> dict[str, Any]:
     """One row of the topic table (docs, ``--json``)."""
-    return {"role": spec.role, "topic": spec.name, "dds_topic": msgs.dds_topic_name(spec.name),
-            "type": spec.msg_type, "reliability": spec.reliability, "depth": spec.depth, "rate_hz": spec.rate_hz}
+    return {
+        "role": spec.role,
+        "topic": spec.name,
+        "dds_topic": msgs.dds_topic_name(spec.name),
+        "type": spec.msg_type,
+        "reliability": spec.reliability,
+        "depth": spec.depth,
+        "rate_hz": spec.rate_hz,
+    }

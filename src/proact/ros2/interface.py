@@ -35,14 +35,27 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from cyclonedds.core import DDSException, InstanceState, ReadCondition, SampleState, ViewState, WaitSet
+from cyclonedds.core import (
+    DDSException,
+    InstanceState,
+    ReadCondition,
+    SampleState,
+    ViewState,
+    WaitSet,
+)
 from cyclonedds.domain import DomainParticipant
 from numpy.typing import ArrayLike, NDArray
 
 from proact.geometry.lie import adjoint
 from proact.robot.interface import RobotObservation
 from proact.ros2 import msgs
-from proact.ros2.dds import COMMAND_MAX_BLOCKING_S, MSG_CLASSES, make_reader, make_writer, participant
+from proact.ros2.dds import (
+    COMMAND_MAX_BLOCKING_S,
+    MSG_CLASSES,
+    make_reader,
+    make_writer,
+    participant,
+)
 from proact.ros2.robot_file import SENSOR_TOPICS, RobotFile
 
 __all__ = ["DdsRobotInterface", "StreamState"]
@@ -50,7 +63,9 @@ __all__ = ["DdsRobotInterface", "StreamState"]
 Array = NDArray[np.float64]
 _TAKE_N = 64  # samples taken per poll and stream (more than arrive in 2 ms at any sane rate)
 _NEW = SampleState.NotRead | ViewState.Any | InstanceState.Any
-MAX_CONSECUTIVE_WRITE_FAILURES = 5  # ticks (10 ms) of failed command writes before the watchdog stops
+MAX_CONSECUTIVE_WRITE_FAILURES = (
+    5  # ticks (10 ms) of failed command writes before the watchdog stops
+)
 
 
 @dataclass
@@ -91,15 +106,26 @@ class DdsRobotInterface:
     `health` before trusting a reading; `send_zero` / `close` at the end.
     """
 
-    def __init__(self, robot: RobotFile, *, domain_id: int | None = None, loopback: bool = False,
-                 dp: DomainParticipant | None = None) -> None:
+    def __init__(
+        self,
+        robot: RobotFile,
+        *,
+        domain_id: int | None = None,
+        loopback: bool = False,
+        dp: DomainParticipant | None = None,
+    ) -> None:
         self.robot = robot
-        self.dp = dp if dp is not None else participant(robot.domain_id if domain_id is None else domain_id,
-                                                        loopback=loopback)
+        self.dp = (
+            dp
+            if dp is not None
+            else participant(robot.domain_id if domain_id is None else domain_id, loopback=loopback)
+        )
         self._readers = {role: make_reader(self.dp, robot.topics[role]) for role in SENSOR_TOPICS}
         self._classes = {role: MSG_CLASSES[role] for role in SENSOR_TOPICS}
         self._arm_writer = make_writer(self.dp, robot.topics["arm_command"], COMMAND_MAX_BLOCKING_S)
-        self._base_writer = make_writer(self.dp, robot.topics["base_command"], COMMAND_MAX_BLOCKING_S)
+        self._base_writer = make_writer(
+            self.dp, robot.topics["base_command"], COMMAND_MAX_BLOCKING_S
+        )
         self.streams = {role: StreamState(role, robot.topics[role].name) for role in SENSOR_TOPICS}
         self._waitsets: dict[str, WaitSet] = {}
         self._joint_index: tuple[tuple[str, ...], list[int]] | None = None
@@ -137,7 +163,12 @@ class DdsRobotInterface:
         st.recv_s = now
         try:
             value, stamp_ns = getattr(self, f"_convert_{role.split('_')[0]}")(msg)
-        except (ValueError, TypeError, AttributeError, IndexError) as exc:  # a bad message: a fault, not a crash
+        except (
+            ValueError,
+            TypeError,
+            AttributeError,
+            IndexError,
+        ) as exc:  # a bad message: a fault, not a crash
             st.fault = f"{role} ({st.topic}): {exc}"
             return
         st.fault = None
@@ -155,11 +186,15 @@ class DdsRobotInterface:
                 idx = [names.index(j) for j in self.robot.joints]
             except ValueError:
                 missing = [j for j in self.robot.joints if j not in names]
-                raise ValueError(f"no joint(s) {missing} in the message (it names {list(names)})") from None
+                raise ValueError(
+                    f"no joint(s) {missing} in the message (it names {list(names)})"
+                ) from None
             self._joint_index = (names, idx)
         idx = self._joint_index[1]
         if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-            raise ValueError(f"{len(names)} names but {len(msg.position)} positions and {len(msg.velocity)} velocities")
+            raise ValueError(
+                f"{len(names)} names but {len(msg.position)} positions and {len(msg.velocity)} velocities"
+            )
         q = np.array([msg.position[i] for i in idx])
         qd = np.array([msg.velocity[i] for i in idx])
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
@@ -178,8 +213,10 @@ class DdsRobotInterface:
         if self._yaw_prev is not None:  # continuous: the base may turn past ±π during a trial
             yaw = self._yaw_prev + (yaw - self._yaw_prev + math.pi) % (2.0 * math.pi) - math.pi
         self._yaw_prev = yaw
-        return (np.array([p.x, p.y, yaw]), np.array([tw.linear.x, tw.linear.y, tw.angular.z])), \
-            msgs.stamp_to_ns(msg.header.stamp)
+        return (
+            np.array([p.x, p.y, yaw]),
+            np.array([tw.linear.x, tw.linear.y, tw.angular.z]),
+        ), msgs.stamp_to_ns(msg.header.stamp)
 
     def _convert_wrench(self, msg: msgs.WrenchStamped) -> tuple[Array, int]:
         self._check_frame(msg.header.frame_id, self.robot.frames.ft_sensor)
@@ -199,7 +236,9 @@ class DdsRobotInterface:
             raise ValueError("non-finite position or orientation (or a zero quaternion)")
         return pose, msgs.stamp_to_ns(msg.header.stamp)
 
-    def wait_for_new(self, roles: tuple[str, ...], newer_than_ns: dict[str, int | None], timeout_s: float) -> bool:
+    def wait_for_new(
+        self, roles: tuple[str, ...], newer_than_ns: dict[str, int | None], timeout_s: float
+    ) -> bool:
         """Block until every stream in `roles` has a good message stamped later than
         ``newer_than_ns[role]`` (None: any), or `timeout_s` passes; True if they all have. A
         stream whose latest message is bad (a fault) ends the wait at once, returning True: the
@@ -209,8 +248,15 @@ class DdsRobotInterface:
             self.poll()
             if any(self.streams[r].fault is not None for r in roles):
                 return True
-            pending = [r for r in roles if self.streams[r].stamp_ns is None
-                       or (newer_than_ns.get(r) is not None and self.streams[r].stamp_ns <= newer_than_ns[r])]
+            pending = [
+                r
+                for r in roles
+                if self.streams[r].stamp_ns is None
+                or (
+                    newer_than_ns.get(r) is not None
+                    and self.streams[r].stamp_ns <= newer_than_ns[r]
+                )
+            ]
             if not pending:
                 return True
             left = deadline - time.monotonic()
@@ -229,10 +275,15 @@ class DdsRobotInterface:
         """Block until every sensor stream has delivered a good message; TimeoutError names
         those that have not (with their topics: is the driver up, the domain id right?)."""
         if not self.wait_for_new(SENSOR_TOPICS, {}, timeout_s):
-            missing = [f"{r} ({s.topic}){': ' + s.fault if s.fault else ''}" for r, s in self.streams.items()
-                       if s.stamp_ns is None]
-            raise TimeoutError(f"{self.robot.source}: no data within {timeout_s:g} s on: {', '.join(missing)} "
-                               f"(DDS domain {self.dp.domain_id if hasattr(self.dp, 'domain_id') else '?'})")
+            missing = [
+                f"{r} ({s.topic}){': ' + s.fault if s.fault else ''}"
+                for r, s in self.streams.items()
+                if s.stamp_ns is None
+            ]
+            raise TimeoutError(
+                f"{self.robot.source}: no data within {timeout_s:g} s on: {', '.join(missing)} "
+                f"(DDS domain {self.dp.domain_id if hasattr(self.dp, 'domain_id') else '?'})"
+            )
 
     # ----------------------------------------------------------------------------- trial start
 
@@ -262,7 +313,9 @@ class DdsRobotInterface:
         self.poll()
         stamp = self.streams["joint_states"].stamp_ns
         if t0_ns is None and stamp is None:
-            raise RuntimeError("DdsRobotInterface.start: no joint state received yet (wait_for_data first)")
+            raise RuntimeError(
+                "DdsRobotInterface.start: no joint state received yet (wait_for_data first)"
+            )
         self.t0_ns = int(stamp if t0_ns is None else t0_ns)
 
     # ----------------------------------------------------------------------------- RobotInterface
@@ -271,8 +324,10 @@ class DdsRobotInterface:
         """The first problem of the sensor streams in words, None if all are fresh and good."""
         now = time.monotonic() if now is None else now
         if self.consecutive_write_failures >= MAX_CONSECUTIVE_WRITE_FAILURES:
-            return (f"commands: {self.consecutive_write_failures} ticks in a row failed to write "
-                    f"(the drivers do not acknowledge): {self.last_write_error}")
+            return (
+                f"commands: {self.consecutive_write_failures} ticks in a row failed to write "
+                f"(the drivers do not acknowledge): {self.last_write_error}"
+            )
         ref = self.streams["joint_states"].stamp_ns
         for role, st in self.streams.items():
             if st.fault is not None:
@@ -306,10 +361,20 @@ class DdsRobotInterface:
         key = (s["mocap_object"].stamp_ns, s["mocap_robot_base"].stamp_ns)
         if key != self._mocap_key:  # one dict per capture, as the simulator hands them out
             self._mocap_key = key
-            self._mocap = {"object": s["mocap_object"].value, "robot_base": s["mocap_robot_base"].value,
-                           "t_mocap": self._t(key[0])}
-        return RobotObservation(t=self._t(s["joint_states"].stamp_ns), q_arm=q, qdot_arm=qd, base_pose_odom=pose,
-                                base_twist=twist, wrench_ee=s["wrench"].value - self.wrench_bias, mocap=self._mocap)
+            self._mocap = {
+                "object": s["mocap_object"].value,
+                "robot_base": s["mocap_robot_base"].value,
+                "t_mocap": self._t(key[0]),
+            }
+        return RobotObservation(
+            t=self._t(s["joint_states"].stamp_ns),
+            q_arm=q,
+            qdot_arm=qd,
+            base_pose_odom=pose,
+            base_twist=twist,
+            wrench_ee=s["wrench"].value - self.wrench_bias,
+            mocap=self._mocap,
+        )
 
     def send(self, u: ArrayLike) -> None:
         """Publish the command ``u`` (9,): zero if it is not 9 finite numbers, scaled down as a
@@ -339,9 +404,15 @@ class DdsRobotInterface:
         `health` stops the robot after `MAX_CONSECUTIVE_WRITE_FAILURES` in a row."""
         c = cmd.tolist()
         ok = True
-        for writer, msg in ((self._arm_writer, msgs.Float64MultiArray(data=c[:6])),
-                            (self._base_writer, msgs.Twist(linear=msgs.Vector3(c[6], c[7], 0.0),
-                                                           angular=msgs.Vector3(0.0, 0.0, c[8])))):
+        for writer, msg in (
+            (self._arm_writer, msgs.Float64MultiArray(data=c[:6])),
+            (
+                self._base_writer,
+                msgs.Twist(
+                    linear=msgs.Vector3(c[6], c[7], 0.0), angular=msgs.Vector3(0.0, 0.0, c[8])
+                ),
+            ),
+        ):
             try:
                 writer.write(msg)
             except DDSException as exc:
@@ -352,7 +423,9 @@ class DdsRobotInterface:
         self.last_command = cmd
         self.n_sent += 1
 
-    def stop_robot(self, repeats: int = 5, ack_timeout_s: float = 0.05, max_rounds: int = 10) -> bool:
+    def stop_robot(
+        self, repeats: int = 5, ack_timeout_s: float = 0.05, max_rounds: int = 10
+    ) -> bool:
         """Zero commands, `repeats` times one period apart (each writer on its own: one failing
         write must not keep the other's zero back), then wait until every matched reliable
         reader (the drivers) has acknowledged them; a round that is not acknowledged within
@@ -367,14 +440,14 @@ class DdsRobotInterface:
                 for writer, msg in writers:
                     try:
                         writer.write(msg)
-                    except Exception as exc:  # noqa: BLE001 -- keep trying: this is the stop
+                    except Exception as exc:
                         self.stop_errors.append(f"{type(exc).__name__}: {exc}")
                 self.n_sent += 1
                 time.sleep(self.robot.control_dt)
             try:
                 if all(_acked(writer, int(ack_timeout_s * 1e9)) for writer, _ in writers):
                     return True
-            except Exception as exc:  # noqa: BLE001
+            except Exception as exc:
                 self.stop_errors.append(f"{type(exc).__name__}: {exc}")
         return False
 

@@ -34,18 +34,36 @@ written beside its place and renamed: it is complete or absent. Topic table: doc
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    log = subparsers.add_parser("log", help="trial logs for other tools (ROS 2 bags)",
-                                description="Trial logs for other tools.")
+    log = subparsers.add_parser(
+        "log",
+        help="trial logs for other tools (ROS 2 bags)",
+        description="Trial logs for other tools.",
+    )
     cmds = log.add_subparsers(dest="log_command", metavar="COMMAND", required=True)
-    ex = cmds.add_parser("export", help="write a trial log as a ROS 2 bag (MCAP)", description=_EXPORT_HELP,
-                         formatter_class=argparse.RawDescriptionHelpFormatter)
-    ex.add_argument("trial", type=Path, help="a trial log (.parquet): an episode log or a dataset trial")
+    ex = cmds.add_parser(
+        "export",
+        help="write a trial log as a ROS 2 bag (MCAP)",
+        description=_EXPORT_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ex.add_argument(
+        "trial", type=Path, help="a trial log (.parquet): an episode log or a dataset trial"
+    )
     fmt = ex.add_mutually_exclusive_group(required=True)
-    fmt.add_argument("--mcap", action="store_true", help="ROS 2 bag in MCAP storage (the one format so far)")
-    ex.add_argument("-o", "--out", type=Path, default=None,
-                    help="OUT.mcap (one MCAP file) or a bag directory (default: TRIAL.mcap next to the trial)")
+    fmt.add_argument(
+        "--mcap", action="store_true", help="ROS 2 bag in MCAP storage (the one format so far)"
+    )
+    ex.add_argument(
+        "-o",
+        "--out",
+        type=Path,
+        default=None,
+        help="OUT.mcap (one MCAP file) or a bag directory (default: TRIAL.mcap next to the trial)",
+    )
     ex.add_argument("--force", action="store_true", help="replace OUT if it exists")
-    ex.add_argument("--json", action="store_true", help="print the summary (topics, message counts) as JSON")
+    ex.add_argument(
+        "--json", action="store_true", help="print the summary (topics, message counts) as JSON"
+    )
     ex.set_defaults(func=_run_export)
 
 
@@ -57,6 +75,8 @@ def _run_export(args: argparse.Namespace) -> int:
         print(json.dumps(summary.to_dict(), indent=2))
         return 0
     total = sum(summary.counts.values())
-    print(f"{summary.out}: {summary.kind} log, {summary.duration_s:.2f} s, {total} messages on "
-          f"{sum(1 for n in summary.counts.values() if n)} topics (MCAP file {summary.mcap_file})")
+    print(
+        f"{summary.out}: {summary.kind} log, {summary.duration_s:.2f} s, {total} messages on "
+        f"{sum(1 for n in summary.counts.values() if n)} topics (MCAP file {summary.mcap_file})"
+    )
     return 0

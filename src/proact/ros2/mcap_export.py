@@ -61,35 +61,122 @@ class TopicSpec:
 
 
 TOPICS: tuple[TopicSpec, ...] = (
-    TopicSpec("/tf", "tf2_msgs/msg/TFMessage", "(per transform)",
-              "map→odom, odom→base_link, base_link→ee, map→object, map→person (below)", "per row"),
-    TopicSpec("/object/pose", "geometry_msgs/msg/PoseStamped", FRAME_WORLD, "x y z qx qy qz qw (true)", "per row"),
-    TopicSpec("/object/twist", "geometry_msgs/msg/TwistStamped", FRAME_OBJECT, "obj_vx .. obj_wz (body twist)",
-              "per row"),
-    TopicSpec("/ee/pose", "geometry_msgs/msg/PoseStamped", FRAME_WORLD, "ee_x .. ee_qw (true)", "per row"),
-    TopicSpec("/ee/twist", "geometry_msgs/msg/TwistStamped", FRAME_EE, "ee_vx .. ee_wz (body twist)", "per row"),
-    TopicSpec("/base/pose", "geometry_msgs/msg/PoseStamped", FRAME_WORLD, "base_x base_y base_yaw (true)", "per row"),
-    TopicSpec("/odom/pose", "geometry_msgs/msg/PoseStamped", FRAME_ODOM, "odom_x odom_y odom_yaw (odometry)",
-              "per row"),
-    TopicSpec("/joint_states", "sensor_msgs/msg/JointState", "", "q1 .. q6 as the UR10e's joint names", "per row"),
-    TopicSpec("/ee/wrench", "geometry_msgs/msg/WrenchStamped", FRAME_EE,
-              "wrench_fx .. wrench_tz (the F/T reading, zeroed)", "per row"),
-    TopicSpec("/ee/wrench_true", "geometry_msgs/msg/WrenchStamped", FRAME_EE,
-              "wrench_true_fx .. _tz (the true grasp wrench)", "per row"),
-    TopicSpec("/forward_velocity_controller/commands", "std_msgs/msg/Float64MultiArray", "",
-              "u_qd1 .. u_qd6 (rad/s; stamped 1 control period before the row)", "per row from row 1"),
-    TopicSpec("/cmd_vel", "geometry_msgs/msg/Twist", "", "u_vx u_vy u_wz (base frame; bag time as above)",
-              "per row from row 1"),
-    TopicSpec("/controller/nominal_twist", "geometry_msgs/msg/TwistStamped", FRAME_OBJECT,
-              "metadata controller_info.nominal_trace (the first predicted object twist)", "20 Hz, if logged"),
-    TopicSpec("/person/position", "geometry_msgs/msg/PointStamped", FRAME_WORLD, "person_x person_y (z = 0)",
-              "per row"),
-    TopicSpec("/person/wrench", "geometry_msgs/msg/WrenchStamped", FRAME_WORLD,
-              "person_fx .. person_tz (hands on the object, at the grip)", "per row"),
-    TopicSpec("/grasp/load", "std_msgs/msg/Float64", "", "grasp_load (1 = the suction's holding limit)", "per row"),
+    TopicSpec(
+        "/tf",
+        "tf2_msgs/msg/TFMessage",
+        "(per transform)",
+        "map→odom, odom→base_link, base_link→ee, map→object, map→person (below)",
+        "per row",
+    ),
+    TopicSpec(
+        "/object/pose",
+        "geometry_msgs/msg/PoseStamped",
+        FRAME_WORLD,
+        "x y z qx qy qz qw (true)",
+        "per row",
+    ),
+    TopicSpec(
+        "/object/twist",
+        "geometry_msgs/msg/TwistStamped",
+        FRAME_OBJECT,
+        "obj_vx .. obj_wz (body twist)",
+        "per row",
+    ),
+    TopicSpec(
+        "/ee/pose", "geometry_msgs/msg/PoseStamped", FRAME_WORLD, "ee_x .. ee_qw (true)", "per row"
+    ),
+    TopicSpec(
+        "/ee/twist",
+        "geometry_msgs/msg/TwistStamped",
+        FRAME_EE,
+        "ee_vx .. ee_wz (body twist)",
+        "per row",
+    ),
+    TopicSpec(
+        "/base/pose",
+        "geometry_msgs/msg/PoseStamped",
+        FRAME_WORLD,
+        "base_x base_y base_yaw (true)",
+        "per row",
+    ),
+    TopicSpec(
+        "/odom/pose",
+        "geometry_msgs/msg/PoseStamped",
+        FRAME_ODOM,
+        "odom_x odom_y odom_yaw (odometry)",
+        "per row",
+    ),
+    TopicSpec(
+        "/joint_states",
+        "sensor_msgs/msg/JointState",
+        "",
+        "q1 .. q6 as the UR10e's joint names",
+        "per row",
+    ),
+    TopicSpec(
+        "/ee/wrench",
+        "geometry_msgs/msg/WrenchStamped",
+        FRAME_EE,
+        "wrench_fx .. wrench_tz (the F/T reading, zeroed)",
+        "per row",
+    ),
+    TopicSpec(
+        "/ee/wrench_true",
+        "geometry_msgs/msg/WrenchStamped",
+        FRAME_EE,
+        "wrench_true_fx .. _tz (the true grasp wrench)",
+        "per row",
+    ),
+    TopicSpec(
+        "/forward_velocity_controller/commands",
+        "std_msgs/msg/Float64MultiArray",
+        "",
+        "u_qd1 .. u_qd6 (rad/s; stamped 1 control period before the row)",
+        "per row from row 1",
+    ),
+    TopicSpec(
+        "/cmd_vel",
+        "geometry_msgs/msg/Twist",
+        "",
+        "u_vx u_vy u_wz (base frame; bag time as above)",
+        "per row from row 1",
+    ),
+    TopicSpec(
+        "/controller/nominal_twist",
+        "geometry_msgs/msg/TwistStamped",
+        FRAME_OBJECT,
+        "metadata controller_info.nominal_trace (the first predicted object twist)",
+        "20 Hz, if logged",
+    ),
+    TopicSpec(
+        "/person/position",
+        "geometry_msgs/msg/PointStamped",
+        FRAME_WORLD,
+        "person_x person_y (z = 0)",
+        "per row",
+    ),
+    TopicSpec(
+        "/person/wrench",
+        "geometry_msgs/msg/WrenchStamped",
+        FRAME_WORLD,
+        "person_fx .. person_tz (hands on the object, at the grip)",
+        "per row",
+    ),
+    TopicSpec(
+        "/grasp/load",
+        "std_msgs/msg/Float64",
+        "",
+        "grasp_load (1 = the suction's holding limit)",
+        "per row",
+    ),
     TopicSpec("/grasp/attached", "std_msgs/msg/Bool", "", "grasp_attached", "per row"),
-    TopicSpec("/events", "std_msgs/msg/String", "",
-              "metadata events, controller_info.events: 'episode: KIND: DETAIL', 'controller: ...'", "per event"),
+    TopicSpec(
+        "/events",
+        "std_msgs/msg/String",
+        "",
+        "metadata events, controller_info.events: 'episode: KIND: DETAIL', 'controller: ...'",
+        "per event",
+    ),
 )
 _SPECS = {s.topic: s for s in TOPICS}
 #: The topics of a dyad trial (object pose only).
@@ -108,9 +195,15 @@ class ExportSummary:
     counts: dict[str, int]
 
     def to_dict(self) -> dict[str, Any]:
-        return {"source": str(self.source), "out": str(self.out), "mcap_file": str(self.mcap_file),
-                "kind": self.kind, "duration_s": self.duration_s, "messages": sum(self.counts.values()),
-                "counts": dict(self.counts)}
+        return {
+            "source": str(self.source),
+            "out": str(self.out),
+            "mcap_file": str(self.mcap_file),
+            "kind": self.kind,
+            "duration_s": self.duration_s,
+            "messages": sum(self.counts.values()),
+            "counts": dict(self.counts),
+        }
 
 
 # --------------------------------------------------------------------------- reading
@@ -165,7 +258,9 @@ class _Msgs:
         self.String = t["std_msgs/msg/String"]
 
     def header(self, ns: int, frame: str) -> Any:
-        return self.Header(stamp=self.Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id=frame)
+        return self.Header(
+            stamp=self.Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id=frame
+        )
 
     def vec(self, v: np.ndarray) -> Any:
         return self.Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
@@ -174,8 +269,13 @@ class _Msgs:
         return self.Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
 
     def pose(self, ns: int, frame: str, p7: np.ndarray) -> Any:
-        return self.PoseStamped(header=self.header(ns, frame), pose=self.Pose(
-            position=self.Point(x=float(p7[0]), y=float(p7[1]), z=float(p7[2])), orientation=self.quat(p7[3:7])))
+        return self.PoseStamped(
+            header=self.header(ns, frame),
+            pose=self.Pose(
+                position=self.Point(x=float(p7[0]), y=float(p7[1]), z=float(p7[2])),
+                orientation=self.quat(p7[3:7]),
+            ),
+        )
 
     def twist(self, v6: np.ndarray) -> Any:
         return self.Twist(linear=self.vec(v6[:3]), angular=self.vec(v6[3:6]))
@@ -184,12 +284,17 @@ class _Msgs:
         return self.TwistStamped(header=self.header(ns, frame), twist=self.twist(v6))
 
     def wrench(self, ns: int, frame: str, w6: np.ndarray) -> Any:
-        return self.WrenchStamped(header=self.header(ns, frame),
-                                  wrench=self.Wrench(force=self.vec(w6[:3]), torque=self.vec(w6[3:6])))
+        return self.WrenchStamped(
+            header=self.header(ns, frame),
+            wrench=self.Wrench(force=self.vec(w6[:3]), torque=self.vec(w6[3:6])),
+        )
 
     def transform(self, ns: int, parent: str, child: str, p7: np.ndarray) -> Any:
-        return self.TransformStamped(header=self.header(ns, parent), child_frame_id=child, transform=self.Transform(
-            translation=self.vec(p7[:3]), rotation=self.quat(p7[3:7])))
+        return self.TransformStamped(
+            header=self.header(ns, parent),
+            child_frame_id=child,
+            transform=self.Transform(translation=self.vec(p7[:3]), rotation=self.quat(p7[3:7])),
+        )
 
 
 def _ns(t: float) -> int:
@@ -231,10 +336,14 @@ def _check_times(t: np.ndarray, where: str) -> None:
     if t.size == 0:
         raise ValueError(f"{where}: the log has no rows")
     if not np.all(np.isfinite(t)) or t[0] < 0.0 or np.any(np.diff(t) < 0.0):
-        raise ValueError(f"{where}: column 't' must be finite, >= 0 and non-decreasing (ROS time from the trial start)")
+        raise ValueError(
+            f"{where}: column 't' must be finite, >= 0 and non-decreasing (ROS time from the trial start)"
+        )
 
 
-def bag_messages(kind: str, log: Any, typestore: Any, where: str = "trial log") -> Iterator[tuple[str, int, Any]]:
+def bag_messages(
+    kind: str, log: Any, typestore: Any, where: str = "trial log"
+) -> Iterator[tuple[str, int, Any]]:
     """``(topic, stamp_ns, message)`` of the bag in time order (ties in `TOPICS` order)."""
     m = _Msgs(typestore)
     out: list[tuple[int, int, str, Any]] = []
@@ -254,12 +363,29 @@ def bag_messages(kind: str, log: Any, typestore: Any, where: str = "trial log") 
 
     t_all = log.t
     _check_times(t_all, where)
-    g = {name: log.group(name) for name in ("pose7", "twist_obj_body", "ee_pose7", "twist_ee_body", "wrench_ee",
-                                            "wrench_ee_true", "u", "q_arm", "base_pose", "base_pose_odom",
-                                            "person_xy", "person_wrench", "grasp")}
+    g = {
+        name: log.group(name)
+        for name in (
+            "pose7",
+            "twist_obj_body",
+            "ee_pose7",
+            "twist_ee_body",
+            "wrench_ee",
+            "wrench_ee_true",
+            "u",
+            "q_arm",
+            "base_pose",
+            "base_pose_odom",
+            "person_xy",
+            "person_wrench",
+            "grasp",
+        )
+    }
     control_dt = 1.0 / float(log.meta.get("control_rate_hz", 500.0))
     names = list(ARM_JOINTS)
-    layout = m.MultiArrayLayout(dim=[m.MultiArrayDimension(label="joints", size=6, stride=6)], data_offset=0)
+    layout = m.MultiArrayLayout(
+        dim=[m.MultiArrayDimension(label="joints", size=6, stride=6)], data_offset=0
+    )
     empty = np.zeros(0)
     ee_in_base = _ee_in_base(g["base_pose"], g["ee_pose7"])
     for i, t in enumerate(t_all):
@@ -267,33 +393,65 @@ def bag_messages(kind: str, log: Any, typestore: Any, where: str = "trial log") 
         obj7, ee7 = g["pose7"][i], g["ee_pose7"][i]
         base, odom = g["base_pose"][i], g["base_pose_odom"][i]
         px, py = g["person_xy"][i]
-        add("/tf", ns, m.TFMessage(transforms=[
-            m.transform(ns, FRAME_WORLD, FRAME_ODOM, _planar_pose7(*_se2_mul_inv(base, odom))),
-            m.transform(ns, FRAME_ODOM, FRAME_BASE, _planar_pose7(*odom)),
-            m.transform(ns, FRAME_BASE, FRAME_EE, ee_in_base[i]),
-            m.transform(ns, FRAME_WORLD, FRAME_OBJECT, obj7),
-            m.transform(ns, FRAME_WORLD, FRAME_PERSON, np.array([px, py, 0.0, 0.0, 0.0, 0.0, 1.0])),
-        ]))
+        add(
+            "/tf",
+            ns,
+            m.TFMessage(
+                transforms=[
+                    m.transform(
+                        ns, FRAME_WORLD, FRAME_ODOM, _planar_pose7(*_se2_mul_inv(base, odom))
+                    ),
+                    m.transform(ns, FRAME_ODOM, FRAME_BASE, _planar_pose7(*odom)),
+                    m.transform(ns, FRAME_BASE, FRAME_EE, ee_in_base[i]),
+                    m.transform(ns, FRAME_WORLD, FRAME_OBJECT, obj7),
+                    m.transform(
+                        ns, FRAME_WORLD, FRAME_PERSON, np.array([px, py, 0.0, 0.0, 0.0, 0.0, 1.0])
+                    ),
+                ]
+            ),
+        )
         add("/object/pose", ns, m.pose(ns, FRAME_WORLD, obj7))
         add("/object/twist", ns, m.twist_stamped(ns, FRAME_OBJECT, g["twist_obj_body"][i]))
         add("/ee/pose", ns, m.pose(ns, FRAME_WORLD, ee7))
         add("/ee/twist", ns, m.twist_stamped(ns, FRAME_EE, g["twist_ee_body"][i]))
         add("/base/pose", ns, m.pose(ns, FRAME_WORLD, _planar_pose7(*base)))
         add("/odom/pose", ns, m.pose(ns, FRAME_ODOM, _planar_pose7(*odom)))
-        add("/joint_states", ns, m.JointState(header=m.header(ns, ""), name=names,
-                                              position=np.array(g["q_arm"][i], dtype=np.float64),
-                                              velocity=empty, effort=empty))
+        add(
+            "/joint_states",
+            ns,
+            m.JointState(
+                header=m.header(ns, ""),
+                name=names,
+                position=np.array(g["q_arm"][i], dtype=np.float64),
+                velocity=empty,
+                effort=empty,
+            ),
+        )
         add("/ee/wrench", ns, m.wrench(ns, FRAME_EE, g["wrench_ee"][i]))
         add("/ee/wrench_true", ns, m.wrench(ns, FRAME_EE, g["wrench_ee_true"][i]))
         if i > 0:  # row 0 has no command yet
             u = g["u"][i]
             ns_u = max(0, _ns(float(t) - control_dt))
-            add("/forward_velocity_controller/commands", ns_u,
-                m.Float64MultiArray(layout=layout, data=np.array(u[:6], dtype=np.float64)))
-            add("/cmd_vel", ns_u, m.Twist(linear=m.Vector3(x=float(u[6]), y=float(u[7]), z=0.0),
-                                          angular=m.Vector3(x=0.0, y=0.0, z=float(u[8]))))
-        add("/person/position", ns, m.PointStamped(header=m.header(ns, FRAME_WORLD), point=m.Point(x=float(px),
-                                                                                                  y=float(py), z=0.0)))
+            add(
+                "/forward_velocity_controller/commands",
+                ns_u,
+                m.Float64MultiArray(layout=layout, data=np.array(u[:6], dtype=np.float64)),
+            )
+            add(
+                "/cmd_vel",
+                ns_u,
+                m.Twist(
+                    linear=m.Vector3(x=float(u[6]), y=float(u[7]), z=0.0),
+                    angular=m.Vector3(x=0.0, y=0.0, z=float(u[8])),
+                ),
+            )
+        add(
+            "/person/position",
+            ns,
+            m.PointStamped(
+                header=m.header(ns, FRAME_WORLD), point=m.Point(x=float(px), y=float(py), z=0.0)
+            ),
+        )
         add("/person/wrench", ns, m.wrench(ns, FRAME_WORLD, g["person_wrench"][i]))
         add("/grasp/load", ns, m.Float64(data=float(g["grasp"][i, 0])))
         add("/grasp/attached", ns, m.Bool(data=bool(g["grasp"][i, 1] >= 0.5)))
@@ -302,17 +460,28 @@ def bag_messages(kind: str, log: Any, typestore: Any, where: str = "trial log") 
     trace = info.get("nominal_trace") or {}
     t_trace, twists = trace.get("t") or [], trace.get("twist_obj") or []
     if len(t_trace) != len(twists):
-        raise ValueError(f"{where}: controller_info.nominal_trace has {len(t_trace)} times but {len(twists)} twists")
+        raise ValueError(
+            f"{where}: controller_info.nominal_trace has {len(t_trace)} times but {len(twists)} twists"
+        )
     for t, v in zip(t_trace, twists):
         v = np.asarray(v, dtype=float)
         if v.shape != (6,) or not np.all(np.isfinite(v)) or not math.isfinite(float(t)) or t < 0:
-            raise ValueError(f"{where}: controller_info.nominal_trace at t={t!r}: expected 6 finite numbers, got {v}")
+            raise ValueError(
+                f"{where}: controller_info.nominal_trace at t={t!r}: expected 6 finite numbers, got {v}"
+            )
         ns = _ns(float(t))
         add("/controller/nominal_twist", ns, m.twist_stamped(ns, FRAME_OBJECT, v))
-    for origin, events in (("episode", log.meta.get("events") or []), ("controller", info.get("events") or [])):
+    for origin, events in (
+        ("episode", log.meta.get("events") or []),
+        ("controller", info.get("events") or []),
+    ):
         for e in events:
             t = float(e.get("t", 0.0))
-            add("/events", _ns(max(0.0, t)), m.String(data=f"{origin}: {e.get('kind', '')}: {e.get('detail', '')}"))
+            add(
+                "/events",
+                _ns(max(0.0, t)),
+                m.String(data=f"{origin}: {e.get('kind', '')}: {e.get('detail', '')}"),
+            )
     yield from ((topic, ns, msg) for ns, _, topic, msg in sorted(out, key=lambda e: e[:2]))
 
 
@@ -326,8 +495,12 @@ def _publish(tmp_target: Path, out: Path, overwrite: bool) -> None:
         if not overwrite:
             raise ValueError(f"{out}: exists already (pass --force to replace it)")
         if out.is_dir() and not tmp_target.is_dir():
-            raise ValueError(f"{out}: is a directory; the export would write a single .mcap file there")
-        if out.is_dir() or tmp_target.is_dir():  # os.replace cannot swap a directory: move the old one aside
+            raise ValueError(
+                f"{out}: is a directory; the export would write a single .mcap file there"
+            )
+        if (
+            out.is_dir() or tmp_target.is_dir()
+        ):  # os.replace cannot swap a directory: move the old one aside
             trash = out.with_name(f".{out.name}.old-{os.getpid()}")
             os.rename(out, trash)
             os.rename(tmp_target, out)
@@ -344,7 +517,9 @@ def default_out(trial: Path) -> Path:
     return trial.with_suffix(".mcap")
 
 
-def export_mcap(trial: str | Path, out: str | Path | None = None, *, overwrite: bool = False) -> ExportSummary:
+def export_mcap(
+    trial: str | Path, out: str | Path | None = None, *, overwrite: bool = False
+) -> ExportSummary:
     """Write the trial log `trial` as a ROS 2 bag in MCAP storage.
 
     `out` ending in ``.mcap`` (the default: ``TRIAL.mcap``) is one self-contained MCAP file (the
@@ -378,8 +553,10 @@ def export_mcap(trial: str | Path, out: str | Path | None = None, *, overwrite: 
                 value = getattr(log, "trial_id", None) if key == "trial_id" else meta.get(key)
                 if value is not None:
                     writer.set_custom_data(f"proact.{key}", str(value))
-            conns = {topic: writer.add_connection(topic, _SPECS[topic].msgtype, typestore=typestore)
-                     for topic in topics}
+            conns = {
+                topic: writer.add_connection(topic, _SPECS[topic].msgtype, typestore=typestore)
+                for topic in topics
+            }
             for topic, ns, msg in bag_messages(kind, log, typestore, where=str(trial)):
                 writer.write(conns[topic], ns, typestore.serialize_cdr(msg, _SPECS[topic].msgtype))
                 counts[topic] += 1
@@ -388,5 +565,11 @@ def export_mcap(trial: str | Path, out: str | Path | None = None, *, overwrite: 
             os.chmod(produced, 0o644)
         _publish(produced, out, overwrite)
     t = log.t
-    return ExportSummary(source=trial, out=out, mcap_file=out if single else out / f"{out.name}.mcap", kind=kind,
-                         duration_s=float(t[-1] - t[0]), counts=counts)
+    return ExportSummary(
+        source=trial,
+        out=out,
+        mcap_file=out if single else out / f"{out.name}.mcap",
+        kind=kind,
+        duration_s=float(t[-1] - t[0]),
+        counts=counts,
+    )

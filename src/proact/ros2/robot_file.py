@@ -84,7 +84,9 @@ class FramesSpec:
     odom: str
     base: str
     ft_sensor: str
-    T_ft_ee_rows: tuple[tuple[float, ...], ...]  # rows of T_ft_ee (a tuple: the dataclass stays comparable)
+    T_ft_ee_rows: tuple[
+        tuple[float, ...], ...
+    ]  # rows of T_ft_ee (a tuple: the dataclass stays comparable)
 
     @property
     def T_ft_ee(self) -> NDArray[np.float64]:
@@ -138,7 +140,9 @@ class _Where:
         return ValueError(f"{self.source}: {field}: {what}")
 
 
-def _mapping(w: _Where, field: str, value: Any, allowed: tuple[str, ...], required: tuple[str, ...]) -> dict:
+def _mapping(
+    w: _Where, field: str, value: Any, allowed: tuple[str, ...], required: tuple[str, ...]
+) -> dict:
     if not isinstance(value, dict):
         raise w.error(field or "(top level)", f"expected a mapping, got {type(value).__name__}")
     prefix = f"{field}." if field else ""
@@ -151,7 +155,9 @@ def _mapping(w: _Where, field: str, value: Any, allowed: tuple[str, ...], requir
     return value
 
 
-def _number(w: _Where, field: str, value: Any, *, positive: bool = True, allow_zero: bool = False) -> float:
+def _number(
+    w: _Where, field: str, value: Any, *, positive: bool = True, allow_zero: bool = False
+) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise w.error(field, f"must be a finite number, got {value!r}")
     if positive and (value < 0 or (value == 0 and not allow_zero)):
@@ -177,17 +183,31 @@ def _topic(w: _Where, role: str, value: Any) -> TopicSpec:
         value = {"name": value}
     d = _mapping(w, field, value, ("name", "type", "reliability", "depth", "rate_hz"), ("name",))
     name = _string(w, f"{field}.name", d["name"])
-    if not name.startswith("/") or name.endswith("/") or "//" in name or any(c.isspace() for c in name):
-        raise w.error(f"{field}.name", f"expected an absolute ROS 2 topic name like '/joint_states', got {name!r}")
+    if (
+        not name.startswith("/")
+        or name.endswith("/")
+        or "//" in name
+        or any(c.isspace() for c in name)
+    ):
+        raise w.error(
+            f"{field}.name",
+            f"expected an absolute ROS 2 topic name like '/joint_states', got {name!r}",
+        )
     if "type" in d and d["type"] != TOPIC_TYPES[role]:
-        raise w.error(f"{field}.type", f"the bridge reads {role} as {TOPIC_TYPES[role]}, got {d['type']!r}")
+        raise w.error(
+            f"{field}.type", f"the bridge reads {role} as {TOPIC_TYPES[role]}, got {d['type']!r}"
+        )
     sensor = role in SENSOR_TOPICS
     reliability = d.get("reliability", "best_effort" if sensor else "reliable")
     if reliability not in RELIABILITY:
-        raise w.error(f"{field}.reliability", f"must be one of {', '.join(RELIABILITY)}, got {reliability!r}")
+        raise w.error(
+            f"{field}.reliability", f"must be one of {', '.join(RELIABILITY)}, got {reliability!r}"
+        )
     depth = d.get("depth", 1 if sensor else 10)
     if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
-        raise w.error(f"{field}.depth", f"must be an integer >= 1 (history keep-last depth), got {depth!r}")
+        raise w.error(
+            f"{field}.depth", f"must be an integer >= 1 (history keep-last depth), got {depth!r}"
+        )
     if sensor and "rate_hz" not in d:
         raise w.error(f"{field}.rate_hz", "missing (the rate the robot publishes it at)")
     rate = _number(w, f"{field}.rate_hz", d.get("rate_hz", 500.0))
@@ -196,36 +216,58 @@ def _topic(w: _Where, role: str, value: Any) -> TopicSpec:
 
 def _quat_matrix(q: list[float]) -> NDArray[np.float64]:
     x, y, z, qw = (v / math.sqrt(sum(c * c for c in q)) for v in q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * qw), 2 * (x * z + y * qw)],
-        [2 * (x * y + z * qw), 1 - 2 * (x * x + z * z), 2 * (y * z - x * qw)],
-        [2 * (x * z - y * qw), 2 * (y * z + x * qw), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * qw), 2 * (x * z + y * qw)],
+            [2 * (x * y + z * qw), 1 - 2 * (x * x + z * z), 2 * (y * z - x * qw)],
+            [2 * (x * z - y * qw), 2 * (y * z + x * qw), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _frames(w: _Where, value: Any) -> FramesSpec:
-    d = _mapping(w, "frames", value, ("world", "odom", "base", "ft_sensor", "ee_in_ft_sensor"),
-                 ("world", "odom", "base", "ft_sensor"))
+    d = _mapping(
+        w,
+        "frames",
+        value,
+        ("world", "odom", "base", "ft_sensor", "ee_in_ft_sensor"),
+        ("world", "odom", "base", "ft_sensor"),
+    )
     names = {k: _string(w, f"frames.{k}", d[k]) for k in ("world", "odom", "base", "ft_sensor")}
     T = np.eye(4)
     if "ee_in_ft_sensor" in d:
-        e = _mapping(w, "frames.ee_in_ft_sensor", d["ee_in_ft_sensor"], ("xyz", "quat_xyzw"), ("xyz",))
+        e = _mapping(
+            w, "frames.ee_in_ft_sensor", d["ee_in_ft_sensor"], ("xyz", "quat_xyzw"), ("xyz",)
+        )
         T[:3, 3] = _numbers(w, "frames.ee_in_ft_sensor.xyz", e["xyz"], 3)
         if "quat_xyzw" in e:
             q = _numbers(w, "frames.ee_in_ft_sensor.quat_xyzw", e["quat_xyzw"], 4)
             if math.sqrt(sum(c * c for c in q)) < 1e-6:
-                raise w.error("frames.ee_in_ft_sensor.quat_xyzw", f"must be a unit quaternion (x, y, z, w), got {q}")
+                raise w.error(
+                    "frames.ee_in_ft_sensor.quat_xyzw",
+                    f"must be a unit quaternion (x, y, z, w), got {q}",
+                )
             if q != [0.0, 0.0, 0.0, 1.0]:
                 T[:3, :3] = _quat_matrix(q)
     return FramesSpec(T_ft_ee_rows=tuple(tuple(float(v) for v in row) for row in T), **names)
 
 
 def _limits(w: _Where, value: Any) -> LimitsSpec:
-    d = _mapping(w, "limits", value, ("joint_velocity_rad_s", "base_velocity", "max_age_s", "command_timeout_s"),
-                 ("joint_velocity_rad_s", "base_velocity", "max_age_s"))
+    d = _mapping(
+        w,
+        "limits",
+        value,
+        ("joint_velocity_rad_s", "base_velocity", "max_age_s", "command_timeout_s"),
+        ("joint_velocity_rad_s", "base_velocity", "max_age_s"),
+    )
     joints = _numbers(w, "limits.joint_velocity_rad_s", d["joint_velocity_rad_s"], N_ARM_JOINTS)
-    b = _mapping(w, "limits.base_velocity", d["base_velocity"], ("vx_m_s", "vy_m_s", "wz_rad_s"),
-                 ("vx_m_s", "vy_m_s", "wz_rad_s"))
+    b = _mapping(
+        w,
+        "limits.base_velocity",
+        d["base_velocity"],
+        ("vx_m_s", "vy_m_s", "wz_rad_s"),
+        ("vx_m_s", "vy_m_s", "wz_rad_s"),
+    )
     base = [_number(w, f"limits.base_velocity.{k}", b[k]) for k in ("vx_m_s", "vy_m_s", "wz_rad_s")]
     for i, v in enumerate(joints):
         if v <= 0:
@@ -239,21 +281,44 @@ def _limits(w: _Where, value: Any) -> LimitsSpec:
 def parse_robot_file(data: Any, source: str = "robot file") -> RobotFile:
     """A `RobotFile` from parsed YAML/JSON `data`; errors say ``source: field: what``."""
     w = _Where(source)
-    d = _mapping(w, "", data, ("name", "description", "domain_id", "control_rate_hz", "joints", "frames", "topics",
-                               "limits", "ft_zero_s"), ("name", "joints", "frames", "topics", "limits"))
+    d = _mapping(
+        w,
+        "",
+        data,
+        (
+            "name",
+            "description",
+            "domain_id",
+            "control_rate_hz",
+            "joints",
+            "frames",
+            "topics",
+            "limits",
+            "ft_zero_s",
+        ),
+        ("name", "joints", "frames", "topics", "limits"),
+    )
     name = _string(w, "name", d["name"])
     domain = d.get("domain_id", 0)
     if isinstance(domain, bool) or not isinstance(domain, int) or not 0 <= domain <= 232:
-        raise w.error("domain_id", f"must be an integer DDS domain id in 0..232 (ROS_DOMAIN_ID), got {domain!r}")
+        raise w.error(
+            "domain_id",
+            f"must be an integer DDS domain id in 0..232 (ROS_DOMAIN_ID), got {domain!r}",
+        )
     rate = _number(w, "control_rate_hz", d.get("control_rate_hz", 500.0))
     joints = d["joints"]
     if not isinstance(joints, list) or len(joints) != N_ARM_JOINTS:
-        raise w.error("joints", f"expected the {N_ARM_JOINTS} arm joint names, base to wrist 3, got {joints!r}")
+        raise w.error(
+            "joints",
+            f"expected the {N_ARM_JOINTS} arm joint names, base to wrist 3, got {joints!r}",
+        )
     joints = tuple(_string(w, f"joints[{i}]", j) for i, j in enumerate(joints))
     if len(set(joints)) != len(joints):
         raise w.error("joints", f"names must be distinct, got {list(joints)}")
     frames = _frames(w, d["frames"])
-    t = _mapping(w, "topics", d["topics"], SENSOR_TOPICS + COMMAND_TOPICS, SENSOR_TOPICS + COMMAND_TOPICS)
+    t = _mapping(
+        w, "topics", d["topics"], SENSOR_TOPICS + COMMAND_TOPICS, SENSOR_TOPICS + COMMAND_TOPICS
+    )
     topics = {role: _topic(w, role, t[role]) for role in SENSOR_TOPICS + COMMAND_TOPICS}
     seen: dict[str, str] = {}
     for role, spec in topics.items():

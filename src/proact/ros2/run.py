@@ -56,7 +56,7 @@ import numpy as np
 from proact.ros2.interface import DdsRobotInterface
 from proact.ros2.robot_file import SENSOR_TOPICS
 
-__all__ = ["RunResult", "run_robot_trial", "robot_trial_log"]
+__all__ = ["RunResult", "robot_trial_log", "run_robot_trial"]
 
 log = logging.getLogger(__name__)
 
@@ -77,10 +77,14 @@ class RunResult:
     ticks: int = 0
     deadline_misses: int = 0
     max_lateness_s: float = 0.0
-    latency_s: list[float] = field(default_factory=list)  # observation stamp → command written (wall clock)
+    latency_s: list[float] = field(
+        default_factory=list
+    )  # observation stamp → command written (wall clock)
     tick_work_s: list[float] = field(default_factory=list)  # wake-up (or data) → command written
     controller_s: list[float] = field(default_factory=list)  # controller.step alone
-    wake_jitter_s: list[float] = field(default_factory=list)  # clock trigger: wake-up minus the tick's scheduled start
+    wake_jitter_s: list[float] = field(
+        default_factory=list
+    )  # clock trigger: wake-up minus the tick's scheduled start
     events: list[dict[str, Any]] = field(default_factory=list)
     rows: list[list[float]] = field(default_factory=list)
     zero_sent: int = 0
@@ -106,16 +110,25 @@ class RunResult:
         def pct(a: np.ndarray, p: float) -> float | None:
             return round(float(np.percentile(a, p)), 4) if a.size else None
 
-        return {"ticks": self.ticks, "lockstep": self.lockstep, "trigger": self.trigger,
-                "deadline_misses": self.deadline_misses,
-                "max_lateness_ms": round(self.max_lateness_s * 1e3, 3),
-                "latency_ms_p50": pct(lat, 50), "latency_ms_p99": pct(lat, 99),
-                "latency_ms_max": round(float(lat.max()), 4) if lat.size else None,
-                "tick_work_ms_p50": pct(work, 50), "tick_work_ms_p99": pct(work, 99),
-                "tick_work_ms_max": round(float(work.max()), 4) if work.size else None,
-                "controller_ms_p50": pct(ctrl, 50), "controller_ms_p99": pct(ctrl, 99),
-                "bridge_ms_p50": pct(bridge, 50), "bridge_ms_p99": pct(bridge, 99),
-                "wake_jitter_ms_p50": pct(jitter, 50), "wake_jitter_ms_p99": pct(jitter, 99)}
+        return {
+            "ticks": self.ticks,
+            "lockstep": self.lockstep,
+            "trigger": self.trigger,
+            "deadline_misses": self.deadline_misses,
+            "max_lateness_ms": round(self.max_lateness_s * 1e3, 3),
+            "latency_ms_p50": pct(lat, 50),
+            "latency_ms_p99": pct(lat, 99),
+            "latency_ms_max": round(float(lat.max()), 4) if lat.size else None,
+            "tick_work_ms_p50": pct(work, 50),
+            "tick_work_ms_p99": pct(work, 99),
+            "tick_work_ms_max": round(float(work.max()), 4) if work.size else None,
+            "controller_ms_p50": pct(ctrl, 50),
+            "controller_ms_p99": pct(ctrl, 99),
+            "bridge_ms_p50": pct(bridge, 50),
+            "bridge_ms_p99": pct(bridge, 99),
+            "wake_jitter_ms_p50": pct(jitter, 50),
+            "wake_jitter_ms_p99": pct(jitter, 99),
+        }
 
 
 class _GoalCheck:
@@ -166,7 +179,7 @@ def _stop_robot(bridge: DdsRobotInterface, result: RunResult) -> None:
     n0 = bridge.n_sent
     try:
         result.zero_acked = bridge.stop_robot(ZERO_REPEATS)
-    except Exception as exc:  # noqa: BLE001 -- the stop must not raise over the run's own exception
+    except Exception as exc:
         log.error("robot run: zero command failed: %s", exc)
     result.zero_sent = bridge.n_sent - n0
     for err in bridge.stop_errors:
@@ -198,7 +211,9 @@ def run_robot_trial(
     res = RunResult(lockstep=lockstep, trigger="lockstep" if lockstep else trigger)
     robot = bridge.robot
     dt = robot.control_dt
-    per_tick = tuple(r for r in SENSOR_TOPICS if robot.topics[r].rate_hz >= robot.control_rate_hz - 1e-9)
+    per_tick = tuple(
+        r for r in SENSOR_TOPICS if robot.topics[r].rate_hz >= robot.control_rate_hz - 1e-9
+    )
     goal_check = _GoalCheck(workspace, controller)
     max_wait = robot.limits.max_age_s["joint_states"]
     t = 0.0
@@ -206,7 +221,11 @@ def run_robot_trial(
         bridge.wait_for_data(wait_timeout_s)
         n_zero = bridge.zero_wrench(robot.ft_zero_s)
         if robot.ft_zero_s > 0:
-            res.event(0.0, "ft_zeroed", f"bias of {n_zero} readings: {np.round(bridge.wrench_bias, 3).tolist()}")
+            res.event(
+                0.0,
+                "ft_zeroed",
+                f"bias of {n_zero} readings: {np.round(bridge.wrench_bias, 3).tolist()}",
+            )
         bridge.start()
         problem = bridge.health(stamp_clock=lockstep)
         if problem:
@@ -245,12 +264,18 @@ def run_robot_trial(
             u_prev = bridge.last_command
             done = time.perf_counter()
             if not lockstep:  # stamps are wall-clock times only when the robot keeps real time
-                res.latency_s.append((time.time_ns() - bridge.streams["joint_states"].stamp_ns) / 1e9)
+                res.latency_s.append(
+                    (time.time_ns() - bridge.streams["joint_states"].stamp_ns) / 1e9
+                )
             res.tick_work_s.append(done - t_work)
             if bridge.last_command_scaled:
                 res.commands_scaled += 1
                 if res.commands_scaled == 1:
-                    res.event(t, "command_scaled", f"command beyond the robot file's limits, scaled: {np.round(u, 3).tolist()}")
+                    res.event(
+                        t,
+                        "command_scaled",
+                        f"command beyond the robot file's limits, scaled: {np.round(u, 3).tolist()}",
+                    )
             tick += 1
             res.ticks = tick
             # ---- the next tick's data
@@ -259,8 +284,10 @@ def run_robot_trial(
                 t_work = time.perf_counter()  # the data is in: the tick's work starts
                 if not ok:
                     stale = [r for r in per_tick if bridge.streams[r].stamp_ns == last[r]]
-                    problem = (bridge.health(stamp_clock=True)
-                               or f"{', '.join(stale)}: no new message within {lockstep_timeout_s:g} s (lockstep)")
+                    problem = (
+                        bridge.health(stamp_clock=True)
+                        or f"{', '.join(stale)}: no new message within {lockstep_timeout_s:g} s (lockstep)"
+                    )
                 else:
                     problem = bridge.health(stamp_clock=True)
                 last = {r: bridge.streams[r].stamp_ns for r in per_tick}
@@ -269,17 +296,22 @@ def run_robot_trial(
                 late = done - (t_work + dt)
                 if late > 0:
                     _miss(res, t, tick, late)
-                ok = bridge.wait_for_new(("joint_states",), {"joint_states": last["joint_states"]}, max_wait)
+                ok = bridge.wait_for_new(
+                    ("joint_states",), {"joint_states": last["joint_states"]}, max_wait
+                )
                 t_work = time.perf_counter()
                 last["joint_states"] = bridge.streams["joint_states"].stamp_ns
-                problem = bridge.health() or (None if ok else
-                                              f"joint_states: no new message within {max_wait * 1e3:g} ms")
+                problem = bridge.health() or (
+                    None if ok else f"joint_states: no new message within {max_wait * 1e3:g} ms"
+                )
             else:
                 late = done - (next_t + dt)
                 if late > 0:
                     _miss(res, t, tick, late)
                     if late > 0.1:
-                        next_t = done - dt  # a stall of > 100 ms: restart the schedule rather than race
+                        next_t = (
+                            done - dt
+                        )  # a stall of > 100 ms: restart the schedule rather than race
                 next_t += dt
                 delay = next_t - time.perf_counter()
                 if delay > 0:
@@ -295,7 +327,9 @@ def run_robot_trial(
                 break
             obs = bridge.read()
         if not res.rows or res.rows[-1][0] != float(obs.t):
-            res.rows.append(_raw_row(obs, u_prev, controller))  # the last state, as an episode log ends
+            res.rows.append(
+                _raw_row(obs, u_prev, controller)
+            )  # the last state, as an episode log ends
     except BaseException as exc:
         res.termination, res.reason = "error", f"{type(exc).__name__}: {exc}"
         res.event(t, "error", f"{res.reason} -> zero command")
@@ -311,12 +345,22 @@ def run_robot_trial(
 def _raw_row(obs: Any, u_prev: np.ndarray, controller: Any) -> list[float]:
     """What the log needs of one tick, cheaply (the derived columns are computed afterwards)."""
     base = getattr(controller, "base_pose_estimate", obs.base_pose_odom)
-    return [float(obs.t), *map(float, obs.mocap["object"]), *obs.q_arm.tolist(), *obs.qdot_arm.tolist(),
-            *obs.base_twist.tolist(), *obs.base_pose_odom.tolist(), *map(float, base),
-            *np.asarray(obs.wrench_ee, dtype=float).tolist(), *u_prev.tolist()]
+    return [
+        float(obs.t),
+        *map(float, obs.mocap["object"]),
+        *obs.q_arm.tolist(),
+        *obs.qdot_arm.tolist(),
+        *obs.base_twist.tolist(),
+        *obs.base_pose_odom.tolist(),
+        *map(float, base),
+        *np.asarray(obs.wrench_ee, dtype=float).tolist(),
+        *u_prev.tolist(),
+    ]
 
 
-def robot_trial_log(result: RunResult, controller: Any, workspace: Any, meta: dict[str, Any]) -> Any:
+def robot_trial_log(
+    result: RunResult, controller: Any, workspace: Any, meta: dict[str, Any]
+) -> Any:
     """The study-format `TrialLog` of a run (see the module docstring for each column)."""
     from proact.geometry.lie import adjoint, inverse, matrix_to_pose7
     from proact.sim.trial_log import COLUMNS, TrialLogRecorder
@@ -329,21 +373,56 @@ def robot_trial_log(result: RunResult, controller: Any, workspace: Any, meta: di
     rec = TrialLogRecorder(len(result.rows))
     for r in result.rows:
         t, pose = r[0], r[1:8]
-        q, qd, vb, odom, base, wrench, u = r[8:14], r[14:20], r[20:23], r[23:26], r[26:29], r[29:35], r[35:44]
+        q, qd, vb, odom, base, wrench, u = (
+            r[8:14],
+            r[14:20],
+            r[20:23],
+            r[23:26],
+            r[26:29],
+            r[29:35],
+            r[35:44],
+        )
         T_world_ee, J = robot_model.kinematics(q, base)
         twist_ee = J @ np.array(qd + vb)
         twist_obj = Ad_obj_ee @ twist_ee
         ee7 = matrix_to_pose7(T_world_ee).tolist()
-        row = ([t, *pose, *twist_obj.tolist(), *ee7, *twist_ee.tolist(), *wrench, *wrench, *u, *q, *base, *odom,
-                0.0, 0.0, *([0.0] * 6), 0.0, 1.0])
+        row = [
+            t,
+            *pose,
+            *twist_obj.tolist(),
+            *ee7,
+            *twist_ee.tolist(),
+            *wrench,
+            *wrench,
+            *u,
+            *q,
+            *base,
+            *odom,
+            0.0,
+            0.0,
+            *([0.0] * 6),
+            0.0,
+            1.0,
+        ]
         assert len(row) == len(COLUMNS)
         rec.append(row)
-    full = {**meta, "events": sorted(meta.get("events", []) + result.events, key=lambda e: e["t"]),
-            "termination": result.termination, "outcome": result.termination, "duration_s": result.duration_s,
-            "completion_time_s": result.completion_time_s, "unmeasured_columns": list(UNMEASURED),
-            "bridge": {"reason": result.reason, **result.timing(), "zero_commands_sent": result.zero_sent,
-                       "zero_acknowledged": result.zero_acked,
-                       "commands_scaled": result.commands_scaled, "commands_invalid": result.commands_invalid,
-                       "command_write_failures": result.write_failures},
-            "controller_info": controller.summary() if getattr(controller, "_started", False) else None}
+    full = {
+        **meta,
+        "events": sorted(meta.get("events", []) + result.events, key=lambda e: e["t"]),
+        "termination": result.termination,
+        "outcome": result.termination,
+        "duration_s": result.duration_s,
+        "completion_time_s": result.completion_time_s,
+        "unmeasured_columns": list(UNMEASURED),
+        "bridge": {
+            "reason": result.reason,
+            **result.timing(),
+            "zero_commands_sent": result.zero_sent,
+            "zero_acknowledged": result.zero_acked,
+            "commands_scaled": result.commands_scaled,
+            "commands_invalid": result.commands_invalid,
+            "command_write_failures": result.write_failures,
+        },
+        "controller_info": controller.summary() if getattr(controller, "_started", False) else None,
+    }
     return rec.finish(full)

@@ -62,9 +62,13 @@ class Fault:
 
     def __post_init__(self) -> None:
         if self.role not in SENSOR_TOPICS:
-            raise ValueError(f"fault: stream must be one of {', '.join(SENSOR_TOPICS)}, got {self.role!r}")
+            raise ValueError(
+                f"fault: stream must be one of {', '.join(SENSOR_TOPICS)}, got {self.role!r}"
+            )
         if self.kind not in FAULT_KINDS:
-            raise ValueError(f"fault: kind must be one of {', '.join(FAULT_KINDS)}, got {self.kind!r}")
+            raise ValueError(
+                f"fault: kind must be one of {', '.join(FAULT_KINDS)}, got {self.kind!r}"
+            )
         if not (math.isfinite(self.t) and self.t >= 0):
             raise ValueError(f"fault: time must be >= 0 s, got {self.t!r}")
 
@@ -97,16 +101,27 @@ class SimServer:
     docstring). `run()` resets the episode and serves it to its end (or until `stop` is set);
     ``episode.log()`` has the trial afterwards (the simulator's truth)."""
 
-    def __init__(self, robot: RobotFile, episode: Any, *, lockstep: bool = False, loopback: bool = False,
-                 domain_id: int | None = None, faults: tuple[Fault, ...] = (), lockstep_timeout_s: float = 5.0,
-                 epoch_ns: int | None = None) -> None:
+    def __init__(
+        self,
+        robot: RobotFile,
+        episode: Any,
+        *,
+        lockstep: bool = False,
+        loopback: bool = False,
+        domain_id: int | None = None,
+        faults: tuple[Fault, ...] = (),
+        lockstep_timeout_s: float = 5.0,
+        epoch_ns: int | None = None,
+    ) -> None:
         self.robot = robot
         self.episode = episode
         self.lockstep = bool(lockstep)
         self.lockstep_timeout_s = float(lockstep_timeout_s)
         self.faults = tuple(faults)
         self.epoch_ns = epoch_ns
-        self.dp = participant(robot.domain_id if domain_id is None else domain_id, loopback=loopback)
+        self.dp = participant(
+            robot.domain_id if domain_id is None else domain_id, loopback=loopback
+        )
         t = robot.topics
         self._w = {role: make_writer(self.dp, t[role]) for role in SENSOR_TOPICS}
         self._arm = make_reader(self.dp, t["arm_command"])
@@ -115,9 +130,14 @@ class SimServer:
         self._ws.attach(ReadCondition(self._arm, _NEW))
         self._ws.attach(ReadCondition(self._base, _NEW))
         rate = robot.control_rate_hz
-        self._every = {role: max(1, int(round(rate / t[role].rate_hz))) for role in ("joint_states", "odometry", "wrench")}
-        self._Ad_ee_ft_T = None if robot.frames.ft_is_ee else adjoint(inverse(robot.frames.T_ft_ee)).T
-        self.stats = _Stats(published={role: 0 for role in SENSOR_TOPICS})
+        self._every = {
+            role: max(1, int(round(rate / t[role].rate_hz)))
+            for role in ("joint_states", "odometry", "wrench")
+        }
+        self._Ad_ee_ft_T = (
+            None if robot.frames.ft_is_ee else adjoint(inverse(robot.frames.T_ft_ee)).T
+        )
+        self.stats = _Stats(published=dict.fromkeys(SENSOR_TOPICS, 0))
         self.events: list[dict[str, Any]] = []
         self.end_reason: str | None = None
         self.ready = threading.Event()  # set once the first observation is out
@@ -148,40 +168,75 @@ class SimServer:
             self.stats.published[role] += 1
 
         if mocap_new:
-            t_cap = msgs.stamp_from_ns(base_ns - int(round((t - float(obs.mocap["t_mocap"])) * 1e9)))
+            t_cap = msgs.stamp_from_ns(
+                base_ns - int(round((t - float(obs.mocap["t_mocap"])) * 1e9))
+            )
             for role, key in (("mocap_object", "object"), ("mocap_robot_base", "robot_base")):
                 p = [float(v) for v in obs.mocap[key]]
-                go(role, lambda bad, p=p: msgs.PoseStamped(
-                    header=msgs.Header(stamp=t_cap, frame_id=fr.world),
-                    pose=msgs.Pose(position=msgs.Point(nan if bad else p[0], p[1], p[2]),
-                                   orientation=msgs.Quaternion(p[3], p[4], p[5], p[6]))))
+                go(
+                    role,
+                    lambda bad, p=p: msgs.PoseStamped(
+                        header=msgs.Header(stamp=t_cap, frame_id=fr.world),
+                        pose=msgs.Pose(
+                            position=msgs.Point(nan if bad else p[0], p[1], p[2]),
+                            orientation=msgs.Quaternion(p[3], p[4], p[5], p[6]),
+                        ),
+                    ),
+                )
         if tick % self._every["odometry"] == 0:
             x, y, yaw = (float(v) for v in obs.base_pose_odom)
             vx, vy, wz = (float(v) for v in obs.base_twist)
-            go("odometry", lambda bad: msgs.Odometry(
-                header=msgs.Header(stamp=stamp, frame_id=fr.odom), child_frame_id=fr.base,
-                pose=msgs.PoseWithCovariance(pose=msgs.Pose(position=msgs.Point(nan if bad else x, y, 0.0),
-                                                            orientation=msgs.quaternion_from_yaw(yaw))),
-                twist=msgs.TwistWithCovariance(twist=msgs.Twist(msgs.Vector3(vx, vy, 0.0), msgs.Vector3(0.0, 0.0, wz)))))
+            go(
+                "odometry",
+                lambda bad: msgs.Odometry(
+                    header=msgs.Header(stamp=stamp, frame_id=fr.odom),
+                    child_frame_id=fr.base,
+                    pose=msgs.PoseWithCovariance(
+                        pose=msgs.Pose(
+                            position=msgs.Point(nan if bad else x, y, 0.0),
+                            orientation=msgs.quaternion_from_yaw(yaw),
+                        )
+                    ),
+                    twist=msgs.TwistWithCovariance(
+                        twist=msgs.Twist(msgs.Vector3(vx, vy, 0.0), msgs.Vector3(0.0, 0.0, wz))
+                    ),
+                ),
+            )
         if tick % self._every["wrench"] == 0:
             w = np.asarray(obs.wrench_ee, dtype=float)
             if self._Ad_ee_ft_T is not None:
                 w = self._Ad_ee_ft_T @ w
             w = w.tolist()
-            go("wrench", lambda bad: msgs.WrenchStamped(
-                header=msgs.Header(stamp=stamp, frame_id=fr.ft_sensor),
-                wrench=msgs.Wrench(msgs.Vector3(nan if bad else w[0], w[1], w[2]), msgs.Vector3(w[3], w[4], w[5]))))
+            go(
+                "wrench",
+                lambda bad: msgs.WrenchStamped(
+                    header=msgs.Header(stamp=stamp, frame_id=fr.ft_sensor),
+                    wrench=msgs.Wrench(
+                        msgs.Vector3(nan if bad else w[0], w[1], w[2]),
+                        msgs.Vector3(w[3], w[4], w[5]),
+                    ),
+                ),
+            )
         if tick % self._every["joint_states"] == 0:
             q, qd = obs.q_arm.tolist(), obs.qdot_arm.tolist()
-            go("joint_states", lambda bad: msgs.JointState(
-                header=msgs.Header(stamp=stamp, frame_id=""), name=list(self.robot.joints),
-                position=[nan] + q[1:] if bad else q, velocity=qd, effort=[]))
+            go(
+                "joint_states",
+                lambda bad: msgs.JointState(
+                    header=msgs.Header(stamp=stamp, frame_id=""),
+                    name=list(self.robot.joints),
+                    position=[nan] + q[1:] if bad else q,
+                    velocity=qd,
+                    effort=[],
+                ),
+            )
 
     # ----------------------------------------------------------------------------- commands
 
     def _take_commands(self) -> tuple[list[float] | None, list[float] | None]:
         """The newest arm (6) and base (3) commands received since the last call (None: none)."""
-        arm = [m for m in self._arm.take(N=64) if isinstance(m, msgs.Float64MultiArray)]  # skip InvalidSamples
+        arm = [
+            m for m in self._arm.take(N=64) if isinstance(m, msgs.Float64MultiArray)
+        ]  # skip InvalidSamples
         base = [m for m in self._base.take(N=64) if isinstance(m, msgs.Twist)]
         a = None
         if arm:
@@ -241,7 +296,11 @@ class SimServer:
                             last_pub = time.monotonic()
                         if left <= 0:
                             self.end_reason = "no_commands"
-                            self._event(ep.t, "no_commands", f"no command for {self.lockstep_timeout_s:g} s (lockstep)")
+                            self._event(
+                                ep.t,
+                                "no_commands",
+                                f"no command for {self.lockstep_timeout_s:g} s (lockstep)",
+                            )
                             return self._summary(wall0)
                         self._ws.wait(max(1, int(min(left, 0.05) * 1e9)))
                     if stop.is_set():
@@ -269,8 +328,11 @@ class SimServer:
                         timed_out = True
                         self.stats.command_timeouts += 1
                         u_arm, u_base = [0.0] * 6, [0.0] * 3
-                        self._event(ep.t, "command_timeout",
-                                    f"no command for {self.robot.limits.command_timeout_s:g} s: robot stopped")
+                        self._event(
+                            ep.t,
+                            "command_timeout",
+                            f"no command for {self.robot.limits.command_timeout_s:g} s: robot stopped",
+                        )
                 self.last_u = u_arm + u_base
                 obs, done, _ = ep.step(self.last_u)
                 tick += 1
@@ -288,10 +350,20 @@ class SimServer:
         self.stats.wall_s = time.perf_counter() - wall0
         ep = self.episode
         s = self.stats
-        return {"termination": ep.termination, "end": self.end_reason, "t_s": ep.t,
-                "completion_time_s": next((e.t for e in ep.events if e.kind == "goal"), None),
-                "ticks": s.ticks, "wall_s": s.wall_s, "real_time_factor": ep.t / s.wall_s if s.wall_s > 0 else None,
-                "published": dict(s.published), "commands": s.commands, "invalid_commands": s.invalid_commands,
-                "command_timeouts": s.command_timeouts, "overruns": s.overruns, "lockstep": self.lockstep,
-                "last_command": list(self.last_u),
-                "events": list(self.events)}
+        return {
+            "termination": ep.termination,
+            "end": self.end_reason,
+            "t_s": ep.t,
+            "completion_time_s": next((e.t for e in ep.events if e.kind == "goal"), None),
+            "ticks": s.ticks,
+            "wall_s": s.wall_s,
+            "real_time_factor": ep.t / s.wall_s if s.wall_s > 0 else None,
+            "published": dict(s.published),
+            "commands": s.commands,
+            "invalid_commands": s.invalid_commands,
+            "command_timeouts": s.command_timeouts,
+            "overruns": s.overruns,
+            "lockstep": self.lockstep,
+            "last_command": list(self.last_u),
+            "events": list(self.events),
+        }

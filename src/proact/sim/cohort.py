@@ -50,9 +50,26 @@ import yaml
 from proact.config_files import read_mapping_file
 from proact.sim.person import BEHAVIOURS, PARAM_SPECS, ROLES, Behaviour, PersonParams
 
-__all__ = ["STUDY_COHORT_PATH", "Cohort", "Pair", "ParamDist", "default_cohort", "load_cohort", "parse_cohort", "study_cohort"]
+__all__ = [
+    "STUDY_COHORT_PATH",
+    "Cohort",
+    "Pair",
+    "ParamDist",
+    "default_cohort",
+    "load_cohort",
+    "parse_cohort",
+    "study_cohort",
+]
 
-_TOP_KEYS = ("name", "description", "population", "trial_variation", "behaviours", "individuals", "pairs")
+_TOP_KEYS = (
+    "name",
+    "description",
+    "population",
+    "trial_variation",
+    "behaviours",
+    "individuals",
+    "pairs",
+)
 _DISTS = {"uniform": ("min", "max"), "normal": ("mean", "sd", "min", "max"), "fixed": ("value",)}
 TRUNCATION = 2.0  # trial variation: z is clipped to +-2 standard deviations
 
@@ -107,7 +124,9 @@ class Cohort:
 
     # ----------------------------------------------------------------------------- drawing
 
-    def draw_person(self, rng: np.random.Generator, person_id: str, role: str = "leader", **fixed: Any) -> PersonParams:
+    def draw_person(
+        self, rng: np.random.Generator, person_id: str, role: str = "leader", **fixed: Any
+    ) -> PersonParams:
         """A new individual from the population; `fixed` fields are taken as given."""
         values: dict[str, Any] = {}
         for name in PARAM_SPECS:
@@ -117,12 +136,20 @@ class Cohort:
                 values[name] = self.distributions[name].sample(rng)
         if "max_speed" not in fixed and "preferred_speed" in values and "max_speed" in values:
             values["max_speed"] = max(values["max_speed"], values["preferred_speed"])
-        if "follower_yield_time" not in fixed and "reaction_delay" in values and "follower_yield_time" in values:
-            values["follower_yield_time"] = max(values["follower_yield_time"], values["reaction_delay"])
+        if (
+            "follower_yield_time" not in fixed
+            and "reaction_delay" in values
+            and "follower_yield_time" in values
+        ):
+            values["follower_yield_time"] = max(
+                values["follower_yield_time"], values["reaction_delay"]
+            )
         # parameters without a population distribution keep the PersonParams defaults
         return PersonParams(person_id=person_id, role=role, **values)
 
-    def draw_persons(self, n: int, rng: np.random.Generator, prefix: str = "p", first_index: int = 1) -> list[PersonParams]:
+    def draw_persons(
+        self, n: int, rng: np.random.Generator, prefix: str = "p", first_index: int = 1
+    ) -> list[PersonParams]:
         """`n` distinct individuals: the cohort's explicit individuals first, then new draws.
 
         New persons are named ``f"{prefix}{k:02d}"`` from ``k = first_index`` on, skipping ids
@@ -154,7 +181,13 @@ class Cohort:
         by_id = {p.person_id: p for p in self.individuals}
         out: list[Pair] = []
         for pair_id, lead, follow in self.pairs[: int(n)]:
-            out.append(Pair(pair_id, by_id[lead].replace(role="leader"), by_id[follow].replace(role="follower")))
+            out.append(
+                Pair(
+                    pair_id,
+                    by_id[lead].replace(role="leader"),
+                    by_id[follow].replace(role="follower"),
+                )
+            )
         used_ids = set(by_id) | {p.pair_id for p in out}
         k = first_index
         while len(out) < n:
@@ -163,7 +196,13 @@ class Cohort:
             if {pair_id, a_id, b_id} & used_ids:
                 continue
             used_ids |= {pair_id, a_id, b_id}
-            out.append(Pair(pair_id, self.draw_person(rng, a_id, "leader"), self.draw_person(rng, b_id, "follower")))
+            out.append(
+                Pair(
+                    pair_id,
+                    self.draw_person(rng, a_id, "leader"),
+                    self.draw_person(rng, b_id, "follower"),
+                )
+            )
         return out
 
     def variation_range(self, name: str, base: float) -> tuple[float, float]:
@@ -202,21 +241,30 @@ class Cohort:
             z = float(np.clip(rng.standard_normal(), -TRUNCATION, TRUNCATION))
             reach = cv * TRUNCATION  # the largest |log(x / base)|
             lo, hi = self.variation_range(name, base)
-            room = min(math.log(base / lo) if lo > 0 else math.inf, math.log(hi / base) if hi >= base else 0.0)
+            room = min(
+                math.log(base / lo) if lo > 0 else math.inf,
+                math.log(hi / base) if hi >= base else 0.0,
+            )
             scale = min(1.0, max(room, 0.0) / reach)
             values[name] = base * math.exp(cv * z * scale)
-        if values.get("preferred_speed", params.preferred_speed) > values.get("max_speed", params.max_speed):
+        if values.get("preferred_speed", params.preferred_speed) > values.get(
+            "max_speed", params.max_speed
+        ):
             values["max_speed"] = values.get("preferred_speed", params.preferred_speed)
         delay = values.get("reaction_delay", params.reaction_delay)
         if values.get("follower_yield_time", params.follower_yield_time) < delay:
-            values["follower_yield_time"] = delay  # keep the follower's force loop stable (person.py)
+            values["follower_yield_time"] = (
+                delay  # keep the follower's force loop stable (person.py)
+            )
         return params.replace(**values)
 
     def behaviour(self, name: str) -> Behaviour:
         try:
             return self.behaviours[name]
         except KeyError:
-            raise ValueError(f"unknown behaviour {name!r}; the cohort defines: {', '.join(sorted(self.behaviours))}") from None
+            raise ValueError(
+                f"unknown behaviour {name!r}; the cohort defines: {', '.join(sorted(self.behaviours))}"
+            ) from None
 
 
 # --------------------------------------------------------------------------- parsing
@@ -242,7 +290,9 @@ def _check_domain(source: str, fieldname: str, param: str, value: float) -> None
     unit, lo, hi, lo_inclusive, _ = PARAM_SPECS[param]
     below = value < lo if lo_inclusive else value <= lo
     if below or (hi is not None and value > hi):
-        bound = f"{'>=' if lo_inclusive else '>'} {lo:g}" + (f" and <= {hi:g}" if hi is not None else "")
+        bound = f"{'>=' if lo_inclusive else '>'} {lo:g}" + (
+            f" and <= {hi:g}" if hi is not None else ""
+        )
         raise _err(source, fieldname, f"must be {bound} ({unit}), got {value!r}")
 
 
@@ -253,14 +303,22 @@ def _dist(source: str, param: str, value: Any) -> ParamDist:
     if kind is None:
         raise _err(source, f"{where}.dist", f"missing field (one of {sorted(_DISTS)})")
     if kind not in _DISTS:
-        raise _err(source, f"{where}.dist", f"unknown distribution {kind!r}; valid: {sorted(_DISTS)}")
+        raise _err(
+            source, f"{where}.dist", f"unknown distribution {kind!r}; valid: {sorted(_DISTS)}"
+        )
     allowed = ("dist",) + _DISTS[kind]
     unknown = [k for k in spec if k not in allowed]
     if unknown:
-        raise _err(source, where, f"unknown field(s) {unknown} for dist {kind!r}; allowed {list(allowed)}")
+        raise _err(
+            source, where, f"unknown field(s) {unknown} for dist {kind!r}; allowed {list(allowed)}"
+        )
     for key in _DISTS[kind]:
         if key not in spec:
-            raise _err(source, f"{where}.{key}", f"missing field (dist {kind!r} needs {list(_DISTS[kind])})")
+            raise _err(
+                source,
+                f"{where}.{key}",
+                f"missing field (dist {kind!r} needs {list(_DISTS[kind])})",
+            )
     vals = {k: _num(source, f"{where}.{k}", spec[k]) for k in _DISTS[kind]}
     if kind == "fixed":
         _check_domain(source, f"{where}.value", param, vals["value"])
@@ -275,22 +333,32 @@ def _dist(source: str, param: str, value: Any) -> ParamDist:
     if vals["sd"] < 0:
         raise _err(source, f"{where}.sd", f"must be >= 0, got {vals['sd']!r}")
     if not lo <= vals["mean"] <= hi:
-        raise _err(source, f"{where}.mean", f"{vals['mean']:g} lies outside [min, max] = [{lo:g}, {hi:g}]")
+        raise _err(
+            source, f"{where}.mean", f"{vals['mean']:g} lies outside [min, max] = [{lo:g}, {hi:g}]"
+        )
     return ParamDist("normal", lo, hi, vals["mean"], vals["sd"])
 
 
-def _person(source: str, i: int, value: Any, cohort: Cohort, rng: np.random.Generator) -> PersonParams:
+def _person(
+    source: str, i: int, value: Any, cohort: Cohort, rng: np.random.Generator
+) -> PersonParams:
     where = f"individuals[{i}]"
     spec = _mapping(source, where, value)
     allowed = {"person_id", "role"} | set(PARAM_SPECS)
     unknown = sorted(set(spec) - allowed)
     if unknown:
-        raise _err(source, where, f"unknown field(s) {unknown}; valid fields are person_id, role and {sorted(PARAM_SPECS)}")
+        raise _err(
+            source,
+            where,
+            f"unknown field(s) {unknown}; valid fields are person_id, role and {sorted(PARAM_SPECS)}",
+        )
     if "person_id" not in spec:
         raise _err(source, f"{where}.person_id", "missing field")
     pid = spec["person_id"]
     if not isinstance(pid, str) or not pid or ";" in pid:
-        raise _err(source, f"{where}.person_id", f"expected a non-empty string without ';', got {pid!r}")
+        raise _err(
+            source, f"{where}.person_id", f"expected a non-empty string without ';', got {pid!r}"
+        )
     role = spec.get("role", "leader")
     if role not in ROLES:
         raise _err(source, f"{where}.role", f"unknown role {role!r}; valid roles: {list(ROLES)}")
@@ -314,7 +382,9 @@ def parse_cohort(data: Any, source: str = "cohort") -> Cohort:
     top = _mapping(source, "(top level)", data)
     unknown = [k for k in top if k not in _TOP_KEYS]
     if unknown:
-        raise _err(source, "(top level)", f"unknown key(s) {unknown}; allowed keys are {list(_TOP_KEYS)}")
+        raise _err(
+            source, "(top level)", f"unknown key(s) {unknown}; allowed keys are {list(_TOP_KEYS)}"
+        )
     if "population" not in top:
         raise _err(source, "population", "missing field")
     name = top.get("name", Path(source).stem)
@@ -328,18 +398,34 @@ def parse_cohort(data: Any, source: str = "cohort") -> Cohort:
     dists: dict[str, ParamDist] = {}
     for param, spec in pop.items():
         if param not in PARAM_SPECS:
-            raise _err(source, f"population.{param}", f"unknown parameter; valid parameters: {sorted(PARAM_SPECS)}")
+            raise _err(
+                source,
+                f"population.{param}",
+                f"unknown parameter; valid parameters: {sorted(PARAM_SPECS)}",
+            )
         dists[param] = _dist(source, param, spec)
-    if "preferred_speed" in dists and "max_speed" in dists and dists["preferred_speed"].low > dists["max_speed"].high:
+    if (
+        "preferred_speed" in dists
+        and "max_speed" in dists
+        and dists["preferred_speed"].low > dists["max_speed"].high
+    ):
         raise _err(source, "population.preferred_speed", "min exceeds population.max_speed.max")
 
     variation: dict[str, float] = {}
     for param, cv in _mapping(source, "trial_variation", top.get("trial_variation", {})).items():
         if param != "default" and param not in PARAM_SPECS:
-            raise _err(source, f"trial_variation.{param}", f"unknown parameter; valid: default, {sorted(PARAM_SPECS)}")
+            raise _err(
+                source,
+                f"trial_variation.{param}",
+                f"unknown parameter; valid: default, {sorted(PARAM_SPECS)}",
+            )
         v = _num(source, f"trial_variation.{param}", cv)
         if not 0 <= v <= 1:
-            raise _err(source, f"trial_variation.{param}", f"must be a coefficient of variation in [0, 1], got {v!r}")
+            raise _err(
+                source,
+                f"trial_variation.{param}",
+                f"must be a coefficient of variation in [0, 1], got {v!r}",
+            )
         variation[param] = v
 
     behaviours = dict(BEHAVIOURS)
@@ -352,7 +438,9 @@ def parse_cohort(data: Any, source: str = "cohort") -> Cohort:
             raise _err(source, where, f"unknown field(s) {bad}; valid fields: {sorted(fields)}")
         base = behaviours.get(bname, Behaviour(str(bname)))
         try:
-            behaviours[bname] = dataclasses.replace(base, **{k: _num(source, f"{where}.{k}", v) for k, v in spec.items()})
+            behaviours[bname] = dataclasses.replace(
+                base, **{k: _num(source, f"{where}.{k}", v) for k, v in spec.items()}
+            )
         except ValueError as exc:
             raise _err(source, where, str(exc).split(": ", 1)[-1]) from None
 
@@ -379,21 +467,31 @@ def parse_cohort(data: Any, source: str = "cohort") -> Cohort:
         spec = _mapping(source, where, spec)
         bad = sorted(set(spec) - {"pair_id", "leader", "follower"})
         if bad:
-            raise _err(source, where, f"unknown field(s) {bad}; valid fields: pair_id, leader, follower")
+            raise _err(
+                source, where, f"unknown field(s) {bad}; valid fields: pair_id, leader, follower"
+            )
         for key in ("pair_id", "leader", "follower"):
             if key not in spec:
                 raise _err(source, f"{where}.{key}", "missing field")
             if not isinstance(spec[key], str) or not spec[key]:
-                raise _err(source, f"{where}.{key}", f"expected a non-empty string, got {spec[key]!r}")
+                raise _err(
+                    source, f"{where}.{key}", f"expected a non-empty string, got {spec[key]!r}"
+                )
         for key in ("leader", "follower"):
             if spec[key] not in ids:
-                raise _err(source, f"{where}.{key}", f"unknown person {spec[key]!r}; individuals are {ids}")
+                raise _err(
+                    source, f"{where}.{key}", f"unknown person {spec[key]!r}; individuals are {ids}"
+                )
         if spec["leader"] == spec["follower"]:
             raise _err(source, where, f"leader and follower are the same person {spec['leader']!r}")
         pairs.append((spec["pair_id"], spec["leader"], spec["follower"]))
     pair_ids = [p[0] for p in pairs]
     if len(set(pair_ids)) != len(pair_ids):
-        raise _err(source, "pairs", f"duplicate pair_id(s) {sorted({x for x in pair_ids if pair_ids.count(x) > 1})}")
+        raise _err(
+            source,
+            "pairs",
+            f"duplicate pair_id(s) {sorted({x for x in pair_ids if pair_ids.count(x) > 1})}",
+        )
     return dataclasses.replace(cohort, individuals=tuple(individuals), pairs=tuple(pairs))
 
 

@@ -71,9 +71,26 @@ BODY_LABELS = {
     "object": "the object",
 }
 #: The record columns of `collision_record`, in order.
-RECORD_COLUMNS = ("collision_body", "collision_wall", "collision_wall_name", "collision_t", "collision_x",
-                  "collision_y", "robot_caused", "n_collisions")
-_COMPASS = ("east", "north-east", "north", "north-west", "west", "south-west", "south", "south-east")
+RECORD_COLUMNS = (
+    "collision_body",
+    "collision_wall",
+    "collision_wall_name",
+    "collision_t",
+    "collision_x",
+    "collision_y",
+    "robot_caused",
+    "n_collisions",
+)
+_COMPASS = (
+    "east",
+    "north-east",
+    "north",
+    "north-west",
+    "west",
+    "south-west",
+    "south",
+    "south-east",
+)
 _LEGACY_PREFIX = {"robot-wall": "robot", "object-wall": "object", "person-wall": "person"}
 
 
@@ -107,13 +124,22 @@ def wall_names(workspace: Any) -> list[str]:
     else:
         xmin, ymin, xmax, ymax = workspace.bounds
         outline = np.array([[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]])
-    polygons = [("outer", outline)] + [(f"obstacle {k}", np.asarray(o, dtype=float)) for k, o in enumerate(workspace.obstacles)]
+    polygons = [("outer", outline)] + [
+        (f"obstacle {k}", np.asarray(o, dtype=float)) for k, o in enumerate(workspace.obstacles)
+    ]
     names = []
     for seg in walls:
         name = "free-standing wall"
         for label, poly in polygons:
             ccw = _signed_area(poly) > 0
-            hit = next((e for e in _edges(poly) if np.allclose(e, seg, atol=1e-9) or np.allclose(e[::-1], seg, atol=1e-9)), None)
+            hit = next(
+                (
+                    e
+                    for e in _edges(poly)
+                    if np.allclose(e, seg, atol=1e-9) or np.allclose(e[::-1], seg, atol=1e-9)
+                ),
+                None,
+            )
             if hit is not None:
                 side = _side(hit, ccw)
                 name = f"{side} outer wall" if label == "outer" else f"{label}, {side} face"
@@ -135,7 +161,9 @@ def collision_attribution(event: Mapping[str, Any]) -> dict[str, Any]:
     (a dict of `EpisodeEvent.to_dict`); old events without the fields get their body from the
     detail prefix (`LEGACY_BODIES`) and None for the rest. ValueError for other kinds."""
     if event.get("kind") != "collision":
-        raise ValueError(f"collision_attribution: expected a collision event, got kind {event.get('kind')!r}")
+        raise ValueError(
+            f"collision_attribution: expected a collision event, got kind {event.get('kind')!r}"
+        )
     body = event.get("body")
     if body is None:
         detail = str(event.get("detail", ""))
@@ -183,10 +211,25 @@ def collision_record(events: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     False, 0; ``robot_caused`` is None where an old log cannot tell (`is_robot_caused`)."""
     hits = collision_events(events)
     if not hits:
-        return {"collision_body": None, "collision_wall": None, "collision_wall_name": None, "collision_t": math.nan,
-                "collision_x": math.nan, "collision_y": math.nan, "robot_caused": False, "n_collisions": 0}
+        return {
+            "collision_body": None,
+            "collision_wall": None,
+            "collision_wall_name": None,
+            "collision_t": math.nan,
+            "collision_x": math.nan,
+            "collision_y": math.nan,
+            "robot_caused": False,
+            "n_collisions": 0,
+        }
     first = hits[0]
     xy = first["xy"] or (math.nan, math.nan)
-    return {"collision_body": first["body"], "collision_wall": first["wall"], "collision_wall_name": first["wall_name"],
-            "collision_t": first["t"], "collision_x": xy[0], "collision_y": xy[1],
-            "robot_caused": first["robot_caused"], "n_collisions": len(hits)}
+    return {
+        "collision_body": first["body"],
+        "collision_wall": first["wall"],
+        "collision_wall_name": first["wall_name"],
+        "collision_t": first["t"],
+        "collision_x": xy[0],
+        "collision_y": xy[1],
+        "robot_caused": first["robot_caused"],
+        "n_collisions": len(hits),
+    }

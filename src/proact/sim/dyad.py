@@ -44,7 +44,15 @@ from scipy.spatial.transform import Rotation
 from proact.geometry.lie import quat_make_continuous
 from proact.sim import objects as _objects
 from proact.sim.objects import ObjectPreset
-from proact.sim.person import FRONT_REACH_FRACTION, Behaviour, Person, PersonParams, Route, apply_behaviour, behaviour_by_name
+from proact.sim.person import (
+    FRONT_REACH_FRACTION,
+    Behaviour,
+    Person,
+    PersonParams,
+    Route,
+    apply_behaviour,
+    behaviour_by_name,
+)
 from proact.sim.scene import PHYSICS_TIMESTEP, Scene, build_scene_spec, circle_wall_clearance
 from proact.workspace import NoRouteError, Workspace, plan_reference_path
 
@@ -177,7 +185,9 @@ def intent_route(workspace: Workspace, behaviour: Behaviour) -> NDArray[np.float
     try:
         return plan_reference_path(workspace, clearance=workspace.clearance + margin)
     except NoRouteError:
-        return plan_reference_path(workspace, preferred_clearance=workspace.clearance + 0.3 + margin)
+        return plan_reference_path(
+            workspace, preferred_clearance=workspace.clearance + 0.3 + margin
+        )
 
 
 def add_mocap_noise(pose7: NDArray[np.float64], rng: np.random.Generator) -> NDArray[np.float64]:
@@ -234,10 +244,14 @@ def simulate_dyad(
         if not (math.isfinite(value) and value >= 0):
             raise ValueError(f"{key}: must be a non-negative number of seconds, got {value!r}")
     if leader.person_id == follower.person_id:
-        raise ValueError(f"leader and follower must be different persons, both are {leader.person_id!r}")
+        raise ValueError(
+            f"leader and follower must be different persons, both are {leader.person_id!r}"
+        )
     path = intent_route(workspace, b) if route is None else np.asarray(route, dtype=float)
     # independent streams: leader, follower, motion capture (one seed fixes all three)
-    rng_leader, rng_follower, rng_mocap = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
+    rng_leader, rng_follower, rng_mocap = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
+    )
 
     dt_c = 1.0 / CONTROL_RATE_HZ
     pre_ticks = int(round(rest_before_s * CONTROL_RATE_HZ))
@@ -278,11 +292,17 @@ def simulate_dyad(
         speed = math.hypot(state[12], state[13])
         if speed >= GOAL_SPEED:
             still_since = k
-        if not moving and speed > MOTION_SPEED and k >= pre_ticks:  # sway while standing is no start
+        if (
+            not moving and speed > MOTION_SPEED and k >= pre_ticks
+        ):  # sway while standing is no start
             moving = True
             events.append(DyadEvent("motion_start", t))
         if goal_tick is None:
-            if moving and speed < GOAL_SPEED and math.hypot(state[0] - goal_x, state[1] - goal_y) < GOAL_TOLERANCE:
+            if (
+                moving
+                and speed < GOAL_SPEED
+                and math.hypot(state[0] - goal_x, state[1] - goal_y) < GOAL_TOLERANCE
+            ):
                 goal_tick = k
                 events.append(DyadEvent("goal_reached", t))
         elif k - max(goal_tick, still_since) >= settle_ticks:
@@ -315,10 +335,16 @@ def simulate_dyad(
 
     traces = []
     for i, person in enumerate(persons):
-        body = _body_track(pose_true, obj.grip_offset(person.end), person.end, person.params.arm_reach)
+        body = _body_track(
+            pose_true, obj.grip_offset(person.end), person.end, person.params.arm_reach
+        )
         clearance = circle_wall_clearance(body[:, :2], workspace.walls, person.params.body_radius)
         for onset in _onsets(clearance < 0.0):
-            events.append(DyadEvent("collision", float(t_arr[onset]), f"person-wall ({person.params.person_id})"))
+            events.append(
+                DyadEvent(
+                    "collision", float(t_arr[onset]), f"person-wall ({person.params.person_id})"
+                )
+            )
         traces.append(
             PersonTrace(
                 person_id=person.params.person_id,
@@ -349,12 +375,18 @@ def simulate_dyad(
         behaviour=b.name,
         object_name=obj.name,
         seed=int(seed),
-        info={"route_length_m": route_tab.length, "physics_timestep_s": PHYSICS_TIMESTEP,
-              "rest_before_s": pre_ticks * dt_c, "rest_after_s": settle_ticks * dt_c},
+        info={
+            "route_length_m": route_tab.length,
+            "physics_timestep_s": PHYSICS_TIMESTEP,
+            "rest_before_s": pre_ticks * dt_c,
+            "rest_after_s": settle_ticks * dt_c,
+        },
     )
 
 
-def _body_track(pose7: NDArray, offset: tuple[float, float, float], end: str, reach: float) -> NDArray:
+def _body_track(
+    pose7: NDArray, offset: tuple[float, float, float], end: str, reach: float
+) -> NDArray:
     """Body centre (x, y) and facing yaw (N, 3) of the carrier at `end`.
 
     Both carriers face the direction of travel (+x of the object): the body centre is the grip

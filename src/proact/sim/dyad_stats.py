@@ -23,7 +23,11 @@ MOVING_SPEED = 0.1  # m/s: samples below this are standing, not carrying
 
 def _summary(values: Sequence[float]) -> dict[str, float]:
     a = np.asarray(values, dtype=float)
-    return {"mean": float(a.mean()), "p50": float(np.percentile(a, 50)), "p95": float(np.percentile(a, 95))}
+    return {
+        "mean": float(a.mean()),
+        "p50": float(np.percentile(a, 50)),
+        "p95": float(np.percentile(a, 95)),
+    }
 
 
 def dyad_statistics(preset: str = "default", every: int = 10, seed: int = 0) -> dict[str, Any]:
@@ -46,33 +50,59 @@ def dyad_statistics(preset: str = "default", every: int = 10, seed: int = 0) -> 
     durations: list[float] = []
     for job in jobs:
         behaviour = dict(job.cohort_behaviours)[job.behaviour]
-        r = simulate_dyad(_layout(job.layout), job.object_name, job.leader, job.follower, behaviour, seed=job.seed,
-                          max_time_s=job.max_time_s, route=_route(job.layout, behaviour.clearance_margin),
-                          mocap_noise=False)
+        r = simulate_dyad(
+            _layout(job.layout),
+            job.object_name,
+            job.leader,
+            job.follower,
+            behaviour,
+            seed=job.seed,
+            max_time_s=job.max_time_s,
+            route=_route(job.layout, behaviour.clearance_margin),
+            mocap_noise=False,
+        )
         outcomes[r.outcome] = outcomes.get(r.outcome, 0) + 1
         durations.append(float(r.t[-1]))
         pose = r.pose7_true
         v = np.gradient(pose[:, :2], r.t, axis=0)
         sp = np.hypot(v[:, 0], v[:, 1])
-        yaw = np.unwrap(2.0 * np.arctan2(pose[:, 5], pose[:, 6]))  # planar carrying: yaw from (qz, qw)
+        yaw = np.unwrap(
+            2.0 * np.arctan2(pose[:, 5], pose[:, 6])
+        )  # planar carrying: yaw from (qz, qw)
         wz = np.abs(np.gradient(yaw, r.t))
         moving = sp > MOVING_SPEED
         speed += sp[moving].tolist()
         yaw_rate += wz[moving].tolist()
         curvature += (wz[moving] / sp[moving]).tolist()
         force_leader.append(float(np.mean(np.hypot(r.leader.wrench[:, 0], r.leader.wrench[:, 1]))))
-        force_follower.append(float(np.mean(np.hypot(r.follower.wrench[:, 0], r.follower.wrench[:, 1]))))
-    return {"preset": preset, "every": every, "seed": seed, "n": len(jobs), "outcomes": outcomes,
-            "duration_s": _summary(durations), "speed_mps": _summary(speed), "abs_wz_radps": _summary(yaw_rate),
-            "curvature_per_m": _summary(curvature), "force_leader_n": _summary(force_leader),
-            "force_follower_n": _summary(force_follower)}
+        force_follower.append(
+            float(np.mean(np.hypot(r.follower.wrench[:, 0], r.follower.wrench[:, 1])))
+        )
+    return {
+        "preset": preset,
+        "every": every,
+        "seed": seed,
+        "n": len(jobs),
+        "outcomes": outcomes,
+        "duration_s": _summary(durations),
+        "speed_mps": _summary(speed),
+        "abs_wz_radps": _summary(yaw_rate),
+        "curvature_per_m": _summary(curvature),
+        "force_leader_n": _summary(force_leader),
+        "force_follower_n": _summary(force_follower),
+    }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m proact.sim.dyad_stats", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m proact.sim.dyad_stats",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--preset", default="default", help="generate preset (default: default)")
-    p.add_argument("--every", type=int, default=10, help="simulate every n-th trial job (default 10)")
+    p.add_argument(
+        "--every", type=int, default=10, help="simulate every n-th trial job (default 10)"
+    )
     p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
     args = p.parse_args(argv)
     print(json.dumps(dyad_statistics(args.preset, args.every, args.seed), indent=1))

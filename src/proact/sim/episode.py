@@ -93,12 +93,12 @@ __all__ = [
     "CONFIGURATIONS",
     "CONTROL_RATE_HZ",
     "GOAL_YAW_TOLERANCE",
-    "Episode",
-    "EpisodeEvent",
-    "FixedGripWrench",
     "START_CLEARANCE",
     "START_SHIFT_MAX",
     "START_SHIFT_STEP",
+    "Episode",
+    "EpisodeEvent",
+    "FixedGripWrench",
     "OdometryParams",
     "carrier_body_centre",
     "run_episode",
@@ -111,8 +111,12 @@ PHYSICS_STEPS_PER_TICK = 2
 SETTLE_TIME_S = 0.3
 GOAL_YAW_TOLERANCE = math.radians(20.0)
 PERSON_CHECK_EVERY = 5  # ticks (100 Hz)
-COLLISION_RELEASE_TICKS = 50  # a (body, wall) pair out of contact this long (0.1 s) touches anew: no onsets of chatter
-PERSON_EVERY = 2  # ticks: the person updates at 250 Hz (the dyads: 200 Hz), its wrench held in between
+COLLISION_RELEASE_TICKS = (
+    50  # a (body, wall) pair out of contact this long (0.1 s) touches anew: no onsets of chatter
+)
+PERSON_EVERY = (
+    2  # ticks: the person updates at 250 Hz (the dyads: 200 Hz), its wrench held in between
+)
 GATE_EVERY = 20  # ticks between robot wall-contact gatings (`SimRobot.gate_wall_contacts`)
 GATE_MARGIN = 0.3  # m: no robot geom moves this far in GATE_EVERY ticks (40 ms at < 7.5 m/s)
 NOISE_CHUNK = 4096  # odometry noise drawn in blocks
@@ -135,8 +139,14 @@ class OdometryParams:
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"OdometryParams.{name}: expected a finite number >= 0, got {value!r}")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not (math.isfinite(value) and value >= 0)
+            ):
+                raise ValueError(
+                    f"OdometryParams.{name}: expected a finite number >= 0, got {value!r}"
+                )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -170,7 +180,9 @@ class EpisodeEvent:
         if self.wall is not None:
             out["wall"] = self.wall
             out["wall_name"] = self.wall_name
-            out["wall_segment"] = [list(p) for p in self.wall_segment] if self.wall_segment is not None else None
+            out["wall_segment"] = (
+                [list(p) for p in self.wall_segment] if self.wall_segment is not None else None
+            )
         if self.xy is not None:
             out["xy"] = [round(self.xy[0], 4), round(self.xy[1], 4)]
         if self.geom is not None:
@@ -206,7 +218,11 @@ class FixedGripWrench:
     def update(self, t: float, obj: tuple[float, ...]) -> tuple[float, ...]:
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = obj[3:12]
         ox, oy, oz = self.offset
-        self.lever = (r00 * ox + r01 * oy + r02 * oz, r10 * ox + r11 * oy + r12 * oz, r20 * ox + r21 * oy + r22 * oz)
+        self.lever = (
+            r00 * ox + r01 * oy + r02 * oz,
+            r10 * ox + r11 * oy + r12 * oz,
+            r20 * ox + r21 * oy + r22 * oz,
+        )
         e = self.extra
         self.wrench = (e[0], e[1], e[2] + self.weight, e[3], e[4], e[5])
         return self.wrench
@@ -261,11 +277,17 @@ class Episode:
         trial_id: str | None = None,
     ) -> None:
         if configuration not in CONFIGURATIONS:
-            raise ValueError(f"configuration: must be one of {CONFIGURATIONS}, got {configuration!r}")
+            raise ValueError(
+                f"configuration: must be one of {CONFIGURATIONS}, got {configuration!r}"
+            )
         if not isinstance(person, PersonParams):
             raise ValueError(f"person: expected PersonParams, got {type(person).__name__}")
-        if not (isinstance(max_time_s, (int, float)) and math.isfinite(max_time_s) and max_time_s > 0):
-            raise ValueError(f"max_time_s: must be a positive number of seconds, got {max_time_s!r}")
+        if not (
+            isinstance(max_time_s, (int, float)) and math.isfinite(max_time_s) and max_time_s > 0
+        ):
+            raise ValueError(
+                f"max_time_s: must be a positive number of seconds, got {max_time_s!r}"
+            )
         if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
             raise ValueError(f"log_every: must be an integer >= 1, got {log_every!r}")
         self.workspace = workspace
@@ -288,7 +310,11 @@ class Episode:
 
         rm = self.robot_model
         self._T_base_ee = rm.ee_pose(rm.q_arm_nominal, np.zeros(3))
-        base_obj = _objects.object_preset(object_preset) if isinstance(object_preset, str) else object_preset
+        base_obj = (
+            _objects.object_preset(object_preset)
+            if isinstance(object_preset, str)
+            else object_preset
+        )
         height = float(self._T_base_ee[2, 3]) if carry_height is None else float(carry_height)
         if not (math.isfinite(height) and height > 0):
             raise ValueError(f"carry_height: must be a positive height in m, got {carry_height!r}")
@@ -301,9 +327,17 @@ class Episode:
         self.route = Route(self.route_xy, 0.5 * self.obj.grip_separation)
         self.walls = np.asarray(workspace.walls, dtype=float).reshape(-1, 2, 2)
         self._wall_proximity = WallProximity(self.walls)
-        self.wall_names = wall_names(workspace)  # per segment of self.walls, for the collision events
-        self.team = TeamGeometry(configuration, self.obj, self._T_base_ee, np.asarray(rm.footprint_base, dtype=float),
-                                 self.person_params.arm_reach, self.person_params.body_radius)
+        self.wall_names = wall_names(
+            workspace
+        )  # per segment of self.walls, for the collision events
+        self.team = TeamGeometry(
+            configuration,
+            self.obj,
+            self._T_base_ee,
+            np.asarray(rm.footprint_base, dtype=float),
+            self.person_params.arm_reach,
+            self.person_params.body_radius,
+        )
         self._placement_walls = PlacementWalls(self.walls, free_floor(workspace))
         self.start_shift_m, self._start_pose, self._start_base = self._initial_placement()
 
@@ -312,7 +346,10 @@ class Episode:
             self.walls,
             self.obj,
             start_xy_yaw=(x0, y0, yaw0),
-            markers=(("start_marker", workspace.start.x, workspace.start.y), ("goal_marker", workspace.goal.x, workspace.goal.y)),
+            markers=(
+                ("start_marker", workspace.start.x, workspace.start.y),
+                ("goal_marker", workspace.goal.x, workspace.goal.y),
+            ),
             free_region=free_floor(workspace),
         )
         add_robot(spec, self.drive, str(rm.urdf_path))
@@ -320,8 +357,12 @@ class Episode:
         self.model, self.data = self.scene.model, self.scene.data
         if abs(self.scene.timestep * PHYSICS_STEPS_PER_TICK - CONTROL_DT) > 1e-12:
             raise RuntimeError("physics step and control period are inconsistent")
-        self.sim_robot = SimRobot(self.model, self.data, rm.qdot_arm_max, self.drive, CONTROL_DT, str(rm.urdf_path))
-        self.grasp = SuctionGrasp(self.model, self.data, self.sim_robot.ee_body, self.scene.body_id, self.grasp_params)
+        self.sim_robot = SimRobot(
+            self.model, self.data, rm.qdot_arm_max, self.drive, CONTROL_DT, str(rm.urdf_path)
+        )
+        self.grasp = SuctionGrasp(
+            self.model, self.data, self.sim_robot.ee_body, self.scene.body_id, self.grasp_params
+        )
         self.n_ticks = int(round(self.max_time_s * CONTROL_RATE_HZ))
         self._settle_ticks = int(round(SETTLE_TIME_S * CONTROL_RATE_HZ))
         self._done = True
@@ -333,22 +374,50 @@ class Episode:
 
     # ----------------------------------------------------------------------------- placement
 
-    def _placement_at(self, x: float, y: float, yaw: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _placement_at(
+        self, x: float, y: float, yaw: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(T_world_obj, base_pose)`` for the object centre at ``(x, y)`` heading ``yaw``."""
         return self.team.placement(x, y, yaw)
 
-    def _person_xy(self, px: float, py: float, r00: float, r01: float, r02: float, r10: float, r11: float, r12: float) -> tuple[float, float]:
+    def _person_xy(
+        self,
+        px: float,
+        py: float,
+        r00: float,
+        r01: float,
+        r02: float,
+        r10: float,
+        r11: float,
+        r12: float,
+    ) -> tuple[float, float]:
         """The person's body centre from the object pose (position, first two rows of R)."""
-        return person_centre(self.obj, self.person_end, self.person_params.arm_reach, px, py, r00, r01, r02, r10, r11, r12)
+        return person_centre(
+            self.obj,
+            self.person_end,
+            self.person_params.arm_reach,
+            px,
+            py,
+            r00,
+            r01,
+            r02,
+            r10,
+            r11,
+            r12,
+        )
 
-    def _clearances(self, T_world_obj: NDArray[np.float64], base_pose: NDArray[np.float64]) -> tuple[float, float, float]:
+    def _clearances(
+        self, T_world_obj: NDArray[np.float64], base_pose: NDArray[np.float64]
+    ) -> tuple[float, float, float]:
         """Signed distances (m) of the robot footprint, the object footprint and the person's body
         circle to the nearest wall (negative: overlap, or outside the room by that much)."""
         c = team_clearances(self.team, self._placement_walls, T_world_obj, base_pose)
         return c["robot"].distance, c["object"].distance, c["person"].distance
 
     def _initial_placement(self) -> tuple[float, tuple[float, float, float], NDArray[np.float64]]:
-        found = start_placement(self.team, self._placement_walls, self.workspace.start, self.route, START_CLEARANCE)
+        found = start_placement(
+            self.team, self._placement_walls, self.workspace.start, self.route, START_CLEARANCE
+        )
         if found is None:
             where = self.workspace.source or f"workspace {self.workspace.name!r}"
             start = self.workspace.start
@@ -405,16 +474,21 @@ class Episode:
         streams = [np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(4)]
         rng_person, rng_ft, rng_mocap, self._rng_odom = streams
         self.person = Person(
-            self.person_params, self.route, self.obj, self.person_end, PERSON_EVERY * CONTROL_DT, rng_person,
+            self.person_params,
+            self.route,
+            self.obj,
+            self.person_end,
+            PERSON_EVERY * CONTROL_DT,
+            rng_person,
             steers_partner=self.person_end == "B",  # robot ahead: the person steers it from behind
             walls=self.walls,
         )
         self.person.reset(self.scene.object_state())
         self.ft = FTSensor(self.ft_params, rng_ft, CONTROL_DT)
         op = self.odometry_params
-        self._odom_scale = (
-            1.0 + op.scale_std * self._rng_odom.standard_normal(2)
-        ).tolist() + [1.0 + op.yaw_scale_std * float(self._rng_odom.standard_normal())]
+        self._odom_scale = (1.0 + op.scale_std * self._rng_odom.standard_normal(2)).tolist() + [
+            1.0 + op.yaw_scale_std * float(self._rng_odom.standard_normal())
+        ]
         self.events = []
         self.termination = None
         self._done = False
@@ -496,7 +570,9 @@ class Episode:
         self.mocap.update(t, self._true_poses)
         n_events = len(self.events)
         if saturated and not self._saturated:
-            self.events.append(EpisodeEvent(t, "command_saturated", "command beyond the speed limits, clipped"))
+            self.events.append(
+                EpisodeEvent(t, "command_saturated", "command beyond the speed limits, clipped")
+            )
         self._saturated = saturated
         ends: list[str] = []
         if broke:
@@ -527,7 +603,9 @@ class Episode:
         info = {
             "t": t,
             "termination": self.termination,
-            "events": [e.to_dict() for e in self.events[n_events:]] if len(self.events) > n_events else [],
+            "events": [e.to_dict() for e in self.events[n_events:]]
+            if len(self.events) > n_events
+            else [],
             "grasp_load": self.grasp.utilisation,
             "saturated": saturated,
         }
@@ -540,7 +618,9 @@ class Episode:
         (object frame x > 0 for end A), else ``object_person_end``."""
         st = self._st
         x_obj = st[3] * (x - st[0]) + st[6] * (y - st[1]) + st[9] * (z - st[2])  # (R^T (p - c))_x
-        return "object_robot_end" if (x_obj >= 0.0) == (self.robot_end == "A") else "object_person_end"
+        return (
+            "object_robot_end" if (x_obj >= 0.0) == (self.robot_end == "A") else "object_person_end"
+        )
 
     def _check_collisions(self, t: float) -> bool:
         """Log attributed collision onsets (robot parts, object ends, person with walls,
@@ -573,21 +653,41 @@ class Episode:
         for key in now:
             held[key] = tick
         last_check = tick - tick % PERSON_CHECK_EVERY
-        touching = bool(now) or (not person_due and any(k[0] == "person" and last == last_check for k, last in held.items()))
+        touching = bool(now) or (
+            not person_due
+            and any(k[0] == "person" and last == last_check for k, last in held.items())
+        )
         for key in [k for k, last in held.items() if tick - last > COLLISION_RELEASE_TICKS]:
             del held[key]  # out of contact long enough: a new touch is a new onset
         return touching  # between person checks the last finding holds
 
-    def _collision_event(self, t: float, body: str, wall: int, xy: tuple[float, float], geom: str) -> EpisodeEvent:
+    def _collision_event(
+        self, t: float, body: str, wall: int, xy: tuple[float, float], geom: str
+    ) -> EpisodeEvent:
         """The ``collision`` event of `body` touching segment `wall` at `xy`; its detail keeps the
         old prefixes (``object-wall``, ``robot-wall``, ``person-wall``) for readers of the text."""
         name = self.wall_names[wall]
         (x0, y0), (x1, y1) = self.walls[wall].tolist()
-        prefix = "robot" if body in ("base", "arm") else "object" if body.startswith("object") else "person"
+        prefix = (
+            "robot"
+            if body in ("base", "arm")
+            else "object"
+            if body.startswith("object")
+            else "person"
+        )
         who = f"{body} ({geom})" if geom else body
         detail = f"{prefix}-wall: {who} with wall {wall} ({name}) at ({xy[0]:.2f}, {xy[1]:.2f}) m"
-        return EpisodeEvent(t, "collision", detail, body=body, wall=wall, wall_name=name,
-                            wall_segment=((x0, y0), (x1, y1)), xy=(float(xy[0]), float(xy[1])), geom=geom or None)
+        return EpisodeEvent(
+            t,
+            "collision",
+            detail,
+            body=body,
+            wall=wall,
+            wall_name=name,
+            wall_segment=((x0, y0), (x1, y1)),
+            xy=(float(xy[0]), float(xy[1])),
+            geom=geom or None,
+        )
 
     def _goal_reached(self, st: tuple[float, ...]) -> bool:
         goal = self.workspace.goal
@@ -616,7 +716,11 @@ class Episode:
         x, y, yaw = self._odom
         yaw_mid = yaw + 0.5 * mwz * CONTROL_DT
         c, s = math.cos(yaw_mid), math.sin(yaw_mid)
-        self._odom = [x + (c * mvx - s * mvy) * CONTROL_DT, y + (s * mvx + c * mvy) * CONTROL_DT, yaw + mwz * CONTROL_DT]
+        self._odom = [
+            x + (c * mvx - s * mvy) * CONTROL_DT,
+            y + (s * mvx + c * mvy) * CONTROL_DT,
+            yaw + mwz * CONTROL_DT,
+        ]
         self._odom_twist = (mvx, mvy, mwz)
 
     def _true_poses(self) -> dict[str, list[float]]:
@@ -628,9 +732,15 @@ class Episode:
     def _observe(self) -> RobotObservation:
         robot = self.sim_robot
         sample = self.mocap.latest()
-        if sample is not self._mocap_sample:  # one dict per capture, shared by the observations until the next
+        if (
+            sample is not self._mocap_sample
+        ):  # one dict per capture, shared by the observations until the next
             self._mocap_sample = sample
-            self._mocap_obs = {"object": sample.poses["object"], "robot_base": sample.poses["robot_base"], "t_mocap": sample.t}
+            self._mocap_obs = {
+                "object": sample.poses["object"],
+                "robot_base": sample.poses["robot_base"],
+                "t_mocap": sample.t,
+            }
         return RobotObservation(
             t=self._t,
             q_arm=robot._qpos_block[3:].copy(),
@@ -652,21 +762,46 @@ class Episode:
             R[0] * vx + R[3] * vy + R[6] * vz,
             R[1] * vx + R[4] * vy + R[7] * vz,
             R[2] * vx + R[5] * vy + R[8] * vz,
-            wx, wy, wz,
+            wx,
+            wy,
+            wz,
         ]
         eb = self.sim_robot.ee_body
         ee_p = d.xpos[eb].tolist()
         ew, ex, ey, ez = d.xquat[eb].tolist()
         vel = self._vel_buf
-        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_XBODY, eb, vel, 1)  # local: (ω, v) in ee
+        mujoco.mj_objectVelocity(
+            self.model, d, mujoco.mjtObj.mjOBJ_XBODY, eb, vel, 1
+        )  # local: (ω, v) in ee
         q = self.sim_robot.joint_positions().tolist()
         row = (
-            [self._t, x, y, z, qx, qy, qz, qw, *obj_twist, *ee_p, ex, ey, ez, ew,
-             float(vel[3]), float(vel[4]), float(vel[5]), float(vel[0]), float(vel[1]), float(vel[2])]
+            [
+                self._t,
+                x,
+                y,
+                z,
+                qx,
+                qy,
+                qz,
+                qw,
+                *obj_twist,
+                *ee_p,
+                ex,
+                ey,
+                ez,
+                ew,
+                float(vel[3]),
+                float(vel[4]),
+                float(vel[5]),
+                float(vel[0]),
+                float(vel[1]),
+                float(vel[2]),
+            ]
             + self._wrench_meas.tolist()
             + list(self._wrench_true)
             + self._u
-            + q[:6] + q[6:]
+            + q[:6]
+            + q[6:]
             + list(self._odom)
             + list(self._person_pos)
             + list(self.person.wrench)

@@ -55,9 +55,17 @@ class FTSensorParams:
         for name, value in asdict(self).items():
             if name == "zero_samples":
                 if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                    raise ValueError(f"FTSensorParams.zero_samples: expected an integer >= 1, got {value!r}")
-            elif isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"FTSensorParams.{name}: expected a finite number >= 0, got {value!r}")
+                    raise ValueError(
+                        f"FTSensorParams.zero_samples: expected an integer >= 1, got {value!r}"
+                    )
+            elif (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not (math.isfinite(value) and value >= 0)
+            ):
+                raise ValueError(
+                    f"FTSensorParams.{name}: expected a finite number >= 0, got {value!r}"
+                )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

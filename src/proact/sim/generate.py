@@ -101,12 +101,21 @@ REST_PADDING_S = 3.0
 PRESETS: dict[str, GeneratePreset] = {
     # 31 pairs x 16 of the 9 layouts x 2 directions x 4 instructions (a rotating balanced design:
     # every pair travels every layout, each combination ~7 times) + 2 test pairs x 11 trials
-    "default": GeneratePreset("default", 31, None, _BEHAVIOURS, 16, 2, 11, directions=_DIRECTIONS,
-                              rest_s=REST_PADDING_S),
+    "default": GeneratePreset(
+        "default", 31, None, _BEHAVIOURS, 16, 2, 11, directions=_DIRECTIONS, rest_s=REST_PADDING_S
+    ),
     # a quick, complete dataset for tests: 4 pairs x 3 trials on the three shortest layouts + 4 test trials
     "small": GeneratePreset(
-        "small", 4, ("train_open", "train_obstacle", "train_corner"), _BEHAVIOURS, 3, 2, 2, max_time_s=40.0,
-        directions=_DIRECTIONS, rest_s=REST_PADDING_S,
+        "small",
+        4,
+        ("train_open", "train_obstacle", "train_corner"),
+        _BEHAVIOURS,
+        3,
+        2,
+        2,
+        max_time_s=40.0,
+        directions=_DIRECTIONS,
+        rest_s=REST_PADDING_S,
     ),
 }
 
@@ -141,7 +150,9 @@ def train_layouts(preset: GeneratePreset) -> tuple[str, ...]:
     names = preset.train_layouts or tuple(n for n in builtin if n.startswith("train_"))
     missing = [n for n in (*names, preset.test_layout) if n not in builtin]
     if missing or not names:
-        raise ValueError(f"preset {preset.name!r}: layouts {missing or names} are not built-in layouts {builtin}")
+        raise ValueError(
+            f"preset {preset.name!r}: layouts {missing or names} are not built-in layouts {builtin}"
+        )
     return tuple(names)
 
 
@@ -158,9 +169,14 @@ def _variants(preset: GeneratePreset) -> tuple[str, ...]:
     """The training layouts in each of the preset's directions (names as in the index)."""
     bad = [d for d in preset.directions if d not in _DIRECTIONS]
     if bad or not preset.directions:
-        raise ValueError(f"preset {preset.name!r}: directions {preset.directions} must be from {_DIRECTIONS}")
-    return tuple(name if d == "forward" else name + REVERSE_SUFFIX
-                 for d in preset.directions for name in train_layouts(preset))
+        raise ValueError(
+            f"preset {preset.name!r}: directions {preset.directions} must be from {_DIRECTIONS}"
+        )
+    return tuple(
+        name if d == "forward" else name + REVERSE_SUFFIX
+        for d in preset.directions
+        for name in train_layouts(preset)
+    )
 
 
 def plan_jobs(preset: GeneratePreset, cohort: Cohort, seed: int) -> list[TrialJob]:
@@ -268,7 +284,9 @@ def _arc_resample(xy: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     return np.stack((np.interp(u, cum, pts[:, 0]), np.interp(u, cum, pts[:, 1])), axis=-1)
 
 
-def average_object_path(paths: list[NDArray[np.float64]], spacing: float = PATH_SPACING) -> NDArray[np.float64]:
+def average_object_path(
+    paths: list[NDArray[np.float64]], spacing: float = PATH_SPACING
+) -> NDArray[np.float64]:
     """The average of demonstrated object paths, resampled every `spacing` m (the paper's reference path).
 
     Each ``(N_i, 2)`` path is resampled to the same number of points by normalised arc length
@@ -309,7 +327,7 @@ def run_job(job: TrialJob, out_dir: str) -> dict[str, Any]:
     return {
         "row": index_row(trial),
         # the path starts where the team starts: the rest padding's standing sway is no route
-        "path": _object_path(trial.pose7[int(round(job.rest_s * trial.meta["rate_hz"])):]),
+        "path": _object_path(trial.pose7[int(round(job.rest_s * trial.meta["rate_hz"])) :]),
         "outcome": result.outcome,
         "sim_s": float(result.t[-1]),
         "wall_s": wall,
@@ -320,13 +338,20 @@ def run_job(job: TrialJob, out_dir: str) -> dict[str, Any]:
 
 def _prepare(out: Path, overwrite: bool) -> None:
     if (out / "dataset.json").exists() and not overwrite:
-        raise ValueError(f"{out}: a dataset already exists there (dataset.json); pass overwrite=True / --force")
+        raise ValueError(
+            f"{out}: a dataset already exists there (dataset.json); pass overwrite=True / --force"
+        )
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: exists and is not a directory")
     (out / "trials").mkdir(parents=True, exist_ok=True)
     (out / "layouts").mkdir(parents=True, exist_ok=True)
     if overwrite:  # remove only what a dataset consists of
-        for p in [out / "dataset.json", out / "metadata.parquet", *(out / "trials").glob("*.parquet"), *(out / "layouts").glob("*.yaml")]:
+        for p in [
+            out / "dataset.json",
+            out / "metadata.parquet",
+            *(out / "trials").glob("*.parquet"),
+            *(out / "layouts").glob("*.yaml"),
+        ]:
             p.unlink(missing_ok=True)
 
 
@@ -364,7 +389,13 @@ def generate_dataset(
     n_workers = (os.cpu_count() or 1) if workers is None else int(workers)
     if n_workers < 1:
         raise ValueError(f"workers: must be >= 1, got {workers!r}")
-    coh = default_cohort() if cohort is None else cohort if isinstance(cohort, Cohort) else load_cohort(cohort)
+    coh = (
+        default_cohort()
+        if cohort is None
+        else cohort
+        if isinstance(cohort, Cohort)
+        else load_cohort(cohort)
+    )
     out = Path(out_dir)
     _prepare(out, overwrite)
     jobs = plan_jobs(spec, coh, int(seed))
@@ -419,7 +450,13 @@ def generate_dataset(
     write_dataset_index(out, [r["row"] for r in ordered], info)
     # timing stays out of dataset.json so that the dataset (and its fingerprint) depends only on
     # the preset, the seed and the cohort, not on the machine or the worker count
-    _log.info("generated %d trials (%.1f simulated s) in %.1f s with %d worker(s)", len(ordered), sim_s, elapsed, n_workers)
+    _log.info(
+        "generated %d trials (%.1f simulated s) in %.1f s with %d worker(s)",
+        len(ordered),
+        sim_s,
+        elapsed,
+        n_workers,
+    )
     return out
 
 
@@ -437,10 +474,22 @@ def add_generate_parser(data_subparsers: argparse._SubParsersAction) -> argparse
         ),
     )
     p.add_argument("--out", required=True, type=Path, help="output dataset directory")
-    p.add_argument("--preset", choices=sorted(PRESETS), default="default", help="dataset size (default: default)")
+    p.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default="default",
+        help="dataset size (default: default)",
+    )
     p.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
-    p.add_argument("--cohort", type=Path, default=None, help="cohort file (YAML/JSON) instead of the default cohort")
+    p.add_argument(
+        "--workers", type=int, default=None, help="worker processes (default: CPU count)"
+    )
+    p.add_argument(
+        "--cohort",
+        type=Path,
+        default=None,
+        help="cohort file (YAML/JSON) instead of the default cohort",
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing dataset in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the dataset summary as JSON")

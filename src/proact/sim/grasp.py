@@ -76,7 +76,11 @@ class GraspParams:
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+            ):
                 raise ValueError(f"GraspParams.{name}: expected a finite number, got {value!r}")
             if name.startswith("damping") or name == "break_time":
                 if value < 0:
@@ -117,7 +121,14 @@ class SuctionGrasp:
     other applied wrench, e.g. the persons', world frame at the COM), which the caller sets.
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, ee_body: int, obj_body: int, params: GraspParams | None = None) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        ee_body: int,
+        obj_body: int,
+        params: GraspParams | None = None,
+    ) -> None:
         self.model, self.data = model, data
         self.ee_body, self.obj_body = int(ee_body), int(obj_body)
         jnt = int(model.body_jntadr[self.obj_body])
@@ -126,8 +137,22 @@ class SuctionGrasp:
         self._obj_dof = int(model.jnt_dofadr[jnt])
         self.params = params or GraspParams()
         p = self.params
-        self._k = (p.stiffness_shear, p.stiffness_shear, p.stiffness_normal, p.stiffness_bend, p.stiffness_bend, p.stiffness_twist)
-        self._c = (p.damping_shear, p.damping_shear, p.damping_normal, p.damping_bend, p.damping_bend, p.damping_twist)
+        self._k = (
+            p.stiffness_shear,
+            p.stiffness_shear,
+            p.stiffness_normal,
+            p.stiffness_bend,
+            p.stiffness_bend,
+            p.stiffness_twist,
+        )
+        self._c = (
+            p.damping_shear,
+            p.damping_shear,
+            p.damping_normal,
+            p.damping_bend,
+            p.damping_bend,
+            p.damping_twist,
+        )
         self._a, self._fv, self._mu = p.cup_half_spacing, p.vacuum_force, p.friction
         # views into data, made once (indexing MjData arrays per step costs more than the math)
         self._xpos_o, self._xmat_o = data.xpos[self.obj_body], data.xmat[self.obj_body]
@@ -135,9 +160,14 @@ class SuctionGrasp:
         self._xquat_o, self._xquat_e = data.xquat[self.obj_body], data.xquat[self.ee_body]
         self._xipos_e = data.xipos[self.ee_body]
         self._qvel_o = data.qvel[self._obj_dof : self._obj_dof + 6]
-        self._cvel_e = data.cvel[self.ee_body]  # (ω, v) world-oriented at the subtree COM of the root
+        self._cvel_e = data.cvel[
+            self.ee_body
+        ]  # (ω, v) world-oriented at the subtree COM of the root
         self._root_com = data.subtree_com[int(model.body_rootid[self.ee_body])]
-        self._xfrc_o, self._xfrc_e = data.xfrc_applied[self.obj_body], data.xfrc_applied[self.ee_body]
+        self._xfrc_o, self._xfrc_e = (
+            data.xfrc_applied[self.obj_body],
+            data.xfrc_applied[self.ee_body],
+        )
         self.attached = False
         self.broken_at: float | None = None
         self.break_mode = ""
@@ -277,7 +307,9 @@ class SuctionGrasp:
         lx, ly, lz = pe0 - po0, pe1 - po1, pe2 - po2
         b = self.base_xfrc_obj
         self._xfrc_o[:] = (
-            b[0] + Fx, b[1] + Fy, b[2] + Fz,
+            b[0] + Fx,
+            b[1] + Fy,
+            b[2] + Fz,
             b[3] + Tx + ly * Fz - lz * Fy,
             b[4] + Ty + lz * Fx - lx * Fz,
             b[5] + Tz + lx * Fy - ly * Fx,
@@ -286,7 +318,9 @@ class SuctionGrasp:
         ci0, ci1, ci2 = self._xipos_e.tolist()
         mx, my, mz = pe0 - ci0, pe1 - ci1, pe2 - ci2
         self._xfrc_e[:] = (
-            -Fx, -Fy, -Fz,
+            -Fx,
+            -Fy,
+            -Fz,
             -Tx - (my * Fz - mz * Fy),
             -Ty - (mz * Fx - mx * Fz),
             -Tz - (mx * Fy - my * Fx),

@@ -40,7 +40,11 @@ class MocapParams:
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+            ):
                 raise ValueError(f"MocapParams.{name}: expected a finite number, got {value!r}")
         if self.rate_hz <= 0:
             raise ValueError(f"MocapParams.rate_hz: must be > 0 Hz, got {self.rate_hz!r}")
@@ -60,7 +64,9 @@ class MocapSample:
     poses: Mapping[str, NDArray[np.float64]]
 
 
-def _noisy_pose(pose7: list[float], z: list[float], pos_std: float, rot_std: float) -> NDArray[np.float64]:
+def _noisy_pose(
+    pose7: list[float], z: list[float], pos_std: float, rot_std: float
+) -> NDArray[np.float64]:
     """``pose7`` with position noise ``pos_std * z[:3]`` and the rotation right-multiplied by
     ``exp(rot_std * z[3:])``."""
     x, y, zz, qx, qy, qz, qw = pose7
@@ -84,7 +90,9 @@ def _noisy_pose(pose7: list[float], z: list[float], pos_std: float, rot_std: flo
 class Mocap:
     """The capture system for the bodies `bodies`: `update` every control tick, `latest` to read."""
 
-    def __init__(self, params: MocapParams, rng: np.random.Generator, bodies: tuple[str, ...]) -> None:
+    def __init__(
+        self, params: MocapParams, rng: np.random.Generator, bodies: tuple[str, ...]
+    ) -> None:
         if not bodies:
             raise ValueError("Mocap: needs at least one body name")
         self.params = params
@@ -143,7 +151,11 @@ class Mocap:
             values = true.tolist() if isinstance(true, np.ndarray) else [float(v) for v in true]
             pose = _noisy_pose(values, z, self.params.position_std, self._rot_std)
             prev = self._last_q.get(name)
-            if prev is not None and prev[0] * pose[3] + prev[1] * pose[4] + prev[2] * pose[5] + prev[3] * pose[6] < 0.0:
+            if (
+                prev is not None
+                and prev[0] * pose[3] + prev[1] * pose[4] + prev[2] * pose[5] + prev[3] * pose[6]
+                < 0.0
+            ):
                 pose[3:] *= -1.0
             self._last_q[name] = pose[3:].tolist()
             pose.flags.writeable = False  # shared by every observation until the next capture

@@ -29,7 +29,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["END_NAMES", "ObjectPreset", "box_inertia", "list_object_presets", "object_preset", "preset_from_dict"]
+__all__ = [
+    "END_NAMES",
+    "ObjectPreset",
+    "box_inertia",
+    "list_object_presets",
+    "object_preset",
+    "preset_from_dict",
+]
 
 #: The two ends of the object: A at +x, B at -x.
 END_NAMES = ("A", "B")
@@ -122,21 +129,33 @@ def _validate(p: ObjectPreset, where: str) -> None:
     if not (math.isfinite(p.mass) and p.mass > 0):
         raise ValueError(f"{where}: field 'mass' must be positive (kg), got {p.mass!r}")
     if not all(x > 0 for x in p.inertia):
-        raise ValueError(f"{where}: field 'inertia' must be positive (kg m^2), got {list(p.inertia)}")
+        raise ValueError(
+            f"{where}: field 'inertia' must be positive (kg m^2), got {list(p.inertia)}"
+        )
     ixx, iyy, izz = p.inertia
     if ixx + iyy < izz or iyy + izz < ixx or ixx + izz < iyy:
-        raise ValueError(f"{where}: field 'inertia' {list(p.inertia)} violates the triangle inequality")
+        raise ValueError(
+            f"{where}: field 'inertia' {list(p.inertia)} violates the triangle inequality"
+        )
     if not p.grip_offset_a[0] > 0:
-        raise ValueError(f"{where}: field 'grip_offset_a' must have x > 0 (end A is at +x), got {list(p.grip_offset_a)}")
+        raise ValueError(
+            f"{where}: field 'grip_offset_a' must have x > 0 (end A is at +x), got {list(p.grip_offset_a)}"
+        )
     if not p.grip_offset_b[0] < 0:
-        raise ValueError(f"{where}: field 'grip_offset_b' must have x < 0 (end B is at -x), got {list(p.grip_offset_b)}")
+        raise ValueError(
+            f"{where}: field 'grip_offset_b' must have x < 0 (end B is at -x), got {list(p.grip_offset_b)}"
+        )
     if not (math.isfinite(p.grip_height) and p.grip_height > 0):
-        raise ValueError(f"{where}: field 'grip_height' must be positive (m), got {p.grip_height!r}")
+        raise ValueError(
+            f"{where}: field 'grip_height' must be positive (m), got {p.grip_height!r}"
+        )
     half = [0.5 * s for s in p.size]
     for field in ("grip_offset_a", "grip_offset_b"):
         v = getattr(p, field)
         if any(abs(x) > h + 1e-9 for x, h in zip(v, half)):
-            raise ValueError(f"{where}: field {field!r} {list(v)} lies outside the box of size {list(p.size)}")
+            raise ValueError(
+                f"{where}: field {field!r} {list(v)} lies outside the box of size {list(p.size)}"
+            )
     if p.com_height - half[2] <= 0:
         raise ValueError(
             f"{where}: field 'grip_height' {p.grip_height} puts the object's bottom below the floor"
@@ -151,8 +170,12 @@ def _preset(name: str, size: Vec3, mass: float, grip_a: Vec3, grip_b: Vec3) -> O
 
 
 _PRESETS: dict[str, ObjectPreset] = {
-    "stretcher": _preset("stretcher", (1.220, 0.602, 0.167), 27.0, (0.56, 0.0, 0.0), (-0.56, 0.0, 0.0)),
-    "container": _preset("container", (0.678, 0.388, 0.464), 3.75, (0.339, 0.0, 0.16), (-0.339, 0.0, 0.16)),
+    "stretcher": _preset(
+        "stretcher", (1.220, 0.602, 0.167), 27.0, (0.56, 0.0, 0.0), (-0.56, 0.0, 0.0)
+    ),
+    "container": _preset(
+        "container", (0.678, 0.388, 0.464), 3.75, (0.339, 0.0, 0.16), (-0.339, 0.0, 0.16)
+    ),
 }
 
 
@@ -166,7 +189,9 @@ def object_preset(name: str) -> ObjectPreset:
     try:
         return _PRESETS[name]
     except KeyError:
-        raise ValueError(f"unknown object preset {name!r}; valid presets: {', '.join(list_object_presets())}") from None
+        raise ValueError(
+            f"unknown object preset {name!r}; valid presets: {', '.join(list_object_presets())}"
+        ) from None
 
 
 def preset_from_dict(data: Mapping[str, Any], source: str = "object") -> ObjectPreset:
@@ -177,7 +202,9 @@ def preset_from_dict(data: Mapping[str, Any], source: str = "object") -> ObjectP
     ``(+-size_x/2, 0, 0)``), ``grip_height`` (default 0.75 m).
     """
     if not isinstance(data, Mapping):
-        raise ValueError(f"{source}: expected a mapping with fields name, size, mass, got {type(data).__name__}")
+        raise ValueError(
+            f"{source}: expected a mapping with fields name, size, mass, got {type(data).__name__}"
+        )
     known = {"name", "size", "mass", "inertia", "grip_offset_a", "grip_offset_b", "grip_height"}
     unknown = sorted(set(data) - known)
     if unknown:
@@ -191,7 +218,9 @@ def preset_from_dict(data: Mapping[str, Any], source: str = "object") -> ObjectP
         try:
             out = tuple(float(x) for x in v)  # type: ignore[union-attr]
         except (TypeError, ValueError):
-            raise ValueError(f"{source}: field {key!r} must be a list of 3 numbers, got {v!r}") from None
+            raise ValueError(
+                f"{source}: field {key!r} must be a list of 3 numbers, got {v!r}"
+            ) from None
         if len(out) != 3:
             raise ValueError(f"{source}: field {key!r} must have 3 numbers, got {len(out)}")
         return out  # type: ignore[return-value]
@@ -215,7 +244,9 @@ def preset_from_dict(data: Mapping[str, Any], source: str = "object") -> ObjectP
     if not isinstance(name, str):
         raise ValueError(f"{source}: field 'name' must be a string, got {name!r}")
     try:
-        return ObjectPreset(name, size, mass, inertia, grip_a, grip_b, num("grip_height", _CARRY_HEIGHT))
+        return ObjectPreset(
+            name, size, mass, inertia, grip_a, grip_b, num("grip_height", _CARRY_HEIGHT)
+        )
     except ValueError as exc:
         # re-anchor the message on the caller's source (file and block), keeping the field name
         raise ValueError(f"{source}: {str(exc).split(': ', 1)[1]}") from None

@@ -96,7 +96,9 @@ ROUTE_GRID = 0.05  # m, arc-length spacing of the precomputed route and speed ta
 ROUTE_SMOOTHING = 0.15  # m, Gaussian sigma: persons do not walk the corners of a polyline
 SPEED_GAIN = 1.5  # 1/s, intent speed -> target speed gain (before the acceleration/jerk limits)
 LEASH_TIME = 0.5  # s, time constant of the leash (intent ahead of the object)
-GOAL_DECEL_FRACTION = 0.7  # braking for the goal starts at this fraction of max_decel (margin for the jerk limit)
+GOAL_DECEL_FRACTION = (
+    0.7  # braking for the goal starts at this fraction of max_decel (margin for the jerk limit)
+)
 NOISE_TIME = 0.5  # s, correlation time of the hand-target noise (Ornstein-Uhlenbeck)
 SPEED_NOISE_TIME = 2.0  # s, correlation time of the preferred-speed fluctuation
 WALKING_SPEED = 0.05  # m/s, below this the person stands (no stride phase advance, no sway)
@@ -120,31 +122,121 @@ PARAM_SPECS: dict[str, tuple[str, float, float | None, bool, str]] = {
     "max_accel": ("m/s^2", 0.0, None, False, "acceleration limit along the route"),
     "max_decel": ("m/s^2", 0.0, None, False, "deceleration limit (before turns and at the goal)"),
     "max_jerk": ("m/s^3", 0.0, None, False, "jerk limit of the intent speed"),
-    "lateral_accel": ("m/s^2", 0.0, None, False, "lateral-acceleration limit in turns, v <= sqrt(a_lat/|kappa|)"),
+    "lateral_accel": (
+        "m/s^2",
+        0.0,
+        None,
+        False,
+        "lateral-acceleration limit in turns, v <= sqrt(a_lat/|kappa|)",
+    ),
     "lookahead": ("m", 0.0, None, False, "preview distance for slowing before turns"),
     "arm_stiffness": ("N/m", 0.0, None, False, "translational arm endpoint stiffness K"),
     "arm_damping": ("N s/m", 0.0, None, True, "translational arm endpoint damping D"),
-    "rot_stiffness": ("N m/rad", 0.0, None, True, "rotational stiffness K_r of the two-handed grip"),
+    "rot_stiffness": (
+        "N m/rad",
+        0.0,
+        None,
+        True,
+        "rotational stiffness K_r of the two-handed grip",
+    ),
     "rot_damping": ("N m s/rad", 0.0, None, True, "rotational damping D_r of the grip"),
-    "max_force": ("N", 0.0, None, False, "force limit (horizontal norm; vertical beyond the weight share)"),
+    "max_force": (
+        "N",
+        0.0,
+        None,
+        False,
+        "force limit (horizontal norm; vertical beyond the weight share)",
+    ),
     "max_torque": ("N m", 0.0, None, True, "torque limit of the hands"),
-    "reaction_delay": ("s", 0.0, 1.0, True, "delay of voluntary reactions to haptic/visual observations"),
+    "reaction_delay": (
+        "s",
+        0.0,
+        1.0,
+        True,
+        "delay of voluntary reactions to haptic/visual observations",
+    ),
     "start_delay": ("s", 0.0, None, True, "time from the trial start to the first step"),
-    "sway_amplitude": ("m", 0.0, None, True, "lateral hand sway at stride frequency (at preferred speed)"),
-    "bob_amplitude": ("m", 0.0, None, True, "vertical hand bob at step frequency (at preferred speed)"),
+    "sway_amplitude": (
+        "m",
+        0.0,
+        None,
+        True,
+        "lateral hand sway at stride frequency (at preferred speed)",
+    ),
+    "bob_amplitude": (
+        "m",
+        0.0,
+        None,
+        True,
+        "vertical hand bob at step frequency (at preferred speed)",
+    ),
     "stride_frequency": ("Hz", 0.0, None, False, "stride frequency (one left + one right step)"),
     "noise_std": ("m", 0.0, None, True, "standard deviation of the hand-target noise"),
-    "speed_noise": ("1", 0.0, 1.0, True, "relative standard deviation of the preferred-speed fluctuation"),
+    "speed_noise": (
+        "1",
+        0.0,
+        1.0,
+        True,
+        "relative standard deviation of the preferred-speed fluctuation",
+    ),
     "route_knowledge": ("1", 0.0, 1.0, True, "follower: weight w on its own route intent"),
     "follower_mass": ("kg", 0.0, None, False, "follower admittance mass M_f"),
-    "follower_yield_time": ("s", 0.0, None, False, "follower: time constant T_y of yielding to an arm stretch, D_f = K T_y"),
-    "route_gain": ("1/s", 0.0, None, True, "follower: rate k_r of steering its end back onto the route"),
-    "arm_reach": ("m", 0.0, None, True, "grip to body centre, grip in front of the body (rear carrier)"),
-    "body_radius": ("m", 0.0, None, False, "radius of the body circle (collision checks with walls)"),
-    "wall_clearance": ("m", 0.0, None, True, "clearance the person keeps between a wall and its body or its end of the object"),
-    "adapt_gain": ("1/s", 0.0, None, True, "leader: rate of taking over a partner's tempo that agrees with its path"),
-    "agree_tolerance": ("m", 0.0, None, False, "leader: lateral distance from its path within which a partner's motion agrees"),
-    "steer_lead": ("m", 0.0, None, False, "rear leader steering a robot: aim point beyond the partner's intended grip"),
+    "follower_yield_time": (
+        "s",
+        0.0,
+        None,
+        False,
+        "follower: time constant T_y of yielding to an arm stretch, D_f = K T_y",
+    ),
+    "route_gain": (
+        "1/s",
+        0.0,
+        None,
+        True,
+        "follower: rate k_r of steering its end back onto the route",
+    ),
+    "arm_reach": (
+        "m",
+        0.0,
+        None,
+        True,
+        "grip to body centre, grip in front of the body (rear carrier)",
+    ),
+    "body_radius": (
+        "m",
+        0.0,
+        None,
+        False,
+        "radius of the body circle (collision checks with walls)",
+    ),
+    "wall_clearance": (
+        "m",
+        0.0,
+        None,
+        True,
+        "clearance the person keeps between a wall and its body or its end of the object",
+    ),
+    "adapt_gain": (
+        "1/s",
+        0.0,
+        None,
+        True,
+        "leader: rate of taking over a partner's tempo that agrees with its path",
+    ),
+    "agree_tolerance": (
+        "m",
+        0.0,
+        None,
+        False,
+        "leader: lateral distance from its path within which a partner's motion agrees",
+    ),
+    "steer_lead": (
+        "m",
+        0.0,
+        None,
+        False,
+        "rear leader steering a robot: aim point beyond the partner's intended grip",
+    ),
 }
 
 
@@ -197,16 +289,26 @@ class PersonParams:
     def validate(self, where: str) -> None:
         """Raise ValueError naming `where` and the field unless every parameter is in its domain."""
         if not isinstance(self.person_id, str) or not self.person_id or ";" in self.person_id:
-            raise ValueError(f"{where}: field 'person_id' must be a non-empty string without ';', got {self.person_id!r}")
+            raise ValueError(
+                f"{where}: field 'person_id' must be a non-empty string without ';', got {self.person_id!r}"
+            )
         if self.role not in ROLES:
             raise ValueError(f"{where}: field 'role' must be one of {ROLES}, got {self.role!r}")
         for name, (unit, lo, hi, lo_inclusive, _) in PARAM_SPECS.items():
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{where}: field {name!r} must be a finite number ({unit}), got {value!r}")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+            ):
+                raise ValueError(
+                    f"{where}: field {name!r} must be a finite number ({unit}), got {value!r}"
+                )
             below = value < lo if lo_inclusive else value <= lo
             if below or (hi is not None and value > hi):
-                bound = f"{'>=' if lo_inclusive else '>'} {lo:g}" + (f" and <= {hi:g}" if hi is not None else "")
+                bound = f"{'>=' if lo_inclusive else '>'} {lo:g}" + (
+                    f" and <= {hi:g}" if hi is not None else ""
+                )
                 raise ValueError(f"{where}: field {name!r} must be {bound} ({unit}), got {value!r}")
         if self.follower_yield_time < self.reaction_delay:
             # the delayed force loop of a follower oscillates below ~0.6 tau (measured, K = 800 N/m)
@@ -269,12 +371,23 @@ class Behaviour:
 #: The four instructions of the training data (Freeman et al. 2024), values in docs/person_model.md.
 BEHAVIOURS: dict[str, Behaviour] = {
     "normal": Behaviour("normal"),
-    "quickly": Behaviour("quickly", speed_factor=1.25, accel_factor=1.3, jerk_factor=1.3, lateral_accel_factor=1.3),
+    "quickly": Behaviour(
+        "quickly", speed_factor=1.25, accel_factor=1.3, jerk_factor=1.3, lateral_accel_factor=1.3
+    ),
     "smoothly": Behaviour(
-        "smoothly", speed_factor=0.9, accel_factor=0.6, jerk_factor=0.5, lateral_accel_factor=0.8, noise_factor=0.7
+        "smoothly",
+        speed_factor=0.9,
+        accel_factor=0.6,
+        jerk_factor=0.5,
+        lateral_accel_factor=0.8,
+        noise_factor=0.7,
     ),
     "avoiding_obstacles": Behaviour(
-        "avoiding_obstacles", speed_factor=0.9, lateral_accel_factor=0.8, lookahead_factor=1.5, clearance_margin=0.15
+        "avoiding_obstacles",
+        speed_factor=0.9,
+        lateral_accel_factor=0.8,
+        lookahead_factor=1.5,
+        clearance_margin=0.15,
     ),
 }
 
@@ -284,7 +397,9 @@ def behaviour_by_name(name: str, behaviours: Mapping[str, Behaviour] | None = No
     try:
         return table[name]
     except KeyError:
-        raise ValueError(f"unknown behaviour {name!r}; valid behaviours: {', '.join(sorted(table))}") from None
+        raise ValueError(
+            f"unknown behaviour {name!r}; valid behaviours: {', '.join(sorted(table))}"
+        ) from None
 
 
 def apply_behaviour(params: PersonParams, behaviour: Behaviour) -> PersonParams:
@@ -428,7 +543,9 @@ class Route:
             return self._tx[-1], self._ty[-1]
         i = int(u)
         f = u - i
-        return self._tx[i] + f * (self._tx[i + 1] - self._tx[i]), self._ty[i] + f * (self._ty[i + 1] - self._ty[i])
+        return self._tx[i] + f * (self._tx[i + 1] - self._tx[i]), self._ty[i] + f * (
+            self._ty[i + 1] - self._ty[i]
+        )
 
     def beyond_end(self, x: float, y: float) -> float:
         """How far ``(x, y)`` lies past the route's end along its end tangent, m (0 if not past it)."""
@@ -509,9 +626,15 @@ def object_state(pose7: ArrayLike, twist_world: ArrayLike) -> ObjectState:
     n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     qx, qy, qz, qw = qx / n, qy / n, qz / n, qw / n
     R = (
-        1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw),
-        2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw),
-        2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy),
+        1 - 2 * (qy * qy + qz * qz),
+        2 * (qx * qy - qz * qw),
+        2 * (qx * qz + qy * qw),
+        2 * (qx * qy + qz * qw),
+        1 - 2 * (qx * qx + qz * qz),
+        2 * (qy * qz - qx * qw),
+        2 * (qx * qz - qy * qw),
+        2 * (qy * qz + qx * qw),
+        1 - 2 * (qx * qx + qy * qy),
     )
     return (x, y, z, *R, *(float(v) for v in twist_world))
 
@@ -561,22 +684,39 @@ class Person:
         self._steer_sep = partner[0] - self.offset[0] if steers_partner else 0.0
         self._steer_lead = params.steer_lead
         if steers_partner and not (params.role == "leader" and self._steer_sep > 0):
-            raise ValueError("steers_partner: only a leader holding the rear end (partner ahead, +x) "
-                             "steers its partner from behind")
-        segments = np.zeros((0, 2, 2)) if walls is None else np.asarray(walls, dtype=float).reshape(-1, 2, 2)
+            raise ValueError(
+                "steers_partner: only a leader holding the rear end (partner ahead, +x) "
+                "steers its partner from behind"
+            )
+        segments = (
+            np.zeros((0, 2, 2))
+            if walls is None
+            else np.asarray(walls, dtype=float).reshape(-1, 2, 2)
+        )
         if not np.all(np.isfinite(segments)):
             raise ValueError("walls: non-finite wall coordinates")
         # (ax, ay, dx, dy, 1/|d|^2) per wall: the distance query runs every update on plain floats
-        self._walls = [(float(a[0]), float(a[1]), float(b[0] - a[0]), float(b[1] - a[1]),
-                        1.0 / max(float((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2), 1e-18)) for a, b in segments]
+        self._walls = [
+            (
+                float(a[0]),
+                float(a[1]),
+                float(b[0] - a[0]),
+                float(b[1] - a[1]),
+                1.0 / max(float((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2), 1e-18),
+            )
+            for a, b in segments
+        ]
         # points kept off the walls, in the hand target's frame (grip at the origin, x along the
         # object's axis) with the radius they need: the body centre (grip + k * object axis, as
         # `proact.sim.episode.carrier_body_centre`) and the two corners of the own end face
         body_k = FRONT_REACH_FRACTION * params.arm_reach if end == "A" else -params.arm_reach
         face_x = (0.5 if end == "A" else -0.5) * obj.size[0] - self.offset[0]
         half_w = 0.5 * obj.size[1]
-        self._clear_points = ((body_k, 0.0, params.body_radius),
-                              (face_x, half_w - self.offset[1], 0.0), (face_x, -half_w - self.offset[1], 0.0))
+        self._clear_points = (
+            (body_k, 0.0, params.body_radius),
+            (face_x, half_w - self.offset[1], 0.0),
+            (face_x, -half_w - self.offset[1], 0.0),
+        )
         self.weight = obj.weight_share(end) * obj.mass * GRAVITY
         self.v_cap = speed_profile(route, params).tolist()
         self.delay_ticks = int(round(params.reaction_delay / dt))
@@ -590,19 +730,44 @@ class Person:
         self._ouv_b = math.sqrt(1.0 - self._ouv_a**2)
         self.phase = float(rng.uniform(0.0, 2.0 * math.pi))
         z = rng.standard_normal(4)
-        self._n = [params.noise_std * z[0], params.noise_std * z[1], params.noise_std * z[2], params.speed_noise * z[3]]
+        self._n = [
+            params.noise_std * z[0],
+            params.noise_std * z[1],
+            params.noise_std * z[2],
+            params.speed_noise * z[3],
+        ]
         self._z: list[list[float]] = []
         self._zi = 0
         # the parameters as one tuple: unpacked once per update (attribute lookups cost more)
         self._p = (
-            params.preferred_speed, params.max_accel, params.max_decel, params.max_jerk, params.reaction_delay,
-            params.start_delay, params.arm_stiffness, params.arm_damping, params.rot_stiffness, params.rot_damping,
-            params.max_force, params.max_torque, params.sway_amplitude, params.bob_amplitude,
-            2.0 * math.pi * params.stride_frequency, params.route_knowledge,
-            math.exp(-dt * params.arm_stiffness * params.follower_yield_time / params.follower_mass),
-            params.arm_stiffness * params.follower_yield_time, params.route_gain,
+            params.preferred_speed,
+            params.max_accel,
+            params.max_decel,
+            params.max_jerk,
+            params.reaction_delay,
+            params.start_delay,
+            params.arm_stiffness,
+            params.arm_damping,
+            params.rot_stiffness,
+            params.rot_damping,
+            params.max_force,
+            params.max_torque,
+            params.sway_amplitude,
+            params.bob_amplitude,
+            2.0 * math.pi * params.stride_frequency,
+            params.route_knowledge,
+            math.exp(
+                -dt * params.arm_stiffness * params.follower_yield_time / params.follower_mass
+            ),
+            params.arm_stiffness * params.follower_yield_time,
+            params.route_gain,
         )
-        self._p2 = (params.max_speed, params.wall_clearance, params.adapt_gain, params.agree_tolerance)
+        self._p2 = (
+            params.max_speed,
+            params.wall_clearance,
+            params.adapt_gain,
+            params.agree_tolerance,
+        )
         self._initialised = False
 
     # ----------------------------------------------------------------------------- state
@@ -630,7 +795,11 @@ class Person:
         self._buf = [obs] * (self.delay_ticks + 1)
         self._buf_i = 0
         self.wrench = (0.0, 0.0, self.weight, 0.0, 0.0, 0.0)
-        self.lever = (r00 * ox + r01 * oy + r02 * oz, r10 * ox + r11 * oy + r12 * oz, r20 * ox + r21 * oy + r22 * oz)
+        self.lever = (
+            r00 * ox + r01 * oy + r02 * oz,
+            r10 * ox + r11 * oy + r12 * oz,
+            r20 * ox + r21 * oy + r22 * oz,
+        )
         self._initialised = True
 
     def _noise_step(self) -> list[float]:
@@ -658,8 +827,27 @@ class Person:
         """
         if not self._initialised:
             self.reset(obj)
-        (v_pref, a_max, a_dec, j_max, delay, start_delay, K, D, Kr, Dr, f_max, t_max, sway_amp, bob_amp,
-         omega_g, w, adm_decay, d_f, k_r) = self._p
+        (
+            v_pref,
+            a_max,
+            a_dec,
+            j_max,
+            delay,
+            start_delay,
+            K,
+            D,
+            Kr,
+            Dr,
+            f_max,
+            t_max,
+            sway_amp,
+            bob_amp,
+            omega_g,
+            w,
+            adm_decay,
+            d_f,
+            k_r,
+        ) = self._p
         v_top, clearance, k_a, agree_tol = self._p2
         dt = self.dt
         route = self.route
@@ -718,14 +906,20 @@ class Person:
         # nobody starts before the go (t = 0): before it the persons stand holding the object (the
         # simulator's settle, a recording's rest padding), and the hold's settling is no partner's go
         if not self.started and t >= 0.0 and (t >= start_delay or (agree and k_a > 0.0)):
-            self.started = True  # the start delay is over, or the partner's agreeing motion is the go
+            self.started = (
+                True  # the start delay is over, or the partner's agreeing motion is the go
+            )
 
         # stalls (leader): no observed progress for STALL_TIME -> back the intent off, re-steer
         backing = False
         if leader and self.started:
             if t < self._backoff_until:
                 backing = True
-            elif s_obs > self._mark[1] + STALL_PROGRESS or self._mark[0] == math.inf or s_obs < self._mark[1] - STALL_PROGRESS:
+            elif (
+                s_obs > self._mark[1] + STALL_PROGRESS
+                or self._mark[0] == math.inf
+                or s_obs < self._mark[1] - STALL_PROGRESS
+            ):
                 self._mark = (t, s_obs)
             elif t - self._mark[0] > STALL_TIME and length_left > BACKOFF_DISTANCE:
                 backing = True
@@ -771,7 +965,9 @@ class Person:
         elif self.is_leader:
             s_new = self.s + v * dt
             if agree and s_pred > s_new:
-                s_new += k_a * dt * (s_pred - s_new)  # keep up with a partner that leads along the path
+                s_new += (
+                    k_a * dt * (s_pred - s_new)
+                )  # keep up with a partner that leads along the path
             s_max = s_pred + 2.0 * self.leash
             if s_max < self.s:
                 s_max = self.s

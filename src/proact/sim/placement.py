@@ -57,7 +57,9 @@ START_SHIFT_MAX = 3.0  # m
 BODIES = ("robot", "object", "person")
 
 
-def carrier_body_centre(gx: float, gy: float, ux: float, uy: float, end: str, reach: float) -> tuple[float, float]:
+def carrier_body_centre(
+    gx: float, gy: float, ux: float, uy: float, end: str, reach: float
+) -> tuple[float, float]:
     """Plan-view body centre (m) of the carrier holding `end` at the grip ``(gx, gy)``, the
     object's x axis ``(ux, uy)`` (unit): the grip pushed outward along it by the arm `reach`, the
     front carrier (end A, grip behind the back) by ``FRONT_REACH_FRACTION`` of it — the body
@@ -71,14 +73,29 @@ def carrier_body_centre(gx: float, gy: float, ux: float, uy: float, end: str, re
     return gx + k * ux, gy + k * uy
 
 
-def person_centre(obj: ObjectPreset, end: str, reach: float, px: float, py: float, r00: float, r01: float, r02: float,
-                  r10: float, r11: float, r12: float) -> tuple[float, float]:
+def person_centre(
+    obj: ObjectPreset,
+    end: str,
+    reach: float,
+    px: float,
+    py: float,
+    r00: float,
+    r01: float,
+    r02: float,
+    r10: float,
+    r11: float,
+    r12: float,
+) -> tuple[float, float]:
     """The body centre of the carrier at `end` from the object pose (position, first two rows of R)."""
     ox, oy, oz = obj.grip_offset(end)
     n = math.hypot(r00, r10) or 1.0
     return carrier_body_centre(
-        px + r00 * ox + r01 * oy + r02 * oz, py + r10 * ox + r11 * oy + r12 * oz,
-        r00 / n, r10 / n, end, reach,
+        px + r00 * ox + r01 * oy + r02 * oz,
+        py + r10 * ox + r11 * oy + r12 * oz,
+        r00 / n,
+        r10 / n,
+        end,
+        reach,
     )
 
 
@@ -86,7 +103,9 @@ def grasp_frame(end: str) -> NDArray[np.float64]:
     """``R_obj_cup`` for the robot's cup on the end face of `end`: z into the object, y up."""
     if end == "A":  # +x face: z = -x_obj, y = z_obj, x = y x z = -y_obj
         return np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-    return np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # -x face: z = x_obj, x = y_obj
+    return np.array(
+        [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
+    )  # -x face: z = x_obj, x = y_obj
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,11 +126,21 @@ class TeamGeometry:
 
     def __post_init__(self) -> None:
         if self.configuration not in ("robot_ahead", "robot_behind"):
-            raise ValueError(f"configuration: must be 'robot_ahead' or 'robot_behind', got {self.configuration!r}")
+            raise ValueError(
+                f"configuration: must be 'robot_ahead' or 'robot_behind', got {self.configuration!r}"
+            )
 
     @classmethod
-    def of(cls, configuration: str, obj: ObjectPreset | str = "container", robot: RobotModel | None = None, *,
-           arm_reach: float, body_radius: float, carry_height: float | None = None) -> TeamGeometry:
+    def of(
+        cls,
+        configuration: str,
+        obj: ObjectPreset | str = "container",
+        robot: RobotModel | None = None,
+        *,
+        arm_reach: float,
+        body_radius: float,
+        carry_height: float | None = None,
+    ) -> TeamGeometry:
         """The team of the episode (`proact.sim.episode.Episode`) with these settings: the object
         carried at the robot's nominal ee height unless `carry_height` is given."""
         import dataclasses
@@ -122,8 +151,14 @@ class TeamGeometry:
         T_base_ee = rm.ee_pose(rm.q_arm_nominal, np.zeros(3))
         base_obj = _objects.object_preset(obj) if isinstance(obj, str) else obj
         height = float(T_base_ee[2, 3]) if carry_height is None else float(carry_height)
-        return cls(configuration, dataclasses.replace(base_obj, grip_height=height), T_base_ee,
-                   np.asarray(rm.footprint_base, dtype=float), float(arm_reach), float(body_radius))
+        return cls(
+            configuration,
+            dataclasses.replace(base_obj, grip_height=height),
+            T_base_ee,
+            np.asarray(rm.footprint_base, dtype=float),
+            float(arm_reach),
+            float(body_radius),
+        )
 
     @property
     def robot_end(self) -> str:
@@ -133,19 +168,29 @@ class TeamGeometry:
     def person_end(self) -> str:
         return "B" if self.configuration == "robot_ahead" else "A"
 
-    def placement(self, x: float, y: float, yaw: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def placement(
+        self, x: float, y: float, yaw: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(T_world_obj, base_pose)`` for the object centre at ``(x, y)`` heading ``yaw``."""
         obj = self.obj
         com_z = obj.com_height
         c, s = math.cos(yaw), math.sin(yaw)
-        T_world_obj = np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, com_z], [0.0, 0.0, 0.0, 1.0]])
+        T_world_obj = np.array(
+            [[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, com_z], [0.0, 0.0, 0.0, 1.0]]
+        )
         _, gy, gz = obj.grip_offset(self.robot_end)
         face_x = 0.5 * obj.size[0] * (1.0 if self.robot_end == "A" else -1.0)
         T_obj_cup = np.eye(4)
         T_obj_cup[:3, :3] = grasp_frame(self.robot_end)
         T_obj_cup[:3, 3] = (face_x, gy, gz)
         T_world_base = T_world_obj @ T_obj_cup @ np.linalg.inv(self.T_base_ee)
-        base_pose = np.array([T_world_base[0, 3], T_world_base[1, 3], math.atan2(T_world_base[1, 0], T_world_base[0, 0])])
+        base_pose = np.array(
+            [
+                T_world_base[0, 3],
+                T_world_base[1, 3],
+                math.atan2(T_world_base[1, 0], T_world_base[0, 0]),
+            ]
+        )
         return T_world_obj, base_pose
 
     def robot_polygon(self, base_pose: NDArray[np.float64]) -> Polygon:
@@ -159,13 +204,27 @@ class TeamGeometry:
 
     def person_centre(self, T_world_obj: NDArray[np.float64]) -> tuple[float, float]:
         R = T_world_obj
-        return person_centre(self.obj, self.person_end, self.arm_reach,
-                             R[0, 3], R[1, 3], R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2])
+        return person_centre(
+            self.obj,
+            self.person_end,
+            self.arm_reach,
+            R[0, 3],
+            R[1, 3],
+            R[0, 0],
+            R[0, 1],
+            R[0, 2],
+            R[1, 0],
+            R[1, 1],
+            R[1, 2],
+        )
 
     def lateral_extent(self) -> dict[str, float]:
         """Width (m) of each body across the direction of travel (the object's y axis)."""
-        return {"robot": float(np.ptp(self.footprint_base[:, 1])), "object": float(self.obj.size[1]),
-                "person": 2.0 * self.body_radius}
+        return {
+            "robot": float(np.ptp(self.footprint_base[:, 1])),
+            "object": float(self.obj.size[1]),
+            "person": 2.0 * self.body_radius,
+        }
 
 
 @dataclass(frozen=True)
@@ -180,7 +239,12 @@ class Clearance:
     outside: bool = False
 
     def to_dict(self) -> dict[str, Any]:
-        return {"body": self.body, "clearance_m": round(self.distance, 4), "wall": self.wall, "outside": self.outside}
+        return {
+            "body": self.body,
+            "clearance_m": round(self.distance, 4),
+            "wall": self.wall,
+            "outside": self.outside,
+        }
 
 
 class PlacementWalls:
@@ -215,8 +279,12 @@ class PlacementWalls:
         return Clearance(body, d - radius, k)
 
 
-def team_clearances(team: TeamGeometry, walls: PlacementWalls, T_world_obj: NDArray[np.float64],
-                    base_pose: NDArray[np.float64]) -> dict[str, Clearance]:
+def team_clearances(
+    team: TeamGeometry,
+    walls: PlacementWalls,
+    T_world_obj: NDArray[np.float64],
+    base_pose: NDArray[np.float64],
+) -> dict[str, Clearance]:
     """The signed clearances of the robot's footprint, the object and the person's body."""
     return {
         "robot": walls.polygon("robot", team.robot_polygon(base_pose)),
@@ -227,11 +295,20 @@ def team_clearances(team: TeamGeometry, walls: PlacementWalls, T_world_obj: NDAr
 
 def placement_ok(clear: dict[str, Clearance], margin: float = START_CLEARANCE) -> bool:
     """The start rule: robot and person at least `margin` from every wall, the object clear."""
-    return clear["robot"].distance >= margin and clear["object"].distance > 0.0 and clear["person"].distance >= margin
+    return (
+        clear["robot"].distance >= margin
+        and clear["object"].distance > 0.0
+        and clear["person"].distance >= margin
+    )
 
 
-def start_placement(team: TeamGeometry, walls: PlacementWalls, start: Any, route: Route,
-                    margin: float = START_CLEARANCE) -> tuple[float, tuple[float, float, float], NDArray[np.float64]] | None:
+def start_placement(
+    team: TeamGeometry,
+    walls: PlacementWalls,
+    start: Any,
+    route: Route,
+    margin: float = START_CLEARANCE,
+) -> tuple[float, tuple[float, float, float], NDArray[np.float64]] | None:
     """``(shift_m, (x, y, yaw), base_pose)`` of the first placement from the start pose on (then
     along `route` in ``START_SHIFT_STEP`` steps up to ``START_SHIFT_MAX``) that `placement_ok`
     accepts; None where there is none."""

@@ -70,19 +70,27 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from proact.robot.model import ARM_JOINTS, BASE_JOINTS, EE_FRAME, N_ARM, N_U, Q_ARM_NOMINAL, URDF_PATH
+from proact.robot.model import (
+    ARM_JOINTS,
+    BASE_JOINTS,
+    EE_FRAME,
+    N_ARM,
+    N_U,
+    Q_ARM_NOMINAL,
+    URDF_PATH,
+)
 from proact.sim.scene import CONTACT_OBJECT, CONTACT_STATIC, FLOOR_NAME
 
 __all__ = [
     "BASE_BODY",
-    "ROBOT_PARTS",
     "CONTACT_FLOOR",
     "CONTACT_ROBOT",
-    "DriveParams",
     "EE_BODY",
-    "SimRobot",
+    "ROBOT_PARTS",
     "ROBOT_PREFIX",
     "U_JOINTS",
+    "DriveParams",
+    "SimRobot",
     "WallProximity",
     "add_robot",
     "mj_name",
@@ -134,10 +142,17 @@ class DriveParams:
     tracking_leash: tuple[float, float, float] = (0.1, 0.05, 0.1)
 
     def __post_init__(self) -> None:
-        for name, n in (("time_constant", N_U), ("accel_limit", N_U), ("base_speed_limit", 2), ("tracking_leash", 3)):
+        for name, n in (
+            ("time_constant", N_U),
+            ("accel_limit", N_U),
+            ("base_speed_limit", 2),
+            ("tracking_leash", 3),
+        ):
             values = tuple(float(v) for v in np.asarray(getattr(self, name), dtype=float).ravel())
             if len(values) != n or not all(math.isfinite(v) and v > 0 for v in values):
-                raise ValueError(f"DriveParams.{name}: expected {n} positive finite numbers, got {values}")
+                raise ValueError(
+                    f"DriveParams.{name}: expected {n} positive finite numbers, got {values}"
+                )
             object.__setattr__(self, name, values)
         if self.accel_limit[6] != self.accel_limit[7]:
             raise ValueError(
@@ -146,7 +161,9 @@ class DriveParams:
         for name in ("arm_bandwidth_hz", "base_bandwidth_hz", "damping_ratio", "armature"):
             value = getattr(self, name)
             if isinstance(value, bool) or not (math.isfinite(value) and value > 0):
-                raise ValueError(f"DriveParams.{name}: expected a positive finite number, got {value!r}")
+                raise ValueError(
+                    f"DriveParams.{name}: expected a positive finite number, got {value!r}"
+                )
 
     def to_dict(self) -> dict[str, Any]:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -159,7 +176,9 @@ def _robot_spec(urdf_path: str, armature: float) -> mujoco.MjSpec:
         geom.contype, geom.conaffinity = CONTACT_ROBOT, CONTACT_STATIC
     arm_root = spec.body(_ARM_ROOT)
     if arm_root is None:
-        raise ValueError(f"{urdf_path}: no body {_ARM_ROOT!r} (the UR10e base) in the robot description")
+        raise ValueError(
+            f"{urdf_path}: no body {_ARM_ROOT!r} (the UR10e base) in the robot description"
+        )
     for body in [arm_root, *arm_root.find_all(mujoco.mjtObj.mjOBJ_BODY)]:
         body.gravcomp = 1.0
     for name in ARM_JOINTS:
@@ -168,7 +187,9 @@ def _robot_spec(urdf_path: str, armature: float) -> mujoco.MjSpec:
 
 
 @functools.cache
-def _servo_gains(urdf_path: str, armature: float, arm_hz: float, base_hz: float, zeta: float) -> tuple[Array, Array, Array]:
+def _servo_gains(
+    urdf_path: str, armature: float, arm_hz: float, base_hz: float, zeta: float
+) -> tuple[Array, Array, Array]:
     """``(kp, kv, M_diag)`` (9,) in `U_JOINTS` order from the joint-space inertia at the nominal
     posture (the robot alone: the object is not part of its tree)."""
     model = _robot_spec(urdf_path, armature).compile()
@@ -186,12 +207,14 @@ def _servo_gains(urdf_path: str, armature: float, arm_hz: float, base_hz: float,
     return kp, kv, m_diag
 
 
-def add_robot(spec: mujoco.MjSpec, drive: DriveParams | None = None, urdf_path: str | None = None) -> None:
+def add_robot(
+    spec: mujoco.MjSpec, drive: DriveParams | None = None, urdf_path: str | None = None
+) -> None:
     """Attach the MMO-700 (packaged URDF unless `urdf_path`) to the scene `spec`, with a servo
     actuator ``servo_<joint>`` per joint (see the module docstring).
 
     The robot's names are the URDF's with `ROBOT_PREFIX`: ``robot/base_x_joint``, ``robot/ee_link``
-    (`mj_name`). 
+    (`mj_name`).
     The floor is retyped ``CONTACT_FLOOR`` so that robot geoms do not collide with it.
     """
     drive = drive or DriveParams()
@@ -200,7 +223,9 @@ def add_robot(spec: mujoco.MjSpec, drive: DriveParams | None = None, urdf_path: 
     if floor is not None:
         floor.contype, floor.conaffinity = CONTACT_FLOOR, CONTACT_OBJECT
     robot = _robot_spec(path, drive.armature)
-    kp, kv, _ = _servo_gains(path, drive.armature, drive.arm_bandwidth_hz, drive.base_bandwidth_hz, drive.damping_ratio)
+    kp, kv, _ = _servo_gains(
+        path, drive.armature, drive.arm_bandwidth_hz, drive.base_bandwidth_hz, drive.damping_ratio
+    )
     frame = spec.worldbody.add_frame()
     spec.attach(robot, frame=frame, prefix=ROBOT_PREFIX)
     for j, name in enumerate(U_JOINTS):
@@ -220,7 +245,6 @@ def mj_name(name: str) -> str:
     return ROBOT_PREFIX + name
 
 
-
 class WallProximity:
     """Distances (m) from plan-view points to the nearest of fixed wall segments ``(N, 2, 2)``.
 
@@ -237,7 +261,20 @@ class WallProximity:
         self._inv_len2 = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 0)
         self._ax, self._ay = self._a[:, 0].copy(), self._a[:, 1].copy()
         self._bx, self._by = self._ab[:, 0].copy(), self._ab[:, 1].copy()
-        self._rows = list(zip(*(v.tolist() for v in (self._a[:, 0], self._a[:, 1], self._ab[:, 0], self._ab[:, 1], self._inv_len2))))
+        self._rows = list(
+            zip(
+                *(
+                    v.tolist()
+                    for v in (
+                        self._a[:, 0],
+                        self._a[:, 1],
+                        self._ab[:, 0],
+                        self._ab[:, 1],
+                        self._inv_len2,
+                    )
+                )
+            )
+        )
 
     def distances(self, points: ArrayLike) -> Array:
         """Distance of each point ``(K, 2)`` to the nearest wall, (K,) (inf without walls)."""
@@ -268,7 +305,9 @@ class WallProximity:
                 best = d2
         return math.sqrt(best)
 
-    def touching(self, x: float, y: float, radius: float) -> list[tuple[int, float, tuple[float, float]]]:
+    def touching(
+        self, x: float, y: float, radius: float
+    ) -> list[tuple[int, float, tuple[float, float]]]:
         """The walls closer than `radius` (m) to the point: ``(segment index, distance, closest
         point on the segment)``, nearest first (empty if none)."""
         hits = []
@@ -319,7 +358,9 @@ class SimRobot:
             jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, mj_name(name))
             aid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, SERVO_PREFIX + name)
             if jid < 0 or aid < 0:
-                raise ValueError(f"model has no robot joint/servo {name!r}: build the scene with add_robot()")
+                raise ValueError(
+                    f"model has no robot joint/servo {name!r}: build the scene with add_robot()"
+                )
             qpos_adr.append(int(model.jnt_qposadr[jid]))
             dof_adr.append(int(model.jnt_dofadr[jid]))
             act_ids.append(aid)
@@ -331,18 +372,27 @@ class SimRobot:
         if qpos_adr != [q_lo + 3 + i for i in range(6)] + [q_lo, q_lo + 1, q_lo + 2] or dof_adr != [
             v_lo + 3 + i for i in range(6)
         ] + [v_lo, v_lo + 1, v_lo + 2]:
-            raise ValueError("robot joints are not one contiguous block (base x, y, yaw, then the arm)")
+            raise ValueError(
+                "robot joints are not one contiguous block (base x, y, yaw, then the arm)"
+            )
         self._qpos_block = data.qpos[q_lo : q_lo + N_U]  # views: (x, y, yaw, q_1..q_6)
         self._qvel_block = data.qvel[v_lo : v_lo + N_U]
         self._ctrl_contiguous = act_ids == list(range(act_ids[0], act_ids[0] + N_U))
-        self._ctrl_view = data.ctrl[act_ids[0] : act_ids[0] + N_U] if self._ctrl_contiguous else None
+        self._ctrl_view = (
+            data.ctrl[act_ids[0] : act_ids[0] + N_U] if self._ctrl_contiguous else None
+        )
         self.base_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BASE_BODY)
         self.ee_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, EE_BODY)
         if self.base_body < 0 or self.ee_body < 0:
             raise ValueError(f"model has no body {BASE_BODY!r} / {EE_BODY!r}")
-        self._robot_geom_ids = np.array([g for g in range(model.ngeom) if model.geom_contype[g] & CONTACT_ROBOT])
+        self._robot_geom_ids = np.array(
+            [g for g in range(model.ngeom) if model.geom_contype[g] & CONTACT_ROBOT]
+        )
         self.robot_geoms = frozenset(self._robot_geom_ids.tolist())
-        arm_bodies = {int(model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, mj_name(n))]) for n in ARM_JOINTS}
+        arm_bodies = {
+            int(model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, mj_name(n))])
+            for n in ARM_JOINTS
+        }
         #: robot geom id -> "base" | "arm" (`ROBOT_PARTS`): "arm" if an arm joint moves its body
         self.geom_part: dict[int, str] = {}
         for g in self.robot_geoms:
@@ -355,7 +405,11 @@ class SimRobot:
         self._geom_rbound = model.geom_rbound[self._robot_geom_ids].copy()
         d = self.drive
         _, kv, m_diag = _servo_gains(
-            str(urdf_path or URDF_PATH), d.armature, d.arm_bandwidth_hz, d.base_bandwidth_hz, d.damping_ratio
+            str(urdf_path or URDF_PATH),
+            d.armature,
+            d.arm_bandwidth_hz,
+            d.base_bandwidth_hz,
+            d.damping_ratio,
         )
         kp = model.actuator_gainprm[self._act_idx, 0].copy()
         self._kv_over_kp = (kv / kp).tolist()
@@ -368,8 +422,15 @@ class SimRobot:
         self._u_max = self.u_max.tolist()
         self._lag_gain = (1.0 - np.exp(-self.control_dt / np.asarray(d.time_constant))).tolist()
         self._dv_max = (np.asarray(d.accel_limit) * self.control_dt).tolist()
-        self._leash = [d.tracking_leash[0]] * N_ARM + [d.tracking_leash[1]] * 2 + [d.tracking_leash[2]]
-        jnt_range = np.array([model.jnt_range[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, mj_name(n))] for n in ARM_JOINTS])
+        self._leash = (
+            [d.tracking_leash[0]] * N_ARM + [d.tracking_leash[1]] * 2 + [d.tracking_leash[2]]
+        )
+        jnt_range = np.array(
+            [
+                model.jnt_range[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, mj_name(n))]
+                for n in ARM_JOINTS
+            ]
+        )
         self._q_arm_lo, self._q_arm_hi = jnt_range[:, 0].tolist(), jnt_range[:, 1].tolist()
         self._u = [0.0] * N_U  # the clipped command
         self.received = [0.0] * N_U  # the command as received (before clipping)
@@ -386,7 +447,12 @@ class SimRobot:
     def place(self, q_arm: ArrayLike, base_pose: ArrayLike) -> None:
         """Put the robot at rest at ``q_arm`` (6,) rad and ``base_pose`` (x, y, yaw); the drives'
         reference starts there with zero velocity. Call `mujoco.mj_forward` afterwards."""
-        q = np.concatenate([np.asarray(q_arm, dtype=float).reshape(-1), np.asarray(base_pose, dtype=float).reshape(-1)])
+        q = np.concatenate(
+            [
+                np.asarray(q_arm, dtype=float).reshape(-1),
+                np.asarray(base_pose, dtype=float).reshape(-1),
+            ]
+        )
         if q.shape != (N_U,) or not np.all(np.isfinite(q)):
             raise ValueError(f"place: expected q_arm (6,) and base_pose (3,) finite, got {q}")
         self.data.qpos[self._qpos_idx] = q
@@ -443,7 +509,9 @@ class SimRobot:
             except (TypeError, ValueError):
                 raise ValueError(f"u: expected 9 numbers, got {u!r}") from None
             if len(values) != N_U or np.ndim(u) != 1:
-                raise ValueError(f"u: expected shape (9,) = [qdot_1..qdot_6, v_x, v_y, omega_z], got {np.shape(u)}")
+                raise ValueError(
+                    f"u: expected shape (9,) = [qdot_1..qdot_6, v_x, v_y, omega_z], got {np.shape(u)}"
+                )
         out = []
         clipped = False
         for v, vmax in zip(values, self._u_max):
@@ -556,7 +624,9 @@ class SimRobot:
                 hits.append(mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g2))
         return hits
 
-    def wall_contact_points(self, wall_geoms: frozenset[int] | dict[int, int]) -> list[tuple[int, int, tuple[float, float, float]]]:
+    def wall_contact_points(
+        self, wall_geoms: frozenset[int] | dict[int, int]
+    ) -> list[tuple[int, int, tuple[float, float, float]]]:
         """Robot-wall contacts of the last physics step: ``(robot geom id, wall geom id, contact
         point)`` per MuJoCo contact, the point in world coordinates (m); `geom_part` maps the
         robot geom to base or arm."""

@@ -33,7 +33,6 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-
 from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
 
@@ -58,8 +57,8 @@ __all__ = [
     "Scene",
     "build_scene_spec",
     "build_walls_spec",
-    "free_floor",
     "circle_wall_clearance",
+    "free_floor",
 ]
 
 PHYSICS_TIMESTEP = 1e-3  # s
@@ -156,7 +155,9 @@ def build_walls_spec(
     if not (0 < timestep <= 1e-3):
         raise ValueError(f"timestep: must be in (0, 1e-3] s, got {timestep!r}")
     if not (wall_height > 0 and wall_thickness > 0):
-        raise ValueError(f"wall_height and wall_thickness must be > 0 m, got {wall_height!r}, {wall_thickness!r}")
+        raise ValueError(
+            f"wall_height and wall_thickness must be > 0 m, got {wall_height!r}, {wall_thickness!r}"
+        )
     spec = mujoco.MjSpec()
     spec.modelname = "proact_carry"
     spec.option.timestep = timestep
@@ -241,7 +242,7 @@ class Scene:
         for g in range(model.ngeom):
             name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
             if name.startswith(WALL_PREFIX):
-                suffix = name[len(WALL_PREFIX):]
+                suffix = name[len(WALL_PREFIX) :]
                 if not suffix.isdigit():
                     raise ValueError(f"wall geom {name!r}: expected {WALL_PREFIX}<segment index>")
                 self.wall_segment[g] = int(suffix)
@@ -296,7 +297,21 @@ class Scene:
         r21 = 2 * (qy * qz + qx * qw)
         r22 = 1 - 2 * (qx * qx + qy * qy)
         return (
-            x, y, z, r00, r01, r02, r10, r11, r12, r20, r21, r22, vx, vy, vz,
+            x,
+            y,
+            z,
+            r00,
+            r01,
+            r02,
+            r10,
+            r11,
+            r12,
+            r20,
+            r21,
+            r22,
+            vx,
+            vy,
+            vz,
             r00 * bx + r01 * by + r02 * bz,
             r10 * bx + r11 * by + r12 * bz,
             r20 * bx + r21 * by + r22 * bz,
@@ -362,7 +377,9 @@ class Scene:
         return out
 
 
-def circle_wall_clearance(centres: ArrayLike, walls: ArrayLike, radius: float) -> NDArray[np.float64]:
+def circle_wall_clearance(
+    centres: ArrayLike, walls: ArrayLike, radius: float
+) -> NDArray[np.float64]:
     """Signed clearance (m) of circles of `radius` at `centres` ``(N, 2)`` from wall segments ``(W, 2, 2)``.
 
     ``distance to the nearest segment - radius``: negative where the circle overlaps a wall.

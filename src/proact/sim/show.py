@@ -49,7 +49,11 @@ __all__ = [
 DEFAULT_REACH = 0.35  # m, `PersonParams.arm_reach` default: body centre from the grip
 DEFAULT_BODY_RADIUS = 0.22  # m
 MAX_GIF_FRAMES = 120
-EVENT_STYLE = {"collision": ("x", "tab:red"), "grasp_loss": ("D", "tab:purple"), "goal": ("*", "tab:green")}
+EVENT_STYLE = {
+    "collision": ("x", "tab:red"),
+    "grasp_loss": ("D", "tab:purple"),
+    "goal": ("*", "tab:green"),
+}
 
 
 @dataclass
@@ -104,7 +108,9 @@ def _resolve_layout(path: Path, name: str, layout: str | Path | None) -> Any:
     return None
 
 
-def _carrier_centres(pose7: NDArray[np.float64], grip: tuple[float, float, float], end: str, reach: float) -> NDArray[np.float64]:
+def _carrier_centres(
+    pose7: NDArray[np.float64], grip: tuple[float, float, float], end: str, reach: float
+) -> NDArray[np.float64]:
     """Body centres (N, 2) of the carrier at `end` (`proact.sim.episode.carrier_body_centre`)."""
     from scipy.spatial.transform import Rotation
 
@@ -113,7 +119,12 @@ def _carrier_centres(pose7: NDArray[np.float64], grip: tuple[float, float, float
     R = Rotation.from_quat(pose7[:, 3:]).as_matrix()
     g = pose7[:, :2] + (R @ np.asarray(grip, dtype=float))[:, :2]
     xaxis = R[:, :2, 0] / np.maximum(np.linalg.norm(R[:, :2, 0], axis=1, keepdims=True), 1e-12)
-    return np.array([carrier_body_centre(gx, gy, ux, uy, end, reach) for (gx, gy), (ux, uy) in zip(g.tolist(), xaxis.tolist())])
+    return np.array(
+        [
+            carrier_body_centre(gx, gy, ux, uy, end, reach)
+            for (gx, gy), (ux, uy) in zip(g.tolist(), xaxis.tolist())
+        ]
+    )
 
 
 def load_show_data(path: str | Path, layout: str | Path | None = None) -> ShowData:
@@ -126,7 +137,11 @@ def load_show_data(path: str | Path, layout: str | Path | None = None) -> ShowDa
     if is_episode_log(path):
         log = read_trial_log(path)
         m = log.meta
-        ws = log.workspace() if layout is None else _resolve_layout(path, str(m.get("layout", "")), layout)
+        ws = (
+            log.workspace()
+            if layout is None
+            else _resolve_layout(path, str(m.get("layout", "")), layout)
+        )
         person = m.get("person", {})
         size = m.get("object", {}).get("size")
         events = log.events
@@ -137,11 +152,21 @@ def load_show_data(path: str | Path, layout: str | Path | None = None) -> ShowDa
             pose7=log.pose7,
             object_size=(float(size[0]), float(size[1])) if size else None,
             workspace=ws,
-            reference=np.asarray(m["reference_route"], dtype=float) if m.get("reference_route") else None,
+            reference=np.asarray(m["reference_route"], dtype=float)
+            if m.get("reference_route")
+            else None,
             robot_base=log.group("base_pose"),
-            robot_footprint=np.asarray(m["robot_footprint_base"], dtype=float) if m.get("robot_footprint_base") else None,
+            robot_footprint=np.asarray(m["robot_footprint_base"], dtype=float)
+            if m.get("robot_footprint_base")
+            else None,
             ee_xy=log.group("ee_pose7")[:, :2],
-            persons=[(str(person.get("person_id", "person")), log.group("person_xy"), float(person.get("body_radius", DEFAULT_BODY_RADIUS)))],
+            persons=[
+                (
+                    str(person.get("person_id", "person")),
+                    log.group("person_xy"),
+                    float(person.get("body_radius", DEFAULT_BODY_RADIUS)),
+                )
+            ],
             events=events,
             title=(
                 f"{log.trial_id}: {m.get('layout')}, {m.get('configuration')}, controller "
@@ -167,7 +192,13 @@ def load_show_data(path: str | Path, layout: str | Path | None = None) -> ShowDa
         # the leader holds end A unless the roles say otherwise (proact.sim.dyad's default)
         leader = next((p for p in ids if roles.get(p) == "leader"), ids[0] if ids else "A")
         for end, label in (("A", leader), ("B", next((p for p in ids if p != leader), "B"))):
-            persons.append((str(label), _carrier_centres(trial.pose7, obj.grip_offset(end), end, DEFAULT_REACH), DEFAULT_BODY_RADIUS))
+            persons.append(
+                (
+                    str(label),
+                    _carrier_centres(trial.pose7, obj.grip_offset(end), end, DEFAULT_REACH),
+                    DEFAULT_BODY_RADIUS,
+                )
+            )
     ref = None
     if ws is not None and ws.reference_path is not None:
         ref = np.asarray(ws.reference_path, dtype=float)
@@ -190,7 +221,9 @@ def load_show_data(path: str | Path, layout: str | Path | None = None) -> ShowDa
 # --------------------------------------------------------------------------------- drawing
 
 
-def rectangle_corners(x: float, y: float, yaw: float, size: tuple[float, float]) -> NDArray[np.float64]:
+def rectangle_corners(
+    x: float, y: float, yaw: float, size: tuple[float, float]
+) -> NDArray[np.float64]:
     """World corners (4, 2) of a rectangle of `size` (m) centred at (x, y) and turned by `yaw`."""
     hx, hy = 0.5 * size[0], 0.5 * size[1]
     c, s = math.cos(yaw), math.sin(yaw)
@@ -198,7 +231,9 @@ def rectangle_corners(x: float, y: float, yaw: float, size: tuple[float, float])
     return corners @ np.array([[c, s], [-s, c]]) + np.array([x, y])
 
 
-def footprint_corners(base: NDArray[np.float64], outline: NDArray[np.float64]) -> NDArray[np.float64]:
+def footprint_corners(
+    base: NDArray[np.float64], outline: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """A base-frame outline (M, 2) placed at the base pose (x, y, yaw) in the world."""
     c, s = math.cos(base[2]), math.sin(base[2])
     return outline @ np.array([[c, s], [-s, c]]) + base[:2]
@@ -211,18 +246,37 @@ def draw_layout(ax: Any, data: ShowData) -> None:
     ws = data.workspace
     if ws is not None:
         for obs in ws.obstacles:
-            ax.add_patch(MplPolygon(np.asarray(obs), closed=True, facecolor="0.85", edgecolor="none", zorder=0))
+            ax.add_patch(
+                MplPolygon(
+                    np.asarray(obs), closed=True, facecolor="0.85", edgecolor="none", zorder=0
+                )
+            )
         for (x0, y0), (x1, y1) in np.asarray(ws.walls):
             ax.plot([x0, x1], [y0, y1], color="0.15", lw=2.0, solid_capstyle="round", zorder=1)
         for pose, label in ((ws.start, "start"), (ws.goal, "goal")):
             ax.plot(pose.x, pose.y, marker="X", ms=12, color="tab:red", mec="white", zorder=5)
-            ax.annotate(label, (pose.x, pose.y), textcoords="offset points", xytext=(6, 6), fontsize=8, color="tab:red")
+            ax.annotate(
+                label,
+                (pose.x, pose.y),
+                textcoords="offset points",
+                xytext=(6, 6),
+                fontsize=8,
+                color="tab:red",
+            )
         xmin, ymin, xmax, ymax = ws.bounds
     else:
         xy = data.pose7[:, :2]
         (xmin, ymin), (xmax, ymax) = xy.min(axis=0) - 1.0, xy.max(axis=0) + 1.0
     if data.reference is not None:
-        ax.plot(data.reference[:, 0], data.reference[:, 1], ls="--", color="0.4", lw=1.0, label="reference path", zorder=2)
+        ax.plot(
+            data.reference[:, 0],
+            data.reference[:, 1],
+            ls="--",
+            color="0.4",
+            lw=1.0,
+            label="reference path",
+            zorder=2,
+        )
     pad = 0.3
     ax.set_xlim(xmin - pad, xmax + pad)
     ax.set_ylim(ymin - pad, ymax + pad)
@@ -258,20 +312,61 @@ def plot_top_down(data: ShowData, n_footprints: int = 20) -> Any:
     for k in idx:
         colour = cmap(norm(t[k]))
         if data.object_size is not None:
-            ax.add_patch(MplPolygon(rectangle_corners(pose[k, 0], pose[k, 1], yaw[k], data.object_size), closed=True,
-                                    facecolor=(*colour[:3], 0.25), edgecolor=colour, lw=0.8, zorder=3))
+            ax.add_patch(
+                MplPolygon(
+                    rectangle_corners(pose[k, 0], pose[k, 1], yaw[k], data.object_size),
+                    closed=True,
+                    facecolor=(*colour[:3], 0.25),
+                    edgecolor=colour,
+                    lw=0.8,
+                    zorder=3,
+                )
+            )
         if data.robot_base is not None and data.robot_footprint is not None:
-            ax.add_patch(MplPolygon(footprint_corners(data.robot_base[k], data.robot_footprint), closed=True,
-                                    facecolor="none", edgecolor=(*colour[:3], 0.7), lw=0.8, ls="-", zorder=2))
+            ax.add_patch(
+                MplPolygon(
+                    footprint_corners(data.robot_base[k], data.robot_footprint),
+                    closed=True,
+                    facecolor="none",
+                    edgecolor=(*colour[:3], 0.7),
+                    lw=0.8,
+                    ls="-",
+                    zorder=2,
+                )
+            )
             if data.ee_xy is not None:
-                ax.plot([data.robot_base[k, 0], data.ee_xy[k, 0]], [data.robot_base[k, 1], data.ee_xy[k, 1]],
-                        color=(*colour[:3], 0.6), lw=0.8, zorder=2)
+                ax.plot(
+                    [data.robot_base[k, 0], data.ee_xy[k, 0]],
+                    [data.robot_base[k, 1], data.ee_xy[k, 1]],
+                    color=(*colour[:3], 0.6),
+                    lw=0.8,
+                    zorder=2,
+                )
         for _, xy, radius in data.persons:
-            ax.add_patch(Circle(xy[k], radius, facecolor="none", edgecolor=(*colour[:3], 0.7), lw=0.8, zorder=3))
+            ax.add_patch(
+                Circle(
+                    xy[k], radius, facecolor="none", edgecolor=(*colour[:3], 0.7), lw=0.8, zorder=3
+                )
+            )
     if data.robot_base is not None:
-        ax.plot(data.robot_base[:, 0], data.robot_base[:, 1], color="tab:orange", lw=1.0, label="robot base", zorder=3)
+        ax.plot(
+            data.robot_base[:, 0],
+            data.robot_base[:, 1],
+            color="tab:orange",
+            lw=1.0,
+            label="robot base",
+            zorder=3,
+        )
     for label, xy, _ in data.persons:
-        ax.plot(xy[:, 0], xy[:, 1], color="tab:brown", lw=0.8, ls=":", label="person" if label == "person" else f"person {label}", zorder=3)
+        ax.plot(
+            xy[:, 0],
+            xy[:, 1],
+            color="tab:brown",
+            lw=0.8,
+            ls=":",
+            label="person" if label == "person" else f"person {label}",
+            zorder=3,
+        )
     seen: set[str] = set()
     for e in data.events:
         kind = e.get("kind")
@@ -279,8 +374,17 @@ def plot_top_down(data: ShowData, n_footprints: int = 20) -> Any:
             continue
         k = int(np.clip(np.searchsorted(t, float(e.get("t", 0.0))), 0, len(t) - 1))
         marker, colour = EVENT_STYLE[kind]
-        ax.plot(pose[k, 0], pose[k, 1], marker=marker, ms=11, color=colour, mec="black", ls="none",
-                label=kind if kind not in seen else None, zorder=6)
+        ax.plot(
+            pose[k, 0],
+            pose[k, 1],
+            marker=marker,
+            ms=11,
+            color=colour,
+            mec="black",
+            ls="none",
+            label=kind if kind not in seen else None,
+            zorder=6,
+        )
         seen.add(kind)
     sm = cm.ScalarMappable(norm=norm, cmap=cmap)
     fig.colorbar(sm, ax=ax, fraction=0.04, pad=0.02, label="t (s)")
@@ -302,7 +406,13 @@ def write_png(data: ShowData, out: str | Path, n_footprints: int = 20) -> Path:
     return out
 
 
-def write_gif(data: ShowData, out: str | Path, fps: float = 10.0, max_frames: int = MAX_GIF_FRAMES, dpi: int = 70) -> Path:
+def write_gif(
+    data: ShowData,
+    out: str | Path,
+    fps: float = 10.0,
+    max_frames: int = MAX_GIF_FRAMES,
+    dpi: int = 70,
+) -> Path:
     """Save an animation of the trial as GIF (atomically): the object, robot and person moving
     over the static layout, a trail of the object centre. Frames are evenly spaced in time, at
     most `max_frames`; played at `fps`."""
@@ -323,19 +433,32 @@ def write_gif(data: ShowData, out: str | Path, fps: float = 10.0, max_frames: in
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     draw_layout(ax, data)
-    trail, = ax.plot([], [], color="tab:blue", lw=1.0, zorder=3)
-    obj_patch = MplPolygon(np.zeros((4, 2)), closed=True, facecolor=(0.2, 0.45, 0.8, 0.5), edgecolor="tab:blue", zorder=4)
+    (trail,) = ax.plot([], [], color="tab:blue", lw=1.0, zorder=3)
+    obj_patch = MplPolygon(
+        np.zeros((4, 2)),
+        closed=True,
+        facecolor=(0.2, 0.45, 0.8, 0.5),
+        edgecolor="tab:blue",
+        zorder=4,
+    )
     ax.add_patch(obj_patch)
     robot_patch = None
     arm_line = None
     if data.robot_base is not None and data.robot_footprint is not None:
-        robot_patch = MplPolygon(np.zeros((len(data.robot_footprint), 2)), closed=True, facecolor=(1.0, 0.6, 0.1, 0.4),
-                                 edgecolor="tab:orange", zorder=4)
+        robot_patch = MplPolygon(
+            np.zeros((len(data.robot_footprint), 2)),
+            closed=True,
+            facecolor=(1.0, 0.6, 0.1, 0.4),
+            edgecolor="tab:orange",
+            zorder=4,
+        )
         ax.add_patch(robot_patch)
-        arm_line, = ax.plot([], [], color="tab:orange", lw=2.0, zorder=4)
+        (arm_line,) = ax.plot([], [], color="tab:orange", lw=2.0, zorder=4)
     person_patches = []
     for _, xy, radius in data.persons:
-        c = Circle((0.0, 0.0), radius, facecolor=(0.6, 0.4, 0.2, 0.4), edgecolor="tab:brown", zorder=4)
+        c = Circle(
+            (0.0, 0.0), radius, facecolor=(0.6, 0.4, 0.2, 0.4), edgecolor="tab:brown", zorder=4
+        )
         ax.add_patch(c)
         person_patches.append((c, xy))
     title = ax.set_title("", fontsize=9)
@@ -347,15 +470,29 @@ def write_gif(data: ShowData, out: str | Path, fps: float = 10.0, max_frames: in
         if robot_patch is not None:
             robot_patch.set_xy(footprint_corners(data.robot_base[k], data.robot_footprint))
             if arm_line is not None and data.ee_xy is not None:
-                arm_line.set_data([data.robot_base[k, 0], data.ee_xy[k, 0]], [data.robot_base[k, 1], data.ee_xy[k, 1]])
+                arm_line.set_data(
+                    [data.robot_base[k, 0], data.ee_xy[k, 0]],
+                    [data.robot_base[k, 1], data.ee_xy[k, 1]],
+                )
         for c, xy in person_patches:
             c.center = (float(xy[k, 0]), float(xy[k, 1]))
         title.set_text(f"{data.trial_id}  t = {t[k]:.2f} s")
         canvas.draw()
         rgba = np.asarray(canvas.buffer_rgba())
-        frames.append(Image.fromarray(rgba[..., :3].copy()).convert("P", palette=Image.Palette.ADAPTIVE, colors=128))
+        frames.append(
+            Image.fromarray(rgba[..., :3].copy()).convert(
+                "P", palette=Image.Palette.ADAPTIVE, colors=128
+            )
+        )
     buf = io.BytesIO()
-    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=int(round(1000.0 / fps)), loop=0)
+    frames[0].save(
+        buf,
+        format="GIF",
+        save_all=True,
+        append_images=frames[1:],
+        duration=int(round(1000.0 / fps)),
+        loop=0,
+    )
     with atomic_path(out) as tmp:
         tmp.write_bytes(buf.getvalue())
     return out
@@ -364,7 +501,9 @@ def write_gif(data: ShowData, out: str | Path, fps: float = 10.0, max_frames: in
 # --------------------------------------------------------------------------------- MuJoCo render
 
 
-def render_mujoco(data: ShowData, out: str | Path, width: int = 640, height: int = 560, at: float | None = None) -> Path:
+def render_mujoco(
+    data: ShowData, out: str | Path, width: int = 640, height: int = 560, at: float | None = None
+) -> Path:
     """Render the MuJoCo scene of an episode log at time `at` (default the end) from above and
     save a PNG. Needs a GL backend (``MUJOCO_GL=egl`` or ``osmesa``); raises RuntimeError if
     there is none, ValueError for a dyad trial (no robot state in the file)."""
@@ -377,11 +516,15 @@ def render_mujoco(data: ShowData, out: str | Path, width: int = 640, height: int
     from proact.sim.trial_log import read_trial_log
 
     if data.kind != "episode" or data.source is None:
-        raise ValueError(f"{data.trial_id}: MuJoCo rendering needs an episode log (robot state), not a dyad trial")
+        raise ValueError(
+            f"{data.trial_id}: MuJoCo rendering needs an episode log (robot state), not a dyad trial"
+        )
     log = read_trial_log(data.source)
     m = log.meta
     obj = preset_from_dict(m["object"], source=f"{data.source}: metadata 'object'")
-    walls = np.asarray(data.workspace.walls if data.workspace is not None else np.zeros((0, 2, 2)), dtype=float)
+    walls = np.asarray(
+        data.workspace.walls if data.workspace is not None else np.zeros((0, 2, 2)), dtype=float
+    )
     spec = build_walls_spec(walls, obj)
     add_robot(spec)
     spec.visual.global_.offwidth = max(int(width), spec.visual.global_.offwidth)
@@ -406,7 +549,11 @@ def render_mujoco(data: ShowData, out: str | Path, width: int = 640, height: int
     else:
         (xmin, ymin), (xmax, ymax) = log.pose7[:, :2].min(0) - 1, log.pose7[:, :2].max(0) + 1
     cam.lookat[:] = [(xmin + xmax) / 2, (ymin + ymax) / 2, 0.0]
-    cam.distance = 1.25 * max(xmax - xmin, ymax - ymin) / (2 * math.tan(math.radians(scene.model.vis.global_.fovy / 2)))
+    cam.distance = (
+        1.25
+        * max(xmax - xmin, ymax - ymin)
+        / (2 * math.tan(math.radians(scene.model.vis.global_.fovy / 2)))
+    )
     cam.elevation = -90.0
     cam.azimuth = 90.0
     try:
@@ -437,7 +584,9 @@ def show_trial(
     png = Path(out) if out is not None else path.with_suffix(".png")
     written = [write_png(data, png)]
     if gif:
-        written.append(write_gif(data, Path(gif_out) if gif_out is not None else png.with_suffix(".gif")))
+        written.append(
+            write_gif(data, Path(gif_out) if gif_out is not None else png.with_suffix(".gif"))
+        )
     if render:
         written.append(render_mujoco(data, png.with_name(png.stem + "_render.png")))
     return written

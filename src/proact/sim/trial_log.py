@@ -112,7 +112,9 @@ class TrialLog:
     def __post_init__(self) -> None:
         self.data = np.ascontiguousarray(self.data, dtype=np.float64)
         if self.data.ndim != 2 or self.data.shape[1] != N_COLUMNS:
-            raise ValueError(f"TrialLog.data: expected shape (N, {N_COLUMNS}), got {self.data.shape}")
+            raise ValueError(
+                f"TrialLog.data: expected shape (N, {N_COLUMNS}), got {self.data.shape}"
+            )
 
     def __len__(self) -> int:
         return int(self.data.shape[0])
@@ -219,8 +221,12 @@ def write_trial_log(path: str | Path, log: TrialLog) -> None:
         header_json = json.dumps(_trial_header(log), allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path}: episode metadata is not JSON-serialisable: {exc}") from None
-    table = pa.table({name: pa.array(log.data[:, i], type=pa.float64()) for i, name in enumerate(COLUMNS)})
-    table = table.replace_schema_metadata({EPISODE_META_KEY: meta_json.encode(), TRIAL_META_KEY: header_json.encode()})
+    table = pa.table(
+        {name: pa.array(log.data[:, i], type=pa.float64()) for i, name in enumerate(COLUMNS)}
+    )
+    table = table.replace_schema_metadata(
+        {EPISODE_META_KEY: meta_json.encode(), TRIAL_META_KEY: header_json.encode()}
+    )
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp, compression="zstd")
 
@@ -239,9 +245,13 @@ def read_trial_log(path: str | Path) -> TrialLog:
     path = Path(path)
     table, meta = read_table_with_header(path, EPISODE_META_KEY, "episode log", "; a dyad trial?")
     if meta.get("format") != EPISODE_FORMAT:
-        raise ValueError(f"{path}: metadata format must be {EPISODE_FORMAT!r}, got {meta.get('format')!r}")
+        raise ValueError(
+            f"{path}: metadata format must be {EPISODE_FORMAT!r}, got {meta.get('format')!r}"
+        )
     if meta.get("version") != EPISODE_VERSION:
-        raise ValueError(f"{path}: episode log version {meta.get('version')!r} is not supported (expected {EPISODE_VERSION})")
+        raise ValueError(
+            f"{path}: episode log version {meta.get('version')!r} is not supported (expected {EPISODE_VERSION})"
+        )
     missing = [c for c in COLUMNS if c not in table.column_names]
     if missing:
         raise ValueError(f"{path}: missing column(s) {missing}")

@@ -20,16 +20,16 @@ import json
 import math
 import subprocess
 from collections.abc import Mapping, Sequence
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from proact.study.metrics import METRIC_NAMES
 from proact.config_files import read_mapping_file
 from proact.io_atomic import write_json
+from proact.study.metrics import METRIC_NAMES
 from proact.study.table import CONTROLLERS, METRIC_COLUMNS, PAPER_TABLE_I, summarize
 
 __all__ = [
@@ -61,12 +61,16 @@ METRIC_TOLERANCE = 0.20
 #: Paper §V-B: "trials beginning with the robot behind the user have 7.0 % ... lower completion
 #: time ... than those beginning with the robot ahead" (across controllers).
 PAPER_BEHIND_TIME_CHANGE = -0.070
+
+
 def check_calibration_controllers(controllers: Sequence[str]) -> None:
     """ValueError unless `controllers` are calibration controllers only (PROACT never is)."""
     bad = [c for c in controllers if c not in CALIBRATION_CONTROLLERS]
     if bad:
-        raise ValueError(f"calibration runs only {', '.join(CALIBRATION_CONTROLLERS)}; got {', '.join(bad)} "
-                         "(PROACT is held out of the calibration: its row is the out-of-sample result)")
+        raise ValueError(
+            f"calibration runs only {', '.join(CALIBRATION_CONTROLLERS)}; got {', '.join(bad)} "
+            "(PROACT is held out of the calibration: its row is the out-of-sample result)"
+        )
 
 
 def calibration_check(records: pd.DataFrame) -> pd.DataFrame:
@@ -75,7 +79,9 @@ def calibration_check(records: pd.DataFrame) -> pd.DataFrame:
     (text) and ``met`` (bool). Controllers without trials in `records` are left out."""
     present = [c for c in CALIBRATION_CONTROLLERS if c in set(records["controller"])]
     if not present:
-        raise ValueError(f"calibration_check: no trials of {', '.join(CALIBRATION_CONTROLLERS)} in the records")
+        raise ValueError(
+            f"calibration_check: no trials of {', '.join(CALIBRATION_CONTROLLERS)} in the records"
+        )
     s = summarize(records, controllers=CONTROLLERS).set_index("controller")
     rows: list[dict[str, Any]] = []
     for ctrl in present:
@@ -83,18 +89,33 @@ def calibration_check(records: pd.DataFrame) -> pd.DataFrame:
         n_success, n_trials = int(s.loc[ctrl, "n_success"]), int(s.loc[ctrl, "n_trials"])
         needed = math.ceil(k_target / n_paper * n_trials - 1e-9)
         k_paper, n_paper_trials = PAPER_TABLE_I[ctrl]["success"]
-        rows.append({"controller": ctrl, "quantity": "Success", "paper": f"{k_paper}/{n_paper_trials}",
-                     "simulation": f"{n_success}/{n_trials}", "deviation": float("nan"),
-                     "target": f">= {needed}/{n_trials} ({k_target}/{n_paper})", "met": n_success >= needed})
+        rows.append(
+            {
+                "controller": ctrl,
+                "quantity": "Success",
+                "paper": f"{k_paper}/{n_paper_trials}",
+                "simulation": f"{n_success}/{n_trials}",
+                "deviation": float("nan"),
+                "target": f">= {needed}/{n_trials} ({k_target}/{n_paper})",
+                "met": n_success >= needed,
+            }
+        )
         for name in METRIC_NAMES:
             p_mean, _ = PAPER_TABLE_I[ctrl][name]
             mean = float(s.loc[ctrl, f"{name}_mean"])
             dev = (mean - p_mean) / p_mean if np.isfinite(mean) else float("nan")
             col = METRIC_COLUMNS[name]
-            rows.append({"controller": ctrl, "quantity": col.header, "paper": f"{p_mean:.{col.decimals}f}",
-                         "simulation": "n/a" if not np.isfinite(mean) else f"{mean:.{col.decimals}f}",
-                         "deviation": dev, "target": f"within {METRIC_TOLERANCE:.0%}",
-                         "met": bool(np.isfinite(dev) and abs(dev) <= METRIC_TOLERANCE)})
+            rows.append(
+                {
+                    "controller": ctrl,
+                    "quantity": col.header,
+                    "paper": f"{p_mean:.{col.decimals}f}",
+                    "simulation": "n/a" if not np.isfinite(mean) else f"{mean:.{col.decimals}f}",
+                    "deviation": dev,
+                    "target": f"within {METRIC_TOLERANCE:.0%}",
+                    "met": bool(np.isfinite(dev) and abs(dev) <= METRIC_TOLERANCE),
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -102,12 +123,19 @@ def calibration_display(records: pd.DataFrame) -> pd.DataFrame:
     """`calibration_check` as text columns for a report: Controller, Quantity, Paper, Simulation,
     Deviation (%), Target, Met (yes/no)."""
     check = calibration_check(records)
-    return pd.DataFrame({
-        "Controller": check["controller"], "Quantity": check["quantity"], "Paper": check["paper"],
-        "Simulation": check["simulation"],
-        "Deviation": [("–" if not np.isfinite(d) else f"{100.0 * d:+.1f} %") for d in check["deviation"]],
-        "Target": check["target"], "Met": ["yes" if m else "**no**" for m in check["met"]],
-    })
+    return pd.DataFrame(
+        {
+            "Controller": check["controller"],
+            "Quantity": check["quantity"],
+            "Paper": check["paper"],
+            "Simulation": check["simulation"],
+            "Deviation": [
+                ("–" if not np.isfinite(d) else f"{100.0 * d:+.1f} %") for d in check["deviation"]
+            ],
+            "Target": check["target"],
+            "Met": ["yes" if m else "**no**" for m in check["met"]],
+        }
+    )
 
 
 def configuration_check(records: pd.DataFrame) -> dict[str, Any]:
@@ -121,8 +149,13 @@ def configuration_check(records: pd.DataFrame) -> dict[str, Any]:
         rows = s[s["controller"] == ctrl].set_index("configuration")
         if not {"robot_ahead", "robot_behind"} <= set(rows.index):
             continue
-        ahead, behind = float(rows.loc["robot_ahead", "time_s_mean"]), float(rows.loc["robot_behind", "time_s_mean"])
-        change = (behind - ahead) / ahead if np.isfinite(ahead) and np.isfinite(behind) else float("nan")
+        ahead, behind = (
+            float(rows.loc["robot_ahead", "time_s_mean"]),
+            float(rows.loc["robot_behind", "time_s_mean"]),
+        )
+        change = (
+            (behind - ahead) / ahead if np.isfinite(ahead) and np.isfinite(behind) else float("nan")
+        )
         out["per_controller"][ctrl] = change
         changes.append(change)
     out["mean"] = float(np.mean(changes)) if changes else float("nan")
@@ -140,35 +173,56 @@ def code_version() -> str:
 
     here = Path(__file__).resolve().parent
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
-                                timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return __version__
     return f"{__version__}+{commit[:12]}{'+dirty' if dirty else ''}"
 
 
-def calibration_record(records: pd.DataFrame, cohort_path: str | Path, *, seed: int, command: str,
-                       settings: Mapping[str, Any] | None = None, version: str | None = None) -> dict[str, Any]:
+def calibration_record(
+    records: pd.DataFrame,
+    cohort_path: str | Path,
+    *,
+    seed: int,
+    command: str,
+    settings: Mapping[str, Any] | None = None,
+    version: str | None = None,
+) -> dict[str, Any]:
     """What freezing a cohort records: the cohort's hash, the code version (`version`, as the
     trials were run; default: now), the calibration command, seed and settings, the check against
     both baseline rows and the configuration check."""
     check = calibration_check(records)
-    return _json_safe({
-        "cohort": Path(cohort_path).name,
-        "cohort_sha256": file_sha256(cohort_path),
-        "code_version": version if version is not None else code_version(),
-        "date": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "command": command,
-        "seed": int(seed),
-        "controllers": sorted(set(records["controller"])),
-        "n_trials": int(len(records)),
-        "all_targets_met": bool(check["met"].all()),
-        "check": json.loads(check.to_json(orient="records")),
-        "configuration_check": configuration_check(records),
-        "settings": dict(settings or {}),
-    })
+    return _json_safe(
+        {
+            "cohort": Path(cohort_path).name,
+            "cohort_sha256": file_sha256(cohort_path),
+            "code_version": version if version is not None else code_version(),
+            "date": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "command": command,
+            "seed": int(seed),
+            "controllers": sorted(set(records["controller"])),
+            "n_trials": len(records),
+            "all_targets_met": bool(check["met"].all()),
+            "check": json.loads(check.to_json(orient="records")),
+            "configuration_check": configuration_check(records),
+            "settings": dict(settings or {}),
+        }
+    )
 
 
 def _json_safe(obj: Any) -> Any:
@@ -194,7 +248,9 @@ def freeze_cohort(record: Mapping[str, Any], cohort_path: str | Path) -> Path:
     """Write `record` (`calibration_record`) beside the cohort, atomically; returns its path."""
     path = record_path_for(cohort_path)
     if record.get("cohort_sha256") != file_sha256(cohort_path):
-        raise ValueError(f"{cohort_path}: the cohort changed after the calibration run; rerun the calibration")
+        raise ValueError(
+            f"{cohort_path}: the cohort changed after the calibration run; rerun the calibration"
+        )
     write_json(path, _json_safe(json.loads(json.dumps(_json_safe(record), default=str))))
     return path
 
@@ -204,11 +260,15 @@ def check_frozen(cohort_path: str | Path) -> Mapping[str, Any]:
     are not the ones that were calibrated."""
     path = record_path_for(cohort_path)
     if not path.exists():
-        raise ValueError(f"{cohort_path}: no calibration record ({path.name}); run `proact study --calibrate`")
+        raise ValueError(
+            f"{cohort_path}: no calibration record ({path.name}); run `proact study --calibrate`"
+        )
     record = read_mapping_file(path, "calibration record")
     if not isinstance(record, Mapping):
         raise ValueError(f"{path}: expected a JSON object, got {type(record).__name__}")
     if record.get("cohort_sha256") != file_sha256(cohort_path):
-        raise ValueError(f"{cohort_path}: changed since its calibration ({path.name} has sha256 "
-                         f"{str(record.get('cohort_sha256'))[:12]}…); rerun the calibration")
+        raise ValueError(
+            f"{cohort_path}: changed since its calibration ({path.name} has sha256 "
+            f"{str(record.get('cohort_sha256'))[:12]}…); rerun the calibration"
+        )
     return record

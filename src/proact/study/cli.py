@@ -13,12 +13,18 @@ import importlib
 
 # name -> (module, one-line help)
 EVAL_COMMANDS = {
-    "prediction": ("proact.study.prediction",
-                   "prediction benchmark (paper §V-A): learned model vs Constant Twist vs MPC, MAE per horizon"),
-    "conclusions": ("proact.study.conclusions",
-                    "what study runs conclude (best controller, significant differences per metric) and whether they agree"),
-    "compare": ("proact.study.compare",
-                "two study runs of the same plan, trial by trial: outcome flips and how far each metric moved"),
+    "prediction": (
+        "proact.study.prediction",
+        "prediction benchmark (paper §V-A): learned model vs Constant Twist vs MPC, MAE per horizon",
+    ),
+    "conclusions": (
+        "proact.study.conclusions",
+        "what study runs conclude (best controller, significant differences per metric) and whether they agree",
+    ),
+    "compare": (
+        "proact.study.compare",
+        "two study runs of the same plan, trial by trial: outcome flips and how far each metric moved",
+    ),
 }
 
 

@@ -27,7 +27,9 @@ def read_run_records(run: str | Path) -> pd.DataFrame:
     """The records of study run directory `run` (its ``records.parquet``)."""
     path = Path(run) / "records.parquet"
     if not path.is_file():
-        raise FileNotFoundError(f"{run}: no records.parquet (not a finished `proact study` run directory)")
+        raise FileNotFoundError(
+            f"{run}: no records.parquet (not a finished `proact study` run directory)"
+        )
     records = pd.read_parquet(path)
     missing = {"trial", "controller", "success", "outcome"} - set(records.columns)
     if missing:
@@ -40,8 +42,11 @@ def compare_runs(a: pd.DataFrame, b: pd.DataFrame) -> dict[str, Any]:
     both completed the median and largest absolute change of each metric, also relative to the
     metric's mean in run `a`."""
     both = a.merge(b, on="trial", suffixes=("_a", "_b"))
-    out: dict[str, Any] = {"only_in_a": sorted(set(a.trial) - set(b.trial)),
-                           "only_in_b": sorted(set(b.trial) - set(a.trial)), "controllers": {}}
+    out: dict[str, Any] = {
+        "only_in_a": sorted(set(a.trial) - set(b.trial)),
+        "only_in_b": sorted(set(b.trial) - set(a.trial)),
+        "controllers": {},
+    }
     for controller, rows in both.groupby("controller_a", sort=False):
         flips = rows[rows.success_a != rows.success_b]
         ok = rows[rows.success_a & rows.success_b]
@@ -53,35 +58,52 @@ def compare_runs(a: pd.DataFrame, b: pd.DataFrame) -> dict[str, Any]:
             delta = (ok[cb] - ok[ca]).abs()
             scale = float(ok[ca].abs().mean())
             metrics[key] = {
-                "median_abs": float(delta.median()), "max_abs": float(delta.max()),
+                "median_abs": float(delta.median()),
+                "max_abs": float(delta.max()),
                 "median_rel": float(delta.median() / scale) if scale > 0 else math.nan,
                 "identical": int((delta == 0).sum()),
             }
         out["controllers"][str(controller)] = {
-            "trials": int(len(rows)), "both_succeeded": int(len(ok)),
-            "success_a": int(rows.success_a.sum()), "success_b": int(rows.success_b.sum()),
-            "flips": int(len(flips)),
-            "flipped_trials": [f"{t}: {oa} -> {ob}" for t, oa, ob in zip(flips.trial, flips.outcome_a, flips.outcome_b)],
+            "trials": len(rows),
+            "both_succeeded": len(ok),
+            "success_a": int(rows.success_a.sum()),
+            "success_b": int(rows.success_b.sum()),
+            "flips": len(flips),
+            "flipped_trials": [
+                f"{t}: {oa} -> {ob}"
+                for t, oa, ob in zip(flips.trial, flips.outcome_a, flips.outcome_b)
+            ],
             "metrics": metrics,
         }
     return out
 
 
 def comparison_markdown(result: dict[str, Any], label_a: str, label_b: str) -> str:
-    lines = [f"Run A: `{label_a}`; run B: `{label_b}`.", "",
-             "| Controller | Trials | Success A | Success B | Outcome flips | Both succeeded |",
-             "|:---|---:|---:|---:|---:|---:|"]
+    lines = [
+        f"Run A: `{label_a}`; run B: `{label_b}`.",
+        "",
+        "| Controller | Trials | Success A | Success B | Outcome flips | Both succeeded |",
+        "|:---|---:|---:|---:|---:|---:|",
+    ]
     for name, c in result["controllers"].items():
-        lines.append(f"| {name} | {c['trials']} | {c['success_a']} | {c['success_b']} | {c['flips']} | "
-                     f"{c['both_succeeded']} |")
-    lines += ["", "Change of each metric in the trials both runs completed (median / largest absolute; median "
-              "relative to run A's mean; trials with bit-identical values):", "",
-              "| Controller | Metric | Median abs. | Max abs. | Median rel. | Identical |",
-              "|:---|:---|---:|---:|---:|---:|"]
+        lines.append(
+            f"| {name} | {c['trials']} | {c['success_a']} | {c['success_b']} | {c['flips']} | "
+            f"{c['both_succeeded']} |"
+        )
+    lines += [
+        "",
+        "Change of each metric in the trials both runs completed (median / largest absolute; median "
+        "relative to run A's mean; trials with bit-identical values):",
+        "",
+        "| Controller | Metric | Median abs. | Max abs. | Median rel. | Identical |",
+        "|:---|:---|---:|---:|---:|---:|",
+    ]
     for name, c in result["controllers"].items():
         for key, m in c["metrics"].items():
-            lines.append(f"| {name} | {key} | {m['median_abs']:.3g} | {m['max_abs']:.3g} | "
-                         f"{100 * m['median_rel']:.2f} % | {m['identical']}/{c['both_succeeded']} |")
+            lines.append(
+                f"| {name} | {key} | {m['median_abs']:.3g} | {m['max_abs']:.3g} | "
+                f"{100 * m['median_rel']:.2f} % | {m['identical']}/{c['both_succeeded']} |"
+            )
     flipped = [t for c in result["controllers"].values() for t in c["flipped_trials"]]
     if flipped:
         lines += ["", "Flipped trials:", ""] + [f"- {t}" for t in flipped]

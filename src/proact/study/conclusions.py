@@ -40,13 +40,27 @@ def conclusions(records: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
     rows = []
     for scope in (None, *sorted(set(df["configuration"]))):
         part = df if scope is None else df[df["configuration"] == scope]
-        means = participant_means(part, controllers=controllers).groupby("controller")[list(METRIC_COLUMNS)].mean()
+        means = (
+            participant_means(part, controllers=controllers)
+            .groupby("controller")[list(METRIC_COLUMNS)]
+            .mean()
+        )
         tests = study_tests(part, controllers=controllers, alpha=alpha)
         for metric, column in METRIC_COLUMNS.items():
             values = means[metric].dropna()
-            best = (values.idxmax() if column.higher_is_better else values.idxmin()) if len(values) else "n/a"
-            rows.append({"scope": scope or "all", "metric": metric, "best": best,
-                         "significant": _significant(tests[tests["metric"] == metric])})
+            best = (
+                (values.idxmax() if column.higher_is_better else values.idxmin())
+                if len(values)
+                else "n/a"
+            )
+            rows.append(
+                {
+                    "scope": scope or "all",
+                    "metric": metric,
+                    "best": best,
+                    "significant": _significant(tests[tests["metric"] == metric]),
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -54,7 +68,10 @@ def compare_conclusions(runs: Mapping[str, pd.DataFrame], alpha: float = 0.05) -
     """The conclusions of every run side by side (columns ``best: LABEL`` and ``significant:
     LABEL``) and ``same``: whether every run names the same best controller and the same
     significant differences."""
-    tables = {label: conclusions(records, alpha).set_index(["scope", "metric"]) for label, records in runs.items()}
+    tables = {
+        label: conclusions(records, alpha).set_index(["scope", "metric"])
+        for label, records in runs.items()
+    }
     out = pd.concat(tables, axis=1)
     out.columns = [f"{what}: {label}" for label, what in out.columns]
     labels = list(tables)
@@ -71,15 +88,29 @@ def conclusions_markdown(table: pd.DataFrame) -> str:
     cols = list(table.columns)
     lines = ["| " + " | ".join(cols) + " |", "|" + "|".join(":---" for _ in cols) + "|"]
     for row in table.itertuples(index=False):
-        lines.append("| " + " | ".join("yes" if v is True else "**no**" if v is False else str(v) for v in row) + " |")
+        lines.append(
+            "| "
+            + " | ".join("yes" if v is True else "**no**" if v is False else str(v) for v in row)
+            + " |"
+        )
     agree = int(table["same"].sum()) if "same" in table else len(table)
     lines.append(f"\n{agree} of {len(table)} conclusions the same in every run.")
     return "\n".join(lines) + "\n"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("runs", nargs="+", type=Path, help="`proact study` run directories (the first is the reference)")
-    parser.add_argument("--alpha", type=float, default=0.05, help="significance level on the Holm-adjusted p (default 0.05)")
+    parser.add_argument(
+        "runs",
+        nargs="+",
+        type=Path,
+        help="`proact study` run directories (the first is the reference)",
+    )
+    parser.add_argument(
+        "--alpha",
+        type=float,
+        default=0.05,
+        help="significance level on the Holm-adjusted p (default 0.05)",
+    )
     parser.add_argument("--json", action="store_true", help="print the table as JSON")
 
 

@@ -50,7 +50,13 @@ from typing import Any
 from proact.config_files import read_mapping_file
 from proact.control.factory import CONTROLLERS
 
-__all__ = ["DEFAULT_CHECKPOINT", "EXECUTORS", "StudyConfig", "default_checkpoint", "load_study_config"]
+__all__ = [
+    "DEFAULT_CHECKPOINT",
+    "EXECUTORS",
+    "StudyConfig",
+    "default_checkpoint",
+    "load_study_config",
+]
 
 EXECUTORS = ("local", "ray")
 #: `proact.learning.predictor.BACKENDS` and "auto" (not imported here: that loads torch; a test
@@ -133,10 +139,23 @@ class StudyConfig:
         _pos_int(s, "workers", self.workers, allow_none=True)
         _pos_int(s, "log_every", self.log_every)
         if self.backend not in INFERENCE_BACKENDS:
-            raise _err(s, "backend", f"must be one of {', '.join(INFERENCE_BACKENDS)}, got {self.backend!r}")
+            raise _err(
+                s,
+                "backend",
+                f"must be one of {', '.join(INFERENCE_BACKENDS)}, got {self.backend!r}",
+            )
         eps = self.prediction_perturbation
-        if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not math.isfinite(eps) or eps < 0:
-            raise _err(s, "prediction_perturbation", f"must be a non-negative number (m/s, rad/s), got {eps!r}")
+        if (
+            isinstance(eps, bool)
+            or not isinstance(eps, (int, float))
+            or not math.isfinite(eps)
+            or eps < 0
+        ):
+            raise _err(
+                s,
+                "prediction_perturbation",
+                f"must be a non-negative number (m/s, rad/s), got {eps!r}",
+            )
         object.__setattr__(self, "prediction_perturbation", float(eps))
         if not isinstance(self.paper_walls, bool):
             raise _err(s, "paper_walls", f"must be true or false, got {self.paper_walls!r}")
@@ -144,16 +163,26 @@ class StudyConfig:
             raise _err(s, "power", f"must be true or false, got {self.power!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise _err(s, "seed", f"must be a non-negative integer, got {self.seed!r}")
-        if (isinstance(self.max_time_s, bool) or not isinstance(self.max_time_s, (int, float))
-                or not math.isfinite(self.max_time_s) or self.max_time_s <= 0):
-            raise _err(s, "max_time_s", f"must be a positive number of seconds, got {self.max_time_s!r}")
+        if (
+            isinstance(self.max_time_s, bool)
+            or not isinstance(self.max_time_s, (int, float))
+            or not math.isfinite(self.max_time_s)
+            or self.max_time_s <= 0
+        ):
+            raise _err(
+                s, "max_time_s", f"must be a positive number of seconds, got {self.max_time_s!r}"
+            )
         object.__setattr__(self, "max_time_s", float(self.max_time_s))
         if self.executor not in EXECUTORS:
-            raise _err(s, "executor", f"must be one of {', '.join(EXECUTORS)}, got {self.executor!r}")
+            raise _err(
+                s, "executor", f"must be one of {', '.join(EXECUTORS)}, got {self.executor!r}"
+            )
         for name, allowed in (("controllers", CONTROLLERS), ("configurations", CONFIGURATIONS)):
             v = getattr(self, name)
             if isinstance(v, str) or not all(isinstance(x, str) for x in v) or not v:
-                raise _err(s, name, f"must be a non-empty list of names from {list(allowed)}, got {v!r}")
+                raise _err(
+                    s, name, f"must be a non-empty list of names from {list(allowed)}, got {v!r}"
+                )
             bad = [x for x in v if x not in allowed]
             if bad or len(set(v)) != len(v):
                 raise _err(s, name, f"must be distinct names from {list(allowed)}, got {list(v)}")
@@ -179,8 +208,11 @@ class StudyConfig:
             return None
         path = Path(self.checkpoint) if self.checkpoint is not None else DEFAULT_CHECKPOINT
         if not (path / "config.json").is_file():
-            hint = ("the shipped default model is missing; pass --checkpoint DIR (a `proact train` run)"
-                    if self.checkpoint is None else "not a model checkpoint (no config.json)")
+            hint = (
+                "the shipped default model is missing; pass --checkpoint DIR (a `proact train` run)"
+                if self.checkpoint is None
+                else "not a model checkpoint (no config.json)"
+            )
             raise FileNotFoundError(f"checkpoint {path}: {hint}")
         return path.resolve()
 
@@ -192,8 +224,10 @@ class StudyConfig:
             return builtin_workspace(self.layout)
         path = Path(self.layout)
         if not path.is_file():
-            raise FileNotFoundError(f"layout {self.layout!r}: neither a built-in layout "
-                                    f"({', '.join(list_builtin_workspaces())}) nor a file")
+            raise FileNotFoundError(
+                f"layout {self.layout!r}: neither a built-in layout "
+                f"({', '.join(list_builtin_workspaces())}) nor a file"
+            )
         return load_workspace(path)
 
     def load_cohort(self):
@@ -221,13 +255,19 @@ class StudyConfig:
     @classmethod
     def from_dict(cls, data: Any, source: str = "study config") -> StudyConfig:
         if not isinstance(data, dict):
-            raise ValueError(f"{source}: expected a mapping of study settings, got {type(data).__name__}")
+            raise ValueError(
+                f"{source}: expected a mapping of study settings, got {type(data).__name__}"
+            )
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:
-            raise ValueError(f"{source}: unknown field(s) {unknown}; valid fields are {sorted(names)}")
+            raise ValueError(
+                f"{source}: unknown field(s) {unknown}; valid fields are {sorted(names)}"
+            )
         cfg = cls.__new__(cls)
-        values = {f.name: data.get(f.name, getattr(cls, f.name, None)) for f in dataclasses.fields(cls)}
+        values = {
+            f.name: data.get(f.name, getattr(cls, f.name, None)) for f in dataclasses.fields(cls)
+        }
         for k in ("controllers", "configurations"):
             if isinstance(values[k], list):
                 values[k] = tuple(values[k])

@@ -27,14 +27,39 @@ import numpy as np
 import pandas as pd
 
 from proact.study.metrics import METRIC_NAMES
-from proact.study.table import CONTROLLERS, METRIC_COLUMNS, markdown_table, participant_means, validate_records
+from proact.study.table import (
+    CONTROLLERS,
+    METRIC_COLUMNS,
+    markdown_table,
+    participant_means,
+    validate_records,
+)
 
-__all__ = ["DEFAULT_B", "EFFECT_COLUMNS", "effect_sizes", "effect_sizes_markdown", "study_effect_sizes"]
+__all__ = [
+    "DEFAULT_B",
+    "EFFECT_COLUMNS",
+    "effect_sizes",
+    "effect_sizes_markdown",
+    "study_effect_sizes",
+]
 
 DEFAULT_B = 2000
 DEFAULT_SEED = 0
-EFFECT_COLUMNS = ("scope", "metric", "comparison", "n_users", "n_paired", "mean_target", "mean_reference",
-                  "pct_change", "pct_low", "pct_high", "median_diff", "median_low", "median_high")
+EFFECT_COLUMNS = (
+    "scope",
+    "metric",
+    "comparison",
+    "n_users",
+    "n_paired",
+    "mean_target",
+    "mean_reference",
+    "pct_change",
+    "pct_low",
+    "pct_high",
+    "median_diff",
+    "median_low",
+    "median_high",
+)
 
 
 def _pct(target: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -70,7 +95,9 @@ def effect_sizes(
     df = validate_records(records, controllers)
     if configuration is not None:
         if configuration not in set(df["configuration"]):
-            raise ValueError(f"configuration: {configuration!r} not in the records ({sorted(set(df['configuration']))})")
+            raise ValueError(
+                f"configuration: {configuration!r} not in the records ({sorted(set(df['configuration']))})"
+            )
         df = df[df["configuration"] == configuration]
     present = set(df["controller"])
     refs = [r for r in references if r in present and r != target]
@@ -87,40 +114,71 @@ def effect_sizes(
     rows = []
     for ref in refs:  # grouped by comparison, metrics in Table I's order
         for metric in METRIC_NAMES:
-            wide = pm.pivot(index="user", columns="controller", values=metric).reindex(index=users,
-                                                                                       columns=list(controllers))
+            wide = pm.pivot(index="user", columns="controller", values=metric).reindex(
+                index=users, columns=list(controllers)
+            )
             t = wide[target].to_numpy(float)
             r = wide[ref].to_numpy(float)
             d = t - r
             paired = np.isfinite(d)
-            row = {"scope": configuration or "all", "metric": metric, "comparison": f"{target} vs {ref}",
-                   "n_users": n, "n_paired": int(paired.sum()),
-                   "mean_target": float(np.nanmean(t)) if np.isfinite(t).any() else np.nan,
-                   "mean_reference": float(np.nanmean(r)) if np.isfinite(r).any() else np.nan,
-                   "median_diff": float(np.median(d[paired])) if paired.any() else np.nan}
-            row["pct_change"] = float(_pct(np.asarray(row["mean_target"]), np.asarray(row["mean_reference"])))
+            row = {
+                "scope": configuration or "all",
+                "metric": metric,
+                "comparison": f"{target} vs {ref}",
+                "n_users": n,
+                "n_paired": int(paired.sum()),
+                "mean_target": float(np.nanmean(t)) if np.isfinite(t).any() else np.nan,
+                "mean_reference": float(np.nanmean(r)) if np.isfinite(r).any() else np.nan,
+                "median_diff": float(np.median(d[paired])) if paired.any() else np.nan,
+            }
+            row["pct_change"] = float(
+                _pct(np.asarray(row["mean_target"]), np.asarray(row["mean_reference"]))
+            )
             row.update(pct_low=np.nan, pct_high=np.nan, median_low=np.nan, median_high=np.nan)
             if idx is not None and paired.sum() >= 2:
                 with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", RuntimeWarning)  # a resample without any success: NaN
+                    warnings.simplefilter(
+                        "ignore", RuntimeWarning
+                    )  # a resample without any success: NaN
                     bt, br, bd = t[idx], r[idx], d[idx]
                     pct = _pct(np.nanmean(bt, axis=1), np.nanmean(br, axis=1))
                     med = np.nanmedian(bd, axis=1)
-                row["pct_low"], row["pct_high"] = (float(v) for v in np.nanpercentile(pct, [lo_q, hi_q]))
-                row["median_low"], row["median_high"] = (float(v) for v in np.nanpercentile(med, [lo_q, hi_q]))
+                row["pct_low"], row["pct_high"] = (
+                    float(v) for v in np.nanpercentile(pct, [lo_q, hi_q])
+                )
+                row["median_low"], row["median_high"] = (
+                    float(v) for v in np.nanpercentile(med, [lo_q, hi_q])
+                )
             rows.append(row)
     return pd.DataFrame(rows)[columns]
 
 
-def study_effect_sizes(records: pd.DataFrame, *, controllers: Sequence[str] = CONTROLLERS,
-                       n_boot: int = DEFAULT_B, seed: int = DEFAULT_SEED, confidence: float = 0.95) -> pd.DataFrame:
+def study_effect_sizes(
+    records: pd.DataFrame,
+    *,
+    controllers: Sequence[str] = CONTROLLERS,
+    n_boot: int = DEFAULT_B,
+    seed: int = DEFAULT_SEED,
+    confidence: float = 0.95,
+) -> pd.DataFrame:
     """`effect_sizes` for all trials and for each starting configuration, concatenated."""
     df = validate_records(records, controllers)
     scopes: list[str | None] = [None, *sorted(set(df["configuration"]))]
-    parts = [effect_sizes(df, configuration=s, controllers=controllers, n_boot=n_boot, seed=seed,
-                          confidence=confidence) for s in scopes]
+    parts = [
+        effect_sizes(
+            df,
+            configuration=s,
+            controllers=controllers,
+            n_boot=n_boot,
+            seed=seed,
+            confidence=confidence,
+        )
+        for s in scopes
+    ]
     parts = [p for p in parts if len(p)]
-    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(EFFECT_COLUMNS))
+    return (
+        pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(EFFECT_COLUMNS))
+    )
 
 
 def _ci(value: float, low: float, high: float, fmt: str) -> str:
@@ -137,16 +195,26 @@ def effect_sizes_markdown(effects: pd.DataFrame) -> str:
     missing = [c for c in EFFECT_COLUMNS if c not in effects.columns]
     if missing:
         raise ValueError(f"effects: missing column(s) {missing}")
-    table = pd.DataFrame({
-        "Comparison": effects["comparison"],
-        "Metric": [METRIC_COLUMNS[m].header.rstrip(" ↑↓") for m in effects["metric"]],
-        "N (paired)": effects["n_paired"],
-        "Change of means (%)": [_ci(v, lo, hi, "+.1f") for v, lo, hi in
-                                zip(effects["pct_change"], effects["pct_low"], effects["pct_high"])],
-        "Median paired diff.": [_ci(v, lo, hi, f"+.{METRIC_COLUMNS[m].decimals + 1}f") for m, v, lo, hi in
-                                zip(effects["metric"], effects["median_diff"], effects["median_low"],
-                                    effects["median_high"])],
-    })
+    table = pd.DataFrame(
+        {
+            "Comparison": effects["comparison"],
+            "Metric": [METRIC_COLUMNS[m].header.rstrip(" ↑↓") for m in effects["metric"]],
+            "N (paired)": effects["n_paired"],
+            "Change of means (%)": [
+                _ci(v, lo, hi, "+.1f")
+                for v, lo, hi in zip(effects["pct_change"], effects["pct_low"], effects["pct_high"])
+            ],
+            "Median paired diff.": [
+                _ci(v, lo, hi, f"+.{METRIC_COLUMNS[m].decimals + 1}f")
+                for m, v, lo, hi in zip(
+                    effects["metric"],
+                    effects["median_diff"],
+                    effects["median_low"],
+                    effects["median_high"],
+                )
+            ],
+        }
+    )
     if "scope" in effects.columns and effects["scope"].nunique() > 1:
         table.insert(0, "Scope", effects["scope"])
     return markdown_table(table, n_label_columns=len(table.columns) - 3)

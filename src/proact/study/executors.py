@@ -60,8 +60,9 @@ class LocalExecutor:
             return
         if self._pool is None:
             ctx = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(max_workers=min(self.workers, len(jobs)), mp_context=ctx,
-                                             initializer=_worker_init)
+            self._pool = ProcessPoolExecutor(
+                max_workers=min(self.workers, len(jobs)), mp_context=ctx, initializer=_worker_init
+            )
         pending: set[Future[R]] = {self._pool.submit(fn, job) for job in jobs}
         try:
             while pending:
@@ -97,7 +98,9 @@ class RayExecutor:
             import ray
         except ImportError:
             raise ValueError("executor 'ray' needs Ray: pip install 'proact[ray]'") from None
-        if num_cpus is not None and (isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 1):
+        if num_cpus is not None and (
+            isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 1
+        ):
             raise ValueError(f"num_cpus: must be a positive integer, got {num_cpus!r}")
         self._ray = ray
         self._owns = not ray.is_initialized()
@@ -107,8 +110,12 @@ class RayExecutor:
             root = _package_root()
             path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
             runtime_env = {"env_vars": {"PYTHONPATH": path, "OMP_NUM_THREADS": "1"}}
-            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
-                                      "runtime_env": runtime_env, "configure_logging": False}
+            kwargs: dict[str, Any] = {
+                "include_dashboard": False,
+                "log_to_driver": False,
+                "runtime_env": runtime_env,
+                "configure_logging": False,
+            }
             if address is not None:
                 ray.init(address=address, **kwargs)
             else:
@@ -139,7 +146,9 @@ class RayExecutor:
         self.close()
 
 
-def make_executor(kind: str, workers: int, address: str | None = None) -> LocalExecutor | RayExecutor:
+def make_executor(
+    kind: str, workers: int, address: str | None = None
+) -> LocalExecutor | RayExecutor:
     """``"local"`` → `LocalExecutor(workers)`; ``"ray"`` → `RayExecutor(workers, address)`."""
     if kind == "local":
         return LocalExecutor(workers)

@@ -109,7 +109,9 @@ def _array(name: str, x: ArrayLike, shape: tuple[int | None, ...]) -> NDArray[np
         want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
         raise ValueError(f"{name}: expected shape {want}, got {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: non-finite value at index {tuple(np.argwhere(~np.isfinite(a))[0])}")
+        raise ValueError(
+            f"{name}: non-finite value at index {tuple(np.argwhere(~np.isfinite(a))[0])}"
+        )
     return a
 
 
@@ -136,7 +138,9 @@ def window_means(
         raise ValueError("t: no samples")
     if np.any(np.diff(t) <= 0):
         i = int(np.argmax(np.diff(t) <= 0))
-        raise ValueError(f"t: sample times must be strictly increasing, t[{i}]={t[i]!r}, t[{i + 1}]={t[i + 1]!r}")
+        raise ValueError(
+            f"t: sample times must be strictly increasing, t[{i}]={t[i]!r}, t[{i + 1}]={t[i + 1]!r}"
+        )
     bins = np.floor((t - t[0]) / window_s + _EDGE_TOL).astype(np.int64)
     starts = np.flatnonzero(np.r_[True, np.diff(bins) != 0])  # t is sorted, so bins are too
     counts = np.diff(np.r_[starts, t.size])
@@ -175,8 +179,14 @@ def compute_metrics(
         raise ValueError(f"outcome: must be one of {', '.join(OUTCOMES)}, got {outcome!r}")
     if not isinstance(window_s, (int, float)) or not window_s > 0 or not math.isfinite(window_s):
         raise ValueError(f"window_s: must be a positive number of seconds, got {window_s!r}")
-    if not isinstance(motion_threshold, (int, float)) or not motion_threshold >= 0 or not math.isfinite(motion_threshold):
-        raise ValueError(f"motion_threshold: must be a non-negative speed in m/s, got {motion_threshold!r}")
+    if (
+        not isinstance(motion_threshold, (int, float))
+        or not motion_threshold >= 0
+        or not math.isfinite(motion_threshold)
+    ):
+        raise ValueError(
+            f"motion_threshold: must be a non-negative speed in m/s, got {motion_threshold!r}"
+        )
     t = _array("t", t, (None,))
     n = t.shape[0]
     if n < 2:
@@ -190,23 +200,30 @@ def compute_metrics(
         if not success:
             raise ValueError(f"t_goal: given ({t_goal!r}) for a failed trial (outcome {outcome!r})")
         if not (t[0] <= t_goal <= t[-1] + _EDGE_TOL * window_s):
-            raise ValueError(f"t_goal: {t_goal!r} s is outside the log's time span [{t[0]!r}, {t[-1]!r}] s")
+            raise ValueError(
+                f"t_goal: {t_goal!r} s is outside the log's time span [{t[0]!r}, {t[-1]!r}] s"
+            )
         keep = t <= t_goal + _EDGE_TOL * window_s
         t, pose7, twist_obj_body, wrench_ee, twist_ee_body = (
-            a[keep] for a in (t, pose7, twist_obj_body, wrench_ee, twist_ee_body))
+            a[keep] for a in (t, pose7, twist_obj_body, wrench_ee, twist_ee_body)
+        )
     t_end = float(t_goal) if t_goal is not None else float(t[-1])
 
     norms = np.linalg.norm(pose7[:, 3:], axis=1)
     if np.any(norms < 1e-9):
-        raise ValueError(f"pose7: quaternion of (near) zero norm at row {int(np.argmax(norms < 1e-9))}")
+        raise ValueError(
+            f"pose7: quaternion of (near) zero norm at row {int(np.argmax(norms < 1e-9))}"
+        )
     v_world = Rotation.from_quat(pose7[:, 3:]).apply(twist_obj_body[:, :3])  # normalises q
     t_start, t_mean, v_mean = window_means(t, v_world, window_s)
     speed = np.linalg.norm(v_mean, axis=1)
     moving = np.flatnonzero(speed > motion_threshold)
     if moving.size == 0:
         if success:
-            raise ValueError(f"a successful trial whose object never moved faster than "
-                             f"motion_threshold={motion_threshold} m/s (max window speed {speed.max():.4g} m/s)")
+            raise ValueError(
+                f"a successful trial whose object never moved faster than "
+                f"motion_threshold={motion_threshold} m/s (max window speed {speed.max():.4g} m/s)"
+            )
         nan = float("nan")
         return TrialMetrics(False, outcome, nan, nan, nan, nan, nan, nan, nan, t_end)
     k_m = int(moving[0])
@@ -243,11 +260,17 @@ def log_outcome(meta: Mapping[str, Any], where: str = "episode log") -> tuple[st
     """
     outcome = meta.get("termination") or meta.get("outcome")
     if outcome not in OUTCOMES:
-        raise ValueError(f"{where}: metadata 'termination' must be one of {', '.join(OUTCOMES)} "
-                         f"(a finished episode), got {outcome!r}")
+        raise ValueError(
+            f"{where}: metadata 'termination' must be one of {', '.join(OUTCOMES)} "
+            f"(a finished episode), got {outcome!r}"
+        )
     events = meta.get("events", [])
-    if not isinstance(events, list) or not all(isinstance(e, Mapping) and "kind" in e and "t" in e for e in events):
-        raise ValueError(f"{where}: metadata 'events' must be a list of {{t, kind, detail}} objects")
+    if not isinstance(events, list) or not all(
+        isinstance(e, Mapping) and "kind" in e and "t" in e for e in events
+    ):
+        raise ValueError(
+            f"{where}: metadata 'events' must be a list of {{t, kind, detail}} objects"
+        )
     if outcome != SUCCESS_OUTCOME:
         return str(outcome), None
     failure = next((e for e in events if e["kind"] in ("collision", "grasp_loss")), None)
@@ -256,7 +279,9 @@ def log_outcome(meta: Mapping[str, Any], where: str = "episode log") -> tuple[st
     goal = next((e for e in events if e["kind"] == SUCCESS_OUTCOME), None)
     t_goal = meta.get("completion_time_s", goal["t"] if goal is not None else None)
     if t_goal is None:
-        raise ValueError(f"{where}: terminated at the goal but has no 'completion_time_s' nor a goal event")
+        raise ValueError(
+            f"{where}: terminated at the goal but has no 'completion_time_s' nor a goal event"
+        )
     return SUCCESS_OUTCOME, float(t_goal)
 
 
@@ -273,9 +298,16 @@ def metrics_from_log(
     outcome, t_goal = log_outcome(log.meta, where)
     try:
         return compute_metrics(
-            log.t, log.pose7, log.group("twist_obj_body"),
-            log.group("wrench_ee_true" if true_wrench else "wrench_ee"), log.group("twist_ee_body"),
-            outcome, t_goal=t_goal, window_s=window_s, motion_threshold=motion_threshold)
+            log.t,
+            log.pose7,
+            log.group("twist_obj_body"),
+            log.group("wrench_ee_true" if true_wrench else "wrench_ee"),
+            log.group("twist_ee_body"),
+            outcome,
+            t_goal=t_goal,
+            window_s=window_s,
+            motion_threshold=motion_threshold,
+        )
     except ValueError as exc:
         raise ValueError(f"{where}: {exc}") from None
 
@@ -287,12 +319,23 @@ def trial_record(log: TrialLog, metrics: TrialMetrics) -> dict[str, Any]:
     m = log.meta
     person = m.get("person", {})
     user = person.get("person_id") if isinstance(person, Mapping) else None
-    for key, value in (("person.person_id", user), ("controller", m.get("controller")),
-                       ("configuration", m.get("configuration"))):
+    for key, value in (
+        ("person.person_id", user),
+        ("controller", m.get("controller")),
+        ("configuration", m.get("configuration")),
+    ):
         if not isinstance(value, str) or not value:
-            raise ValueError(f"episode log {log.trial_id!r}: metadata {key!r} must be a non-empty string, got {value!r}")
-    return {"user": user, "controller": m["controller"], "configuration": m["configuration"],
-            "trial": log.trial_id, **metrics.to_dict(), **collision_record(m.get("events", []))}
+            raise ValueError(
+                f"episode log {log.trial_id!r}: metadata {key!r} must be a non-empty string, got {value!r}"
+            )
+    return {
+        "user": user,
+        "controller": m["controller"],
+        "configuration": m["configuration"],
+        "trial": log.trial_id,
+        **metrics.to_dict(),
+        **collision_record(m.get("events", [])),
+    }
 
 
 def records_from_logs(logs: Iterable[TrialLog | str | Path], **metric_options: Any) -> pd.DataFrame:

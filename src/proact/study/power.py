@@ -54,13 +54,13 @@ __all__ = [
     "REPORTED_EFFECTS",
     "Effect",
     "PowerAnalysis",
+    "default_power_analysis",
     "effect_size",
     "estimate_minutes",
     "holm_rows",
     "normal_approx_power",
     "power_analysis",
     "power_curve",
-    "default_power_analysis",
     "power_markdown",
     "powered_config",
     "required_users",
@@ -123,15 +123,23 @@ def _check_rho(rho: float) -> None:
         raise ValueError(f"rho: the within-user correlation must lie in [-0.5, 1), got {rho!r}")
 
 
-def effect_size(effect: Effect, rho: float = DEFAULT_RHO,
-                table: Mapping[str, Mapping[str, Any]] = PAPER_TABLE_I) -> dict[str, float]:
+def effect_size(
+    effect: Effect, rho: float = DEFAULT_RHO, table: Mapping[str, Mapping[str, Any]] = PAPER_TABLE_I
+) -> dict[str, float]:
     """Δ (target − reference), the SD of the paired differences and d_z = Δ / SD_diff from
     Table I's means and SDs."""
-    (m_t, s_t), (m_r, s_r) = table[effect.target][effect.metric], table[effect.reference][effect.metric]
+    (m_t, s_t), (m_r, s_r) = (
+        table[effect.target][effect.metric],
+        table[effect.reference][effect.metric],
+    )
     delta = float(m_t - m_r)
     sdd = sd_diff(float(s_t), float(s_r), rho)
-    return {"delta": delta, "percent": 100.0 * delta / m_r, "sd_diff": sdd,
-            "d_z": delta / sdd if sdd > 0 else math.copysign(math.inf, delta)}
+    return {
+        "delta": delta,
+        "percent": 100.0 * delta / m_r,
+        "sd_diff": sdd,
+        "d_z": delta / sdd if sdd > 0 else math.copysign(math.inf, delta),
+    }
 
 
 def holm_rows(p: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -150,11 +158,22 @@ def holm_rows(p: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def _pairs(controllers: Sequence[str]) -> list[tuple[str, str]]:
     """The pairs of `proact.study.stats.study_tests`: (later, earlier) in Table I's order."""
-    return [(controllers[j], controllers[i]) for i in range(len(controllers)) for j in range(i + 1, len(controllers))]
+    return [
+        (controllers[j], controllers[i])
+        for i in range(len(controllers))
+        for j in range(i + 1, len(controllers))
+    ]
 
 
-def _draws(effect: Effect, n_max: int, rho: float, n_sim: int, seed: int,
-           table: Mapping[str, Mapping[str, Any]], controllers: Sequence[str]) -> NDArray[np.float64]:
+def _draws(
+    effect: Effect,
+    n_max: int,
+    rho: float,
+    n_sim: int,
+    seed: int,
+    table: Mapping[str, Mapping[str, Any]],
+    controllers: Sequence[str],
+) -> NDArray[np.float64]:
     """Participant means, shape (n_sim, n_max, len(controllers)): Table I's means and SDs,
     equicorrelated with `rho`."""
     _check_rho(rho)
@@ -169,8 +188,16 @@ def _draws(effect: Effect, n_max: int, rho: float, n_sim: int, seed: int,
     return mu + z * sd
 
 
-def _power_at(x: NDArray[np.float64], n: int, pairs: Sequence[tuple[str, str]], index: Mapping[str, int],
-              target_pair: int, sign: float, alpha: float, holm: bool) -> float:
+def _power_at(
+    x: NDArray[np.float64],
+    n: int,
+    pairs: Sequence[tuple[str, str]],
+    index: Mapping[str, int],
+    target_pair: int,
+    sign: float,
+    alpha: float,
+    holm: bool,
+) -> float:
     sub = x[:, :n, :]
     use = range(len(pairs)) if holm else [target_pair]
     p = np.empty((sub.shape[0], len(use)))
@@ -178,7 +205,9 @@ def _power_at(x: NDArray[np.float64], n: int, pairs: Sequence[tuple[str, str]], 
     for col, i in enumerate(use):
         a, b = pairs[i]
         d = sub[:, :, index[a]] - sub[:, :, index[b]]
-        p[:, col] = stats.wilcoxon(d, axis=-1, zero_method="wilcox", alternative="two-sided", method="auto").pvalue
+        p[:, col] = stats.wilcoxon(
+            d, axis=-1, zero_method="wilcox", alternative="two-sided", method="auto"
+        ).pvalue
         if i == target_pair:
             med = np.median(d, axis=-1)
     p_adj = holm_rows(p) if holm else p
@@ -209,14 +238,21 @@ def power_curve(
         raise ValueError(f"n_sim: must be >= 1, got {n_sim!r}")
     pairs = _pairs(controllers)
     index = {c: i for i, c in enumerate(controllers)}
-    target_pair = pairs.index((effect.target, effect.reference)) if (effect.target, effect.reference) in pairs \
+    target_pair = (
+        pairs.index((effect.target, effect.reference))
+        if (effect.target, effect.reference) in pairs
         else pairs.index((effect.reference, effect.target))
+    )
     a, b = pairs[target_pair]
     delta = table[a][effect.metric][0] - table[b][effect.metric][0]
     x = _draws(effect, max(ns), rho, n_sim, seed, table, controllers)
     out = np.zeros(len(ns))
     for k, n in enumerate(ns):
-        out[k] = 0.0 if n < 2 else _power_at(x, n, pairs, index, target_pair, float(np.sign(delta)), alpha, holm)
+        out[k] = (
+            0.0
+            if n < 2
+            else _power_at(x, n, pairs, index, target_pair, float(np.sign(delta)), alpha, holm)
+        )
     return out
 
 
@@ -240,7 +276,9 @@ def required_users(
     last = 0.0
     while lo <= n_max:
         ns = list(range(lo, min(n_max, lo + block - 1) + 1))
-        curve = power_curve(effect, ns, rho=rho, alpha=alpha, n_sim=n_sim, seed=seed, holm=holm, table=table)
+        curve = power_curve(
+            effect, ns, rho=rho, alpha=alpha, n_sim=n_sim, seed=seed, holm=holm, table=table
+        )
         hit = np.flatnonzero(curve >= power)
         if hit.size:
             return ns[int(hit[0])], float(curve[hit[0]])
@@ -258,18 +296,30 @@ def normal_approx_power(d_z: float, n: int, alpha: float = DEFAULT_ALPHA) -> flo
         raise ValueError(f"n: need at least 2 users, got {n!r}")
     d = float(d_z)
     p1, p2 = stats.norm.cdf(d), stats.norm.cdf(math.sqrt(2.0) * d)
-    p3 = float(stats.multivariate_normal(mean=[0.0, 0.0], cov=[[1.0, 0.5], [0.5, 1.0]]).cdf([math.sqrt(2.0) * d] * 2))
+    p3 = float(
+        stats.multivariate_normal(mean=[0.0, 0.0], cov=[[1.0, 0.5], [0.5, 1.0]]).cdf(
+            [math.sqrt(2.0) * d] * 2
+        )
+    )
     mean = n * (n - 1) / 2 * p2 + n * p1
-    var = (n * (n - 1) * (n - 2) * (p3 - p2**2) + n * (n - 1) / 2 * (2 * (p1 - p2) ** 2 + 3 * p2 * (1 - p2))
-           + n * p1 * (1 - p1))
+    var = (
+        n * (n - 1) * (n - 2) * (p3 - p2**2)
+        + n * (n - 1) / 2 * (2 * (p1 - p2) ** 2 + 3 * p2 * (1 - p2))
+        + n * p1 * (1 - p1)
+    )
     mean0, sd0 = n * (n + 1) / 4, math.sqrt(n * (n + 1) * (2 * n + 1) / 24)
     z = stats.norm.ppf(1 - alpha / 2)
     sd = math.sqrt(max(var, 1e-300))
-    return float(stats.norm.sf((mean0 + z * sd0 - mean) / sd) + stats.norm.cdf((mean0 - z * sd0 - mean) / sd))
+    return float(
+        stats.norm.sf((mean0 + z * sd0 - mean) / sd) + stats.norm.cdf((mean0 - z * sd0 - mean) / sd)
+    )
 
 
-def estimate_minutes(n_trials: int, workers: int = DEFAULT_WORKERS_OF_RATE,
-                     trials_per_minute: float = DEFAULT_TRIALS_PER_MINUTE) -> float:
+def estimate_minutes(
+    n_trials: int,
+    workers: int = DEFAULT_WORKERS_OF_RATE,
+    trials_per_minute: float = DEFAULT_TRIALS_PER_MINUTE,
+) -> float:
     """Wall time of `n_trials` at the measured rate (`trials_per_minute` on 2 workers), scaled
     linearly with the workers."""
     rate = trials_per_minute * max(1, int(workers)) / DEFAULT_WORKERS_OF_RATE
@@ -286,8 +336,13 @@ class PowerAnalysis:
     assumptions: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        rows = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()}
-                for r in self.effects.to_dict(orient="records")]
+        rows = [
+            {
+                k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in r.items()
+            }
+            for r in self.effects.to_dict(orient="records")
+        ]
         return {"n": self.n, "effects": rows, "assumptions": dict(self.assumptions)}
 
 
@@ -314,11 +369,22 @@ def power_analysis(
     rows = []
     for e in effects:
         es = effect_size(e, rho, table)
-        n_req, p_req = required_users(e, power=power, alpha=alpha, rho=rho, n_sim=n_sim, seed=seed,
-                                      n_max=n_max, table=table)
-        rows.append({"metric": e.metric, "comparison": f"{e.target} vs {e.reference}", "headline": e in headline,
-                     "delta": es["delta"], "percent": es["percent"], "sd_diff": es["sd_diff"], "d_z": es["d_z"],
-                     "n_required": n_req, "power_at_n_required": p_req})
+        n_req, p_req = required_users(
+            e, power=power, alpha=alpha, rho=rho, n_sim=n_sim, seed=seed, n_max=n_max, table=table
+        )
+        rows.append(
+            {
+                "metric": e.metric,
+                "comparison": f"{e.target} vs {e.reference}",
+                "headline": e in headline,
+                "delta": es["delta"],
+                "percent": es["percent"],
+                "sd_diff": es["sd_diff"],
+                "d_z": es["d_z"],
+                "n_required": n_req,
+                "power_at_n_required": p_req,
+            }
+        )
     df = pd.DataFrame(rows)
     head = df[df["headline"]]
     if head["n_required"].isna().any():
@@ -326,15 +392,25 @@ def power_analysis(
     else:
         n = int(math.ceil(int(head["n_required"].max()) / (1.0 - attrition)))
     if n is not None:
-        df["power_at_n"] = [float(power_curve(e, [n], rho=rho, alpha=alpha, n_sim=n_sim, seed=seed, table=table)[0])
-                            for e in effects]
+        df["power_at_n"] = [
+            float(power_curve(e, [n], rho=rho, alpha=alpha, n_sim=n_sim, seed=seed, table=table)[0])
+            for e in effects
+        ]
     else:
         df["power_at_n"] = np.nan
-    assumptions = {"source": "paper Table I (means, SDs across participant-level means)", "rho": rho,
-                   "power": power, "alpha": alpha, "test": "Wilcoxon signed-rank, two-sided, scipy method='auto' "
-                   "(exact for N <= 50), Holm over the 3 controller pairs of a metric",
-                   "n_sim": n_sim, "seed": seed, "n_max": n_max, "attrition": attrition,
-                   "headline": [e.label for e in headline]}
+    assumptions = {
+        "source": "paper Table I (means, SDs across participant-level means)",
+        "rho": rho,
+        "power": power,
+        "alpha": alpha,
+        "test": "Wilcoxon signed-rank, two-sided, scipy method='auto' "
+        "(exact for N <= 50), Holm over the 3 controller pairs of a metric",
+        "n_sim": n_sim,
+        "seed": seed,
+        "n_max": n_max,
+        "attrition": attrition,
+        "headline": [e.label for e in headline],
+    }
     return PowerAnalysis(n, df, assumptions)
 
 
@@ -344,17 +420,23 @@ def power_markdown(analysis: PowerAnalysis, *, n_used: int | None = None) -> str
 
     a = analysis.assumptions
     df = analysis.effects
-    table = pd.DataFrame({
-        "Metric": df["metric"],
-        "Comparison": df["comparison"],
-        "Sets N": ["yes" if h else "no" for h in df["headline"]],
-        "Δ (paper)": [f"{d:+.3g} ({p:+.1f} %)" for d, p in zip(df["delta"], df["percent"])],
-        "SD diff.": [f"{s:.3g}" for s in df["sd_diff"]],
-        "d_z": [f"{d:+.2f}" for d in df["d_z"]],
-        f"N for power {a['power']:g}": ["> " + str(a["n_max"]) if n is None or not np.isfinite(n) else str(int(n))
-                                        for n in df["n_required"]],
-        "Power at chosen N": ["n/a" if not np.isfinite(p) else f"{p:.2f}" for p in df["power_at_n"]],
-    })
+    table = pd.DataFrame(
+        {
+            "Metric": df["metric"],
+            "Comparison": df["comparison"],
+            "Sets N": ["yes" if h else "no" for h in df["headline"]],
+            "Δ (paper)": [f"{d:+.3g} ({p:+.1f} %)" for d, p in zip(df["delta"], df["percent"])],
+            "SD diff.": [f"{s:.3g}" for s in df["sd_diff"]],
+            "d_z": [f"{d:+.2f}" for d in df["d_z"]],
+            f"N for power {a['power']:g}": [
+                "> " + str(a["n_max"]) if n is None or not np.isfinite(n) else str(int(n))
+                for n in df["n_required"]
+            ],
+            "Power at chosen N": [
+                "n/a" if not np.isfinite(p) else f"{p:.2f}" for p in df["power_at_n"]
+            ],
+        }
+    )
     lines = [
         f"Assumptions: Table I's means and SDs (across participant-level means) are the population's; a user's "
         f"participant means under the three controllers are normal with within-user correlation ρ = {a['rho']:g} "
@@ -362,12 +444,14 @@ def power_markdown(analysis: PowerAnalysis, *, n_used: int | None = None) -> str
         f"Power: Monte Carlo ({a['n_sim']} simulated studies, seed {a['seed']}) of the study's test "
         f"({a['test']}), significant at α = {a['alpha']:g} after Holm with the paper's sign. "
         f"N = the smallest number of users with power ≥ {a['power']:g} for every effect marked 'sets N'"
-        + (f", inflated for {100 * a['attrition']:.0f} % attrition" if a.get("attrition") else "") + ".",
+        + (f", inflated for {100 * a['attrition']:.0f} % attrition" if a.get("attrition") else "")
+        + ".",
         "",
         markdown_table(table, n_label_columns=3),
         "",
         f"**Chosen N = {analysis.n if analysis.n is not None else 'none (a headline effect needs more than n_max)'}**"
-        + (f"; this run has {n_used} user(s)" if n_used is not None else "") + ".",
+        + (f"; this run has {n_used} user(s)" if n_used is not None else "")
+        + ".",
     ]
     return "\n".join(lines) + "\n"
 
@@ -386,7 +470,9 @@ def powered_config(config: Any, *, explicit: Sequence[str] = ()) -> Any:
     if "users" not in explicit:
         n = default_power_analysis().n
         if n is None:
-            raise ValueError("power analysis: a headline effect needs more users than n_max; pass --users")
+            raise ValueError(
+                "power analysis: a headline effect needs more users than n_max; pass --users"
+            )
         changes["users"] = n
     if "trials_per_condition" not in explicit:
         changes["trials_per_condition"] = 1

@@ -93,7 +93,9 @@ class PredictionConfig:
     def __post_init__(self) -> None:
         hs = tuple(int(k) for k in self.horizons)
         if not hs or any(k < 1 for k in hs) or len(set(hs)) != len(hs):
-            raise ValueError(f"horizons: expected distinct positive integers, got {self.horizons!r}")
+            raise ValueError(
+                f"horizons: expected distinct positive integers, got {self.horizons!r}"
+            )
         object.__setattr__(self, "horizons", tuple(sorted(hs)))
         for name in ("history", "train_stride", "eval_stride", "batch_size"):
             if int(getattr(self, name)) < 1:
@@ -103,7 +105,9 @@ class PredictionConfig:
         allowed = {"d_model", "n_heads", "n_layers", "d_ff", "dropout"}
         unknown = sorted(set(self.model) - allowed)
         if unknown:
-            raise ValueError(f"model: unknown ModelConfig overrides {unknown}; allowed {sorted(allowed)}")
+            raise ValueError(
+                f"model: unknown ModelConfig overrides {unknown}; allowed {sorted(allowed)}"
+            )
 
     @property
     def epochs_used(self) -> int:
@@ -200,14 +204,18 @@ def evaluate_horizon(
 
     K, T = int(horizon), int(learned.history)
     if learned.horizon != K:
-        raise ValueError(f"learned model predicts K = {learned.horizon} steps, the benchmark horizon is {K}")
+        raise ValueError(
+            f"learned model predicts K = {learned.horizon} steps, the benchmark horizon is {K}"
+        )
     base = mpc_params or MPCParams()
     mpc = MPC(MPCParams(**{**base.to_dict(), "horizon": K}))
     sources = {"learned": learned, "constant_twist": ConstantTwist(K), "mpc": mpc}
     sums = {name: _ErrorSums(K) for name in SOURCES}
     mpc_times, mpc_fallbacks, n_windows = [], 0, 0
     best: dict[str, Any] | None = None
-    for trial in tqdm(test_trials, desc=f"evaluate K={K}", unit="trial", disable=not progress, leave=False):
+    for trial in tqdm(
+        test_trials, desc=f"evaluate K={K}", unit="trial", disable=not progress, leave=False
+    ):
         layout = str(trial.meta["layout"])
         steps = np.arange(T, trial.n_samples - K, eval_stride)
         if steps.size == 0:
@@ -231,11 +239,20 @@ def evaluate_horizon(
         n_windows += len(obs)
         if qualitative:
             score = _qualitative_score(truth)
-            moving = np.hypot(*np.stack([o.twist_obj_body[:2] for o in obs]).T) >= QUALITATIVE_MIN_SPEED
+            moving = (
+                np.hypot(*np.stack([o.twist_obj_body[:2] for o in obs]).T) >= QUALITATIVE_MIN_SPEED
+            )
             score = np.where(moving, score, -np.inf)
             i = int(np.argmax(score))
             if np.isfinite(score[i]) and (best is None or score[i] > best["score"]):
-                best = _qualitative_window(trial, steps[i], obs[i], truth[i], {n: p[i] for n, p in preds.items()}, float(score[i]))
+                best = _qualitative_window(
+                    trial,
+                    steps[i],
+                    obs[i],
+                    truth[i],
+                    {n: p[i] for n, p in preds.items()},
+                    float(score[i]),
+                )
     times = np.array(mpc_times) * 1e3
     out: dict[str, Any] = {
         "horizon": K,
@@ -256,8 +273,14 @@ def evaluate_horizon(
     return out
 
 
-def _qualitative_window(trial: Any, t_index: int, obs: Any, truth: np.ndarray, preds: dict[str, np.ndarray],
-                        score: float) -> dict[str, Any]:
+def _qualitative_window(
+    trial: Any,
+    t_index: int,
+    obs: Any,
+    truth: np.ndarray,
+    preds: dict[str, np.ndarray],
+    score: float,
+) -> dict[str, Any]:
     """Everything the qualitative figure draws, as JSON-ready lists (world frame, SI)."""
     from proact.geometry.lie import pose7_to_matrix
 
@@ -288,9 +311,16 @@ def _model_dir(run_dir: Path, K: int) -> Path:
     return run_dir / "models" / f"K{K:02d}"
 
 
-def _train_horizon(get_train_trials: Callable[[], list[Any]], reference_paths: dict[str, np.ndarray],
-                   dataset_fp: str, K: int, cfg: PredictionConfig, out_dir: Path, progress: bool,
-                   data_dir: str) -> dict[str, Any]:
+def _train_horizon(
+    get_train_trials: Callable[[], list[Any]],
+    reference_paths: dict[str, np.ndarray],
+    dataset_fp: str,
+    K: int,
+    cfg: PredictionConfig,
+    out_dir: Path,
+    progress: bool,
+    data_dir: str,
+) -> dict[str, Any]:
     """Train (or resume) the K-step model on the train split; returns training provenance.
 
     A model in ``out_dir`` that finished this very training (same data fingerprint, model and
@@ -303,27 +333,65 @@ def _train_horizon(get_train_trials: Callable[[], list[Any]], reference_paths: d
     window_cfg = WindowConfig(history=cfg.history, horizon=K, stride=cfg.train_stride)
     split = {"split": "train", "by": "pair", "frac_train": cfg.train_frac, "seed": cfg.seed}
     fingerprint = data_fingerprint(dataset_fp, window_cfg.to_dict(), split)
-    model_cfg = ModelConfig(history=cfg.history, horizon=K, path_points=window_cfg.path_points, **cfg.model)
-    train_cfg = TrainConfig(epochs=cfg.epochs_used, lr=cfg.lr, batch_size=cfg.batch_size, seed=cfg.seed,
-                            device=cfg.device, num_threads=cfg.threads)
+    model_cfg = ModelConfig(
+        history=cfg.history, horizon=K, path_points=window_cfg.path_points, **cfg.model
+    )
+    train_cfg = TrainConfig(
+        epochs=cfg.epochs_used,
+        lr=cfg.lr,
+        batch_size=cfg.batch_size,
+        seed=cfg.seed,
+        device=cfg.device,
+        num_threads=cfg.threads,
+    )
     done = _finished_training(out_dir, fingerprint, model_cfg.to_dict(), train_cfg.to_dict())
     if done is not None:
-        return {**_checkpoint_info(out_dir), "source": "trained", "epochs": done, "train_seconds_this_call": 0.0}
+        return {
+            **_checkpoint_info(out_dir),
+            "source": "trained",
+            "epochs": done,
+            "train_seconds_this_call": 0.0,
+        }
     windows = build_windows(get_train_trials(), reference_paths=reference_paths, cfg=window_cfg)
     if len(windows) == 0:
-        raise ValueError(f"{data_dir}: no training windows for K = {K} (train trials need "
-                         f"{window_cfg.min_samples} samples at 20 Hz)")
+        raise ValueError(
+            f"{data_dir}: no training windows for K = {K} (train trials need "
+            f"{window_cfg.min_samples} samples at 20 Hz)"
+        )
     w_train, w_val = windows.split_by_pair(frac_train=cfg.train_frac, seed=cfg.seed)
     t0 = time.perf_counter()
-    result = train(w_train, w_val, model_cfg, train_cfg, out_dir, fingerprint, resume=True, progress=progress,
-                   window_cfg=window_cfg.to_dict(), tensorboard=False,
-                   extra_config={"data": {"dataset": data_dir, "dataset_fingerprint": dataset_fp, **split,
-                                          "train_pairs": w_train.pairs(), "val_pairs": w_val.pairs()}})
-    return {**_checkpoint_info(out_dir), "source": "trained", "epochs": result.last_epoch,
-            "train_seconds_this_call": time.perf_counter() - t0}
+    result = train(
+        w_train,
+        w_val,
+        model_cfg,
+        train_cfg,
+        out_dir,
+        fingerprint,
+        resume=True,
+        progress=progress,
+        window_cfg=window_cfg.to_dict(),
+        tensorboard=False,
+        extra_config={
+            "data": {
+                "dataset": data_dir,
+                "dataset_fingerprint": dataset_fp,
+                **split,
+                "train_pairs": w_train.pairs(),
+                "val_pairs": w_val.pairs(),
+            }
+        },
+    )
+    return {
+        **_checkpoint_info(out_dir),
+        "source": "trained",
+        "epochs": result.last_epoch,
+        "train_seconds_this_call": time.perf_counter() - t0,
+    }
 
 
-def _finished_training(out_dir: Path, fingerprint: str, model: dict[str, Any], train_cfg: dict[str, Any]) -> int | None:
+def _finished_training(
+    out_dir: Path, fingerprint: str, model: dict[str, Any], train_cfg: dict[str, Any]
+) -> int | None:
     """The number of epochs when ``out_dir`` holds a finished run of exactly this training, else None."""
     import csv
 
@@ -338,9 +406,14 @@ def _finished_training(out_dir: Path, fingerprint: str, model: dict[str, Any], t
         rows = list(csv.DictReader(metrics.open()))
     except (ValueError, OSError):
         return None
-    same_train = {k: v for k, v in (config.get("train") or {}).items() if k not in ("device", "num_threads")} == \
-        {k: v for k, v in train_cfg.items() if k not in ("device", "num_threads")}
-    if config.get("data_fingerprint") != fingerprint or config.get("model") != model or not same_train:
+    same_train = {
+        k: v for k, v in (config.get("train") or {}).items() if k not in ("device", "num_threads")
+    } == {k: v for k, v in train_cfg.items() if k not in ("device", "num_threads")}
+    if (
+        config.get("data_fingerprint") != fingerprint
+        or config.get("model") != model
+        or not same_train
+    ):
         return None
     epochs = int(train_cfg["epochs"])
     return epochs if rows and int(float(rows[-1]["epoch"])) == epochs else None
@@ -407,8 +480,10 @@ def run_prediction_benchmark(
     if train and checkpoints:
         raise ValueError("pass either --train or --checkpoints, not both")
     if checkpoints is not None and "K" not in _format_fields(checkpoints):
-        raise ValueError(f"--checkpoints {checkpoints!r}: the pattern must contain {{K}} (e.g. runs/model_k{{K}} "
-                         "or runs/K{K:02d})")
+        raise ValueError(
+            f"--checkpoints {checkpoints!r}: the pattern must contain {{K}} (e.g. runs/model_k{{K}} "
+            "or runs/K{K:02d})"
+        )
     run_dir = Path(out_dir)
     dataset = open_dataset(data_dir)
     md = dataset.metadata
@@ -419,8 +494,11 @@ def run_prediction_benchmark(
     test_pairs = sorted(set(md[md["split"] == "test"]["pair"]))
     dataset_fp = dataset.fingerprint()
     reference_paths = reference_paths_by_layout(dataset)
-    goals = {name: dataset.layout(name).goal for name in dataset.layout_names()
-             if (dataset.root / "layouts" / f"{name}.yaml").is_file()}
+    goals = {
+        name: dataset.layout(name).goal
+        for name in dataset.layout_names()
+        if (dataset.root / "layouts" / f"{name}.yaml").is_file()
+    }
     test_trials = [downsample(tr) for tr in dataset.trials("test")]
     train_trials: list[Any] = []
 
@@ -441,18 +519,27 @@ def run_prediction_benchmark(
     for K in tqdm(cfg.horizons, desc="horizons", unit="K", disable=not progress):
         if train:
             ckpt = _model_dir(run_dir, K)
-            training[str(K)] = _train_horizon(get_train_trials, reference_paths, dataset_fp, K, cfg, ckpt, progress,
-                                              str(data_dir))
+            training[str(K)] = _train_horizon(
+                get_train_trials, reference_paths, dataset_fp, K, cfg, ckpt, progress, str(data_dir)
+            )
         else:
             ckpt = Path(checkpoints.format(K=K)) if checkpoints else _model_dir(run_dir, K)
             if not (ckpt / "config.json").is_file():
-                raise FileNotFoundError(f"no model for K = {K} at {ckpt}: pass --train to train one, or "
-                                        "--checkpoints PATTERN with {K}")
+                raise FileNotFoundError(
+                    f"no model for K = {K} at {ckpt}: pass --train to train one, or "
+                    "--checkpoints PATTERN with {K}"
+                )
             training[str(K)] = _checkpoint_info(ckpt)
         info = training[str(K)]
-        signature = {"format": RESULT_FORMAT, "dataset_fingerprint": dataset_fp, "horizon": K,
-                     "eval_stride": cfg.eval_stride, "weights_sha256": info["weights_sha256"],
-                     "mpc": mpc_params.to_dict(), "qualitative": K == q_horizon}
+        signature = {
+            "format": RESULT_FORMAT,
+            "dataset_fingerprint": dataset_fp,
+            "horizon": K,
+            "eval_stride": cfg.eval_stride,
+            "weights_sha256": info["weights_sha256"],
+            "mpc": mpc_params.to_dict(),
+            "qualitative": K == q_horizon,
+        }
         res_path = run_dir / "results" / f"K{K:02d}.json"
         cached = _read_json(res_path)
         if cached is not None and cached.get("signature") == signature:
@@ -460,9 +547,20 @@ def run_prediction_benchmark(
             continue
         learned = Learned.from_checkpoint(ckpt, backend=cfg.backend)
         if learned.horizon != K:
-            raise ValueError(f"checkpoint {ckpt} predicts K = {learned.horizon} steps, expected {K}")
-        res = evaluate_horizon(test_trials, reference_paths, goals, K, learned, cfg.eval_stride, mpc_params,
-                               progress, qualitative=K == q_horizon)
+            raise ValueError(
+                f"checkpoint {ckpt} predicts K = {learned.horizon} steps, expected {K}"
+            )
+        res = evaluate_horizon(
+            test_trials,
+            reference_paths,
+            goals,
+            K,
+            learned,
+            cfg.eval_stride,
+            mpc_params,
+            progress,
+            qualitative=K == q_horizon,
+        )
         write_json(res_path, {"signature": signature, "result": res})
         results[str(K)] = res
 
@@ -472,8 +570,12 @@ def run_prediction_benchmark(
         "command": command,
         "run_dir": str(run_dir),
         "dataset": {
-            "path": str(data_dir), "fingerprint": dataset_fp, "preset": dataset.info.get("preset"),
-            "n_test_trials": len(test_ids), "test_pairs": test_pairs, "train_pairs": train_pairs,
+            "path": str(data_dir),
+            "fingerprint": dataset_fp,
+            "preset": dataset.info.get("preset"),
+            "n_test_trials": len(test_ids),
+            "test_pairs": test_pairs,
+            "train_pairs": train_pairs,
             "test_pairs_held_out": not (set(test_pairs) & set(train_pairs)),
             "test_layouts": sorted(set(md[md["split"] == "test"]["layout"])),
         },
@@ -482,16 +584,30 @@ def run_prediction_benchmark(
         "training": training,
         "mpc_params": mpc_params.to_dict(),
         "horizons": list(cfg.horizons),
-        "results": {k: {kk: vv for kk, vv in v.items() if kk != "qualitative"} for k, v in results.items()},
+        "results": {
+            k: {kk: vv for kk, vv in v.items() if kk != "qualitative"} for k, v in results.items()
+        },
         "targets": _targets(results),
         "qualitative": {"horizon": q_horizon, **(results[str(q_horizon)].get("qualitative") or {})},
-        "files": {"json": "prediction.json", "markdown": "prediction.md", "mae_vs_horizon": "mae_vs_horizon.png",
-                  "qualitative": "qualitative.png"},
+        "files": {
+            "json": "prediction.json",
+            "markdown": "prediction.md",
+            "mae_vs_horizon": "mae_vs_horizon.png",
+            "qualitative": "qualitative.png",
+        },
     }
     plot_mae_vs_horizon(summary, run_dir / "mae_vs_horizon.png")
-    workspace = dataset.layout(summary["qualitative"]["layout"]) if summary["qualitative"].get("layout") else None
-    plot_qualitative(summary["qualitative"], run_dir / "qualitative.png", workspace=workspace,
-                     reference_path=reference_paths.get(summary["qualitative"].get("layout", "")))
+    workspace = (
+        dataset.layout(summary["qualitative"]["layout"])
+        if summary["qualitative"].get("layout")
+        else None
+    )
+    plot_qualitative(
+        summary["qualitative"],
+        run_dir / "qualitative.png",
+        workspace=workspace,
+        reference_path=reference_paths.get(summary["qualitative"].get("layout", "")),
+    )
     write_json(run_dir / "prediction.json", summary)
     write_text(run_dir / "prediction.md", format_markdown(summary))
     return summary
@@ -515,13 +631,18 @@ def _read_json(path: Path) -> dict[str, Any] | None:
 
 def _budget(cfg: PredictionConfig, training: dict[str, Any]) -> dict[str, Any]:
     """What the models were trained with, read from their checkpoints (loaded ones included)."""
+
     def shared(key: str) -> Any:
         values = [t.get(key) for t in training.values()]
         return values[0] if values and all(v == values[0] for v in values) else values
 
     epochs = sorted({t.get("epochs") for t in training.values() if t.get("epochs") is not None})
     # The model sizes shared by every horizon (history and horizon differ per K).
-    models = [{k: v for k, v in t["model"].items() if k != "horizon"} for t in training.values() if t.get("model")]
+    models = [
+        {k: v for k, v in t["model"].items() if k != "horizon"}
+        for t in training.values()
+        if t.get("model")
+    ]
     return {
         "epochs": epochs,
         "paper_epochs": PAPER_EPOCHS,
@@ -530,7 +651,9 @@ def _budget(cfg: PredictionConfig, training: dict[str, Any]) -> dict[str, Any]:
         "train_stride": shared("train_stride"),
         "eval_stride": cfg.eval_stride,
         "model": models[0] if models and all(m == models[0] for m in models) else models,
-        "train_seconds_total": float(sum(t.get("train_seconds_total") or 0.0 for t in training.values())),
+        "train_seconds_total": float(
+            sum(t.get("train_seconds_total") or 0.0 for t in training.values())
+        ),
     }
 
 
@@ -540,12 +663,16 @@ def _targets(results: dict[str, Any]) -> dict[str, Any]:
     for k, r in results.items():
         s = r["sources"]
         per_k[k] = {
-            comp: bool(s["learned"][f"mae_{comp}"] < s["constant_twist"][f"mae_{comp}"]
-                       and s["learned"][f"mae_{comp}"] < s["mpc"][f"mae_{comp}"])
+            comp: bool(
+                s["learned"][f"mae_{comp}"] < s["constant_twist"][f"mae_{comp}"]
+                and s["learned"][f"mae_{comp}"] < s["mpc"][f"mae_{comp}"]
+            )
             for comp in ("translation", "rotation")
         }
     out: dict[str, Any] = {
-        "learned_below_baselines_every_horizon": all(v["translation"] and v["rotation"] for v in per_k.values()),
+        "learned_below_baselines_every_horizon": all(
+            v["translation"] and v["rotation"] for v in per_k.values()
+        ),
         "learned_below_baselines": per_k,
     }
     if "20" in results:
@@ -563,13 +690,24 @@ def format_markdown(summary: dict[str, Any]) -> str:
     if summary.get("command"):
         lines += [f"Command: `{summary['command']}`", ""]
     ds = summary["dataset"]
-    lines += [f"Dataset `{ds['path']}` (fingerprint {ds['fingerprint']}): {ds['n_test_trials']} test trials of pairs "
-              f"{', '.join(ds['test_pairs'])} in {', '.join(ds['test_layouts'])}"
-              f"{' (held out from training)' if ds['test_pairs_held_out'] else ' (NOT held out: pairs overlap)'}.", ""]
-    lines += ["Mean absolute error over windows, steps and components: translation (v_x, v_y, v_z) in m/s, "
-              "rotation (ω_x, ω_y, ω_z) in rad/s.", ""]
-    head = "| K | horizon (s) | windows | " + " | ".join(f"{SOURCE_LABELS[s]} trans" for s in SOURCES) + " | " + \
-        " | ".join(f"{SOURCE_LABELS[s]} rot" for s in SOURCES) + " |"
+    lines += [
+        f"Dataset `{ds['path']}` (fingerprint {ds['fingerprint']}): {ds['n_test_trials']} test trials of pairs "
+        f"{', '.join(ds['test_pairs'])} in {', '.join(ds['test_layouts'])}"
+        f"{' (held out from training)' if ds['test_pairs_held_out'] else ' (NOT held out: pairs overlap)'}.",
+        "",
+    ]
+    lines += [
+        "Mean absolute error over windows, steps and components: translation (v_x, v_y, v_z) in m/s, "
+        "rotation (ω_x, ω_y, ω_z) in rad/s.",
+        "",
+    ]
+    head = (
+        "| K | horizon (s) | windows | "
+        + " | ".join(f"{SOURCE_LABELS[s]} trans" for s in SOURCES)
+        + " | "
+        + " | ".join(f"{SOURCE_LABELS[s]} rot" for s in SOURCES)
+        + " |"
+    )
     lines += [head, "|" + "---|" * (3 + 2 * len(SOURCES))]
     for K in summary["horizons"]:
         r = summary["results"][str(K)]
@@ -577,38 +715,68 @@ def format_markdown(summary: dict[str, Any]) -> str:
         trans = [src[s]["mae_translation"] for s in SOURCES]
         rot = [src[s]["mae_rotation"] for s in SOURCES]
         cells = [_bold_min(trans), _bold_min(rot)]
-        lines.append(f"| {K} | {r['horizon_s']:.2f} | {r['n_windows']} | " + " | ".join(cells[0]) + " | "
-                     + " | ".join(cells[1]) + " |")
+        lines.append(
+            f"| {K} | {r['horizon_s']:.2f} | {r['n_windows']} | "
+            + " | ".join(cells[0])
+            + " | "
+            + " | ".join(cells[1])
+            + " |"
+        )
     tg = summary["targets"]
     lines += ["", "Targets:", ""]
-    lines.append(f"- learned MAE below Constant Twist and MPC at every horizon (translation and rotation): "
-                 f"**{'met' if tg['learned_below_baselines_every_horizon'] else 'missed'}**"
-                 + "".join(f"; K={k}: trans {'yes' if v['translation'] else 'no'}, rot {'yes' if v['rotation'] else 'no'}"
-                           for k, v in tg["learned_below_baselines"].items()))
+    lines.append(
+        f"- learned MAE below Constant Twist and MPC at every horizon (translation and rotation): "
+        f"**{'met' if tg['learned_below_baselines_every_horizon'] else 'missed'}**"
+        + "".join(
+            f"; K={k}: trans {'yes' if v['translation'] else 'no'}, rot {'yes' if v['rotation'] else 'no'}"
+            for k, v in tg["learned_below_baselines"].items()
+        )
+    )
     if "k20_rotation_gain_vs_constant_twist" in tg:
-        lines.append(f"- K = 20: learned rotational MAE {100 * tg['k20_rotation_gain_vs_constant_twist']:.1f} % below "
-                     f"Constant Twist's (target ≥ {100 * ROTATION_GAIN_TARGET:.0f} %): "
-                     f"**{'met' if tg['k20_rotation_gain_met'] else 'missed'}**")
+        lines.append(
+            f"- K = 20: learned rotational MAE {100 * tg['k20_rotation_gain_vs_constant_twist']:.1f} % below "
+            f"Constant Twist's (target ≥ {100 * ROTATION_GAIN_TARGET:.0f} %): "
+            f"**{'met' if tg['k20_rotation_gain_met'] else 'missed'}**"
+        )
     b = summary["budget"]
-    lines += ["", f"Training budget: {b['epochs']} epoch(s) per horizon (paper: {b['paper_epochs']}) on {b['device']}, "
-              f"train stride {b['train_stride']}, eval stride {b['eval_stride']}; model {_model_text(b['model'])}; "
-              f"{b['train_seconds_total'] / 60:.1f} min of training in all.", ""]
+    lines += [
+        "",
+        f"Training budget: {b['epochs']} epoch(s) per horizon (paper: {b['paper_epochs']}) on {b['device']}, "
+        f"train stride {b['train_stride']}, eval stride {b['eval_stride']}; model {_model_text(b['model'])}; "
+        f"{b['train_seconds_total'] / 60:.1f} min of training in all.",
+        "",
+    ]
     lines.append("| K | model | best epoch | val MAE trans | val MAE rot | train windows |")
     lines.append("|---|---|---|---|---|---|")
     for K in summary["horizons"]:
         t = summary["training"].get(str(K), {})
-        lines.append(f"| {K} | {t.get('source', '?')} | {t.get('best_epoch')} | {_fmt(t.get('val_mae_translation'))} | "
-                     f"{_fmt(t.get('val_mae_rotation'))} | {t.get('n_train_windows')} |")
+        lines.append(
+            f"| {K} | {t.get('source', '?')} | {t.get('best_epoch')} | {_fmt(t.get('val_mae_translation'))} | "
+            f"{_fmt(t.get('val_mae_rotation'))} | {t.get('n_train_windows')} |"
+        )
     mpc = [summary["results"][str(K)]["mpc_solver"] for K in summary["horizons"]]
-    lines += ["", "MPC solver in the benchmark: " + "; ".join(
-        f"K={K}: {m['fallbacks']} fallback(s), update p99 {_fmt(m['update_ms_p99'], 2)} ms"
-        for K, m in zip(summary["horizons"], mpc)) + ".", ""]
+    lines += [
+        "",
+        "MPC solver in the benchmark: "
+        + "; ".join(
+            f"K={K}: {m['fallbacks']} fallback(s), update p99 {_fmt(m['update_ms_p99'], 2)} ms"
+            for K, m in zip(summary["horizons"], mpc)
+        )
+        + ".",
+        "",
+    ]
     q = summary.get("qualitative") or {}
     if q.get("trial_id"):
-        lines += [f"Qualitative window (`qualitative.png`, K = {q['horizon']}): trial {q['trial_id']} at t = "
-                  f"{q['t']:.2f} s (step {q['t_index']}), the test window with the largest changes in speed and "
-                  "yaw rate in its ground-truth future.", ""]
-    lines += ["Figures: `mae_vs_horizon.png` (MAE vs horizon, translation and rotation), `qualitative.png`.", ""]
+        lines += [
+            f"Qualitative window (`qualitative.png`, K = {q['horizon']}): trial {q['trial_id']} at t = "
+            f"{q['t']:.2f} s (step {q['t_index']}), the test window with the largest changes in speed and "
+            "yaw rate in its ground-truth future.",
+            "",
+        ]
+    lines += [
+        "Figures: `mae_vs_horizon.png` (MAE vs horizon, translation and rotation), `qualitative.png`.",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -618,13 +786,17 @@ def _bold_min(values: list[float]) -> list[str]:
 
 
 def _fmt(v: Any, digits: int = 4) -> str:
-    return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{digits}f}"
+    return (
+        "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{digits}f}"
+    )
 
 
 def _model_text(model: Any) -> str:
     if isinstance(model, dict):
-        return f"d_model {model.get('d_model')}, {model.get('n_layers')} layers, {model.get('n_heads')} heads, " \
-               f"d_ff {model.get('d_ff')}, T = {model.get('history')}"
+        return (
+            f"d_model {model.get('d_model')}, {model.get('n_layers')} layers, {model.get('n_heads')} heads, "
+            f"d_ff {model.get('d_ff')}, T = {model.get('history')}"
+        )
     return str(model)
 
 
@@ -632,49 +804,124 @@ def _model_text(model: Any) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", required=True, help="dataset directory (proact data generate / import)")
-    parser.add_argument("--horizons", type=int, nargs="+", default=list(DEFAULT_HORIZONS),
-                        help="prediction horizons K in 20 Hz steps (default 5 10 20 30 40)")
-    parser.add_argument("--train", action="store_true", help="train one model per horizon into RUN/models (resumes)")
-    parser.add_argument("--checkpoints", default=None,
-                        help="load models from this directory pattern with {K}, e.g. runs/model_k{K}")
-    parser.add_argument("--out", default=None, help="run directory (default runs/eval_prediction/<dataset>-<fingerprint>)")
-    parser.add_argument("--history", type=int, default=60, help="T, history steps of trained models (default 60)")
-    parser.add_argument("--epochs", type=int, default=None,
-                        help=f"epochs per model (default {PAPER_EPOCHS} on CUDA, {CPU_EPOCHS} on CPU)")
-    parser.add_argument("--train-stride", type=int, default=1, help="steps between training windows (default 1)")
-    parser.add_argument("--eval-stride", type=int, default=1, help="steps between test windows (default 1)")
-    parser.add_argument("--batch-size", type=int, default=256, help="training batch size (default 256)")
-    parser.add_argument("--d-model", type=int, default=None, help="model width (default: the paper's 256)")
-    parser.add_argument("--n-layers", type=int, default=None, help="encoder layers (default: the paper's 4)")
-    parser.add_argument("--n-heads", type=int, default=None, help="attention heads (default: the paper's 8)")
-    parser.add_argument("--d-ff", type=int, default=None, help="feedforward width (default: the paper's 512)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the pair split, init and shuffling (default 0)")
-    parser.add_argument("--device", default="cpu", help="training device: cpu or cuda[:N] (default cpu)")
+    parser.add_argument(
+        "--data", required=True, help="dataset directory (proact data generate / import)"
+    )
+    parser.add_argument(
+        "--horizons",
+        type=int,
+        nargs="+",
+        default=list(DEFAULT_HORIZONS),
+        help="prediction horizons K in 20 Hz steps (default 5 10 20 30 40)",
+    )
+    parser.add_argument(
+        "--train", action="store_true", help="train one model per horizon into RUN/models (resumes)"
+    )
+    parser.add_argument(
+        "--checkpoints",
+        default=None,
+        help="load models from this directory pattern with {K}, e.g. runs/model_k{K}",
+    )
+    parser.add_argument(
+        "--out",
+        default=None,
+        help="run directory (default runs/eval_prediction/<dataset>-<fingerprint>)",
+    )
+    parser.add_argument(
+        "--history", type=int, default=60, help="T, history steps of trained models (default 60)"
+    )
+    parser.add_argument(
+        "--epochs",
+        type=int,
+        default=None,
+        help=f"epochs per model (default {PAPER_EPOCHS} on CUDA, {CPU_EPOCHS} on CPU)",
+    )
+    parser.add_argument(
+        "--train-stride", type=int, default=1, help="steps between training windows (default 1)"
+    )
+    parser.add_argument(
+        "--eval-stride", type=int, default=1, help="steps between test windows (default 1)"
+    )
+    parser.add_argument(
+        "--batch-size", type=int, default=256, help="training batch size (default 256)"
+    )
+    parser.add_argument(
+        "--d-model", type=int, default=None, help="model width (default: the paper's 256)"
+    )
+    parser.add_argument(
+        "--n-layers", type=int, default=None, help="encoder layers (default: the paper's 4)"
+    )
+    parser.add_argument(
+        "--n-heads", type=int, default=None, help="attention heads (default: the paper's 8)"
+    )
+    parser.add_argument(
+        "--d-ff", type=int, default=None, help="feedforward width (default: the paper's 512)"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the pair split, init and shuffling (default 0)"
+    )
+    parser.add_argument(
+        "--device", default="cpu", help="training device: cpu or cuda[:N] (default cpu)"
+    )
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads for training")
-    parser.add_argument("--backend", default="auto", help="predictor backend for evaluation (default auto)")
+    parser.add_argument(
+        "--backend", default="auto", help="predictor backend for evaluation (default auto)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--json", action="store_true", help="print the JSON result")
 
 
 def _config_from_args(args: argparse.Namespace) -> PredictionConfig:
-    model = {k: getattr(args, k) for k in ("d_model", "n_layers", "n_heads", "d_ff") if getattr(args, k) is not None}
-    return PredictionConfig(horizons=tuple(args.horizons), history=args.history, epochs=args.epochs,
-                            train_stride=args.train_stride, eval_stride=args.eval_stride, batch_size=args.batch_size,
-                            seed=args.seed, device=args.device, threads=args.threads, backend=args.backend,
-                            model=model)
+    model = {
+        k: getattr(args, k)
+        for k in ("d_model", "n_layers", "n_heads", "d_ff")
+        if getattr(args, k) is not None
+    }
+    return PredictionConfig(
+        horizons=tuple(args.horizons),
+        history=args.history,
+        epochs=args.epochs,
+        train_stride=args.train_stride,
+        eval_stride=args.eval_stride,
+        batch_size=args.batch_size,
+        seed=args.seed,
+        device=args.device,
+        threads=args.threads,
+        backend=args.backend,
+        model=model,
+    )
 
 
 def _command_line(args: argparse.Namespace, out: str) -> str:
-    parts = ["proact", "eval", "prediction", "--data", str(args.data), "--horizons", *map(str, args.horizons)]
+    parts = [
+        "proact",
+        "eval",
+        "prediction",
+        "--data",
+        str(args.data),
+        "--horizons",
+        *map(str, args.horizons),
+    ]
     if args.train:
         parts.append("--train")
     if args.checkpoints:
         parts += ["--checkpoints", args.checkpoints]
     parts += ["--out", out]
-    defaults = {"history": 60, "epochs": None, "train_stride": 1, "eval_stride": 1, "batch_size": 256, "d_model": None,
-                "n_layers": None, "n_heads": None, "d_ff": None, "seed": 0, "device": "cpu", "threads": None,
-                "backend": "auto"}
+    defaults = {
+        "history": 60,
+        "epochs": None,
+        "train_stride": 1,
+        "eval_stride": 1,
+        "batch_size": 256,
+        "d_model": None,
+        "n_layers": None,
+        "n_heads": None,
+        "d_ff": None,
+        "seed": 0,
+        "device": "cpu",
+        "threads": None,
+        "backend": "auto",
+    }
     for name, default in defaults.items():
         value = getattr(args, name)
         if value != default:
@@ -689,14 +936,27 @@ def run(args: argparse.Namespace) -> int:
     out = args.out
     if out is None:
         ds = open_dataset(args.data)
-        out = str(Path("runs") / "eval_prediction" / f"{Path(args.data).resolve().name}-{ds.fingerprint()}")
+        out = str(
+            Path("runs")
+            / "eval_prediction"
+            / f"{Path(args.data).resolve().name}-{ds.fingerprint()}"
+        )
     if not args.json:
         print(f"run directory: {out}")
-    summary = run_prediction_benchmark(args.data, out, cfg, train=args.train, checkpoints=args.checkpoints,
-                                       progress=not args.no_progress, command=_command_line(args, out))
+    summary = run_prediction_benchmark(
+        args.data,
+        out,
+        cfg,
+        train=args.train,
+        checkpoints=args.checkpoints,
+        progress=not args.no_progress,
+        command=_command_line(args, out),
+    )
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         print(format_markdown(summary))
-        print(f"wrote {Path(out) / 'prediction.json'}, prediction.md, mae_vs_horizon.png, qualitative.png")
+        print(
+            f"wrote {Path(out) / 'prediction.json'}, prediction.md, mae_vs_horizon.png, qualitative.png"
+        )
     return 0

@@ -46,8 +46,10 @@ def plot_mae_vs_horizon(summary: dict[str, Any], path: str | Path) -> Path:
     results = summary["results"]
     fig = Figure(figsize=(10, 3.8), layout="constrained")
     axes = fig.subplots(1, 2)
-    for ax, comp, unit, title in ((axes[0], "translation", "m/s", "(a) translational twist components"),
-                                  (axes[1], "rotation", "rad/s", "(b) rotational twist components")):
+    for ax, comp, unit, title in (
+        (axes[0], "translation", "m/s", "(a) translational twist components"),
+        (axes[1], "rotation", "rad/s", "(b) rotational twist components"),
+    ):
         for name, (label, colour, style) in SOURCE_STYLE.items():
             y = [results[str(k)]["sources"][name][f"mae_{comp}"] for k in horizons]
             ax.plot(horizons, y, style, color=colour, marker="o", label=label)
@@ -65,8 +67,12 @@ def plot_mae_vs_horizon(summary: dict[str, Any], path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def plot_qualitative(window: dict[str, Any] | None, path: str | Path, workspace: Any = None,
-                     reference_path: np.ndarray | None = None) -> Path:
+def plot_qualitative(
+    window: dict[str, Any] | None,
+    path: str | Path,
+    workspace: Any = None,
+    reference_path: np.ndarray | None = None,
+) -> Path:
     """One test window: top-down paths and the six twist components over time.
 
     ``window`` is the benchmark's ``qualitative`` entry; ``workspace`` (walls) and
@@ -96,7 +102,9 @@ def plot_qualitative(window: dict[str, Any] | None, path: str | Path, workspace:
         ref = np.asarray(reference_path)
         top.plot(ref[:, 0], ref[:, 1], ":", color="0.6", lw=1.2, label="reference path")
     top.plot(hist[:, 0], hist[:, 1], color="0.45", lw=2.5, label="history")
-    top.plot(fut[:, 0], fut[:, 1], color=TRUTH_STYLE[1], lw=3, label="future (ground truth)", zorder=2)
+    top.plot(
+        fut[:, 0], fut[:, 1], color=TRUTH_STYLE[1], lw=3, label="future (ground truth)", zorder=2
+    )
     for name, xy in window["rollout_xy"].items():
         label, colour, style = SOURCE_STYLE[name]
         xy = np.asarray(xy)
@@ -118,8 +126,13 @@ def plot_qualitative(window: dict[str, Any] | None, path: str | Path, workspace:
     t_fut = np.arange(1, f.shape[0] + 1) * dt
     for j in range(6):
         ax = fig.add_subplot(grid[j % 3, 1 + j // 3])
-        ax.plot(np.concatenate([t_hist, t_fut]), np.concatenate([h[:, j], f[:, j]]), color=TRUTH_STYLE[1], lw=1.5,
-                label=TRUTH_STYLE[0])
+        ax.plot(
+            np.concatenate([t_hist, t_fut]),
+            np.concatenate([h[:, j], f[:, j]]),
+            color=TRUTH_STYLE[1],
+            lw=1.5,
+            label=TRUTH_STYLE[0],
+        )
         for name, pred in window["predicted_twists"].items():
             label, colour, style = SOURCE_STYLE[name]
             ax.plot(t_fut, np.asarray(pred)[:, j], style, color=colour, lw=1.5, label=label)

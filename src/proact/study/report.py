@@ -53,7 +53,6 @@ import pandas as pd
 from proact.io_atomic import atomic_path, write_text
 from proact.sim.collisions import BODIES
 from proact.study.calibration import CALIBRATION_CONTROLLERS, calibration_display
-from proact.study.metrics import METRIC_NAMES
 from proact.study.first_motion import first_motion_section
 from proact.study.table import (
     CONTROLLERS,
@@ -62,7 +61,6 @@ from proact.study.table import (
     SUCCESS_HEADER,
     markdown_table,
     study_report_markdown,
-    summarize,
     validate_records,
 )
 
@@ -77,9 +75,19 @@ __all__ = [
 
 
 # what the versions section lists: label -> distribution name
-_VERSIONED = {"numpy": "numpy", "scipy": "scipy", "pandas": "pandas", "mujoco": "mujoco", "torch": "torch",
-              "pinocchio": "pin", "qpsolvers": "qpsolvers", "daqp": "daqp", "casadi": "casadi",
-              "matplotlib": "matplotlib", "pyarrow": "pyarrow"}
+_VERSIONED = {
+    "numpy": "numpy",
+    "scipy": "scipy",
+    "pandas": "pandas",
+    "mujoco": "mujoco",
+    "torch": "torch",
+    "pinocchio": "pin",
+    "qpsolvers": "qpsolvers",
+    "daqp": "daqp",
+    "casadi": "casadi",
+    "matplotlib": "matplotlib",
+    "pyarrow": "pyarrow",
+}
 FIGURES = {
     "boxplots": "figures/boxplots.png",
     "trajectories": "figures/trajectories.png",
@@ -88,8 +96,13 @@ FIGURES = {
 COPIED_LOGS_DIR = "trials"
 DEFAULT_TITLE = "PROACT closed-loop pilot study"
 #: Column headers of the attributed bodies in `failure_attribution_table`.
-BODY_HEADERS = {"base": "Base", "arm": "Arm", "object_robot_end": "Object, robot end",
-                "object_person_end": "Object, person end", "person": "Person"}
+BODY_HEADERS = {
+    "base": "Base",
+    "arm": "Arm",
+    "object_robot_end": "Object, robot end",
+    "object_person_end": "Object, person end",
+    "person": "Person",
+}
 UNATTRIBUTED_HEADER = "Unattributed"
 
 
@@ -145,7 +158,9 @@ def _json_default(obj: Any) -> Any:
 
 
 def _settings_json(settings: Mapping[str, Any]) -> str:
-    return json.dumps(dict(settings), indent=2, default=_json_default, allow_nan=True, ensure_ascii=False)
+    return json.dumps(
+        dict(settings), indent=2, default=_json_default, allow_nan=True, ensure_ascii=False
+    )
 
 
 def _rel(path: Path, run_dir: Path) -> str:
@@ -156,22 +171,31 @@ def _inside(path: Path, folder: Path) -> bool:
     return path.resolve().is_relative_to(folder.resolve())
 
 
-def _collect_logs(run_dir: Path, records: pd.DataFrame,
-                  log_paths: Mapping[Any, str | os.PathLike[str] | None] | None) -> tuple[dict[str, Path], list[str]]:
+def _collect_logs(
+    run_dir: Path,
+    records: pd.DataFrame,
+    log_paths: Mapping[Any, str | os.PathLike[str] | None] | None,
+) -> tuple[dict[str, Path], list[str]]:
     """Trial id -> log path inside ``run_dir`` (logs from outside are copied to RUN/trials/), and
     the trials without a log file."""
     trials = [str(t) for t in records["trial"]]
     if log_paths is None:
         return {}, trials
     if not isinstance(log_paths, Mapping):
-        raise ValueError(f"log_paths: expected a mapping trial id -> path, got {type(log_paths).__name__}")
+        raise ValueError(
+            f"log_paths: expected a mapping trial id -> path, got {type(log_paths).__name__}"
+        )
     if len(set(trials)) != len(trials):
         dup = pd.Series(trials)[pd.Series(trials).duplicated()].iloc[0]
-        raise ValueError(f"records: column 'trial' must identify a trial to match log_paths; {dup!r} appears twice")
+        raise ValueError(
+            f"records: column 'trial' must identify a trial to match log_paths; {dup!r} appears twice"
+        )
     paths = {str(k): v for k, v in log_paths.items()}
     unknown = sorted(set(paths) - set(trials))
     if unknown:
-        raise ValueError(f"log_paths: trial id(s) {unknown[:5]} are not in the records' 'trial' column")
+        raise ValueError(
+            f"log_paths: trial id(s) {unknown[:5]} are not in the records' 'trial' column"
+        )
     available: dict[str, Path] = {}
     targets: dict[Path, str] = {}
     for trial in trials:
@@ -182,7 +206,9 @@ def _collect_logs(run_dir: Path, records: pd.DataFrame,
         if not _inside(p, run_dir):  # the run directory holds every trial log
             dest = run_dir / COPIED_LOGS_DIR / p.name
             if dest in targets:
-                raise ValueError(f"log_paths: trials {targets[dest]!r} and {trial!r} both have a log named {p.name!r}")
+                raise ValueError(
+                    f"log_paths: trials {targets[dest]!r} and {trial!r} both have a log named {p.name!r}"
+                )
             targets[dest] = trial
             with atomic_path(dest) as tmp:
                 shutil.copyfile(p, tmp)
@@ -200,25 +226,43 @@ def _logs_folder(available: Mapping[str, Path], run_dir: Path) -> Path | None:
 
 def _failed_table(df: pd.DataFrame, available: Mapping[str, Path], run_dir: Path) -> pd.DataFrame:
     failed = df[~df["success"]].sort_values(["controller", "configuration", "user", "trial"])
-    table = pd.DataFrame({
-        "User": failed["user"].astype(str),
-        "Controller": failed["controller"],
-        "Configuration": failed["configuration"],
-        "Trial": [f"[{t}]({_rel(available[str(t)], run_dir)})" if str(t) in available else str(t) for t in failed["trial"]],
-        "Outcome": failed["outcome"].astype(str) if "outcome" in failed.columns else "n/a",
-        "Time (s)": [_fmt(float(v), 1) for v in failed["time_s"]],
-    })
-    if "failure" in failed.columns:  # the runner's words, e.g. "collision of the base with wall 7 (...) at 9.4 s"
+    table = pd.DataFrame(
+        {
+            "User": failed["user"].astype(str),
+            "Controller": failed["controller"],
+            "Configuration": failed["configuration"],
+            "Trial": [
+                f"[{t}]({_rel(available[str(t)], run_dir)})" if str(t) in available else str(t)
+                for t in failed["trial"]
+            ],
+            "Outcome": failed["outcome"].astype(str) if "outcome" in failed.columns else "n/a",
+            "Time (s)": [_fmt(float(v), 1) for v in failed["time_s"]],
+        }
+    )
+    if (
+        "failure" in failed.columns
+    ):  # the runner's words, e.g. "collision of the base with wall 7 (...) at 9.4 s"
         table["Detail"] = [str(v) if isinstance(v, str) and v else "–" for v in failed["failure"]]
     return table
 
 
 def _failure_counts(group: pd.DataFrame) -> dict[str, Any]:
-    outcome = group["outcome"].astype(str) if "outcome" in group.columns else pd.Series(
-        np.where(group["success"], "goal", "failed"), index=group.index)
+    outcome = (
+        group["outcome"].astype(str)
+        if "outcome" in group.columns
+        else pd.Series(np.where(group["success"], "goal", "failed"), index=group.index)
+    )
     coll = outcome == "collision"
-    body = group["collision_body"] if "collision_body" in group.columns else pd.Series(None, index=group.index, dtype=object)
-    caused = group["robot_caused"] if "robot_caused" in group.columns else pd.Series(None, index=group.index, dtype=object)
+    body = (
+        group["collision_body"]
+        if "collision_body" in group.columns
+        else pd.Series(None, index=group.index, dtype=object)
+    )
+    caused = (
+        group["robot_caused"]
+        if "robot_caused" in group.columns
+        else pd.Series(None, index=group.index, dtype=object)
+    )
     row: dict[str, Any] = {"Trials": len(group), "Failed": int((~group["success"]).sum())}
     for b, header in BODY_HEADERS.items():
         row[header] = int((coll & (body == b)).sum())
@@ -229,7 +273,9 @@ def _failure_counts(group: pd.DataFrame) -> dict[str, Any]:
     return row
 
 
-def failure_attribution_table(records: pd.DataFrame, *, controllers: Sequence[str] = CONTROLLERS) -> pd.DataFrame:
+def failure_attribution_table(
+    records: pd.DataFrame, *, controllers: Sequence[str] = CONTROLLERS
+) -> pd.DataFrame:
     """Failed trials by what ended them, per controller and starting configuration, and a last
     row over all trials: trials, failed, collisions by the first attributed body (`BODY_HEADERS`;
     an ``Unattributed`` column only where records lack the attribution), grasp losses, timeouts
@@ -250,21 +296,35 @@ def failure_attribution_table(records: pd.DataFrame, *, controllers: Sequence[st
 def _attribution_section(df: pd.DataFrame, controllers: Sequence[str]) -> list[str]:
     table = failure_attribution_table(df, controllers=controllers)
     total = table.iloc[-1]
-    n_coll = int(sum(total[h] for h in [*BODY_HEADERS.values(), UNATTRIBUTED_HEADER] if h in table.columns))
+    n_coll = int(
+        sum(total[h] for h in [*BODY_HEADERS.values(), UNATTRIBUTED_HEADER] if h in table.columns)
+    )
     n_robot = int(total["Robot-caused"])
     n_person = int(total[BODY_HEADERS["object_person_end"]] + total[BODY_HEADERS["person"]])
-    parts = ["## Failures by attributed body", "",
-             "Failed trials by what ended them; a collision counts under the body that touched a wall first "
-             "(base, arm, the object's half on the robot's or the person's side of its centre, the person's body "
-             "circle; `proact.sim.collisions`). Robot-caused: the base, the arm or the object's robot end.", "",
-             markdown_table(table, n_label_columns=2), ""]
+    parts = [
+        "## Failures by attributed body",
+        "",
+        "Failed trials by what ended them; a collision counts under the body that touched a wall first "
+        "(base, arm, the object's half on the robot's or the person's side of its centre, the person's body "
+        "circle; `proact.sim.collisions`). Robot-caused: the base, the arm or the object's robot end.",
+        "",
+        markdown_table(table, n_label_columns=2),
+        "",
+    ]
     if n_coll == 0:
         parts += ["No trial ended in a collision: **0 robot-attributed collisions**.", ""]
     else:
-        parts += [f"**{n_robot} of {n_coll} collision(s) robot-attributed** (base, arm or the object's robot end), "
-                  f"{n_person} at the person's side (the person or the object's person end)"
-                  + (f", {n_coll - n_robot - n_person} unattributed (records without the attribution)"
-                     if n_coll - n_robot - n_person else "") + ".", ""]
+        parts += [
+            f"**{n_robot} of {n_coll} collision(s) robot-attributed** (base, arm or the object's robot end), "
+            f"{n_person} at the person's side (the person or the object's person end)"
+            + (
+                f", {n_coll - n_robot - n_person} unattributed (records without the attribution)"
+                if n_coll - n_robot - n_person
+                else ""
+            )
+            + ".",
+            "",
+        ]
     return parts
 
 
@@ -288,34 +348,57 @@ def start_shift_table(records: pd.DataFrame) -> pd.DataFrame | None:
         for value in sorted(v for v in set(in_cfg["_shift"].dropna()) if v > 0):
             group = in_cfg[in_cfg["_shift"] == value]
             ids = sorted(group["trial"].astype(str))
-            which = ("all" if len(group) == len(in_cfg) else
-                     ", ".join(f"`{t}`" for t in ids[:SHIFT_LIST_MAX])
-                     + (f" and {len(ids) - SHIFT_LIST_MAX} more" if len(ids) > SHIFT_LIST_MAX else ""))
-            rows.append({"Configuration": cfg, "Users": ", ".join(sorted(set(group["user"].astype(str)))),
-                         "Which": which, "Shift (m)": f"{value:.2f}", "Trials": f"{len(group)}/{len(in_cfg)}"})
+            which = (
+                "all"
+                if len(group) == len(in_cfg)
+                else ", ".join(f"`{t}`" for t in ids[:SHIFT_LIST_MAX])
+                + (f" and {len(ids) - SHIFT_LIST_MAX} more" if len(ids) > SHIFT_LIST_MAX else "")
+            )
+            rows.append(
+                {
+                    "Configuration": cfg,
+                    "Users": ", ".join(sorted(set(group["user"].astype(str)))),
+                    "Which": which,
+                    "Shift (m)": f"{value:.2f}",
+                    "Trials": f"{len(group)}/{len(in_cfg)}",
+                }
+            )
     return pd.DataFrame(rows, columns=["Configuration", "Users", "Which", "Shift (m)", "Trials"])
 
 
 def _start_shift_section(df: pd.DataFrame) -> list[str]:
-    parts = ["## Start shifts", "",
-             "Where the layout's start pose leaves the robot's footprint or the person's body closer than 5 cm to a "
-             "wall (or outside the room), the episode starts the team further along the route "
-             "(`proact.sim.placement`; the records' `start_shift_m`; `proact workspace check` gives the reason).", ""]
+    parts = [
+        "## Start shifts",
+        "",
+        "Where the layout's start pose leaves the robot's footprint or the person's body closer than 5 cm to a "
+        "wall (or outside the room), the episode starts the team further along the route "
+        "(`proact.sim.placement`; the records' `start_shift_m`; `proact workspace check` gives the reason).",
+        "",
+    ]
     table = start_shift_table(df)
     if table is None:
         return parts + ["Not recorded: the records have no `start_shift_m`.", ""]
     if table.empty:
         return parts + ["None: every trial started at the layout's start pose.", ""]
     n = sum(int(t.split("/")[0]) for t in table["Trials"])
-    return parts + [f"{n} of {len(df)} trials started shifted:", "", markdown_table(table, n_label_columns=3), ""]
+    return parts + [
+        f"{n} of {len(df)} trials started shifted:",
+        "",
+        markdown_table(table, n_label_columns=3),
+        "",
+    ]
 
 
 def _tests_section(df: pd.DataFrame, controllers: Sequence[str]) -> list[str]:
     from proact.study.stats import significance_markdown, study_tests
 
-    parts = ["## Significance tests", "",
-             "Friedman over the three controllers and pairwise Wilcoxon signed-rank tests (Holm-corrected) on the "
-             "participant-level means of successful trials (`proact.study.stats`, `docs/metrics.md`).", ""]
+    parts = [
+        "## Significance tests",
+        "",
+        "Friedman over the three controllers and pairwise Wilcoxon signed-rank tests (Holm-corrected) on the "
+        "participant-level means of successful trials (`proact.study.stats`, `docs/metrics.md`).",
+        "",
+    ]
     scopes: list[tuple[str, str | None]] = [("All trials", None)]
     scopes += [(f"Starting configuration `{c}`", c) for c in sorted(set(df["configuration"]))]
     for label, cfg in scopes:
@@ -335,15 +418,24 @@ EFFECTS_CSV = "effects.csv"
 def _effects_section(df: pd.DataFrame, controllers: Sequence[str], run_dir: Path) -> list[str]:
     """'Effect sizes (bootstrap 95 % CI)': PROACT vs each baseline, all trials and per configuration;
     the numbers also go to ``RUN/effects.csv`` (`proact.study.effects.EFFECT_COLUMNS`)."""
-    from proact.study.effects import DEFAULT_B, DEFAULT_SEED, effect_sizes_markdown, study_effect_sizes
+    from proact.study.effects import (
+        DEFAULT_B,
+        DEFAULT_SEED,
+        effect_sizes_markdown,
+        study_effect_sizes,
+    )
 
-    parts = ["## Effect sizes (bootstrap 95 % CI)", "",
-             "PROACT against each baseline, per metric (`proact.study.effects`): the percent change of the across-user "
-             "means (Table I's relative change) and the median over users of the paired difference of participant "
-             "means (PROACT − baseline, the metric's unit; the Wilcoxon tests' median difference), each with a 95 % "
-             f"percentile interval from a paired bootstrap over users (B = {DEFAULT_B}, seed {DEFAULT_SEED}; one "
-             "resample of the users for every metric). N (paired): users with a success under both controllers. "
-             f"The numbers: [{EFFECTS_CSV}]({EFFECTS_CSV}).", ""]
+    parts = [
+        "## Effect sizes (bootstrap 95 % CI)",
+        "",
+        "PROACT against each baseline, per metric (`proact.study.effects`): the percent change of the across-user "
+        "means (Table I's relative change) and the median over users of the paired difference of participant "
+        "means (PROACT − baseline, the metric's unit; the Wilcoxon tests' median difference), each with a 95 % "
+        f"percentile interval from a paired bootstrap over users (B = {DEFAULT_B}, seed {DEFAULT_SEED}; one "
+        "resample of the users for every metric). N (paired): users with a success under both controllers. "
+        f"The numbers: [{EFFECTS_CSV}]({EFFECTS_CSV}).",
+        "",
+    ]
     everything = study_effect_sizes(df, controllers=controllers)
     with atomic_path(run_dir / EFFECTS_CSV) as tmp:
         everything.to_csv(tmp, index=False)
@@ -357,7 +449,10 @@ def _effects_section(df: pd.DataFrame, controllers: Sequence[str], run_dir: Path
             continue
         parts += [effect_sizes_markdown(eff), ""]
         if not np.isfinite(eff[["pct_low", "median_low"]].to_numpy(float)).any():
-            parts += ["No intervals: fewer than two users with a success under both controllers.", ""]
+            parts += [
+                "No intervals: fewer than two users with a success under both controllers.",
+                "",
+            ]
     return parts
 
 
@@ -370,25 +465,39 @@ def _power_section(settings: Mapping[str, Any], users: Sequence[str]) -> list[st
 
     analysis = default_power_analysis()
     n_trials = int(settings.get("n_trials") or 0)
-    parts = ["## Power analysis", "",
-             "The powered variant (`proact study --power`, `proact.study.power`, docs/study.md): the number of simulated "
-             "users chosen so that the paper's headline effects would be detected by this report's Wilcoxon tests.", "",
-             power_markdown(analysis, n_used=len(users))]
+    parts = [
+        "## Power analysis",
+        "",
+        "The powered variant (`proact study --power`, `proact.study.power`, docs/study.md): the number of simulated "
+        "users chosen so that the paper's headline effects would be detected by this report's Wilcoxon tests.",
+        "",
+        power_markdown(analysis, n_used=len(users)),
+    ]
     if n_trials:
         workers = int(config.get("workers") or os.cpu_count() or 1)
-        line = (f"This study: {len(users)} user(s), {n_trials} trials, {config.get('trials_per_condition')} "
-                f"repetition(s) per controller x configuration; estimated {estimate_minutes(n_trials, workers):.0f} min "
-                f"on {workers} worker(s) at ~9 trials/min per 2 workers")
+        line = (
+            f"This study: {len(users)} user(s), {n_trials} trials, {config.get('trials_per_condition')} "
+            f"repetition(s) per controller x configuration; estimated {estimate_minutes(n_trials, workers):.0f} min "
+            f"on {workers} worker(s) at ~9 trials/min per 2 workers"
+        )
         last = settings.get("last_run") if isinstance(settings.get("last_run"), Mapping) else {}
         if last.get("trials_per_minute"):
-            line += (f"; the last run: {last.get('ran')} trial(s) at {float(last['trials_per_minute']):.1f} trials/min "
-                     f"({last.get('workers')} worker(s), {last.get('executor')})")
+            line += (
+                f"; the last run: {last.get('ran')} trial(s) at {float(last['trials_per_minute']):.1f} trials/min "
+                f"({last.get('workers')} worker(s), {last.get('executor')})"
+            )
         parts += [line + ".", ""]
     if n_trials and analysis.n is not None and len(users) < analysis.n:
-        parts += [f"**Fewer users than the analysis asks for** ({len(users)} < {analysis.n}): the headline tests are "
-                  "under-powered.", ""]
-    parts += ["The analysis takes the paper's effects and SDs; whether this simulation's effects are as large is what "
-              "the effect sizes above measure.", ""]
+        parts += [
+            f"**Fewer users than the analysis asks for** ({len(users)} < {analysis.n}): the headline tests are "
+            "under-powered.",
+            "",
+        ]
+    parts += [
+        "The analysis takes the paper's effects and SDs; whether this simulation's effects are as large is what "
+        "the effect sizes above measure.",
+        "",
+    ]
     return parts
 
 
@@ -438,43 +547,79 @@ def write_report(
     users = sorted(df["user"].astype(str).unique())
     notes: list[str] = []
     if absent:
-        notes.append(f"No trials of {', '.join(absent)}: {'its' if len(absent) == 1 else 'their'} rows, comparisons "
-                     "and tests are missing.")
+        notes.append(
+            f"No trials of {', '.join(absent)}: {'its' if len(absent) == 1 else 'their'} rows, comparisons "
+            "and tests are missing."
+        )
     if len(users) == 1:
-        notes.append(f"A single user ({users[0]}): no SD across participants, and no test can reject (a signed-rank "
-                     "test of one user gives p = 1; Friedman needs two).")
+        notes.append(
+            f"A single user ({users[0]}): no SD across participants, and no test can reject (a signed-rank "
+            "test of one user gives p = 1; Friedman needs two)."
+        )
     if n_ok == 0:
-        notes.append(f"All {len(df)} trials failed: there are no continuous metrics, only success rates.")
+        notes.append(
+            f"All {len(df)} trials failed: there are no continuous metrics, only success rates."
+        )
     if missing_logs:
-        notes.append(f"{len(missing_logs)} of {len(df)} trials have no log file"
-                     + ("" if log_paths is not None else " (no logs were given)") + ".")
+        notes.append(
+            f"{len(missing_logs)} of {len(df)} trials have no log file"
+            + ("" if log_paths is not None else " (no logs were given)")
+            + "."
+        )
 
     figure_lines: list[str] = []
     figs.plot_boxplots(df, run_dir / FIGURES["boxplots"], controllers=controllers)
-    figure_lines += [f"- Box plots per metric: [{FIGURES['boxplots']}]({FIGURES['boxplots']})", "",
-                     f"  ![box plots]({FIGURES['boxplots']})", ""]
+    figure_lines += [
+        f"- Box plots per metric: [{FIGURES['boxplots']}]({FIGURES['boxplots']})",
+        "",
+        f"  ![box plots]({FIGURES['boxplots']})",
+        "",
+    ]
     if available:
         views = figs.load_views(available)
-        figs.plot_trajectories(df, views, run_dir / FIGURES["trajectories"], controllers=controllers)
-        figure_lines += [f"- Trajectories per controller: [{FIGURES['trajectories']}]({FIGURES['trajectories']})", "",
-                         f"  ![trajectories]({FIGURES['trajectories']})", ""]
+        figs.plot_trajectories(
+            df, views, run_dir / FIGURES["trajectories"], controllers=controllers
+        )
+        figure_lines += [
+            f"- Trajectories per controller: [{FIGURES['trajectories']}]({FIGURES['trajectories']})",
+            "",
+            f"  ![trajectories]({FIGURES['trajectories']})",
+            "",
+        ]
         choice = figs.choose_snapshot_trials(df, list(available), controllers=controllers)
         assert choice is not None  # some trial is logged
         chosen = {c: views[t] for c, t in choice.trials.items()}
         outcome_of = figs.trial_outcomes(df)
         success_of = dict(zip(df["trial"].astype(str), df["success"]))
-        times = (list(snapshot_times) if snapshot_times is not None else
-                 figs.snapshot_times([float(v.t[-1]) for v in chosen.values()],
-                                     succeeded=[bool(success_of[t]) for t in choice.trials.values()]))
-        figs.plot_snapshots(chosen, times, run_dir / FIGURES["snapshots"],
-                            outcomes={c: outcome_of[t] for c, t in choice.trials.items()},
-                            title=f"User {choice.user}, {choice.configuration}: the controllers at matching times")
+        times = (
+            list(snapshot_times)
+            if snapshot_times is not None
+            else figs.snapshot_times(
+                [float(v.t[-1]) for v in chosen.values()],
+                succeeded=[bool(success_of[t]) for t in choice.trials.values()],
+            )
+        )
+        figs.plot_snapshots(
+            chosen,
+            times,
+            run_dir / FIGURES["snapshots"],
+            outcomes={c: outcome_of[t] for c, t in choice.trials.items()},
+            title=f"User {choice.user}, {choice.configuration}: the controllers at matching times",
+        )
         desc = ", ".join(f"{c} `{t}`" for c, t in choice.trials.items())
-        figure_lines += [f"- Snapshots at matching times t = {', '.join(f'{t:g}' for t in times)} s, user "
-                         f"{choice.user}, `{choice.configuration}` ({desc}): "
-                         f"[{FIGURES['snapshots']}]({FIGURES['snapshots']})"
-                         + (f"; no logged trial of {', '.join(choice.missing)} for this user and configuration"
-                            if choice.missing else ""), "", f"  ![snapshots]({FIGURES['snapshots']})", ""]
+        figure_lines += [
+            f"- Snapshots at matching times t = {', '.join(f'{t:g}' for t in times)} s, user "
+            f"{choice.user}, `{choice.configuration}` ({desc}): "
+            f"[{FIGURES['snapshots']}]({FIGURES['snapshots']})"
+            + (
+                f"; no logged trial of {', '.join(choice.missing)} for this user and configuration"
+                if choice.missing
+                else ""
+            ),
+            "",
+            f"  ![snapshots]({FIGURES['snapshots']})",
+            "",
+        ]
     else:
         for key in ("trajectories", "snapshots"):
             stale = run_dir / FIGURES[key]
@@ -485,10 +630,12 @@ def write_report(
     title = str(settings.get("title") or DEFAULT_TITLE)
     configs = sorted(set(df["configuration"]))
     parts = [
-        f"# {title}", "",
+        f"# {title}",
+        "",
         f"{len(df)} trials: {len(users)} user(s) ({', '.join(users)}), controllers {', '.join(present)}, "
         f"starting configurations {', '.join(configs)}; {n_ok} reached the goal, {len(df) - n_ok} failed. "
-        f"Seed: {seed if seed is not None else 'not given'}.", "",
+        f"Seed: {seed if seed is not None else 'not given'}.",
+        "",
     ]
     if notes:
         parts += ["**Notes.**", ""] + [f"- {n}" for n in notes] + [""]
@@ -497,17 +644,25 @@ def write_report(
         parts += ["No relative changes: PROACT has no trials.", ""]
     elif not ({"Compliance-only", "MPC"} & set(present)):
         parts += ["No relative changes: neither Compliance-only nor MPC has trials.", ""]
-    parts += ["The paper's Table I (real robot, 6 users, 108 trials), for comparison:", "",
-              markdown_table(paper_table()), ""]
+    parts += [
+        "The paper's Table I (real robot, 6 users, 108 trials), for comparison:",
+        "",
+        markdown_table(paper_table()),
+        "",
+    ]
     parts += _tests_section(df, controllers)
     parts += _effects_section(df, controllers, run_dir)
     parts += _power_section(settings, users)
-    parts += ["## Calibration: both baselines against the paper", "",
-              "The simulated persons are calibrated on Compliance-only and MPC trials of their own users (PROACT held "
-              "out; `proact.study.calibration`, docs/study.md). Targets: success >= 35/36 (Compliance-only) and "
-              ">= 34/36 (MPC), every continuous mean within 20 % of the paper's. Deviation = 100 (simulation − paper) "
-              "/ paper of the across-user means. In a study run these rows say how far this run's users are from the "
-              "paper; the calibration record of the shipped cohort is docs/study.md's.", ""]
+    parts += [
+        "## Calibration: both baselines against the paper",
+        "",
+        "The simulated persons are calibrated on Compliance-only and MPC trials of their own users (PROACT held "
+        "out; `proact.study.calibration`, docs/study.md). Targets: success >= 35/36 (Compliance-only) and "
+        ">= 34/36 (MPC), every continuous mean within 20 % of the paper's. Deviation = 100 (simulation − paper) "
+        "/ paper of the across-user means. In a study run these rows say how far this run's users are from the "
+        "paper; the calibration record of the shipped cohort is docs/study.md's.",
+        "",
+    ]
     if set(CALIBRATION_CONTROLLERS) & set(present):
         parts += [markdown_table(calibration_display(df), n_label_columns=2), ""]
     else:
@@ -524,14 +679,25 @@ def write_report(
     parts += ["## Trial logs", ""]
     folder = _logs_folder(available, run_dir)
     if folder is not None:
-        parts += [f"{len(available)} episode logs (Parquet, `proact.sim.trial_log.read_trial_log`; "
-                  f"`proact sim show FILE` draws one) in [{_rel(folder, run_dir)}/]({_rel(folder, run_dir)}/).", ""]
+        parts += [
+            f"{len(available)} episode logs (Parquet, `proact.sim.trial_log.read_trial_log`; "
+            f"`proact sim show FILE` draws one) in [{_rel(folder, run_dir)}/]({_rel(folder, run_dir)}/).",
+            "",
+        ]
     if missing_logs:
         parts += [f"Trials without a log: {', '.join(f'`{t}`' for t in missing_logs)}.", ""]
     parts += ["## Settings", "", "```json", _settings_json(settings), "```", ""]
     versions = package_versions()
-    parts += ["## Versions", "", markdown_table(pd.DataFrame({"Package": list(versions), "Version": list(versions.values())})),
-              "", f"Platform: {platform.platform()}.", ""]
+    parts += [
+        "## Versions",
+        "",
+        markdown_table(
+            pd.DataFrame({"Package": list(versions), "Version": list(versions.values())})
+        ),
+        "",
+        f"Platform: {platform.platform()}.",
+        "",
+    ]
     parts += ["## Seed", "", f"`{seed}`" if seed is not None else "Not given.", ""]
     report = run_dir / "report.md"
     write_text(report, "\n".join(parts))

@@ -117,13 +117,18 @@ def training_person_ids(dataset: str | Path | None) -> set[str] | None:
     return {p for cell in meta["persons"].astype(str) for p in cell.split(";") if p}
 
 
-def study_users(cohort: Cohort, n: int, seed: int, exclude: Iterable[str] = ()) -> list[PersonParams]:
+def study_users(
+    cohort: Cohort, n: int, seed: int, exclude: Iterable[str] = ()
+) -> list[PersonParams]:
     """`n` study users (role leader): the cohort's explicit individuals in no explicit pair and not
     in `exclude`, then new draws ``u01, u02, …`` from the study's own stream."""
     excluded = set(exclude)
     in_pairs = {pid for _, lead, follow in cohort.pairs for pid in (lead, follow)}
-    out = [p.replace(role="leader") for p in cohort.individuals
-           if p.person_id not in in_pairs and p.person_id not in excluded][: int(n)]
+    out = [
+        p.replace(role="leader")
+        for p in cohort.individuals
+        if p.person_id not in in_pairs and p.person_id not in excluded
+    ][: int(n)]
     used = {p.person_id for p in cohort.individuals} | excluded
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), STREAM_USERS]))
     k = 1
@@ -161,12 +166,21 @@ class TrialJob:
     signature: str
     model_sha256: str | None = None  # the weights PROACT must load (the plan's)
     qp: QPParams | None = None  # every controller's QP (StudyConfig.qp_params); None: the paper's
-    prediction_perturbation: float = 0.0  # std of the noise on PROACT's predictions (sensitivity runs)
+    prediction_perturbation: float = (
+        0.0  # std of the noise on PROACT's predictions (sensitivity runs)
+    )
 
     def describe(self) -> dict[str, Any]:
-        return {"trial_id": self.trial_id, "user": self.user, "user_index": self.user_index,
-                "controller": self.controller, "configuration": self.configuration,
-                "repetition": self.repetition, "order": self.order, "seed": self.seed}
+        return {
+            "trial_id": self.trial_id,
+            "user": self.user,
+            "user_index": self.user_index,
+            "controller": self.controller,
+            "configuration": self.configuration,
+            "repetition": self.repetition,
+            "order": self.order,
+            "seed": self.seed,
+        }
 
 
 @dataclass(frozen=True)
@@ -218,8 +232,15 @@ def trial_code_sha256() -> str:
     h = hashlib.sha256()
     for part in _TRIAL_CODE:
         base = root / part
-        files = [base] if base.is_file() else sorted(
-            f for f in base.rglob("*") if f.suffix in (".py", ".urdf", ".yaml") and "__pycache__" not in f.parts)
+        files = (
+            [base]
+            if base.is_file()
+            else sorted(
+                f
+                for f in base.rglob("*")
+                if f.suffix in (".py", ".urdf", ".yaml") and "__pycache__" not in f.parts
+            )
+        )
         for f in files:
             h.update(f.relative_to(root).as_posix().encode())
             h.update(b"\0")
@@ -227,7 +248,9 @@ def trial_code_sha256() -> str:
     return h.hexdigest()
 
 
-def _settings_signature(config: StudyConfig, workspace: Workspace, checkpoint: Path | None) -> dict[str, Any]:
+def _settings_signature(
+    config: StudyConfig, workspace: Workspace, checkpoint: Path | None
+) -> dict[str, Any]:
     from proact import __version__
 
     return {
@@ -261,7 +284,9 @@ def plan_study(config: StudyConfig) -> StudyPlan:
     users = study_users(cohort, config.users, config.seed, exclude=training or ())
     clash = sorted({u.person_id for u in users} & (training or set()))
     if clash:  # study_users excludes them; a guard against a future change of the drawing
-        raise ValueError(f"study users {clash} are persons of the training data {config.training_data}")
+        raise ValueError(
+            f"study users {clash} are persons of the training data {config.training_data}"
+        )
     settings = _settings_signature(config, workspace, checkpoint)
     settings_digest = _digest(settings)
     out = Path(config.out)
@@ -274,24 +299,55 @@ def plan_study(config: StudyConfig) -> StudyPlan:
         k = 0
         for rep in range(config.trials_per_condition):
             for ci, configuration in enumerate(config.configurations):
-                variant_rng = np.random.default_rng(np.random.SeedSequence([config.seed, STREAM_VARIANT, ui, ci, rep]))
+                variant_rng = np.random.default_rng(
+                    np.random.SeedSequence([config.seed, STREAM_VARIANT, ui, ci, rep])
+                )
                 person = cohort.trial_variant(user, variant_rng)
                 seed = _seed(config.seed, STREAM_EPISODE, ui, ci, rep)
                 for controller in order:
                     k += 1
-                    trial_id = f"{user.person_id}_{configuration}_r{rep + 1}_{controller_slug(controller)}"
-                    sig = _digest({"settings": settings_digest, "person": person.to_dict(), "seed": seed,
-                                   "controller": controller, "configuration": configuration, "trial_id": trial_id})
-                    jobs.append(TrialJob(
-                        trial_id=trial_id, user_index=ui, user=user.person_id, controller=controller,
-                        configuration=configuration, repetition=rep + 1, order=k, seed=seed, person=person,
-                        workspace=workspace, max_time_s=config.max_time_s,
-                        checkpoint=str(checkpoint) if (checkpoint is not None and controller == "PROACT") else None,
-                        backend=config.backend, log_every=config.log_every,
-                        path=str((out / TRIALS_DIR / f"{trial_id}.parquet").resolve()), signature=sig,
-                        model_sha256=settings["model_weights_sha256"] if controller == "PROACT" else None,
-                        qp=config.qp_params(),
-                        prediction_perturbation=config.prediction_perturbation if controller == "PROACT" else 0.0))
+                    trial_id = (
+                        f"{user.person_id}_{configuration}_r{rep + 1}_{controller_slug(controller)}"
+                    )
+                    sig = _digest(
+                        {
+                            "settings": settings_digest,
+                            "person": person.to_dict(),
+                            "seed": seed,
+                            "controller": controller,
+                            "configuration": configuration,
+                            "trial_id": trial_id,
+                        }
+                    )
+                    jobs.append(
+                        TrialJob(
+                            trial_id=trial_id,
+                            user_index=ui,
+                            user=user.person_id,
+                            controller=controller,
+                            configuration=configuration,
+                            repetition=rep + 1,
+                            order=k,
+                            seed=seed,
+                            person=person,
+                            workspace=workspace,
+                            max_time_s=config.max_time_s,
+                            checkpoint=str(checkpoint)
+                            if (checkpoint is not None and controller == "PROACT")
+                            else None,
+                            backend=config.backend,
+                            log_every=config.log_every,
+                            path=str((out / TRIALS_DIR / f"{trial_id}.parquet").resolve()),
+                            signature=sig,
+                            model_sha256=settings["model_weights_sha256"]
+                            if controller == "PROACT"
+                            else None,
+                            qp=config.qp_params(),
+                            prediction_perturbation=config.prediction_perturbation
+                            if controller == "PROACT"
+                            else 0.0,
+                        )
+                    )
     return StudyPlan(config, users, orders, jobs, settings, training, out)
 
 
@@ -306,18 +362,26 @@ def check_study_layout(plan: StudyPlan) -> Any:
     if not plan.jobs:
         return None
     workspace = plan.jobs[0].workspace
-    check = check_team_fit(workspace, configurations=tuple(plan.config.configurations), object_preset=OBJECT,
-                           persons=[j.person for j in plan.jobs])
+    check = check_team_fit(
+        workspace,
+        configurations=tuple(plan.config.configurations),
+        object_preset=OBJECT,
+        persons=[j.person for j in plan.jobs],
+    )
     if check.errors:
-        raise ValueError(f"layout {plan.config.layout!r}: the team cannot use it; no trial was run:\n"
-                         + "\n".join(f"  {f.message}" for f in check.errors))
+        raise ValueError(
+            f"layout {plan.config.layout!r}: the team cannot use it; no trial was run:\n"
+            + "\n".join(f"  {f.message}" for f in check.errors)
+        )
     emit_warnings(check)
     return check
 
 
 # --------------------------------------------------------------------------- one trial
 
-_SOURCES: dict[tuple[str, str | None, str, str | None], Any] = {}  # per process: loading a model takes seconds
+_SOURCES: dict[
+    tuple[str, str | None, str, str | None], Any
+] = {}  # per process: loading a model takes seconds
 _ROBOT: list[Any] = []
 
 
@@ -329,14 +393,20 @@ def _source(controller: str, checkpoint: str | None, backend: str, model_sha256:
     key = (controller, checkpoint, backend, model_sha256)
     if key not in _SOURCES:
         before = _weights_sha(Path(checkpoint)) if model_sha256 is not None and checkpoint else None
-        source = make_source(controller, checkpoint, backend=backend,
-                             mpc_params=study_mpc_params() if controller == "MPC" else None)
+        source = make_source(
+            controller,
+            checkpoint,
+            backend=backend,
+            mpc_params=study_mpc_params() if controller == "MPC" else None,
+        )
         if model_sha256 is not None and checkpoint:
             after = _weights_sha(Path(checkpoint))
             if not (before == after == model_sha256):
-                raise ValueError(f"checkpoint {checkpoint}: its weights changed since the study was planned "
-                                 f"(sha256 {model_sha256[:12]}… planned, {str(after)[:12]}… now); a training run "
-                                 "writing there? Point --checkpoint at a finished model")
+                raise ValueError(
+                    f"checkpoint {checkpoint}: its weights changed since the study was planned "
+                    f"(sha256 {model_sha256[:12]}… planned, {str(after)[:12]}… now); a training run "
+                    "writing there? Point --checkpoint at a finished model"
+                )
         _SOURCES[key] = source
     return _SOURCES[key]
 
@@ -361,7 +431,7 @@ def finished_log_meta(path: str | Path) -> dict[str, Any] | None:
     try:
         raw = (pq.read_schema(path).metadata or {}).get(EPISODE_META_KEY)
         meta = json.loads(raw) if raw is not None else None
-    except Exception:  # noqa: BLE001 -- an unreadable log is simply not finished
+    except Exception:
         return None
     if not isinstance(meta, dict) or meta.get("termination") not in FINISHED:
         return None
@@ -384,11 +454,17 @@ def drive_episode(episode: Any, controller: Any) -> dict[str, Any]:
     tm = controller.summary()["timing"]
     sim_s = float(episode.t)
     return {
-        "wall_s": wall_s, "cpu_s": cpu_s, "simulated_s": sim_s, "ticks": tm["ticks"],
-        "controller_s": tm["controller_total_s"], "source_s": tm["source_total_s"],
+        "wall_s": wall_s,
+        "cpu_s": cpu_s,
+        "simulated_s": sim_s,
+        "ticks": tm["ticks"],
+        "controller_s": tm["controller_total_s"],
+        "source_s": tm["source_total_s"],
         "low_level_s": tm["low_level_mean_s"] * tm["ticks"] if tm["ticks"] else 0.0,
         "simulator_s": max(0.0, wall_s - tm["controller_total_s"]),
-        "source_updates": tm["updates"], "source_p99_s": tm["source_p99_s"], "source_max_s": tm["source_max_s"],
+        "source_updates": tm["updates"],
+        "source_p99_s": tm["source_p99_s"],
+        "source_max_s": tm["source_max_s"],
         "real_time_factor": sim_s / wall_s if wall_s > 0 else math.nan,
         "real_time_factor_cpu": sim_s / cpu_s if cpu_s > 0 else math.nan,
     }
@@ -398,9 +474,9 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     """Run one trial to termination and write its log; returns a short result (timings, outcome).
 
     Module-level so process pools and Ray can ship it."""
+    from proact.control.factory import make_controller
     from proact.sim.episode import Episode
     from proact.sim.trial_log import write_trial_log
-    from proact.control.factory import make_controller
 
     t_setup = time.perf_counter()
     source = _source(job.controller, job.checkpoint, job.backend, job.model_sha256)
@@ -409,11 +485,26 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
 
         source = Perturbed(source, job.prediction_perturbation, seed=job.seed)
     robot_model = _robot_model()
-    episode = Episode(job.workspace, job.person, job.configuration, OBJECT, seed=job.seed,
-                      max_time_s=job.max_time_s, controller_name=job.controller, log_every=job.log_every,
-                      robot=robot_model, trial_id=job.trial_id)
-    controller = make_controller(job.controller, job.workspace, source=source, robot=robot_model, qp_params=job.qp,
-                                 object_size=episode.obj.size)
+    episode = Episode(
+        job.workspace,
+        job.person,
+        job.configuration,
+        OBJECT,
+        seed=job.seed,
+        max_time_s=job.max_time_s,
+        controller_name=job.controller,
+        log_every=job.log_every,
+        robot=robot_model,
+        trial_id=job.trial_id,
+    )
+    controller = make_controller(
+        job.controller,
+        job.workspace,
+        source=source,
+        robot=robot_model,
+        qp_params=job.qp,
+        object_size=episode.obj.size,
+    )
     setup_s = time.perf_counter() - t_setup
 
     timing = {"setup_s": setup_s, **drive_episode(episode, controller)}
@@ -424,10 +515,16 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     trial_log.meta["timing"] = timing
     write_trial_log(job.path, trial_log)
     first = first_collision(trial_log.meta["events"])
-    return {**job.describe(), "outcome": trial_log.meta["termination"], "path": job.path, "skipped": False,
-            "failure": _failure_detail(trial_log.meta),
-            "collision_body": first["body"] if first else None,
-            "robot_caused": first["robot_caused"] if first else False, **timing}
+    return {
+        **job.describe(),
+        "outcome": trial_log.meta["termination"],
+        "path": job.path,
+        "skipped": False,
+        "failure": _failure_detail(trial_log.meta),
+        "collision_body": first["body"] if first else None,
+        "robot_caused": first["robot_caused"] if first else False,
+        **timing,
+    }
 
 
 # --------------------------------------------------------------------------- records
@@ -462,7 +559,9 @@ def failure_line(row: Mapping[str, Any]) -> str:
 def failure_lines(records: pd.DataFrame) -> list[str]:
     """`failure_line` of every failed trial of `records`, in user, controller, configuration order."""
     failed = records[~records["success"].astype(bool)]
-    keys = [c for c in ("user", "controller", "configuration", "order", "trial") if c in failed.columns]
+    keys = [
+        c for c in ("user", "controller", "configuration", "order", "trial") if c in failed.columns
+    ]
     return [failure_line(r) for r in failed.sort_values(keys).to_dict(orient="records")]
 
 
@@ -487,19 +586,26 @@ def study_records(paths: Iterable[str | Path]) -> pd.DataFrame:
         info = meta.get("controller_info", {})
         timing = meta.get("timing", {})
         counts = info.get("event_counts", {})
-        row.update({
-            "user_index": study.get("user_index"), "repetition": study.get("repetition"),
-            "order": study.get("order"), "seed": meta.get("seed"),
-            "duration_s": meta.get("duration_s"), "start_shift_m": meta.get("start_shift_m"),
-            "failure": _failure_detail(meta),
-            "wall_s": timing.get("wall_s"), "real_time_factor": timing.get("real_time_factor"),
-            "source_mean_ms": 1e3 * float(info.get("timing", {}).get("source_mean_s", math.nan)),
-            "stale_predictions": counts.get("stale_prediction", 0),
-            "non_finite_predictions": counts.get("non_finite_prediction", 0),
-            "source_errors": counts.get("source_error", 0),
-            "safety_stops": counts.get("safety_stop", 0),
-            "path": str(p),
-        })
+        row.update(
+            {
+                "user_index": study.get("user_index"),
+                "repetition": study.get("repetition"),
+                "order": study.get("order"),
+                "seed": meta.get("seed"),
+                "duration_s": meta.get("duration_s"),
+                "start_shift_m": meta.get("start_shift_m"),
+                "failure": _failure_detail(meta),
+                "wall_s": timing.get("wall_s"),
+                "real_time_factor": timing.get("real_time_factor"),
+                "source_mean_ms": 1e3
+                * float(info.get("timing", {}).get("source_mean_s", math.nan)),
+                "stale_predictions": counts.get("stale_prediction", 0),
+                "non_finite_predictions": counts.get("non_finite_prediction", 0),
+                "source_errors": counts.get("source_error", 0),
+                "safety_stops": counts.get("safety_stop", 0),
+                "path": str(p),
+            }
+        )
         rows.append(row)
     if not rows:
         raise ValueError("study_records: no trial logs")
@@ -535,7 +641,18 @@ def _versions() -> dict[str, str]:
         from proact import __version__
 
         out = {"proact": __version__, "python": platform.python_version()}
-        for dist in ("numpy", "scipy", "pandas", "mujoco", "torch", "pin", "qpsolvers", "daqp", "osqp", "onnxruntime"):
+        for dist in (
+            "numpy",
+            "scipy",
+            "pandas",
+            "mujoco",
+            "torch",
+            "pin",
+            "qpsolvers",
+            "daqp",
+            "osqp",
+            "onnxruntime",
+        ):
             try:
                 out[dist] = metadata.version(dist)
             except metadata.PackageNotFoundError:
@@ -562,7 +679,9 @@ def _settings(plan: StudyPlan) -> dict[str, Any]:
     }
 
 
-def _plain_report(out: Path, records: pd.DataFrame, settings: Mapping[str, Any], table_md: str) -> Path:
+def _plain_report(
+    out: Path, records: pd.DataFrame, settings: Mapping[str, Any], table_md: str
+) -> Path:
     """report.md without figures, for when `proact.study.report` is not available."""
     from proact.study.stats import significance_markdown, study_tests
 
@@ -571,11 +690,36 @@ def _plain_report(out: Path, records: pd.DataFrame, settings: Mapping[str, Any],
     except ValueError as exc:
         tests_md = f"No tests: {exc}"
     versions = _versions()
-    parts = [f"# {settings.get('title', 'PROACT study')}", "", "## Table I", "", table_md, "",
-             "## Significance tests", "", tests_md, "", "## Settings", "", "```json",
-             json.dumps(dict(settings), indent=2, default=str), "```", "", "## Versions", ""]
+    parts = [
+        f"# {settings.get('title', 'PROACT study')}",
+        "",
+        "## Table I",
+        "",
+        table_md,
+        "",
+        "## Significance tests",
+        "",
+        tests_md,
+        "",
+        "## Settings",
+        "",
+        "```json",
+        json.dumps(dict(settings), indent=2, default=str),
+        "```",
+        "",
+        "## Versions",
+        "",
+    ]
     parts += [f"- {k}: {v}" for k, v in versions.items()]
-    parts += ["", f"Platform: {platform.platform()}.", "", "## Seed", "", f"`{settings.get('seed')}`", ""]
+    parts += [
+        "",
+        f"Platform: {platform.platform()}.",
+        "",
+        "## Seed",
+        "",
+        f"`{settings.get('seed')}`",
+        "",
+    ]
     path = out / "report.md"
     write_text(path, "\n".join(parts))
     return path
@@ -604,7 +748,9 @@ def run_study(
     from proact.study.table import study_report_markdown
 
     plan = plan_study(config)
-    check_study_layout(plan)  # before any trial: a layout that cannot work raises, a marginal one warns
+    check_study_layout(
+        plan
+    )  # before any trial: a layout that cannot work raises, a marginal one warns
     out = plan.out
     (out / TRIALS_DIR).mkdir(parents=True, exist_ok=True)
     todo: list[TrialJob] = []
@@ -621,16 +767,23 @@ def run_study(
                 todo.append(job)
                 stale += 1
                 continue
-            raise ValueError(f"{job.path}: this trial log was made with other settings (signature {old!r}, now "
-                             f"{job.signature!r}: layout, cohort, seed, max_time_s, model or code version changed); "
-                             "use a new --out or remove the old trials")
+            raise ValueError(
+                f"{job.path}: this trial log was made with other settings (signature {old!r}, now "
+                f"{job.signature!r}: layout, cohort, seed, max_time_s, model or code version changed); "
+                "use a new --out or remove the old trials"
+            )
         skipped.append(job.trial_id)
     if stale:
-        print(f"study: {stale} trial log(s) in {out} were made with other settings (code, model or "
-              "layout changed): running them again", file=sys.stderr)
+        print(
+            f"study: {stale} trial log(s) in {out} were made with other settings (code, model or "
+            "layout changed): running them again",
+            file=sys.stderr,
+        )
     settings = _settings(plan)
-    write_json(out / "study.json", {**settings, "versions": _versions(),
-                                    "trials": [j.describe() for j in plan.jobs]})
+    write_json(
+        out / "study.json",
+        {**settings, "versions": _versions(), "trials": [j.describe() for j in plan.jobs]},
+    )
     # longest trials first (PROACT loads a model, MPC solves a QP at 20 Hz): a shorter tail
     rank = {"PROACT": 0, "MPC": 1}
     todo.sort(key=lambda j: (rank.get(j.controller, 2), j.user_index, j.order))
@@ -641,9 +794,17 @@ def run_study(
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(plan.jobs), initial=len(skipped), unit="trial", desc="study", dynamic_ncols=True)
+            bar = tqdm(
+                total=len(plan.jobs),
+                initial=len(skipped),
+                unit="trial",
+                desc="study",
+                dynamic_ncols=True,
+            )
         outcomes: dict[str, int] = {"robot_collision": 0, "person_collision": 0}
-        executor = make_executor(config.executor, min(config.n_workers(), len(todo)), config.ray_address)
+        executor = make_executor(
+            config.executor, min(config.n_workers(), len(todo)), config.ray_address
+        )
         try:
             for result in executor.map(run_trial, todo):
                 ran.append(result)
@@ -665,11 +826,23 @@ def run_study(
     _write_records(out, records)
     table_md = study_report_markdown(records, controllers=[c for c in config.controllers])
     write_text(out / "table.md", table_md)
-    run_info = {"ran": len(ran), "skipped": len(skipped), "wall_s": wall_s,
-                "trials_per_minute": 60.0 * len(ran) / wall_s if ran and wall_s > 0 else None,
-                "workers": config.n_workers(), "executor": config.executor}
-    write_json(out / "study.json", {**settings, "versions": _versions(), "last_run": run_info,
-                                    "trials": [j.describe() for j in plan.jobs]})
+    run_info = {
+        "ran": len(ran),
+        "skipped": len(skipped),
+        "wall_s": wall_s,
+        "trials_per_minute": 60.0 * len(ran) / wall_s if ran and wall_s > 0 else None,
+        "workers": config.n_workers(),
+        "executor": config.executor,
+    }
+    write_json(
+        out / "study.json",
+        {
+            **settings,
+            "versions": _versions(),
+            "last_run": run_info,
+            "trials": [j.describe() for j in plan.jobs],
+        },
+    )
     report_path = out / "report.md"
     if report:
         report_settings = {**settings, "last_run": run_info}
@@ -678,9 +851,14 @@ def run_study(
         except ImportError:
             report_path = _plain_report(out, records, report_settings, table_md)
         else:
-            report_path = write_report(out, records, settings=report_settings,
-                                       log_paths={j.trial_id: j.path for j in plan.jobs}, seed=config.seed,
-                                       controllers=list(config.controllers))
+            report_path = write_report(
+                out,
+                records,
+                settings=report_settings,
+                log_paths={j.trial_id: j.path for j in plan.jobs},
+                seed=config.seed,
+                controllers=list(config.controllers),
+            )
     return StudyResult(out, records, table_md, Path(report_path), ran, skipped, wall_s)
 
 
@@ -698,10 +876,18 @@ def run_reduced_study(
     """The main job's reduced study (default 2 users x 6 trials with the shipped default model):
     returns Table I as Markdown and the report path. Resumes like `run_study`; trials made with
     other settings (an older checkout) are run again."""
-    config = StudyConfig(users=users, trials_per_condition=trials_per_condition, out=str(out_dir),
-                         checkpoint=None if checkpoint is None else str(checkpoint), workers=workers,
-                         seed=seed, max_time_s=max_time_s)
-    result = run_study(config, progress=progress, rerun_stale=True)  # a demo after an update just reruns
+    config = StudyConfig(
+        users=users,
+        trials_per_condition=trials_per_condition,
+        out=str(out_dir),
+        checkpoint=None if checkpoint is None else str(checkpoint),
+        workers=workers,
+        seed=seed,
+        max_time_s=max_time_s,
+    )
+    result = run_study(
+        config, progress=progress, rerun_stale=True
+    )  # a demo after an update just reruns
     return result.table_markdown, result.report_path
 
 
@@ -709,6 +895,14 @@ def records_json(records: pd.DataFrame) -> list[dict[str, Any]]:
     """Records as JSON-ready dicts (NaN → None)."""
     out = []
     for row in records.to_dict(orient="records"):
-        out.append({k: (None if isinstance(v, float) and not math.isfinite(v) else
-                        (v.item() if isinstance(v, np.generic) else v)) for k, v in row.items()})
+        out.append(
+            {
+                k: (
+                    None
+                    if isinstance(v, float) and not math.isfinite(v)
+                    else (v.item() if isinstance(v, np.generic) else v)
+                )
+                for k, v in row.items()
+            }
+        )
     return out

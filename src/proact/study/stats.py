@@ -36,12 +36,23 @@ __all__ = [
     "TEST_COLUMNS",
     "holm",
     "min_wilcoxon_p",
-    "study_tests",
     "significance_markdown",
+    "study_tests",
 ]
 
-TEST_COLUMNS = ("metric", "test", "comparison", "n_users", "dropped_users", "statistic", "p_value",
-                "p_holm", "significant", "median_diff", "note")
+TEST_COLUMNS = (
+    "metric",
+    "test",
+    "comparison",
+    "n_users",
+    "dropped_users",
+    "statistic",
+    "p_value",
+    "p_holm",
+    "significant",
+    "median_diff",
+    "note",
+)
 
 
 def holm(p_values: ArrayLike) -> NDArray[np.float64]:
@@ -52,7 +63,9 @@ def holm(p_values: ArrayLike) -> NDArray[np.float64]:
         raise ValueError(f"p_values: expected a 1-D sequence, got shape {p.shape}")
     finite = np.isfinite(p)
     if np.any((p[finite] < 0) | (p[finite] > 1)):
-        raise ValueError(f"p_values: must lie in [0, 1], got {p[finite][(p[finite] < 0) | (p[finite] > 1)][0]!r}")
+        raise ValueError(
+            f"p_values: must lie in [0, 1], got {p[finite][(p[finite] < 0) | (p[finite] > 1)][0]!r}"
+        )
     out = np.full_like(p, np.nan)
     idx = np.flatnonzero(finite)
     order = idx[np.argsort(p[idx], kind="stable")]
@@ -72,7 +85,9 @@ def min_wilcoxon_p(n: int) -> float:
 
 def _wide(pm: pd.DataFrame, metric: str, controllers: Sequence[str]) -> pd.DataFrame:
     """users × controllers table of one metric's participant means (NaN: no success)."""
-    return pm.pivot(index="user", columns="controller", values=metric).reindex(columns=list(controllers))
+    return pm.pivot(index="user", columns="controller", values=metric).reindex(
+        columns=list(controllers)
+    )
 
 
 def _users(index: pd.Index) -> str:
@@ -81,9 +96,17 @@ def _users(index: pd.Index) -> str:
 
 def _friedman(wide: pd.DataFrame, metric: str) -> dict[str, object]:
     complete = wide.dropna()
-    row: dict[str, object] = {"metric": metric, "test": "friedman", "comparison": " / ".join(wide.columns),
-                              "n_users": len(complete), "dropped_users": _users(wide.index.difference(complete.index)),
-                              "statistic": np.nan, "p_value": np.nan, "median_diff": np.nan, "note": ""}
+    row: dict[str, object] = {
+        "metric": metric,
+        "test": "friedman",
+        "comparison": " / ".join(wide.columns),
+        "n_users": len(complete),
+        "dropped_users": _users(wide.index.difference(complete.index)),
+        "statistic": np.nan,
+        "p_value": np.nan,
+        "median_diff": np.nan,
+        "note": "",
+    }
     if wide.shape[1] < 3:
         row["note"] = "Friedman needs at least 3 controllers"
     elif len(complete) < 2:
@@ -99,17 +122,29 @@ def _friedman(wide: pd.DataFrame, metric: str) -> dict[str, object]:
 def _wilcoxon(wide: pd.DataFrame, metric: str, a: str, b: str, method: str) -> dict[str, object]:
     pair = wide[[a, b]].dropna()
     diff = (pair[a] - pair[b]).to_numpy()
-    row: dict[str, object] = {"metric": metric, "test": "wilcoxon", "comparison": f"{a} vs {b}",
-                              "n_users": len(pair), "dropped_users": _users(wide.index.difference(pair.index)),
-                              "statistic": np.nan, "p_value": np.nan,
-                              "median_diff": float(np.median(diff)) if diff.size else np.nan, "note": ""}
+    row: dict[str, object] = {
+        "metric": metric,
+        "test": "wilcoxon",
+        "comparison": f"{a} vs {b}",
+        "n_users": len(pair),
+        "dropped_users": _users(wide.index.difference(pair.index)),
+        "statistic": np.nan,
+        "p_value": np.nan,
+        "median_diff": float(np.median(diff)) if diff.size else np.nan,
+        "note": "",
+    }
     if len(pair) == 0:
         row["note"] = "no user with a success under both controllers"
     elif not np.any(diff != 0):
         row["note"] = "no user with a non-zero difference"
     else:
-        res = stats.wilcoxon(pair[a].to_numpy(), pair[b].to_numpy(), zero_method="wilcox",
-                             alternative="two-sided", method=method)
+        res = stats.wilcoxon(
+            pair[a].to_numpy(),
+            pair[b].to_numpy(),
+            zero_method="wilcox",
+            alternative="two-sided",
+            method=method,
+        )
         row["statistic"], row["p_value"] = float(res.statistic), float(res.pvalue)
         n_zero = int(np.count_nonzero(diff == 0))
         if n_zero:
@@ -141,15 +176,19 @@ def study_tests(
     df = validate_records(records, controllers)
     if configuration is not None:
         if configuration not in set(df["configuration"]):
-            raise ValueError(f"configuration: {configuration!r} not in the records "
-                             f"({sorted(set(df['configuration']))})")
+            raise ValueError(
+                f"configuration: {configuration!r} not in the records "
+                f"({sorted(set(df['configuration']))})"
+            )
         df = df[df["configuration"] == configuration]
     pm = participant_means(df, controllers=controllers)
     all_users = pd.Index(sorted(df["user"].unique()), name="user")
     friedman_rows, wilcoxon_rows = [], []
     pairs = [(b, a) for a, b in itertools.combinations(controllers, 2)]
     for metric in METRIC_NAMES:
-        wide = _wide(pm, metric, controllers).reindex(all_users)  # a user with no success at all: all NaN
+        wide = _wide(pm, metric, controllers).reindex(
+            all_users
+        )  # a user with no success at all: all NaN
         friedman_rows.append(_friedman(wide, metric))
         rows = [_wilcoxon(wide, metric, a, b, method) for a, b in pairs]
         for row, p_adj in zip(rows, holm([r["p_value"] for r in rows])):
@@ -159,8 +198,13 @@ def study_tests(
         row["p_holm"] = p_adj
     out = pd.DataFrame(friedman_rows + wilcoxon_rows)
     out["significant"] = out["p_holm"] < alpha  # NaN compares False
-    out = out.sort_values(["metric", "test"], key=lambda s: s.map(
-        {**{m: i for i, m in enumerate(METRIC_NAMES)}, "friedman": 0, "wilcoxon": 1}), kind="stable")
+    out = out.sort_values(
+        ["metric", "test"],
+        key=lambda s: s.map(
+            {**{m: i for i, m in enumerate(METRIC_NAMES)}, "friedman": 0, "wilcoxon": 1}
+        ),
+        kind="stable",
+    )
     return out.reset_index(drop=True)[list(TEST_COLUMNS)]
 
 
@@ -173,23 +217,30 @@ def significance_markdown(tests: pd.DataFrame) -> str:
     missing = [c for c in TEST_COLUMNS if c not in tests.columns]
     if missing:
         raise ValueError(f"tests: missing column(s) {missing}")
-    table = pd.DataFrame({
-        "Metric": tests["metric"],
-        "Test": tests["test"],
-        "Comparison": tests["comparison"],
-        "N": tests["n_users"],
-        "Statistic": ["n/a" if not np.isfinite(s) else f"{s:.3g}" for s in tests["statistic"]],
-        "p": [_p(p) for p in tests["p_value"]],
-        "p (Holm)": [_p(p) for p in tests["p_holm"]],
-        "Median diff.": ["n/a" if not np.isfinite(d) else f"{d:+.3g}" for d in tests["median_diff"]],
-        "Dropped users": [u or "–" for u in tests["dropped_users"]],
-        "Note": [n or "–" for n in tests["note"]],
-    })
+    table = pd.DataFrame(
+        {
+            "Metric": tests["metric"],
+            "Test": tests["test"],
+            "Comparison": tests["comparison"],
+            "N": tests["n_users"],
+            "Statistic": ["n/a" if not np.isfinite(s) else f"{s:.3g}" for s in tests["statistic"]],
+            "p": [_p(p) for p in tests["p_value"]],
+            "p (Holm)": [_p(p) for p in tests["p_holm"]],
+            "Median diff.": [
+                "n/a" if not np.isfinite(d) else f"{d:+.3g}" for d in tests["median_diff"]
+            ],
+            "Dropped users": [u or "–" for u in tests["dropped_users"]],
+            "Note": [n or "–" for n in tests["note"]],
+        }
+    )
     wil = tests[tests["test"] == "wilcoxon"]
     floor = ""
     if len(wil) and wil["n_users"].max() >= 1:
         n, m = int(wil["n_users"].max()), int(wil.groupby("metric").size().max())
         floor = f" (N = {n}: p ≥ {min_wilcoxon_p(n):.4g}; after Holm over {m} pairs ≥ {min(1.0, m * min_wilcoxon_p(n)):.3g})"
-    return (markdown_table(table, n_label_columns=3) + "\n\nFriedman p-values are Holm-corrected across the metrics, "
-            "Wilcoxon p-values across the controller pairs of each metric. With N users the exact signed-rank "
-            f"test cannot give p below 2/2^N{floor}.\n")
+    return (
+        markdown_table(table, n_label_columns=3)
+        + "\n\nFriedman p-values are Holm-corrected across the metrics, "
+        "Wilcoxon p-values across the controller pairs of each metric. With N users the exact signed-rank "
+        f"test cannot give p below 2/2^N{floor}.\n"
+    )

@@ -64,11 +64,20 @@ BOX_WHISKERS_PERCENTILES = (5.0, 95.0)
 CONFIGURATION_LABELS = {"robot_ahead": "robot ahead", "robot_behind": "robot behind"}
 _CONFIG_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown")
 # markers of a failed trial's end by outcome (collision and grasp loss as `proact.sim.show`)
-FAILURE_STYLE = {"collision": EVENT_STYLE["collision"], "grasp_loss": EVENT_STYLE["grasp_loss"], "timeout": ("s", "0.35")}
+FAILURE_STYLE = {
+    "collision": EVENT_STYLE["collision"],
+    "grasp_loss": EVENT_STYLE["grasp_loss"],
+    "timeout": ("s", "0.35"),
+}
 _OTHER_FAILURE = ("o", "0.2")
 #: Labels of a collision marker: the body that hit the wall (`proact.sim.collisions.BODIES`).
-BODY_SHORT = {"base": "base", "arm": "arm", "object_robot_end": "obj: robot end",
-              "object_person_end": "obj: person end", "person": "person"}
+BODY_SHORT = {
+    "base": "base",
+    "arm": "arm",
+    "object_robot_end": "obj: robot end",
+    "object_person_end": "obj: person end",
+    "person": "person",
+}
 _SNAPSHOT_STEP_S = 0.5  # the last snapshot time is rounded down to this
 DPI = 110
 
@@ -108,7 +117,9 @@ def _label(configuration: str) -> str:
 # --------------------------------------------------------------------------------- box plots
 
 
-def plot_boxplots(records: pd.DataFrame, path: str | Path, *, controllers: Sequence[str] = CONTROLLERS) -> Path:
+def plot_boxplots(
+    records: pd.DataFrame, path: str | Path, *, controllers: Sequence[str] = CONTROLLERS
+) -> Path:
     """Box plots of the per-trial metrics of successful trials (see the module docstring).
 
     ``records``: the study's records (`proact.study.table.validate_records` checks them);
@@ -134,22 +145,44 @@ def plot_boxplots(records: pd.DataFrame, path: str | Path, *, controllers: Seque
         drawn = False
         for i, ctrl in enumerate(ctrls):
             for cfg in configs:
-                values = ok.loc[(ok["controller"] == ctrl) & (ok["configuration"] == cfg), name].to_numpy(float)
+                values = ok.loc[
+                    (ok["controller"] == ctrl) & (ok["configuration"] == cfg), name
+                ].to_numpy(float)
                 values = values[np.isfinite(values)]
                 if values.size == 0:
                     continue
-                ax.boxplot(values, positions=[i + offsets[cfg]], widths=width * 0.85, whis=BOX_WHISKERS_PERCENTILES,
-                           patch_artist=True, manage_ticks=False,
-                           boxprops={"facecolor": colours[cfg], "alpha": 0.55, "edgecolor": "0.2"},
-                           medianprops={"color": "black", "lw": 1.5},
-                           flierprops={"marker": "o", "ms": 3, "mfc": colours[cfg], "mec": "none", "alpha": 0.8})
+                ax.boxplot(
+                    values,
+                    positions=[i + offsets[cfg]],
+                    widths=width * 0.85,
+                    whis=BOX_WHISKERS_PERCENTILES,
+                    patch_artist=True,
+                    manage_ticks=False,
+                    boxprops={"facecolor": colours[cfg], "alpha": 0.55, "edgecolor": "0.2"},
+                    medianprops={"color": "black", "lw": 1.5},
+                    flierprops={
+                        "marker": "o",
+                        "ms": 3,
+                        "mfc": colours[cfg],
+                        "mec": "none",
+                        "alpha": 0.8,
+                    },
+                )
                 drawn = True
         ax.set_xticks(range(len(ctrls)), ctrls)
         ax.set_xlim(-0.6, len(ctrls) - 0.4)
         ax.set_title(col.header, fontsize=10)
         ax.grid(axis="y", alpha=0.3)
         if not drawn:
-            ax.text(0.5, 0.5, "no successful trials", transform=ax.transAxes, ha="center", va="center", color="0.4")
+            ax.text(
+                0.5,
+                0.5,
+                "no successful trials",
+                transform=ax.transAxes,
+                ha="center",
+                va="center",
+                color="0.4",
+            )
     ax = axes[len(METRIC_NAMES)]
     for i, ctrl in enumerate(ctrls):
         for cfg in configs:
@@ -157,8 +190,17 @@ def plot_boxplots(records: pd.DataFrame, path: str | Path, *, controllers: Seque
             if trials.empty:
                 continue
             k, n = int(trials["success"].sum()), len(trials)
-            ax.bar(i + offsets[cfg], k / n, width=width * 0.85, color=colours[cfg], alpha=0.55, edgecolor="0.2")
-            ax.text(i + offsets[cfg], k / n + 0.02, f"{k}/{n}", ha="center", va="bottom", fontsize=7)
+            ax.bar(
+                i + offsets[cfg],
+                k / n,
+                width=width * 0.85,
+                color=colours[cfg],
+                alpha=0.55,
+                edgecolor="0.2",
+            )
+            ax.text(
+                i + offsets[cfg], k / n + 0.02, f"{k}/{n}", ha="center", va="bottom", fontsize=7
+            )
     ax.set_xticks(range(len(ctrls)), ctrls)
     ax.set_xlim(-0.6, len(ctrls) - 0.4)
     ax.set_ylim(0.0, 1.15)
@@ -166,11 +208,28 @@ def plot_boxplots(records: pd.DataFrame, path: str | Path, *, controllers: Seque
     ax.grid(axis="y", alpha=0.3)
     legend_ax = axes[len(METRIC_NAMES) + 1]
     legend_ax.set_axis_off()
-    legend_ax.legend(handles=[Patch(facecolor=colours[c], alpha=0.55, edgecolor="0.2", label=_label(c)) for c in configs],
-                     loc="center", title="starting configuration", frameon=False)
-    legend_ax.text(0.5, 0.12, "boxes: quartiles, line: median,\nwhiskers: 5th–95th percentile;\nsuccessful trials only",
-                   transform=legend_ax.transAxes, ha="center", va="center", fontsize=8, color="0.3")
-    fig.suptitle(f"Per-trial metrics ({len(ok)} successful of {len(df)} trials, {df['user'].nunique()} users)")
+    legend_ax.legend(
+        handles=[
+            Patch(facecolor=colours[c], alpha=0.55, edgecolor="0.2", label=_label(c))
+            for c in configs
+        ],
+        loc="center",
+        title="starting configuration",
+        frameon=False,
+    )
+    legend_ax.text(
+        0.5,
+        0.12,
+        "boxes: quartiles, line: median,\nwhiskers: 5th–95th percentile;\nsuccessful trials only",
+        transform=legend_ax.transAxes,
+        ha="center",
+        va="center",
+        fontsize=8,
+        color="0.3",
+    )
+    fig.suptitle(
+        f"Per-trial metrics ({len(ok)} successful of {len(df)} trials, {df['user'].nunique()} users)"
+    )
     return _save(fig, path)
 
 
@@ -207,13 +266,21 @@ def trial_outcomes(records: pd.DataFrame) -> dict[str, str]:
     has = "outcome" in records.columns
     out = {}
     for row in records.itertuples(index=False):
-        outcome = SUCCESS_OUTCOME if row.success else (str(row.outcome) if has and isinstance(row.outcome, str) else "failed")
+        outcome = (
+            SUCCESS_OUTCOME
+            if row.success
+            else (str(row.outcome) if has and isinstance(row.outcome, str) else "failed")
+        )
         out[str(row.trial)] = outcome
     return out
 
 
 def plot_trajectories(
-    records: pd.DataFrame, views: Mapping[str, ShowData], path: str | Path, *, controllers: Sequence[str] = CONTROLLERS
+    records: pd.DataFrame,
+    views: Mapping[str, ShowData],
+    path: str | Path,
+    *,
+    controllers: Sequence[str] = CONTROLLERS,
 ) -> Path:
     """Object-centre paths of all logged trials, one panel per controller with trials (see the
     module docstring). ``views``: trial id -> `ShowData` (`load_views`); trials without a view are
@@ -238,31 +305,68 @@ def plot_trajectories(
         if logged:
             draw_layout(ax, views[logged[0]])
         else:
-            ax.text(0.5, 0.5, "no trial logs", transform=ax.transAxes, ha="center", va="center", color="0.4")
+            ax.text(
+                0.5,
+                0.5,
+                "no trial logs",
+                transform=ax.transAxes,
+                ha="center",
+                va="center",
+                color="0.4",
+            )
         for row in trials.itertuples(index=False):
             data = views.get(str(row.trial))
             if data is None:
                 continue
-            ax.plot(data.pose7[:, 0], data.pose7[:, 1], color=colours[row.configuration], lw=0.9, alpha=0.6, zorder=3)
+            ax.plot(
+                data.pose7[:, 0],
+                data.pose7[:, 1],
+                color=colours[row.configuration],
+                lw=0.9,
+                alpha=0.6,
+                zorder=3,
+            )
             if not row.success:
                 outcome = outcomes[str(row.trial)]
                 marker, colour = FAILURE_STYLE.get(outcome, _OTHER_FAILURE)
                 point = failure_point(data)
-                ax.plot(*point, marker=marker, ms=10, color=colour, mec="black", ls="none", zorder=6)
+                ax.plot(
+                    *point, marker=marker, ms=10, color=colour, mec="black", ls="none", zorder=6
+                )
                 body = getattr(row, "collision_body", None)
                 if outcome == "collision" and isinstance(body, str):
-                    ax.annotate(BODY_SHORT.get(body, body), point, xytext=(6, 6), textcoords="offset points",
-                                fontsize=7, zorder=7)
+                    ax.annotate(
+                        BODY_SHORT.get(body, body),
+                        point,
+                        xytext=(6, 6),
+                        textcoords="offset points",
+                        fontsize=7,
+                        zorder=7,
+                    )
                 failures_seen.add(outcome)
         n_ok = int(trials["success"].sum())
         missing = len(trials) - len(logged)
-        ax.set_title(f"{ctrl}: {n_ok}/{len(trials)} at the goal" + (f" ({missing} without log)" if missing else ""),
-                     fontsize=10)
+        ax.set_title(
+            f"{ctrl}: {n_ok}/{len(trials)} at the goal"
+            + (f" ({missing} without log)" if missing else ""),
+            fontsize=10,
+        )
     handles = [Line2D([], [], color="0.4", ls="--", lw=1.0, label="reference path")]
     handles += [Line2D([], [], color=c, lw=1.5, label=_label(cfg)) for cfg, c in colours.items()]
     for outcome in sorted(failures_seen):
         marker, colour = FAILURE_STYLE.get(outcome, _OTHER_FAILURE)
-        handles.append(Line2D([], [], marker=marker, ms=9, color=colour, mec="black", ls="none", label=f"failure: {outcome}"))
+        handles.append(
+            Line2D(
+                [],
+                [],
+                marker=marker,
+                ms=9,
+                color=colour,
+                mec="black",
+                ls="none",
+                label=f"failure: {outcome}",
+            )
+        )
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=9, frameon=False)
     fig.suptitle(f"Object-centre paths ({sum(str(t) in views for t in df['trial'])} logged trials)")
     return _save(fig, path)
@@ -314,19 +418,27 @@ def choose_snapshot_trials(
         if rows.empty:
             continue
         ok = rows[rows["success"]].sort_values(["time_s", "trial"], kind="stable")
-        trials[ctrl] = str(ok["trial"].iloc[(len(ok) - 1) // 2]) if len(ok) else str(rows.sort_values("trial")["trial"].iloc[0])
+        trials[ctrl] = (
+            str(ok["trial"].iloc[(len(ok) - 1) // 2])
+            if len(ok)
+            else str(rows.sort_values("trial")["trial"].iloc[0])
+        )
     missing = tuple(c for c in controllers if c not in trials)
     return SnapshotChoice(user=user, configuration=cfg, trials=trials, missing=missing)
 
 
-def snapshot_times(durations: Sequence[float], n: int = 5, succeeded: Sequence[bool] | None = None) -> list[float]:
+def snapshot_times(
+    durations: Sequence[float], n: int = 5, succeeded: Sequence[bool] | None = None
+) -> list[float]:
     """`n` evenly spaced log times from 0 to T (s): T is the shortest duration of the trials that
     succeeded (all trials if none did, then the longest), rounded down to 0.5 s, so the last
     column shows the fastest team at the goal and the others still on the way. With T = 14 s:
     0, 3.5, 7, 10.5, 14 s."""
     d = np.asarray(durations, dtype=float)
     if d.ndim != 1 or d.size == 0 or not np.all(np.isfinite(d)) or np.any(d < 0):
-        raise ValueError(f"durations: expected a non-empty sequence of finite durations >= 0 s, got {list(durations)!r}")
+        raise ValueError(
+            f"durations: expected a non-empty sequence of finite durations >= 0 s, got {list(durations)!r}"
+        )
     if n < 1:
         raise ValueError(f"n: need at least one snapshot, got {n!r}")
     ok = np.asarray(succeeded, dtype=bool) if succeeded is not None else np.ones(d.size, dtype=bool)
@@ -347,21 +459,54 @@ def _draw_state(ax: Any, data: ShowData, k: int) -> None:
     pose = data.pose7
     ax.plot(pose[: k + 1, 0], pose[: k + 1, 1], color="tab:blue", lw=1.2, alpha=0.8, zorder=3)
     if data.object_size is not None:
-        ax.add_patch(MplPolygon(rectangle_corners(pose[k, 0], pose[k, 1], float(pose7_yaw(pose[k : k + 1])[0]), data.object_size),
-                                closed=True, facecolor=(0.2, 0.45, 0.8, 0.55), edgecolor="tab:blue", lw=1.0, zorder=4))
+        ax.add_patch(
+            MplPolygon(
+                rectangle_corners(
+                    pose[k, 0], pose[k, 1], float(pose7_yaw(pose[k : k + 1])[0]), data.object_size
+                ),
+                closed=True,
+                facecolor=(0.2, 0.45, 0.8, 0.55),
+                edgecolor="tab:blue",
+                lw=1.0,
+                zorder=4,
+            )
+        )
     else:
         ax.plot(pose[k, 0], pose[k, 1], "s", color="tab:blue", zorder=4)
     if data.robot_base is not None:
         base = data.robot_base[k]
         if data.robot_footprint is not None:
-            ax.add_patch(MplPolygon(footprint_corners(base, data.robot_footprint), closed=True, facecolor=(1.0, 0.6, 0.1, 0.45),
-                                    edgecolor="tab:orange", lw=1.0, zorder=4))
+            ax.add_patch(
+                MplPolygon(
+                    footprint_corners(base, data.robot_footprint),
+                    closed=True,
+                    facecolor=(1.0, 0.6, 0.1, 0.45),
+                    edgecolor="tab:orange",
+                    lw=1.0,
+                    zorder=4,
+                )
+            )
         else:
             ax.plot(base[0], base[1], "o", color="tab:orange", zorder=4)
         if data.ee_xy is not None:
-            ax.plot([base[0], data.ee_xy[k, 0]], [base[1], data.ee_xy[k, 1]], color="tab:orange", lw=2.0, zorder=4)
+            ax.plot(
+                [base[0], data.ee_xy[k, 0]],
+                [base[1], data.ee_xy[k, 1]],
+                color="tab:orange",
+                lw=2.0,
+                zorder=4,
+            )
     for _, xy, radius in data.persons:
-        ax.add_patch(Circle(xy[k], radius, facecolor=(0.6, 0.4, 0.2, 0.45), edgecolor="tab:brown", lw=1.0, zorder=4))
+        ax.add_patch(
+            Circle(
+                xy[k],
+                radius,
+                facecolor=(0.6, 0.4, 0.2, 0.45),
+                edgecolor="tab:brown",
+                lw=1.0,
+                zorder=4,
+            )
+        )
 
 
 def plot_snapshots(
@@ -384,14 +529,22 @@ def plot_snapshots(
         raise ValueError("plot_snapshots: no trials to show")
     times = [float(t) for t in times]
     if not times or not all(np.isfinite(times)):
-        raise ValueError(f"times: expected a non-empty sequence of finite log times (s), got {times!r}")
+        raise ValueError(
+            f"times: expected a non-empty sequence of finite log times (s), got {times!r}"
+        )
     rows = list(views.items())
     # a fixed grid without ticks (a layout engine measuring 15 axes' tick labels costs seconds)
     cell, left, bottom, top = 3.0, 1.1, 0.5, 0.6 if title else 0.35
     width, height = cell * len(times) + left + 0.15, cell * len(rows) + bottom + top
     fig = Figure(figsize=(width, height))
-    fig.subplots_adjust(left=left / width, right=1 - 0.15 / width, bottom=bottom / height, top=1 - top / height,
-                        wspace=0.04, hspace=0.04)
+    fig.subplots_adjust(
+        left=left / width,
+        right=1 - 0.15 / width,
+        bottom=bottom / height,
+        top=1 - top / height,
+        wspace=0.04,
+        hspace=0.04,
+    )
     axes = np.asarray(fig.subplots(len(rows), len(times), squeeze=False))
     for i, (label, data) in enumerate(rows):
         t_end = float(data.t[-1])
@@ -401,8 +554,16 @@ def plot_snapshots(
             k = sample_at(data, t)
             _draw_state(ax, data, k)
             if t > t_end + 1e-9:
-                ax.text(0.03, 0.03, f"ended at {t_end:.1f} s", transform=ax.transAxes, fontsize=8, color="0.25",
-                        bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"}, zorder=7)
+                ax.text(
+                    0.03,
+                    0.03,
+                    f"ended at {t_end:.1f} s",
+                    transform=ax.transAxes,
+                    fontsize=8,
+                    color="0.25",
+                    bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"},
+                    zorder=7,
+                )
             ax.set_xticks([])
             ax.set_yticks([])
             ax.set_xlabel("")
@@ -411,11 +572,15 @@ def plot_snapshots(
                 ax.set_title(f"t = {t:g} s", fontsize=11)
             if j == 0:
                 outcome = (outcomes or {}).get(label)
-                ax.set_ylabel(f"{label}\n{data.trial_id}" + (f"\n({outcome})" if outcome else ""), fontsize=9)
-    handles = [Patch(facecolor=(0.2, 0.45, 0.8, 0.55), edgecolor="tab:blue", label="object"),
-               Patch(facecolor=(1.0, 0.6, 0.1, 0.45), edgecolor="tab:orange", label="robot base and arm"),
-               Patch(facecolor=(0.6, 0.4, 0.2, 0.45), edgecolor="tab:brown", label="person"),
-               Line2D([], [], color="0.4", ls="--", lw=1.0, label="reference path")]
+                ax.set_ylabel(
+                    f"{label}\n{data.trial_id}" + (f"\n({outcome})" if outcome else ""), fontsize=9
+                )
+    handles = [
+        Patch(facecolor=(0.2, 0.45, 0.8, 0.55), edgecolor="tab:blue", label="object"),
+        Patch(facecolor=(1.0, 0.6, 0.1, 0.45), edgecolor="tab:orange", label="robot base and arm"),
+        Patch(facecolor=(0.6, 0.4, 0.2, 0.45), edgecolor="tab:brown", label="person"),
+        Line2D([], [], color="0.4", ls="--", lw=1.0, label="reference path"),
+    ]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=9, frameon=False)
     if title:
         fig.suptitle(title)

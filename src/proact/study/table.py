@@ -53,13 +53,33 @@ CONTROLLERS = ("Compliance-only", "MPC", "PROACT")
 #: Table I of the paper (real-world pilot study, 6 users x 18 trials): success and, per metric,
 #: (mean, SD) across participant-level means.
 PAPER_TABLE_I: dict[str, dict[str, Any]] = {
-    "Compliance-only": {"success": (36, 36), "time_s": (20.1, 2.2), "avg_speed": (0.445, 0.062),
-                        "avg_accel": (0.50, 0.08), "avg_force": (13.4, 1.5), "avg_torque": (3.06, 0.33),
-                        "interaction_work": (115.4, 17.9)},
-    "MPC": {"success": (35, 36), "time_s": (18.8, 2.7), "avg_speed": (0.478, 0.071), "avg_accel": (0.84, 0.09),
-            "avg_force": (9.3, 1.7), "avg_torque": (2.56, 0.55), "interaction_work": (59.2, 13.3)},
-    "PROACT": {"success": (35, 36), "time_s": (17.5, 2.2), "avg_speed": (0.520, 0.068), "avg_accel": (0.84, 0.27),
-               "avg_force": (8.2, 1.5), "avg_torque": (2.53, 0.77), "interaction_work": (47.1, 16.6)},
+    "Compliance-only": {
+        "success": (36, 36),
+        "time_s": (20.1, 2.2),
+        "avg_speed": (0.445, 0.062),
+        "avg_accel": (0.50, 0.08),
+        "avg_force": (13.4, 1.5),
+        "avg_torque": (3.06, 0.33),
+        "interaction_work": (115.4, 17.9),
+    },
+    "MPC": {
+        "success": (35, 36),
+        "time_s": (18.8, 2.7),
+        "avg_speed": (0.478, 0.071),
+        "avg_accel": (0.84, 0.09),
+        "avg_force": (9.3, 1.7),
+        "avg_torque": (2.56, 0.55),
+        "interaction_work": (59.2, 13.3),
+    },
+    "PROACT": {
+        "success": (35, 36),
+        "time_s": (17.5, 2.2),
+        "avg_speed": (0.520, 0.068),
+        "avg_accel": (0.84, 0.27),
+        "avg_force": (8.2, 1.5),
+        "avg_torque": (2.53, 0.77),
+        "interaction_work": (47.1, 16.6),
+    },
 }
 
 RECORD_COLUMNS = ("user", "controller", "configuration", "trial", "success", *METRIC_NAMES)
@@ -87,7 +107,9 @@ SUCCESS_HEADER = "Success Rate ↑"
 NA = "n/a"
 
 
-def validate_records(records: pd.DataFrame, controllers: Sequence[str] = CONTROLLERS) -> pd.DataFrame:
+def validate_records(
+    records: pd.DataFrame, controllers: Sequence[str] = CONTROLLERS
+) -> pd.DataFrame:
     """A checked copy of `records` with ``success`` as bool; ValueError names the column/row."""
     if not isinstance(records, pd.DataFrame):
         raise ValueError(f"records: expected a pandas DataFrame, got {type(records).__name__}")
@@ -99,11 +121,15 @@ def validate_records(records: pd.DataFrame, controllers: Sequence[str] = CONTROL
     df = records.copy()
     unknown = sorted(set(df["controller"]) - set(controllers))
     if unknown:
-        raise ValueError(f"records: column 'controller' has {unknown}, not in controllers={list(controllers)}")
+        raise ValueError(
+            f"records: column 'controller' has {unknown}, not in controllers={list(controllers)}"
+        )
     bad = ~df["success"].isin([True, False, 0, 1])
     if bad.any():
-        raise ValueError(f"records: column 'success', row {df.index[bad][0]!r}: expected a bool, "
-                         f"got {df.loc[bad, 'success'].iloc[0]!r}")
+        raise ValueError(
+            f"records: column 'success', row {df.index[bad][0]!r}: expected a bool, "
+            f"got {df.loc[bad, 'success'].iloc[0]!r}"
+        )
     df["success"] = df["success"].astype(bool)
     key = ["user", "controller", "configuration", "trial"]
     dup = df.duplicated(key)
@@ -116,8 +142,10 @@ def validate_records(records: pd.DataFrame, controllers: Sequence[str] = CONTROL
             raise ValueError(f"records: column {name!r} must be numeric") from None
         bad = df["success"] & ~np.isfinite(values)
         if bad.any():
-            raise ValueError(f"records: column {name!r}, row {df.index[bad][0]!r}: a successful trial "
-                             f"needs a finite value, got {values[bad].iloc[0]!r}")
+            raise ValueError(
+                f"records: column {name!r}, row {df.index[bad][0]!r}: a successful trial "
+                f"needs a finite value, got {values[bad].iloc[0]!r}"
+            )
         df[name] = values
     return df
 
@@ -127,7 +155,10 @@ def _by(split_by_configuration: bool) -> list[str]:
 
 
 def participant_means(
-    records: pd.DataFrame, *, split_by_configuration: bool = False, controllers: Sequence[str] = CONTROLLERS
+    records: pd.DataFrame,
+    *,
+    split_by_configuration: bool = False,
+    controllers: Sequence[str] = CONTROLLERS,
 ) -> pd.DataFrame:
     """Per user and controller (and configuration): the mean of each metric over the user's
     successful trials, with ``n_trials`` (how many). Users without a success there are absent."""
@@ -139,8 +170,9 @@ def participant_means(
     return out.reset_index()
 
 
-def _ordered_groups(df: pd.DataFrame, split_by_configuration: bool,
-                    controllers: Sequence[str]) -> list[tuple[str, ...]]:
+def _ordered_groups(
+    df: pd.DataFrame, split_by_configuration: bool, controllers: Sequence[str]
+) -> list[tuple[str, ...]]:
     present = [c for c in controllers if c in set(df["controller"])]
     if not split_by_configuration:
         return [(c,) for c in present]
@@ -148,20 +180,29 @@ def _ordered_groups(df: pd.DataFrame, split_by_configuration: bool,
 
 
 def summarize(
-    records: pd.DataFrame, *, split_by_configuration: bool = False, controllers: Sequence[str] = CONTROLLERS
+    records: pd.DataFrame,
+    *,
+    split_by_configuration: bool = False,
+    controllers: Sequence[str] = CONTROLLERS,
 ) -> pd.DataFrame:
     """Numbers behind Table I, one row per controller (per configuration and controller):
     ``n_success``, ``n_trials``, ``n_users`` (users with a success) and ``{metric}_mean``,
     ``{metric}_sd`` across participant-level means (SD with ddof = 1; NaN for one user)."""
     df = validate_records(records, controllers)
-    pm = participant_means(df, split_by_configuration=split_by_configuration, controllers=controllers)
+    pm = participant_means(
+        df, split_by_configuration=split_by_configuration, controllers=controllers
+    )
     by = _by(split_by_configuration)
     rows = []
     for group in _ordered_groups(df, split_by_configuration, controllers):
         trials = df[(df[by] == list(group)).all(axis=1)]
         users = pm[(pm[by] == list(group)).all(axis=1)]
         row: dict[str, object] = dict(zip(by, group))
-        row |= {"n_success": int(trials["success"].sum()), "n_trials": len(trials), "n_users": len(users)}
+        row |= {
+            "n_success": int(trials["success"].sum()),
+            "n_trials": len(trials),
+            "n_users": len(users),
+        }
         for name in METRIC_NAMES:
             row[f"{name}_mean"] = float(users[name].mean()) if len(users) else float("nan")
             row[f"{name}_sd"] = float(users[name].std(ddof=1)) if len(users) > 1 else float("nan")
@@ -172,11 +213,18 @@ def summarize(
 def _mean_sd(mean: float, sd: float, decimals: int) -> str:
     if not np.isfinite(mean):
         return NA
-    return f"{mean:.{decimals}f} ({sd:.{decimals}f})" if np.isfinite(sd) else f"{mean:.{decimals}f} ({NA})"
+    return (
+        f"{mean:.{decimals}f} ({sd:.{decimals}f})"
+        if np.isfinite(sd)
+        else f"{mean:.{decimals}f} ({NA})"
+    )
 
 
 def study_table(
-    records: pd.DataFrame, *, split_by_configuration: bool = False, controllers: Sequence[str] = CONTROLLERS
+    records: pd.DataFrame,
+    *,
+    split_by_configuration: bool = False,
+    controllers: Sequence[str] = CONTROLLERS,
 ) -> pd.DataFrame:
     """Table I as strings: ``Algorithm`` (and ``Configuration``), success ``k/n``, then each
     metric as ``mean (SD)`` across participant-level means with the paper's decimals."""
@@ -186,7 +234,9 @@ def study_table(
         out.insert(0, "Configuration", s["configuration"])
     out[SUCCESS_HEADER] = [f"{k}/{n}" for k, n in zip(s["n_success"], s["n_trials"])]
     for name, col in METRIC_COLUMNS.items():
-        out[col.header] = [_mean_sd(m, sd, col.decimals) for m, sd in zip(s[f"{name}_mean"], s[f"{name}_sd"])]
+        out[col.header] = [
+            _mean_sd(m, sd, col.decimals) for m, sd in zip(s[f"{name}_mean"], s[f"{name}_sd"])
+        ]
     return out
 
 
@@ -208,9 +258,15 @@ def relative_changes(
     for name in (target, *references):
         if name not in s.index:
             raise ValueError(f"relative_changes: no trials of controller {name!r} in the records")
-    rows = [{"comparison": f"{target} vs {ref}",
-             **{m: _percent(s.at[target, f"{m}_mean"], s.at[ref, f"{m}_mean"]) for m in METRIC_NAMES}}
-            for ref in references]
+    rows = [
+        {
+            "comparison": f"{target} vs {ref}",
+            **{
+                m: _percent(s.at[target, f"{m}_mean"], s.at[ref, f"{m}_mean"]) for m in METRIC_NAMES
+            },
+        }
+        for ref in references
+    ]
     return pd.DataFrame(rows)
 
 
@@ -229,15 +285,22 @@ def configuration_changes(
         if cfg not in set(s["configuration"]):
             raise ValueError(f"configuration_changes: no trials in configuration {cfg!r}")
     by_cfg = s.groupby("configuration")[[f"{m}_mean" for m in METRIC_NAMES]].mean()
-    row = {"comparison": f"{other} vs {reference}",
-           **{m: _percent(by_cfg.at[other, f"{m}_mean"], by_cfg.at[reference, f"{m}_mean"]) for m in METRIC_NAMES}}
+    row = {
+        "comparison": f"{other} vs {reference}",
+        **{
+            m: _percent(by_cfg.at[other, f"{m}_mean"], by_cfg.at[reference, f"{m}_mean"])
+            for m in METRIC_NAMES
+        },
+    }
     return pd.DataFrame([row])
 
 
 def _format_changes(changes: pd.DataFrame) -> pd.DataFrame:
     out = pd.DataFrame({"Comparison": changes["comparison"]})
     for name, col in METRIC_COLUMNS.items():
-        out[col.header.rstrip(" ↑↓")] = [NA if not np.isfinite(v) else f"{v:+.1f} %" for v in changes[name]]
+        out[col.header.rstrip(" ↑↓")] = [
+            NA if not np.isfinite(v) else f"{v:+.1f} %" for v in changes[name]
+        ]
     return out
 
 
@@ -247,20 +310,28 @@ def markdown_table(df: pd.DataFrame, n_label_columns: int = 1) -> str:
     if df.columns.empty:
         raise ValueError("markdown_table: the DataFrame has no columns")
     if not 0 <= n_label_columns <= len(df.columns):
-        raise ValueError(f"n_label_columns: must lie in [0, {len(df.columns)}], got {n_label_columns!r}")
+        raise ValueError(
+            f"n_label_columns: must lie in [0, {len(df.columns)}], got {n_label_columns!r}"
+        )
 
     def cell(v: object) -> str:
         if isinstance(v, float) and not np.isfinite(v):
             return NA
         return str(v).replace("|", "\\|")
 
-    lines = ["| " + " | ".join(cell(c) for c in df.columns) + " |",
-             "|" + "|".join([":---"] * n_label_columns + ["---:"] * (len(df.columns) - n_label_columns)) + "|"]
+    lines = [
+        "| " + " | ".join(cell(c) for c in df.columns) + " |",
+        "|"
+        + "|".join([":---"] * n_label_columns + ["---:"] * (len(df.columns) - n_label_columns))
+        + "|",
+    ]
     lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in df.itertuples(index=False)]
     return "\n".join(lines)
 
 
-def study_report_markdown(records: pd.DataFrame, *, controllers: Sequence[str] = CONTROLLERS) -> str:
+def study_report_markdown(
+    records: pd.DataFrame, *, controllers: Sequence[str] = CONTROLLERS
+) -> str:
     """Table I, its split by starting configuration and the relative changes, as Markdown."""
     df = validate_records(records, controllers)
     n_users = df["user"].nunique()
@@ -272,14 +343,26 @@ def study_report_markdown(records: pd.DataFrame, *, controllers: Sequence[str] =
         "",
         "By starting configuration:",
         "",
-        markdown_table(study_table(df, split_by_configuration=True, controllers=controllers), n_label_columns=2),
+        markdown_table(
+            study_table(df, split_by_configuration=True, controllers=controllers), n_label_columns=2
+        ),
     ]
     present = set(df["controller"])
     refs = [c for c in ("Compliance-only", "MPC") if c in present]
     if "PROACT" in present and refs:
-        parts += ["", "Relative change of the across-user means (negative = lower):", "",
-                  markdown_table(_format_changes(relative_changes(df, references=refs, controllers=controllers)))]
+        parts += [
+            "",
+            "Relative change of the across-user means (negative = lower):",
+            "",
+            markdown_table(
+                _format_changes(relative_changes(df, references=refs, controllers=controllers))
+            ),
+        ]
     if {"robot_ahead", "robot_behind"} <= set(df.loc[df["success"], "configuration"]):
-        parts += ["", "Robot behind vs robot ahead, mean over controllers:", "",
-                  markdown_table(_format_changes(configuration_changes(df, controllers=controllers)))]
+        parts += [
+            "",
+            "Robot behind vs robot ahead, mean over controllers:",
+            "",
+            markdown_table(_format_changes(configuration_changes(df, controllers=controllers))),
+        ]
     return "\n".join(parts) + "\n"

@@ -19,7 +19,13 @@ from proact.workspace.layout import (
     parse_workspace,
     save_workspace,
 )
-from proact.workspace.planner import NoRouteError, free_region, path_clearance, plan_reference_path, shortest_route
+from proact.workspace.planner import (
+    NoRouteError,
+    free_region,
+    path_clearance,
+    plan_reference_path,
+    shortest_route,
+)
 
 __all__ = [
     "DEFAULT_CLEARANCE",

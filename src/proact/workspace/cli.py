@@ -20,16 +20,26 @@ from typing import Any
 
 import numpy as np
 
-from proact.workspace.layout import Workspace, builtin_workspace, list_builtin_workspaces, load_workspace
+from proact.workspace.layout import (
+    Workspace,
+    builtin_workspace,
+    list_builtin_workspaces,
+    load_workspace,
+)
 
 
 def resolve(name_or_file: str) -> Workspace:
     """A built-in layout by name, else a layout file."""
     if name_or_file in list_builtin_workspaces():
         return builtin_workspace(name_or_file)
-    if Path(name_or_file).suffix.lower() in (".yaml", ".yml", ".json") or Path(name_or_file).exists():
+    if (
+        Path(name_or_file).suffix.lower() in (".yaml", ".yml", ".json")
+        or Path(name_or_file).exists()
+    ):
         return load_workspace(name_or_file)
-    raise ValueError(f"{name_or_file!r} is neither a built-in workspace {list_builtin_workspaces()} nor a file")
+    raise ValueError(
+        f"{name_or_file!r} is neither a built-in workspace {list_builtin_workspaces()} nor a file"
+    )
 
 
 def _path_and_kind(ws: Workspace) -> tuple[np.ndarray, str]:
@@ -40,7 +50,9 @@ def _path_and_kind(ws: Workspace) -> tuple[np.ndarray, str]:
     return plan_reference_path(ws), "planned path"
 
 
-def draw_workspace(ax: Any, ws: Workspace, path: np.ndarray | None = None, label: str = "path") -> None:
+def draw_workspace(
+    ax: Any, ws: Workspace, path: np.ndarray | None = None, label: str = "path"
+) -> None:
     """Draw `ws` on a matplotlib axis: obstacles filled, walls as lines, X marks at start and goal."""
     from matplotlib.patches import Polygon as PolygonPatch
 
@@ -52,10 +64,15 @@ def draw_workspace(ax: Any, ws: Workspace, path: np.ndarray | None = None, label
         ax.plot(path[:, 0], path[:, 1], color="tab:blue", lw=1.8, zorder=3, label=label)
     for key, color in (("start", "tab:green"), ("goal", "tab:red")):
         pose = getattr(ws, key)
-        ax.plot(pose.x, pose.y, marker="x", markersize=11, mew=2.5, color=color, zorder=4, label=key)
+        ax.plot(
+            pose.x, pose.y, marker="x", markersize=11, mew=2.5, color=color, zorder=4, label=key
+        )
         ax.annotate(
-            "", xy=(pose.x + 0.45 * math.cos(pose.yaw), pose.y + 0.45 * math.sin(pose.yaw)), xytext=(pose.x, pose.y),
-            arrowprops=dict(arrowstyle="->", color=color, lw=1.5), zorder=4,
+            "",
+            xy=(pose.x + 0.45 * math.cos(pose.yaw), pose.y + 0.45 * math.sin(pose.yaw)),
+            xytext=(pose.x, pose.y),
+            arrowprops=dict(arrowstyle="->", color=color, lw=1.5),
+            zorder=4,
         )
     xmin, ymin, xmax, ymax = ws.bounds
     pad = 0.2
@@ -87,9 +104,19 @@ def figure(workspaces: list[Workspace], out: Path) -> None:
         path, kind = _path_and_kind(ws)
         draw_workspace(ax, ws, path, label=kind)
         title = f"{ws.name}: {kind} {arc_length(path):.1f} m"
-        if ws.reference_path is not None:  # show what the planner would give next to the layout's own
+        if (
+            ws.reference_path is not None
+        ):  # show what the planner would give next to the layout's own
             planned = plan_reference_path(ws)
-            ax.plot(planned[:, 0], planned[:, 1], color="tab:orange", lw=1.2, ls="--", zorder=3, label="planned path")
+            ax.plot(
+                planned[:, 0],
+                planned[:, 1],
+                color="tab:orange",
+                lw=1.2,
+                ls="--",
+                zorder=3,
+                label="planned path",
+            )
             title += f", planned {arc_length(planned):.1f} m"
         ax.set_title(title, fontsize=9)
         ax.legend(loc="best", fontsize=7, framealpha=0.8)
@@ -132,8 +159,12 @@ def _team_check(ws: Workspace, args: argparse.Namespace) -> Any:
 
         persons = default_person_shapes(load_cohort(args.cohort))
     configurations = tuple(getattr(args, "configuration", None) or ("robot_ahead", "robot_behind"))
-    return check_team_fit(ws, configurations=configurations, object_preset=getattr(args, "object", "container"),
-                          persons=persons)
+    return check_team_fit(
+        ws,
+        configurations=configurations,
+        object_preset=getattr(args, "object", "container"),
+        persons=persons,
+    )
 
 
 def _check_lines(check: Any) -> list[str]:
@@ -170,7 +201,9 @@ def _cmd_show(args: argparse.Namespace) -> int:
     rows = [_summary(ws) for ws in workspaces]
     checks = [_team_check(ws, args) for ws in workspaces]
     if args.json:
-        print(json.dumps([{**r, "team_check": c.to_dict()} for r, c in zip(rows, checks)], indent=2))
+        print(
+            json.dumps([{**r, "team_check": c.to_dict()} for r, c in zip(rows, checks)], indent=2)
+        )
     else:
         for r, c in zip(rows, checks):
             print(f"{r['name']} ({r['source']}): {r['description']}")
@@ -197,17 +230,30 @@ def _cmd_check(args: argparse.Namespace) -> int:
         print(json.dumps([c.to_dict() for c in checks], indent=2))
     else:
         for c in checks:
-            print(f"{c.layout} ({c.source}): {'cannot work' if c.errors else 'marginal' if c.warnings else 'fits'}")
+            print(
+                f"{c.layout} ({c.source}): {'cannot work' if c.errors else 'marginal' if c.warnings else 'fits'}"
+            )
             print("\n".join(_check_lines(c)))
     return 1 if any(c.errors for c in checks) else 0
 
 
 def _add_check_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--object", default="container", help="carried object preset (default: container, the study's)")
-    p.add_argument("--configuration", action="append", choices=("robot_ahead", "robot_behind"),
-                   help="starting configuration to check (repeatable; default both)")
-    p.add_argument("--cohort", metavar="FILE",
-                   help="place this cohort's extreme persons (default: the study cohort's)")
+    p.add_argument(
+        "--object",
+        default="container",
+        help="carried object preset (default: container, the study's)",
+    )
+    p.add_argument(
+        "--configuration",
+        action="append",
+        choices=("robot_ahead", "robot_behind"),
+        help="starting configuration to check (repeatable; default both)",
+    )
+    p.add_argument(
+        "--cohort",
+        metavar="FILE",
+        help="place this cohort's extreme persons (default: the study cohort's)",
+    )
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
@@ -234,18 +280,25 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_list)
 
     p = sub.add_parser("show", help="describe and draw layouts")
-    p.add_argument("layouts", nargs="*", metavar="NAME|FILE", help="built-in name or YAML/JSON file")
+    p.add_argument(
+        "layouts", nargs="*", metavar="NAME|FILE", help="built-in name or YAML/JSON file"
+    )
     p.add_argument("--all", action="store_true", help="all built-in layouts")
     p.add_argument("--out", metavar="PNG", help="write a figure")
     p.add_argument("--json", action="store_true", help="print JSON")
     _add_check_options(p)
     p.set_defaults(func=_cmd_show)
 
-    p = sub.add_parser("check", help="does the robot-person team fit? (start, goal, route; exit 1: cannot work)",
-                       description="Team checks (docs/workspaces.md, 'Team checks'): the robot's footprint, the object "
-                                   "and the person's body at start and goal in both configurations, the corridor width "
-                                   "and a sweep along the route. Exit status 1 where a layout cannot work.")
-    p.add_argument("layouts", nargs="*", metavar="NAME|FILE", help="built-in name or YAML/JSON file")
+    p = sub.add_parser(
+        "check",
+        help="does the robot-person team fit? (start, goal, route; exit 1: cannot work)",
+        description="Team checks (docs/workspaces.md, 'Team checks'): the robot's footprint, the object "
+        "and the person's body at start and goal in both configurations, the corridor width "
+        "and a sweep along the route. Exit status 1 where a layout cannot work.",
+    )
+    p.add_argument(
+        "layouts", nargs="*", metavar="NAME|FILE", help="built-in name or YAML/JSON file"
+    )
     p.add_argument("--all", action="store_true", help="all built-in layouts")
     p.add_argument("--json", action="store_true", help="print JSON")
     _add_check_options(p)
@@ -254,6 +307,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="plan a reference path and write the layout with it")
     p.add_argument("layout", metavar="NAME|FILE")
     p.add_argument("--out", required=True, metavar="FILE", help="output layout (.yaml or .json)")
-    p.add_argument("--clearance", type=float, default=None, help="path clearance in m (default: the layout's)")
+    p.add_argument(
+        "--clearance", type=float, default=None, help="path clearance in m (default: the layout's)"
+    )
     p.add_argument("--spacing", type=float, default=0.1, help="point spacing in m (default 0.1)")
     p.set_defaults(func=_cmd_plan)

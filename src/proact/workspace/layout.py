@@ -16,10 +16,11 @@ import dataclasses
 import functools
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 import shapely
@@ -56,7 +57,17 @@ DEFAULT_PATH_SPACING = 0.1
 # Segments shorter than this (m) are rejected as zero-length.
 MIN_SEGMENT_LENGTH = 1e-6
 
-_TOP_KEYS = ("name", "description", "clearance", "boundary", "obstacles", "walls", "start", "goal", "reference_path")
+_TOP_KEYS = (
+    "name",
+    "description",
+    "clearance",
+    "boundary",
+    "obstacles",
+    "walls",
+    "start",
+    "goal",
+    "reference_path",
+)
 _SHAPE_KEYS = ("rectangle", "polygon")
 _RECT_KEYS = ("xmin", "ymin", "xmax", "ymax")
 _POSE_KEYS = ("x", "y", "yaw", "yaw_deg")
@@ -80,7 +91,9 @@ class Pose2D:
     def __post_init__(self) -> None:
         for name in ("x", "y", "yaw"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+            if isinstance(value, bool) or not isinstance(
+                value, (int, float, np.floating, np.integer)
+            ):
                 raise ValueError(f"Pose2D.{name}: expected a number, got {value!r}")
             if not math.isfinite(float(value)):
                 raise ValueError(f"Pose2D.{name}: must be finite, got {value!r}")
@@ -109,7 +122,9 @@ def _rectangle_vertices(xmin: float, ymin: float, xmax: float, ymax: float) -> N
     return np.array([[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]], dtype=float)
 
 
-def _rows_in(segments: NDArray[np.float64], others: NDArray[np.float64], atol: float = 1e-12) -> NDArray[np.bool_]:
+def _rows_in(
+    segments: NDArray[np.float64], others: NDArray[np.float64], atol: float = 1e-12
+) -> NDArray[np.bool_]:
     """For each segment ``(N, 2, 2)``, whether `others` ``(M, 2, 2)`` holds it (in either direction)."""
     if segments.shape[0] == 0 or others.shape[0] == 0:
         return np.zeros(segments.shape[0], dtype=bool)
@@ -131,9 +146,13 @@ class _Where:
 def _check_polygon(where: _Where, fieldname: str, vertices: NDArray[np.float64]) -> None:
     """A simple polygon with at least 3 distinct vertices and non-zero area."""
     if vertices.ndim != 2 or vertices.shape[1] != 2:
-        raise where.error(fieldname, f"expected a list of [x, y] vertices, got shape {vertices.shape}")
+        raise where.error(
+            fieldname, f"expected a list of [x, y] vertices, got shape {vertices.shape}"
+        )
     if vertices.shape[0] < 3:
-        raise where.error(fieldname, f"a polygon needs at least 3 vertices, got {vertices.shape[0]}")
+        raise where.error(
+            fieldname, f"a polygon needs at least 3 vertices, got {vertices.shape[0]}"
+        )
     if not np.all(np.isfinite(vertices)):
         raise where.error(fieldname, "contains non-finite values")
     edge_len = np.linalg.norm(np.roll(vertices, -1, axis=0) - vertices, axis=1)
@@ -196,24 +215,34 @@ class Workspace:
             raise where.error("description", f"expected a string, got {self.description!r}")
         for key in ("start", "goal"):
             if not isinstance(getattr(self, key), Pose2D):
-                raise where.error(key, f"expected a Pose2D, got {type(getattr(self, key)).__name__}")
-        if isinstance(self.clearance, bool) or not isinstance(self.clearance, (int, float, np.floating)):
+                raise where.error(
+                    key, f"expected a Pose2D, got {type(getattr(self, key)).__name__}"
+                )
+        if isinstance(self.clearance, bool) or not isinstance(
+            self.clearance, (int, float, np.floating)
+        ):
             raise where.error("clearance", f"expected a number, got {self.clearance!r}")
         if not (math.isfinite(self.clearance) and self.clearance >= 0):
-            raise where.error("clearance", f"must be a finite number >= 0 m, got {self.clearance!r}")
+            raise where.error(
+                "clearance", f"must be a finite number >= 0 m, got {self.clearance!r}"
+            )
         object.__setattr__(self, "clearance", float(self.clearance))
 
         walls = np.asarray(self.walls, dtype=float)
         if walls.size == 0:
             walls = np.zeros((0, 2, 2))
         if walls.ndim != 3 or walls.shape[1:] != (2, 2):
-            raise where.error("walls", f"expected an (N, 2, 2) array of segments, got shape {walls.shape}")
+            raise where.error(
+                "walls", f"expected an (N, 2, 2) array of segments, got shape {walls.shape}"
+            )
         if not np.all(np.isfinite(walls)):
             raise where.error("walls", "contains non-finite values")
         seg_len = np.linalg.norm(walls[:, 1] - walls[:, 0], axis=1)
         bad = np.flatnonzero(seg_len < MIN_SEGMENT_LENGTH)
         if bad.size:
-            raise where.error(f"walls[{int(bad[0])}]", f"zero-length segment {walls[bad[0]].tolist()}")
+            raise where.error(
+                f"walls[{int(bad[0])}]", f"zero-length segment {walls[bad[0]].tolist()}"
+            )
         object.__setattr__(self, "walls", _readonly(walls))
 
         if self.boundary is not None:
@@ -230,7 +259,9 @@ class Workspace:
         if self.bounds is None:
             pts = self.boundary if self.boundary is not None else walls.reshape(-1, 2)
             if pts.shape[0] == 0:
-                raise where.error("bounds", "no boundary and no walls: the workspace extent is unknown")
+                raise where.error(
+                    "bounds", "no boundary and no walls: the workspace extent is unknown"
+                )
             bounds = (*pts.min(axis=0), *pts.max(axis=0))
         else:
             try:
@@ -238,7 +269,10 @@ class Workspace:
             except (TypeError, ValueError):
                 bounds = ()
             if len(bounds) != 4 or not all(math.isfinite(v) for v in bounds):
-                raise where.error("bounds", f"expected 4 finite numbers (xmin, ymin, xmax, ymax), got {self.bounds!r}")
+                raise where.error(
+                    "bounds",
+                    f"expected 4 finite numbers (xmin, ymin, xmax, ymax), got {self.bounds!r}",
+                )
         if not (bounds[0] < bounds[2] and bounds[1] < bounds[3]):
             raise where.error("bounds", f"expected xmin < xmax and ymin < ymax, got {bounds}")
         object.__setattr__(self, "bounds", tuple(float(v) for v in bounds))
@@ -251,7 +285,9 @@ class Workspace:
         if self.reference_path is not None:
             path = np.asarray(self.reference_path, dtype=float)
             if path.ndim != 2 or path.shape[1] != 2:
-                raise where.error("reference_path", f"expected a list of [x, y] points, got shape {path.shape}")
+                raise where.error(
+                    "reference_path", f"expected a list of [x, y] points, got shape {path.shape}"
+                )
             if path.shape[0] < 2:
                 raise where.error("reference_path", f"needs at least 2 points, got {path.shape[0]}")
             if not np.all(np.isfinite(path)):
@@ -279,7 +315,9 @@ class Workspace:
     def _outline_edges(self) -> NDArray[np.float64]:
         """Edges of the room outline (boundary or bounds rectangle) and of every obstacle."""
         region = self.boundary if self.boundary is not None else _rectangle_vertices(*self.bounds)
-        return np.concatenate([_polygon_edges(region), *(_polygon_edges(o) for o in self.obstacles)])
+        return np.concatenate(
+            [_polygon_edges(region), *(_polygon_edges(o) for o in self.obstacles)]
+        )
 
     @functools.cached_property
     def all_walls(self) -> NDArray[np.float64]:
@@ -316,7 +354,9 @@ class Workspace:
             raise where.error(key, f"position ({pose.x:g}, {pose.y:g}) is outside the boundary")
         for i, obs in enumerate(self.obstacle_polygons()):
             if obs.intersects(p):
-                raise where.error(key, f"position ({pose.x:g}, {pose.y:g}) is inside obstacles[{i}]")
+                raise where.error(
+                    key, f"position ({pose.x:g}, {pose.y:g}) is inside obstacles[{i}]"
+                )
         d = float(self.wall_distance(pose.position)[0])
         if d < self.clearance:
             raise where.error(
@@ -340,7 +380,7 @@ class Workspace:
         description: str = "",
         source: str = "",
         clearance: float = DEFAULT_CLEARANCE,
-    ) -> "Workspace":
+    ) -> Workspace:
         """Build a workspace from its room outline, obstacle polygons and extra thin walls.
 
         `walls` of the result = boundary edges, then each obstacle's edges, then the extra walls.
@@ -353,14 +393,22 @@ class Workspace:
             arr = np.asarray(obs, dtype=float)
             _check_polygon(where, f"obstacles[{i}]", arr)
             obstacle_arrs.append(arr)
-        extra = np.zeros((0, 2, 2)) if walls is None else np.asarray(walls, dtype=float).reshape(-1, 2, 2)
-        all_walls = np.concatenate([_polygon_edges(boundary_arr), *(_polygon_edges(o) for o in obstacle_arrs), extra])
+        extra = (
+            np.zeros((0, 2, 2))
+            if walls is None
+            else np.asarray(walls, dtype=float).reshape(-1, 2, 2)
+        )
+        all_walls = np.concatenate(
+            [_polygon_edges(boundary_arr), *(_polygon_edges(o) for o in obstacle_arrs), extra]
+        )
         return cls(
             name=name,
             walls=all_walls,
             start=start,
             goal=goal,
-            reference_path=None if reference_path is None else np.asarray(reference_path, dtype=float),
+            reference_path=None
+            if reference_path is None
+            else np.asarray(reference_path, dtype=float),
             description=description,
             source=source,
             boundary=boundary_arr,
@@ -368,11 +416,13 @@ class Workspace:
             clearance=clearance,
         )
 
-    def with_reference_path(self, path: ArrayLike | None) -> "Workspace":
+    def with_reference_path(self, path: ArrayLike | None) -> Workspace:
         """A copy with `path` ``(M, 2)`` as the reference path (validated), or None to drop it."""
-        return dataclasses.replace(self, reference_path=None if path is None else np.asarray(path, dtype=float))
+        return dataclasses.replace(
+            self, reference_path=None if path is None else np.asarray(path, dtype=float)
+        )
 
-    def reversed(self) -> "Workspace":
+    def reversed(self) -> Workspace:
         """The same room travelled the other way: ``<name>_reverse``, start and goal swapped with
         their yaw turned by pi (yaw is the direction of travel), the reference path reversed.
 
@@ -380,8 +430,14 @@ class Workspace:
         goal orientations (`proact.sim.generate`)."""
         flip = lambda p: Pose2D(p.x, p.y, math.atan2(-math.sin(p.yaw), -math.cos(p.yaw)))  # noqa: E731
         path = None if self.reference_path is None else self.reference_path[::-1].copy()
-        return dataclasses.replace(self, name=f"{self.name}_reverse", start=flip(self.goal), goal=flip(self.start),
-                                   reference_path=path, description=f"{self.description} (travelled in reverse)".strip())
+        return dataclasses.replace(
+            self,
+            name=f"{self.name}_reverse",
+            start=flip(self.goal),
+            goal=flip(self.start),
+            reference_path=path,
+            description=f"{self.description} (travelled in reverse)".strip(),
+        )
 
     def reference_path_or_plan(self, **planner_kwargs: Any) -> NDArray[np.float64]:
         """The layout's reference path, or a path planned by `proact.workspace.planner.plan_reference_path`.
@@ -433,9 +489,13 @@ def _number(where: _Where, fieldname: str, value: Any) -> float:
     return float(value)
 
 
-def _mapping(where: _Where, fieldname: str, value: Any, allowed: tuple[str, ...], required: tuple[str, ...]) -> Mapping:
+def _mapping(
+    where: _Where, fieldname: str, value: Any, allowed: tuple[str, ...], required: tuple[str, ...]
+) -> Mapping:
     if not isinstance(value, Mapping):
-        raise where.error(fieldname, f"expected a mapping with keys {list(allowed)}, got {type(value).__name__}")
+        raise where.error(
+            fieldname, f"expected a mapping with keys {list(allowed)}, got {type(value).__name__}"
+        )
     unknown = [k for k in value if k not in allowed]
     if unknown:
         raise where.error(fieldname, f"unknown key(s) {unknown}; allowed keys are {list(allowed)}")
@@ -447,7 +507,9 @@ def _mapping(where: _Where, fieldname: str, value: Any, allowed: tuple[str, ...]
 
 def _points(where: _Where, fieldname: str, value: Any, min_points: int) -> NDArray[np.float64]:
     if not isinstance(value, (list, tuple)):
-        raise where.error(fieldname, f"expected a list of [x, y] points, got {type(value).__name__}")
+        raise where.error(
+            fieldname, f"expected a list of [x, y] points, got {type(value).__name__}"
+        )
     out = []
     for i, item in enumerate(value):
         if not isinstance(item, (list, tuple)) or len(item) != 2:
@@ -461,7 +523,9 @@ def _points(where: _Where, fieldname: str, value: Any, min_points: int) -> NDArr
 def _shape(where: _Where, fieldname: str, value: Any) -> NDArray[np.float64]:
     item = _mapping(where, fieldname, value, _SHAPE_KEYS, ())
     if len(item) != 1:
-        raise where.error(fieldname, f"expected exactly one of {list(_SHAPE_KEYS)}, got {list(item)}")
+        raise where.error(
+            fieldname, f"expected exactly one of {list(_SHAPE_KEYS)}, got {list(item)}"
+        )
     if "rectangle" in item:
         sub = f"{fieldname}.rectangle"
         rect = _mapping(where, sub, item["rectangle"], _RECT_KEYS, _RECT_KEYS)
@@ -485,7 +549,11 @@ def _pose(where: _Where, fieldname: str, value: Any) -> Pose2D:
         yaw = _number(where, f"{fieldname}.yaw", item["yaw"])
     else:
         yaw = math.radians(_number(where, f"{fieldname}.yaw_deg", item["yaw_deg"]))
-    return Pose2D(_number(where, f"{fieldname}.x", item["x"]), _number(where, f"{fieldname}.y", item["y"]), yaw)
+    return Pose2D(
+        _number(where, f"{fieldname}.x", item["x"]),
+        _number(where, f"{fieldname}.y", item["y"]),
+        yaw,
+    )
 
 
 def _reference_path(where: _Where, value: Any) -> NDArray[np.float64]:
@@ -493,7 +561,9 @@ def _reference_path(where: _Where, value: Any) -> NDArray[np.float64]:
         item = _mapping(where, "reference_path", value, _PATH_KEYS, ("waypoints",))
         waypoints = _points(where, "reference_path.waypoints", item["waypoints"], min_points=2)
         radius = _number(where, "reference_path.corner_radius", item.get("corner_radius", 0.0))
-        spacing = _number(where, "reference_path.spacing", item.get("spacing", DEFAULT_PATH_SPACING))
+        spacing = _number(
+            where, "reference_path.spacing", item.get("spacing", DEFAULT_PATH_SPACING)
+        )
         if radius < 0:
             raise where.error("reference_path.corner_radius", f"must be >= 0 m, got {radius:g}")
         if spacing <= 0:
@@ -509,10 +579,14 @@ def parse_workspace(data: Any, source: str = "") -> Workspace:
     """Validate a file's parsed content (a mapping, schema in ``docs/workspaces.md``) into a `Workspace`."""
     where = _Where(source or "<workspace>")
     if not isinstance(data, Mapping):
-        raise ValueError(f"{where.source}: expected a mapping at the top level, got {type(data).__name__}")
+        raise ValueError(
+            f"{where.source}: expected a mapping at the top level, got {type(data).__name__}"
+        )
     unknown = [k for k in data if k not in _TOP_KEYS]
     if unknown:
-        raise ValueError(f"{where.source}: unknown key(s) {unknown}; allowed keys are {list(_TOP_KEYS)}")
+        raise ValueError(
+            f"{where.source}: unknown key(s) {unknown}; allowed keys are {list(_TOP_KEYS)}"
+        )
     missing = [k for k in ("name", "boundary", "start", "goal") if k not in data]
     if missing:
         raise ValueError(f"{where.source}: missing required key(s) {missing}")
@@ -532,7 +606,10 @@ def parse_workspace(data: Any, source: str = "") -> Workspace:
     obstacles = [_shape(where, f"obstacles[{i}]", item) for i, item in enumerate(obstacles_raw)]
     walls_raw = data.get("walls", []) or []
     if not isinstance(walls_raw, list):
-        raise where.error("walls", f"expected a list of segments [[x0, y0], [x1, y1]], got {type(walls_raw).__name__}")
+        raise where.error(
+            "walls",
+            f"expected a list of segments [[x0, y0], [x1, y1]], got {type(walls_raw).__name__}",
+        )
     walls = []
     for i, seg in enumerate(walls_raw):
         pts = _points(where, f"walls[{i}]", seg, min_points=2)
@@ -543,7 +620,11 @@ def parse_workspace(data: Any, source: str = "") -> Workspace:
         walls.append(pts)
     start = _pose(where, "start", data["start"])
     goal = _pose(where, "goal", data["goal"])
-    path = None if data.get("reference_path") is None else _reference_path(where, data["reference_path"])
+    path = (
+        None
+        if data.get("reference_path") is None
+        else _reference_path(where, data["reference_path"])
+    )
     return Workspace.from_geometry(
         name=name,
         boundary=boundary,
@@ -580,7 +661,9 @@ def _builtin_dir() -> Any:
 
 def list_builtin_workspaces() -> list[str]:
     """Names of the layouts shipped in ``proact/workspace/builtin``."""
-    return sorted(f.name[: -len(".yaml")] for f in _builtin_dir().iterdir() if f.name.endswith(".yaml"))
+    return sorted(
+        f.name[: -len(".yaml")] for f in _builtin_dir().iterdir() if f.name.endswith(".yaml")
+    )
 
 
 def builtin_workspace(name: str) -> Workspace:

@@ -102,7 +102,9 @@ def path_clearance(path: NDArray[np.float64], walls: NDArray[np.float64]) -> flo
     return float(segments_min_distance(polyline_segments(path), walls).min())
 
 
-def _lead_length(walls: NDArray, point: NDArray, direction: NDArray, lead: float, c: float) -> float:
+def _lead_length(
+    walls: NDArray, point: NDArray, direction: NDArray, lead: float, c: float
+) -> float:
     """Longest straight run <= `lead` (m) from `point` along `direction` that keeps clearance `c`."""
     while lead > 1e-3:
         seg = np.array([[point, point + lead * direction]])
@@ -112,7 +114,9 @@ def _lead_length(walls: NDArray, point: NDArray, direction: NDArray, lead: float
     return 0.0
 
 
-def shortest_route(ws: Workspace, clearance: float | None = None, lead_in: float = 0.4) -> NDArray[np.float64]:
+def shortest_route(
+    ws: Workspace, clearance: float | None = None, lead_in: float = 0.4
+) -> NDArray[np.float64]:
     """Step 1: the shortest polyline start -> goal keeping `clearance` (m), with straight lead-ins.
 
     Raises:
@@ -217,7 +221,9 @@ def _elastic_band(
     s = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(band, axis=0), axis=1))))
     total = s[-1]
     # At least two fixed points at each end, so the bending term sees the end headings.
-    free = (s > max(fixed_start, 1.5 * BAND_SPACING)) & (s < total - max(fixed_end, 1.5 * BAND_SPACING))
+    free = (s > max(fixed_start, 1.5 * BAND_SPACING)) & (
+        s < total - max(fixed_end, 1.5 * BAND_SPACING)
+    )
     idx = np.flatnonzero(free)
     if idx.size < 3 or walls.shape[0] == 0:
         return band
@@ -283,7 +289,9 @@ def plan_reference_path(
     walls = ws.all_walls
     d_star = c + 0.3 if preferred_clearance is None else float(preferred_clearance)
     if not (math.isfinite(d_star) and d_star >= c):
-        raise ValueError(f"preferred_clearance: must be finite and >= clearance ({c:g} m), got {preferred_clearance!r}")
+        raise ValueError(
+            f"preferred_clearance: must be finite and >= clearance ({c:g} m), got {preferred_clearance!r}"
+        )
     band = _elastic_band(route, walls, lead_s, lead_g, c + PLAN_MARGIN, d_star, iterations)
     path = resample(band, spacing)
     got = path_clearance(path, walls)

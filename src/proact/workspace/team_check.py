@@ -50,12 +50,24 @@ from numpy.typing import NDArray
 
 from proact.workspace.layout import Pose2D, Workspace
 
-__all__ = ["MARGIN", "Finding", "LayoutWarning", "TeamCheck", "check_team_fit", "default_person_shapes", "emit_warnings"]
+__all__ = [
+    "MARGIN",
+    "Finding",
+    "LayoutWarning",
+    "TeamCheck",
+    "check_team_fit",
+    "default_person_shapes",
+    "emit_warnings",
+]
 
 CONFIGURATIONS = ("robot_ahead", "robot_behind")
 SWEEP_STEP = 0.1  # m along the route
 END_STRETCH = 2.0  # m: the stretch next to the start and the goal whose findings the start and goal checks give
-_BODY_WORDS = {"robot": "the robot's footprint", "object": "the object", "person": "the person's body"}
+_BODY_WORDS = {
+    "robot": "the robot's footprint",
+    "object": "the object",
+    "person": "the person's body",
+}
 
 
 MARGIN = 0.05  # m; equal to proact.sim.placement.START_CLEARANCE (a test holds them equal)
@@ -82,7 +94,12 @@ class Finding:
     message: str
 
     def to_dict(self) -> dict[str, Any]:
-        return {"level": self.level, "where": self.where, "configuration": self.configuration, "message": self.message}
+        return {
+            "level": self.level,
+            "where": self.where,
+            "configuration": self.configuration,
+            "message": self.message,
+        }
 
 
 @dataclass
@@ -113,10 +130,18 @@ class TeamCheck:
         return not self.errors
 
     def to_dict(self) -> dict[str, Any]:
-        return {"layout": self.layout, "source": self.source, "object": self.object, "margin_m": self.margin,
-                "persons": [{"arm_reach": r, "body_radius": b} for r, b in self.persons],
-                "start": self.start, "goal": self.goal, "route": self.route,
-                "errors": [f.message for f in self.errors], "warnings": [f.message for f in self.warnings]}
+        return {
+            "layout": self.layout,
+            "source": self.source,
+            "object": self.object,
+            "margin_m": self.margin,
+            "persons": [{"arm_reach": r, "body_radius": b} for r, b in self.persons],
+            "start": self.start,
+            "goal": self.goal,
+            "route": self.route,
+            "errors": [f.message for f in self.errors],
+            "warnings": [f.message for f in self.warnings],
+        }
 
     def summary_lines(self) -> list[str]:
         """Human-readable lines: per configuration start and goal, the route's narrowest place."""
@@ -125,25 +150,38 @@ class TeamCheck:
             st, gl = self.start[cfg], self.goal.get(cfg, {})
             shifts = st.get("shift_m", [])
             known = [s for s in shifts if s is not None]
-            shift = ("no start within reach" if len(known) < len(shifts) else
-                     f"start shift {_fmt_range(known)} m" if any(s > 0 for s in known) else "no start shift")
-            out.append(f"{cfg}: start clearance {_clear_text(st.get('clearance', {}))}; {shift}; "
-                       f"goal clearance {_clear_text(gl.get('clearance', {}))}")
+            shift = (
+                "no start within reach"
+                if len(known) < len(shifts)
+                else f"start shift {_fmt_range(known)} m"
+                if any(s > 0 for s in known)
+                else "no start shift"
+            )
+            out.append(
+                f"{cfg}: start clearance {_clear_text(st.get('clearance', {}))}; {shift}; "
+                f"goal clearance {_clear_text(gl.get('clearance', {}))}"
+            )
         nar = self.route.get("narrowest")
         if nar and nar["width_m"] is not None:
-            out.append(f"route {self.route['length_m']:.2f} m: narrowest {nar['width_m']:.2f} m at s = {nar['s_m']:.2f} m "
-                       f"({nar['xy'][0]:.2f}, {nar['xy'][1]:.2f}); the team needs {self.route['team_width_m']:.2f} m "
-                       f"+ 2 x {self.margin:g} m margin")
+            out.append(
+                f"route {self.route['length_m']:.2f} m: narrowest {nar['width_m']:.2f} m at s = {nar['s_m']:.2f} m "
+                f"({nar['xy'][0]:.2f}, {nar['xy'][1]:.2f}); the team needs {self.route['team_width_m']:.2f} m "
+                f"+ 2 x {self.margin:g} m margin"
+            )
         for cfg, sweep in self.route.get("sweep", {}).items():
             worst = min(sweep.values(), key=lambda c: c["clearance_m"])
-            out.append(f"{cfg}: along the route (each body on it) closest: {_BODY_WORDS[worst['body']]} "
-                       f"{worst['clearance_m']:.2f} m at s = {worst['s_m']:.2f} m")
+            out.append(
+                f"{cfg}: along the route (each body on it) closest: {_BODY_WORDS[worst['body']]} "
+                f"{worst['clearance_m']:.2f} m at s = {worst['s_m']:.2f} m"
+            )
         return out
 
     def raise_for_errors(self) -> None:
         """ValueError with every error, one per line, where there are any."""
         if self.errors:
-            raise ValueError("layout check failed:\n" + "\n".join(f"  {f.message}" for f in self.errors))
+            raise ValueError(
+                "layout check failed:\n" + "\n".join(f"  {f.message}" for f in self.errors)
+            )
 
 
 def emit_warnings(check: TeamCheck, stacklevel: int = 2) -> None:
@@ -200,7 +238,7 @@ def _pose_text(p: Pose2D) -> str:
 
 
 def _describe(c: Any, names: list[str], margin: float) -> str:
-    """"the robot's footprint stands 0.30 m outside the room past the east outer wall"."""
+    """ "the robot's footprint stands 0.30 m outside the room past the east outer wall"."""
     body = _BODY_WORDS[c.body]
     wall = f"the {names[c.wall]}" if c.wall is not None else "the walls"
     if c.outside:
@@ -220,7 +258,9 @@ def _worst(clears: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _widths(route: Any, walls: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _widths(
+    route: Any, walls: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Corridor widths (m) across the route at its grid points: the distance to the nearest wall
     along the left normal plus along the right normal (inf where a side is open)."""
     P, T = route.xy, route.tangent
@@ -267,7 +307,13 @@ def check_team_fit(
     from proact.sim.dyad import GOAL_TOLERANCE, intent_route
     from proact.sim.objects import object_preset as _preset
     from proact.sim.person import Route, behaviour_by_name
-    from proact.sim.placement import START_SHIFT_MAX, PlacementWalls, TeamGeometry, start_placement, team_clearances
+    from proact.sim.placement import (
+        START_SHIFT_MAX,
+        PlacementWalls,
+        TeamGeometry,
+        start_placement,
+        team_clearances,
+    )
     from proact.sim.scene import free_floor
     from proact.workspace.planner import NoRouteError
 
@@ -288,12 +334,24 @@ def check_team_fit(
         try:
             route = intent_route(ws, behaviour_by_name("normal"))
         except NoRouteError as exc:
-            check.findings.append(Finding("error", "route", None, f"{src}: reference_path: no route for the team: {exc}"))
+            check.findings.append(
+                Finding(
+                    "error", "route", None, f"{src}: reference_path: no route for the team: {exc}"
+                )
+            )
             return check
-    probe = TeamGeometry.of(configurations[0] if configurations else "robot_ahead", obj, robot,
-                            arm_reach=shapes[0][0], body_radius=shapes[0][1])
+    probe = TeamGeometry.of(
+        configurations[0] if configurations else "robot_ahead",
+        obj,
+        robot,
+        arm_reach=shapes[0][0],
+        body_radius=shapes[0][1],
+    )
     rt = Route(np.asarray(route, dtype=float), 0.5 * probe.obj.grip_separation)
-    teams = {cfg: [TeamGeometry.of(cfg, obj, robot, arm_reach=r, body_radius=b) for r, b in shapes] for cfg in configurations}
+    teams = {
+        cfg: [TeamGeometry.of(cfg, obj, robot, arm_reach=r, body_radius=b) for r, b in shapes]
+        for cfg in configurations
+    }
 
     # ----------------------------------------------------------------- start
     for cfg, team_list in teams.items():
@@ -304,19 +362,42 @@ def check_team_fit(
             found = start_placement(team, walls, ws.start, rt, margin)
             shifts.append(None if found is None else found[0])
         worst = _worst(clears)
-        check.start[cfg] = {"clearance": {b: c.to_dict() for b, c in worst.items()}, "shift_m": shifts}
-        blocking = [c for b, c in worst.items() if (c.distance <= 0.0 if b == "object" else c.distance < margin)]
+        check.start[cfg] = {
+            "clearance": {b: c.to_dict() for b, c in worst.items()},
+            "shift_m": shifts,
+        }
+        blocking = [
+            c
+            for b, c in worst.items()
+            if (c.distance <= 0.0 if b == "object" else c.distance < margin)
+        ]
         detail = "; ".join(_describe(c, names, margin) for c in blocking)
         where = f"{src}: start {_pose_text(ws.start)}: {cfg}"
         if any(s is None for s in shifts):
-            check.findings.append(Finding("error", "start", cfg, (
-                f"{where}: the team cannot start: {detail}, and no placement within {START_SHIFT_MAX:g} m along the "
-                f"route keeps the robot's footprint and the person's body {margin:g} m from every wall inside the "
-                "room (move the start away from the walls)")))
+            check.findings.append(
+                Finding(
+                    "error",
+                    "start",
+                    cfg,
+                    (
+                        f"{where}: the team cannot start: {detail}, and no placement within {START_SHIFT_MAX:g} m along the "
+                        f"route keeps the robot's footprint and the person's body {margin:g} m from every wall inside the "
+                        "room (move the start away from the walls)"
+                    ),
+                )
+            )
         elif any(s > 0 for s in shifts):
-            check.findings.append(Finding("warning", "start", cfg, (
-                f"{where}: {detail}; the trial starts {_fmt_range([s for s in shifts if s is not None])} m along the "
-                "route instead (start_shift_m)")))
+            check.findings.append(
+                Finding(
+                    "warning",
+                    "start",
+                    cfg,
+                    (
+                        f"{where}: {detail}; the trial starts {_fmt_range([s for s in shifts if s is not None])} m along the "
+                        "route instead (start_shift_m)"
+                    ),
+                )
+            )
 
     # ----------------------------------------------------------------- goal
     s_short = max(rt.length - GOAL_TOLERANCE, 0.0)
@@ -329,8 +410,10 @@ def check_team_fit(
             T2, base2 = team.placement(xs, ys, psis)
             short.append(team_clearances(team, walls, T2, base2))
         worst, worst_short = _worst(clears), _worst(short)
-        check.goal[cfg] = {"clearance": {b: c.to_dict() for b, c in worst.items()},
-                           "clearance_before_goal": {b: c.to_dict() for b, c in worst_short.items()}}
+        check.goal[cfg] = {
+            "clearance": {b: c.to_dict() for b, c in worst.items()},
+            "clearance_before_goal": {b: c.to_dict() for b, c in worst_short.items()},
+        }
         where = f"{src}: goal {_pose_text(ws.goal)}: {cfg}"
         blocked = [c for c in worst.values() if c.distance < 0]
         tight = [c for c in worst.values() if 0 <= c.distance < margin]
@@ -338,35 +421,80 @@ def check_team_fit(
             still = [c for c in worst_short.values() if c.distance < 0]
             text = "; ".join(_describe(c, names, margin) for c in blocked)
             if still:
-                check.findings.append(Finding("error", "goal", cfg, (
-                    f"{where}: the team cannot reach the goal: {text}; {GOAL_TOLERANCE:g} m before it (the goal "
-                    f"tolerance) still {'; '.join(_describe(c, names, margin) for c in still)} (move the goal away "
-                    "from the walls)")))
+                check.findings.append(
+                    Finding(
+                        "error",
+                        "goal",
+                        cfg,
+                        (
+                            f"{where}: the team cannot reach the goal: {text}; {GOAL_TOLERANCE:g} m before it (the goal "
+                            f"tolerance) still {'; '.join(_describe(c, names, margin) for c in still)} (move the goal away "
+                            "from the walls)"
+                        ),
+                    )
+                )
             else:
-                check.findings.append(Finding("warning", "goal", cfg, (
-                    f"{where}: {text}; the team can reach the goal only within its {GOAL_TOLERANCE:g} m tolerance")))
+                check.findings.append(
+                    Finding(
+                        "warning",
+                        "goal",
+                        cfg,
+                        (
+                            f"{where}: {text}; the team can reach the goal only within its {GOAL_TOLERANCE:g} m tolerance"
+                        ),
+                    )
+                )
         if tight:
-            check.findings.append(Finding("warning", "goal", cfg, (
-                f"{where}: marginal: {'; '.join(_describe(c, names, margin) for c in tight)}")))
+            check.findings.append(
+                Finding(
+                    "warning",
+                    "goal",
+                    cfg,
+                    (f"{where}: marginal: {'; '.join(_describe(c, names, margin) for c in tight)}"),
+                )
+            )
 
     # ----------------------------------------------------------------- route width
     s_grid, widths = _widths(rt, walls_xy)
     k = int(np.argmin(widths))
     team_width = max(max(t.lateral_extent().values()) for tl in teams.values() for t in tl)
     needed = team_width + 2.0 * margin
-    check.route = {"length_m": round(rt.length, 3), "team_width_m": round(team_width, 3), "needed_m": round(needed, 3),
-                   "narrowest": {"s_m": round(float(s_grid[k]), 3), "xy": [round(float(v), 3) for v in rt.xy[k]],
-                                 "width_m": round(float(widths[k]), 3) if np.isfinite(widths[k]) else None},
-                   "sweep": {}}
-    where = (f"{src}: route at s = {s_grid[k]:.2f} m of {rt.length:.2f} m ({rt.xy[k][0]:.2f}, {rt.xy[k][1]:.2f})")
+    check.route = {
+        "length_m": round(rt.length, 3),
+        "team_width_m": round(team_width, 3),
+        "needed_m": round(needed, 3),
+        "narrowest": {
+            "s_m": round(float(s_grid[k]), 3),
+            "xy": [round(float(v), 3) for v in rt.xy[k]],
+            "width_m": round(float(widths[k]), 3) if np.isfinite(widths[k]) else None,
+        },
+        "sweep": {},
+    }
+    where = f"{src}: route at s = {s_grid[k]:.2f} m of {rt.length:.2f} m ({rt.xy[k][0]:.2f}, {rt.xy[k][1]:.2f})"
     if widths[k] < team_width:
-        check.findings.append(Finding("error", "route", None, (
-            f"{where}: the corridor is {widths[k]:.2f} m wide across the route, narrower than the team "
-            f"({team_width:.2f} m)")))
+        check.findings.append(
+            Finding(
+                "error",
+                "route",
+                None,
+                (
+                    f"{where}: the corridor is {widths[k]:.2f} m wide across the route, narrower than the team "
+                    f"({team_width:.2f} m)"
+                ),
+            )
+        )
     elif widths[k] < needed:
-        check.findings.append(Finding("warning", "route", None, (
-            f"{where}: the corridor is {widths[k]:.2f} m wide across the route; the team needs {team_width:.2f} m "
-            f"+ 2 x {margin:g} m margin = {needed:.2f} m")))
+        check.findings.append(
+            Finding(
+                "warning",
+                "route",
+                None,
+                (
+                    f"{where}: the corridor is {widths[k]:.2f} m wide across the route; the team needs {team_width:.2f} m "
+                    f"+ 2 x {margin:g} m margin = {needed:.2f} m"
+                ),
+            )
+        )
 
     # ----------------------------------------------------------------- route sweep
     for cfg, team_list in teams.items():
@@ -380,17 +508,40 @@ def check_team_fit(
                     if body not in minima or c.distance < minima[body][0].distance:
                         minima[body] = (c, float(s))
         check.route["sweep"][cfg] = {
-            b: {**c.to_dict(), "s_m": round(s, 3), "xy": [round(v, 3) for v in rt.point_at(s)]} for b, (c, s) in minima.items()}
+            b: {**c.to_dict(), "s_m": round(s, 3), "xy": [round(v, 3) for v in rt.point_at(s)]}
+            for b, (c, s) in minima.items()
+        }
         # a body the start or goal check already names, at the start or goal end of the route: not again
-        named = {(f.where, b) for f in check.findings if f.configuration == cfg for b in _BODY_WORDS if _BODY_WORDS[b] in f.message}
+        named = {
+            (f.where, b)
+            for f in check.findings
+            if f.configuration == cfg
+            for b in _BODY_WORDS
+            if _BODY_WORDS[b] in f.message
+        }
         ends = {"start": (s0, s0 + END_STRETCH), "goal": (rt.length - END_STRETCH, rt.length)}
-        tight = [(c, s) for c, s in minima.values() if c.distance < margin
-                 and not any((w, c.body) in named and lo <= s <= hi for w, (lo, hi) in ends.items())]
+        tight = [
+            (c, s)
+            for c, s in minima.values()
+            if c.distance < margin
+            and not any((w, c.body) in named and lo <= s <= hi for w, (lo, hi) in ends.items())
+        ]
         if tight:
-            parts = [f"{_describe(c, names, margin)} when the object centre is at s = {s:.2f} m "
-                     f"({rt.point_at(s)[0]:.2f}, {rt.point_at(s)[1]:.2f})" for c, s in tight]
-            check.findings.append(Finding("warning", "route", cfg, (
-                f"{src}: route: {cfg}: with each of the team on the route, {'; '.join(parts)}")))
+            parts = [
+                f"{_describe(c, names, margin)} when the object centre is at s = {s:.2f} m "
+                f"({rt.point_at(s)[0]:.2f}, {rt.point_at(s)[1]:.2f})"
+                for c, s in tight
+            ]
+            check.findings.append(
+                Finding(
+                    "warning",
+                    "route",
+                    cfg,
+                    (
+                        f"{src}: route: {cfg}: with each of the team on the route, {'; '.join(parts)}"
+                    ),
+                )
+            )
     return check
 
 
@@ -408,7 +559,9 @@ def _on_route(team: Any, rt: Any, walls: Any, s: float) -> dict[str, Any]:
     bx, by = rt.point_at(sb)
     _, _, tx, ty, psi_b, _ = rt.lookup(min(max(sb, 0.0), rt.length))
     n = math.hypot(tx, ty) or 1.0
-    base = np.array([bx - float(base0[1]) * ty / n, by + float(base0[1]) * tx / n, psi_b + float(base0[2])])
+    base = np.array(
+        [bx - float(base0[1]) * ty / n, by + float(base0[1]) * tx / n, psi_b + float(base0[2])]
+    )
     clear = team_clearances(team, walls, T, base)
     sp = s + px
     qx, qy = rt.point_at(sp)

@@ -67,7 +67,11 @@ def _read_rows(path: Path, delimiter: str = ",") -> list[list[str]]:
 
 
 def _parse_numbers(
-    path: Path, rows: Sequence[Sequence[str]], cols: Sequence[int], names: Sequence[str], lines: Sequence[int]
+    path: Path,
+    rows: Sequence[Sequence[str]],
+    cols: Sequence[int],
+    names: Sequence[str],
+    lines: Sequence[int],
 ) -> tuple[np.ndarray, np.ndarray]:
     """(values (len(rows), len(cols)), empty-cell mask). Empty cells are NaN in ``values``; text
     that is not a number is an error naming the line and the column. ``nan``/``inf`` text parses
@@ -113,17 +117,26 @@ def _delimiter_hint(path: Path, names: Sequence[str], delimiter: str) -> str:
     for cand, spelled in DELIMITERS.items():
         if cand == delimiter or cand not in first:
             continue
-        cells = [c.strip().strip('"') for c in (first.split() if cand == " " else first.rstrip("\r\n").split(cand))]
+        cells = [
+            c.strip().strip('"')
+            for c in (first.split() if cand == " " else first.rstrip("\r\n").split(cand))
+        ]
         if all(n in cells for n in names):
-            return (f"; the file looks {spelled}-separated: pass --delimiter {spelled}"
-                    f" (delimiter={cand!r})")
+            return (
+                f"; the file looks {spelled}-separated: pass --delimiter {spelled}"
+                f" (delimiter={cand!r})"
+            )
         if not partial and len(own) == 1 and len(cells) >= len(names) and cand != " ":
-            partial = (f"; the header is one cell but splits into {len(cells)} at {spelled}: pass --delimiter "
-                       f"{spelled} (and map the names with --columns FIELD=COLUMN,...)")
+            partial = (
+                f"; the header is one cell but splits into {len(cells)} at {spelled}: pass --delimiter "
+                f"{spelled} (and map the names with --columns FIELD=COLUMN,...)"
+            )
     return partial
 
 
-def _missing_cells_error(path: Path, empty: np.ndarray, names: Sequence[str], lines: Sequence[int]) -> None:
+def _missing_cells_error(
+    path: Path, empty: np.ndarray, names: Sequence[str], lines: Sequence[int]
+) -> None:
     if empty.any():
         i, j = np.argwhere(empty)[0]
         raise ValueError(
@@ -162,7 +175,9 @@ def import_csv(
     path = Path(path)
     unknown = sorted(set(mapping or {}) - set(COLUMNS))
     if unknown:
-        raise ValueError(f"{path}: mapping has unknown field(s) {unknown}; fields are {list(COLUMNS)}")
+        raise ValueError(
+            f"{path}: mapping has unknown field(s) {unknown}; fields are {list(COLUMNS)}"
+        )
     if time_unit not in TIME_UNITS:
         raise ValueError(f"time_unit must be one of {list(TIME_UNITS)}, got {time_unit!r}")
     if len(delimiter) != 1:
@@ -177,7 +192,10 @@ def import_csv(
         shown = header if len(header) <= 12 else [*header[:12], "..."]
         raise ValueError(
             f"{path}: missing column(s) {missing} in the header (line 1), which has {shown}"
-            + (_delimiter_hint(path, names, delimiter) or " (map names with --columns FIELD=COLUMN,...)")
+            + (
+                _delimiter_hint(path, names, delimiter)
+                or " (map names with --columns FIELD=COLUMN,...)"
+            )
         )
     dupes = sorted({n for n in names if header.count(n) > 1})
     if dupes:
@@ -193,7 +211,12 @@ def import_csv(
     pose7 = to_z_up(data[:, 1:], up_axis)
     opts = clean or CleanOptions()
     segments = validate_and_clean(
-        t, pose7, str(path), row_labels=[f"line {ln}" for ln in lines], columns=names, time_unit=time_unit,
+        t,
+        pose7,
+        str(path),
+        row_labels=[f"line {ln}" for ln in lines],
+        columns=names,
+        time_unit=time_unit,
         **opts.kwargs(),
     )
     return segments_to_trials(segments, trial_id or path.stem, f"csv:{path.name}", meta)
@@ -209,7 +232,9 @@ def is_motive_csv(path: str | Path) -> bool:
     return bool(first) and first[0].strip().lower() == "format version"
 
 
-def _motive_header(path: Path, rows: list[list[str]]) -> tuple[dict[str, str], dict[str, list[str]], int]:
+def _motive_header(
+    path: Path, rows: list[list[str]]
+) -> tuple[dict[str, str], dict[str, list[str]], int]:
     """(take info from line 1, labelled header rows, index of the 'Frame, Time' row)."""
     first = [c.strip() for c in rows[0]]
     if not first or first[0].lower() != "format version":
@@ -238,7 +263,9 @@ def _motive_header(path: Path, rows: list[list[str]]) -> tuple[dict[str, str], d
             labelled["property"] = cells
     for needed in ("type", "name", "property"):
         if needed not in labelled:
-            raise ValueError(f"{path}: Motive header row {needed.capitalize()!r} not found above line {frame_row + 1}")
+            raise ValueError(
+                f"{path}: Motive header row {needed.capitalize()!r} not found above line {frame_row + 1}"
+            )
     return info, labelled, frame_row
 
 
@@ -271,28 +298,52 @@ def import_motive_csv(
     info, hdr, frame_row = _motive_header(path, rows)
     rot_type = info.get("Rotation Type", "Quaternion")
     if rot_type.lower() != "quaternion":
-        raise ValueError(f"{path}: Rotation Type {rot_type!r} is not supported; export with Rotation Type 'Quaternion'")
-    types, names, props, axes = hdr["type"], hdr["name"], hdr["property"], [c.strip() for c in rows[frame_row]]
+        raise ValueError(
+            f"{path}: Rotation Type {rot_type!r} is not supported; export with Rotation Type 'Quaternion'"
+        )
+    types, names, props, axes = (
+        hdr["type"],
+        hdr["name"],
+        hdr["property"],
+        [c.strip() for c in rows[frame_row]],
+    )
     width = max(len(types), len(names), len(props), len(axes))
 
     def cell(row: list[str], i: int) -> str:
         return row[i] if i < len(row) else ""
 
-    bodies = sorted({cell(names, i) for i in range(2, width) if cell(types, i).lower() == "rigid body"})
+    bodies = sorted(
+        {cell(names, i) for i in range(2, width) if cell(types, i).lower() == "rigid body"}
+    )
     if not bodies:
         raise ValueError(f"{path}: no 'Rigid Body' columns in the Type row (export rigid bodies)")
     if rigid_body is None:
         if len(bodies) > 1:
-            raise ValueError(f"{path}: several rigid bodies {bodies}; choose one with rigid_body= (--rigid-body)")
+            raise ValueError(
+                f"{path}: several rigid bodies {bodies}; choose one with rigid_body= (--rigid-body)"
+            )
         rigid_body = bodies[0]
     elif rigid_body not in bodies:
         raise ValueError(f"{path}: no rigid body {rigid_body!r}; the file has {bodies}")
-    wanted = [("Position", "X"), ("Position", "Y"), ("Position", "Z"),
-              ("Rotation", "X"), ("Rotation", "Y"), ("Rotation", "Z"), ("Rotation", "W")]
+    wanted = [
+        ("Position", "X"),
+        ("Position", "Y"),
+        ("Position", "Z"),
+        ("Rotation", "X"),
+        ("Rotation", "Y"),
+        ("Rotation", "Z"),
+        ("Rotation", "W"),
+    ]
     cols = []
     for prop, axis in wanted:
-        hits = [i for i in range(2, width) if cell(types, i).lower() == "rigid body" and cell(names, i) == rigid_body
-                and cell(props, i).lower() == prop.lower() and cell(axes, i).upper() == axis]
+        hits = [
+            i
+            for i in range(2, width)
+            if cell(types, i).lower() == "rigid body"
+            and cell(names, i) == rigid_body
+            and cell(props, i).lower() == prop.lower()
+            and cell(axes, i).upper() == axis
+        ]
         if len(hits) != 1:
             raise ValueError(
                 f"{path}: rigid body {rigid_body!r}: expected one {prop} {axis} column, found {len(hits)}"
@@ -329,16 +380,26 @@ def import_motive_csv(
     if opts.units == "auto" and unit_name is not None:
         scale = _MOTIVE_UNITS.get(unit_name.strip().lower())
         if scale is None:
-            raise ValueError(f"{path}: unknown Length Units {unit_name!r} (expected one of {list(_MOTIVE_UNITS)})")
+            raise ValueError(
+                f"{path}: unknown Length Units {unit_name!r} (expected one of {list(_MOTIVE_UNITS)})"
+            )
         pose7[:, :3] *= scale
         opts = dataclasses.replace(opts, units="m")
     pose7 = to_z_up(pose7, up_axis)
     segments = validate_and_clean(
-        t, pose7, str(path), row_labels=[f"line {ln}" for ln in lines], columns=col_names, **opts.kwargs()
+        t,
+        pose7,
+        str(path),
+        row_labels=[f"line {ln}" for ln in lines],
+        columns=col_names,
+        **opts.kwargs(),
     )
     source_meta: dict[str, Any] = {"rigid_body": rigid_body, "up_axis_source": up_axis}
-    for key, meta_key in (("Take Name", "take_name"), ("Capture Start Time", "capture_start_time"),
-                          ("Format Version", "motive_format_version")):
+    for key, meta_key in (
+        ("Take Name", "take_name"),
+        ("Capture Start Time", "capture_start_time"),
+        ("Format Version", "motive_format_version"),
+    ):
         if key in info:
             source_meta[meta_key] = info[key]
     rate = None
@@ -348,5 +409,10 @@ def import_motive_csv(
         pass
     default_id = path.stem if len(bodies) == 1 else f"{path.stem}_{rigid_body}"
     return segments_to_trials(
-        segments, trial_id or default_id, f"motive:{path.name}", meta, source_meta=source_meta, rate_hz=rate
+        segments,
+        trial_id or default_id,
+        f"motive:{path.name}",
+        meta,
+        source_meta=source_meta,
+        rate_hz=rate,
     )

@@ -39,7 +39,9 @@ _SUPPORTED = (POSE_STAMPED, TRANSFORM_STAMPED, TF_MESSAGE)
 def is_rosbag(path: str | Path) -> bool:
     """A rosbag2 directory (``metadata.yaml``) or a raw ``.mcap`` / ``.db3`` storage file."""
     p = Path(path)
-    return (p.is_dir() and (p / "metadata.yaml").is_file()) or (p.is_file() and p.suffix in (".mcap", ".db3"))
+    return (p.is_dir() and (p / "metadata.yaml").is_file()) or (
+        p.is_file() and p.suffix in (".mcap", ".db3")
+    )
 
 
 def _stamp(header: Any) -> float:
@@ -47,7 +49,15 @@ def _stamp(header: Any) -> float:
 
 
 def _pose_of(position: Any, orientation: Any) -> list[float]:
-    return [position.x, position.y, position.z, orientation.x, orientation.y, orientation.z, orientation.w]
+    return [
+        position.x,
+        position.y,
+        position.z,
+        orientation.x,
+        orientation.y,
+        orientation.z,
+        orientation.w,
+    ]
 
 
 def _frame(name: str) -> str:
@@ -86,7 +96,9 @@ def import_rosbag(
     if not path.exists():
         raise FileNotFoundError(f"{path}: bag not found")
     if not is_rosbag(path):
-        raise ValueError(f"{path}: not a rosbag2 bag (a directory with metadata.yaml, or a .mcap/.db3 file)")
+        raise ValueError(
+            f"{path}: not a rosbag2 bag (a directory with metadata.yaml, or a .mcap/.db3 file)"
+        )
     if time_source not in ("header", "bag"):
         raise ValueError(f"time_source must be 'header' or 'bag', got {time_source!r}")
     try:
@@ -104,13 +116,17 @@ def import_rosbag(
             bag_t = bag_ns * 1e-9
             if conn.msgtype == POSE_STAMPED:
                 key = (_frame(msg.header.frame_id), "")
-                records.setdefault(key, []).append((_stamp(msg.header), bag_t, _pose_of(msg.pose.position, msg.pose.orientation)))
+                records.setdefault(key, []).append(
+                    (_stamp(msg.header), bag_t, _pose_of(msg.pose.position, msg.pose.orientation))
+                )
             else:
                 transforms = msg.transforms if conn.msgtype == TF_MESSAGE else [msg]
                 for tf in transforms:
                     key = (_frame(tf.header.frame_id), _frame(tf.child_frame_id))
                     tr = tf.transform
-                    records.setdefault(key, []).append((_stamp(tf.header), bag_t, _pose_of(tr.translation, tr.rotation)))
+                    records.setdefault(key, []).append(
+                        (_stamp(tf.header), bag_t, _pose_of(tr.translation, tr.rotation))
+                    )
     except (AnyReaderError, ReaderError) as exc:
         raise ValueError(f"{path}: cannot read bag: {exc}") from None
     finally:
@@ -125,7 +141,9 @@ def import_rosbag(
     if time_source == "bag":
         t = bag_t
     elif np.all(header_t == 0.0):
-        data_warning(where, "every header stamp is zero; using the bag's receive times (--time-source bag)")
+        data_warning(
+            where, "every header stamp is zero; using the bag's receive times (--time-source bag)"
+        )
         t = bag_t
     else:
         t = header_t
@@ -138,17 +156,35 @@ def import_rosbag(
         source_meta = {"topic": chosen_topic, "frame": parent, "child_frame": child}
     opts = clean or CleanOptions()
     segments = validate_and_clean(
-        t, pose7, f"{where} ({edge})",
+        t,
+        pose7,
+        f"{where} ({edge})",
         row_labels=[f"message {i}" for i in range(len(rec))],
-        columns=["stamp", "position.x", "position.y", "position.z",
-                 "orientation.x", "orientation.y", "orientation.z", "orientation.w"],
+        columns=[
+            "stamp",
+            "position.x",
+            "position.y",
+            "position.z",
+            "orientation.x",
+            "orientation.y",
+            "orientation.z",
+            "orientation.w",
+        ],
         **opts.kwargs(),
     )
     name = path.name if path.is_dir() else path.stem
-    return segments_to_trials(segments, trial_id or name, f"rosbag:{path.name}:{chosen_topic}", meta, source_meta=source_meta)
+    return segments_to_trials(
+        segments,
+        trial_id or name,
+        f"rosbag:{path.name}:{chosen_topic}",
+        meta,
+        source_meta=source_meta,
+    )
 
 
-def _choose_connections(path: Path, connections: list[Any], topic: str | None, child_frame: str | None) -> list[Any]:
+def _choose_connections(
+    path: Path, connections: list[Any], topic: str | None, child_frame: str | None
+) -> list[Any]:
     available = sorted({(c.topic, c.msgtype) for c in connections})
     listing = ", ".join(f"{t} [{m}]" for t, m in available) or "none"
     if topic is not None:
@@ -156,12 +192,16 @@ def _choose_connections(path: Path, connections: list[Any], topic: str | None, c
         if not conns:
             raise ValueError(f"{path}: no topic {topic!r}; topics: {listing}")
         if conns[0].msgtype not in _SUPPORTED:
-            raise ValueError(f"{path}: topic {topic!r} has type {conns[0].msgtype}; supported: {list(_SUPPORTED)}")
+            raise ValueError(
+                f"{path}: topic {topic!r} has type {conns[0].msgtype}; supported: {list(_SUPPORTED)}"
+            )
         return conns
     if child_frame is not None:
         conns = [c for c in connections if c.msgtype in (TF_MESSAGE, TRANSFORM_STAMPED)]
         if not conns:
-            raise ValueError(f"{path}: child_frame given but no TF/TransformStamped topic; topics: {listing}")
+            raise ValueError(
+                f"{path}: child_frame given but no TF/TransformStamped topic; topics: {listing}"
+            )
         by_topic = sorted({c.topic for c in conns})
         if len(by_topic) > 1 and TF_MESSAGE in {c.msgtype for c in conns}:
             # /tf and /tf_static both carry TFMessage; a moving object is on /tf.
@@ -169,7 +209,9 @@ def _choose_connections(path: Path, connections: list[Any], topic: str | None, c
             if len({c.topic for c in dynamic}) == 1:
                 return dynamic
         if len(by_topic) > 1:
-            raise ValueError(f"{path}: several transform topics {by_topic}; choose one with topic= (--topic)")
+            raise ValueError(
+                f"{path}: several transform topics {by_topic}; choose one with topic= (--topic)"
+            )
         return conns
     conns = [c for c in connections if c.msgtype in (POSE_STAMPED, TRANSFORM_STAMPED)]
     topics = sorted({c.topic for c in conns})
@@ -199,14 +241,24 @@ def _choose_edge(
                 raise ValueError(f"{where}: poses are in frame(s) {frames}, not {frame!r}")
             return key
         if len(frames) > 1:
-            raise ValueError(f"{where}: poses in several frames {frames}; choose one with frame= (--frame)")
+            raise ValueError(
+                f"{where}: poses in several frames {frames}; choose one with frame= (--frame)"
+            )
         return next(iter(records))
     edges = sorted(records)
-    cands = [k for k in edges
-             if (frame is None or k[0] == _frame(frame)) and (child_frame is None or k[1] == _frame(child_frame))]
+    cands = [
+        k
+        for k in edges
+        if (frame is None or k[0] == _frame(frame))
+        and (child_frame is None or k[1] == _frame(child_frame))
+    ]
     listing = ", ".join(f"{p} -> {c}" for p, c in edges)
     if not cands:
-        raise ValueError(f"{where}: no transform {frame or '*'} -> {child_frame or '*'}; transforms: {listing}")
+        raise ValueError(
+            f"{where}: no transform {frame or '*'} -> {child_frame or '*'}; transforms: {listing}"
+        )
     if len(cands) > 1:
-        raise ValueError(f"{where}: several transforms match ({', '.join(f'{p} -> {c}' for p, c in cands)}); give frame= and child_frame= (--frame, --child-frame)")
+        raise ValueError(
+            f"{where}: several transforms match ({', '.join(f'{p} -> {c}' for p, c in cands)}); give frame= and child_frame= (--frame, --child-frame)"
+        )
     return cands[0]

@@ -96,8 +96,14 @@ UR10E_COM_DH = (
 )
 # Cylinder approximations (radius, length) [m] of each link (ur_description
 # physical_parameters.yaml `links`), and the long axis of each cylinder in the URDF link frame.
-UR10E_LINK_CYLINDER = ((0.075, 0.178), (0.075, 0.6127), (0.075, 0.57155), (0.075, 0.12),
-                       (0.075, 0.12), (0.045, 0.05))
+UR10E_LINK_CYLINDER = (
+    (0.075, 0.178),
+    (0.075, 0.6127),
+    (0.075, 0.57155),
+    (0.075, 0.12),
+    (0.075, 0.12),
+    (0.045, 0.05),
+)
 UR10E_LINK_AXIS = ("z", "x", "x", "z", "z", "z")
 # The upper arm and forearm tubes run parallel to the DH x axis but offset along the joint axis
 # (ur_description: shoulder_offset 0.176 m, elbow_offset 0.0393 m, measured from UR's model).
@@ -204,7 +210,9 @@ def ur10e_link_inertials() -> list[Inertial]:
     """UR's masses and DH-frame centres of mass in the URDF link frames, cylinder inertias."""
     inertials = []
     for i in range(6):
-        com_link = np.array([UR10E_DH_A[i], 0.0, 0.0]) + _rx(UR10E_DH_ALPHA[i]) @ np.array(UR10E_COM_DH[i])
+        com_link = np.array([UR10E_DH_A[i], 0.0, 0.0]) + _rx(UR10E_DH_ALPHA[i]) @ np.array(
+            UR10E_COM_DH[i]
+        )
         radius, length = UR10E_LINK_CYLINDER[i]
         inertials.append(
             Inertial(
@@ -228,7 +236,9 @@ def _inertial_xml(inertial: Inertial) -> str:
     )
 
 
-def _shape_xml(name: str, geometry: str, xyz: tuple[float, ...], rpy: tuple[float, ...], rgba: str) -> str:
+def _shape_xml(
+    name: str, geometry: str, xyz: tuple[float, ...], rpy: tuple[float, ...], rgba: str
+) -> str:
     """The same primitive as visual (for viewers) and collision (for contact)."""
     origin = f'<origin xyz="{_vec(xyz)}" rpy="{_vec(rpy)}"/>'
     return (
@@ -289,11 +299,15 @@ _BLACK = "0.1 0.1 0.1 1"
 
 
 def _base_part() -> str:
-    planar = Inertial(PLANAR_LINK_MASS, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (PLANAR_LINK_INERTIA,) * 3)
+    planar = Inertial(
+        PLANAR_LINK_MASS, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (PLANAR_LINK_INERTIA,) * 3
+    )
     body_height = BASE_TOP - BASE_CLEARANCE
     body_size = (BASE_LENGTH, BASE_WIDTH, body_height)
     body_centre = (0.0, 0.0, BASE_CLEARANCE + body_height / 2)
-    base_inertial = Inertial(BASE_MASS, body_centre, (0.0, 0.0, 0.0), box_inertia(BASE_MASS, body_size))
+    base_inertial = Inertial(
+        BASE_MASS, body_centre, (0.0, 0.0, 0.0), box_inertia(BASE_MASS, body_size)
+    )
     cabinet_centre = (0.0, 0.0, CABINET_SIZE[2] / 2)
     cabinet_inertial = Inertial(
         CABINET_MASS, cabinet_centre, (0.0, 0.0, 0.0), box_inertia(CABINET_MASS, CABINET_SIZE)
@@ -304,19 +318,44 @@ def _base_part() -> str:
         [
             "  <!-- Omnidirectional base: planar joints in the world, then the MPO-700 body. -->\n",
             _link("world"),
-            _joint("base_x_joint", "prismatic", "world", "base_x_link", axis=(1.0, 0.0, 0.0), limit=xy_limit),
+            _joint(
+                "base_x_joint",
+                "prismatic",
+                "world",
+                "base_x_link",
+                axis=(1.0, 0.0, 0.0),
+                limit=xy_limit,
+            ),
             _link("base_x_link", planar),
-            _joint("base_y_joint", "prismatic", "base_x_link", "base_y_link", axis=(0.0, 1.0, 0.0), limit=xy_limit),
+            _joint(
+                "base_y_joint",
+                "prismatic",
+                "base_x_link",
+                "base_y_link",
+                axis=(0.0, 1.0, 0.0),
+                limit=xy_limit,
+            ),
             _link("base_y_link", planar),
             _joint(
-                "base_yaw_joint", "revolute", "base_y_link", "mobile_base_link", axis=(0.0, 0.0, 1.0), limit=yaw_limit
+                "base_yaw_joint",
+                "revolute",
+                "base_y_link",
+                "mobile_base_link",
+                axis=(0.0, 0.0, 1.0),
+                limit=yaw_limit,
             ),
             _link(
                 "mobile_base_link",
                 base_inertial,
                 _shape_xml("base_body", _box(body_size), body_centre, (0.0, 0.0, 0.0), _GREY),
             ),
-            _joint("cabinet_joint", "fixed", "mobile_base_link", "cabinet_link", xyz=(CABINET_X, 0.0, BASE_TOP)),
+            _joint(
+                "cabinet_joint",
+                "fixed",
+                "mobile_base_link",
+                "cabinet_link",
+                xyz=(CABINET_X, 0.0, BASE_TOP),
+            ),
             _link(
                 "cabinet_link",
                 cabinet_inertial,
@@ -337,30 +376,52 @@ def _base_part() -> str:
 def _arm_part() -> str:
     r_base, l_base = UR10E_BASE_CYLINDER
     base_inertial = Inertial(
-        UR10E_BASE_MASS, (0.0, 0.0, l_base / 2), (0.0, 0.0, 0.0), cylinder_inertia(UR10E_BASE_MASS, r_base, l_base)
+        UR10E_BASE_MASS,
+        (0.0, 0.0, l_base / 2),
+        (0.0, 0.0, 0.0),
+        cylinder_inertia(UR10E_BASE_MASS, r_base, l_base),
     )
     parts = [
         "  <!-- UR10e: the ur_description chain base_link -> tool0 from the DH table. -->\n",
         _link("base_link"),
-        _joint("base_link-base_link_inertia", "fixed", "base_link", "base_link_inertia", rpy=(0.0, 0.0, PI)),
+        _joint(
+            "base_link-base_link_inertia",
+            "fixed",
+            "base_link",
+            "base_link_inertia",
+            rpy=(0.0, 0.0, PI),
+        ),
         _link(
             "base_link_inertia",
             base_inertial,
-            _shape_xml("ur_base", _cylinder(r_base, l_base), (0.0, 0.0, l_base / 2), (0.0, 0.0, 0.0), _GREY),
+            _shape_xml(
+                "ur_base", _cylinder(r_base, l_base), (0.0, 0.0, l_base / 2), (0.0, 0.0, 0.0), _GREY
+            ),
         ),
     ]
     parent = "base_link_inertia"
-    for i, ((xyz, rpy), inertial) in enumerate(zip(ur10e_joint_origins(), ur10e_link_inertials(), strict=True)):
+    for i, ((xyz, rpy), inertial) in enumerate(
+        zip(ur10e_joint_origins(), ur10e_link_inertials(), strict=True)
+    ):
         link = ARM_LINKS[i]
         limit = (-UR10E_Q_LIMIT[i], UR10E_Q_LIMIT[i], UR10E_EFFORT_LIMIT[i], UR10E_QDOT_LIMIT[i])
-        parts.append(_joint(ARM_JOINTS[i], "revolute", parent, link, xyz, rpy, axis=(0.0, 0.0, 1.0), limit=limit))
+        parts.append(
+            _joint(
+                ARM_JOINTS[i], "revolute", parent, link, xyz, rpy, axis=(0.0, 0.0, 1.0), limit=limit
+            )
+        )
         radius, length = UR10E_LINK_CYLINDER[i]
         if UR10E_LINK_AXIS[i] == "x":  # a tube from the joint to the next joint along DH x
             shape_xyz: tuple[float, ...] = (UR10E_DH_A[i] / 2, 0.0, UR10E_TUBE_OFFSET[i])
         else:  # a housing centred on the joint axis
             shape_xyz = (0.0, 0.0, 0.0)
-        shape = _shape_xml(link.removesuffix("_link"), _cylinder(radius, length), shape_xyz,
-                           _AXIS_RPY[UR10E_LINK_AXIS[i]], _BLUE if i % 2 else _GREY)
+        shape = _shape_xml(
+            link.removesuffix("_link"),
+            _cylinder(radius, length),
+            shape_xyz,
+            _AXIS_RPY[UR10E_LINK_AXIS[i]],
+            _BLUE if i % 2 else _GREY,
+        )
         parts.append(_link(link, inertial, shape))
         parent = link
     return "".join(parts)
@@ -368,17 +429,29 @@ def _arm_part() -> str:
 
 def _tool_part() -> str:
     vg10_centre = (0.0, 0.0, VG10_SIZE[2] / 2)
-    vg10_inertial = Inertial(VG10_MASS, vg10_centre, (0.0, 0.0, 0.0), box_inertia(VG10_MASS, VG10_SIZE))
+    vg10_inertial = Inertial(
+        VG10_MASS, vg10_centre, (0.0, 0.0, 0.0), box_inertia(VG10_MASS, VG10_SIZE)
+    )
     cup_centre = (0.0, 0.0, VG10_SIZE[2] + SUCTION_CUP_LENGTH / 2)
-    vg10_shapes = _shape_xml("vg10_body", _box(VG10_SIZE), vg10_centre, (0.0, 0.0, 0.0), _DARK) + _shape_xml(
-        "suction_cup", _cylinder(SUCTION_CUP_RADIUS, SUCTION_CUP_LENGTH), cup_centre, (0.0, 0.0, 0.0), _BLACK
+    vg10_shapes = _shape_xml(
+        "vg10_body", _box(VG10_SIZE), vg10_centre, (0.0, 0.0, 0.0), _DARK
+    ) + _shape_xml(
+        "suction_cup",
+        _cylinder(SUCTION_CUP_RADIUS, SUCTION_CUP_LENGTH),
+        cup_centre,
+        (0.0, 0.0, 0.0),
+        _BLACK,
     )
     return "".join(
         [
             "  <!-- ur_description tool frames; tool0 coincides with wrist_3_link (DH frame 6). -->\n",
-            _joint("wrist_3_link-ft_frame", "fixed", "wrist_3_link", "ft_frame", rpy=(PI, 0.0, 0.0)),
+            _joint(
+                "wrist_3_link-ft_frame", "fixed", "wrist_3_link", "ft_frame", rpy=(PI, 0.0, 0.0)
+            ),
             _link("ft_frame"),
-            _joint("wrist_3-flange", "fixed", "wrist_3_link", "flange", rpy=(0.0, -PI / 2, -PI / 2)),
+            _joint(
+                "wrist_3-flange", "fixed", "wrist_3_link", "flange", rpy=(0.0, -PI / 2, -PI / 2)
+            ),
             _link("flange"),
             _joint("flange-tool0", "fixed", "flange", "tool0", rpy=(PI / 2, 0.0, PI / 2)),
             _link("tool0"),
@@ -407,13 +480,18 @@ def urdf_text() -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     parser.add_argument("--check", action="store_true", help="exit 1 if the packaged URDF is stale")
-    parser.add_argument("--output", type=Path, default=URDF_PATH, help=f"where to write (default {URDF_PATH})")
+    parser.add_argument(
+        "--output", type=Path, default=URDF_PATH, help=f"where to write (default {URDF_PATH})"
+    )
     args = parser.parse_args(argv)
     text = urdf_text()
     if args.check:
         current = args.output.read_text(encoding="utf-8") if args.output.exists() else None
         if current != text:
-            print(f"{args.output} is stale: run python -m proact.robot.description.generate_urdf", file=sys.stderr)
+            print(
+                f"{args.output} is stale: run python -m proact.robot.description.generate_urdf",
+                file=sys.stderr,
+            )
             return 1
         return 0
     args.output.write_text(text, encoding="utf-8")
