@@ -34,7 +34,7 @@ LAYERS = (
 )
 #: Top-level modules every layer may use (they import no layer): file writing, config reading, and
 #: the package root itself (``from proact import __version__``).
-BASE = ("io_atomic", "config_files", "models")
+BASE = ("io_atomic", "config_files", "models", "errors")
 #: Top-level entry points above every layer (the ``proact`` command, the demo; the package root
 #: ``__init__`` installs the CLI's warning format in worker processes).
 TOP = ("__init__", "cli", "demo")

@@ -24,6 +24,8 @@ finiteness and (for transforms) that the rotation block is a rotation, and raise
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
@@ -39,13 +41,16 @@ __all__ = [
     "pose7_to_matrix",
     "quat_make_continuous",
     "quat_multiply",
+    "quat_xyzw_from_yaw",
     "se3_exp",
     "se3_log",
     "so3_exp",
     "so3_log",
     "transform_twist",
     "transform_wrench",
+    "wrap_angle",
     "yaw_from_matrix",
+    "yaw_from_quat_xyzw",
 ]
 
 Array = NDArray[np.float64]
@@ -392,3 +397,18 @@ def planar_pose_matrix(x: ArrayLike, y: ArrayLike, yaw: ArrayLike, z: ArrayLike 
     T[..., 2, 2] = T[..., 3, 3] = 1.0
     T[..., 0, 3], T[..., 1, 3], T[..., 2, 3] = x_, y_, z_
     return T
+
+
+def wrap_angle(angle: float) -> float:
+    """``angle`` (rad) wrapped into [−π, π): the package's one angle wrap (scalar, no numpy)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def yaw_from_quat_xyzw(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Rotation about z (rad, in (−π, π]) of a scalar-last unit quaternion (scalar, no numpy)."""
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def quat_xyzw_from_yaw(yaw: float) -> tuple[float, float, float, float]:
+    """Scalar-last unit quaternion ``(qx, qy, qz, qw)`` of a rotation by ``yaw`` (rad) about z."""
+    return (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
