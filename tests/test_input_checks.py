@@ -14,6 +14,7 @@ from proact import cli
 from proact.config_files import loads_json_strict, loads_yaml_strict, read_mapping_file
 from proact.data import checks
 from proact.data.checks import DataWarning, suggest_time_unit, validate_and_clean
+from proact.errors import DataFileError
 
 
 def carry(rate: float, seconds: float = 10.0, speed: float = 0.6):
@@ -180,7 +181,7 @@ def test_cli_quiet_and_errors(capsys):
 
     def bad(args):
         warnings.warn(DataWarning("x: repaired", "x"))
-        raise ValueError("x: line 3: broken")
+        raise DataFileError("x: line 3: broken")
 
     rc = cli.run_command(argparse.Namespace(func=bad, json=False), cli.CliWarnings(quiet=True))
     out, err = capsys.readouterr()

@@ -29,6 +29,7 @@ import warnings
 from typing import Any, TextIO
 
 from proact import __version__
+from proact.errors import ProactError
 
 # Modules that register top-level commands, in the order `--help` lists them.
 COMMAND_MODULES = [
@@ -45,6 +46,18 @@ COMMAND_MODULES = [
 ]
 
 WARNING_PREFIX = "proact: warning: "
+ERROR_PREFIX = "proact: error: "
+#: What the command line reports as one ``proact: error:`` line, without a traceback: PROACT's
+#: own errors (bad input, see :mod:`proact.errors`) and the operating system refusing a path the
+#: user named. Every other exception is a programming error and keeps its traceback.
+USER_ERRORS: tuple[type[BaseException], ...] = (
+    ProactError,
+    FileNotFoundError,
+    FileExistsError,
+    PermissionError,
+    IsADirectoryError,
+    NotADirectoryError,
+)
 #: Set while a command runs, so worker processes it spawns (study executors) print their warnings
 #: in the same one-line format (``proact/__init__.py`` reads it): ``line`` or ``quiet``.
 WORKER_ENV = "PROACT_WARNINGS"
@@ -215,7 +228,8 @@ def _with_warnings(text: str, sink: CliWarnings) -> str:
 
 def run_command(args: argparse.Namespace, sink: CliWarnings) -> int:
     """``args.func(args)`` with the one warning format installed; ``--json`` output gains the
-    warnings. Input errors (FileNotFoundError, ValueError) print one ``proact: error:`` line."""
+    warnings. User errors (:data:`USER_ERRORS`) print one ``proact: error:`` line; any other
+    exception propagates with its traceback."""
     as_json = bool(getattr(args, "json", False))
     captured = io.StringIO()
     root = logging.getLogger()
@@ -237,8 +251,8 @@ def run_command(args: argparse.Namespace, sink: CliWarnings) -> int:
             try:
                 with contextlib.redirect_stdout(captured) if as_json else contextlib.nullcontext():
                     rc = int(args.func(args) or 0)
-            except (FileNotFoundError, ValueError) as exc:  # user-facing input errors: no traceback
-                print(f"proact: error: {exc}", file=sys.stderr)
+            except USER_ERRORS as exc:  # bad input or a refused path: one line, no traceback
+                print(f"{ERROR_PREFIX}{exc}", file=sys.stderr)
                 rc = 2
     finally:
         if previous_env is None:

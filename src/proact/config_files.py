@@ -13,10 +13,12 @@ from typing import Any
 
 import yaml
 
+from proact.errors import ConfigError
+
 __all__ = ["DuplicateKeyError", "loads_json_strict", "loads_yaml_strict", "read_mapping_file"]
 
 
-class DuplicateKeyError(ValueError):
+class DuplicateKeyError(ConfigError):
     """A mapping in a YAML/JSON file has the same key twice."""
 
 
@@ -83,23 +85,23 @@ def read_mapping_file(path: str | Path, kind: str) -> Any:
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: {kind} is not UTF-8 text ({exc})") from None
+        raise ConfigError(f"{path}: {kind} is not UTF-8 text ({exc})") from None
     try:
         if path.suffix.lower() == ".json":
             return loads_json_strict(text)
         return loads_yaml_strict(text)  # YAML is a superset of JSON, so other suffixes parse either
     except DuplicateKeyError as exc:
-        raise ValueError(f"{path}: {kind}: {exc}") from None
+        raise ConfigError(f"{path}: {kind}: {exc}") from None
     except json.JSONDecodeError as exc:
-        raise ValueError(
+        raise ConfigError(
             f"{path}: line {exc.lineno}, column {exc.colno}: not valid JSON, cannot parse: {exc.msg}"
         ) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
         what = "; ".join(x for x in (exc.context, exc.problem) if x)
-        raise ValueError(f"{path}: {where}not valid YAML/JSON, cannot parse: {what}") from None
+        raise ConfigError(f"{path}: {where}not valid YAML/JSON, cannot parse: {what}") from None
     except yaml.YAMLError as exc:
-        raise ValueError(
+        raise ConfigError(
             f"{path}: not valid YAML/JSON, cannot parse: {' '.join(str(exc).split())}"
         ) from None

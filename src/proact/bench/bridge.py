@@ -33,6 +33,7 @@ import tempfile
 from pathlib import Path
 
 from proact.bench.report import machine_info, print_result
+from proact.errors import InputError
 
 TARGET_P99_MS = 2.0
 
@@ -83,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     from proact.ros2.run import run_robot_trial
 
     if not args.seconds > 0:
-        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
+        raise InputError(f"--seconds must be > 0, got {args.seconds}")
     path = Path(args.robot) if Path(args.robot).is_file() else builtin_robot_file(args.robot)
     data = copy.deepcopy(read_mapping_file(path, "robot file"))
     data["domain_id"] = (

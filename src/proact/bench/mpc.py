@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from proact.bench.report import latency_summary, machine_info, print_result
+from proact.errors import InputError
 
 TARGET_P99_MS = 20.0
 HISTORY = 60  # 3 s, the deployed model's history (§V)
@@ -120,9 +121,9 @@ def time_mpc(horizon: int, iters: int, warmup: int, layout: str = "evaluation"):
 
 def run(args: argparse.Namespace) -> int:
     if args.iters < 10:
-        raise ValueError(f"--iters must be at least 10, got {args.iters}")
+        raise InputError(f"--iters must be at least 10, got {args.iters}")
     if args.horizon < 1:
-        raise ValueError(f"--horizon must be positive, got {args.horizon}")
+        raise InputError(f"--horizon must be positive, got {args.horizon}")
     pinned = None
     if not args.no_pin and hasattr(os, "sched_setaffinity"):
         pinned = min(os.sched_getaffinity(0))

@@ -63,6 +63,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from proact.data.trial import COLUMNS, Trial
+from proact.errors import DataFileError, InputError
 from proact.geometry.lie import quat_make_continuous
 
 __all__ = [
@@ -166,7 +167,9 @@ def estimate_rate_hz(t: np.ndarray) -> float:
     """Nominal sampling rate (Hz) from the median time step, rounded to 3 decimals."""
     dt = np.diff(np.asarray(t, dtype=np.float64))
     if dt.size == 0 or not np.median(dt) > 0:
-        raise ValueError("cannot estimate a sampling rate from fewer than 2 increasing time stamps")
+        raise DataFileError(
+            "cannot estimate a sampling rate from fewer than 2 increasing time stamps"
+        )
     return round(float(1.0 / np.median(dt)), 3)
 
 
@@ -200,7 +203,7 @@ def to_z_up(pose7: np.ndarray, up_axis: Literal["y", "z"]) -> np.ndarray:
     if up_axis == "z":
         return np.array(pose7, dtype=np.float64, copy=True)
     if up_axis != "y":
-        raise ValueError(f"up_axis must be 'y' or 'z', got {up_axis!r}")
+        raise InputError(f"up_axis must be 'y' or 'z', got {up_axis!r}")
     out = np.empty_like(np.asarray(pose7, dtype=np.float64))
     out[:, :3] = _Y_UP_TO_Z_UP.apply(pose7[:, :3])
     # Normalise first: the quaternions may be checked (and rejected) later, but Rotation needs
@@ -257,17 +260,17 @@ def validate_and_clean(
     src = source_name
     cols = list(columns) if columns is not None else list(COLUMNS)
     if len(cols) != 8:
-        raise ValueError(
+        raise InputError(
             f"{src}: columns must name 8 columns (t and the 7 pose values), got {cols}"
         )
     if on_gap not in ("split", "reject"):
-        raise ValueError(f"on_gap must be 'split' or 'reject', got {on_gap!r}")
+        raise InputError(f"on_gap must be 'split' or 'reject', got {on_gap!r}")
     if on_jump not in ("split", "reject"):
-        raise ValueError(f"on_jump must be 'split' or 'reject', got {on_jump!r}")
+        raise InputError(f"on_jump must be 'split' or 'reject', got {on_jump!r}")
     if units not in ("auto", "m", "mm"):
-        raise ValueError(f"units must be 'auto', 'm' or 'mm', got {units!r}")
+        raise InputError(f"units must be 'auto', 'm' or 'mm', got {units!r}")
     if not (gap_threshold_s > 0 and quat_norm_tol >= 0):
-        raise ValueError(
+        raise InputError(
             f"gap_threshold_s must be > 0 and quat_norm_tol >= 0, got {gap_threshold_s}, {quat_norm_tol}"
         )
     t = np.asarray(t, dtype=np.float64)
@@ -277,7 +280,7 @@ def validate_and_clean(
             f"{src}: expected t (N,) and pose7 (N, 7), got {t.shape} and {pose7.shape}"
         )
     if t.shape[0] == 0:
-        raise ValueError(f"{src}: no samples")
+        raise DataFileError(f"{src}: no samples")
     if row_labels is not None and len(row_labels) != t.shape[0]:
         raise ValueError(f"{src}: {len(row_labels)} row labels for {t.shape[0]} samples")
 
@@ -285,7 +288,7 @@ def validate_and_clean(
     bad = ~np.isfinite(data)
     if bad.any():
         i, c = np.argwhere(bad)[0]
-        raise ValueError(
+        raise DataFileError(
             f"{src}: {_label(row_labels, i)}, column {cols[c]!r}: value {data[i, c]} is not finite "
             f"({int(bad.any(axis=1).sum())} row(s) with NaN/inf)"
         )
@@ -294,7 +297,7 @@ def validate_and_clean(
     if np.any(dt <= 0):
         k = int(np.flatnonzero(dt <= 0)[0]) + 1
         what = "duplicate timestamp" if dt[k - 1] == 0 else "timestamp decreases"
-        raise ValueError(
+        raise DataFileError(
             f"{src}: {_label(row_labels, k)}, column {cols[0]!r}: {what} ({float(t[k])!r} after {float(t[k - 1])!r} "
             f"at {_label(row_labels, k - 1)}); {int(np.sum(dt <= 0))} non-increasing step(s) in total"
         )
@@ -313,7 +316,7 @@ def validate_and_clean(
         )
         pose7[:, :3] /= 1000.0
     elif mm:
-        raise ValueError(
+        raise DataFileError(
             f"{src}: columns {cols[1]!r}..{cols[3]!r}: positions look like millimetres, not metres "
             f"({evidence}; metres would mean > {MM_MEDIAN_NORM:g} m from the origin or > "
             f"{MM_MEDIAN_SPEED:g} m/s); pass units='mm' or 'auto' (--units)"
@@ -333,7 +336,7 @@ def validate_and_clean(
     dev = np.abs(norms - 1.0)
     if np.any(dev > quat_norm_tol):
         k = int(np.argmax(dev > quat_norm_tol))
-        raise ValueError(
+        raise DataFileError(
             f"{src}: {_label(row_labels, k)}, columns {cols[4]!r}..{cols[7]!r}: quaternion norm "
             f"{norms[k]:.6g} is not 1 (tolerance {quat_norm_tol}); {int(np.sum(dev > quat_norm_tol))} "
             "such row(s)"
@@ -351,7 +354,7 @@ def validate_and_clean(
     gaps = np.flatnonzero(dt > gap_threshold_s)
     if gaps.size and on_gap == "reject":
         k = int(gaps[0])
-        raise ValueError(
+        raise DataFileError(
             f"{src}: {_label(row_labels, k + 1)}, column {cols[0]!r}: gap of {dt[k]:.3f} s after "
             f"{_label(row_labels, k)} (threshold {gap_threshold_s} s); {gaps.size} gap(s) in total "
             "(on_gap='split' / --on-gap split splits the trial instead)"
@@ -372,7 +375,7 @@ def validate_and_clean(
         k, (what, rate) = jumps[0]
         jumped = f"{what} after {_label(row_labels, k)} ({rate})"
         if on_jump == "reject":
-            raise ValueError(
+            raise DataFileError(
                 f"{src}: {_label(row_labels, k + 1)}, columns {cols[1]!r}..{cols[7]!r}: {jumped}: a marker "
                 f"swap or tracking glitch?; {len(jumps)} jump(s) in total (on_jump='split' / "
                 "--on-jump split cuts the trial there instead)"
@@ -417,7 +420,7 @@ def validate_and_clean(
             _label(row_labels, a),
         )
     if not segments:
-        raise ValueError(
+        raise DataFileError(
             f"{src}: no segment with at least {min_samples} samples remains after splitting at "
             f"{gaps.size} gap(s) and {len(jumps)} jump(s)"
         )
@@ -460,7 +463,7 @@ def _check_time_steps(
         if median > gap_threshold_s
         else f"that is faster than {1 / MIN_TIME_STEP_S:g} Hz, no motion-capture rate"
     )
-    raise ValueError(
+    raise DataFileError(
         f"{src}: column {col!r}: median time step {median:.6g} s (e.g. {_label(row_labels, k + 1)} after "
         f"{_label(row_labels, k)}): {what}; {fix}"
     )
@@ -517,7 +520,7 @@ def _check_jump_runs(
             continue
         if run > MAX_JUMP_RUN:
             k0, k1 = ks[run_start], ks[n - 1]
-            raise ValueError(
+            raise DataFileError(
                 f"{src}: {_label(row_labels, k0)} to {_label(row_labels, k1 + 1)}, columns {cols[1]!r}..{cols[7]!r}: "
                 f"{run} consecutive implausible steps (first: {jumps[run_start][1][0]}, {jumps[run_start][1][1]}): "
                 "sustained motion no carried object makes; wrong units (--units, --time-unit)?"
@@ -552,7 +555,7 @@ def _check_sustained(
     if np.any(speed > MAX_OBJECT_SPEED):
         m = int(np.argmax(speed))
         a, b = offset + int(i[m]), offset + int(j[m])
-        raise ValueError(
+        raise DataFileError(
             f"{src}: {_label(row_labels, a)} to {_label(row_labels, b)}, {where_cols}: the object moves "
             f"{np.linalg.norm(p[j[m]] - p[i[m]]):.3g} m in {span[m]:.3g} s ({speed[m]:.3g} m/s; a carried object "
             f"stays below {MAX_OBJECT_SPEED:g} m/s); {hint}"
@@ -569,7 +572,7 @@ def _check_sustained(
     if np.any(acc > MAX_OBJECT_ACCEL):
         c = int(np.argmax(acc))
         a, b = offset + int(i[m_idx[c]]), offset + int(j[k_idx[c]])
-        raise ValueError(
+        raise DataFileError(
             f"{src}: {_label(row_labels, a)} to {_label(row_labels, b)}, {where_cols}: acceleration "
             f"{acc[c]:.3g} m/s^2 over {PLAUSIBILITY_WINDOW_S:g} s windows (speed {speed[m_idx[c]]:.3g} -> "
             f"{speed[k_idx[c]]:.3g} m/s; a carried object stays below {MAX_OBJECT_ACCEL:g} m/s^2); {hint}"
@@ -607,7 +610,7 @@ def safe_trial_id(name: str) -> str:
     """``name`` with every character outside ``[A-Za-z0-9_.-]`` replaced by ``_``."""
     out = re.sub(r"[^A-Za-z0-9_.\-]", "_", name).strip("_.-")
     if not out:
-        raise ValueError(f"cannot make a trial id from {name!r}")
+        raise InputError(f"cannot make a trial id from {name!r}")
     return out
 
 

@@ -14,6 +14,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from proact.errors import ConfigError, InputError
+
 log = logging.getLogger(__name__)
 
 
@@ -24,7 +26,7 @@ def _parse_mapping(text: str | None) -> dict[str, str] | None:
     out = {}
     for item in text.split(","):
         if "=" not in item:
-            raise ValueError(
+            raise InputError(
                 f"--columns: expected FIELD=COLUMN items separated by ',', got {item!r}"
             )
         key, value = item.split("=", 1)
@@ -37,7 +39,7 @@ def _parse_delimiter(text: str) -> str:
     named = {"tab": "\t", "\\t": "\t", "space": " ", "comma": ",", "semicolon": ";"}
     out = named.get(text.lower(), text) if text else ","
     if len(out) != 1:
-        raise ValueError(f"--delimiter: expected one character (or tab, space), got {text!r}")
+        raise InputError(f"--delimiter: expected one character (or tab, space), got {text!r}")
     return out
 
 
@@ -60,7 +62,7 @@ def _expand_sources(sources: list[str], fmt: str) -> list[tuple[Path, str]]:
                 or (c.is_dir() and is_rosbag(c))
             )
             if not children:
-                raise ValueError(
+                raise InputError(
                     f"{p}: directory holds no .csv, .mcap, .db3 files or bag directories"
                 )
             out.extend((c, detect_format(c) if fmt == "auto" else fmt) for c in children)
@@ -103,7 +105,7 @@ def _read_source(path: Path, fmt: str, args: argparse.Namespace, meta: dict[str,
             clean=clean,
             meta=meta,
         )
-    raise ValueError(f"unknown format {fmt!r}")
+    raise InputError(f"unknown format {fmt!r}")
 
 
 def _build_layouts(
@@ -151,7 +153,7 @@ def _build_layouts(
                 description="imported demonstrations; no wall geometry known",
             )
         if ws.name != name:
-            raise ValueError(f"layout {name!r}: workspace file names the layout {ws.name!r}")
+            raise ConfigError(f"layout {name!r}: workspace file names the layout {ws.name!r}")
         try:
             ws = ws.with_reference_path(path)
         except ValueError as exc:
@@ -194,7 +196,7 @@ def cmd_import(args: argparse.Namespace) -> int:
     ids = [tr.trial_id for tr in new]
     clashes += sorted({i for i in ids if ids.count(i) > 1})
     if clashes:
-        raise ValueError(
+        raise InputError(
             f"{out}: trial id(s) {clashes} already taken; rename the source files or import into another directory"
         )
     everything = existing + new

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from proact.data.preprocess import DEFAULT_RATE_HZ, downsample, object_twists
 from proact.data.trial import Dataset
+from proact.errors import DataFileError
 from proact.geometry.lie import pose7_to_matrix
 
 __all__ = ["QUANTITIES", "Coverage", "coverage", "motion_samples", "plot_coverage"]
@@ -52,7 +53,7 @@ def motion_samples(
         speed.append(np.hypot(twists[:, 0], twists[:, 1]))
         yaw_rate.append(np.abs(twists[:, 5]))
     if not speed:
-        raise ValueError(f"{dataset.root}: no trials with motion in split {split!r}")
+        raise DataFileError(f"{dataset.root}: no trials with motion in split {split!r}")
     v, w = np.concatenate(speed), np.concatenate(yaw_rate)
     walking = v >= CURVATURE_MIN_SPEED
     return {"speed": v, "yaw_rate": w, "curvature": w[walking] / v[walking]}

@@ -45,6 +45,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from proact.data.checks import DataWarning
 from proact.data.trial import Dataset, Trial
+from proact.errors import DataFileError, InputError
 from proact.geometry.lie import (
     body_twists_from_poses,
     matrix_to_pose7,
@@ -115,16 +116,16 @@ def downsample(trial: Trial, rate_hz: float = DEFAULT_RATE_HZ) -> Trial:
     refused: a trial sampled more slowly than ``rate_hz`` (by more than 5 %) raises ValueError.
     """
     if not (np.isfinite(rate_hz) and rate_hz > 0):
-        raise ValueError(f"rate_hz must be positive, got {rate_hz!r}")
+        raise InputError(f"rate_hz must be positive, got {rate_hz!r}")
     t = trial.t
     if t.shape[0] < 2:
-        raise ValueError(f"trial {trial.trial_id!r}: needs at least 2 samples to downsample")
+        raise DataFileError(f"trial {trial.trial_id!r}: needs at least 2 samples to downsample")
     dt = np.diff(t)
     dt_med = float(np.median(dt))
     rate_in = 1.0 / dt_med
     ratio = rate_in / rate_hz
     if ratio < 1.0 - REGULAR_JITTER:
-        raise ValueError(
+        raise DataFileError(
             f"trial {trial.trial_id!r}: sampled at {rate_in:.3g} Hz, below the target {rate_hz:g} Hz "
             "(upsampling would invent data)"
         )
@@ -205,7 +206,7 @@ def reference_path_from_trials(
             stacklevel=2,
         )
     if not paths:
-        raise ValueError("reference path: no trial moves the object more than the path spacing")
+        raise DataFileError("reference path: no trial moves the object more than the path spacing")
     start_ref, end_ref = paths[0][0], paths[0][-1]
     for i, xy in enumerate(paths):
         same = np.linalg.norm(xy[0] - start_ref) + np.linalg.norm(xy[-1] - end_ref)
@@ -381,17 +382,17 @@ class WindowConfig:
         for name in ("history", "horizon", "path_points", "stride"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"WindowConfig.{name} must be a positive integer, got {v!r}")
+                raise InputError(f"WindowConfig.{name} must be a positive integer, got {v!r}")
         for name in ("rate_hz", "path_spacing"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise ValueError(f"WindowConfig.{name} must be a positive number, got {v!r}")
+                raise InputError(f"WindowConfig.{name} must be a positive number, got {v!r}")
         if not (
             isinstance(self.path_behind, (int, float))
             and np.isfinite(self.path_behind)
             and self.path_behind >= 0
         ):
-            raise ValueError(f"WindowConfig.path_behind must be >= 0, got {self.path_behind!r}")
+            raise InputError(f"WindowConfig.path_behind must be >= 0, got {self.path_behind!r}")
 
     @property
     def min_samples(self) -> int:
@@ -446,10 +447,10 @@ class WindowSet:
         one and at most n_pairs − 1) drawn at random with ``seed`` go to training (§IV-A: "by
         participant pair in a 75/25 ratio"); the fraction is of pairs, not of windows."""
         if not 0.0 < frac_train < 1.0:
-            raise ValueError(f"frac_train must be in (0, 1), got {frac_train!r}")
+            raise InputError(f"frac_train must be in (0, 1), got {frac_train!r}")
         pairs = self.pairs()
         if len(pairs) < 2:
-            raise ValueError(
+            raise InputError(
                 f"cannot split by pair: the windows come from {len(pairs)} pair(s) {pairs}"
             )
         n_train = min(max(int(round(frac_train * len(pairs))), 1), len(pairs) - 1)
@@ -472,7 +473,7 @@ class WindowSet:
         with np.load(p, allow_pickle=False) as z:
             missing = [k for k in (*_ARRAYS, "cfg") if k not in z.files]
             if missing:
-                raise ValueError(f"{p}: not a window file, missing {missing}")
+                raise DataFileError(f"{p}: not a window file, missing {missing}")
             arrays = {k: z[k] for k in _ARRAYS}
             cfg = WindowConfig.from_dict(json.loads(str(z["cfg"])))
         return cls(**arrays, cfg=cfg)
@@ -516,7 +517,7 @@ def build_windows(
             trials = source.trials(split)
     else:
         if split is not None:
-            raise ValueError("split= applies to a Dataset source; filter the trials yourself")
+            raise InputError("split= applies to a Dataset source; filter the trials yourself")
         trials = list(source)
         if reference_paths is None:
             reference_paths = reference_paths_by_layout(trials, cfg.path_spacing)
@@ -529,7 +530,7 @@ def build_windows(
     for trial in trials:
         layout = str(trial.meta.get("layout", "unknown"))
         if layout not in reference_paths:
-            raise ValueError(
+            raise DataFileError(
                 f"trial {trial.trial_id!r}: no reference path for layout {layout!r} (have {sorted(reference_paths)})"
             )
         tr = downsample(trial, cfg.rate_hz)

@@ -38,6 +38,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from proact.errors import DataFileError, InputError
 from proact.io_atomic import atomic_path, write_json
 
 if TYPE_CHECKING:
@@ -164,24 +165,24 @@ def validate_trial(trial: Trial, where: str | None = None) -> None:
     """
     w = where or f"trial {trial.trial_id!r}"
     if not isinstance(trial.trial_id, str) or not _TRIAL_ID.match(trial.trial_id):
-        raise ValueError(
+        raise DataFileError(
             f"{w}: trial_id {trial.trial_id!r} must be non-empty and use only letters, digits, "
             "'_', '.', '-' (it names the trial's file)"
         )
     n = trial.n_samples
     if n < 2:
-        raise ValueError(f"{w}: a trial needs at least 2 samples, got {n}")
+        raise DataFileError(f"{w}: a trial needs at least 2 samples, got {n}")
     data = np.column_stack([trial.t, trial.pose7])
     bad = ~np.isfinite(data)
     if bad.any():
         row, col = np.argwhere(bad)[0]
-        raise ValueError(
+        raise DataFileError(
             f"{w}: column {COLUMNS[col]!r}, row {row}: non-finite value {data[row, col]}"
         )
     dt = np.diff(trial.t)
     if np.any(dt <= 0):
         k = _first_bad_row(dt <= 0) + 1
-        raise ValueError(
+        raise DataFileError(
             f"{w}: column 't' must be strictly increasing; row {k} has t = {float(trial.t[k])!r} after "
             f"t = {float(trial.t[k - 1])!r} at row {k - 1}"
         )
@@ -189,14 +190,14 @@ def validate_trial(trial: Trial, where: str | None = None) -> None:
     norm_err = np.abs(np.linalg.norm(q, axis=1) - 1.0)
     if np.any(norm_err > STORED_QUAT_TOL):
         k = _first_bad_row(norm_err > STORED_QUAT_TOL)
-        raise ValueError(
+        raise DataFileError(
             f"{w}: columns qx..qw, row {k}: quaternion norm {np.linalg.norm(q[k]):.9f} is not 1 "
             f"(tolerance {STORED_QUAT_TOL})"
         )
     dots = np.sum(q[1:] * q[:-1], axis=1)
     if np.any(dots < 0):
         k = _first_bad_row(dots < 0) + 1
-        raise ValueError(
+        raise DataFileError(
             f"{w}: columns qx..qw, row {k}: quaternion sign flips (q and -q): the sequence must be "
             "sign continuous (proact.geometry.lie.quat_make_continuous)"
         )
@@ -206,25 +207,31 @@ def validate_trial(trial: Trial, where: str | None = None) -> None:
 def _validate_meta(meta: Mapping[str, Any], w: str) -> None:
     for key, typ in REQUIRED_META.items():
         if key not in meta:
-            raise ValueError(f"{w}: meta is missing required key {key!r}")
+            raise DataFileError(f"{w}: meta is missing required key {key!r}")
         value = meta[key]
         if isinstance(value, bool) or not isinstance(value, typ):
-            raise ValueError(f"{w}: meta[{key!r}] = {value!r} has the wrong type (expected {typ})")
+            raise DataFileError(
+                f"{w}: meta[{key!r}] = {value!r} has the wrong type (expected {typ})"
+            )
     if not all(isinstance(p, str) for p in meta["persons"]):
-        raise ValueError(f"{w}: meta['persons'] must be a list of strings, got {meta['persons']!r}")
+        raise DataFileError(
+            f"{w}: meta['persons'] must be a list of strings, got {meta['persons']!r}"
+        )
     if any(";" in p for p in meta["persons"]):
-        raise ValueError(f"{w}: person ids may not contain ';' (the index joins them with it)")
+        raise DataFileError(f"{w}: person ids may not contain ';' (the index joins them with it)")
     rate = float(meta["rate_hz"])
     if not (math.isfinite(rate) and rate > 0):
-        raise ValueError(f"{w}: meta['rate_hz'] must be a positive number, got {meta['rate_hz']!r}")
+        raise DataFileError(
+            f"{w}: meta['rate_hz'] must be a positive number, got {meta['rate_hz']!r}"
+        )
     if meta["split"] not in SPLITS:
-        raise ValueError(f"{w}: meta['split'] must be one of {SPLITS}, got {meta['split']!r}")
+        raise DataFileError(f"{w}: meta['split'] must be one of {SPLITS}, got {meta['split']!r}")
     if "trial_id" in meta:
-        raise ValueError(f"{w}: 'trial_id' is reserved and may not be a meta key")
+        raise DataFileError(f"{w}: 'trial_id' is reserved and may not be a meta key")
     try:
         json.dumps(dict(meta), allow_nan=False)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{w}: meta is not JSON-serialisable: {exc}") from None
+        raise DataFileError(f"{w}: meta is not JSON-serialisable: {exc}") from None
 
 
 def write_trial(path: str | Path, trial: Trial) -> None:
@@ -252,19 +259,19 @@ def read_table_with_header(
     try:
         table = pq.read_table(path)
     except (pa.ArrowInvalid, OSError) as exc:
-        raise ValueError(f"{path}: not a readable Parquet file: {exc}") from None
+        raise DataFileError(f"{path}: not a readable Parquet file: {exc}") from None
     raw = (table.schema.metadata or {}).get(key)
     if raw is None:
         article = "an" if kind[0] in "aeiou" else "a"
-        raise ValueError(
+        raise DataFileError(
             f"{path}: Parquet schema metadata has no {key.decode()!r} key (not {article} {kind}{hint})"
         )
     try:
         header = json.loads(raw)
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: metadata {key.decode()!r} is not valid JSON: {exc}") from None
+        raise DataFileError(f"{path}: metadata {key.decode()!r} is not valid JSON: {exc}") from None
     if not isinstance(header, dict):
-        raise ValueError(f"{path}: metadata {key.decode()!r} must be a JSON object")
+        raise DataFileError(f"{path}: metadata {key.decode()!r} must be a JSON object")
     return table, header
 
 
@@ -275,15 +282,15 @@ def read_trial(path: str | Path) -> Trial:
     trial_id = header.pop("trial_id", path.stem)
     missing = [c for c in COLUMNS if c not in table.column_names]
     if missing:
-        raise ValueError(f"{path}: missing column(s) {missing} (expected {list(COLUMNS)})")
+        raise DataFileError(f"{path}: missing column(s) {missing} (expected {list(COLUMNS)})")
     arrays = []
     for name in COLUMNS:
         col = table.column(name)
         if not (pa.types.is_floating(col.type) or pa.types.is_integer(col.type)):
-            raise ValueError(f"{path}: column {name!r} has type {col.type}, expected float64")
+            raise DataFileError(f"{path}: column {name!r} has type {col.type}, expected float64")
         if col.null_count:
             row = int(np.flatnonzero(col.is_null().to_numpy(zero_copy_only=False))[0])
-            raise ValueError(f"{path}: column {name!r}, row {row}: missing value")
+            raise DataFileError(f"{path}: column {name!r}, row {row}: missing value")
         arrays.append(col.to_numpy().astype(np.float64))
     data = np.column_stack(arrays) if arrays[0].size else np.zeros((0, len(COLUMNS)))
     trial = Trial(trial_id=str(trial_id), t=data[:, 0], pose7=data[:, 1:], meta=header)
@@ -330,11 +337,13 @@ def write_dataset_index(
         row = index_row(item) if isinstance(item, Trial) else dict(item)
         missing = [c for c in INDEX_COLUMNS if c not in row]
         if missing:
-            raise ValueError(f"{directory}: index row {row.get('trial_id')!r} is missing {missing}")
+            raise DataFileError(
+                f"{directory}: index row {row.get('trial_id')!r} is missing {missing}"
+            )
         if isinstance(row["persons"], (list, tuple)):
             row["persons"] = ";".join(row["persons"])
         if row["split"] not in SPLITS:
-            raise ValueError(
+            raise DataFileError(
                 f"{directory}: trial {row['trial_id']!r}: split {row['split']!r} not in {SPLITS}"
             )
         if not (directory / row["file"]).is_file():
@@ -345,7 +354,7 @@ def write_dataset_index(
     ids = [r["trial_id"] for r in rows]
     dupes = sorted({i for i in ids if ids.count(i) > 1})
     if dupes:
-        raise ValueError(f"{directory}: duplicate trial ids in the index: {dupes}")
+        raise DataFileError(f"{directory}: duplicate trial ids in the index: {dupes}")
     frame = _index_frame(rows)
     with atomic_path(directory / "metadata.parquet") as tmp:
         pq.write_table(pa.Table.from_pandas(frame, preserve_index=False), tmp)
@@ -380,7 +389,7 @@ class Dataset:
         if split is None:
             return self.metadata
         if split not in SPLITS:
-            raise ValueError(f"split must be one of {SPLITS} or None, got {split!r}")
+            raise InputError(f"split must be one of {SPLITS} or None, got {split!r}")
         return self.metadata[self.metadata["split"] == split]
 
     def trial_ids(self, split: str | None = None) -> list[str]:
@@ -394,14 +403,14 @@ class Dataset:
     def trial(self, trial_id: str) -> Trial:
         rows = self.metadata[self.metadata["trial_id"] == trial_id]
         if rows.empty:
-            raise ValueError(f"{self.root}: no trial {trial_id!r} in the index")
+            raise InputError(f"{self.root}: no trial {trial_id!r} in the index")
         return self._read(trial_id, rows["file"].iloc[0])
 
     def _read(self, trial_id: str, file: str) -> Trial:
         path = self.root / file
         trial = read_trial(path)
         if trial.trial_id != trial_id:
-            raise ValueError(
+            raise DataFileError(
                 f"{path}: holds trial {trial.trial_id!r} but the index says {trial_id!r}"
             )
         return trial
@@ -454,13 +463,13 @@ def open_dataset(directory: str | Path) -> Dataset:
     try:
         info = loads_json_strict(info_path.read_text(encoding="utf-8"))
     except DuplicateKeyError as exc:
-        raise ValueError(f"{info_path}: {exc}") from None
+        raise DataFileError(f"{info_path}: {exc}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{info_path}: invalid JSON: {exc}") from None
+        raise DataFileError(f"{info_path}: invalid JSON: {exc}") from None
     if not isinstance(info, dict) or info.get("format") != DATASET_FORMAT:
-        raise ValueError(f"{info_path}: 'format' must be {DATASET_FORMAT!r}")
+        raise DataFileError(f"{info_path}: 'format' must be {DATASET_FORMAT!r}")
     if info.get("version") != DATASET_VERSION:
-        raise ValueError(
+        raise DataFileError(
             f"{info_path}: unsupported dataset version {info.get('version')!r} (this code reads {DATASET_VERSION})"
         )
     index_path = root / "metadata.parquet"
@@ -469,21 +478,21 @@ def open_dataset(directory: str | Path) -> Dataset:
     try:
         metadata = pq.read_table(index_path).to_pandas()
     except (pa.ArrowInvalid, OSError) as exc:
-        raise ValueError(f"{index_path}: not a readable Parquet file: {exc}") from None
+        raise DataFileError(f"{index_path}: not a readable Parquet file: {exc}") from None
     missing = [c for c in INDEX_COLUMNS if c not in metadata.columns]
     if missing:
-        raise ValueError(f"{index_path}: missing column(s) {missing}")
+        raise DataFileError(f"{index_path}: missing column(s) {missing}")
     bad_split = ~metadata["split"].isin(SPLITS)
     if bad_split.any():
         row = int(np.flatnonzero(bad_split.to_numpy())[0])
-        raise ValueError(
+        raise DataFileError(
             f"{index_path}: column 'split', row {row}: {metadata['split'].iloc[row]!r} not in {SPLITS}"
         )
     if metadata["trial_id"].duplicated().any():
         dupes = sorted(set(metadata["trial_id"][metadata["trial_id"].duplicated()]))
-        raise ValueError(f"{index_path}: duplicate trial ids {dupes}")
+        raise DataFileError(f"{index_path}: duplicate trial ids {dupes}")
     if info.get("n_trials") != len(metadata):
-        raise ValueError(
+        raise DataFileError(
             f"{info_path}: n_trials = {info.get('n_trials')!r} but the index has {len(metadata)} rows"
         )
     return Dataset(root, info, metadata.reset_index(drop=True))

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from proact.errors import InputError
 from proact.planning.sources import SourceInput, TwistSource
 
 __all__ = ["AsyncSource"]
@@ -36,7 +37,7 @@ class AsyncSource(TwistSource):
         if not isinstance(inner, TwistSource):
             raise ValueError(f"AsyncSource: expected a TwistSource, got {type(inner).__name__}")
         if not max_age_s > 0:
-            raise ValueError(f"AsyncSource: max_age_s must be > 0, got {max_age_s!r}")
+            raise InputError(f"AsyncSource: max_age_s must be > 0, got {max_age_s!r}")
         self.inner = inner
         self.horizon = inner.horizon
         self.name = f"{getattr(inner, 'name', type(inner).__name__)} (async)"

@@ -22,6 +22,7 @@ from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 
+from proact.errors import InputError
 from proact.ros2 import msgs
 from proact.ros2.robot_file import TopicSpec
 
@@ -67,7 +68,7 @@ def participant(domain_id: int, *, loopback: bool = False) -> DomainParticipant:
     The first call for a domain id decides its configuration for the whole process (Cyclone
     configures a domain once)."""
     if not isinstance(domain_id, int) or not 0 <= domain_id <= 232:
-        raise ValueError(f"domain_id: must be an integer in 0..232, got {domain_id!r}")
+        raise InputError(f"domain_id: must be an integer in 0..232, got {domain_id!r}")
     if loopback:
         with _LOCK:
             if domain_id not in _DOMAINS:

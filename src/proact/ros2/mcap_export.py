@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from proact.errors import DataFileError, InputError
 from proact.robot.model import ARM_JOINTS
 
 __all__ = ["TOPICS", "ExportSummary", "TopicSpec", "bag_messages", "export_mcap", "load_log"]
@@ -219,7 +220,7 @@ def load_log(path: str | Path) -> tuple[str, Any]:
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such trial log")
     if not path.is_file():
-        raise ValueError(f"{path}: not a file (expected a trial log, .parquet)")
+        raise InputError(f"{path}: not a file (expected a trial log, .parquet)")
     if is_episode_log(path):  # raises ValueError naming the file if it is no Parquet at all
         return "episode", read_trial_log(path)
     return "dyad", read_trial(path)
@@ -334,9 +335,9 @@ def _ee_in_base(base: np.ndarray, ee7: np.ndarray) -> np.ndarray:
 
 def _check_times(t: np.ndarray, where: str) -> None:
     if t.size == 0:
-        raise ValueError(f"{where}: the log has no rows")
+        raise DataFileError(f"{where}: the log has no rows")
     if not np.all(np.isfinite(t)) or t[0] < 0.0 or np.any(np.diff(t) < 0.0):
-        raise ValueError(
+        raise DataFileError(
             f"{where}: column 't' must be finite, >= 0 and non-decreasing (ROS time from the trial start)"
         )
 
@@ -460,13 +461,13 @@ def bag_messages(
     trace = info.get("nominal_trace") or {}
     t_trace, twists = trace.get("t") or [], trace.get("twist_obj") or []
     if len(t_trace) != len(twists):
-        raise ValueError(
+        raise DataFileError(
             f"{where}: controller_info.nominal_trace has {len(t_trace)} times but {len(twists)} twists"
         )
     for t, v in zip(t_trace, twists):
         v = np.asarray(v, dtype=float)
         if v.shape != (6,) or not np.all(np.isfinite(v)) or not math.isfinite(float(t)) or t < 0:
-            raise ValueError(
+            raise DataFileError(
                 f"{where}: controller_info.nominal_trace at t={t!r}: expected 6 finite numbers, got {v}"
             )
         ns = _ns(float(t))
@@ -493,9 +494,9 @@ def _publish(tmp_target: Path, out: Path, overwrite: bool) -> None:
     with `overwrite`; the old one is moved aside first, so `out` is never half-written."""
     if out.exists() or out.is_symlink():
         if not overwrite:
-            raise ValueError(f"{out}: exists already (pass --force to replace it)")
+            raise InputError(f"{out}: exists already (pass --force to replace it)")
         if out.is_dir() and not tmp_target.is_dir():
-            raise ValueError(
+            raise InputError(
                 f"{out}: is a directory; the export would write a single .mcap file there"
             )
         if (
@@ -536,7 +537,7 @@ def export_mcap(
     out = default_out(trial) if out is None else Path(out)
     single = out.suffix == ".mcap"
     if (out.exists() or out.is_symlink()) and not overwrite:
-        raise ValueError(f"{out}: exists already (pass --force to replace it)")
+        raise InputError(f"{out}: exists already (pass --force to replace it)")
     typestore = get_typestore(Stores.ROS2_HUMBLE)
     topics = DYAD_TOPICS if kind == "dyad" else tuple(s.topic for s in TOPICS)
     counts = dict.fromkeys(topics, 0)

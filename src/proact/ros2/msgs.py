@@ -22,6 +22,8 @@ from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, float64, int32, sequence, uint32
 from cyclonedds.qos import Policy
 
+from proact.errors import InputError
+
 __all__ = [
     "ROS_TOPIC_PREFIX",
     "XCDR1_QOS",
@@ -51,7 +53,7 @@ def dds_topic_name(ros_topic: str) -> str:
     """The DDS topic of a ROS 2 topic name: ``"/cmd_vel"`` → ``"rt/cmd_vel"``. The name must be
     absolute (a robot file names topics as ``ros2 topic list`` shows them)."""
     if not ros_topic.startswith("/") or ros_topic.endswith("/") or "//" in ros_topic:
-        raise ValueError(
+        raise InputError(
             f"ROS 2 topic {ros_topic!r}: expected an absolute name like '/joint_states'"
         )
     return ROS_TOPIC_PREFIX + ros_topic

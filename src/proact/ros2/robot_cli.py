@@ -21,6 +21,8 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from proact.errors import InputError
+
 __all__ = ["add_parser", "build_controller", "build_episode"]
 
 CONTROLLERS = ("Compliance-only", "MPC", "PROACT")
@@ -164,7 +166,7 @@ def load_layout(name: str) -> Any:
         return load_workspace(name)
     if name in list_builtin_workspaces():
         return builtin_workspace(name)
-    raise ValueError(
+    raise InputError(
         f"--layout {name!r}: neither a workspace file nor a built-in layout "
         f"({', '.join(list_builtin_workspaces())})"
     )

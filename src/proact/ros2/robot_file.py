@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from proact.config_files import read_mapping_file
+from proact.errors import ConfigError
 
 __all__ = [
     "COMMAND_TOPICS",
@@ -136,8 +137,8 @@ class _Where:
     def __init__(self, source: str) -> None:
         self.source = source
 
-    def error(self, field: str, what: str) -> ValueError:
-        return ValueError(f"{self.source}: {field}: {what}")
+    def error(self, field: str, what: str) -> ConfigError:
+        return ConfigError(f"{self.source}: {field}: {what}")
 
 
 def _mapping(

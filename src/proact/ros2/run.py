@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from proact.errors import InputError, ProactError
 from proact.ros2.interface import DdsRobotInterface
 from proact.ros2.robot_file import SENSOR_TOPICS
 
@@ -206,7 +207,7 @@ def run_robot_trial(
     returns or raises. With ``stop_at_goal=False`` the goal is logged but the loop goes on (to
     let a simulator end the trial by its own criterion)."""
     if trigger not in TRIGGERS:
-        raise ValueError(f"trigger: must be one of {', '.join(TRIGGERS)}, got {trigger!r}")
+        raise InputError(f"trigger: must be one of {', '.join(TRIGGERS)}, got {trigger!r}")
     stop = stop or threading.Event()
     res = RunResult(lockstep=lockstep, trigger="lockstep" if lockstep else trigger)
     robot = bridge.robot
@@ -366,7 +367,7 @@ def robot_trial_log(
     from proact.sim.trial_log import COLUMNS, TrialLogRecorder
 
     if not result.rows:
-        raise ValueError("robot run: nothing to log (the run ended before t = 0)")
+        raise ProactError("robot run: nothing to log (the run ended before t = 0)")
     robot_model = controller.robot
     T_ee_obj = controller.T_ee_obj if controller.T_ee_obj is not None else np.eye(4)
     Ad_obj_ee = adjoint(inverse(T_ee_obj))

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet
 
+from proact.errors import InputError
 from proact.geometry.lie import adjoint, inverse
 from proact.ros2 import msgs
 from proact.ros2.dds import make_reader, make_writer, participant
@@ -62,26 +63,26 @@ class Fault:
 
     def __post_init__(self) -> None:
         if self.role not in SENSOR_TOPICS:
-            raise ValueError(
+            raise InputError(
                 f"fault: stream must be one of {', '.join(SENSOR_TOPICS)}, got {self.role!r}"
             )
         if self.kind not in FAULT_KINDS:
-            raise ValueError(
+            raise InputError(
                 f"fault: kind must be one of {', '.join(FAULT_KINDS)}, got {self.kind!r}"
             )
         if not (math.isfinite(self.t) and self.t >= 0):
-            raise ValueError(f"fault: time must be >= 0 s, got {self.t!r}")
+            raise InputError(f"fault: time must be >= 0 s, got {self.t!r}")
 
 
 def parse_fault(text: str) -> Fault:
     """``ROLE:T:KIND`` (``wrench:2.0:nan``) → `Fault`."""
     parts = text.split(":")
     if len(parts) != 3:
-        raise ValueError(f"--fault {text!r}: expected STREAM:T:KIND, e.g. wrench:2.0:nan")
+        raise InputError(f"--fault {text!r}: expected STREAM:T:KIND, e.g. wrench:2.0:nan")
     try:
         t = float(parts[1])
     except ValueError:
-        raise ValueError(f"--fault {text!r}: time {parts[1]!r} is not a number") from None
+        raise InputError(f"--fault {text!r}: time {parts[1]!r} is not a number") from None
     return Fault(parts[0], t, parts[2])
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 from proact.data.importers.csv_mocap import import_csv, import_motive_csv, is_motive_csv
 from proact.data.importers.rosbag import import_rosbag, is_rosbag
 from proact.data.trial import Trial, open_dataset
+from proact.errors import InputError
 
 __all__ = [
     "FORMATS",
@@ -55,7 +56,7 @@ def detect_format(path: str | Path) -> str:
         return "rosbag"
     if p.is_file() and p.suffix.lower() == ".csv":
         return "motive" if is_motive_csv(p) else "csv"
-    raise ValueError(
+    raise InputError(
         f"{p}: cannot tell the format (expected a dataset directory, a rosbag2 directory, a .mcap/.db3 "
         "file or a .csv file); pass the format explicitly"
     )

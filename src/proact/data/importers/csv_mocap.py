@@ -43,6 +43,7 @@ from proact.data.checks import (
     validate_and_clean,
 )
 from proact.data.trial import COLUMNS, Trial
+from proact.errors import DataFileError, InputError
 
 __all__ = ["DELIMITERS", "TIME_UNITS", "import_csv", "import_motive_csv", "is_motive_csv"]
 
@@ -61,9 +62,9 @@ def _read_rows(path: Path, delimiter: str = ",") -> list[list[str]]:
         with path.open(newline="", encoding="utf-8-sig") as fh:
             return list(csv.reader(fh, delimiter=delimiter))
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a text CSV file ({exc})") from None
+        raise DataFileError(f"{path}: not a text CSV file ({exc})") from None
     except csv.Error as exc:
-        raise ValueError(f"{path}: malformed CSV: {exc}") from None
+        raise DataFileError(f"{path}: malformed CSV: {exc}") from None
 
 
 def _parse_numbers(
@@ -90,7 +91,7 @@ def _parse_numbers(
                 hint = ""
                 if "," in cell and _is_number(cell.replace(",", ".", 1)):
                     hint = "; decimal commas are not read: export with '.' as the decimal separator"
-                raise ValueError(
+                raise DataFileError(
                     f"{path}: line {lines[i]}, column {names[j]!r}: {cell!r} is not a number{hint}"
                 ) from None
     return out, empty
@@ -139,7 +140,7 @@ def _missing_cells_error(
 ) -> None:
     if empty.any():
         i, j = np.argwhere(empty)[0]
-        raise ValueError(
+        raise DataFileError(
             f"{path}: line {lines[i]}, column {names[j]!r}: missing value "
             f"({int(empty.any(axis=1).sum())} row(s) with missing values)"
         )
@@ -175,22 +176,22 @@ def import_csv(
     path = Path(path)
     unknown = sorted(set(mapping or {}) - set(COLUMNS))
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"{path}: mapping has unknown field(s) {unknown}; fields are {list(COLUMNS)}"
         )
     if time_unit not in TIME_UNITS:
-        raise ValueError(f"time_unit must be one of {list(TIME_UNITS)}, got {time_unit!r}")
+        raise InputError(f"time_unit must be one of {list(TIME_UNITS)}, got {time_unit!r}")
     if len(delimiter) != 1:
-        raise ValueError(f"delimiter must be one character, got {delimiter!r}")
+        raise InputError(f"delimiter must be one character, got {delimiter!r}")
     names = [dict(mapping or {}).get(f, f) for f in COLUMNS]
     rows = _read_rows(path, delimiter)
     if not rows:
-        raise ValueError(f"{path}: empty file")
+        raise DataFileError(f"{path}: empty file")
     header = [h.strip() for h in rows[0]]
     missing = [n for n in names if n not in header]
     if missing:
         shown = header if len(header) <= 12 else [*header[:12], "..."]
-        raise ValueError(
+        raise DataFileError(
             f"{path}: missing column(s) {missing} in the header (line 1), which has {shown}"
             + (
                 _delimiter_hint(path, names, delimiter)
@@ -199,11 +200,11 @@ def import_csv(
         )
     dupes = sorted({n for n in names if header.count(n) > 1})
     if dupes:
-        raise ValueError(f"{path}: column name(s) {dupes} appear more than once in the header")
+        raise DataFileError(f"{path}: column name(s) {dupes} appear more than once in the header")
     cols = [header.index(n) for n in names]
     body = [(i + 1, r) for i, r in enumerate(rows) if i > 0 and any(c.strip() for c in r)]
     if not body:
-        raise ValueError(f"{path}: no data rows after the header")
+        raise DataFileError(f"{path}: no data rows after the header")
     lines = [ln for ln, _ in body]
     data, empty = _parse_numbers(path, [r for _, r in body], cols, names, lines)
     _missing_cells_error(path, empty, names, lines)
@@ -238,7 +239,7 @@ def _motive_header(
     """(take info from line 1, labelled header rows, index of the 'Frame, Time' row)."""
     first = [c.strip() for c in rows[0]]
     if not first or first[0].lower() != "format version":
-        raise ValueError(
+        raise DataFileError(
             f"{path}: line 1 must start with 'Format Version' (a Motive CSV export with header "
             "information on); for other CSV layouts use the generic importer"
         )
@@ -250,7 +251,9 @@ def _motive_header(
             frame_row = i
             break
     if frame_row is None:
-        raise ValueError(f"{path}: no 'Frame,Time (Seconds),...' header row in the first 40 lines")
+        raise DataFileError(
+            f"{path}: no 'Frame,Time (Seconds),...' header row in the first 40 lines"
+        )
     labelled: dict[str, list[str]] = {}
     for row in rows[1:frame_row]:
         cells = [c.strip() for c in row]
@@ -263,7 +266,7 @@ def _motive_header(
             labelled["property"] = cells
     for needed in ("type", "name", "property"):
         if needed not in labelled:
-            raise ValueError(
+            raise DataFileError(
                 f"{path}: Motive header row {needed.capitalize()!r} not found above line {frame_row + 1}"
             )
     return info, labelled, frame_row
@@ -294,11 +297,11 @@ def import_motive_csv(
     path = Path(path)
     rows = _read_rows(path)
     if not rows:
-        raise ValueError(f"{path}: empty file")
+        raise DataFileError(f"{path}: empty file")
     info, hdr, frame_row = _motive_header(path, rows)
     rot_type = info.get("Rotation Type", "Quaternion")
     if rot_type.lower() != "quaternion":
-        raise ValueError(
+        raise DataFileError(
             f"{path}: Rotation Type {rot_type!r} is not supported; export with Rotation Type 'Quaternion'"
         )
     types, names, props, axes = (
@@ -316,15 +319,17 @@ def import_motive_csv(
         {cell(names, i) for i in range(2, width) if cell(types, i).lower() == "rigid body"}
     )
     if not bodies:
-        raise ValueError(f"{path}: no 'Rigid Body' columns in the Type row (export rigid bodies)")
+        raise DataFileError(
+            f"{path}: no 'Rigid Body' columns in the Type row (export rigid bodies)"
+        )
     if rigid_body is None:
         if len(bodies) > 1:
-            raise ValueError(
+            raise DataFileError(
                 f"{path}: several rigid bodies {bodies}; choose one with rigid_body= (--rigid-body)"
             )
         rigid_body = bodies[0]
     elif rigid_body not in bodies:
-        raise ValueError(f"{path}: no rigid body {rigid_body!r}; the file has {bodies}")
+        raise DataFileError(f"{path}: no rigid body {rigid_body!r}; the file has {bodies}")
     wanted = [
         ("Position", "X"),
         ("Position", "Y"),
@@ -345,7 +350,7 @@ def import_motive_csv(
             and cell(axes, i).upper() == axis
         ]
         if len(hits) != 1:
-            raise ValueError(
+            raise DataFileError(
                 f"{path}: rigid body {rigid_body!r}: expected one {prop} {axis} column, found {len(hits)}"
                 + (" (export with Rotation Type 'Quaternion')" if prop == "Rotation" else "")
             )
@@ -353,7 +358,7 @@ def import_motive_csv(
     col_names = ["Time (Seconds)"] + [f"{rigid_body} {p} {a}" for p, a in wanted]
     body = [(i + 1, r) for i, r in enumerate(rows) if i > frame_row and any(c.strip() for c in r)]
     if not body:
-        raise ValueError(f"{path}: no data rows after the header (line {frame_row + 1})")
+        raise DataFileError(f"{path}: no data rows after the header (line {frame_row + 1})")
     lines = [ln for ln, _ in body]
     data, empty = _parse_numbers(path, [r for _, r in body], [1, *cols], col_names, lines)
 
@@ -370,7 +375,7 @@ def import_motive_csv(
         keep = ~untracked
         data, empty, lines = data[keep], empty[keep], [ln for ln, k in zip(lines, keep) if k]
         if not lines:
-            raise ValueError(f"{path}: rigid body {rigid_body!r} is never tracked")
+            raise DataFileError(f"{path}: rigid body {rigid_body!r} is never tracked")
     _missing_cells_error(path, empty, col_names, lines)
     # Reorder to pose7 = [x, y, z, qx, qy, qz, qw] (the columns were collected in that order).
     t, pose7 = data[:, 0], data[:, 1:]
@@ -380,7 +385,7 @@ def import_motive_csv(
     if opts.units == "auto" and unit_name is not None:
         scale = _MOTIVE_UNITS.get(unit_name.strip().lower())
         if scale is None:
-            raise ValueError(
+            raise DataFileError(
                 f"{path}: unknown Length Units {unit_name!r} (expected one of {list(_MOTIVE_UNITS)})"
             )
         pose7[:, :3] *= scale

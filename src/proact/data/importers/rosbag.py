@@ -27,6 +27,7 @@ import numpy as np
 
 from proact.data.checks import CleanOptions, data_warning, segments_to_trials, validate_and_clean
 from proact.data.trial import Trial
+from proact.errors import DataFileError, InputError
 
 __all__ = ["POSE_STAMPED", "TF_MESSAGE", "TRANSFORM_STAMPED", "import_rosbag", "is_rosbag"]
 
@@ -96,16 +97,16 @@ def import_rosbag(
     if not path.exists():
         raise FileNotFoundError(f"{path}: bag not found")
     if not is_rosbag(path):
-        raise ValueError(
+        raise DataFileError(
             f"{path}: not a rosbag2 bag (a directory with metadata.yaml, or a .mcap/.db3 file)"
         )
     if time_source not in ("header", "bag"):
-        raise ValueError(f"time_source must be 'header' or 'bag', got {time_source!r}")
+        raise InputError(f"time_source must be 'header' or 'bag', got {time_source!r}")
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
     except (AnyReaderError, ReaderError) as exc:
-        raise ValueError(f"{path}: cannot read bag: {exc}") from None
+        raise DataFileError(f"{path}: cannot read bag: {exc}") from None
     try:
         conns = _choose_connections(path, reader.connections, topic, child_frame)
         chosen_topic = conns[0].topic
@@ -128,7 +129,7 @@ def import_rosbag(
                         (_stamp(tf.header), bag_t, _pose_of(tr.translation, tr.rotation))
                     )
     except (AnyReaderError, ReaderError) as exc:
-        raise ValueError(f"{path}: cannot read bag: {exc}") from None
+        raise DataFileError(f"{path}: cannot read bag: {exc}") from None
     finally:
         reader.close()
 
@@ -190,16 +191,16 @@ def _choose_connections(
     if topic is not None:
         conns = [c for c in connections if c.topic == topic]
         if not conns:
-            raise ValueError(f"{path}: no topic {topic!r}; topics: {listing}")
+            raise DataFileError(f"{path}: no topic {topic!r}; topics: {listing}")
         if conns[0].msgtype not in _SUPPORTED:
-            raise ValueError(
+            raise DataFileError(
                 f"{path}: topic {topic!r} has type {conns[0].msgtype}; supported: {list(_SUPPORTED)}"
             )
         return conns
     if child_frame is not None:
         conns = [c for c in connections if c.msgtype in (TF_MESSAGE, TRANSFORM_STAMPED)]
         if not conns:
-            raise ValueError(
+            raise DataFileError(
                 f"{path}: child_frame given but no TF/TransformStamped topic; topics: {listing}"
             )
         by_topic = sorted({c.topic for c in conns})
@@ -209,7 +210,7 @@ def _choose_connections(
             if len({c.topic for c in dynamic}) == 1:
                 return dynamic
         if len(by_topic) > 1:
-            raise ValueError(
+            raise DataFileError(
                 f"{path}: several transform topics {by_topic}; choose one with topic= (--topic)"
             )
         return conns
@@ -218,10 +219,10 @@ def _choose_connections(
     if len(topics) == 1:
         return [c for c in conns if c.topic == topics[0]]
     if not topics:
-        raise ValueError(
+        raise DataFileError(
             f"{path}: no PoseStamped/TransformStamped topic; for TF give child_frame= (--child-frame) and maybe frame=; topics: {listing}"
         )
-    raise ValueError(f"{path}: several pose topics {topics}; choose one with topic= (--topic)")
+    raise DataFileError(f"{path}: several pose topics {topics}; choose one with topic= (--topic)")
 
 
 def _choose_edge(
@@ -232,16 +233,16 @@ def _choose_edge(
     child_frame: str | None,
 ) -> tuple[str, str]:
     if not records:
-        raise ValueError(f"{where}: no messages")
+        raise DataFileError(f"{where}: no messages")
     if msgtype == POSE_STAMPED:
         frames = sorted(k[0] for k in records)
         if frame is not None:
             key = (_frame(frame), "")
             if key not in records:
-                raise ValueError(f"{where}: poses are in frame(s) {frames}, not {frame!r}")
+                raise DataFileError(f"{where}: poses are in frame(s) {frames}, not {frame!r}")
             return key
         if len(frames) > 1:
-            raise ValueError(
+            raise DataFileError(
                 f"{where}: poses in several frames {frames}; choose one with frame= (--frame)"
             )
         return next(iter(records))
@@ -254,11 +255,11 @@ def _choose_edge(
     ]
     listing = ", ".join(f"{p} -> {c}" for p, c in edges)
     if not cands:
-        raise ValueError(
+        raise DataFileError(
             f"{where}: no transform {frame or '*'} -> {child_frame or '*'}; transforms: {listing}"
         )
     if len(cands) > 1:
-        raise ValueError(
+        raise DataFileError(
             f"{where}: several transforms match ({', '.join(f'{p} -> {c}' for p, c in cands)}); give frame= and child_frame= (--frame, --child-frame)"
         )
     return cands[0]
