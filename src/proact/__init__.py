@@ -1,6 +1,7 @@
 """PROACT: proactive assistance in human-robot collaborative transport.
 
-Layers (inside out): geometry, workspace, robot, data, learning, planning, control, sim, ros2, study, bench.
+Layers (inside out): geometry, workspace, robot, data, learning, planning, control, sim, ros2,
+study, bench.
 See docs/architecture.md for what exists and how data flows.
 """
 

@@ -137,7 +137,8 @@ class CliWarnings:
         for e in self.entries:
             if e["count"] > 1:
                 print(
-                    f"{WARNING_PREFIX}(the warning above repeated {e['count']} times) {e['message']}",
+                    f"{WARNING_PREFIX}(the warning above repeated {e['count']} "
+                    f"times) {e['message']}",
                     file=self._out(),
                 )
 
@@ -205,7 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--quiet",
         action="store_true",
         default=False,
-        help="no warning lines on stderr (--json summaries still list them); also after a subcommand",
+        help=(
+            "no warning lines on stderr (--json summaries still list them); also after a subcommand"
+        ),
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:

@@ -94,7 +94,8 @@ def read_mapping_file(path: str | Path, kind: str) -> Any:
         raise ConfigError(f"{path}: {kind}: {exc}") from None
     except json.JSONDecodeError as exc:
         raise ConfigError(
-            f"{path}: line {exc.lineno}, column {exc.colno}: not valid JSON, cannot parse: {exc.msg}"
+            f"{path}: line {exc.lineno}, column {exc.colno}: not valid JSON, "
+            f"cannot parse: {exc.msg}"
         ) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark

@@ -74,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
     from proact.study.runner import failure_lines, run_reduced_study
 
     print(
-        f"PROACT main job: reduced simulated pilot study ({args.users} users x 6 trials, evaluation workspace)."
+        f"PROACT main job: reduced simulated pilot study ({args.users} users x 6 trials, "
+        f"evaluation workspace)."
     )
     print("The full study: proact study --out runs/study\n")
     table_md, report_path = run_reduced_study(
@@ -114,12 +115,16 @@ def run_stack(args: argparse.Namespace) -> int:
     log = run_scripted(controller, start, DEFAULT_PHASES)
     rows = summarize(log)
     print("== scripted demonstration (evaluation workspace, kinematic robot, 500 Hz)")
-    header = f"{'phase':<24} {'s':>5} {'base m/s':>9} {'|ω_z| rad/s':>11} {'min α':>6} {'EE moved m':>10} {'stops':>5}"
+    header = (
+        f"{'phase':<24} {'s':>5} {'base m/s':>9} {'|ω_z| rad/s':>11} {'min α':>6} "
+        f"{'EE moved m':>10} {'stops':>5}"
+    )
     print(header)
     print("-" * len(header))
     for r in rows:
         print(
-            f"{r['phase']:<24} {r['duration_s']:>5.1f} {r['max_base_speed']:>9.3f} {r['max_yaw_rate']:>11.3f} "
+            f"{r['phase']:<24} {r['duration_s']:>5.1f} {r['max_base_speed']:>9.3f} "
+            f"{r['max_yaw_rate']:>11.3f} "
             f"{r['min_alpha']:>6.2f} {r['ee_displacement_m']:>10.3f} {r['safety_stops']:>5d}"
         )
     clearance = min_wall_clearance(controller, log)

@@ -57,7 +57,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--sync-source",
         action="store_true",
-        help="MPC/PROACT's update inside the 500 Hz tick as in the study (default: a worker thread)",
+        help=(
+            "MPC/PROACT's update inside the 500 Hz tick as in the study (default: a worker thread)"
+        ),
     )
     parser.add_argument(
         "--layout", default="evaluation", help="built-in layout or file (default evaluation)"
@@ -138,7 +140,9 @@ def run(args: argparse.Namespace) -> int:
     timing = res.timing()
     p99 = timing["latency_ms_p99"]
     result = {
-        "benchmark": "ROS 2 bridge over Cyclone DDS (loopback): simulator process -> run loop -> commands",
+        "benchmark": (
+            "ROS 2 bridge over Cyclone DDS (loopback): simulator process -> run loop -> commands"
+        ),
         "controller": args.controller,
         "trigger": args.trigger,
         "source": getattr(controller.source, "name", ""),

@@ -30,7 +30,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     bench = subparsers.add_parser(
         "bench",
         help="run a performance benchmark",
-        description="Performance benchmarks. Record results with the command in docs/benchmarks.md.",
+        description="Performance benchmarks. Record results with the command in "
+        "docs/benchmarks.md.",
     )
     names = bench.add_subparsers(dest="bench", metavar="NAME", required=True)
     for name, (module, help_text) in BENCHMARKS.items():

@@ -52,6 +52,7 @@ the rule robust to single outliers; either test alone suffices, so a recording n
 
 from __future__ import annotations
 
+import itertools
 import logging
 import re
 import warnings
@@ -96,7 +97,8 @@ MM_MEDIAN_SPEED = 20.0
 #: Below this deviation of ‖q‖ from 1 a quaternion is normalised silently (float round-off,
 #: exports printed with 6 decimals).
 QUAT_SILENT_TOL = 1e-6
-#: Vertical-axis plausibility: warn when the z range exceeds this (m) and twice the horizontal range.
+#: Vertical-axis plausibility: warn when the z range exceeds this (m) and twice the horizontal
+#: range.
 UP_AXIS_MIN_RANGE = 1.0
 
 #: Seconds per unit of a time column (``--time-unit``).
@@ -271,7 +273,8 @@ def validate_and_clean(
         raise InputError(f"units must be 'auto', 'm' or 'mm', got {units!r}")
     if not (gap_threshold_s > 0 and quat_norm_tol >= 0):
         raise InputError(
-            f"gap_threshold_s must be > 0 and quat_norm_tol >= 0, got {gap_threshold_s}, {quat_norm_tol}"
+            "gap_threshold_s must be > 0 and quat_norm_tol >= 0, got "
+            f"{gap_threshold_s}, {quat_norm_tol}"
         )
     t = np.asarray(t, dtype=np.float64)
     pose7 = np.array(pose7, dtype=np.float64, copy=True)
@@ -298,8 +301,9 @@ def validate_and_clean(
         k = int(np.flatnonzero(dt <= 0)[0]) + 1
         what = "duplicate timestamp" if dt[k - 1] == 0 else "timestamp decreases"
         raise DataFileError(
-            f"{src}: {_label(row_labels, k)}, column {cols[0]!r}: {what} ({float(t[k])!r} after {float(t[k - 1])!r} "
-            f"at {_label(row_labels, k - 1)}); {int(np.sum(dt <= 0))} non-increasing step(s) in total"
+            f"{src}: {_label(row_labels, k)}, column {cols[0]!r}: {what} ({float(t[k])!r} after "
+            f"{float(t[k - 1])!r} at {_label(row_labels, k - 1)}); {int(np.sum(dt <= 0))} "
+            "non-increasing step(s) in total"
         )
 
     if dt.size:
@@ -311,7 +315,8 @@ def validate_and_clean(
         pose7[:, :3] /= 1000.0
     elif mm and units == "auto":
         _warn(
-            f"{src}: positions look like millimetres ({evidence}); converted to metres (--units m refuses, --units mm states it)",
+            f"{src}: positions look like millimetres ({evidence}); converted to metres (--units m "
+            f"refuses, --units mm states it)",
             src,
         )
         pose7[:, :3] /= 1000.0
@@ -328,7 +333,8 @@ def validate_and_clean(
     if z_range > UP_AXIS_MIN_RANGE and z_range > 2.0 * xy_range:
         _warn(
             f"{src}: the object moves {z_range:.2f} m vertically but only {xy_range:.2f} m "
-            "horizontally: is the up axis wrong (a Y-up export read as Z-up; --up-axis y)? kept as read",
+            "horizontally: is the up axis wrong (a Y-up export read as Z-up; "
+            "--up-axis y)? kept as read",
             src,
         )
 
@@ -338,14 +344,14 @@ def validate_and_clean(
         k = int(np.argmax(dev > quat_norm_tol))
         raise DataFileError(
             f"{src}: {_label(row_labels, k)}, columns {cols[4]!r}..{cols[7]!r}: quaternion norm "
-            f"{norms[k]:.6g} is not 1 (tolerance {quat_norm_tol}); {int(np.sum(dev > quat_norm_tol))} "
-            "such row(s)"
+            f"{norms[k]:.6g} is not 1 (tolerance {quat_norm_tol}); "
+            f"{int(np.sum(dev > quat_norm_tol))} such row(s)"
         )
     if np.any(dev > QUAT_SILENT_TOL):
         k = int(np.argmax(dev))
         _warn(
-            f"{src}: {_label(row_labels, k)}: {int(np.sum(dev > QUAT_SILENT_TOL))} quaternion(s) not unit "
-            f"(largest deviation {dev[k]:.3g} here); normalised",
+            f"{src}: {_label(row_labels, k)}: {int(np.sum(dev > QUAT_SILENT_TOL))} quaternion(s) "
+            f"not unit (largest deviation {dev[k]:.3g} here); normalised",
             src,
             _label(row_labels, k),
         )
@@ -362,9 +368,9 @@ def validate_and_clean(
     if gaps.size:
         k = int(gaps[0])
         _warn(
-            f"{src}: {_label(row_labels, k + 1)}: {gaps.size} gap(s) longer than {gap_threshold_s} s "
-            f"(first {dt[k]:.3f} s after {_label(row_labels, k)}, longest {dt[gaps].max():.3f} s); "
-            f"split into {gaps.size + 1} segments",
+            f"{src}: {_label(row_labels, k + 1)}: {gaps.size} gap(s) longer than {gap_threshold_s} "
+            f"s (first {dt[k]:.3f} s after {_label(row_labels, k)}, longest {dt[gaps].max():.3f} "
+            f"s); split into {gaps.size + 1} segments",
             src,
             _label(row_labels, k + 1),
         )
@@ -376,9 +382,9 @@ def validate_and_clean(
         jumped = f"{what} after {_label(row_labels, k)} ({rate})"
         if on_jump == "reject":
             raise DataFileError(
-                f"{src}: {_label(row_labels, k + 1)}, columns {cols[1]!r}..{cols[7]!r}: {jumped}: a marker "
-                f"swap or tracking glitch?; {len(jumps)} jump(s) in total (on_jump='split' / "
-                "--on-jump split cuts the trial there instead)"
+                f"{src}: {_label(row_labels, k + 1)}, columns {cols[1]!r}..{cols[7]!r}: {jumped}: "
+                f"a marker swap or tracking glitch?; {len(jumps)} jump(s) in total "
+                "(on_jump='split' / --on-jump split cuts the trial there instead)"
             )
         _warn(
             f"{src}: {_label(row_labels, k + 1)}: {jumped}, a marker swap or tracking glitch?; "
@@ -387,12 +393,12 @@ def validate_and_clean(
             _label(row_labels, k + 1),
         )
     jump_steps = {k for k, _ in jumps}
-    cuts = sorted(set(int(g) for g in gaps) | jump_steps)
+    cuts = sorted({int(g) for g in gaps} | jump_steps)
     bounds = np.concatenate([[0], np.asarray(cuts, dtype=int) + 1, [t.shape[0]]]).astype(int)
 
     segments: list[Segment] = []
     dropped: list[tuple[int, int, str]] = []
-    for a, b in zip(bounds[:-1], bounds[1:]):
+    for a, b in itertools.pairwise(bounds):
         a, b = int(a), int(b)
         next_to_jump = (a - 1) in jump_steps or (b - 1) in jump_steps
         if b - a < min_samples:
@@ -415,7 +421,8 @@ def validate_and_clean(
         a, n, why = dropped[0]
         _warn(
             f"{src}: {_label(row_labels, a)}: dropped {len(dropped)} piece(s) between gaps/jumps "
-            f"({sum(d[1] for d in dropped)} sample(s) in all); the first, {n} sample(s) from here, is {why}",
+            f"({sum(d[1] for d in dropped)} sample(s) in all); the first, {n} sample(s) "
+            f"from here, is {why}",
             src,
             _label(row_labels, a),
         )
@@ -455,7 +462,10 @@ def _check_time_steps(
             f" (time_unit={guess!r})" if time_unit is not None else ""
         )
     elif median > gap_threshold_s:
-        fix = f"is the time column in another unit, or is the gap threshold (--gap-threshold, now {gap_threshold_s} s) too small?"
+        fix = (
+            "is the time column in another unit, or is the gap threshold (--gap-threshold, now "
+            f"{gap_threshold_s} s) too small?"
+        )
     else:
         fix = "is the time column in another unit?"
     what = (
@@ -464,8 +474,8 @@ def _check_time_steps(
         else f"that is faster than {1 / MIN_TIME_STEP_S:g} Hz, no motion-capture rate"
     )
     raise DataFileError(
-        f"{src}: column {col!r}: median time step {median:.6g} s (e.g. {_label(row_labels, k + 1)} after "
-        f"{_label(row_labels, k)}): {what}; {fix}"
+        f"{src}: column {col!r}: median time step {median:.6g} s (e.g. {_label(row_labels, k + 1)} "
+        f"after {_label(row_labels, k)}): {what}; {fix}"
     )
 
 
@@ -521,9 +531,10 @@ def _check_jump_runs(
         if run > MAX_JUMP_RUN:
             k0, k1 = ks[run_start], ks[n - 1]
             raise DataFileError(
-                f"{src}: {_label(row_labels, k0)} to {_label(row_labels, k1 + 1)}, columns {cols[1]!r}..{cols[7]!r}: "
-                f"{run} consecutive implausible steps (first: {jumps[run_start][1][0]}, {jumps[run_start][1][1]}): "
-                "sustained motion no carried object makes; wrong units (--units, --time-unit)?"
+                f"{src}: {_label(row_labels, k0)} to {_label(row_labels, k1 + 1)}, columns "
+                f"{cols[1]!r}..{cols[7]!r}: {run} consecutive implausible steps (first: "
+                f"{jumps[run_start][1][0]}, {jumps[run_start][1][1]}): sustained motion no carried "
+                "object makes; wrong units (--units, --time-unit)?"
             )
         run_start, run = n, 1
 
@@ -556,9 +567,9 @@ def _check_sustained(
         m = int(np.argmax(speed))
         a, b = offset + int(i[m]), offset + int(j[m])
         raise DataFileError(
-            f"{src}: {_label(row_labels, a)} to {_label(row_labels, b)}, {where_cols}: the object moves "
-            f"{np.linalg.norm(p[j[m]] - p[i[m]]):.3g} m in {span[m]:.3g} s ({speed[m]:.3g} m/s; a carried object "
-            f"stays below {MAX_OBJECT_SPEED:g} m/s); {hint}"
+            f"{src}: {_label(row_labels, a)} to {_label(row_labels, b)}, {where_cols}: the object "
+            f"moves {np.linalg.norm(p[j[m]] - p[i[m]]):.3g} m in {span[m]:.3g} s ({speed[m]:.3g} "
+            f"m/s; a carried object stays below {MAX_OBJECT_SPEED:g} m/s); {hint}"
         )
     # window m ends where window k starts: k = index of i == j[m]
     pos = {int(x): c for c, x in enumerate(i)}
@@ -573,9 +584,10 @@ def _check_sustained(
         c = int(np.argmax(acc))
         a, b = offset + int(i[m_idx[c]]), offset + int(j[k_idx[c]])
         raise DataFileError(
-            f"{src}: {_label(row_labels, a)} to {_label(row_labels, b)}, {where_cols}: acceleration "
-            f"{acc[c]:.3g} m/s^2 over {PLAUSIBILITY_WINDOW_S:g} s windows (speed {speed[m_idx[c]]:.3g} -> "
-            f"{speed[k_idx[c]]:.3g} m/s; a carried object stays below {MAX_OBJECT_ACCEL:g} m/s^2); {hint}"
+            f"{src}: {_label(row_labels, a)} to {_label(row_labels, b)}, {where_cols}: "
+            f"acceleration {acc[c]:.3g} m/s^2 over {PLAUSIBILITY_WINDOW_S:g} s windows (speed "
+            f"{speed[m_idx[c]]:.3g} -> {speed[k_idx[c]]:.3g} m/s; a carried object stays below "
+            f"{MAX_OBJECT_ACCEL:g} m/s^2); {hint}"
         )
 
 

@@ -113,9 +113,10 @@ def _build_layouts(
 ) -> list[Any]:
     """The workspace of every layout (written to ``layouts/<layout>.yaml`` by the caller, after
     everything has been checked, so a bad workspace file leaves nothing half-written), with the
-    average demonstrated path as its reference path. The geometry comes from (first found): ``--workspace FILE``, the output's
-    existing layout file, a source dataset's layout file, the built-in layout of that name, or
-    else a room without walls around the demonstrations (1 m margin)."""
+    average demonstrated path as its reference path. The geometry comes from (first found):
+    ``--workspace FILE``, the output's existing layout file, a source dataset's layout file, the
+    built-in layout of that name, or else a room without walls around the demonstrations (1 m
+    margin)."""
     import numpy as np
 
     from proact.data.checks import data_warning
@@ -197,7 +198,8 @@ def cmd_import(args: argparse.Namespace) -> int:
     clashes += sorted({i for i in ids if ids.count(i) > 1})
     if clashes:
         raise InputError(
-            f"{out}: trial id(s) {clashes} already taken; rename the source files or import into another directory"
+            f"{out}: trial id(s) {clashes} already taken; rename the source files or import "
+            "into another directory"
         )
     everything = existing + new
     workspaces = _build_layouts(
@@ -231,11 +233,14 @@ def cmd_import(args: argparse.Namespace) -> int:
 def add_import(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "import",
-        help="import trials (dataset, mocap CSV, OptiTrack Motive CSV, ROS 2 bags) into a dataset directory",
+        help=(
+            "import trials (dataset, mocap CSV, OptiTrack Motive CSV, ROS 2 bags) into "
+            "a dataset directory"
+        ),
         description=(
-            "Import object-pose recordings into PROACT's trial format (docs/data_format.md). SRC may be "
-            "a dataset directory, a .csv file, a rosbag2 directory or .mcap/.db3 file, or a directory of "
-            "such files. Importing into an existing dataset adds the trials."
+            "Import object-pose recordings into PROACT's trial format (docs/data_format.md). SRC "
+            "may be a dataset directory, a .csv file, a rosbag2 directory or .mcap/.db3 file, or a "
+            "directory of such files. Importing into an existing dataset adds the trials."
         ),
     )
     p.add_argument("src", nargs="+", metavar="SRC", help="input file(s) or directory(ies)")
@@ -265,15 +270,17 @@ def add_import(subparsers: argparse._SubParsersAction) -> None:
         "--on-gap",
         default="split",
         choices=["split", "reject"],
-        help="at a gap in the time stamps: split the trial there (warning) or reject the file (default: split)",
+        help="at a gap in the time stamps: split the trial there (warning) or reject the file "
+        "(default: split)",
     )
     g.add_argument(
         "--on-jump",
         default="split",
         choices=["split", "reject"],
-        help="at a jump (one step faster than 5 m/s over > 2 cm, or 10 rad/s over > 20 deg: a marker swap "
-        "or tracking glitch): split there like at a gap, dropping the glitch (warning), or reject "
-        "the file (default: split). Sustained implausible motion is always rejected",
+        help="at a jump (one step faster than 5 m/s over > 2 cm, or 10 rad/s over > 20 deg: a "
+        "marker swap or tracking glitch): split there like at a gap, dropping the glitch "
+        "(warning), or reject the file (default: split). Sustained implausible motion "
+        "is always rejected",
     )
     g.add_argument(
         "--gap-threshold",
@@ -305,14 +312,17 @@ def add_import(subparsers: argparse._SubParsersAction) -> None:
         "--time-unit",
         default="s",
         choices=["s", "ms", "us", "ns"],
-        help="unit of the CSV time column (default: s); a wrong unit is reported with the one that fits",
+        help=(
+            "unit of the CSV time column (default: s); a wrong unit is reported "
+            "with the one that fits"
+        ),
     )
     g.add_argument(
         "--delimiter",
         default=",",
         metavar="CHAR",
-        help="CSV field separator: one character, or 'tab' (default: ','); a header that splits with "
-        "another separator is reported with the option to pass",
+        help="CSV field separator: one character, or 'tab' (default: ','); a header that splits "
+        "with another separator is reported with the option to pass",
     )
     g.add_argument("--rigid-body", metavar="NAME", help="Motive rigid body name")
     g.add_argument(
@@ -337,7 +347,8 @@ def cmd_coverage(args: argparse.Namespace) -> int:
         print(json.dumps({**cov.to_dict(), "figure": str(figure) if figure else None}, indent=2))
     else:
         print(
-            f"{args.data}: {cov.n_samples['train']} train and {cov.n_samples['test']} test samples at 20 Hz"
+            f"{args.data}: {cov.n_samples['train']} train and {cov.n_samples['test']} "
+            "test samples at 20 Hz"
         )
         print(cov.table())
         print(
@@ -358,10 +369,10 @@ def add_coverage(subparsers: argparse._SubParsersAction) -> None:
         "coverage",
         help="does the training split cover the test split's speeds, yaw rates and curvatures?",
         description=(
-            "Compare the object motion of the train and test splits at 20 Hz (the model's rate): planar "
-            "speed, |yaw rate| and curvature (|yaw rate| / speed while walking). The test range counts as "
-            "covered when its 1st-99th percentiles lie inside the training's 0.1th-99.9th. "
-            "Definitions: proact.data.coverage."
+            "Compare the object motion of the train and test splits at 20 Hz (the model's rate): "
+            "planar speed, |yaw rate| and curvature (|yaw rate| / speed while walking). The test "
+            "range counts as covered when its 1st-99th percentiles lie inside the training's "
+            "0.1th-99.9th. Definitions: proact.data.coverage."
         ),
     )
     p.add_argument("data", metavar="DIR", help="dataset directory (with train and test trials)")

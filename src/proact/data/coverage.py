@@ -132,7 +132,7 @@ def plot_coverage(cov: Coverage, path: str | Path) -> Path:
     from proact.io_atomic import atomic_path
 
     fig, axes = plt.subplots(1, len(QUANTITIES), figsize=(4.2 * len(QUANTITIES), 3.4))
-    for ax, (q, unit) in zip(axes, QUANTITIES):
+    for ax, (q, unit) in zip(axes, QUANTITIES, strict=True):
         train, test = cov.samples["train"][q], cov.samples["test"][q]
         top = float(np.percentile(np.concatenate([train, test]), 99.9))
         bins = np.linspace(0.0, top, 50)

@@ -126,11 +126,11 @@ def downsample(trial: Trial, rate_hz: float = DEFAULT_RATE_HZ) -> Trial:
     ratio = rate_in / rate_hz
     if ratio < 1.0 - REGULAR_JITTER:
         raise DataFileError(
-            f"trial {trial.trial_id!r}: sampled at {rate_in:.3g} Hz, below the target {rate_hz:g} Hz "
-            "(upsampling would invent data)"
+            f"trial {trial.trial_id!r}: sampled at {rate_in:.3g} Hz, below the target {rate_hz:g} "
+            "Hz (upsampling would invent data)"
         )
     regular = bool(np.all(np.abs(dt / dt_med - 1.0) <= REGULAR_JITTER))
-    step = int(round(ratio))
+    step = round(ratio)
     meta = {**trial.meta, "rate_hz": float(rate_hz), "downsampled_from_hz": round(rate_in, 3)}
     if regular and abs(ratio - step) <= REGULAR_JITTER:
         return Trial(trial.trial_id, t[::step].copy(), trial.pose7[::step].copy(), meta)
@@ -190,7 +190,7 @@ def reference_path_from_trials(
     paths, skipped = [], []
     for trial in trials:
         dt_med = float(np.median(np.diff(trial.t))) if trial.n_samples > 1 else 1.0
-        step = max(1, int(round(1.0 / (dt_med * DEFAULT_RATE_HZ))))
+        step = max(1, round(1.0 / (dt_med * DEFAULT_RATE_HZ)))
         xy = trial.pose7[::step, :2]
         if (trial.n_samples - 1) % step:
             xy = np.vstack([xy, trial.pose7[-1:, :2]])
@@ -216,7 +216,7 @@ def reference_path_from_trials(
     lengths = np.array([arc_length(xy) for xy in paths])
     n = int(np.ceil(AVERAGE_OVERSAMPLING * lengths.mean() / spacing)) + 1
     u = np.linspace(0.0, 1.0, n)
-    mean = np.mean([point_at(xy, u * L) for xy, L in zip(paths, lengths)], axis=0)
+    mean = np.mean([point_at(xy, u * L) for xy, L in zip(paths, lengths, strict=True)], axis=0)
     return resample(mean, spacing)
 
 
@@ -289,8 +289,8 @@ def model_inputs_batch(
     xi = np.asarray(twists_hist, dtype=np.float64)
     if pose.ndim != 3 or pose.shape[2] != 7 or pose.shape[1] < 1:
         raise ValueError(f"pose7_hist: expected shape (B, T, 7), got {pose.shape}")
-    if xi.shape != pose.shape[:2] + (6,):
-        raise ValueError(f"twists_hist: expected shape {pose.shape[:2] + (6,)}, got {xi.shape}")
+    if xi.shape != (*pose.shape[:2], 6):
+        raise ValueError(f"twists_hist: expected shape {(*pose.shape[:2], 6)}, got {xi.shape}")
     if not (np.all(np.isfinite(pose)) and np.all(np.isfinite(xi))):
         raise ValueError("pose7_hist / twists_hist: contain non-finite values")
     q_norm = np.linalg.norm(pose[..., 3:], axis=-1, keepdims=True)
@@ -355,7 +355,8 @@ def make_model_inputs_from_poses(
     T_seq = np.asarray(T_world_obj, dtype=np.float64)
     if T_seq.shape != (cfg.history + 1, 4, 4):
         raise ValueError(
-            f"T_world_obj: expected the last history + 1 = {cfg.history + 1} poses (T+1, 4, 4), got {T_seq.shape}"
+            f"T_world_obj: expected the last history + 1 = {cfg.history + 1} poses (T+1, 4, "
+            f"4), got {T_seq.shape}"
         )
     xi = object_twists(T_seq, 1.0 / cfg.rate_hz)
     return make_model_inputs(
@@ -453,7 +454,7 @@ class WindowSet:
             raise InputError(
                 f"cannot split by pair: the windows come from {len(pairs)} pair(s) {pairs}"
             )
-        n_train = min(max(int(round(frac_train * len(pairs))), 1), len(pairs) - 1)
+        n_train = min(max(round(frac_train * len(pairs)), 1), len(pairs) - 1)
         order = np.random.default_rng(seed).permutation(len(pairs))
         train_pairs = {pairs[i] for i in order[:n_train]}
         in_train = np.isin(self.pair, sorted(train_pairs))
@@ -531,7 +532,8 @@ def build_windows(
         layout = str(trial.meta.get("layout", "unknown"))
         if layout not in reference_paths:
             raise DataFileError(
-                f"trial {trial.trial_id!r}: no reference path for layout {layout!r} (have {sorted(reference_paths)})"
+                f"trial {trial.trial_id!r}: no reference path for layout {layout!r} (have "
+                f"{sorted(reference_paths)})"
             )
         tr = downsample(trial, cfg.rate_hz)
         if tr.n_samples < cfg.min_samples:

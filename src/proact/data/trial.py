@@ -65,7 +65,7 @@ __all__ = [
 ]
 
 POSE_COLUMNS = ("x", "y", "z", "qx", "qy", "qz", "qw")
-COLUMNS = ("t",) + POSE_COLUMNS
+COLUMNS = ("t", *POSE_COLUMNS)
 META_KEY = b"proact.trial"
 SPLITS = ("train", "test")
 DATASET_FORMAT = "proact-dataset"
@@ -126,8 +126,8 @@ class Trial:
             raise ValueError(f"trial {self.trial_id!r}: t must be 1-D, got shape {self.t.shape}")
         if self.pose7.shape != (self.t.shape[0], 7):
             raise ValueError(
-                f"trial {self.trial_id!r}: pose7 must have shape ({self.t.shape[0]}, 7) to match t, "
-                f"got {self.pose7.shape}"
+                f"trial {self.trial_id!r}: pose7 must have shape ({self.t.shape[0]}, 7) to match "
+                f"t, got {self.pose7.shape}"
             )
         self.meta = dict(self.meta)
 
@@ -183,8 +183,8 @@ def validate_trial(trial: Trial, where: str | None = None) -> None:
     if np.any(dt <= 0):
         k = _first_bad_row(dt <= 0) + 1
         raise DataFileError(
-            f"{w}: column 't' must be strictly increasing; row {k} has t = {float(trial.t[k])!r} after "
-            f"t = {float(trial.t[k - 1])!r} at row {k - 1}"
+            f"{w}: column 't' must be strictly increasing; row {k} has t = {float(trial.t[k])!r} "
+            f"after t = {float(trial.t[k - 1])!r} at row {k - 1}"
         )
     q = trial.pose7[:, 3:]
     norm_err = np.abs(np.linalg.norm(q, axis=1) - 1.0)
@@ -252,7 +252,8 @@ def read_table_with_header(
     path: str | Path, key: bytes, kind: str, hint: str = ""
 ) -> tuple[pa.Table, dict]:
     """A Parquet table and the JSON object stored under schema-metadata `key` (trial files and
-    episode logs share this layout); errors name the file and say which `kind` of file was expected."""
+    episode logs share this layout); errors name the file and say which `kind` of file was
+    expected."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: {kind} not found")
@@ -264,7 +265,8 @@ def read_table_with_header(
     if raw is None:
         article = "an" if kind[0] in "aeiou" else "a"
         raise DataFileError(
-            f"{path}: Parquet schema metadata has no {key.decode()!r} key (not {article} {kind}{hint})"
+            f"{path}: Parquet schema metadata has no {key.decode()!r} key (not "
+            f"{article} {kind}{hint})"
         )
     try:
         header = json.loads(raw)
@@ -397,7 +399,9 @@ class Dataset:
 
     def trials(self, split: str | None = None) -> Iterator[Trial]:
         """Read the trials (in index order), optionally only one split."""
-        for trial_id, file in zip(self._rows(split)["trial_id"], self._rows(split)["file"]):
+        for trial_id, file in zip(
+            self._rows(split)["trial_id"], self._rows(split)["file"], strict=True
+        ):
             yield self._read(trial_id, file)
 
     def trial(self, trial_id: str) -> Trial:
@@ -470,7 +474,8 @@ def open_dataset(directory: str | Path) -> Dataset:
         raise DataFileError(f"{info_path}: 'format' must be {DATASET_FORMAT!r}")
     if info.get("version") != DATASET_VERSION:
         raise DataFileError(
-            f"{info_path}: unsupported dataset version {info.get('version')!r} (this code reads {DATASET_VERSION})"
+            f"{info_path}: unsupported dataset version {info.get('version')!r} (this code reads "
+            f"{DATASET_VERSION})"
         )
     index_path = root / "metadata.parquet"
     if not index_path.is_file():
@@ -486,13 +491,15 @@ def open_dataset(directory: str | Path) -> Dataset:
     if bad_split.any():
         row = int(np.flatnonzero(bad_split.to_numpy())[0])
         raise DataFileError(
-            f"{index_path}: column 'split', row {row}: {metadata['split'].iloc[row]!r} not in {SPLITS}"
+            f"{index_path}: column 'split', row {row}: "
+            f"{metadata['split'].iloc[row]!r} not in {SPLITS}"
         )
     if metadata["trial_id"].duplicated().any():
         dupes = sorted(set(metadata["trial_id"][metadata["trial_id"].duplicated()]))
         raise DataFileError(f"{index_path}: duplicate trial ids {dupes}")
     if info.get("n_trials") != len(metadata):
         raise DataFileError(
-            f"{info_path}: n_trials = {info.get('n_trials')!r} but the index has {len(metadata)} rows"
+            f"{info_path}: n_trials = {info.get('n_trials')!r} but the index has "
+            f"{len(metadata)} rows"
         )
     return Dataset(root, info, metadata.reset_index(drop=True))

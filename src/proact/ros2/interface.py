@@ -46,7 +46,7 @@ from cyclonedds.core import (
 from cyclonedds.domain import DomainParticipant
 from numpy.typing import ArrayLike, NDArray
 
-from proact.geometry.lie import adjoint
+from proact.geometry.lie import adjoint, angle_near
 from proact.robot.interface import RobotObservation
 from proact.ros2 import msgs
 from proact.ros2.dds import (
@@ -193,7 +193,8 @@ class DdsRobotInterface:
         idx = self._joint_index[1]
         if len(msg.position) != len(names) or len(msg.velocity) != len(names):
             raise ValueError(
-                f"{len(names)} names but {len(msg.position)} positions and {len(msg.velocity)} velocities"
+                f"{len(names)} names but {len(msg.position)} positions and "
+                f"{len(msg.velocity)} velocities"
             )
         q = np.array([msg.position[i] for i in idx])
         qd = np.array([msg.velocity[i] for i in idx])
@@ -211,7 +212,7 @@ class DdsRobotInterface:
             raise ValueError("non-finite pose or twist")
         yaw = msgs.yaw_from_quaternion(q)
         if self._yaw_prev is not None:  # continuous: the base may turn past ±π during a trial
-            yaw = self._yaw_prev + (yaw - self._yaw_prev + math.pi) % (2.0 * math.pi) - math.pi
+            yaw = angle_near(yaw, self._yaw_prev)
         self._yaw_prev = yaw
         return (
             np.array([p.x, p.y, yaw]),
@@ -342,7 +343,10 @@ class DdsRobotInterface:
                 age = now - st.recv_s
             limit = self.robot.limits.max_age_s[role]
             if age > limit:
-                return f"{role} ({st.topic}): last message {age * 1e3:.1f} ms old > max_age_s {limit * 1e3:g} ms"
+                return (
+                    f"{role} ({st.topic}): last message {age * 1e3:.1f} ms old > max_age_s "
+                    f"{limit * 1e3:g} ms"
+                )
         return None
 
     def _t(self, stamp_ns: int) -> float:

@@ -3,8 +3,8 @@
 A trial log (`proact.sim.trial_log`: one row per logged tick, docs/simulator.md) becomes a rosbag2
 bag written with `rosbags` (storage plugin ``mcap`` with zstd chunks, CDR serialisation, rosbag2
 metadata version 8) in standard message types; `TOPICS` is the table (docs/robot_bridge.md,
-"Trial logs as ROS 2 bags"). A dyad trial of a dataset (`proact.data.trial`: the object pose only) becomes the object's
-topics and its TF.
+"Trial logs as ROS 2 bags"). A dyad trial of a dataset (`proact.data.trial`: the object pose
+only) becomes the object's topics and its TF.
 
 Choices:
 
@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from proact.errors import DataFileError, InputError
+from proact.geometry.lie import quat_xyzw_from_yaw
 from proact.robot.model import ARM_JOINTS
 
 __all__ = ["TOPICS", "ExportSummary", "TopicSpec", "bag_messages", "export_mcap", "load_log"]
@@ -299,11 +300,11 @@ class _Msgs:
 
 
 def _ns(t: float) -> int:
-    return int(round(t * 1e9))
+    return round(t * 1e9)
 
 
 def _planar_pose7(x: float, y: float, yaw: float) -> np.ndarray:
-    return np.array([x, y, 0.0, 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)])
+    return np.array([x, y, 0.0, *quat_xyzw_from_yaw(yaw)])
 
 
 def _se2_inv_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -338,7 +339,8 @@ def _check_times(t: np.ndarray, where: str) -> None:
         raise DataFileError(f"{where}: the log has no rows")
     if not np.all(np.isfinite(t)) or t[0] < 0.0 or np.any(np.diff(t) < 0.0):
         raise DataFileError(
-            f"{where}: column 't' must be finite, >= 0 and non-decreasing (ROS time from the trial start)"
+            f"{where}: column 't' must be finite, >= 0 and non-decreasing (ROS time "
+            "from the trial start)"
         )
 
 
@@ -355,7 +357,7 @@ def bag_messages(
 
     if kind == "dyad":
         _check_times(log.t, where)
-        for t, p7 in zip(log.t, log.pose7):
+        for t, p7 in zip(log.t, log.pose7, strict=True):
             ns = _ns(float(t))
             add("/tf", ns, m.TFMessage(transforms=[m.transform(ns, FRAME_WORLD, FRAME_OBJECT, p7)]))
             add("/object/pose", ns, m.pose(ns, FRAME_WORLD, p7))
@@ -462,13 +464,15 @@ def bag_messages(
     t_trace, twists = trace.get("t") or [], trace.get("twist_obj") or []
     if len(t_trace) != len(twists):
         raise DataFileError(
-            f"{where}: controller_info.nominal_trace has {len(t_trace)} times but {len(twists)} twists"
+            f"{where}: controller_info.nominal_trace has {len(t_trace)} times but "
+            f"{len(twists)} twists"
         )
-    for t, v in zip(t_trace, twists):
+    for t, v in zip(t_trace, twists, strict=True):
         v = np.asarray(v, dtype=float)
         if v.shape != (6,) or not np.all(np.isfinite(v)) or not math.isfinite(float(t)) or t < 0:
             raise DataFileError(
-                f"{where}: controller_info.nominal_trace at t={t!r}: expected 6 finite numbers, got {v}"
+                f"{where}: controller_info.nominal_trace at t={t!r}: expected 6 "
+                f"finite numbers, got {v}"
             )
         ns = _ns(float(t))
         add("/controller/nominal_twist", ns, m.twist_stamped(ns, FRAME_OBJECT, v))
@@ -545,7 +549,8 @@ def export_mcap(
     with tempfile.TemporaryDirectory(prefix=f".{out.name}.", dir=out.parent) as tmp:
         bag = Path(tmp) / (out.stem if single else out.name)
         writer = Writer(bag, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
-        # zstd-compressed MCAP chunks (rosbag2's "storage" compression): every MCAP reader decodes them
+        # zstd-compressed MCAP chunks (rosbag2's "storage" compression): every MCAP reader decodes
+        # them
         writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         with writer:
             writer.set_custom_data("proact.source", trial.name)

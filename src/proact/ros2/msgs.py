@@ -15,7 +15,6 @@ as in ``docs/conventions.md``; ROS messages use the same order).
 """
 
 # no `from __future__ import annotations`: cyclonedds reads the field types at class creation
-import math
 from dataclasses import dataclass, field
 
 from cyclonedds.idl import IdlStruct
@@ -23,6 +22,7 @@ from cyclonedds.idl.types import array, float64, int32, sequence, uint32
 from cyclonedds.qos import Policy
 
 from proact.errors import InputError
+from proact.geometry.lie import quat_xyzw_from_yaw, yaw_from_quat_xyzw
 
 __all__ = [
     "ROS_TOPIC_PREFIX",
@@ -59,7 +59,7 @@ def dds_topic_name(ros_topic: str) -> str:
     return ROS_TOPIC_PREFIX + ros_topic
 
 
-# --------------------------------------------------------------------------- builtin_interfaces, std_msgs
+# ------------------------------------------------------------- builtin_interfaces, std_msgs
 
 
 @dataclass
@@ -199,9 +199,11 @@ def stamp_to_ns(stamp: Time) -> int:
 
 
 def yaw_from_quaternion(q: Quaternion) -> float:
-    """Rotation about z of a quaternion (rad, in (-π, π]), as REP-103/105 planar odometry uses it."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    """Rotation about z of a quaternion (rad, in (-π, π]), as REP-103/105 planar odometry uses
+    it."""
+    return yaw_from_quat_xyzw(q.x, q.y, q.z, q.w)
 
 
 def quaternion_from_yaw(yaw: float) -> Quaternion:
-    return Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+    x, y, z, w = quat_xyzw_from_yaw(yaw)
+    return Quaternion(x=x, y=y, z=z, w=w)

@@ -105,8 +105,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument(
         "--sync-source",
         action="store_true",
-        help="run MPC/PROACT's 20 Hz update inside the 500 Hz tick, as the study does (default: in a "
-        "worker thread, unless --lockstep)",
+        help="run MPC/PROACT's 20 Hz update inside the 500 Hz tick, as the study does (default: in "
+        "a worker thread, unless --lockstep)",
     )
     run.add_argument(
         "--trigger",
@@ -140,7 +140,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="STREAM:T:KIND",
-        help="inject a fault: from sim time T the stream stops (stop) or carries NaN (nan), e.g. wrench:2:nan",
+        help=(
+            "inject a fault: from sim time T the stream stops (stop) or carries NaN "
+            "(nan), e.g. wrench:2:nan"
+        ),
     )
     sim.add_argument(
         "--lockstep-timeout",
@@ -388,7 +391,7 @@ def _run_topics(args: argparse.Namespace) -> int:
     print(f"{robot.name} (DDS domain {robot.domain_id}, {robot.source})")
     for r in rows:
         print(
-            f"  {r['role']:<17} {r['topic']:<42} {r['type']:<32} {r['reliability']:<11} depth {r['depth']:<3} "
-            f"{r['rate_hz']:g} Hz"
+            f"  {r['role']:<17} {r['topic']:<42} {r['type']:<32} {r['reliability']:<11} depth "
+            f"{r['depth']:<3} {r['rate_hz']:g} Hz"
         )
     return 0

@@ -148,15 +148,20 @@ class _GoalCheck:
         self._Ad_obj_ee: np.ndarray | None = None
 
     def __call__(self, obs: Any) -> bool:
-        from proact.geometry.lie import adjoint, inverse, pose7_to_matrix
+        from proact.geometry.lie import (
+            adjoint,
+            inverse,
+            pose7_to_matrix,
+            wrap_angle,
+            yaw_from_quat_xyzw,
+        )
 
         p = obs.mocap["object"]
         g = self.goal
         if math.hypot(p[0] - g.x, p[1] - g.y) >= self.tol:
             return False
         qx, qy, qz, qw = (float(v) for v in p[3:7])
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        if abs((yaw - g.yaw + math.pi) % (2 * math.pi) - math.pi) >= self.yaw_tol:
+        if abs(wrap_angle(yaw_from_quat_xyzw(qx, qy, qz, qw) - g.yaw)) >= self.yaw_tol:
             return False
         c = self.controller
         if self._Ad_obj_ee is None:
@@ -275,7 +280,8 @@ def run_robot_trial(
                     res.event(
                         t,
                         "command_scaled",
-                        f"command beyond the robot file's limits, scaled: {np.round(u, 3).tolist()}",
+                        f"command beyond the robot file's limits, scaled: "
+                        f"{np.round(u, 3).tolist()}",
                     )
             tick += 1
             res.ticks = tick
@@ -285,9 +291,9 @@ def run_robot_trial(
                 t_work = time.perf_counter()  # the data is in: the tick's work starts
                 if not ok:
                     stale = [r for r in per_tick if bridge.streams[r].stamp_ns == last[r]]
-                    problem = (
-                        bridge.health(stamp_clock=True)
-                        or f"{', '.join(stale)}: no new message within {lockstep_timeout_s:g} s (lockstep)"
+                    problem = bridge.health(stamp_clock=True) or (
+                        f"{', '.join(stale)}: no new message within "
+                        f"{lockstep_timeout_s:g} s (lockstep)"
                     )
                 else:
                     problem = bridge.health(stamp_clock=True)

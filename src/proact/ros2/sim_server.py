@@ -132,7 +132,7 @@ class SimServer:
         self._ws.attach(ReadCondition(self._base, _NEW))
         rate = robot.control_rate_hz
         self._every = {
-            role: max(1, int(round(rate / t[role].rate_hz)))
+            role: max(1, round(rate / t[role].rate_hz))
             for role in ("joint_states", "odometry", "wrench")
         }
         self._Ad_ee_ft_T = (
@@ -157,7 +157,7 @@ class SimServer:
         fr = self.robot.frames
         # lockstep: sim time on the epoch (deterministic); real time: the wall clock now, as a
         # driver stamps its readings (so a bridge measures its latency from the publication)
-        base_ns = self.epoch_ns + int(round(t * 1e9)) if self.lockstep else time.time_ns()
+        base_ns = self.epoch_ns + round(t * 1e9) if self.lockstep else time.time_ns()
         stamp = msgs.stamp_from_ns(base_ns)
         nan = float("nan")
 
@@ -169,9 +169,7 @@ class SimServer:
             self.stats.published[role] += 1
 
         if mocap_new:
-            t_cap = msgs.stamp_from_ns(
-                base_ns - int(round((t - float(obs.mocap["t_mocap"])) * 1e9))
-            )
+            t_cap = msgs.stamp_from_ns(base_ns - round((t - float(obs.mocap["t_mocap"])) * 1e9))
             for role, key in (("mocap_object", "object"), ("mocap_robot_base", "robot_base")):
                 p = [float(v) for v in obs.mocap[key]]
                 go(
@@ -225,7 +223,7 @@ class SimServer:
                 lambda bad: msgs.JointState(
                     header=msgs.Header(stamp=stamp, frame_id=""),
                     name=list(self.robot.joints),
-                    position=[nan] + q[1:] if bad else q,
+                    position=[nan, *q[1:]] if bad else q,
                     velocity=qd,
                     effort=[],
                 ),
@@ -332,10 +330,11 @@ class SimServer:
                         self._event(
                             ep.t,
                             "command_timeout",
-                            f"no command for {self.robot.limits.command_timeout_s:g} s: robot stopped",
+                            f"no command for {self.robot.limits.command_timeout_s:g} "
+                            "s: robot stopped",
                         )
                 self.last_u = u_arm + u_base
-                obs, done, _ = ep.step(self.last_u)
+                obs, _done, _ = ep.step(self.last_u)
                 tick += 1
                 self.stats.ticks += 1
                 cap = obs.mocap.get("t_mocap")

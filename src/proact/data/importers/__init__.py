@@ -57,6 +57,6 @@ def detect_format(path: str | Path) -> str:
     if p.is_file() and p.suffix.lower() == ".csv":
         return "motive" if is_motive_csv(p) else "csv"
     raise InputError(
-        f"{p}: cannot tell the format (expected a dataset directory, a rosbag2 directory, a .mcap/.db3 "
-        "file or a .csv file); pass the format explicitly"
+        f"{p}: cannot tell the format (expected a dataset directory, a rosbag2 directory, a "
+        ".mcap/.db3 file or a .csv file); pass the format explicitly"
     )

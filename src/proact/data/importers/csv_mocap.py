@@ -7,7 +7,7 @@ column order and naming works; ``time_unit`` scales the time column to seconds.
 Motive CSV (:func:`import_motive_csv`), as exported by OptiTrack Motive 2.x/3.x with header
 information on::
 
-    Format Version,1.23,Take Name,...,Export Frame Rate,120,...,Rotation Type,Quaternion,Length Units,Meters,...
+    Format Version,1.23,...,Export Frame Rate,120,...,Rotation Type,Quaternion,Length Units,Meters
     <blank>
     ,Type,Rigid Body,Rigid Body,...,Rigid Body Marker,...,Marker,...
     ,Name,stretcher,stretcher,...
@@ -129,8 +129,8 @@ def _delimiter_hint(path: Path, names: Sequence[str], delimiter: str) -> str:
             )
         if not partial and len(own) == 1 and len(cells) >= len(names) and cand != " ":
             partial = (
-                f"; the header is one cell but splits into {len(cells)} at {spelled}: pass --delimiter "
-                f"{spelled} (and map the names with --columns FIELD=COLUMN,...)"
+                f"; the header is one cell but splits into {len(cells)} at {spelled}: pass "
+                f"--delimiter {spelled} (and map the names with --columns FIELD=COLUMN,...)"
             )
     return partial
 
@@ -267,7 +267,8 @@ def _motive_header(
     for needed in ("type", "name", "property"):
         if needed not in labelled:
             raise DataFileError(
-                f"{path}: Motive header row {needed.capitalize()!r} not found above line {frame_row + 1}"
+                f"{path}: Motive header row {needed.capitalize()!r} not found above "
+                f"line {frame_row + 1}"
             )
     return info, labelled, frame_row
 
@@ -302,7 +303,8 @@ def import_motive_csv(
     rot_type = info.get("Rotation Type", "Quaternion")
     if rot_type.lower() != "quaternion":
         raise DataFileError(
-            f"{path}: Rotation Type {rot_type!r} is not supported; export with Rotation Type 'Quaternion'"
+            f"{path}: Rotation Type {rot_type!r} is not supported; export with "
+            "Rotation Type 'Quaternion'"
         )
     types, names, props, axes = (
         hdr["type"],
@@ -351,7 +353,8 @@ def import_motive_csv(
         ]
         if len(hits) != 1:
             raise DataFileError(
-                f"{path}: rigid body {rigid_body!r}: expected one {prop} {axis} column, found {len(hits)}"
+                f"{path}: rigid body {rigid_body!r}: expected one {prop} {axis} "
+                f"column, found {len(hits)}"
                 + (" (export with Rotation Type 'Quaternion')" if prop == "Rotation" else "")
             )
         cols.append(hits[0])
@@ -373,7 +376,11 @@ def import_motive_csv(
             f"line {first}",
         )
         keep = ~untracked
-        data, empty, lines = data[keep], empty[keep], [ln for ln, k in zip(lines, keep) if k]
+        data, empty, lines = (
+            data[keep],
+            empty[keep],
+            [ln for ln, k in zip(lines, keep, strict=True) if k],
+        )
         if not lines:
             raise DataFileError(f"{path}: rigid body {rigid_body!r} is never tracked")
     _missing_cells_error(path, empty, col_names, lines)
@@ -386,7 +393,8 @@ def import_motive_csv(
         scale = _MOTIVE_UNITS.get(unit_name.strip().lower())
         if scale is None:
             raise DataFileError(
-                f"{path}: unknown Length Units {unit_name!r} (expected one of {list(_MOTIVE_UNITS)})"
+                f"{path}: unknown Length Units {unit_name!r} (expected one of "
+                f"{list(_MOTIVE_UNITS)})"
             )
         pose7[:, :3] *= scale
         opts = dataclasses.replace(opts, units="m")

@@ -194,7 +194,8 @@ def _choose_connections(
             raise DataFileError(f"{path}: no topic {topic!r}; topics: {listing}")
         if conns[0].msgtype not in _SUPPORTED:
             raise DataFileError(
-                f"{path}: topic {topic!r} has type {conns[0].msgtype}; supported: {list(_SUPPORTED)}"
+                f"{path}: topic {topic!r} has type {conns[0].msgtype}; supported: "
+                f"{list(_SUPPORTED)}"
             )
         return conns
     if child_frame is not None:
@@ -220,7 +221,8 @@ def _choose_connections(
         return [c for c in conns if c.topic == topics[0]]
     if not topics:
         raise DataFileError(
-            f"{path}: no PoseStamped/TransformStamped topic; for TF give child_frame= (--child-frame) and maybe frame=; topics: {listing}"
+            f"{path}: no PoseStamped/TransformStamped topic; for TF give child_frame= "
+            f"(--child-frame) and maybe frame=; topics: {listing}"
         )
     raise DataFileError(f"{path}: several pose topics {topics}; choose one with topic= (--topic)")
 
@@ -260,6 +262,7 @@ def _choose_edge(
         )
     if len(cands) > 1:
         raise DataFileError(
-            f"{where}: several transforms match ({', '.join(f'{p} -> {c}' for p, c in cands)}); give frame= and child_frame= (--frame, --child-frame)"
+            f"{where}: several transforms match ({', '.join(f'{p} -> {c}' for p, c in cands)}); "
+            f"give frame= and child_frame= (--frame, --child-frame)"
         )
     return cands[0]
