@@ -1,4 +1,5 @@
-"""Layout checks (`proact.workspace.team_check`) and the episode's start placement (`proact.sim.placement`).
+"""Layout checks (`proact.workspace.team_check`) and the episode's start placement
+(`proact.sim.placement`).
 
 The shipped layouts' start states are frozen: `tests/data/start_placements_before.json` holds the
 episode's start shift, object pose and base pose for every built-in layout, both configurations,
@@ -110,7 +111,7 @@ def test_a_person_1cm_from_a_wall_and_a_goal_by_a_wall_are_reported(tmp_path: Pa
     )
     assert not check.ok
     with pytest.raises(
-        ValueError, match="bad_room.yaml: goal .* robot_ahead: the team cannot reach the goal"
+        ValueError, match=r"bad_room\.yaml: goal .* robot_ahead: the team cannot reach the goal"
     ):
         check.raise_for_errors()
     data = check.to_dict()
@@ -264,8 +265,8 @@ def test_workspace_check_and_show_report_the_team(tmp_path: Path, capsys) -> Non
     out = capsys.readouterr().out
     assert "bad_room (" in out and "cannot work" in out
     assert (
-        f"error: {layout}: goal (x 7.10, y 1.50, yaw 0 deg): robot_ahead: the team cannot reach the goal"
-        in out
+        f"error: {layout}: goal (x 7.10, y 1.50, yaw 0 deg): robot_ahead: "
+        "the team cannot reach the goal" in out
     )
     # the study cohort's extreme persons (arm reach 0.4 m, body radius 0.24 m) overlap the wall here
     assert (

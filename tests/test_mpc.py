@@ -1,4 +1,5 @@
-"""The MPC baseline (proact.planning.mpc): progress, stopping, limits, fallbacks, carrying direction."""
+"""The MPC baseline (proact.planning.mpc): progress, stopping, limits, fallbacks, carrying
+direction."""
 
 from __future__ import annotations
 
@@ -83,7 +84,8 @@ def test_straight_path_steady_progress_then_stop_at_the_goal() -> None:
     x = poses[1:, 0, 3]
     assert abs(x[-1] - 6.0) < 0.03 and speed[-20:].max() < 0.01  # stopped at the goal
     assert x.max() < 6.0 + 0.03  # no overshoot
-    # Slows before the goal: the speed keeps to the stopping profile sqrt(2 a_stop d) (one step's slack).
+    # Slows before the goal: the speed keeps to the stopping profile sqrt(2 a_stop d) (one step's
+    # slack).
     d_goal = 6.0 - x
     assert np.all(
         speed[d_goal < 0.8]

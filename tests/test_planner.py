@@ -77,7 +77,8 @@ def test_blocked_room_raises_naming_layout_and_clearance():
     ws = _room(6, 3, Pose2D(1, 1.5), Pose2D(5, 1.5), walls=[[[3, 0], [3, 3]]], name="cut")
     with pytest.raises(
         NoRouteError,
-        match=r"workspace 'cut'.*no route from start \(1, 1.5\) to goal \(5, 1.5\) with clearance 0.5 m",
+        match=r"workspace 'cut'.*no route from start \(1, 1\.5\) to goal \(5, 1\.5\) "
+        r"with clearance 0\.5 m",
     ):
         plan_reference_path(ws)
 
@@ -89,7 +90,7 @@ def test_narrow_passage_depends_on_clearance():
         [[2.8, 1.9], [3.2, 1.9], [3.2, 3], [2.8, 3]],
     ]
     ws = _room(6, 3, Pose2D(1, 1.5), Pose2D(5, 1.5), obstacles=obstacles, clearance=0.3, name="gap")
-    with pytest.raises(NoRouteError, match="clearance 0.5 m"):
+    with pytest.raises(NoRouteError, match=r"clearance 0\.5 m"):
         plan_reference_path(ws, clearance=0.5)
     path = plan_reference_path(ws)
     assert path_clearance(path, ws.walls) >= 0.3
@@ -101,7 +102,8 @@ def test_start_closer_than_planner_clearance():
     ws = _room(6, 3, Pose2D(0.6, 1.5), Pose2D(5, 1.5), clearance=0.5, name="tight")
     with pytest.raises(
         NoRouteError,
-        match=r"start \(0.6, 1.5\) is 0.600 m from the nearest wall, less than the planner clearance 0.8 m",
+        match=r"start \(0\.6, 1\.5\) is 0\.600 m from the nearest wall, "
+        r"less than the planner clearance 0\.8 m",
     ):
         plan_reference_path(ws, clearance=0.8)
     with pytest.raises(ValueError, match="clearance"):
@@ -167,7 +169,8 @@ def test_evaluation_planner_finds_the_hand_designed_route():
     planned = plan_reference_path(ws)
     assert _hausdorff(hand, planned) < 0.5
     assert 0.8 * arc_length(hand) <= arc_length(planned) <= arc_length(hand)
-    # Same passages: east of wall A (x > 2.7) across y = 1.85 and west of wall B (x < 1.8) across y = 3.55.
+    # Same passages: east of wall A (x > 2.7) across y = 1.85 and west of wall B (x < 1.8) across
+    # y = 3.55.
     for y_wall, ok in ((1.85, lambda x: x > 2.7), (3.55, lambda x: x < 1.8)):
         k = np.flatnonzero(np.diff(np.sign(planned[:, 1] - y_wall)))
         assert len(k) == 1 and ok(planned[k[0], 0])

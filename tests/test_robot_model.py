@@ -80,7 +80,7 @@ def test_joint_names_order_and_constants(robot: RobotModel) -> None:
     assert robot.urdf_path == URDF_PATH and URDF_PATH.is_file()
 
 
-# --- forward kinematics ----------------------------------------------------------------------------
+# --- forward kinematics ---------------------------------------------------------------------------
 
 
 def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
@@ -199,7 +199,7 @@ def body_twist_fd(T_minus: np.ndarray, T_plus: np.ndarray, T0: np.ndarray, h: fl
 
 def test_jacobian_matches_finite_differences(robot: RobotModel) -> None:
     h = 1e-6
-    configs = random_configs(6) + [(np.array(robot.q_arm_nominal), np.array([0.3, -1.2, 2.4]))]
+    configs = [*random_configs(6), (np.array(robot.q_arm_nominal), np.array([0.3, -1.2, 2.4]))]
     for q_arm, base_pose in configs:
         T0, J = robot.kinematics(q_arm, base_pose)
         assert J.shape == (6, 9)
@@ -349,7 +349,7 @@ def test_private_jacobian_equals_kinematics(robot: RobotModel) -> None:
         _, J = robot.kinematics(q_arm, base_pose)
         np.testing.assert_array_equal(robot._jacobian(q_arm, base_pose), J)
         # and it leaves the model usable by the checked entry points
-        T, J_again = robot.kinematics(q_arm, base_pose)
+        _T, J_again = robot.kinematics(q_arm, base_pose)
         np.testing.assert_array_equal(J_again, J)
 
 

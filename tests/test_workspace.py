@@ -99,7 +99,7 @@ def test_round_trip(tmp_path, suffix):
     np.testing.assert_array_equal(again.walls, ws.walls)
     np.testing.assert_array_equal(again.boundary, ws.boundary)
     assert len(again.obstacles) == 2
-    for a, b in zip(again.obstacles, ws.obstacles):
+    for a, b in zip(again.obstacles, ws.obstacles, strict=True):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(again.reference_path, ws.reference_path)
     assert again.start == ws.start and again.goal == ws.goal
@@ -354,7 +354,7 @@ def test_unparseable_and_non_mapping_files(tmp_path):
         load_workspace(_write(tmp_path, "- 1\n- 2\n", "b.yaml"))
     with pytest.raises(ValueError, match="cannot parse"):
         load_workspace(_write(tmp_path, "{not json", "c.json"))
-    with pytest.raises(FileNotFoundError, match="nope.yaml"):
+    with pytest.raises(FileNotFoundError, match=r"nope\.yaml"):
         load_workspace(tmp_path / "nope.yaml")
 
 

@@ -10,7 +10,8 @@ constant), driven over :math:`K` steps of :math:`\Delta t = 1/20` s by its plana
 :math:`u_k = (\dot x_k, \dot y_k, \dot\psi_k)` in ``world``, held over step :math:`k`:
 
 .. math::
-    p_{k+1} = p_k + \Delta t\,(\dot x_k, \dot y_k), \qquad \psi_{k+1} = \psi_k + \Delta t\,\dot\psi_k .
+    p_{k+1} = p_k + \Delta t\,(\dot x_k, \dot y_k), \qquad
+    \psi_{k+1} = \psi_k + \Delta t\,\dot\psi_k .
 
 World-frame velocities keep the dynamics linear and the limits exact: a speed or an acceleration
 has the same norm in the body frame. The output are the body twists between consecutive planned
@@ -27,7 +28,8 @@ path points :math:`c_k` have arc length :math:`\bar s_k`, unit tangent :math:`t_
         - w_{prog}\,[\bar s_k < s_g]\; t_k^\top (p_k - c_k)
         + w_{goal}\,[\bar s_k \ge s_g]\; \lVert p_k - g \rVert^2 \Big]
       + \sum_{k=0}^{K-1} \Big[ w_{acc} \Big\lVert \frac{v_k - v_{k-1}}{\Delta t} \Big\rVert^2
-        + w_{\alpha} \Big(\frac{\omega_k - \omega_{k-1}}{\Delta t}\Big)^2 \Big] + w_{reg} \lVert u \rVert^2
+        + w_{\alpha} \Big(\frac{\omega_k - \omega_{k-1}}{\Delta t}\Big)^2 \Big]
+      + w_{reg} \lVert u \rVert^2
 
 path tracking (lateral distance and heading alignment with the path tangent; :math:`\psi_{off}
 \in \{0, \pi\}`, the carrying direction found at reset), goal progress (arc length gained along
@@ -63,7 +65,13 @@ import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from proact.geometry.lie import body_twists_from_poses, planar_pose_matrix, yaw_from_matrix
+from proact.errors import InputError
+from proact.geometry.lie import (
+    body_twists_from_poses,
+    planar_pose_matrix,
+    wrap_angle,
+    yaw_from_matrix,
+)
 from proact.geometry.polyline import Polyline
 from proact.planning.sources import SOURCE_RATE_HZ, SourceInput, TwistSource
 
@@ -136,9 +144,9 @@ class MPCParams:
         for name in ("horizon", "polygon_sides", "sqp_iterations", "max_iter"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"MPCParams.{name}: must be a positive integer, got {v!r}")
+                raise InputError(f"MPCParams.{name}: must be a positive integer, got {v!r}")
         if self.polygon_sides < 4 or self.polygon_sides % 2:
-            raise ValueError(
+            raise InputError(
                 f"MPCParams.polygon_sides: must be an even number >= 4, got {self.polygon_sides!r}"
             )
         positive = (
@@ -156,17 +164,18 @@ class MPCParams:
         for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"MPCParams.{name}: must be a positive number, got {v!r}")
+                raise InputError(f"MPCParams.{name}: must be a positive number, got {v!r}")
         for f in fields(self):
             if f.name.startswith("w_") or f.name.startswith("search_") or f.name == "goal_search":
                 v = getattr(self, f.name)
                 if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                    raise ValueError(
+                    raise InputError(
                         f"MPCParams.{f.name}: must be a non-negative number, got {v!r}"
                     )
         if self.w_reg <= 0:
-            raise ValueError(
-                f"MPCParams.w_reg: must be positive (keeps the QP strictly convex), got {self.w_reg!r}"
+            raise InputError(
+                "MPCParams.w_reg: must be positive (keeps the QP strictly convex), "
+                f"got {self.w_reg!r}"
             )
 
     @property
@@ -343,9 +352,9 @@ class MPC(TwistSource):
         """Plan K steps from the current pose of ``obs``; body twists (K, 6). Never raises on a
         solver failure (see :attr:`last_info`); bad input raises ValueError."""
         t0 = time.perf_counter()
-        p, K, dt = self.params, self.horizon, self.params.dt
+        p, K = self.params, self.horizon
         if abs(obs.rate_hz - p.rate_hz) > 1e-9:
-            raise ValueError(
+            raise InputError(
                 f"MPC: planned at {p.rate_hz:g} Hz, the input is sampled at {obs.rate_hz:g} Hz"
             )
         self._set_path(obs)
@@ -358,11 +367,11 @@ class MPC(TwistSource):
         u_meas = self._measured_velocity(obs, psi0)
         s_goal, g = self._goal_s(obs)
 
-        steps = 0 if self._t_prev is None else int(round((obs.t - self._t_prev) * p.rate_hz))
+        steps = 0 if self._t_prev is None else round((obs.t - self._t_prev) * p.rate_hz)
         s0 = self._progress(p0, steps)
         if self._heading_offset is None:
             d = psi0 - float(path.heading_at(s0))
-            self._heading_offset = p.heading_symmetry * round(_wrap(d) / p.heading_symmetry)
+            self._heading_offset = p.heading_symmetry * round(wrap_angle(d) / p.heading_symmetry)
         shifted = self._shifted_plan(steps)
         u_ws = (
             shifted
@@ -381,7 +390,7 @@ class MPC(TwistSource):
                 break
             solved = u_lin = sol
         ok = solved is not None
-        if ok:
+        if solved is not None:
             u_plan = solved
         else:  # previous plan shifted, or stand still
             u_plan = shifted if shifted is not None else np.zeros((K, 3))
@@ -552,7 +561,3 @@ class MPC(TwistSource):
     def planned_world_velocities(self) -> Array | None:
         """The last plan's world velocities (K, 3): (ẋ, ẏ, ψ̇) per step, or None."""
         return None if self._u_prev_plan is None else self._u_prev_plan.copy()
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi

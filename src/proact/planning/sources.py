@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from proact.errors import InputError
 from proact.geometry.lie import matrix_to_pose7, pose7_to_matrix
 from proact.workspace import Pose2D
 
@@ -90,7 +91,8 @@ class SourceInput:
         path = np.asarray(self.reference_path, dtype=np.float64)
         if T.ndim != 3 or T.shape[1:] != (4, 4) or T.shape[0] < 2:
             raise ValueError(
-                f"SourceInput.T_world_obj_hist: expected shape (T+1, 4, 4) with T >= 1, got {T.shape}"
+                "SourceInput.T_world_obj_hist: expected shape (T+1, 4, 4) with T >= 1, "
+                f"got {T.shape}"
             )
         if xi.shape != (T.shape[0] - 1, 6):
             raise ValueError(
@@ -190,7 +192,8 @@ def trial_inputs(
     goal: Pose2D | None = None,
     horizon: int = 0,
 ) -> Iterator[tuple[SourceInput, Array]]:
-    """Inputs at current steps ``steps`` of a trial already at the source rate, with the ground truth.
+    """Inputs at current steps ``steps`` of a trial already at the source rate, with the ground
+    truth.
 
     For each step t (``history <= t <= N - 1 - horizon``) yields ``(SourceInput, future)``: the
     input holds poses :math:`T_{t-T..t}` and twists :math:`\\xi_{t-T+1..t}` (views into arrays
@@ -231,7 +234,7 @@ class TwistSource(ABC):
     name: str = "source"
     horizon: int
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 (a default no-op, not abstract: stateless sources keep it)
         """Forget state carried between updates (none by default)."""
 
     @abstractmethod
@@ -239,7 +242,8 @@ class TwistSource(ABC):
         """The next K body twists ``(K, 6)`` float64 at the current step of ``obs``."""
 
     def predict_many(self, observations: Sequence[SourceInput]) -> Array:
-        """``(B, K, 6)`` for updates given in time order (one call to `predict` each, by default)."""
+        """``(B, K, 6)`` for updates given in time order (one call to `predict` each, by
+        default)."""
         out = np.zeros((len(observations), self.horizon, 6))
         for i, obs in enumerate(observations):
             out[i] = self.predict(obs)
@@ -248,7 +252,7 @@ class TwistSource(ABC):
 
 def _check_horizon(horizon: int) -> int:
     if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
-        raise ValueError(f"horizon: must be a positive integer number of steps, got {horizon!r}")
+        raise InputError(f"horizon: must be a positive integer number of steps, got {horizon!r}")
     return int(horizon)
 
 
@@ -300,7 +304,7 @@ class Perturbed(TwistSource):
 
     def __init__(self, inner: TwistSource, std: float, seed: int = 0) -> None:
         if not (isinstance(std, (int, float)) and math.isfinite(std) and std >= 0):
-            raise ValueError(f"Perturbed: std must be a non-negative number, got {std!r}")
+            raise InputError(f"Perturbed: std must be a non-negative number, got {std!r}")
         self.inner = inner
         self.std = float(std)
         self.seed = int(seed)
@@ -355,12 +359,13 @@ class Learned(TwistSource):
         w = self._window
         for obs in observations:
             if obs.history < T:
-                raise ValueError(
+                raise InputError(
                     f"Learned: the model needs {T} history steps, the input has {obs.history}"
                 )
             if abs(obs.rate_hz - w.rate_hz) > 1e-9:
-                raise ValueError(
-                    f"Learned: the model runs at {w.rate_hz:g} Hz, the input is at {obs.rate_hz:g} Hz"
+                raise InputError(
+                    f"Learned: the model runs at {w.rate_hz:g} Hz, the input is at "
+                    f"{obs.rate_hz:g} Hz"
                 )
         path = observations[0].reference_path
         if any(

@@ -43,7 +43,8 @@ class RobotObservation:
         qdot_arm: joint velocities (6,) rad/s.
         base_pose_odom: base pose ``(x, y, yaw)`` in the world from odometry (m, m, rad); it starts
             at the true pose and drifts with wheel slip.
-        base_twist: base body velocity ``(v_x, v_y, omega_z)`` from odometry (m/s base frame, rad/s).
+        base_twist: base body velocity ``(v_x, v_y, omega_z)`` from odometry (m/s base frame,
+            rad/s).
         wrench_ee: F/T reading ``(f, tau)`` (6,) in ``ee`` coordinates (N, N m).
         mocap: ``{"object": pose7, "robot_base": pose7, "t_mocap": t}``: the latest capture and its
             time (s); ``robot_base`` is the ``base`` frame (on the floor under the base centre).

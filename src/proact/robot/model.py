@@ -23,12 +23,14 @@ for the QP's wall rows beyond the base footprint (`proact.control.obstacles.Caps
 the arm's collision geometry (`RobotModel.arm_capsules`, each URDF collision primitive of
 `ARM_WALL_COLLISIONS` inside its bounding capsule) and whatever the EE carries
 (`RobotModel.ee_capsules`). :meth:`RobotModel.capsule_kinematics` gives their end points in the
-world and the planar Jacobians :math:`J_P \in \mathbb{R}^{2\times 9}`, :math:`\dot p^{xy}_P = J_P u`:
-for a point at :math:`r = R_{world,j}\,p_j` from joint :math:`j`'s origin (world axes),
+world and the planar Jacobians :math:`J_P \in \mathbb{R}^{2\times 9}`,
+:math:`\dot p^{xy}_P = J_P u`: for a point at :math:`r = R_{world,j}\,p_j` from joint
+:math:`j`'s origin (world axes),
 :math:`v_P = v_j + \omega_j \times r = (J^{lwa}_{v} - [r]_\times J^{lwa}_{\omega})\,\dot q` with
 Pinocchio's LOCAL_WORLD_ALIGNED joint Jacobian, mapped to :math:`u` by the same base-velocity
 map as the EE Jacobian, first two rows kept. (Computed as :math:`v_O + \omega \times p` from the
-world-frame joint Jacobian of the EE Jacobian's forward pass, the same velocity: `_capsule_points`.)
+world-frame joint Jacobian of the EE Jacobian's forward pass, the same velocity:
+`_capsule_points`.)
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from proact.errors import ConfigError
 from proact.geometry.lie import planar_pose_matrix
 
 __all__ = [
@@ -129,7 +132,8 @@ class RobotState:
 
 @dataclass(frozen=True, eq=False)
 class Capsules:
-    """Robot parts as capsules: segment ``start → end`` fixed in a joint's frame, grown by ``radius``.
+    """Robot parts as capsules: segment ``start → end`` fixed in a joint's frame, grown by
+    ``radius``.
 
     Attributes:
         names: ``(m,)`` what each capsule is (for messages and logs).
@@ -162,8 +166,9 @@ class Capsules:
         m = len(names)
         if len(joints) != m or start.shape != (m, 3) or end.shape != (m, 3) or radius.shape != (m,):
             raise ValueError(
-                f"Capsules: expected {m} joints, start and end (m, 3) and radius (m,), got {len(joints)}, "
-                f"{np.shape(self.start)}, {np.shape(self.end)} and {np.shape(self.radius)}"
+                f"Capsules: expected {m} joints, start and end (m, 3) and radius (m,), got "
+                f"{len(joints)}, {np.shape(self.start)}, {np.shape(self.end)} and "
+                f"{np.shape(self.radius)}"
             )
         if not (
             np.all(np.isfinite(start)) and np.all(np.isfinite(end)) and np.all(np.isfinite(radius))
@@ -207,11 +212,11 @@ def _live_views(model: pin.Model, data: pin.Data) -> tuple[Array | None, Array |
     not keep them so: the joint placements ``data.oMi`` as (njoints, 12) (`_PLACEMENT` per joint;
     one array of (rotation, column-major; translation) records, checked on the addresses) and the
     world-frame joint Jacobian ``data.J``. Both checked on the values of a forward pass."""
-    J = data.J
+    J: Array | None = data.J
     first = data.oMi[0].rotation
     base = first.__array_interface__["data"][0]
     size = _PLACEMENT * first.itemsize
-    placements = np.lib.stride_tricks.as_strided(
+    placements: Array | None = np.lib.stride_tricks.as_strided(
         first, shape=(model.njoints, _PLACEMENT), strides=(size, 8), writeable=False
     )
     for j in range(model.njoints):
@@ -225,9 +230,8 @@ def _live_views(model: pin.Model, data: pin.Data) -> tuple[Array | None, Array |
         ):
             placements = None
             break
-    pin.computeJointJacobians(
-        model, data, np.linspace(0.3, 1.1, model.nq)
-    )  # a configuration moving every joint
+    # a configuration moving every joint
+    pin.computeJointJacobians(model, data, np.linspace(0.3, 1.1, model.nq))
     if placements is not None and not np.array_equal(
         placements, _placement_copy(data, model.njoints)
     ):
@@ -248,7 +252,8 @@ def _placement_copy(data: pin.Data, njoints: int) -> Array:
 
 
 class _ResolvedCapsules:
-    """`Capsules` resolved against a model for the per-tick kinematics (`RobotModel._capsule_points`).
+    """`Capsules` resolved against a model for the per-tick kinematics
+    (`RobotModel._capsule_points`).
 
     End points are taken capsule by capsule: e = 2c is capsule c's start, 2c + 1 its end. A point
     p = R_j o + t_j fixed at o in joint j's frame is linear in the joint placements, and so are
@@ -271,9 +276,10 @@ class _ResolvedCapsules:
         n_e = 2 * m
         joints = np.repeat(ids, 2)
         offsets = np.stack((capsules.start, capsules.end), axis=1).reshape(n_e, 3)
-        # position[e, i] = Σ_k R_j[i, k] o_k + t_j[i], R_j[i, k] at 3k + i and t_j[i] at 9 + i of joint j's record
+        # position[e, i] = Σ_k R_j[i, k] o_k + t_j[i], R_j[i, k] at 3k + i and t_j[i] at 9 + i of
+        # joint j's record
         position = np.zeros((n_e, 3, model.njoints, _PLACEMENT))
-        for e, (j, o) in enumerate(zip(joints.tolist(), offsets)):
+        for e, (j, o) in enumerate(zip(joints.tolist(), offsets, strict=True)):
             for i in range(3):
                 position[e, i, j, i:9:3] = o
                 position[e, i, j, 9 + i] = 1.0
@@ -290,7 +296,8 @@ class _ResolvedCapsules:
         self.values = np.empty(self.map.shape[0])
         self.position = self.values[: 3 * n_e].reshape(n_e, 3)
         self.lever = self.values[3 * n_e :].reshape(2 * n_e, 6)
-        # the u columns that move each point: those of the joints supporting its joint (the base's always)
+        # the u columns that move each point: those of the joints supporting its joint (the base's
+        # always)
         mask = np.zeros((n_e, 2, N_U))
         for e, j in enumerate(joints.tolist()):
             support = np.zeros(model.nv, dtype=bool)
@@ -307,7 +314,8 @@ class _ResolvedCapsules:
 
 
 class CapsuleKinematics(NamedTuple):
-    r"""End points and planar Jacobians of `Capsules` at one configuration (`RobotModel.capsule_kinematics`).
+    r"""End points and planar Jacobians of `Capsules` at one configuration
+    (`RobotModel.capsule_kinematics`).
 
     Attributes:
         start_world, end_world: ``(m, 3)`` the segments' end points in the world, m.
@@ -337,20 +345,21 @@ def _bounding_capsule(geometry: ET.Element, where: str) -> tuple[Array, Array, f
     if box is not None:
         size = np.array([float(v) for v in box.get("size", "").split()])
         if size.shape != (3,):
-            raise ValueError(f"{where}: bad box size {box.get('size')!r}")
+            raise ConfigError(f"{where}: bad box size {box.get('size')!r}")
         axis = int(np.argmax(size))
         half = np.zeros(3)
         half[axis] = 0.5 * size[axis]
         return -half, half, float(0.5 * np.linalg.norm(np.delete(size, axis)))
     if sphere is not None:
         return np.zeros(3), np.zeros(3), float(sphere.get("radius", "nan"))
-    raise ValueError(f"{where}: only cylinder, box and sphere collisions can be wall capsules")
+    raise ConfigError(f"{where}: only cylinder, box and sphere collisions can be wall capsules")
 
 
 def _capsules_from_urdf(
     root: ET.Element, model: pin.Model, names: tuple[str, ...], path: Path
 ) -> Capsules:
-    """The bounding capsules of the URDF collisions `names`, in the frames of the joints that move them."""
+    """The bounding capsules of the URDF collisions `names`, in the frames of the joints that move
+    them."""
     found: dict[str, tuple[str, Array, Array, float]] = {}
     for link in root.iter("link"):
         for collision in link.iter("collision"):
@@ -360,7 +369,7 @@ def _capsules_from_urdf(
             where = f"{path}: collision {name!r} of link {link.get('name')!r}"
             geometry = collision.find("geometry")
             if geometry is None:
-                raise ValueError(f"{where}: no geometry")
+                raise ConfigError(f"{where}: no geometry")
             a, b, r = _bounding_capsule(geometry, where)
             origin = collision.find("origin")
             xyz = [
@@ -378,7 +387,7 @@ def _capsules_from_urdf(
             found[name] = (model.names[frame.parentJoint], R @ a + t, R @ b + t, r)
     missing = [n for n in names if n not in found]
     if missing:
-        raise ValueError(f"{path}: collision(s) {missing} not found")
+        raise ConfigError(f"{path}: collision(s) {missing} not found")
     return Capsules(
         names,
         tuple(found[n][0] for n in names),
@@ -415,7 +424,7 @@ def _footprint_from_urdf(root: ET.Element, path: Path) -> Array:
             box = collision.find("geometry/box")
             origin = collision.find("origin")
             if box is None:
-                raise ValueError(
+                raise ConfigError(
                     f"{path}: collision {FOOTPRINT_COLLISION!r} of {BASE_LINK!r} is not a box"
                 )
             size = [float(v) for v in box.get("size", "").split()]
@@ -428,17 +437,19 @@ def _footprint_from_urdf(root: ET.Element, path: Path) -> Array:
                 for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()
             ]
             if len(size) != 3 or min(size) <= 0.0 or len(xyz) != 3:
-                raise ValueError(
-                    f"{path}: collision {FOOTPRINT_COLLISION!r}: bad box size {size} or origin {xyz}"
+                raise ConfigError(
+                    f"{path}: collision {FOOTPRINT_COLLISION!r}: bad box size {size} or origin "
+                    f"{xyz}"
                 )
             if any(abs(a) > 1e-12 for a in rpy):
-                raise ValueError(
-                    f"{path}: collision {FOOTPRINT_COLLISION!r}: rotated box (rpy {rpy}) unsupported"
+                raise ConfigError(
+                    f"{path}: collision {FOOTPRINT_COLLISION!r}: rotated box (rpy {rpy}) "
+                    "unsupported"
                 )
             hx, hy = size[0] / 2, size[1] / 2
             corners = np.array([[hx, -hy], [hx, hy], [-hx, hy], [-hx, -hy]])
             return corners + np.array(xyz[:2])
-    raise ValueError(f"{path}: no box collision {FOOTPRINT_COLLISION!r} on link {BASE_LINK!r}")
+    raise ConfigError(f"{path}: no box collision {FOOTPRINT_COLLISION!r} on link {BASE_LINK!r}")
 
 
 @functools.cache
@@ -450,22 +461,23 @@ def _load(path_str: str) -> _Description:
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
-        raise ValueError(f"{path}: not valid XML: {exc}") from exc
+        raise ConfigError(f"{path}: not valid XML: {exc}") from exc
     model = pin.buildModelFromXML(text)
     expected = BASE_JOINTS + ARM_JOINTS
     names = tuple(model.names[1:])
     if names != expected or model.nq != N_U or model.nv != N_U:
-        raise ValueError(
-            f"{path}: expected joints {expected} with nq = nv = {N_U}, got {names} (nq={model.nq}, nv={model.nv})"
+        raise ConfigError(
+            f"{path}: expected joints {expected} with nq = nv = {N_U}, got {names} "
+            f"(nq={model.nq}, nv={model.nv})"
         )
     for name in (EE_FRAME, TOOL0_FRAME):
         if not model.existFrame(name):
-            raise ValueError(f"{path}: frame {name!r} missing")
+            raise ConfigError(f"{path}: frame {name!r} missing")
     ee_frame = model.getFrameId(EE_FRAME)
     tool0 = model.frames[model.getFrameId(TOOL0_FRAME)]
     ee = model.frames[ee_frame]
     if tool0.parentJoint != ee.parentJoint:
-        raise ValueError(
+        raise ConfigError(
             f"{path}: {EE_FRAME!r} and {TOOL0_FRAME!r} must hang on the same joint (a fixed offset)"
         )
     arm = slice(3, 3 + N_ARM)
@@ -518,11 +530,13 @@ class RobotModel:
         self._u_from_v = np.zeros((N_U, N_U))
         self._u_from_v[3:, :N_ARM] = np.eye(N_ARM)
         self._u_from_v[2, 8] = 1.0
-        # which Pinocchio velocity components each u component drives (the yaw-dependent entries too)
+        # which Pinocchio velocity components each u component drives (the yaw-dependent entries
+        # too)
         self._u_pattern = self._u_from_v != 0.0
         self._u_pattern[:2, 6:8] = True
         self._q_arm_nominal = _readonly(np.array(Q_ARM_NOMINAL))
-        # live views of the forward pass's results (the capsules' kinematics read them, `_capsule_points`)
+        # live views of the forward pass's results (the capsules' kinematics read them,
+        # `_capsule_points`)
         self._placements, self._J_world = _live_views(self._model, self._data)
 
     # --- constants from the URDF ------------------------------------------------------------------
@@ -573,13 +587,18 @@ class RobotModel:
     def ee_capsules(
         self, names: tuple[str, ...], start_ee: ArrayLike, end_ee: ArrayLike, radius: ArrayLike
     ) -> Capsules:
-        """Capsules given in ``ee`` coordinates (m), e.g. the carried object's edges, fixed to the EE's joint."""
+        """Capsules given in ``ee`` coordinates (m), e.g. the carried object's edges, fixed to the
+        EE's joint."""
         start = np.asarray(start_ee, dtype=float).reshape(-1, 3)
         end = np.asarray(end_ee, dtype=float).reshape(-1, 3)
         T = self._desc.T_joint_ee
         R, t = T[:3, :3], T[:3, 3]
         return Capsules(
-            tuple(names), (self.ee_joint,) * len(names), start @ R.T + t, end @ R.T + t, radius
+            tuple(names),
+            (self.ee_joint,) * len(names),
+            start @ R.T + t,
+            end @ R.T + t,
+            np.asarray(radius, dtype=float),
         )
 
     # --- kinematics -------------------------------------------------------------------------------
@@ -587,7 +606,8 @@ class RobotModel:
         # Explicit shape check: numpy would broadcast a scalar or a (1,) array silently.
         if np.shape(q_arm) != (N_ARM,) or np.shape(base_pose) != (3,):
             raise ValueError(
-                f"q_arm must have shape (6,) and base_pose (3,), got {np.shape(q_arm)} and {np.shape(base_pose)}"
+                "q_arm must have shape (6,) and base_pose (3,), got "
+                f"{np.shape(q_arm)} and {np.shape(base_pose)}"
             )
         q = self._q
         q[:3] = base_pose
@@ -613,7 +633,8 @@ class RobotModel:
         return T_world_ee, J_local @ self._base_map(q[2])
 
     def _base_map(self, yaw: float) -> Array:
-        """M with Pinocchio's velocity (ẋ, ẏ, ψ̇, q̇_arm) = M u at base yaw `yaw` (rewritten in place)."""
+        """M with Pinocchio's velocity (ẋ, ẏ, ψ̇, q̇_arm) = M u at base yaw `yaw` (rewritten in
+        place)."""
         c, s = math.cos(yaw), math.sin(yaw)
         M = self._u_from_v
         M[0, 6] = c  # v_x along base x = (cos ψ, sin ψ) in the world
@@ -689,7 +710,8 @@ class RobotModel:
         return pin.updateFramePlacement(self._model, self._data, self._desc.ee_frame).homogeneous
 
     def arm_jacobian(self, q_arm: ArrayLike) -> Array:
-        """The arm block ``J[:, :6]`` (6, 6) of :meth:`kinematics` (independent of the base pose)."""
+        """The arm block ``J[:, :6]`` (6, 6) of :meth:`kinematics` (independent of the base
+        pose)."""
         return self.kinematics(q_arm, (0.0, 0.0, 0.0))[1][:, :N_ARM]
 
     @staticmethod

@@ -1,4 +1,5 @@
-"""Workspace layouts: walls as 2-D segments, start/goal poses, reference paths, and a global planner.
+"""Workspace layouts: walls as 2-D segments, start/goal poses, reference paths, and a global
+planner.
 
 `load_workspace`/`save_workspace` read and write layout files (schema: ``docs/workspaces.md``);
 `builtin_workspace` gives the shipped layouts (`list_builtin_workspaces`): the paper's

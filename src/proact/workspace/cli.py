@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from proact.errors import InputError
 from proact.workspace.layout import (
     Workspace,
     builtin_workspace,
@@ -37,7 +38,7 @@ def resolve(name_or_file: str) -> Workspace:
         or Path(name_or_file).exists()
     ):
         return load_workspace(name_or_file)
-    raise ValueError(
+    raise InputError(
         f"{name_or_file!r} is neither a built-in workspace {list_builtin_workspaces()} nor a file"
     )
 
@@ -53,7 +54,8 @@ def _path_and_kind(ws: Workspace) -> tuple[np.ndarray, str]:
 def draw_workspace(
     ax: Any, ws: Workspace, path: np.ndarray | None = None, label: str = "path"
 ) -> None:
-    """Draw `ws` on a matplotlib axis: obstacles filled, walls as lines, X marks at start and goal."""
+    """Draw `ws` on a matplotlib axis: obstacles filled, walls as lines, X marks at start and
+    goal."""
     from matplotlib.patches import Polygon as PolygonPatch
 
     for obs in ws.obstacles:
@@ -71,10 +73,10 @@ def draw_workspace(
             "",
             xy=(pose.x + 0.45 * math.cos(pose.yaw), pose.y + 0.45 * math.sin(pose.yaw)),
             xytext=(pose.x, pose.y),
-            arrowprops=dict(arrowstyle="->", color=color, lw=1.5),
+            arrowprops={"arrowstyle": "->", "color": color, "lw": 1.5},
             zorder=4,
         )
-    xmin, ymin, xmax, ymax = ws.bounds
+    xmin, ymin, xmax, ymax = ws.extent
     pad = 0.2
     ax.set_xlim(xmin - pad, xmax + pad)
     ax.set_ylim(ymin - pad, ymax + pad)
@@ -100,7 +102,7 @@ def figure(workspaces: list[Workspace], out: Path) -> None:
     fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 4.4 * rows), squeeze=False)
     from proact.workspace.planner import plan_reference_path
 
-    for ax, ws in zip(axes.flat, workspaces):
+    for ax, ws in zip(axes.flat, workspaces, strict=False):  # the grid may have spare axes
         path, kind = _path_and_kind(ws)
         draw_workspace(ax, ws, path, label=kind)
         title = f"{ws.name}: {kind} {arc_length(path):.1f} m"
@@ -138,7 +140,7 @@ def _summary(ws: Workspace) -> dict[str, Any]:
     return {
         "name": ws.name,
         "source": ws.source,
-        "bounds": list(ws.bounds),
+        "bounds": list(ws.extent),
         "walls": int(ws.walls.shape[0]),
         "obstacles": len(ws.obstacles),
         "clearance": ws.clearance,
@@ -202,10 +204,13 @@ def _cmd_show(args: argparse.Namespace) -> int:
     checks = [_team_check(ws, args) for ws in workspaces]
     if args.json:
         print(
-            json.dumps([{**r, "team_check": c.to_dict()} for r, c in zip(rows, checks)], indent=2)
+            json.dumps(
+                [{**r, "team_check": c.to_dict()} for r, c in zip(rows, checks, strict=True)],
+                indent=2,
+            )
         )
     else:
-        for r, c in zip(rows, checks):
+        for r, c in zip(rows, checks, strict=True):
             print(f"{r['name']} ({r['source']}): {r['description']}")
             print(
                 f"  bounds {r['bounds']}, {r['walls']} wall segments, {r['obstacles']} obstacles, "
@@ -230,9 +235,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
         print(json.dumps([c.to_dict() for c in checks], indent=2))
     else:
         for c in checks:
-            print(
-                f"{c.layout} ({c.source}): {'cannot work' if c.errors else 'marginal' if c.warnings else 'fits'}"
-            )
+            verdict = "cannot work" if c.errors else "marginal" if c.warnings else "fits"
+            print(f"{c.layout} ({c.source}): {verdict}")
             print("\n".join(_check_lines(c)))
     return 1 if any(c.errors for c in checks) else 0
 
@@ -271,7 +275,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     ws = subparsers.add_parser(
         "workspace",
         help="list, draw and plan workspace layouts",
-        description="Workspace layouts (walls, start/goal, reference path). Schema: docs/workspaces.md.",
+        description=(
+            "Workspace layouts (walls, start/goal, reference path). Schema: docs/workspaces.md."
+        ),
     )
     sub = ws.add_subparsers(dest="workspace_command", metavar="ACTION", required=True)
 
@@ -292,9 +298,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "check",
         help="does the robot-person team fit? (start, goal, route; exit 1: cannot work)",
-        description="Team checks (docs/workspaces.md, 'Team checks'): the robot's footprint, the object "
-        "and the person's body at start and goal in both configurations, the corridor width "
-        "and a sweep along the route. Exit status 1 where a layout cannot work.",
+        description="Team checks (docs/workspaces.md, 'Team checks'): the robot's footprint, the "
+        "object and the person's body at start and goal in both configurations, the corridor "
+        "width and a sweep along the route. Exit status 1 where a layout cannot work.",
     )
     p.add_argument(
         "layouts", nargs="*", metavar="NAME|FILE", help="built-in name or YAML/JSON file"

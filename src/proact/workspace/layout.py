@@ -16,7 +16,7 @@ import dataclasses
 import functools
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -30,6 +30,7 @@ from shapely.geometry import Point, Polygon
 
 from proact import io_atomic
 from proact.config_files import read_mapping_file
+from proact.errors import ConfigError, InputError
 from proact.geometry.polyline import (
     closest_points_on_segments,
     fillet,
@@ -82,7 +83,8 @@ def _readonly(arr: NDArray[np.float64]) -> NDArray[np.float64]:
 
 @dataclass(frozen=True)
 class Pose2D:
-    """Planar pose of the object centre in ``world``: position (m) and yaw (rad), the direction of travel."""
+    """Planar pose of the object centre in ``world``: position (m) and yaw (rad), the direction
+    of travel."""
 
     x: float
     y: float
@@ -94,9 +96,9 @@ class Pose2D:
             if isinstance(value, bool) or not isinstance(
                 value, (int, float, np.floating, np.integer)
             ):
-                raise ValueError(f"Pose2D.{name}: expected a number, got {value!r}")
+                raise InputError(f"Pose2D.{name}: expected a number, got {value!r}")
             if not math.isfinite(float(value)):
-                raise ValueError(f"Pose2D.{name}: must be finite, got {value!r}")
+                raise InputError(f"Pose2D.{name}: must be finite, got {value!r}")
             object.__setattr__(self, name, float(value))
 
     @property
@@ -125,7 +127,8 @@ def _rectangle_vertices(xmin: float, ymin: float, xmax: float, ymax: float) -> N
 def _rows_in(
     segments: NDArray[np.float64], others: NDArray[np.float64], atol: float = 1e-12
 ) -> NDArray[np.bool_]:
-    """For each segment ``(N, 2, 2)``, whether `others` ``(M, 2, 2)`` holds it (in either direction)."""
+    """For each segment ``(N, 2, 2)``, whether `others` ``(M, 2, 2)`` holds it (in either
+    direction)."""
     if segments.shape[0] == 0 or others.shape[0] == 0:
         return np.zeros(segments.shape[0], dtype=bool)
     same = np.all(np.abs(segments[:, None] - others[None]) <= atol, axis=(2, 3))
@@ -139,8 +142,8 @@ class _Where:
     def __init__(self, source: str) -> None:
         self.source = source
 
-    def error(self, fieldname: str, message: str) -> ValueError:
-        return ValueError(f"{self.source}: {fieldname}: {message}")
+    def error(self, fieldname: str, message: str) -> ConfigError:
+        return ConfigError(f"{self.source}: {fieldname}: {message}")
 
 
 def _check_polygon(where: _Where, fieldname: str, vertices: NDArray[np.float64]) -> None:
@@ -177,22 +180,24 @@ class Workspace:
 
     Attributes:
         name: layout name.
-        walls: ``(N, 2, 2)`` line segments, boundary and obstacle edges included: what the whole-body
-            QP's obstacle constraints and the simulator see. (A workspace made with the raw
-            constructor may leave edges out; `all_walls` adds them.)
+        walls: ``(N, 2, 2)`` line segments, boundary and obstacle edges included: what the
+            whole-body QP's obstacle constraints and the simulator see. (A workspace made with the
+            raw constructor may leave edges out; `all_walls` adds them.)
         start, goal: object-centre poses; yaw is the direction of travel.
         reference_path: ``(M, 2)`` reference path for the object centre, or None (plan one with
             `reference_path_or_plan`).
-        bounds: ``(xmin, ymin, xmax, ymax)``; defaults to the bounding box of the boundary (or walls).
+        bounds: ``(xmin, ymin, xmax, ymax)``; defaults to the bounding box of the boundary (or
+            walls).
         description: free text.
         source: file path, ``builtin:NAME``, or "" for a workspace built in code.
         boundary: ``(K, 2)`` room outline polygon, or None: the bounds rectangle is the room.
         obstacles: closed obstacle polygons ``(K_i, 2)``; their interiors are not free space.
-        clearance: minimum distance (m) from the object centre to any wall at start and goal, and the
-            planner's default route clearance (`DEFAULT_CLEARANCE`).
+        clearance: minimum distance (m) from the object centre to any wall at start and goal, and
+            the planner's default route clearance (`DEFAULT_CLEARANCE`).
 
-    Construct from parts with `Workspace.from_geometry` (which assembles `walls`) or load a file with
-    `load_workspace`. The constructor validates everything and raises ValueError naming the field.
+    Construct from parts with `Workspace.from_geometry` (which assembles `walls`) or load a file
+    with `load_workspace`. The constructor validates everything and raises `ConfigError` (a
+    ValueError) naming the field.
     """
 
     name: str
@@ -312,16 +317,24 @@ class Workspace:
 
     # ----------------------------------------------------------------------------- geometry
 
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """`bounds` as the constructor set it: ``(xmin, ymin, xmax, ymax)``, never None."""
+        if self.bounds is None:
+            raise RuntimeError(f"workspace {self.name!r}: bounds unset after construction")
+        return self.bounds
+
     def _outline_edges(self) -> NDArray[np.float64]:
         """Edges of the room outline (boundary or bounds rectangle) and of every obstacle."""
-        region = self.boundary if self.boundary is not None else _rectangle_vertices(*self.bounds)
+        region = self.boundary if self.boundary is not None else _rectangle_vertices(*self.extent)
         return np.concatenate(
             [_polygon_edges(region), *(_polygon_edges(o) for o in self.obstacles)]
         )
 
     @functools.cached_property
     def all_walls(self) -> NDArray[np.float64]:
-        """`walls` plus any boundary or obstacle edge missing from it: every segment that bounds free space.
+        """`walls` plus any boundary or obstacle edge missing from it: every segment that bounds
+        free space.
 
         Equal to `walls` for layouts loaded from files or built with `from_geometry`.
         """
@@ -333,14 +346,15 @@ class Workspace:
         """The room as a shapely polygon: the boundary, or the bounds rectangle."""
         if self.boundary is not None:
             return Polygon(self.boundary)
-        return Polygon(_rectangle_vertices(*self.bounds))
+        return Polygon(_rectangle_vertices(*self.extent))
 
     def obstacle_polygons(self) -> list[Polygon]:
         """The obstacles as shapely polygons."""
         return [Polygon(obs) for obs in self.obstacles]
 
     def wall_distance(self, points: ArrayLike) -> NDArray[np.float64]:
-        """Distance (m) from each point ``(K, 2)`` to the nearest wall segment, boundary and obstacle edges included."""
+        """Distance (m) from each point ``(K, 2)`` to the nearest wall segment, boundary and
+        obstacle edges included."""
         segs = self.all_walls
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         if segs.shape[0] == 0:
@@ -361,8 +375,8 @@ class Workspace:
         if d < self.clearance:
             raise where.error(
                 key,
-                f"position ({pose.x:g}, {pose.y:g}) is {d:.3f} m from the nearest wall, closer than the "
-                f"clearance {self.clearance:g} m",
+                f"position ({pose.x:g}, {pose.y:g}) is {d:.3f} m from the nearest wall, closer "
+                f"than the clearance {self.clearance:g} m",
             )
 
     # ----------------------------------------------------------------------------- construction
@@ -374,7 +388,7 @@ class Workspace:
         boundary: ArrayLike,
         start: Pose2D,
         goal: Pose2D,
-        obstacles: tuple[ArrayLike, ...] | list[ArrayLike] = (),
+        obstacles: Sequence[ArrayLike] = (),
         walls: ArrayLike | None = None,
         reference_path: ArrayLike | None = None,
         description: str = "",
@@ -440,11 +454,12 @@ class Workspace:
         )
 
     def reference_path_or_plan(self, **planner_kwargs: Any) -> NDArray[np.float64]:
-        """The layout's reference path, or a path planned by `proact.workspace.planner.plan_reference_path`.
+        """The layout's reference path, or a path planned by
+        `proact.workspace.planner.plan_reference_path`.
 
-        Keyword arguments go to the planner (e.g. ``clearance``, ``spacing``); they are ignored when
-        the layout has a reference path. Planning takes well under a second for the built-in layouts;
-        callers in loops should keep the result (``ws.with_reference_path(...)``).
+        Keyword arguments go to the planner (e.g. ``clearance``, ``spacing``); they are ignored
+        when the layout has a reference path. Planning takes well under a second for the built-in
+        layouts; callers in loops should keep the result (``ws.with_reference_path(...)``).
         """
         if self.reference_path is not None:
             return self.reference_path
@@ -455,12 +470,13 @@ class Workspace:
     # ----------------------------------------------------------------------------- serialisation
 
     def extra_walls(self) -> NDArray[np.float64]:
-        """The walls that are not edges of the boundary or of an obstacle (the file's ``walls`` key)."""
+        """The walls that are not edges of the boundary or of an obstacle (the file's ``walls``
+        key)."""
         return self.walls[~_rows_in(self.walls, self._outline_edges())].copy()
 
     def to_dict(self) -> dict[str, Any]:
         """The file form (schema in ``docs/workspaces.md``), plain Python types."""
-        boundary = self.boundary if self.boundary is not None else _rectangle_vertices(*self.bounds)
+        boundary = self.boundary if self.boundary is not None else _rectangle_vertices(*self.extent)
         out: dict[str, Any] = {"name": self.name}
         if self.description:
             out["description"] = self.description
@@ -576,20 +592,21 @@ def _reference_path(where: _Where, value: Any) -> NDArray[np.float64]:
 
 
 def parse_workspace(data: Any, source: str = "") -> Workspace:
-    """Validate a file's parsed content (a mapping, schema in ``docs/workspaces.md``) into a `Workspace`."""
+    """Validate a file's parsed content (a mapping, schema in ``docs/workspaces.md``) into a
+    `Workspace`."""
     where = _Where(source or "<workspace>")
     if not isinstance(data, Mapping):
-        raise ValueError(
+        raise ConfigError(
             f"{where.source}: expected a mapping at the top level, got {type(data).__name__}"
         )
     unknown = [k for k in data if k not in _TOP_KEYS]
     if unknown:
-        raise ValueError(
+        raise ConfigError(
             f"{where.source}: unknown key(s) {unknown}; allowed keys are {list(_TOP_KEYS)}"
         )
     missing = [k for k in ("name", "boundary", "start", "goal") if k not in data]
     if missing:
-        raise ValueError(f"{where.source}: missing required key(s) {missing}")
+        raise ConfigError(f"{where.source}: missing required key(s) {missing}")
     name = data["name"]
     if not isinstance(name, str) or not name.strip():
         raise where.error("name", f"expected a non-empty string, got {name!r}")
@@ -670,6 +687,6 @@ def builtin_workspace(name: str) -> Workspace:
     """A shipped layout by name (see `list_builtin_workspaces`); its source is ``builtin:NAME``."""
     names = list_builtin_workspaces()
     if name not in names:
-        raise ValueError(f"unknown built-in workspace {name!r}; available: {names}")
+        raise InputError(f"unknown built-in workspace {name!r}; available: {names}")
     text = _builtin_dir().joinpath(f"{name}.yaml").read_text(encoding="utf-8")
     return parse_workspace(yaml.safe_load(text), source=f"builtin:{name}")

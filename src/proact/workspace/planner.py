@@ -16,12 +16,12 @@ The paper assumes "a global path planner" that supplies the reference path :math
                + \tfrac{w_r}{2} \sum_i \sum_j \big(d^\star - d_j(p_i)\big)_+^2,
 
    bending, tension, and a push away from every wall ``j`` closer than the preferred clearance
-   ``d*`` (``d_j(p)`` is the distance to wall segment ``j``). Each step solves the quadratic part implicitly
-   (a banded linear solve), takes the wall push explicitly, limits the move to a few centimetres so
-   the band cannot jump through a wall, and projects points back out to the hard clearance. The
-   lead-in points stay fixed, so the start and goal headings are kept. The result turns corners on
-   arcs wider than the clearance and runs near corridor centres where corridors are narrower than
-   ``2 d*``.
+   ``d*`` (``d_j(p)`` is the distance to wall segment ``j``). Each step solves the quadratic part
+   implicitly (a banded linear solve), takes the wall push explicitly, limits the move to a few
+   centimetres so the band cannot jump through a wall, and projects points back out to the hard
+   clearance. The lead-in points stay fixed, so the start and goal headings are kept. The result
+   turns corners on arcs wider than the clearance and runs near corridor centres where corridors
+   are narrower than ``2 d*``.
 3. **Resampling** at ``spacing`` (0.1 m) and an exact check: every segment of the final polyline is
    at least ``c`` from every wall (segment-to-segment distance), else RuntimeError.
 
@@ -42,6 +42,7 @@ from scipy.linalg import solve_banded
 from shapely.geometry import MultiLineString, Polygon
 from shapely.geometry.polygon import orient
 
+from proact.errors import InputError
 from proact.geometry.polyline import (
     closest_points_on_segments,
     polyline_segments,
@@ -62,15 +63,18 @@ BAND_SPACING = 0.1
 BAND_MAX_STEP = 0.03
 
 
-class NoRouteError(ValueError):
-    """No collision-free route exists at the requested clearance."""
+class NoRouteError(InputError):
+    """No collision-free route exists at the requested clearance (the layout or the clearance
+    asked for is at fault: an `InputError`, so also a ValueError)."""
 
 
 def free_region(ws: Workspace, clearance: float) -> shapely.Geometry:
-    """The points of the room at least ``clearance`` (m) from every wall and outside every obstacle.
+    """The points of the room at least ``clearance`` (m) from every wall and outside every
+    obstacle.
 
     Round caps are polygonised with `QUAD_SEGS` chords per quarter circle; the buffer radius is
-    ``clearance / cos(pi / (4 QUAD_SEGS))`` so the chords, not only the vertices, keep the clearance.
+    ``clearance / cos(pi / (4 QUAD_SEGS))`` so the chords, not only the vertices, keep the
+    clearance.
     """
     inflate = clearance / math.cos(math.pi / (4 * QUAD_SEGS))
     blocked = [MultiLineString(list(ws.all_walls)).buffer(inflate, quad_segs=QUAD_SEGS)]
@@ -105,7 +109,8 @@ def path_clearance(path: NDArray[np.float64], walls: NDArray[np.float64]) -> flo
 def _lead_length(
     walls: NDArray, point: NDArray, direction: NDArray, lead: float, c: float
 ) -> float:
-    """Longest straight run <= `lead` (m) from `point` along `direction` that keeps clearance `c`."""
+    """Longest straight run <= `lead` (m) from `point` along `direction` that keeps clearance
+    `c`."""
     while lead > 1e-3:
         seg = np.array([[point, point + lead * direction]])
         if walls.shape[0] == 0 or segments_min_distance(seg, walls).min() >= c:
@@ -131,7 +136,7 @@ def _shortest_route(
     """`shortest_route` and the lengths (m) of its start and goal lead-ins."""
     c = ws.clearance if clearance is None else float(clearance)
     if not (math.isfinite(c) and c >= 0):
-        raise ValueError(f"clearance: must be a finite number >= 0 m, got {clearance!r}")
+        raise InputError(f"clearance: must be a finite number >= 0 m, got {clearance!r}")
     walls = ws.all_walls
     where = f"workspace {ws.name!r}" + (f" ({ws.source})" if ws.source else "")
     for key in ("start", "goal"):
@@ -164,7 +169,9 @@ def _shortest_route(
     graph = nx.Graph()
     graph.add_nodes_from(range(nodes.shape[0]))
     lengths = np.linalg.norm(segs[:, 1] - segs[:, 0], axis=1)
-    graph.add_weighted_edges_from(zip(i[ok].tolist(), j[ok].tolist(), lengths[ok].tolist()))
+    graph.add_weighted_edges_from(
+        zip(i[ok].tolist(), j[ok].tolist(), lengths[ok].tolist(), strict=True)
+    )
     try:
         route = nx.shortest_path(graph, 0, 1, weight="weight")
     except nx.NetworkXNoPath:
@@ -179,7 +186,8 @@ def _shortest_route(
 
 
 def _banded_system(n: int, w_bend: float, w_tension: float, tau: float) -> NDArray[np.float64]:
-    """Banded form of ``I + tau (w_b D2^T D2 + w_t D1^T D1)`` for `n` free points (ends held outside)."""
+    """Banded form of ``I + tau (w_b D2^T D2 + w_t D1^T D1)`` for `n` free points (ends held
+    outside)."""
     # D2^T D2 on an infinite chain has stencil (1, -4, 6, -4, 1); D1^T D1 has (-1, 2, -1). Rows near
     # the ends keep the same stencil: the fixed neighbours move to the right-hand side.
     ab = np.zeros((5, n))
@@ -217,7 +225,6 @@ def _elastic_band(
 ) -> NDArray[np.float64]:
     """Step 2: smooth `route` keeping `hard_clearance` (m); points within the fixed lengths stay."""
     band = resample(route, BAND_SPACING)
-    n = band.shape[0]
     s = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(band, axis=0), axis=1))))
     total = s[-1]
     # At least two fixed points at each end, so the bending term sees the end headings.
@@ -268,7 +275,8 @@ def plan_reference_path(
     lead_in: float = 0.4,
     iterations: int = 200,
 ) -> NDArray[np.float64]:
-    """A smooth reference path ``(M, 2)`` start -> goal at `spacing` (m), `clearance` (m) from every wall.
+    """A smooth reference path ``(M, 2)`` start -> goal at `spacing` (m), `clearance` (m) from
+    every wall.
 
     Args:
         ws: the layout (its walls, boundary, obstacles, start and goal).
@@ -281,7 +289,9 @@ def plan_reference_path(
             band stops earlier once no point moves more than 0.05 mm.
 
     Raises:
-        NoRouteError (a ValueError): the start/goal is closer to a wall than `clearance`, or no route.
+        NoRouteError (an InputError, a ValueError): the start/goal is closer to a wall than
+            `clearance`, or no route.
+        InputError: `clearance` or `preferred_clearance` is out of range.
         RuntimeError: the smoothed path breaks the clearance (a bug, never expected).
     """
     c = ws.clearance if clearance is None else float(clearance)
@@ -289,14 +299,16 @@ def plan_reference_path(
     walls = ws.all_walls
     d_star = c + 0.3 if preferred_clearance is None else float(preferred_clearance)
     if not (math.isfinite(d_star) and d_star >= c):
-        raise ValueError(
-            f"preferred_clearance: must be finite and >= clearance ({c:g} m), got {preferred_clearance!r}"
+        raise InputError(
+            f"preferred_clearance: must be finite and >= clearance ({c:g} m), "
+            f"got {preferred_clearance!r}"
         )
     band = _elastic_band(route, walls, lead_s, lead_g, c + PLAN_MARGIN, d_star, iterations)
     path = resample(band, spacing)
     got = path_clearance(path, walls)
     if got < c - 1e-9:
         raise RuntimeError(
-            f"workspace {ws.name!r}: smoothed path comes {got:.4f} m from a wall, less than the clearance {c:g} m"
+            f"workspace {ws.name!r}: smoothed path comes {got:.4f} m from a wall, less than the "
+            f"clearance {c:g} m"
         )
     return path
