@@ -60,7 +60,8 @@ def test_step_response_matches_discrete_closed_form_and_continuous_solution():
     assert resolved[:50].all()
     assert np.all(np.abs(err)[resolved] >= lower[resolved] * (1 - 1e-9))
     assert np.all((np.sign(err) == np.sign(w))[resolved])  # a < e^{−h}: Euler approaches w/D faster
-    # Largest error, max over k of k h²/2 e^{−h(k−1)} ≈ h/(2e): 0.46 % of w/D (force), 4.4 % (torque)
+    # Largest error, max over k of k h²/2 e^{−h(k−1)} ≈ h/(2e): 0.46 % of w/D (force), 4.4 %
+    # (torque)
     np.testing.assert_allclose(np.abs(err).max(axis=0) / np.abs(w / D), h / (2 * np.e), rtol=0.15)
     # Steady state w/D: 1.2 m/s per 30 N; 0.25 rad/s per 1.5 N·m.
     np.testing.assert_allclose(v[-1], w / D, rtol=1e-9)
@@ -295,7 +296,8 @@ def test_invalid_params_rejected(changes, field):
 
 
 def test_layer_update_equals_filter_then_admittance_bit_for_bit():
-    """The layer's plain-float update is the same arithmetic as WrenchFilter.update + Admittance.step."""
+    """The layer's plain-float update is the same arithmetic as WrenchFilter.update +
+    Admittance.step."""
     rng = np.random.default_rng(21)
     layer, filt, adm = AdmittanceLayer(), WrenchFilter(), Admittance()
     for k in range(3000):

@@ -99,7 +99,8 @@ def run_standing(source: TwistSource, n_ticks: int, **kwargs):
     )
     nominal, times = [], []
     T_ee_obj = None
-    for k, (obs, T_ee_obj) in enumerate(standing_observations(n_ticks, **kwargs)):
+    for k, (obs, T_k) in enumerate(standing_observations(n_ticks, **kwargs)):
+        T_ee_obj = T_k
         if k == 0:
             ctrl.reset(obs)
         u = ctrl.step(obs)
@@ -116,7 +117,7 @@ def test_names_and_factory_errors(tmp_path) -> None:
         make_source("Impedance")
     with pytest.raises(ValueError, match="checkpoint"):
         make_source("PROACT")
-    with pytest.raises(FileNotFoundError, match="config.json"):
+    with pytest.raises(FileNotFoundError, match=r"config\.json"):
         make_source("PROACT", tmp_path)
     with pytest.raises(ValueError, match="whole number"):
         ControllerParams(source_rate_hz=30.0)
@@ -126,7 +127,7 @@ def test_names_and_factory_errors(tmp_path) -> None:
 def test_grasp_estimate_and_nominal_carried_through_the_grasp() -> None:
     twist_obj = np.array([0.3, -0.1, 0.2, 0.5, -0.4, 0.25])  # v_z, ω_x, ω_y must be held at zero
     src = Scripted(lambda t, obs: twist_obj)
-    ctrl, t, nominal, T_ee_obj = run_standing(src, 60)
+    ctrl, _t, nominal, T_ee_obj = run_standing(src, 60)
     np.testing.assert_allclose(ctrl.T_ee_obj, T_ee_obj, atol=1e-9)
     held = twist_obj.copy()
     held[[2, 3, 4]] = 0.0
@@ -161,7 +162,7 @@ def test_stale_prediction_decays_to_zero_and_is_logged() -> None:
 
 def test_frozen_mocap_makes_the_prediction_stale() -> None:
     twist_obj = np.array([0.4, 0.0, 0.0, 0.0, 0.0, 0.0])
-    ctrl, t, nominal, _ = run_standing(
+    ctrl, _t, nominal, _ = run_standing(
         Scripted(lambda t, obs: twist_obj), 300, freeze_mocap_after=0.2
     )
     assert np.linalg.norm(nominal[-1]) == 0.0 and np.linalg.norm(nominal[100]) > 0.3

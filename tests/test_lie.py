@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -355,3 +356,23 @@ def test_quat_multiply_matches_scipy_composition():
     q = rng.normal(size=4)
     q /= np.linalg.norm(q)
     np.testing.assert_allclose(lie.quat_multiply(q, b)[3], lie.quat_multiply(q, b[3]), atol=1e-15)
+
+
+def test_scalar_angle_helpers():
+    rng = np.random.default_rng(3)
+    for a, ref in rng.uniform(-20.0, 20.0, (200, 2)).tolist():
+        w = lie.wrap_angle(a)
+        assert -math.pi <= w < math.pi and math.isclose(math.cos(w), math.cos(a), abs_tol=1e-12)
+        near = lie.angle_near(a, ref)
+        assert abs(near - ref) <= math.pi + 1e-12
+        assert math.isclose(math.sin(near), math.sin(a), abs_tol=1e-12)
+        assert math.isclose(math.cos(near), math.cos(a), abs_tol=1e-12)
+        # the transport controller's continuation of the mocap yaw, bit for bit
+        assert near == ref + (a - ref + math.pi) % (2.0 * math.pi) - math.pi
+        yaw = lie.wrap_angle(a)
+        q = lie.quat_xyzw_from_yaw(yaw)
+        assert math.isclose(lie.yaw_from_quat_xyzw(*q), yaw, abs_tol=1e-12) or math.isclose(
+            abs(yaw), math.pi, abs_tol=1e-12
+        )
+        R = Rotation.from_quat(q).as_matrix()
+        assert math.isclose(lie.yaw_from_matrix(R), lie.yaw_from_quat_xyzw(*q), abs_tol=1e-12)

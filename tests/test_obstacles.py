@@ -82,7 +82,7 @@ def test_halfplanes_match_shapely(seed):
     np.testing.assert_allclose(np.linalg.norm(hp.normals_base, axis=1), 1.0, atol=1e-12)
     # n is the direction in which translating the base opens the clearance at unit rate
     R = rotation(pose[2])
-    for n_base, h, wall in zip(hp.normals_base, hp.clearances, walls[near]):
+    for n_base, h, wall in zip(hp.normals_base, hp.clearances, walls[near], strict=True):
         if h < 1e-3:
             continue
         step = 1e-6
@@ -154,7 +154,8 @@ def test_halfplanes_are_fast_for_thirty_walls():
 def reference_halfplanes(
     walls: np.ndarray, pose: np.ndarray, near_distance: float
 ) -> ObstacleHalfPlanes:
-    """The half-planes from every wall, without the prefilter: separation, near test, normals, escapes."""
+    """The half-planes from every wall, without the prefilter: separation, near test, normals,
+    escapes."""
     separation, clearance, _ = PolygonSegmentProximity(FOOTPRINT, walls).separation(pose)
     near = clearance <= near_distance
     separation, clearance = separation[near], clearance[near]
@@ -172,8 +173,8 @@ def reference_halfplanes(
 
 @pytest.mark.parametrize("seed", range(3))
 def test_prefilter_drops_no_near_wall_along_a_walk(seed):
-    """A random walk far beyond the prefilter margin, with walls crossing and touching the footprint:
-    the cached candidate set gives exactly the half-planes of all walls."""
+    """A random walk far beyond the prefilter margin, with walls crossing and touching the
+    footprint: the cached candidate set gives exactly the half-planes of all walls."""
     rng = np.random.default_rng(30 + seed)
     walls = random_walls(rng, 60) * 2.0
     walls[:3] = [
@@ -230,7 +231,9 @@ def test_rotation_aware_rows_cover_every_pair_that_can_become_closest(seed):
     near_walls = walls[[base.distance(shapely_wall(w)) <= 1.5 for w in walls]]
     assert len(plain) == len(near_walls) and len(hp) > len(plain) and np.any(hp.clearances == 0.0)
     walls_base = [shapely_wall((w - pose[:2]) @ R) for w in near_walls]
-    rows = list(zip(hp.points_base.tolist(), hp.clearances.tolist(), hp.normals_base.tolist()))
+    rows = list(
+        zip(hp.points_base.tolist(), hp.clearances.tolist(), hp.normals_base.tolist(), strict=True)
+    )
     for p, h, n in rows:
         assert footprint.buffer(1e-9).covers(Point(p))
         # a vertex row: at h from a wall; a wall-end row: at h from that wall's end
@@ -275,6 +278,7 @@ def reference_rotation_aware_rows(walls: np.ndarray, pose: np.ndarray, near: flo
                 footprint.escape_directions(
                     (walls[touching, 0] - pose[:2]) @ R, (walls[touching, 1] - pose[:2]) @ R
                 ),
+                strict=True,
             )
         )
     rows = []
@@ -287,6 +291,7 @@ def reference_rotation_aware_rows(walls: np.ndarray, pose: np.ndarray, near: flo
         for g, p in zip(
             g_vertex[i].tolist() + g_end[i].tolist(),
             vertices + [(c.real, c.imag) for c in p_end[i].tolist()],
+            strict=True,
         ):
             d = abs(g)
             if DIRECTION_EPS < d <= near:

@@ -105,7 +105,7 @@ def test_closest_points_batch_matches_single_and_brute_force():
     assert np.all(got <= brute + 1e-9)
     assert np.all(got >= brute - 0.002)
     np.testing.assert_allclose(point_at(path, s), pts, atol=1e-9)
-    for q, p_b, i_b, s_b in zip(queries[:5], pts, idx, s):
+    for q, p_b, i_b, s_b in zip(queries[:5], pts[:5], idx[:5], s[:5], strict=True):
         p1, i1, s1 = closest_point(path, q)
         np.testing.assert_allclose(p1, p_b)
         assert (i1, s1) == (i_b, pytest.approx(s_b))
@@ -169,7 +169,7 @@ def test_polyline_object_matches_functions():
     assert len(poly) == len(path) and poly.length == pytest.approx(7.0)
     np.testing.assert_allclose(poly.s, cumulative_arc_length(path))
     q = np.array([[1.0, 0.3], [3.3, 2.2]])
-    for got, want in zip(poly.closest_points(q), closest_points(path, q)):
+    for got, want in zip(poly.closest_points(q), closest_points(path, q), strict=True):
         np.testing.assert_allclose(got, want)
     np.testing.assert_allclose(
         local_segments(poly, q, 8, 0.2, behind=0.2), local_segments(path, q, 8, 0.2, behind=0.2)
@@ -257,7 +257,7 @@ def test_segments_min_distance_against_dense_sampling():
 
 
 def test_closest_points_on_segments_zero_length_segment():
-    closest, dist, t = closest_points_on_segments(
+    closest, dist, _t = closest_points_on_segments(
         np.array([[1.0, 1.0]]), np.array([[[0.0, 0.0], [0.0, 0.0]]])
     )
     np.testing.assert_allclose(closest[0, 0], [0.0, 0.0])

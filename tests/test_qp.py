@@ -1,4 +1,5 @@
-"""Tests for the whole-body QP: each term alone, the stacked program against other solvers, behaviour, safety."""
+"""Tests for the whole-body QP: each term alone, the stacked program against other solvers,
+behaviour, safety."""
 
 from __future__ import annotations
 
@@ -67,8 +68,8 @@ def arm_like_jacobian(rng: np.random.Generator, arm_xy: bool = True) -> np.ndarr
     """A 6x9 EE body Jacobian with a well-conditioned arm block and the true base-column structure.
 
     Base columns: the EE body twist of a base twist (v_x, v_y, ω_z) is Ad(T_ee_base) of it, i.e.
-    R^T e_x, R^T e_y (linear) and R^T (e_z × p), R^T e_z for ω_z, with R, p the EE in the base frame.
-    With `arm_xy` False the arm cannot move the EE in base x/y (so only the base can).
+    R^T e_x, R^T e_y (linear) and R^T (e_z × p), R^T e_z for ω_z, with R, p the EE in the base
+    frame. With `arm_xy` False the arm cannot move the EE in base x/y (so only the base can).
     """
     U_, _ = np.linalg.qr(rng.normal(size=(6, 6)))
     V_, _ = np.linalg.qr(rng.normal(size=(6, 6)))
@@ -193,7 +194,7 @@ def test_params_reject_bad_values(kwargs, field):
 
 def test_params_from_mapping():
     assert QPParams.from_mapping({"kappa": 0.25}).kappa == 0.25
-    with pytest.raises(ValueError, match="study.yaml.*kapa"):
+    with pytest.raises(ValueError, match=r"study\.yaml.*kapa"):
         QPParams.from_mapping({"kapa": 0.25}, source="study.yaml")
 
 
@@ -426,8 +427,8 @@ def expect_zero(res, status: str) -> None:
 
 
 def inputs_of(args: list) -> QPInputs:
-    """`QPInputs` from `good_args`' list [J, target, u_prev, q_arm, q_arm_nominal, base_pose, walls or
-    half-planes, footprint] (a list, so that one entry at a time can be spoilt by index)."""
+    """`QPInputs` from `good_args`' list [J, target, u_prev, q_arm, q_arm_nominal, base_pose, walls
+    or half-planes, footprint] (a list, so that one entry at a time can be spoilt by index)."""
     J, target, u_prev, q_arm, q_nom, pose, obstacles, *footprint = args
     return QPInputs(
         J,
@@ -517,11 +518,11 @@ def test_raw_walls_equal_precomputed_halfplanes_and_follow_changes():
     from_walls = qp.solve(inputs_of(args))
     near = QPParams().near_distance_for(float(np.linalg.norm(FOOTPRINT, axis=1).max()))
     hp = WallObstacles(walls, FOOTPRINT, near).halfplanes(args[5], with_points=True)
-    from_hp = qp.solve(inputs_of(args[:6] + [hp]))
+    from_hp = qp.solve(inputs_of([*args[:6], hp]))
     np.testing.assert_array_equal(from_walls.u, from_hp.u)
     walls[:] += 10.0  # moved in place: the cached geometry must not be reused
     moved = qp.solve(inputs_of(args))
-    free = qp.solve(inputs_of(args[:6] + [ObstacleHalfPlanes.empty()]))
+    free = qp.solve(inputs_of([*args[:6], ObstacleHalfPlanes.empty()]))
     np.testing.assert_array_equal(moved.u, free.u)
 
 
@@ -544,7 +545,8 @@ def test_measure_solvers_runs_and_solvers_agree():
 
 
 def random_scene(rng: np.random.Generator):
-    """Walls around a random base pose: some far, some near, some touching or crossing the footprint."""
+    """Walls around a random base pose: some far, some near, some touching or crossing the
+    footprint."""
     pose = np.array([rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-np.pi, np.pi)])
     n = int(rng.integers(0, 25))
     centres = pose[:2] + rng.uniform(-2.5, 2.5, size=(n, 2))
@@ -655,7 +657,8 @@ def random_halfplanes(rng: np.random.Generator, k: int, with_points: bool) -> Ob
 
 
 def random_capsule_rows(rng: np.random.Generator, k: int) -> CapsuleHalfPlanes:
-    """Robot-part rows a·u >= -κh with the structure of n·J_P: base xy columns a unit vector turned by the yaw."""
+    """Robot-part rows a·u >= -κh with the structure of n·J_P: base xy columns a unit vector turned
+    by the yaw."""
     rates = rng.normal(size=(k, 9)) * 0.5
     normals = rng.normal(size=(k, 2))
     rates[:, 6:8] = normals / np.linalg.norm(normals, axis=1, keepdims=True)
@@ -676,8 +679,8 @@ def test_property_reused_workspace_is_a_fresh_build_bit_for_bit(
     seed, k, rotation_aware, repeat, n_capsules
 ):
     """The tick's cached workspace, rewritten tick after tick, holds exactly what a fresh `build` of
-    the same inputs holds (footprint and robot-part rows included: no stale entry survives), and DAQP
-    solves both the same."""
+    the same inputs holds (footprint and robot-part rows included: no stale entry survives), and
+    DAQP solves both the same."""
     from proact.control.qp_workspace import QPWorkspace
 
     rng = np.random.default_rng(seed)
@@ -690,7 +693,7 @@ def test_property_reused_workspace_is_a_fresh_build_bit_for_bit(
         )
         ws = qp.workspace(inputs)
         ref = qp.build(inputs)
-        for name, a, b in zip(ws.problem._fields, ws.problem, ref):
+        for name, a, b in zip(ws.problem._fields, ws.problem, ref, strict=True):
             assert a.shape == b.shape, name
             np.testing.assert_array_equal(a, b, err_msg=name)
         fresh = QPWorkspace(
@@ -732,8 +735,8 @@ def test_each_term_writes_only_its_block():
 
 
 def test_daqp_leaves_the_workspace_untouched():
-    """The workspace is reused tick after tick, its constant blocks written once: DAQP must not write
-    into the arrays it is given (true of daqp 0.11; this guards an upgrade)."""
+    """The workspace is reused tick after tick, its constant blocks written once: DAQP must not
+    write into the arrays it is given (true of daqp 0.11; this guards an upgrade)."""
     rng = np.random.default_rng(16)
     qp = WholeBodyQP()
     for k in (0, 3, 3, 8):
@@ -742,12 +745,13 @@ def test_daqp_leaves_the_workspace_untouched():
         before = [a.copy() for a in (ws.rows, ws.upper, ws.lower, ws.sense, ws.c, ws.H)]
         x, what = qp._backend(ws)
         assert x is not None, what
-        for a, b in zip((ws.rows, ws.upper, ws.lower, ws.sense, ws.c, ws.H), before):
+        for a, b in zip((ws.rows, ws.upper, ws.lower, ws.sense, ws.c, ws.H), before, strict=True):
             np.testing.assert_array_equal(a, b)
 
 
 def test_stock_layers_are_replaced_the_public_way():
-    """A layer whose public entry point is overridden is called through it, not through the fast path."""
+    """A layer whose public entry point is overridden is called through it, not through the fast
+    path."""
     from proact.control.admittance import AdmittanceLayer
 
     class Doubling(AdmittanceLayer):
@@ -805,7 +809,8 @@ def scripted_inputs(rng: np.random.Generator, n: int) -> list[tuple[np.ndarray, 
 def reference_tick(
     ref: LowLevelController, q_arm, base_pose, wrench, nominal
 ) -> tuple[np.ndarray, str, float]:
-    """The tick through the public, validating entry points only (what `tick` did before its fast path)."""
+    """The tick through the public, validating entry points only (what `tick` did before its fast
+    path)."""
     target = ref.admittance.update(wrench, nominal)
     _, J = ref.robot.kinematics(q_arm, base_pose)
     res = ref.qp.solve(
@@ -839,11 +844,11 @@ def container_grasp() -> np.ndarray:
 
 @pytest.mark.parametrize("variant", ["paper", "rotation_aware", "default", "default_carrying"])
 def test_tick_fast_path_equals_the_validating_path(variant):
-    """500 ticks pushed into a wall and turned, starting with a corner 9 mm inside it (so the touching
-    rows, their escape normals and closest points are exercised), the carried object's robot half
-    crossing a short wall (the capsules' touching rows): the fast tick gives the public path's
-    command bit for bit, for the paper's rows, the rotation-aware ones and the default with the
-    robot-part rows."""
+    """500 ticks pushed into a wall and turned, starting with a corner 9 mm inside it (so the
+    touching rows, their escape normals and closest points are exercised), the carried object's
+    robot half crossing a short wall (the capsules' touching rows): the fast tick gives the public
+    path's command bit for bit, for the paper's rows, the rotation-aware ones and the default with
+    the robot-part rows."""
     from proact.robot.model import RobotModel, RobotState
 
     rng = np.random.default_rng(18)
@@ -934,7 +939,8 @@ def test_tick_with_huge_finite_inputs_takes_the_validating_path_and_agrees():
         np.testing.assert_array_equal(cmd.u, u)
 
 
-# --------------------------------------------------------------------------- rotation-aware obstacles
+# --------------------------------------------------------------------------- rotation-aware
+# obstacles
 
 
 def test_rotation_aware_row_constrains_the_closest_point_velocity():
@@ -1008,8 +1014,8 @@ def footprint_overlaps(walls: np.ndarray, footprint: np.ndarray, poses: np.ndarr
 
 
 def test_rotation_aware_keeps_the_scripted_footprint_off_the_wall():
-    """The scripted demo's "push toward wall" phase turns the base next to the wall: the paper's rows
-    let a corner swing into it, the rotation-aware rows do not."""
+    """The scripted demo's "push toward wall" phase turns the base next to the wall: the paper's
+    rows let a corner swing into it, the rotation-aware rows do not."""
     from proact.control.scripted import DEFAULT_PHASES, run_scripted
     from proact.demo import demo_start
 

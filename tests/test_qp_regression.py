@@ -10,7 +10,8 @@ runs along `DEFAULT_PHASES` (the trajectory `proact bench control` times; every
 of one command can grow, so the comparison is at 1e-12 and the report gives the largest
 difference (bit-identical is the aim: 0.0).
 
-Regenerate (only when the numerics are meant to change): ``.venv/bin/python tests/test_qp_regression.py``.
+Regenerate (only when the numerics are meant to change): ``.venv/bin/python
+    tests/test_qp_regression.py``.
 """
 
 from __future__ import annotations
@@ -84,7 +85,8 @@ def _qp_inputs(controller, state, u_prev, target) -> dict[str, np.ndarray]:
 
 
 def run_variant(variant: str) -> dict[str, np.ndarray]:
-    """The closed loop of `proact.control.scripted.run_scripted`, with the QP inputs of `SNAPSHOT_TICKS`."""
+    """The closed loop of `proact.control.scripted.run_scripted`, with the QP inputs of
+    `SNAPSHOT_TICKS`."""
     from proact.control.scripted import DEFAULT_PHASES, wrench_world_to_ee
 
     controller, state = _controller(variant)
@@ -94,7 +96,7 @@ def run_variant(variant: str) -> dict[str, np.ndarray]:
     for phase in DEFAULT_PHASES:
         wrench_world = np.asarray(phase.wrench_world, dtype=float)
         nominal = np.asarray(phase.twist_ee_nominal, dtype=float)
-        for _ in range(int(round(phase.duration_s / 0.002))):
+        for _ in range(round(phase.duration_s / 0.002)):
             wrench_ee = wrench_world_to_ee(
                 robot.ee_pose(state.q_arm, state.base_pose), wrench_world
             )
@@ -119,7 +121,7 @@ def run_variant(variant: str) -> dict[str, np.ndarray]:
         "footprint_rows": np.array(rows, dtype=np.int16),
         "capsule_rows": np.array(caps, dtype=np.int16),
     }
-    for k, snap in zip(SNAPSHOT_TICKS, snapshots):
+    for k, snap in zip(SNAPSHOT_TICKS, snapshots, strict=True):
         for name, value in snap.items():
             out[f"snap{k}_{name}"] = value
     return out

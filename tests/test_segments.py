@@ -26,7 +26,8 @@ def shapely_segment(seg: np.ndarray):
 
 
 def random_segments(rng: np.random.Generator, n: int, scale: float = 2.0) -> np.ndarray:
-    """Random segments with the hard cases mixed in: points, axis-parallel, collinear with each other."""
+    """Random segments with the hard cases mixed in: points, axis-parallel, collinear with each
+    other."""
     segs = rng.uniform(-scale, scale, size=(n, 2, 2))
     k = n // 6
     segs[:k, 1] = segs[:k, 0]  # zero length
@@ -155,7 +156,7 @@ def test_polygon_segment_closest_points_match_shapely(seed):
     np.testing.assert_allclose(np.linalg.norm(on_poly - on_seg, axis=1), dist, atol=1e-12)
     on_poly_w, on_seg_w = transform_points_2d(on_poly, pose), transform_points_2d(on_seg, pose)
     assert_on(shp, on_poly_w)
-    for s, p in zip(segs, on_seg_w):
+    for s, p in zip(segs, on_seg_w, strict=True):
         assert_on(shapely_segment(s), p[None])
     # `separation` is `query` without the points
     sep, dist2, overlap2 = proximity.separation(pose)
@@ -218,7 +219,7 @@ def test_escape_direction_random_moves_clear_the_segment():
     segs = segs[hit]
     directions = poly.escape_directions(segs[:, 0], segs[:, 1])
     np.testing.assert_allclose(np.linalg.norm(directions, axis=1), 1.0)
-    for s, u in zip(segs, directions):
+    for s, u in zip(segs, directions, strict=True):
         # the needed move along u: how far the segment reaches past the polygon's trailing side
         depth = max(np.dot(s[0], u), np.dot(s[1], u)) - min(RECT @ u)
         moved = Polygon(RECT + (depth + 1e-7) * u)
@@ -243,7 +244,8 @@ def test_polygon_segment_query_is_fast():
     assert np.median(times) < 300e-6
 
 
-# --------------------------------------------------------------------------- the controller's fast paths
+# --------------------------------------------------------------------------- the controller's fast
+# paths
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -257,9 +259,9 @@ def test_subset_answers_exactly_as_the_full_query(seed):
     np.testing.assert_array_equal(subset.segments, segs[rows])
     for _ in range(5):
         pose = (rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-np.pi, np.pi))
-        for full, part in zip(proximity.query(pose), subset.query(pose)):
+        for full, part in zip(proximity.query(pose), subset.query(pose), strict=True):
             np.testing.assert_array_equal(full[rows], part)
-        for full, part in zip(proximity.separation(pose), subset.separation(pose)):
+        for full, part in zip(proximity.separation(pose), subset.separation(pose), strict=True):
             np.testing.assert_array_equal(full[rows], part)
 
 

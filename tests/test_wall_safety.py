@@ -96,9 +96,9 @@ def _surface_samples(geometry) -> np.ndarray:
 
 
 def test_arm_capsules_cover_the_collision_geometry():
-    """Every arm collision primitive beyond the shoulder lies inside a capsule on its joint; the rest
-    (base body, cabinet, UR base, shoulder) lies inside the footprint in plan view at any pan angle,
-    so the footprint rows cover it. Pinocchio's geometry model is the reference."""
+    """Every arm collision primitive beyond the shoulder lies inside a capsule on its joint; the
+    rest (base body, cabinet, UR base, shoulder) lies inside the footprint in plan view at any pan
+    angle, so the footprint rows cover it. Pinocchio's geometry model is the reference."""
     model = ROBOT._model
     geom = pin.buildGeomFromUrdf(model, str(URDF_PATH), pin.COLLISION)
     caps = ROBOT.arm_capsules
@@ -121,7 +121,8 @@ def test_arm_capsules_cover_the_collision_geometry():
                 ]
                 assert any(inside), (obj.name, p)
             checked += 1
-        else:  # on the base or the pan joint: plan view inside the footprint, whatever the pan angle
+        else:
+            # on the base or the pan joint: plan view inside the footprint, whatever the pan angle
             for pan in rng.uniform(-np.pi, np.pi, 12):
                 q = np.zeros(9)
                 q[3] = pan
@@ -184,7 +185,7 @@ def test_ee_capsules_follow_the_ee_formula():
             (start, kin.J_start, kin.start_world),
             (end, kin.J_end, kin.end_world),
         ):
-            for p, J_p, w in zip(points, J_caps, world):
+            for p, J_p, w in zip(points, J_caps, world, strict=True):
                 skew = np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
                 expected = (T[:3, :3] @ (J[:3] - skew @ J[3:]))[:2]
                 np.testing.assert_allclose(J_p, expected, atol=1e-12)
@@ -192,10 +193,10 @@ def test_ee_capsules_follow_the_ee_formula():
 
 
 def test_grasped_half_capsule_covers_the_robot_side_of_the_box():
-    """The capsule runs from the box's centre to the grasped end face along the box's x at the grasp's
-    height, radius b/2: it contains the robot's half in plan view, touching its long sides and the
-    face's corners, and nothing of the person's half lies beyond the box."""
-    a, b, c = CONTAINER_SIZE
+    """The capsule runs from the box's centre to the grasped end face along the box's x at the
+    grasp's height, radius b/2: it contains the robot's half in plan view, touching its long sides
+    and the face's corners, and nothing of the person's half lies beyond the box."""
+    a, b, _c = CONTAINER_SIZE
     for end, side in (("A", 1.0), ("B", -1.0)):
         T_ee_obj = container_grasp(end)
         names, start, stop, radius = grasped_half_capsule(T_ee_obj, CONTAINER_SIZE)
@@ -227,7 +228,8 @@ def test_grasped_half_capsule_covers_the_robot_side_of_the_box():
 
 
 def random_walls_near(rng: np.random.Generator, points: np.ndarray, n: int) -> np.ndarray:
-    """Segments around random points of the robot (world xy): near, touching or crossing its parts."""
+    """Segments around random points of the robot (world xy): near, touching or crossing its
+    parts."""
     centres = points[rng.integers(0, len(points), n)] + rng.normal(0.0, 0.35, (n, 2))
     angles = rng.uniform(0, np.pi, n)
     half = (
@@ -237,9 +239,9 @@ def random_walls_near(rng: np.random.Generator, points: np.ndarray, n: int) -> n
 
 
 def test_capsule_rows_match_shapely():
-    """Clearance = shapely distance of the projected axis to the wall less the radius (0 when inside),
-    one row per wall within the near distance, normal unit and pointing from the wall to the axis
-    point, the rate the Jacobian interpolated at that point."""
+    """Clearance = shapely distance of the projected axis to the wall less the radius (0 when
+    inside), one row per wall within the near distance, normal unit and pointing from the wall to
+    the axis point, the rate the Jacobian interpolated at that point."""
     rng = np.random.default_rng(3)
     near = 1.0
     for _ in range(60):
@@ -263,13 +265,15 @@ def test_capsule_rows_match_shapely():
         }
         expected = {k: h for k, h in expected.items() if h <= near}
         got = {
-            (int(i), int(j)): float(h) for i, j, h in zip(rows.capsule, rows.wall, rows.clearances)
+            (int(i), int(j)): float(h)
+            for i, j, h in zip(rows.capsule, rows.wall, rows.clearances, strict=True)
         }
         assert got.keys() == expected.keys()
         for k, h in expected.items():
             assert got[k] == pytest.approx(h, abs=1e-9)
         assert np.all(np.isfinite(rows.rates))
-        # the rate is n · J_P: with J_P = [I 0] everywhere on the axis the rate's first two entries are n
+        # the rate is n · J_P: with J_P = [I 0] everywhere on the axis the rate's first two entries
+        # are n
         ones = CapsuleObstacles(walls, near).halfplanes(
             CapsuleKinematics(
                 start, end, np.tile(np.eye(2, 9), (m, 1, 1)), np.tile(np.eye(2, 9), (m, 1, 1))
@@ -279,7 +283,9 @@ def test_capsule_rows_match_shapely():
         )
         normals = ones.rates[:, :2]
         np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-12)
-        for (i, j), nrm, h in zip(zip(ones.capsule, ones.wall), normals, ones.clearances):
+        for (i, j), nrm, _h in zip(
+            zip(ones.capsule, ones.wall, strict=True), normals, ones.clearances, strict=True
+        ):
             d = segment_distance(start[i, :2], end[i, :2], walls[j])
             if d > 1e-6:  # moving the whole capsule along n opens the distance at rate 1
                 moved = segment_distance(
@@ -460,7 +466,8 @@ def test_property_no_constrained_point_approaches_a_wall_faster_than_kappa_h(see
 
 
 def test_non_finite_geometry_stops_the_tick():
-    """NaN walls, and NaN capsule geometry inside the tick: a zero command with a reason, no exception."""
+    """NaN walls, and NaN capsule geometry inside the tick: a zero command with a reason, no
+    exception."""
     q, pose = ROBOT.q_arm_nominal.copy(), np.zeros(3)
     ctrl = LowLevelController(robot=ROBOT, walls=np.array([[[1.0, -1.0], [1.0, np.nan]]]))
     cmd = ctrl.tick(q, pose, np.zeros(6), np.zeros(6))
@@ -480,7 +487,8 @@ def test_non_finite_geometry_stops_the_tick():
     )
 
 
-# --------------------------------------------------------------------------- the tick's fast path against a reference
+# --------------------------------------------------------------------------- the tick's fast path
+# against a reference
 
 
 def reference_capsule_points(
@@ -514,10 +522,10 @@ def _on_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
 
 
 def reference_capsule_rows(points, jacobians, radius, walls, near, base_xy) -> dict:
-    """{(capsule, wall): (h, rate, distance)} for every pair within `near`, one pair at a time: the crossing
-    point if the axis crosses the wall, else the best of the four end-point-to-segment candidates
-    (the first on a tie); the normal from the wall's point to the axis's, or where they touch the
-    wall's normal on the base's side."""
+    """{(capsule, wall): (h, rate, distance)} for every pair within `near`, one pair at a time: the
+    crossing point if the axis crosses the wall, else the best of the four end-point-to-segment
+    candidates (the first on a tie); the normal from the wall's point to the axis's, or where they
+    touch the wall's normal on the base's side."""
     cross = lambda u, v: u[0] * v[1] - u[1] * v[0]  # noqa: E731
     rows = {}
     for i in range(len(radius)):
@@ -605,11 +613,11 @@ def test_tick_rows_and_commands_equal_a_straightforward_reference(seed):
             expected = reference_capsule_rows(
                 points, jacobians, radius, walls, geometry.near_distance, pose[:2]
             )
-            got = list(zip(rows.capsule.tolist(), rows.wall.tolist()))
+            got = list(zip(rows.capsule.tolist(), rows.wall.tolist(), strict=True))
             assert got == sorted(expected)
             entered += len(set(got) - pairs_before)
             pairs_before = set(got)
-            for key, h, rate in zip(got, rows.clearances, rows.rates):
+            for key, h, rate in zip(got, rows.clearances, rows.rates, strict=True):
                 h_ref, rate_ref, distance = expected[key]
                 assert abs(h - h_ref) <= 1e-12
                 tolerance = 1e-12 + (1e-14 / distance if distance > 1e-9 else 0.0)
@@ -641,7 +649,8 @@ def test_tick_rows_and_commands_equal_a_straightforward_reference(seed):
     assert checked > 1000 and touching > 20 and entered > 100
 
 
-# --------------------------------------------------------------------------- defaults and --paper-walls
+# --------------------------------------------------------------------------- defaults and
+# --paper-walls
 
 
 def test_defaults_are_rotation_aware_with_parts_and_paper_walls_turn_both_off(tmp_path):
@@ -686,12 +695,12 @@ def test_defaults_are_rotation_aware_with_parts_and_paper_walls_turn_both_off(tm
 def push_at_the_wall(
     configuration: str, torque_z: float, qp: QPParams | None, max_time_s: float = 4.0
 ):
-    """A Compliance-only episode in the evaluation layout whose person is a scripted push: 15 N toward
-    the wall at y = 0 (0.875 m from the start line) and a yaw torque, both as felt at the robot's cup
-    (the grip's torque compensates the lever, so the suction grasp holds). Returns the ticks with
-    robot-wall contacts and with object-wall contacts at the robot's half, the least footprint
-    clearance, the least clearance of the robot's parts (capsules, every 50 ms), the controller and
-    the episode."""
+    """A Compliance-only episode in the evaluation layout whose person is a scripted push: 15 N
+    toward the wall at y = 0 (0.875 m from the start line) and a yaw torque, both as felt at the
+    robot's cup (the grip's torque compensates the lever, so the suction grasp holds). Returns the
+    ticks with robot-wall contacts and with object-wall contacts at the robot's half, the least
+    footprint clearance, the least clearance of the robot's parts (capsules, every 50 ms), the
+    controller and the episode."""
     from proact.control.factory import make_controller
     from proact.sim.episode import Episode, FixedGripWrench
     from proact.sim.interface import SimRobotInterface
@@ -761,7 +770,7 @@ def push_at_the_wall(
                 least_part,
                 min(
                     segment_distance(s[:2], e[:2], w) - r
-                    for s, e, r in zip(kin.start_world, kin.end_world, caps.radius)
+                    for s, e, r in zip(kin.start_world, kin.end_world, caps.radius, strict=True)
                     for w in ep.walls
                 ),
             )
@@ -770,8 +779,9 @@ def push_at_the_wall(
 
 @pytest.mark.parametrize("configuration, torque_z", [("robot_behind", -3.0), ("robot_ahead", -3.0)])
 def test_pushed_at_a_wall_the_robot_stops_short_of_it(configuration, torque_z):
-    """The push drives the team at the wall, turning it: the robot's base, arm and half of the object
-    never touch the wall, the footprint keeps a positive clearance, and no safety stop occurs."""
+    """The push drives the team at the wall, turning it: the robot's base, arm and half of the
+    object never touch the wall, the footprint keeps a positive clearance, and no safety stop
+    occurs."""
     robot_hits, object_hits, least_footprint, least_part, ctrl, ep = push_at_the_wall(
         configuration, torque_z, None
     )
@@ -787,7 +797,7 @@ def test_pushed_at_a_wall_the_robot_stops_short_of_it(configuration, torque_z):
 def test_the_same_push_with_the_papers_rows_hits_the_wall():
     """The contrast that makes the test above meaningful: with --paper-walls the base centre's
     translation alone is bounded, and the turning robot behind the person swings into the wall."""
-    robot_hits, object_hits, least_footprint, _, _, _ = push_at_the_wall(
+    robot_hits, _object_hits, least_footprint, _, _, _ = push_at_the_wall(
         "robot_behind", -3.0, QPParams.paper(), max_time_s=2.0
     )
     assert robot_hits > 0 and least_footprint <= 0.0

@@ -46,7 +46,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--stages",
         action="store_true",
-        help="also time the tick's stages (filter/admittance, kinematics, rows, solve) in a second run",
+        help=(
+            "also time the tick's stages (filter/admittance, kinematics, rows, solve) in a second "
+            "run"
+        ),
     )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
@@ -65,7 +68,8 @@ def container_grasp():
 
 
 def _controller(args: argparse.Namespace):
-    """The benchmark's controller and start state (the scripted demo's, carrying the container by default)."""
+    """The benchmark's controller and start state (the scripted demo's, carrying the container by
+    default)."""
     from proact.control.low_level import LowLevelController
     from proact.control.params import QPParams
     from proact.demo import demo_start

@@ -46,7 +46,8 @@ class _Command:
 
 
 class _StagedController:
-    """`run_scripted`'s view of a controller: `robot` and a `tick` that records its stages' times."""
+    """`run_scripted`'s view of a controller: `robot` and a `tick` that records its stages'
+    times."""
 
     def __init__(self, controller: LowLevelController, n: int) -> None:
         self.controller = controller
@@ -73,7 +74,7 @@ class _StagedController:
         geometry = ctrl._capsule_geometry()
         points = (
             ctrl.robot._capsule_points(ctrl._resolved)
-            if ctrl._resolved is not None and geometry
+            if ctrl._resolved is not None and geometry is not None
             else None
         )
         t2 = clock()
@@ -81,7 +82,7 @@ class _StagedController:
         t3 = clock()
         capsules = (
             geometry._halfplanes(points[0], points[1], ctrl._row_radius, x, y)
-            if points is not None
+            if points is not None and geometry is not None
             else CapsuleHalfPlanes.empty()
         )
         t4 = clock()

@@ -107,7 +107,7 @@ class AdmittanceParams:
             )
         # Explicit Euler on v̇ = M⁻¹(w − D v) multiplies v by (1 − DΔt/M) per tick: it diverges
         # for DΔt/M >= 2 (and oscillates in sign for DΔt/M > 1).
-        ratios = [d * self.dt / m for m, d in zip(self.M_diag, self.D_diag)]
+        ratios = [d * self.dt / m for m, d in zip(self.M_diag, self.D_diag, strict=True)]
         if max(ratios) >= 2.0:
             raise ValueError(
                 f"AdmittanceParams: D_i·dt/M_i = {max(ratios):.3g} >= 2, the discrete admittance "
@@ -144,7 +144,8 @@ def deadband(x: ArrayLike, width: ArrayLike, mode: str = "hard") -> Array:
 
 
 class WrenchFilter:
-    r"""Low-pass then deadband on the 6-D end-effector wrench: :math:`w^{ee}_t \mapsto \tilde w^{ee}_t`.
+    r"""Low-pass then deadband on the 6-D end-effector wrench: :math:`w^{ee}_t \mapsto \tilde
+    w^{ee}_t`.
 
     First-order low-pass at ``params.cutoff_hz`` (see :func:`lowpass_alpha`) on all six
     components, followed by :func:`deadband` with ``deadband_force`` on the forces and
@@ -182,7 +183,8 @@ class WrenchFilter:
 
 
 class Admittance:
-    r"""Virtual mass-damper :math:`v^{adm}_{t+1} = M^{-1}(\tilde w^{ee}_t - D v^{adm}_t)\Delta t + v^{adm}_t`.
+    r"""Virtual mass-damper :math:`v^{adm}_{t+1} = M^{-1}(\tilde w^{ee}_t - D v^{adm}_t)\Delta t +
+    v^{adm}_t`.
 
     State :math:`v^{adm}` (6,), (m/s, rad/s) in the ``ee`` frame, starts at zero.
     """
@@ -215,7 +217,8 @@ class Admittance:
 
     @staticmethod
     def target_twist(twist_ee_nominal: ArrayLike, v_adm: ArrayLike) -> Array:
-        r"""Target EE twist :math:`\dot x^{ee,target}_{t+1} = \dot x^{ee,nom}_{t+1} + v^{adm}_{t+1}`."""
+        r"""Target EE twist :math:`\dot x^{ee,target}_{t+1} = \dot x^{ee,nom}_{t+1} +
+        v^{adm}_{t+1}`."""
         return _vector6("twist_ee_nominal", twist_ee_nominal) + _vector6("v_adm", v_adm)
 
     def reset(self) -> None:
@@ -224,7 +227,8 @@ class Admittance:
 
 
 def _finite(values: list[float]) -> bool:
-    """All entries finite (NaN and inf propagate through a sum; a sum that overflows is looked at per entry)."""
+    """All entries finite (NaN and inf propagate through a sum; a sum that overflows is looked at
+    per entry)."""
     return math.isfinite(sum(values)) or all(math.isfinite(v) for v in values)
 
 
@@ -271,21 +275,27 @@ class AdmittanceLayer:
         x = wrench_ee_raw.tolist()
         alpha = self.filter.alpha
         # WrenchFilter.update: y = y + α (x - y), then the deadband (`deadband`)
-        lowpassed = [y + alpha * (xi - y) for y, xi in zip(self.filter._lowpassed.tolist(), x)]
+        lowpassed = [
+            y + alpha * (xi - y) for y, xi in zip(self.filter._lowpassed.tolist(), x, strict=True)
+        ]
         if not _finite(lowpassed):
             raise ValueError(f"wrench_ee: filter state overflows with input {x}")
         if self._hard:
-            filtered = [y if abs(y) > d else 0.0 for y, d in zip(lowpassed, self._width)]
+            filtered = [
+                y if abs(y) > d else 0.0 for y, d in zip(lowpassed, self._width, strict=True)
+            ]
         else:
             filtered = [
                 ((y > 0.0) - (y < 0.0)) * max(abs(y) - d, 0.0)
-                for y, d in zip(lowpassed, self._width)
+                for y, d in zip(lowpassed, self._width, strict=True)
             ]
         # Admittance.step: v = M⁻¹ (w - D v) Δt + v
         dt = self.params.dt
         v_next = [
             m * (w - d * v) * dt + v
-            for m, w, d, v in zip(self._M_inv, filtered, self._D, self.admittance._v_adm.tolist())
+            for m, w, d, v in zip(
+                self._M_inv, filtered, self._D, self.admittance._v_adm.tolist(), strict=True
+            )
         ]
         if not _finite(v_next):
             raise ValueError(

@@ -1,4 +1,5 @@
-"""Latency summaries of per-call times (µs), shared by the QP's solver measurement and `proact bench`."""
+"""Latency summaries of per-call times (µs), shared by the QP's solver measurement and `proact
+bench`."""
 
 from __future__ import annotations
 

@@ -75,7 +75,8 @@ def _checked_inputs(
     ):
         return None
     x, y, yaw = base_pose.tolist()
-    # one pass: NaN and inf make the sum non-finite (the comparison False), and it bounds every magnitude
+    # one pass: NaN and inf make the sum non-finite (the comparison False), and it bounds every
+    # magnitude
     size = (
         sum(map(abs, q_arm.tolist()))
         + abs(x)
@@ -96,8 +97,8 @@ def grasped_half_capsule(
 ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
     """The grasped half of a carried box as one capsule in ``ee`` coordinates.
 
-    The box (size ``(a, b, c)`` m along the object's x, y, z, centred on the object frame) is held at
-    the grasp `T_ee_obj` (4, 4). Its robot-side half is the half with the EE: x between 0 and
+    The box (size ``(a, b, c)`` m along the object's x, y, z, centred on the object frame) is held
+    at the grasp `T_ee_obj` (4, 4). Its robot-side half is the half with the EE: x between 0 and
     ``±a/2`` on the EE's side, in plan view a rectangle. The capsule is that rectangle's centre line
     ``(0, 0) → (±a/2, 0)`` with radius ``b/2``, at the grasp's height in the object (the carry
     height; walls are vertical, so only the plan view matters). It contains the rectangle and is
@@ -113,7 +114,8 @@ def grasped_half_capsule(
     size = np.asarray(object_size, dtype=float).reshape(-1)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise ValueError(
-            f"T_ee_obj: expected a finite (4, 4) transform, got {T.tolist() if T.size <= 16 else T.shape}"
+            "T_ee_obj: expected a finite (4, 4) transform, got "
+            f"{T.tolist() if T.size <= 16 else T.shape}"
         )
     if size.shape != (3,) or not np.all(np.isfinite(size)) or np.any(size <= 0.0):
         raise ValueError(
@@ -130,7 +132,8 @@ def grasped_half_capsule(
 
 
 class _RateLimitedLog:
-    """Logs each distinct reason at most once per `period_s` (a fault can persist for many ticks)."""
+    """Logs each distinct reason at most once per `period_s` (a fault can persist for many
+    ticks)."""
 
     def __init__(self, period_s: float = 1.0) -> None:
         self.period_s = period_s
@@ -186,7 +189,8 @@ class LowLevelController:
     # --- robot parts kept off the walls -----------------------------------------------------------
     @property
     def capsules(self) -> Capsules:
-        """The robot parts the QP keeps off the walls beyond the footprint (none with `obstacle_parts` off)."""
+        """The robot parts the QP keeps off the walls beyond the footprint (none with
+        `obstacle_parts` off)."""
         return self._capsules
 
     def set_carried_object(
@@ -214,8 +218,8 @@ class LowLevelController:
         self._resolved = (
             self.robot._resolve_capsules(self._capsules) if len(self._capsules) else None
         )
-        # the rows keep each part the safety margin off the walls, as the footprint's (read-only: the
-        # geometry then knows the radii unchanged from one tick to the next, `CapsuleObstacles`)
+        # the rows keep each part the safety margin off the walls, as the footprint's (read-only:
+        # the geometry then knows the radii unchanged from one tick to the next, `CapsuleObstacles`)
         self._row_radius = self._capsules.radius + self.qp.params.obstacle_margin
         self._row_radius.setflags(write=False)
 
@@ -232,7 +236,8 @@ class LowLevelController:
 
     def capsule_halfplanes(self, q_arm: np.ndarray, base_pose: np.ndarray) -> CapsuleHalfPlanes:
         """The QP's robot-part rows at arm joints `q_arm` (rad) and base pose (x, y, yaw) (m, rad),
-        through the validating entry points (`RobotModel.capsule_kinematics`). Raises for bad input."""
+        through the validating entry points (`RobotModel.capsule_kinematics`). Raises for bad
+        input."""
         geometry = self._capsule_geometry()
         if self._resolved is None or geometry is None:
             return CapsuleHalfPlanes.empty()
@@ -240,7 +245,8 @@ class LowLevelController:
         return geometry.halfplanes(kin, self._row_radius, np.asarray(base_pose, dtype=float)[:2])
 
     def _capsule_rows(self, x: float, y: float) -> CapsuleHalfPlanes:
-        """`capsule_halfplanes` for the tick's fast path, right after `RobotModel._jacobian` at the same configuration."""
+        """`capsule_halfplanes` for the tick's fast path, right after `RobotModel._jacobian` at the
+        same configuration."""
         geometry = self._capsule_geometry()
         if self._resolved is None or geometry is None:
             return CapsuleHalfPlanes.empty()
@@ -248,7 +254,8 @@ class LowLevelController:
         return geometry._halfplanes(position, J, self._row_radius, x, y)
 
     def reset(self) -> None:
-        """Start of a trial: admittance state and command history to zero (the F/T sensor is zeroed by the caller)."""
+        """Start of a trial: admittance state and command history to zero (the F/T sensor is zeroed
+        by the caller)."""
         self.admittance.reset()
         self.u_prev = ZERO_U.copy()
         self.events.clear()
@@ -261,8 +268,8 @@ class LowLevelController:
         wrench_ee: np.ndarray,
         twist_ee_nominal: np.ndarray,
     ) -> Command:
-        """One 2 ms cycle. Inputs: arm joint positions (rad), base (x, y, yaw) in the world (m, rad),
-        raw EE wrench (N, N·m) in the EE frame, nominal EE body twist (m/s, rad/s)."""
+        """One 2 ms cycle. Inputs: arm joint positions (rad), base (x, y, yaw) in the world (m,
+        rad), raw EE wrench (N, N·m) in the EE frame, nominal EE body twist (m/s, rad/s)."""
         start = time.perf_counter()
         self.n_ticks += 1
         try:

@@ -32,8 +32,8 @@ planar closest pair of the projected axis and the wall segment), :math:`C_{ij}` 
 :math:`h_{ij} = \max(\lVert P_{ij} - C_{ij}\rVert - r_j, 0)`, :math:`n_{ij}` the unit vector from
 :math:`C_{ij}` toward :math:`P_{ij}` (world frame), and the row
 :math:`n_{ij} \cdot J_{P_{ij}} u \ge -\kappa h_{ij}` with :math:`J_P` (2x9) the planar world
-velocity of the material point :math:`P` per unit :math:`u`, interpolated along the axis from the end
-points' Jacobians (the lever, hence :math:`J_P`, is affine in the point). `CapsuleHalfPlanes`
+velocity of the material point :math:`P` per unit :math:`u`, interpolated along the axis from the
+end points' Jacobians (the lever, hence :math:`J_P`, is affine in the point). `CapsuleHalfPlanes`
 holds the rows as :math:`a_{ij} = n_{ij}^\top J_{P_{ij}}` (9,). Where the axis touches or crosses
 the wall (distance below `DIRECTION_EPS`) the closest points give no direction; :math:`n` is then
 the wall's normal on the side of the base centre (the robot's side: the base is kept out of the
@@ -103,7 +103,8 @@ class ObstacleHalfPlanes:
         h = np.asarray(self.clearances, dtype=float)
         if n.ndim != 2 or n.shape[1] != 2 or h.shape != (n.shape[0],):
             raise ValueError(
-                f"ObstacleHalfPlanes: expected normals_base (k, 2) and clearances (k,), got {n.shape} and {h.shape}"
+                "ObstacleHalfPlanes: expected normals_base (k, 2) and clearances (k,), got "
+                f"{n.shape} and {h.shape}"
             )
         object.__setattr__(self, "normals_base", n)
         object.__setattr__(self, "clearances", h)
@@ -126,7 +127,8 @@ class ObstacleHalfPlanes:
         clearances: NDArray[np.float64],
         points_base: NDArray[np.float64] | None,
     ) -> ObstacleHalfPlanes:
-        """Construction without the checks, for float arrays of the right shapes (the 500 Hz path)."""
+        """Construction without the checks, for float arrays of the right shapes (the 500 Hz
+        path)."""
         hp = object.__new__(cls)
         object.__setattr__(hp, "normals_base", normals_base)
         object.__setattr__(hp, "clearances", clearances)
@@ -137,7 +139,8 @@ class ObstacleHalfPlanes:
         return int(self.clearances.shape[0])
 
 
-# the 500 Hz path's rows when no wall is near (read-only, shared: `ObstacleHalfPlanes.empty` gives fresh ones)
+# the 500 Hz path's rows when no wall is near (read-only, shared: `ObstacleHalfPlanes.empty` gives
+# fresh ones)
 _NO_FOOTPRINT_ROWS = {False: ObstacleHalfPlanes.empty(False), True: ObstacleHalfPlanes.empty(True)}
 for _rows in _NO_FOOTPRINT_ROWS.values():
     for _a in (_rows.normals_base, _rows.clearances, _rows.points_base):
@@ -146,7 +149,8 @@ for _rows in _NO_FOOTPRINT_ROWS.values():
 
 
 def footprint_world(footprint_base: ArrayLike, base_pose: ArrayLike) -> NDArray[np.float64]:
-    """The footprint polygon ``(M, 2)`` in the world for the base at `base_pose` = (x, y, yaw) (m, m, rad)."""
+    """The footprint polygon ``(M, 2)`` in the world for the base at `base_pose` = (x, y, yaw) (m,
+    m, rad)."""
     return transform_points_2d(footprint_base, _pose(base_pose))
 
 
@@ -220,15 +224,18 @@ class WallObstacles:
         self._candidates: PolygonSegmentProximity | None = None
 
     def halfplanes(self, base_pose: ArrayLike, with_points: bool = False) -> ObstacleHalfPlanes:
-        """The half-planes of the walls near the footprint at `base_pose` = (x, y, yaw) in the world (m, m, rad).
+        """The half-planes of the walls near the footprint at `base_pose` = (x, y, yaw) in the world
+        (m, m, rad).
 
-        With `with_points` they also carry the footprint's closest points (`ObstacleHalfPlanes.points_base`).
+        With `with_points` they also carry the footprint's closest points
+        (`ObstacleHalfPlanes.points_base`).
         """
         pose = _pose(base_pose)
         return self._halfplanes(float(pose[0]), float(pose[1]), float(pose[2]), with_points)
 
     def _update_candidates(self, x: float, y: float) -> None:
-        """The walls that can come within `near_distance` while the base stays within `PREFILTER_MARGIN` of (x, y)."""
+        """The walls that can come within `near_distance` while the base stays within
+        `PREFILTER_MARGIN` of (x, y)."""
         self._candidates_at = (x, y)
         if self.walls_world.shape[0] == 0:
             self._candidate_rows, self._candidates = np.zeros(0, dtype=np.intp), None
@@ -277,7 +284,7 @@ class WallObstacles:
         near: list[int] = []  # candidate rows of the walls with rows, in order
         clearances: list[float] = []  # per wall: h = 0 if overlapping, else the least |g|
         cannot_overlap = self._cannot_overlap
-        for r, (a, side) in enumerate(zip(abs_rows, side_rows)):
+        for r, (a, side) in enumerate(zip(abs_rows, side_rows, strict=True)):
             h = min(a)
             if (
                 h > cannot_overlap
@@ -296,7 +303,7 @@ class WallObstacles:
             )
         normals: list[tuple[float, float]] = []
         touching: list[int] = []
-        for k, (r, h) in enumerate(zip(near, clearances)):
+        for k, (r, h) in enumerate(zip(near, clearances, strict=True)):
             if h <= DIRECTION_EPS:  # the closest points coincide: no direction from them
                 touching.append(k)
                 normals.append((0.0, 0.0))
@@ -312,7 +319,8 @@ class WallObstacles:
     def _escape_directions(
         self, rows: list[int] | NDArray[np.intp], x: float, y: float, yaw: float
     ) -> NDArray[np.float64]:
-        """The footprint's minimum-translation directions (base frame) out of candidate walls `rows`."""
+        """The footprint's minimum-translation directions (base frame) out of candidate walls
+        `rows`."""
         walls = self._candidate_walls[rows]
         c, s = math.cos(yaw), math.sin(yaw)
         to_base = np.array([[c, -s], [s, c]])  # row form of R^T (p - t)
@@ -358,7 +366,7 @@ class WallObstacles:
         escape_at: list[int] = []  # their rows
         g_rows = g_all.tolist()
         end_rows = ends[:, : 2 * m : m].tolist()  # each wall's start and end, polygon frame
-        for k, (r, h) in enumerate(zip(near, clearances)):
+        for k, (r, h) in enumerate(zip(near, clearances, strict=True)):
             if h <= eps:
                 touching.append(k)
                 escape_at.append(len(h_rows))
@@ -369,7 +377,7 @@ class WallObstacles:
                 continue
             a, g = abs_rows[r], g_rows[r]
             for gj, vertex in zip(
-                g[2 * m :], vertices
+                g[2 * m :], vertices, strict=True
             ):  # each vertex against its closest wall point
                 d = abs(gj)
                 if eps < d <= near_distance:
@@ -382,7 +390,7 @@ class WallObstacles:
                 a_start.index(min(a_start))
             ]  # each wall end's first closest edge (numpy's argmin)
             g_end = g[m + a_end.index(min(a_end))]
-            for gj, wall_end in zip((g_start, g_end), end_rows[r]):
+            for gj, wall_end in zip((g_start, g_end), end_rows[r], strict=True):
                 d = abs(gj)
                 if eps < d <= near_distance:
                     h_row = d - margin
@@ -421,7 +429,7 @@ def _overlaps(side: list[float], m: int) -> bool:
     `PolygonSegmentProximity._candidates`; finite): no separating axis, neither an edge with both
     of the segment's end points strictly outside it nor the segment's line with all vertices
     strictly on one side (`PolygonSegmentProximity._solve`'s test, one segment)."""
-    for start_side, end_side in zip(side[:m], side[m : 2 * m]):
+    for start_side, end_side in zip(side[:m], side[m : 2 * m], strict=True):
         if start_side < 0.0 and end_side < 0.0:
             return False
     first = side[2 * m]
@@ -438,7 +446,8 @@ def obstacle_halfplanes(
     near_distance: float = DEFAULT_NEAR_DISTANCE,
     with_points: bool = False,
 ) -> ObstacleHalfPlanes:
-    """One-off `WallObstacles(walls_world, footprint_base, near_distance).halfplanes(base_pose, with_points)`."""
+    """One-off `WallObstacles(walls_world, footprint_base, near_distance).halfplanes(base_pose,
+    with_points)`."""
     return WallObstacles(walls_world, footprint_base, near_distance).halfplanes(
         base_pose, with_points
     )
@@ -451,7 +460,8 @@ class CapsuleHalfPlanes:
     Attributes:
         rates: ``(k, 9)`` :math:`a_k = n_k^\top J_{P_k}`: how fast (m/s per unit u) the command
             moves the part's closest point :math:`P_k` away from wall k's, along the normal.
-        clearances: ``(k,)`` :math:`h_k` >= 0, m: the capsule's distance to the wall less its radius.
+        clearances: ``(k,)`` :math:`h_k` >= 0, m: the capsule's distance to the wall less its
+            radius.
         capsule: ``(k,)`` which capsule each row is for (index into the capsules).
         wall: ``(k,)`` which wall (index into the walls).
 
@@ -492,7 +502,8 @@ class CapsuleHalfPlanes:
         capsule: NDArray[np.intp],
         wall: NDArray[np.intp],
     ) -> CapsuleHalfPlanes:
-        """Construction without the checks, for arrays of the right shapes and types (the 500 Hz path)."""
+        """Construction without the checks, for arrays of the right shapes and types (the 500 Hz
+        path)."""
         hp = object.__new__(cls)
         object.__setattr__(hp, "rates", rates)
         object.__setattr__(hp, "clearances", clearances)
@@ -507,13 +518,13 @@ class CapsuleHalfPlanes:
 _EMPTY_CAPSULE_ROWS = CapsuleHalfPlanes(
     np.zeros((0, 9)), np.zeros(0), np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
 )
-for _a in (
+for _array in (
     _EMPTY_CAPSULE_ROWS.rates,
     _EMPTY_CAPSULE_ROWS.clearances,
     _EMPTY_CAPSULE_ROWS.capsule,
     _EMPTY_CAPSULE_ROWS.wall,
 ):
-    _a.setflags(write=False)
+    _array.setflags(write=False)
 
 
 #: How a candidate pair is computed per tick (`_CapsulePairs.feature`): its closest pair is a
@@ -525,8 +536,9 @@ _MIN = np.minimum.reduce
 
 
 class _Linear:
-    """The linear map of the pairs' end points to Y = [g (2p), σd (2p), k (2p)] (`CapsuleObstacles._linearize`),
-    the axis parameters of their capsule points, and views of Y and of the KKT products for the tick."""
+    """The linear map of the pairs' end points to Y = [g (2p), σd (2p), k (2p)]
+    (`CapsuleObstacles._linearize`), the axis parameters of their capsule points, and views of Y and
+    of the KKT products for the tick."""
 
     def __init__(
         self, A: NDArray[np.float64], b: NDArray[np.float64], param: NDArray[np.float64]
@@ -611,9 +623,9 @@ def _closest_candidate(
     """The closest of the four end-point-to-segment candidates of axis a→b (d = b - a, dual_d =
     conj(d)/|d|², 0 for a point) and wall w0→w1 (dw, dual_w likewise): ``(kind, distance, g, axis
     parameter, crossing)``, kind 0/1 the axis's start/end against the wall, 2/3 the wall's start/end
-    against the axis (the first on a tie), g from the wall's point to the axis's, and whether the two
-    cross (each one's ends on opposite sides of the other: then the distance is 0 at axis parameter
-    o_s / (o_s - o_e))."""
+    against the axis (the first on a tie), g from the wall's point to the axis's, and whether the
+    two cross (each one's ends on opposite sides of the other: then the distance is 0 at axis
+    parameter o_s / (o_s - o_e))."""
     r = a - w0
     z0 = r * dual_w
     t = z0.real
@@ -649,7 +661,8 @@ def _closest_candidate(
 
 
 class CapsuleObstacles:
-    """Fixed world walls against moving robot capsules; `halfplanes(...)` every tick (module docstring).
+    """Fixed world walls against moving robot capsules; `halfplanes(...)` every tick (module
+    docstring).
 
     Args:
         walls_world: ``(N, 2, 2)`` wall segments in the world, m (N may be 0); finite.
@@ -693,7 +706,9 @@ class CapsuleObstacles:
         length = np.sqrt(len2)
         # unit normal of each wall (left of its direction); a zero-length wall has none
         self._normal = np.divide(1j * dw, length, out=np.zeros_like(dw), where=length > 0)
-        self._walls = list(zip(w0.tolist(), dw.tolist(), self._dual.tolist(), (w0 + dw).tolist()))
+        self._walls = list(
+            zip(w0.tolist(), dw.tolist(), self._dual.tolist(), (w0 + dw).tolist(), strict=True)
+        )
         self._normals: list[complex] = self._normal.tolist()
         self._pairs: _CapsulePairs | None = None
 
@@ -736,13 +751,13 @@ class CapsuleObstacles:
             lower <= self.near_distance + PREFILTER_MARGIN + _PREFILTER_SLACK
         )
         walls = self._walls
-        items = [(c, w) + walls[w] for c, w in zip(capsule.tolist(), wall.tolist())]
+        items = [(c, w) + walls[w] for c, w in zip(capsule.tolist(), wall.tolist(), strict=True)]
         pairs = _CapsulePairs(position.copy(), radius, capsule, wall, items, self.near_distance)
         before = self._pairs
         if before is not None and before.holds(radius):
             known = {
                 (item[0], item[1]): (f, e)
-                for item, f, e in zip(before.items, before.feature, before.end)
+                for item, f, e in zip(before.items, before.feature, before.end, strict=True)
             }
             for j, item in enumerate(items):
                 pairs.feature[j], pairs.end[j] = known.get((item[0], item[1]), (_GENERAL, 0))
@@ -750,17 +765,17 @@ class CapsuleObstacles:
         self._pairs = pairs
         return pairs
 
-    def _linearize(self, pairs: _CapsulePairs, m: int) -> None:
+    def _linearize(self, pairs: _CapsulePairs, m: int) -> _Linear:
         r"""The linear map of the end points ``position.ravel()`` (6m: x, y, z of each) to, per pair
         j, Y = [g_j (2) ..., σ_j d_j (2) ..., k_j (2) ...] (6p), for the pairs whose closest pair is
         linear in them (`_LINE`, `_WALL_START`, `_WALL_END`); the general pairs get zeros (g, d) and
-        ones (k).
+        ones (k). Kept as ``pairs.linear`` and returned.
 
         g is from the wall's point to the capsule end point e: for `_LINE` its offset along the
         wall's unit normal n, n nᵀ (p_e - w0); else p_e - w0 or p_e - w1. It is the closest pair iff
         its KKT conditions hold (`_halfplanes`): on the capsule, g·σd >= 0 with d = b - a, σ = 1 at
-        the start and -1 at the end; on the wall, k >= 0: for `_LINE` the projection inside the wall,
-        dw·(p_e - w0) >= 0 and |dw|² - dw·(p_e - w0) >= 0; at w0 -dw·g >= 0; at w1 dw·g >= 0.
+        the start and -1 at the end; on the wall, k >= 0: for `_LINE` the projection inside the
+        wall, dw·(p_e - w0) >= 0 and |dw|² - dw·(p_e - w0) >= 0; at w0 -dw·g >= 0; at w1 dw·g >= 0.
         """
         p = len(pairs.items)
         ncol = 6 * m
@@ -776,7 +791,9 @@ class CapsuleObstacles:
         line_w0: list[tuple[float, float]] = []
         line_at: list[int] = []
         param = [0.0] * p
-        for j, (item, feature, end) in enumerate(zip(pairs.items, pairs.feature, pairs.end)):
+        for j, (item, feature, end) in enumerate(
+            zip(pairs.items, pairs.feature, pairs.end, strict=True)
+        ):
             if feature == _GENERAL:
                 continue
             c, w, w0, dw, _, w1 = item
@@ -832,12 +849,13 @@ class CapsuleObstacles:
             b.put(at_b, in_b)
         if line_at:
             b.put(line_at, (-np.array(line_nn) @ np.array(line_w0)[:, :, None]).ravel())
-        param = np.array(param)
-        pairs.linear = _Linear(A, b, param)
+        pairs.linear = linear = _Linear(A, b, np.array(param))
         pairs.weights[:] = 0.0
         pairs.slot = pairs.at_start + np.array(
-            [e if f != _GENERAL else 0 for f, e in zip(pairs.feature, pairs.end)], dtype=np.intp
+            [e if f != _GENERAL else 0 for f, e in zip(pairs.feature, pairs.end, strict=True)],
+            dtype=np.intp,
         )
+        return linear
 
     @staticmethod
     def _in_full(
@@ -854,12 +872,13 @@ class CapsuleObstacles:
         changed = False
         crossing = []
         for j in full:
-            c, w, w0, dw, dual_w, w1 = items[j]
+            c, _w, w0, dw, dual_w, w1 = items[j]
             (ax, ay, _), (ex, ey, _) = position[2 * c : 2 * c + 2].tolist()
             a, e = complex(ax, ay), complex(ex, ey)
             d = e - a
             len2 = d.real * d.real + d.imag * d.imag
-            # (a zero-length axis, a vertical one or a sphere, has dual 0: the projection is its point)
+            # (a zero-length axis, a vertical one or a sphere, has dual 0: the projection is its
+            # point)
             dual_d = d.conjugate() / len2 if len2 > 1e-300 else 0j
             if features[j] == _GENERAL and ends[j] >= 2:
                 # a wall end point against the inside of the axis last time: still so if the
@@ -903,10 +922,10 @@ class CapsuleObstacles:
         bx: float,
         by: float,
     ) -> CapsuleHalfPlanes:
-        """`halfplanes` from the end points (2m, 3), capsule by capsule (start, end), and their planar
-        Jacobians (m, 4, 9), rows (start x, start y, end x, end y) per capsule (the 500 Hz path,
-        `RobotModel._capsule_points`). Non-finite input gives non-finite rows (reported by the QP),
-        never an exception.
+        """`halfplanes` from the end points (2m, 3), capsule by capsule (start, end), and their
+        planar Jacobians (m, 4, 9), rows (start x, start y, end x, end y) per capsule (the 500 Hz
+        path, `RobotModel._capsule_points`). Non-finite input gives non-finite rows (reported by the
+        QP), never an exception.
 
         The closest pair of two disjoint segments is the best of the four end-point-to-segment
         pairs (each capsule end against the wall, each wall end against the capsule's axis), and an
@@ -925,12 +944,11 @@ class CapsuleObstacles:
         # every end point is within PREFILTER_MARGIN of where the pairs were looked up if their
         # displacements' squares add up to at most its square (NaN compares False: non-finite
         # points are looked up, and found out, there)
-        if pairs is None or not pairs.holds(radius) or not math.isfinite(bx + by):
-            moved = math.inf
-        else:
+        stale = True
+        if pairs is not None and pairs.holds(radius) and math.isfinite(bx + by):
             moved = np.subtract(position, pairs.at, out=pairs.moved)
-            moved = np.vdot(moved, moved)
-        if not moved <= PREFILTER_MARGIN**2:
+            stale = not np.vdot(moved, moved) <= PREFILTER_MARGIN**2
+        if pairs is None or stale:
             if not (bool(np.isfinite(position).all()) and math.isfinite(bx + by)):
                 return CapsuleHalfPlanes._trusted(
                     np.full((1, 9), np.nan),
@@ -943,9 +961,7 @@ class CapsuleObstacles:
         p = len(items)
         if p == 0:
             return _EMPTY_CAPSULE_ROWS
-        if pairs.linear is None:
-            self._linearize(pairs, m)
-        lin = pairs.linear
+        lin = pairs.linear if pairs.linear is not None else self._linearize(pairs, m)
         Y = np.dot(lin.A, position.ravel(), out=lin.Y)
         Y += lin.b
         g = lin.g  # from the wall's point to the capsule's, per pair (a view of Y)
@@ -966,7 +982,8 @@ class CapsuleObstacles:
             dist[crossing] = 0.0
         normal = g / np.maximum(dist, DIRECTION_EPS)
         if _MIN(dist) <= DIRECTION_EPS:
-            # touching: the wall's normal on the base's side (a zero-length wall: from it toward the base)
+            # touching: the wall's normal on the base's side (a zero-length wall: from it toward the
+            # base)
             base = complex(bx, by)
             for j in np.flatnonzero(dist <= DIRECTION_EPS).tolist():
                 w, w0 = items[j][1], items[j][2]

@@ -1,4 +1,5 @@
-r"""Whole-body QP parameters (paper §IV-B "Whole-body Robot Control", values from §V "Implementation").
+r"""Whole-body QP parameters (paper §IV-B "Whole-body Robot Control", values from §V
+"Implementation").
 
 The weights are the diagonals of the paper's :math:`W_u, W_s, W_p, W_\varepsilon`; each enters the
 objective squared, :math:`\lVert W x\rVert_2^2 = \sum_i w_i^2 x_i^2`. Per-component lists follow
@@ -8,9 +9,10 @@ and twists (linear m/s ×3, angular rad/s ×3). The admittance parameters live i
 
 Choices the paper leaves open, made here (see ``docs/qp.md``):
 
-- posture command :math:`\dot q^{posture} = \mathrm{clip}(K_p (q^{nominal} - q), \pm\dot q^{posture}_{\max})`
-  with :math:`K_p` = 1 1/s (a 1 s time constant, slow against the 20 Hz twist source) and a
-  0.3 rad/s clip (a third of the arm's QP limit, so the posture pull never dominates tracking);
+- posture command :math:`\dot q^{posture} = \mathrm{clip}(K_p (q^{nominal} - q), \pm\dot
+  q^{posture}_{\max})` with :math:`K_p` = 1 1/s (a 1 s time constant, slow against the 20 Hz twist
+  source) and a 0.3 rad/s clip (a third of the arm's QP limit, so the posture pull never dominates
+  tracking);
 - walls count as "nearby" within :math:`v_{\max}/\kappa` of the footprint (1.6 m with the paper's
   values): the planar speed never exceeds :math:`v_{\max}`, so a wall farther away than that can
   never make :math:`n_i \cdot v \ge -\kappa h_i` bind, and dropping it changes nothing;
@@ -25,7 +27,8 @@ base centre's translation and a turning base swings a footprint corner into a wa
 study: 11 of 18 PROACT robot-behind trials ended with the base swinging into a partition):
 
 - ``obstacle_rotation_aware`` constrains the velocity of each wall's closest footprint point
-  :math:`p_c` including the base's turn, :math:`n_i \cdot (v + \omega_z \hat z \times p_c) \ge -\kappa_b h_i`;
+  :math:`p_c` including the base's turn, :math:`n_i \cdot (v + \omega_z \hat z \times p_c) \ge
+  -\kappa_b h_i`;
 - ``obstacle_parts`` adds the same half-plane rows for the arm's links and the grasped half of
   the carried object (capsules; `proact.control.obstacles.CapsuleObstacles`):
   :math:`n_{ij} \cdot J_{P_{ij}} u \ge -\kappa_b h_{ij}`.
@@ -75,7 +78,8 @@ def _positive(value: Any) -> bool:
 
 @dataclass(frozen=True)
 class QPParams:
-    r"""Parameters of the whole-body QP; defaults are the paper's (§V) plus the documented choices above.
+    r"""Parameters of the whole-body QP; defaults are the paper's (§V) plus the documented choices
+    above.
 
     Attributes:
         W_u_diag: command magnitude weights :math:`W_u` (9,).
@@ -83,9 +87,11 @@ class QPParams:
         W_p_diag: arm posture weights :math:`W_p` (6,), on :math:`\dot q - \dot q^{posture}`.
         W_eps_diag: twist slack weights :math:`W_\varepsilon` (6,).
         w_alpha: reward :math:`w_\alpha` on the twist scale α (linear, subtracted).
-        u_max: command limits :math:`u_{\max}` (9,), rad/s ×6, m/s ×2, rad/s; :math:`u_{\min} = -u_{\max}`.
+        u_max: command limits :math:`u_{\max}` (9,), rad/s ×6, m/s ×2, rad/s; :math:`u_{\min} =
+            -u_{\max}`.
         v_max: planar base speed limit :math:`\lVert [v_x, v_y]\rVert_2 \le v_{\max}`, m/s.
-        eps_max: slack limits :math:`|\varepsilon_i| \le \varepsilon_{\max,i}` (6,), m/s ×3, rad/s ×3.
+        eps_max: slack limits :math:`|\varepsilon_i| \le \varepsilon_{\max,i}` (6,), m/s ×3, rad/s
+            ×3.
         kappa: obstacle gain κ, 1/s: approach speed toward a wall at most κ × clearance (the paper's
             rows on the base centre's translation).
         kappa_body: obstacle gain :math:`\kappa_b`, 1/s, of the rows that are not the paper's: the
@@ -103,19 +109,20 @@ class QPParams:
             and `interface` for the resolved choice.
         feasibility_tolerance: a returned solution may violate a constraint by at most this
             much (in the constraint's units) or it is rejected as a solver failure.
-        obstacle_rotation_aware: True (default): :math:`n_i \cdot (v + \omega_z \hat z \times p_{c,i})
-            \ge -\kappa h_i` with :math:`p_{c,i}` the footprint's closest point to wall i (base
-            frame): the velocity of that point, turn included, may approach the wall at most at
-            :math:`\kappa h_i`. False: the paper's :math:`n_i \cdot [v_x, v_y] \ge -\kappa h_i`,
+        obstacle_rotation_aware: True (default): :math:`n_i \cdot (v + \omega_z \hat z \times
+            p_{c,i}) \ge -\kappa h_i` with :math:`p_{c,i}` the footprint's closest point to wall i
+            (base frame): the velocity of that point, turn included, may approach the wall at most
+            at :math:`\kappa h_i`. False: the paper's :math:`n_i \cdot [v_x, v_y] \ge -\kappa h_i`,
             which ignores :math:`\omega_z`, so a turning base can swing a corner into a wall.
         obstacle_margin: safety margin (m) taken off every footprint clearance in its rows,
             :math:`h_i \leftarrow \max(h_i - \delta, 0)`: the rows bound the *estimated* base pose
-            (mocap + odometry, within ~1 cm of the truth) and the drives track the command with a lag,
-            so the footprint stops approaching at δ = 3 cm (default) instead of at contact. 0 in the
-            paper's program (`paper`).
+            (mocap + odometry, within ~1 cm of the truth) and the drives track the command with a
+            lag, so the footprint stops approaching at δ = 3 cm (default) instead of at contact. 0
+            in the paper's program (`paper`).
         obstacle_parts: True (default): the arm's links and the grasped half of the carried object
             (capsules, `proact.robot.model.Capsules`) get rows :math:`n \cdot J_P u \ge -\kappa h`
-            too, for every wall within `near_distance` of them. False: only the footprint (the paper).
+            too, for every wall within `near_distance` of them. False: only the footprint (the
+            paper).
     """
 
     W_u_diag: tuple[float, ...] = (0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.3, 0.3, 0.3)
@@ -182,7 +189,8 @@ class QPParams:
                 )
         if self.obstacle_near_distance is not None and not _positive(self.obstacle_near_distance):
             raise ValueError(
-                f"QPParams.obstacle_near_distance: expected None or a positive finite distance in m, "
+                "QPParams.obstacle_near_distance: expected None or a positive finite distance in "
+                "m, "
                 f"got {self.obstacle_near_distance!r}"
             )
         margin = self.obstacle_margin
@@ -192,7 +200,8 @@ class QPParams:
             or not (math.isfinite(margin) and 0.0 <= margin < self.near_distance)
         ):
             raise ValueError(
-                f"QPParams.obstacle_margin: expected a distance in m in [0, near distance), got {margin!r}"
+                "QPParams.obstacle_margin: expected a distance in m in [0, near distance), got "
+                f"{margin!r}"
             )
         object.__setattr__(self, "obstacle_margin", float(margin))
         sides = self.speed_polygon_sides
@@ -208,11 +217,13 @@ class QPParams:
             object.__setattr__(self, name, bool(value))
         if self.solver_interface not in SOLVER_INTERFACES:
             raise ValueError(
-                f"QPParams.solver_interface: expected one of {SOLVER_INTERFACES}, got {self.solver_interface!r}"
+                f"QPParams.solver_interface: expected one of {SOLVER_INTERFACES}, got "
+                f"{self.solver_interface!r}"
             )
         if self.solver_interface == "direct" and self.solver not in _DIRECT_SOLVERS:
             raise ValueError(
-                f"QPParams.solver_interface: 'direct' is implemented for {_DIRECT_SOLVERS} only, got solver "
+                f"QPParams.solver_interface: 'direct' is implemented for {_DIRECT_SOLVERS} only, "
+                "got solver "
                 f"{self.solver!r} (use 'auto' or 'qpsolvers')"
             )
         if self.interface == "qpsolvers":
@@ -234,7 +245,8 @@ class QPParams:
     def near_distance_for(self, footprint_radius: float) -> float:
         r"""Near distance for a footprint whose vertices lie within `footprint_radius` of the base
         centre, m. With `obstacle_rotation_aware` a footprint point moves at up to
-        :math:`v_{\max} + \omega_{\max} r`, so walls up to that speed over :math:`\kappa_b` can bind."""
+        :math:`v_{\max} + \omega_{\max} r`, so walls up to that speed over :math:`\kappa_b` can
+        bind."""
         if self.obstacle_near_distance is not None or not self.obstacle_rotation_aware:
             return self.near_distance
         return (float(self.v_max) + float(self.u_max[8]) * float(footprint_radius)) / float(
@@ -243,7 +255,8 @@ class QPParams:
 
     @property
     def kappa_footprint(self) -> float:
-        """The gain of the footprint's rows: `kappa_body` when they are rotation-aware, else the paper's κ."""
+        """The gain of the footprint's rows: `kappa_body` when they are rotation-aware, else the
+        paper's κ."""
         return float(self.kappa_body if self.obstacle_rotation_aware else self.kappa)
 
     @property
@@ -278,7 +291,8 @@ class QPParams:
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str = "QP parameters") -> QPParams:
-        """Parameters from a mapping (e.g. a YAML section); unknown keys raise ValueError naming `source`."""
+        """Parameters from a mapping (e.g. a YAML section); unknown keys raise ValueError naming
+        `source`."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:

@@ -1,4 +1,5 @@
-r"""The whole-body QP (paper §IV-B "Whole-body Robot Control"): the named terms, written, solved, checked.
+r"""The whole-body QP (paper §IV-B "Whole-body Robot Control"): the named terms, written, solved,
+checked.
 
 `WholeBodyQP` holds the terms of `proact.control.qp_terms` (costs: command magnitude, command
 smoothing, arm posture, twist slack, twist scale; constraints: twist tracking, command limits,
@@ -114,7 +115,8 @@ class WholeBodyQP:
     """The paper's whole-body QP as a stack of named terms; see the module docstring.
 
     An instance keeps per-tick workspaces and caches: use one per control loop (not thread-safe).
-    The term tuples (`objectives`, `equalities`, `inequalities`, `bounds`) are fixed at construction.
+    The term tuples (`objectives`, `equalities`, `inequalities`, `bounds`) are fixed at
+    construction.
 
     Args:
         params: QP parameters (defaults: the paper's §V values).
@@ -156,7 +158,7 @@ class WholeBodyQP:
         self._row_terms = (*self.inequalities, *self.equalities)
         self._rotation_aware = p.obstacle_rotation_aware
         # the bounds and the Hessians do not depend on the inputs: intersect and sum them once
-        lbs, ubs = zip(*(term.compute_qp_bounds() for term in self.bounds))
+        lbs, ubs = zip(*(term.compute_qp_bounds() for term in self.bounds), strict=True)
         self._lb, self._ub = np.maximum.reduce(lbs), np.minimum.reduce(ubs)
         if not (np.all(np.isfinite(self._lb)) and np.all(np.isfinite(self._ub))):
             raise ValueError("WholeBodyQP: the bound terms must bound every decision variable")
@@ -180,7 +182,8 @@ class WholeBodyQP:
             else f"{self.params.solver} (qpsolvers)"
         )
 
-    # --- the terms' rows ----------------------------------------------------------------------------
+    # --- the terms' rows
+    # ----------------------------------------------------------------------------
     def _layout(self, inputs: QPInputs) -> tuple[int, ...]:
         """How many rows each inequality, then each equality term has for `inputs`."""
         return tuple([term.qp_rows(inputs) for term in self._row_terms])
@@ -199,7 +202,8 @@ class WholeBodyQP:
         )
 
     def workspace(self, inputs: QPInputs) -> QPWorkspace:
-        """The (cached) workspace for `inputs`' row layout, written with `inputs` (resolved half-planes)."""
+        """The (cached) workspace for `inputs`' row layout, written with `inputs` (resolved
+        half-planes)."""
         layout = self._layout(inputs)
         ws = self._workspaces.get(layout)
         if ws is None:
@@ -222,7 +226,8 @@ class WholeBodyQP:
         ws.write(inputs)
         return ws.problem._replace(H=self._H, lb=self._lb, ub=self._ub)
 
-    # --- solving ------------------------------------------------------------------------------------
+    # --- solving
+    # ------------------------------------------------------------------------------------
     def solve(self, inputs: QPInputs) -> QPResult:
         """Solve one tick (`QPInputs` says what each field is; `halfplanes` may be walls).
 
@@ -260,12 +265,14 @@ class WholeBodyQP:
             capsules = CapsuleHalfPlanes.empty()
         elif not isinstance(capsules, CapsuleHalfPlanes):
             raise ValueError(
-                f"WholeBodyQP.solve: capsules must be CapsuleHalfPlanes or None, got {type(capsules).__name__}"
+                "WholeBodyQP.solve: capsules must be CapsuleHalfPlanes or None, got "
+                f"{type(capsules).__name__}"
             )
         elif len(capsules):
             if not self.params.obstacle_parts:
                 raise ValueError(
-                    "WholeBodyQP.solve: robot-part (capsule) rows given with QPParams.obstacle_parts off"
+                    "WholeBodyQP.solve: robot-part (capsule) rows given with "
+                    "QPParams.obstacle_parts off"
                 )
             if not math.isfinite(float(capsules.rates.sum()) + sum(capsules.clearances.tolist())):
                 return self._failure(
@@ -302,7 +309,8 @@ class WholeBodyQP:
             hp = obstacles
             if self._rotation_aware and hp.points_base is None and len(hp):
                 raise ValueError(
-                    "WholeBodyQP.solve: obstacle_rotation_aware needs ObstacleHalfPlanes with points_base"
+                    "WholeBodyQP.solve: obstacle_rotation_aware needs ObstacleHalfPlanes with "
+                    "points_base"
                 )
         else:
             if base_pose is None:
@@ -329,7 +337,8 @@ class WholeBodyQP:
     def _wall_obstacles(
         self, walls_world: ArrayLike, footprint_base: ArrayLike | None
     ) -> WallObstacles | str:
-        """A `WallObstacles` for these walls and footprint, rebuilt only when their values change."""
+        """A `WallObstacles` for these walls and footprint, rebuilt only when their values
+        change."""
         if footprint_base is None:
             raise ValueError("WholeBodyQP.solve: footprint_base is required with walls")
         walls = np.ascontiguousarray(walls_world, dtype=float)
@@ -364,7 +373,8 @@ class WholeBodyQP:
 
 
 def _violation(p: StackedQP, x: Array, tol: float) -> str:
-    """Empty if `x` is finite and meets every constraint of `p` within `tol`, else what it breaks."""
+    """Empty if `x` is finite and meets every constraint of `p` within `tol`, else what it
+    breaks."""
     if x.shape != (N_Z,) or not np.all(np.isfinite(x)):
         return f"non-finite or mis-shaped solution {x!r}"
     # one pass over lb <= x <= ub, G x <= h, A x = b (as b <= A x <= b)

@@ -44,11 +44,11 @@ def measure_solvers(
     the twist source. Every solver then solves the same ticks, round-robin per tick so that load
     from other processes hits all of them alike. Times include building the matrices and, where
     used, the qpsolvers call; the half-planes are precomputed per tick and timed on their own
-    (`halfplanes_us`), as is `build` (`build_us`). Returns `proact.control.latency.latency_summary` (µs)
-    plus `quiet_mean_us` (the least mean over blocks of 100 ticks, the cost when other processes
-    leave the core alone), failures and the largest |u - u_reference| per solver. `timer` is `time.perf_counter` (wall
-    time) or, on a shared machine, `time.thread_time` (this thread's CPU time, which leaves out
-    the time other processes hold the core).
+    (`halfplanes_us`), as is `build` (`build_us`). Returns `proact.control.latency.latency_summary`
+    (µs) plus `quiet_mean_us` (the least mean over blocks of 100 ticks, the cost when other
+    processes leave the core alone), failures and the largest |u - u_reference| per solver. `timer`
+    is `time.perf_counter` (wall time) or, on a shared machine, `time.thread_time` (this thread's
+    CPU time, which leaves out the time other processes hold the core).
     """
     from proact.robot.model import RobotModel, RobotState
 
@@ -90,7 +90,7 @@ def measure_solvers(
             times[qp.solver].append(timer() - t0)
             failures[qp.solver] += not res.ok
             results.append(res)
-        for qp, res in zip(qps, results):
+        for qp, res in zip(qps, results, strict=True):
             diffs[qp.solver].append(float(np.max(np.abs(res.u - results[0].u))))
         alphas.append(results[0].alpha)
         u_prev = results[0].u
@@ -131,7 +131,8 @@ def _random_ball(rng: np.random.Generator, dim: int, radius: float) -> Array:
 
 
 def _random_walls(rng: np.random.Generator, footprint: Array, n: int) -> Array:
-    """`n` segments 0.3–1.5 m long whose clearance to the footprint at any pose in the ±0.3 m box is ≥ 0.2 m and ≤ 2 m."""
+    """`n` segments 0.3–1.5 m long whose clearance to the footprint at any pose in the ±0.3 m box is
+    ≥ 0.2 m and ≤ 2 m."""
     from proact.geometry.segments import polygon_segments_distance
 
     reach = float(np.max(np.linalg.norm(footprint, axis=1))) + 0.3 * math.sqrt(2.0)

@@ -1,4 +1,5 @@
-"""The whole-body QP's solver backends: DAQP through its own API (the default) or any qpsolvers backend.
+"""The whole-body QP's solver backends: DAQP through its own API (the default) or any qpsolvers
+backend.
 
 Both take a `proact.control.qp_workspace.QPWorkspace` and return ``(z or None, what went wrong)``;
 `WholeBodyQP` turns a None into a status. DAQP reads the workspace's arrays as they are (they are
@@ -54,7 +55,8 @@ _DAQP_EXITFLAGS = {
 
 
 class DaqpBackend:
-    """DAQP's ``solve`` on the workspace's own arrays: blower <= [z (simple bounds first); G z; A z] <= bupper."""
+    """DAQP's ``solve`` on the workspace's own arrays: blower <= [z (simple bounds first); G z; A z]
+    <= bupper."""
 
     name = "daqp"
 

@@ -103,16 +103,18 @@ class QPInputs(NamedTuple):
     Attributes:
         jacobian: J (6, 9), u ↦ EE body twist in the EE frame.
         twist_ee_target: target EE body twist (6,), (m/s, rad/s).
-        u_prev: the previous command :math:`u_{t-1}` (9,) (the one actually sent: zero after a stop).
+        u_prev: the previous command :math:`u_{t-1}` (9,) (the one actually sent: zero after a
+            stop).
         q_arm: arm joint positions (6,), rad.
         q_arm_nominal: nominal arm posture (6,), rad.
         halfplanes: the footprint's obstacle rows for this tick. `WholeBodyQP.solve` also takes the
-            walls they come from, a `proact.control.obstacles.WallObstacles` or world walls (N, 2, 2)
-            in m (with `base_pose`, and `footprint_base` for raw walls), and computes the rows; the
-            terms always see `ObstacleHalfPlanes`. With `QPParams.obstacle_rotation_aware` given
+            walls they come from, a `proact.control.obstacles.WallObstacles` or world walls (N, 2,
+            2) in m (with `base_pose`, and `footprint_base` for raw walls), and computes the rows;
+            the terms always see `ObstacleHalfPlanes`. With `QPParams.obstacle_rotation_aware` given
             half-planes must carry `points_base`.
         capsules: the rows of the robot's parts beyond the footprint (none by default;
-            `proact.control.obstacles.CapsuleObstacles`, computed by the caller, who has the kinematics).
+            `proact.control.obstacles.CapsuleObstacles`, computed by the caller, who has the
+            kinematics).
         base_pose: (x, y, yaw) of the base in the world (m, m, rad); needed with walls only.
         footprint_base: convex base outline (M, 2) in the base frame, m; needed with raw walls only.
     """
@@ -166,7 +168,8 @@ def _readonly(a: Array) -> Array:
 
 
 def _diag_hessian(block: slice | int, weights: Array) -> Array:
-    r"""H of :math:`\lVert W z_{block}\rVert^2` in the ½ z^T H z form: 2 W² on the block's diagonal."""
+    r"""H of :math:`\lVert W z_{block}\rVert^2` in the ½ z^T H z form: 2 W² on the block's
+    diagonal."""
     H = np.zeros((N_Z, N_Z))
     idx = np.atleast_1d(np.arange(N_Z)[block])
     H[idx, idx] = 2.0 * np.square(weights)
@@ -190,7 +193,8 @@ class _Objective:
 
 
 class _Inequality:
-    """`compute_qp_inequalities` from a term's `qp_rows`, `init_qp_inequalities` and `write_qp_inequalities`."""
+    """`compute_qp_inequalities` from a term's `qp_rows`, `init_qp_inequalities` and
+    `write_qp_inequalities`."""
 
     varies = True  # False for a constant term (nothing written per tick)
 
@@ -218,7 +222,8 @@ class CommandMagnitudeCost(_Objective):
 
 
 class CommandSmoothingCost(_Objective):
-    r""":math:`\lVert W_s (u - u_{t-1})\rVert_2^2 = u^\top W_s^2 u - 2 u_{t-1}^\top W_s^2 u + \text{const}` (eq. qp-cmd-smooth)."""
+    r""":math:`\lVert W_s (u - u_{t-1})\rVert_2^2 = u^\top W_s^2 u - 2 u_{t-1}^\top W_s^2 u +
+    \text{const}` (eq. qp-cmd-smooth)."""
 
     def __init__(self, W_s_diag: tuple[float, ...]) -> None:
         self.weights = _readonly(np.array(W_s_diag, dtype=float))
@@ -228,16 +233,19 @@ class CommandSmoothingCost(_Objective):
 
     def add_qp_objective(self, inputs: QPInputs, c: list[float]) -> None:
         """c_u += -2 W_s² u_{t-1}."""
-        for j, (w, u) in enumerate(zip(self._minus_2w2, inputs.u_prev.tolist())):
+        for j, (w, u) in enumerate(zip(self._minus_2w2, inputs.u_prev.tolist(), strict=True)):
             c[j] += w * u
 
 
 class ArmPostureCost(_Objective):
-    r""":math:`\lVert W_p (\dot q - \dot q^{posture})\rVert_2^2` on the arm joint velocities (eq. qp-cmd-posture).
+    r""":math:`\lVert W_p (\dot q - \dot q^{posture})\rVert_2^2` on the arm joint velocities (eq.
+    qp-cmd-posture).
 
-    :math:`\dot q^{posture} = \mathrm{clip}(K_p (q^{nominal} - q), -\dot q^{posture}_{\max}, \dot q^{posture}_{\max})`,
-    a clipped proportional command toward the nominal posture (rad/s). Joint errors are not
-    wrapped: the UR10e joints turn ±2π, so the nominal posture is a joint vector, not an angle mod 2π.
+    :math:`\dot q^{posture} = \mathrm{clip}(K_p (q^{nominal} - q), -\dot q^{posture}_{\max}, \dot
+    q^{posture}_{\max})`, a clipped proportional command toward the nominal posture (rad/s). Joint
+    errors are not
+    wrapped: the UR10e joints turn ±2π, so the nominal posture is a joint vector, not an angle mod
+        2π.
     """
 
     def __init__(self, W_p_diag: tuple[float, ...], gain: float, velocity_max: float) -> None:
@@ -258,13 +266,14 @@ class ArmPostureCost(_Objective):
         """c_arm += -2 W_p² q̇_posture (`posture_velocity` joint by joint: the same operations)."""
         gain, limit = self.gain, self.velocity_max
         for j, (w, qn, q) in enumerate(
-            zip(self._minus_2w2, inputs.q_arm_nominal.tolist(), inputs.q_arm.tolist())
+            zip(self._minus_2w2, inputs.q_arm_nominal.tolist(), inputs.q_arm.tolist(), strict=True)
         ):
             c[j] += w * min(max(gain * (qn - q), -limit), limit)
 
 
 class TwistSlackCost(_Objective):
-    r""":math:`\lVert W_\varepsilon \varepsilon\rVert_2^2`: the price of deviating from the scaled target twist."""
+    r""":math:`\lVert W_\varepsilon \varepsilon\rVert_2^2`: the price of deviating from the scaled
+    target twist."""
 
     def __init__(self, W_eps_diag: tuple[float, ...]) -> None:
         self.weights = _readonly(np.array(W_eps_diag, dtype=float))
@@ -291,7 +300,8 @@ class TwistScaleReward(_Objective):
 
 
 class TwistTrackingConstraint:
-    r""":math:`J u - \alpha\, \dot x^{ee,target} - \varepsilon = 0` (eq. qp-twist_track): A = [J, -I, -ẋ], b = 0."""
+    r""":math:`J u - \alpha\, \dot x^{ee,target} - \varepsilon = 0` (eq. qp-twist_track): A = [J,
+    -I, -ẋ], b = 0."""
 
     varies = True
     rhs_varies = False  # b = 0
@@ -354,7 +364,8 @@ class ScaleLimits:
 
 
 class BaseSpeedPolygon(_Inequality):
-    r""":math:`\lVert [v_x, v_y]\rVert_2 \le v_{\max}` (eq. qp-base_speed) as a regular n-gon **inscribed** in the disc.
+    r""":math:`\lVert [v_x, v_y]\rVert_2 \le v_{\max}` (eq. qp-base_speed) as a regular n-gon
+    **inscribed** in the disc.
 
     Vertices :math:`v_{\max}(\cos\theta_k, \sin\theta_k)`, :math:`\theta_k = 2\pi k/n` (on the axes
     when 4 divides n), so every feasible velocity satisfies the true limit. Edge k has outward
@@ -386,13 +397,15 @@ class BaseSpeedPolygon(_Inequality):
 
 
 def obstacle_omega_coefficients(normals_base: Array, points_base: Array) -> Array:
-    r""":math:`n_i \cdot (\hat z \times p_i) = p_{i,x} n_{i,y} - p_{i,y} n_{i,x}` (k,), m: the rate at which
-    turning the base at :math:`\omega_z` = 1 rad/s moves the base-frame point :math:`p_i` along :math:`n_i`."""
+    r""":math:`n_i \cdot (\hat z \times p_i) = p_{i,x} n_{i,y} - p_{i,y} n_{i,x}` (k,), m: the rate
+    at which turning the base at :math:`\omega_z` = 1 rad/s moves the base-frame point :math:`p_i`
+    along :math:`n_i`."""
     return points_base[:, 0] * normals_base[:, 1] - points_base[:, 1] * normals_base[:, 0]
 
 
 class ObstacleConstraint(_Inequality):
-    r""":math:`n_i \cdot [v_x, v_y] \ge -\kappa h_i` (eq. qp-obstacles) for every half-plane in the inputs.
+    r""":math:`n_i \cdot [v_x, v_y] \ge -\kappa h_i` (eq. qp-obstacles) for every half-plane in the
+    inputs.
 
     As rows of :math:`G z \le h`: :math:`-n_i \cdot [v_x, v_y] \le \kappa h_i`. κ in 1/s,
     :math:`n_i` in the base frame (`proact.control.obstacles`).

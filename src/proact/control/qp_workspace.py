@@ -1,4 +1,5 @@
-r"""The whole-body QP's preallocated workspace: the stacked program, in DAQP's layout, written by the terms.
+r"""The whole-body QP's preallocated workspace: the stacked program, in DAQP's layout, written by
+the terms.
 
 One `QPWorkspace` per row layout (how many rows each inequality and equality term has). Its
 arrays hold :math:`\min \tfrac12 z^\top H z + c^\top z` s.t. :math:`Gz \le h,\ Az = b,\ lb \le z
@@ -43,7 +44,8 @@ DAQP_EQUALITY = 5
 
 
 class StackedQP(NamedTuple):
-    """:math:`\\min \\tfrac12 z^T H z + c^T z` s.t. :math:`Gz \\le h,\\ Az = b,\\ lb \\le z \\le ub`, dense."""
+    """:math:`\\min \\tfrac12 z^T H z + c^T z` s.t. :math:`Gz \\le h,\\ Az = b,\\ lb \\le z \\le
+    ub`, dense."""
 
     H: Array
     c: Array
@@ -158,6 +160,6 @@ def _blocks(terms, rows, M: Array, v: Array):
     if len(terms) != len(rows):
         raise ValueError(f"QPWorkspace: {len(terms)} terms but {len(rows)} row counts")
     start = 0
-    for term, n in zip(terms, rows):
+    for term, n in zip(terms, rows, strict=True):
         yield term, M[start : start + n], v[start : start + n]
         start += n

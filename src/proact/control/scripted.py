@@ -23,7 +23,8 @@ Profile = Callable[[float], np.ndarray]
 
 @dataclass(frozen=True)
 class Phase:
-    """A phase of the scripted demonstration: constant world-frame wrench and EE-frame nominal twist."""
+    """A phase of the scripted demonstration: constant world-frame wrench and EE-frame nominal
+    twist."""
 
     name: str
     duration_s: float
@@ -73,7 +74,7 @@ def run_scripted(
 ) -> ScriptedLog:
     """Run the phases tick by tick; the commanded `u` is integrated as the next state."""
     robot = controller.robot
-    schedule = [(p, int(round(p.duration_s / dt))) for p in phases]
+    schedule = [(p, round(p.duration_s / dt)) for p in phases]
     n = sum(k for _, k in schedule)
     log = ScriptedLog(
         t=np.arange(n) * dt,

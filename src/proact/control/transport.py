@@ -64,7 +64,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from proact.control.low_level import LowLevelController
-from proact.geometry.lie import adjoint, inverse, pose7_to_matrix
+from proact.geometry.lie import adjoint, angle_near, inverse, pose7_to_matrix, yaw_from_quat_xyzw
 from proact.planning.sources import SourceInput, TwistSource
 from proact.robot.interface import RobotObservation
 from proact.robot.model import RobotModel
@@ -110,7 +110,7 @@ class ControllerParams:
 
     @property
     def ticks_per_update(self) -> int:
-        return int(round(self.control_rate_hz / self.source_rate_hz))
+        return round(self.control_rate_hz / self.source_rate_hz)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -137,15 +137,12 @@ class _Timing:
     source_times_s: list[float] = field(default_factory=list)
 
 
-def _yaw_of_quat(qx: float, qy: float, qz: float, qw: float) -> float:
-    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-
-
 class TransportController:
     """The shared controller stack: a twist source at 20 Hz over the 500 Hz low layer.
 
     Args:
-        name: the controller's name (recorded; one of `proact.control.factory.CONTROLLERS` for the study).
+        name: the controller's name (recorded; one of `proact.control.factory.CONTROLLERS` for the
+            study).
         source: the nominal object-twist source (`Zero` for Compliance-only).
         low_level: the admittance + whole-body QP tick (its walls in the world frame).
         reference_path: ``(M, 2)`` the layout's reference path (m), what the source sees.
@@ -238,9 +235,9 @@ class TransportController:
         self._odom_ring: deque[tuple[float, float, float, float]] = deque(
             maxlen=ODOMETRY_RING_TICKS
         )
-        self._anchor_t = None
-        self._anchor = None
-        self._anchor_odom = None
+        self._anchor_t: float | None = None  # the mocap capture time of the anchor
+        self._anchor: tuple[float, float, float] | None = None
+        self._anchor_odom: tuple[float, float, float] = (0.0, 0.0, 0.0)
         base_pose = self._base_pose(obs)
         self.base_pose_estimate = base_pose
         if self._T_ee_obj_given is not None:
@@ -315,7 +312,6 @@ class TransportController:
     def _update_source(self, obs: RobotObservation, t: float) -> None:
         """Sample the mocap object pose into the history and run the source once."""
         T_world_obj = self._mocap_matrix(obs, "object")
-        t_pose = float(obs.mocap.get("t_mocap", t)) if T_world_obj is not None else None
         if T_world_obj is None:
             self._event(
                 t, "bad_observation", "no finite mocap pose of the object: history not advanced"
@@ -323,7 +319,7 @@ class TransportController:
         else:
             self._hist[:-1] = self._hist[1:]
             self._hist[-1] = T_world_obj
-            self._hist_t = t_pose
+            self._hist_t = float(obs.mocap.get("t_mocap", t))
         start = time.perf_counter()
         try:
             # a copy: the buffer shifts at the next update, and a source may keep its input
@@ -355,7 +351,8 @@ class TransportController:
             self._event(
                 t,
                 "non_finite_prediction",
-                f"first predicted twist {twists[0] if twists.ndim == 2 and len(twists) else twists.shape} "
+                "first predicted twist "
+                f"{twists[0] if twists.ndim == 2 and len(twists) else twists.shape} "
                 "-> zero nominal this cycle",
             )
             self._twist_obj = np.zeros(6)
@@ -413,10 +410,15 @@ class TransportController:
         ring = self._odom_ring
         ring.append((float(obs.t), ox, oy, oyaw))
         mocap = obs.mocap
-        t_cap = mocap.get("t_mocap") if isinstance(mocap, Mapping) else None
+        raw_t = mocap.get("t_mocap") if isinstance(mocap, Mapping) else None
+        t_cap = None if raw_t is None else float(raw_t)
         if t_cap is not None and t_cap != self._anchor_t:
             pose = mocap.get("robot_base")
-            values = [float(v) for v in pose] if pose is not None and len(pose) == 7 else []
+            values = (
+                [float(v) for v in pose]
+                if pose is not None and not isinstance(pose, float) and len(pose) == 7
+                else []
+            )
             if values and all(math.isfinite(v) for v in values):
                 # the odometry at the capture's time (mocap latency): the ring entry closest in time
                 best = ring[-1]
@@ -427,9 +429,8 @@ class TransportController:
                         break
                 self._anchor_t = t_cap
                 _, bx, by, byaw = best
-                yaw = _yaw_of_quat(*values[3:7])
                 # continuous with the odometry's yaw (mocap wraps to (-π, π], the base turns on)
-                yaw = byaw + (yaw - byaw + math.pi) % (2.0 * math.pi) - math.pi
+                yaw = angle_near(yaw_from_quat_xyzw(*values[3:7]), byaw)
                 self._anchor = (values[0], values[1], yaw)
                 self._anchor_odom = (bx, by, byaw)
         if self._anchor is None:
@@ -451,7 +452,8 @@ class TransportController:
         self.events.append(ControllerEvent(float(t), kind, detail))
 
     def summary(self) -> dict[str, Any]:
-        """JSON-serialisable account of the trial so far: events, timing, the 20 Hz nominal trace."""
+        """JSON-serialisable account of the trial so far: events, timing, the 20 Hz nominal
+        trace."""
         tm = self.timing
         src = np.asarray(tm.source_times_s) if tm.source_times_s else np.zeros(0)
         counts: dict[str, int] = {}

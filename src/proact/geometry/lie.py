@@ -34,6 +34,7 @@ from scipy.spatial.transform import Rotation
 __all__ = [
     "SERIES_THETA",
     "adjoint",
+    "angle_near",
     "body_twists_from_poses",
     "inverse",
     "matrix_to_pose7",
@@ -105,7 +106,7 @@ def _transform(name: str, T: ArrayLike) -> Array:
 
 
 def _homogeneous(R: Array, p: Array) -> Array:
-    T = np.zeros(R.shape[:-2] + (4, 4))
+    T = np.zeros((*R.shape[:-2], 4, 4))
     T[..., :3, :3] = R
     T[..., :3, 3] = p
     T[..., 3, 3] = 1.0
@@ -124,8 +125,8 @@ def _rot_exp(omega: Array) -> Array:
     if omega.ndim == 1:
         return np.asarray(pin.exp3(omega))
     if omega.size == 0:
-        return np.zeros(batch + (3, 3))
-    return Rotation.from_rotvec(omega.reshape(-1, 3)).as_matrix().reshape(batch + (3, 3))
+        return np.zeros((*batch, 3, 3))
+    return Rotation.from_rotvec(omega.reshape(-1, 3)).as_matrix().reshape((*batch, 3, 3))
 
 
 def _rot_log(R: Array) -> Array:
@@ -134,8 +135,8 @@ def _rot_log(R: Array) -> Array:
     if R.ndim == 2:
         return np.asarray(pin.log3(R))
     if R.size == 0:
-        return np.zeros(batch + (3,))
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(batch + (3,))
+        return np.zeros((*batch, 3))
+    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape((*batch, 3))
 
 
 def _matvec(R: Array, x: Array) -> Array:
@@ -147,7 +148,8 @@ def _dot(a: Array, b: Array) -> Array:
 
 
 def _exp_coeffs(theta: Array) -> tuple[Array, Array]:
-    r"""B = (1 − cos θ)/θ², C = (θ − sin θ)/θ³ of :math:`V = I + B[\omega]_\times + C[\omega]_\times^2`."""
+    r"""B = (1 − cos θ)/θ², C = (θ − sin θ)/θ³ of :math:`V = I + B[\omega]_\times +
+    C[\omega]_\times^2`."""
     small = theta < SERIES_THETA
     t = np.where(small, 1.0, theta)  # harmless denominator where the series is used instead
     t2 = theta * theta
@@ -159,7 +161,8 @@ def _exp_coeffs(theta: Array) -> tuple[Array, Array]:
 
 
 def _log_coeff(theta: Array) -> Array:
-    r"""c = (1 − (θ/2)·cot(θ/2))/θ² of :math:`V^{-1} = I - \tfrac12[\omega]_\times + c[\omega]_\times^2`.
+    r"""c = (1 − (θ/2)·cot(θ/2))/θ² of :math:`V^{-1} = I - \tfrac12[\omega]_\times +
+    c[\omega]_\times^2`.
 
     Finite on [0, π] (cot(π/2) = 0), so the rotation-angle range of a log is fully covered.
     """
@@ -183,12 +186,14 @@ def _se3_log_Rp(R: Array, p: Array) -> Array:
 
 
 def so3_exp(omega: ArrayLike) -> Array:
-    r"""Rotation matrix :math:`\exp([\omega]_\times)` of rotation vector(s) ``omega`` (..., 3), rad."""
+    r"""Rotation matrix :math:`\exp([\omega]_\times)` of rotation vector(s) ``omega`` (..., 3),
+    rad."""
     return _rot_exp(_array("omega", omega, (3,)))
 
 
 def so3_log(R: ArrayLike) -> Array:
-    r"""Rotation vector(s) :math:`\omega` (..., 3) with :math:`\exp([\omega]_\times) = R`, |ω| ∈ [0, π].
+    r"""Rotation vector(s) :math:`\omega` (..., 3) with :math:`\exp([\omega]_\times) = R`, |ω| ∈ [0,
+    π].
 
     At exactly |ω| = π the sign of the axis is not unique; either is returned.
     """
@@ -203,10 +208,10 @@ def so3_log(R: ArrayLike) -> Array:
 def se3_exp(twist: ArrayLike) -> Array:
     r"""Homogeneous transform(s) (..., 4, 4) :math:`\exp(\hat\xi)` of twist(s) ξ = (v, ω) (..., 6).
 
-    :math:`\exp(\hat\xi) = \begin{bmatrix} \exp([\omega]_\times) & V(\omega) v \\ 0 & 1\end{bmatrix}`,
-    :math:`V = I + \frac{1-\cos\theta}{\theta^2}[\omega]_\times
-    + \frac{\theta-\sin\theta}{\theta^3}[\omega]_\times^2`, θ = |ω|.
-    For a body twist ξ held for time t: ``T(t) = T(0) @ se3_exp(t * ξ)``.
+    :math:`\exp(\hat\xi) = \begin{bmatrix} \exp([\omega]_\times) & V(\omega) v \\ 0 &
+    1\end{bmatrix}`, :math:`V = I + \frac{1-\cos\theta}{\theta^2}[\omega]_\times +
+    \frac{\theta-\sin\theta}{\theta^3}[\omega]_\times^2`, θ = |ω|. For a body twist ξ held for time
+    t: ``T(t) = T(0) @ se3_exp(t * ξ)``.
     """
     xi = _array("twist", twist, (6,))
     v, omega = xi[..., :3], xi[..., 3:]
@@ -243,11 +248,11 @@ def adjoint(T: ArrayLike) -> Array:
     """
     a = _transform("T", T)
     R, p = a[..., :3, :3], a[..., :3, 3]
-    p_hat = np.zeros(p.shape[:-1] + (3, 3))
+    p_hat = np.zeros((*p.shape[:-1], 3, 3))
     p_hat[..., 0, 1], p_hat[..., 0, 2] = -p[..., 2], p[..., 1]
     p_hat[..., 1, 0], p_hat[..., 1, 2] = p[..., 2], -p[..., 0]
     p_hat[..., 2, 0], p_hat[..., 2, 1] = -p[..., 1], p[..., 0]
-    Ad = np.zeros(a.shape[:-2] + (6, 6))
+    Ad = np.zeros((*a.shape[:-2], 6, 6))
     Ad[..., :3, :3] = R
     Ad[..., 3:, 3:] = R
     Ad[..., :3, 3:] = np.matmul(p_hat, R)
@@ -320,7 +325,7 @@ def pose7_to_matrix(pose7: ArrayLike) -> Array:
     if np.any(norms < 1e-9):
         raise ValueError(f"pose7: quaternion of (near) zero norm, min norm {norms.min():.3g}")
     batch = a.shape[:-1]
-    R = Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(batch + (3, 3))
+    R = Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape((*batch, 3, 3))
     return _homogeneous(R, a[..., :3])
 
 
@@ -333,7 +338,7 @@ def matrix_to_pose7(T: ArrayLike) -> Array:
     a = _transform("T", T)
     batch = a.shape[:-2]
     q = Rotation.from_matrix(a[..., :3, :3].reshape(-1, 3, 3)).as_quat(canonical=True)
-    return np.concatenate([a[..., :3, 3], q.reshape(batch + (4,))], axis=-1)
+    return np.concatenate([a[..., :3, 3], q.reshape((*batch, 4))], axis=-1)
 
 
 def quat_make_continuous(q: ArrayLike) -> Array:
@@ -346,7 +351,7 @@ def quat_make_continuous(q: ArrayLike) -> Array:
         raise ValueError(f"q: expected shape (..., N, 4), got {a.shape}")
     dots = np.sum(a[..., 1:, :] * a[..., :-1, :], axis=-1)
     step_sign = np.where(dots < 0.0, -1.0, 1.0)
-    first = np.ones(a.shape[:-2] + (1,))
+    first = np.ones((*a.shape[:-2], 1))
     flips = np.cumprod(np.concatenate([first, step_sign], axis=-1), axis=-1)
     return a * flips[..., None]
 
@@ -391,7 +396,7 @@ def planar_pose_matrix(x: ArrayLike, y: ArrayLike, yaw: ArrayLike, z: ArrayLike 
         if not np.all(np.isfinite(v)):
             raise ValueError(f"{name}: contains non-finite values (NaN or inf)")
     c, s = np.cos(yaw_), np.sin(yaw_)
-    T = np.zeros(x_.shape + (4, 4))
+    T = np.zeros((*x_.shape, 4, 4))
     T[..., 0, 0], T[..., 0, 1] = c, -s
     T[..., 1, 0], T[..., 1, 1] = s, c
     T[..., 2, 2] = T[..., 3, 3] = 1.0
@@ -402,6 +407,14 @@ def planar_pose_matrix(x: ArrayLike, y: ArrayLike, yaw: ArrayLike, z: ArrayLike 
 def wrap_angle(angle: float) -> float:
     """``angle`` (rad) wrapped into [−π, π): the package's one angle wrap (scalar, no numpy)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def angle_near(angle: float, reference: float) -> float:
+    """``angle`` (rad) moved by a whole number of turns to within π of ``reference``: the
+    continuation of a wrapped angle next to a continuous one (scalar, no numpy). Written as
+    ``reference + (angle - reference + π) % 2π - π``, left to right, not as ``reference +
+    wrap_angle(angle - reference)``, whose last bit may differ."""
+    return reference + (angle - reference + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def yaw_from_quat_xyzw(qx: float, qy: float, qz: float, qw: float) -> float:

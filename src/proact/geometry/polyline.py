@@ -37,7 +37,8 @@ __all__ = [
 # Points closer than this (m) are the same point: consecutive duplicates are dropped before
 # arc-length interpolation, which needs strictly increasing arc lengths.
 DUPLICATE_TOL = 1e-9
-# Largest (query points x segments) block held in memory at once by the batched closest-point search.
+# Largest (query points x segments) block held in memory at once by the batched closest-point
+# search.
 _BLOCK_ELEMENTS = 2_000_000
 
 
@@ -132,8 +133,8 @@ class Polyline:
         """Point(s) at arc length `s` (m), clamped to ``[0, L]``; shape ``s.shape + (2,)``."""
         s_arr = np.asarray(s, dtype=float)
         if self.points.shape[0] == 1:
-            return np.broadcast_to(self.points[0], s_arr.shape + (2,)).copy()
-        out = np.empty(s_arr.shape + (2,))
+            return np.broadcast_to(self.points[0], (*s_arr.shape, 2)).copy()
+        out = np.empty((*s_arr.shape, 2))
         out[..., 0] = np.interp(s_arr, self.s, self.points[:, 0])
         out[..., 1] = np.interp(s_arr, self.s, self.points[:, 1])
         return out
@@ -216,7 +217,8 @@ class Polyline:
 
 
 def point_at(polyline: ArrayLike | Polyline, s: ArrayLike) -> NDArray[np.float64]:
-    """Point(s) at arc length `s` (m); `s` is clamped to ``[0, L]``. Shape ``(2,)`` or ``s.shape + (2,)``."""
+    """Point(s) at arc length `s` (m); `s` is clamped to ``[0, L]``. Shape ``(2,)`` or ``s.shape +
+    (2,)``."""
     return Polyline.of(polyline).point_at(s)
 
 
@@ -253,9 +255,9 @@ def curvature(points: ArrayLike) -> NDArray[np.float64]:
 
     Interior points use the Menger curvature of the triangle :math:`(p_{k-1}, p_k, p_{k+1})`:
     :math:`\kappa_k = 2\,(a \times b) / (\lVert a\rVert \lVert b\rVert \lVert a+b\rVert)` with
-    :math:`a = p_k - p_{k-1}`, :math:`b = p_{k+1} - p_k` (exact on a circle through the three points).
-    Each end point takes its neighbour's value; fewer than 3 points give zeros. Degenerate triangles
-    (repeated points) give 0.
+    :math:`a = p_k - p_{k-1}`, :math:`b = p_{k+1} - p_k` (exact on a circle through the three
+    points). Each end point takes its neighbour's value; fewer than 3 points give zeros. Degenerate
+    triangles (repeated points) give 0.
     """
     pts = _as_points(points)
     n = pts.shape[0]
@@ -279,7 +281,8 @@ def closest_points_on_segments(
         segments: ``(W, 2, 2)`` segments (m); zero-length segments act as points.
 
     Returns:
-        ``closest (K, W, 2)``, ``distance (K, W)`` (m) and the segment parameter ``t (K, W)`` in [0, 1].
+        ``closest (K, W, 2)``, ``distance (K, W)`` (m) and the segment parameter ``t (K, W)`` in [0,
+        1].
     """
     p = _as_points(points)
     seg = _as_segments(segments)
@@ -324,7 +327,8 @@ def closest_points(
 def closest_point(
     polyline: ArrayLike | Polyline, p: ArrayLike, s_range: tuple[float, float] | None = None
 ) -> tuple[NDArray[np.float64], int, float]:
-    """Closest point on the polyline to `p` (2,): ``(point (2,), segment_index, s)``; see `closest_points`."""
+    """Closest point on the polyline to `p` (2,): ``(point (2,), segment_index, s)``; see
+    `closest_points`."""
     q = np.asarray(p, dtype=float).reshape(1, -1)
     closest, idx, s = Polyline.of(polyline).closest_points(q, s_range=s_range)
     return closest[0], int(idx[0]), float(s[0])
@@ -366,12 +370,14 @@ def local_segment(
 
 
 def fillet(waypoints: ArrayLike, radius: float, spacing: float = 0.1) -> NDArray[np.float64]:
-    r"""Round every interior corner of a waypoint polygon with a tangent circular arc, then resample.
+    r"""Round every interior corner of a waypoint polygon with a tangent circular arc, then
+    resample.
 
     At a corner with turning angle :math:`\theta` the arc of radius :math:`r` starts and ends at
     distance :math:`r \tan(\theta/2)` from the corner. Where the segments are too short for that,
-    the radius at that corner shrinks so that the arc uses at most half of an interior segment (all of
-    the first and last segments). The result is sampled at `spacing` (m) along the arcs and lines.
+    the radius at that corner shrinks so that the arc uses at most half of an interior segment (all
+    of the first and last segments). The result is sampled at `spacing` (m) along the arcs and
+    lines.
     """
     wp = remove_duplicates(_as_points(waypoints, "waypoints", min_points=2))
     if not (np.isfinite(radius) and radius >= 0):
@@ -410,7 +416,8 @@ def fillet(waypoints: ArrayLike, radius: float, spacing: float = 0.1) -> NDArray
 
 
 def segments_min_distance(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
-    """Minimum distance (m) between every segment of `a` ``(n, 2, 2)`` and of `b` ``(m, 2, 2)``: ``(n, m)``.
+    """Minimum distance (m) between every segment of `a` ``(n, 2, 2)`` and of `b` ``(m, 2, 2)``:
+    ``(n, m)``.
 
     Zero where segments cross; otherwise the minimum of the four end-point-to-segment distances.
     """

@@ -1,4 +1,5 @@
-r"""Planar segment geometry: closest point pairs between segments, and between a convex polygon and segments.
+r"""Planar segment geometry: closest point pairs between segments, and between a convex polygon and
+segments.
 
 Robot-agnostic. Points are ``(..., 2)`` arrays in metres, segments ``(N, 2, 2)`` arrays
 ``[[x0, y0], [x1, y1]]`` (a zero-length segment acts as a point). Point-to-segment closest points
@@ -41,7 +42,8 @@ _CONVEXITY_RTOL = 1e-12
 
 
 def transform_points_2d(points: ArrayLike, pose: ArrayLike) -> NDArray[np.float64]:
-    r"""Points ``(..., 2)`` given in a frame at planar ``pose = (x, y, yaw)`` (m, m, rad), expressed in the parent frame.
+    r"""Points ``(..., 2)`` given in a frame at planar ``pose = (x, y, yaw)`` (m, m, rad), expressed
+    in the parent frame.
 
     :math:`p_{parent} = R(\psi)\, p_{frame} + t`.
     """
@@ -68,12 +70,14 @@ def _as_real(z: NDArray[np.complex128]) -> NDArray[np.float64]:
 def segment_segment_closest_points(
     a: ArrayLike, b: ArrayLike
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Closest point pair between every segment of `a` ``(n, 2, 2)`` and every segment of `b` ``(m, 2, 2)``.
+    """Closest point pair between every segment of `a` ``(n, 2, 2)`` and every segment of `b` ``(m,
+    2, 2)``.
 
     Returns ``on_a (n, m, 2)``, ``on_b (n, m, 2)`` and ``distance (n, m)`` (m). Crossing segments
     give distance 0 with both points at the crossing; otherwise the pair is the best of the four
     end-point-to-segment candidates (the minimum of two disjoint segments is attained at an end
-    point of one of them). The distances agree with `proact.geometry.polyline.segments_min_distance`.
+    point of one of them). The distances agree with
+    `proact.geometry.polyline.segments_min_distance`.
     """
     sa, sb = _as_segments(a, "a"), _as_segments(b, "b")
     n, m = sa.shape[0], sb.shape[0]
@@ -118,7 +122,8 @@ class ConvexPolygon:
 
     `vertices` ``(M, 2)``, M >= 3, in either winding; consecutive vertices must differ and no turn
     may be reflex. Edge :math:`j` runs from :math:`V_j` to :math:`V_{j+1}` with outward unit normal
-    :math:`\nu_j`; the polygon is :math:`\{p : \nu_j \cdot p \le o_j = \nu_j \cdot V_j\ \forall j\}`.
+    :math:`\nu_j`; the polygon is :math:`\{p : \nu_j \cdot p \le o_j = \nu_j \cdot V_j\ \forall
+    j\}`.
     """
 
     def __init__(self, vertices: ArrayLike, name: str = "polygon") -> None:
@@ -170,7 +175,8 @@ class ConvexPolygon:
             arr.setflags(write=False)
 
     def first_points_inside(self, start: ArrayLike, end: ArrayLike) -> NDArray[np.float64]:
-        r"""For segments ``start → end`` (``(K, 2)`` each) that overlap the polygon: the first point inside.
+        r"""For segments ``start → end`` (``(K, 2)`` each) that overlap the polygon: the first point
+        inside.
 
         Cyrus–Beck clipping: the least :math:`t \in [0, 1]` with
         :math:`\nu_j \cdot (s + t d) \le o_j` for every edge; a segment that misses the polygon
@@ -188,7 +194,8 @@ class ConvexPolygon:
         return s + t[:, None] * d
 
     def escape_directions(self, start: ArrayLike, end: ArrayLike) -> NDArray[np.float64]:
-        r"""Unit directions ``(K, 2)`` in which the polygon separates fastest from segments ``start → end`` (``(K, 2)`` each).
+        r"""Unit directions ``(K, 2)`` in which the polygon separates fastest from segments ``start
+        → end`` (``(K, 2)`` each).
 
         The minimum translation direction of the separating axis theorem: over the axes
         :math:`a \in \{\pm\nu_j\} \cup \{\pm m\}` (`m` the segment's unit normal), the polygon must
@@ -209,20 +216,20 @@ class ConvexPolygon:
         m = np.array(
             [
                 (dy / ln, -dx / ln) if ln > 0 else (0.0, 0.0)
-                for (dx, dy), ln in zip(d.tolist(), length)
+                for (dx, dy), ln in zip(d.tolist(), length, strict=True)
             ]
         )
         m = m.reshape(-1, 2)
         v_m = m @ self.vertices.T  # (K, M): the polygon along the segment normal
         s_m = np.einsum("ij,ij->i", m, s)  # both end points project to the same value
-        rows = zip(s_nu.tolist(), e_nu.tolist(), v_m.tolist(), s_m.tolist(), length)
+        rows = zip(s_nu.tolist(), e_nu.tolist(), v_m.tolist(), s_m.tolist(), length, strict=True)
         lows, highs = self._min_along_normals_list, self._offsets_list
         n_edges = nu.shape[0]
         out = np.empty_like(m)
         for row, (sn, en, vm, sm, ln) in enumerate(rows):
             # along an edge normal the polygon spans [min_k ν·V_k, o_j]: +ν pushes, then -ν pushes
-            push = [max(a, b) - lo for a, b, lo in zip(sn, en, lows)]
-            push += [hi - min(a, b) for a, b, hi in zip(sn, en, highs)]
+            push = [max(a, b) - lo for a, b, lo in zip(sn, en, lows, strict=True)]
+            push += [hi - min(a, b) for a, b, hi in zip(sn, en, highs, strict=True)]
             push += (
                 [sm - min(vm), max(vm) - sm] if ln != 0.0 else [math.inf, math.inf]
             )  # a point has no normal
@@ -266,8 +273,8 @@ class ConvexPolygon:
         k = s.shape[0]
         axes = np.concatenate(
             (
-                np.broadcast_to(nu, (k,) + nu.shape),
-                np.broadcast_to(-nu, (k,) + nu.shape),
+                np.broadcast_to(nu, (k, *nu.shape)),
+                np.broadcast_to(-nu, (k, *nu.shape)),
                 m[:, None],
                 -m[:, None],
             ),
@@ -338,7 +345,8 @@ class PolygonSegmentProximity:
         )  # row starts in the flattened (N, 3M) arrays
 
     def _subset(self, rows: NDArray[np.intp]) -> PolygonSegmentProximity:
-        """The same query restricted to ``segments[rows]`` (rows in increasing order), without redoing the setup."""
+        """The same query restricted to ``segments[rows]`` (rows in increasing order), without
+        redoing the setup."""
         sub = object.__new__(PolygonSegmentProximity)
         sub.polygon = self.polygon
         sub.segments = self.segments[rows]
@@ -378,33 +386,24 @@ class PolygonSegmentProximity:
         """The closest candidate of every segment: ``g`` (N,) complex polygon point minus segment
         point (polygon frame; meaningless where `overlap`), ``distance`` (N,) = |g| (not yet zeroed
         where they overlap), ``overlap`` (N,) and, with `with_points`, ``on_polygon (N, 2)`` and
-        ``on_segment (N, 2)``; with `with_pairs` then also `_solve_pairs`' ``g_vertex``, ``g_end`` and
-        ``p_end``, from the same candidates (with `with_pairs` alone, and what `_on_polygon` needs to
-        give the points of some segments later)."""
+        ``on_segment (N, 2)``; with `with_pairs` then also `_solve_pairs`' ``g_vertex``, ``g_end``
+        and ``p_end``, from the same candidates."""
         m = self._m
         ends, z, t, direction, g_all, abs_all = self._candidates(x, y, yaw)
         flat = abs_all.argmin(axis=1) + self._flat_offsets
         g = g_all.take(flat)
         distance = abs_all.take(flat)
 
-        # separating axes: an edge with both end points strictly outside it, or all vertices strictly
-        # on one side of the segment's line (Im z is the side, times a positive factor)
+        # separating axes: an edge with both end points strictly outside it, or all vertices
+        # strictly on one side of the segment's line (Im z is the side, times a positive factor)
         side = z.imag
         separated = (np.maximum(side[:, :m], side[:, m : 2 * m]) < 0.0).any(axis=1)
         side_b = side[:, 2 * m :]
         separated |= (side_b * side_b[:, :1]).min(axis=1) > 0.0
         overlap = ~separated
-        if (
-            with_pairs and not with_points
-        ):  # the points later, for the segments that need them (`_on_polygon`)
-            return (
-                (g, distance, overlap)
-                + self._pairs(ends, g_all, abs_all)
-                + ((ends, t, flat, direction),)
-            )
         pairs = self._pairs(ends, g_all, abs_all) if with_pairs else ()
         if not with_points:
-            return (g, distance, overlap) + pairs
+            return (g, distance, overlap, *pairs)
         t_seg = self._t_template.copy()
         t_seg[:, 2 * m :] = t[:, 2 * m :]
         d = direction[:, 2 * m]
@@ -415,14 +414,15 @@ class PolygonSegmentProximity:
             point = self.polygon.first_points_inside(s_xy, s_xy + _as_real(d[overlap]))
             on_polygon[overlap] = point
             on_segment[overlap] = point
-        return (g, distance, overlap, on_polygon, on_segment) + pairs
+        return (g, distance, overlap, on_polygon, on_segment, *pairs)
 
     def _on_polygon(
         self, candidates: tuple[NDArray, ...], g: NDArray, overlap: NDArray, rows: NDArray[np.intp]
     ) -> NDArray[np.float64]:
-        """`_solve`'s ``on_polygon`` for the segments `rows` only (all the overlapping ones among them),
-        from the candidates `_solve` returned with `with_pairs` alone: the same operations, so the
-        same numbers."""
+        """`_solve`'s ``on_polygon`` for the segments `rows` only (all the overlapping ones among
+        them), from `candidates` = ``(ends, t, flat, direction)``: `_candidates`' ``ends``, ``t``
+        and ``direction`` and the flat index of each segment's closest candidate, the operations of
+        `_solve`, so the same numbers."""
         ends, t, flat, direction = candidates
         m = self._m
         d = direction[:, 2 * m]
@@ -458,19 +458,20 @@ class PolygonSegmentProximity:
 
     def _solve_pairs(self, x: float, y: float, yaw: float) -> tuple[NDArray, ...]:
         """Every candidate pair that can be a segment's closest pair, for rows that must hold for
-        any rotation: ``g_vertex`` (N, M) complex, each polygon vertex minus its closest point on the
-        segment (polygon frame), ``g_end`` (N, 2) complex, each segment end's closest polygon point
-        minus that end, ``p_end`` (N, 2) complex, those polygon points (polygon frame), and
+        any rotation: ``g_vertex`` (N, M) complex, each polygon vertex minus its closest point on
+        the segment (polygon frame), ``g_end`` (N, 2) complex, each segment end's closest polygon
+        point minus that end, ``p_end`` (N, 2) complex, those polygon points (polygon frame), and
         ``overlap`` (N,). The distance of a segment to the polygon is the least |g| of its row
         (when they do not overlap), so bounding every pair's approach bounds the distance's.
         (`_solve` with `with_pairs` gives them too, from the same candidates.)"""
-        _, _, overlap, g_vertex, g_end, p_end, _ = self._solve(x, y, yaw, False, True)
+        _, _, overlap, g_vertex, g_end, p_end = self._solve(x, y, yaw, False, True)
         return g_vertex, g_end, p_end, overlap
 
     def query(
         self, pose: ArrayLike = (0.0, 0.0, 0.0)
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
-        """Closest points with the polygon at `pose` = (x, y, yaw) (m, m, rad) in the segments' frame.
+        """Closest points with the polygon at `pose` = (x, y, yaw) (m, m, rad) in the segments'
+        frame.
 
         Returns, in the **polygon's** frame, ``on_polygon (N, 2)``, ``on_segment (N, 2)``,
         ``distance (N,)`` (m) and ``overlap (N,)``: True where the segment touches or enters the
@@ -479,7 +480,7 @@ class PolygonSegmentProximity:
         """
         if self._n == 0:
             return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool)
-        x, y, yaw = (float(c) for c in pose)
+        x, y, yaw = (float(c) for c in np.asarray(pose, dtype=float).reshape(3))
         _, distance, overlap, on_polygon, on_segment = self._solve(x, y, yaw, with_points=True)
         distance[overlap] = 0.0
         return on_polygon, on_segment, distance, overlap
@@ -487,13 +488,14 @@ class PolygonSegmentProximity:
     def separation(
         self, pose: ArrayLike = (0.0, 0.0, 0.0)
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
-        """`query` without the points: ``separation (N, 2)`` = on_polygon - on_segment (polygon frame), ``distance (N,)``, ``overlap (N,)``.
+        """`query` without the points: ``separation (N, 2)`` = on_polygon - on_segment (polygon
+        frame), ``distance (N,)``, ``overlap (N,)``.
 
         The separation is zero where the segment overlaps the polygon. Cheaper than `query`.
         """
         if self._n == 0:
             return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool)
-        x, y, yaw = (float(c) for c in pose)
+        x, y, yaw = (float(c) for c in np.asarray(pose, dtype=float).reshape(3))
         g, distance, overlap = self._solve(x, y, yaw, with_points=False)
         g[overlap] = 0.0
         distance[overlap] = 0.0
@@ -503,7 +505,8 @@ class PolygonSegmentProximity:
 def convex_polygon_segment_closest_points(
     polygon: ArrayLike, segments: ArrayLike
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Closest point pair between a convex `polygon` ``(M, 2)`` and each of `segments` ``(N, 2, 2)``, one frame.
+    """Closest point pair between a convex `polygon` ``(M, 2)`` and each of `segments` ``(N, 2,
+    2)``, one frame.
 
     Returns ``on_polygon (N, 2)``, ``on_segment (N, 2)``, ``distance (N,)`` (m); distance 0 where
     a segment touches or enters the polygon (both points then at the segment's first point inside).
@@ -513,5 +516,6 @@ def convex_polygon_segment_closest_points(
 
 
 def polygon_segments_distance(polygon: ArrayLike, segments: ArrayLike) -> NDArray[np.float64]:
-    """Distance (m) from a convex `polygon` ``(M, 2)`` to each of `segments` ``(N, 2, 2)``: ``(N,)``, 0 where they overlap."""
+    """Distance (m) from a convex `polygon` ``(M, 2)`` to each of `segments` ``(N, 2, 2)``:
+    ``(N,)``, 0 where they overlap."""
     return convex_polygon_segment_closest_points(polygon, segments)[2]
