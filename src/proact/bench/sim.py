@@ -59,7 +59,8 @@ def _pin_one_cpu() -> str:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from proact.sim.episode import CONTROL_DT, Episode
+    from proact.rates import CONTROL_DT
+    from proact.sim.episode import Episode
     from proact.sim.person import PersonParams
     from proact.workspace import builtin_workspace
 
@@ -96,7 +97,9 @@ def run(args: argparse.Namespace) -> int:
     best = min(runs, key=lambda r: r["wall_s"])
     factor = best["sim_s"] / best["wall_s"]
     result = {
-        "benchmark": "simulated episode, physics + person + robot + sensors + log (controller excluded)",
+        "benchmark": (
+            "simulated episode, physics + person + robot + sensors + log (controller excluded)"
+        ),
         "layout": args.layout,
         "configuration": args.configuration,
         "simulated_s": round(best["sim_s"], 3),

@@ -61,7 +61,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     ep = cmds.add_parser(
         "episode",
         help="run one human-robot episode and save its log",
-        description="One simulated person (the leader) carries the object with the simulated robot.",
+        description=(
+            "One simulated person (the leader) carries the object with the simulated robot."
+        ),
     )
     ep.add_argument(
         "--layout",
@@ -76,7 +78,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--controller",
         default="compliance",
         choices=CONTROLLERS,
-        help="zero: the robot holds still; compliance: admittance + whole-body QP with zero nominal twist",
+        help=(
+            "zero: the robot holds still; compliance: admittance + whole-body QP with zero "
+            "nominal twist"
+        ),
     )
     ep.add_argument("--seed", type=int, default=0)
     ep.add_argument("--max-time", type=float, default=60.0, help="timeout in s (default 60)")
@@ -123,7 +128,8 @@ def _load_layout(name: str):
     if name in list_builtin_workspaces():
         return builtin_workspace(name)
     raise ValueError(
-        f"--layout {name!r}: neither a workspace file nor a built-in layout ({', '.join(list_builtin_workspaces())})"
+        f"--layout {name!r}: neither a workspace file nor a built-in layout "
+        f"({', '.join(list_builtin_workspaces())})"
     )
 
 
@@ -131,7 +137,8 @@ def _run_episode(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from proact.sim.episode import CONTROL_RATE_HZ, Episode, run_episode
+    from proact.rates import CONTROL_RATE_HZ
+    from proact.sim.episode import Episode, run_episode
     from proact.sim.person import PersonParams
 
     workspace = _load_layout(args.layout)
@@ -160,7 +167,7 @@ def _run_episode(args: argparse.Namespace) -> int:
             return zero_u
 
     bar = tqdm(
-        total=int(round(args.max_time * CONTROL_RATE_HZ)),
+        total=round(args.max_time * CONTROL_RATE_HZ),
         unit="tick",
         desc="episode",
         leave=False,

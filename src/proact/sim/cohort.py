@@ -1,4 +1,5 @@
-"""Cohorts of simulated persons: population distributions, explicit individuals and pairs, behaviours.
+"""Cohorts of simulated persons: population distributions, explicit individuals and pairs,
+behaviours.
 
 A cohort file (YAML or JSON; the shipped one is ``cohorts/default.yaml``) has these keys::
 
@@ -8,12 +9,12 @@ A cohort file (YAML or JSON; the shipped one is ``cohorts/default.yaml``) has th
       preferred_speed: {dist: uniform, min: 0.6, max: 1.0}
       reaction_delay: {dist: normal, mean: 0.15, sd: 0.03, min: 0.10, max: 0.20}
       body_radius: {dist: fixed, value: 0.22}
-    trial_variation:         # relative trial-to-trial variation (coefficient of variation) per field
+    trial_variation:         # relative trial-to-trial variation (coefficient of variation)
       default: 0.03          # for fields not listed
       reaction_delay: 0.10
     behaviours:              # instructed behaviours (Behaviour fields); merged over the built-ins
       quickly: {speed_factor: 1.25, accel_factor: 1.3}
-    individuals:             # optional explicit persons; fields not given are drawn from `population`
+    individuals:             # optional explicit persons; missing fields drawn from `population`
       - {person_id: alice, preferred_speed: 0.9}
     pairs:                   # optional explicit pairs of individuals
       - {pair_id: pairA, leader: alice, follower: bob}
@@ -224,7 +225,8 @@ class Cohort:
         return lo, hi
 
     def trial_variant(self, params: PersonParams, rng: np.random.Generator) -> PersonParams:
-        """The person as it is in one trial: each parameter times ``exp(cv z)``, symmetric around it.
+        """The person as it is in one trial: each parameter times ``exp(cv z)``, symmetric around
+        it.
 
         ``z`` is standard normal truncated at +-`TRUNCATION`. Where `variation_range` leaves less
         room on one side than the reach ``cv * TRUNCATION`` (in log space), the variation is shrunk
@@ -263,7 +265,8 @@ class Cohort:
             return self.behaviours[name]
         except KeyError:
             raise ValueError(
-                f"unknown behaviour {name!r}; the cohort defines: {', '.join(sorted(self.behaviours))}"
+                f"unknown behaviour {name!r}; the cohort defines: "
+                f"{', '.join(sorted(self.behaviours))}"
             ) from None
 
 
@@ -350,7 +353,8 @@ def _person(
         raise _err(
             source,
             where,
-            f"unknown field(s) {unknown}; valid fields are person_id, role and {sorted(PARAM_SPECS)}",
+            f"unknown field(s) {unknown}; valid fields are person_id, role and "
+            f"{sorted(PARAM_SPECS)}",
         )
     if "person_id" not in spec:
         raise _err(source, f"{where}.person_id", "missing field")

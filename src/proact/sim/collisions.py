@@ -26,8 +26,8 @@ the robot and the person touch at once counts as robot-caused.
 
 This module also reads the attribution back from logged events (`collision_attribution`),
 including logs written before it existed: their details ``"object-wall"``, ``"robot-wall
-(<geom>)"`` and ``"person-wall"`` give the body ``object``, ``robot`` or ``person`` (`LEGACY_BODIES`)
-and no wall.
+(<geom>)"`` and ``"person-wall"`` give the body ``object``, ``robot`` or ``person``
+(`LEGACY_BODIES`) and no wall.
 """
 
 from __future__ import annotations
@@ -104,7 +104,7 @@ def _side(edge: np.ndarray, ccw: bool) -> str:
     (x0, y0), (x1, y1) = edge
     dx, dy = x1 - x0, y1 - y0
     nx, ny = (dy, -dx) if ccw else (-dy, dx)
-    k = int(round(math.atan2(ny, nx) / (math.pi / 4))) % 8
+    k = round(math.atan2(ny, nx) / (math.pi / 4)) % 8
     return _COMPASS[k]
 
 
@@ -158,7 +158,7 @@ def is_robot_caused(body: str | None) -> bool | None:
 
 def collision_attribution(event: Mapping[str, Any]) -> dict[str, Any]:
     """``{t, body, wall, wall_name, wall_segment, xy, robot_caused}`` of a logged collision event
-    (a dict of `EpisodeEvent.to_dict`); old events without the fields get their body from the
+    (a dict of `proact.events.Event.to_dict`); old events without the fields get their body from the
     detail prefix (`LEGACY_BODIES`) and None for the rest. ValueError for other kinds."""
     if event.get("kind") != "collision":
         raise ValueError(
@@ -205,10 +205,11 @@ def describe_collision(attribution: Mapping[str, Any]) -> str:
 
 def collision_record(events: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """The study record's collision columns (`RECORD_COLUMNS`) of a trial's logged events: the
-    first collision's ``collision_body``, ``collision_wall`` (segment index), ``collision_wall_name``,
-    ``collision_t`` (s), ``collision_x``/``collision_y`` (contact point, m), ``robot_caused`` and
-    the number of collision onsets ``n_collisions``. Without a collision: None/NaN, ``robot_caused``
-    False, 0; ``robot_caused`` is None where an old log cannot tell (`is_robot_caused`)."""
+    first collision's ``collision_body``, ``collision_wall`` (segment index),
+    ``collision_wall_name``, ``collision_t`` (s), ``collision_x``/``collision_y`` (contact point,
+    m), ``robot_caused`` and the number of collision onsets ``n_collisions``. Without a collision:
+    None/NaN, ``robot_caused`` False, 0; ``robot_caused`` is None where an old log cannot tell
+    (`is_robot_caused`)."""
     hits = collision_events(events)
     if not hits:
         return {

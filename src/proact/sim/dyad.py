@@ -4,8 +4,9 @@ r"""One dyad demonstration: two simulated persons carry the object from start to
 carry height, gives both persons the same route (the layout's reference path or the planner's; see
 `intent_route`), and steps:
 
-- persons update at ``CONTROL_RATE_HZ`` (200 Hz); their summed wrench is held over
-  ``PHYSICS_STEPS_PER_CONTROL`` physics steps of 1 ms (``mujoco.mj_step(m, d, nstep=5)``);
+- persons update at ``DEMONSTRATION_RATE_HZ`` (200 Hz, `proact.rates`); their summed wrench is
+  held over ``PHYSICS_STEPS_PER_CONTROL`` physics steps of 1 ms
+  (``mujoco.mj_step(m, d, nstep=5)``);
 - the object pose is recorded at 200 Hz (the training data's mocap rate), then motion-capture
   noise is added: white position noise of ``MOCAP_POS_STD`` (0.5 mm) per axis and a white rotation
   noise of ``MOCAP_ROT_STD_DEG`` (0.1 deg) per axis, right-multiplied
@@ -41,7 +42,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from proact.events import Event
 from proact.geometry.lie import quat_make_continuous
+from proact.rates import DEMONSTRATION_RATE_HZ
 from proact.sim import objects as _objects
 from proact.sim.objects import ObjectPreset
 from proact.sim.person import (
@@ -57,13 +60,11 @@ from proact.sim.scene import PHYSICS_TIMESTEP, Scene, build_scene_spec, circle_w
 from proact.workspace import NoRouteError, Workspace, plan_reference_path
 
 __all__ = [
-    "CONTROL_RATE_HZ",
     "GOAL_SPEED",
     "GOAL_TOLERANCE",
     "MOCAP_POS_STD",
     "MOCAP_ROT_STD_DEG",
     "PHYSICS_STEPS_PER_CONTROL",
-    "DyadEvent",
     "DyadResult",
     "PersonTrace",
     "add_mocap_noise",
@@ -71,7 +72,6 @@ __all__ = [
     "simulate_dyad",
 ]
 
-CONTROL_RATE_HZ = 200.0
 PHYSICS_STEPS_PER_CONTROL = 5  # x 1 ms
 MOCAP_POS_STD = 0.0005  # m, per axis
 MOCAP_ROT_STD_DEG = 0.1  # deg, per axis
@@ -79,18 +79,6 @@ GOAL_TOLERANCE = 0.15  # m
 GOAL_SPEED = 0.05  # m/s
 MOTION_SPEED = 0.02  # m/s, "first motion" threshold
 SETTLE_TIME = 0.25  # s recorded after the goal is reached
-
-
-@dataclass(frozen=True)
-class DyadEvent:
-    """``kind`` in motion_start | goal_reached | collision | timeout; ``t`` (s); ``detail`` (str)."""
-
-    kind: str
-    t: float
-    detail: str = ""
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "t": round(self.t, 4), "detail": self.detail}
 
 
 @dataclass
@@ -113,21 +101,22 @@ class PersonTrace:
 
 @dataclass
 class DyadResult:
-    """A simulated dyad trial. ``pose7`` is the mocap-like measurement, ``pose7_true`` the simulation."""
+    """A simulated dyad trial. ``pose7`` is the mocap-like measurement, ``pose7_true`` the
+    simulation."""
 
     t: NDArray[np.float64]
     pose7: NDArray[np.float64]
     pose7_true: NDArray[np.float64]
     leader: PersonTrace
     follower: PersonTrace
-    events: list[DyadEvent]
+    events: list[Event]
     outcome: str
     route: NDArray[np.float64]
     layout: str
     behaviour: str
     object_name: str
     seed: int
-    rate_hz: float = CONTROL_RATE_HZ
+    rate_hz: float = DEMONSTRATION_RATE_HZ
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -164,7 +153,7 @@ class DyadResult:
             "roles": {self.leader.person_id: "leader", self.follower.person_id: "follower"},
             "outcome": self.outcome,
             "completion_time_s": self.completion_time_s,
-            "events": [e.to_dict() for e in self.events],
+            "events": [e.to_dyad_dict() for e in self.events],
             "rest_before_s": float(self.info.get("rest_before_s", 0.0)),
             "rest_after_s": float(self.info.get("rest_after_s", SETTLE_TIME)),
         }
@@ -253,9 +242,9 @@ def simulate_dyad(
         np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
     )
 
-    dt_c = 1.0 / CONTROL_RATE_HZ
-    pre_ticks = int(round(rest_before_s * CONTROL_RATE_HZ))
-    n_ticks = pre_ticks + int(round(max_time_s * CONTROL_RATE_HZ))
+    dt_c = 1.0 / DEMONSTRATION_RATE_HZ
+    pre_ticks = round(rest_before_s * DEMONSTRATION_RATE_HZ)
+    n_ticks = pre_ticks + round(max_time_s * DEMONSTRATION_RATE_HZ)
     scene = Scene.from_spec(build_scene_spec(workspace, obj))
     if abs(scene.timestep * PHYSICS_STEPS_PER_CONTROL - dt_c) > 1e-12:
         raise RuntimeError("physics step and control period are inconsistent")
@@ -274,7 +263,7 @@ def simulate_dyad(
         person.reset(state)
     goal_x, goal_y = workspace.goal.x, workspace.goal.y
     m, d = scene.model, scene.data
-    events: list[DyadEvent] = []
+    events: list[Event] = []
     qpos_rec: list[list[float]] = []
     wrench_rec: list[list[tuple[float, ...]]] = [[], []]
     intent_rec: list[list[tuple[float, float]]] = [[], []]
@@ -283,7 +272,7 @@ def simulate_dyad(
     in_contact = False
     goal_tick: int | None = None
     still_since = 0  # last tick the object moved faster than GOAL_SPEED
-    settle_ticks = int(round(rest_after_s * CONTROL_RATE_HZ))
+    settle_ticks = round(rest_after_s * DEMONSTRATION_RATE_HZ)
     t_person0 = pre_ticks * dt_c  # the persons' clock: negative while the recording's pre-roll runs
     for k in range(n_ticks + 1):
         t = k * dt_c
@@ -296,7 +285,7 @@ def simulate_dyad(
             not moving and speed > MOTION_SPEED and k >= pre_ticks
         ):  # sway while standing is no start
             moving = True
-            events.append(DyadEvent("motion_start", t))
+            events.append(Event(t, "motion_start"))
         if goal_tick is None:
             if (
                 moving
@@ -304,7 +293,7 @@ def simulate_dyad(
                 and math.hypot(state[0] - goal_x, state[1] - goal_y) < GOAL_TOLERANCE
             ):
                 goal_tick = k
-                events.append(DyadEvent("goal_reached", t))
+                events.append(Event(t, "goal_reached"))
         elif k - max(goal_tick, still_since) >= settle_ticks:
             break  # at rest (slower than GOAL_SPEED) for rest_after_s since the goal
         if k == n_ticks:
@@ -321,7 +310,7 @@ def simulate_dyad(
         mujoco.mj_step(m, d, nstep=nstep)
         contact = scene.object_wall_contact()
         if contact and not in_contact:
-            events.append(DyadEvent("collision", t + dt_c, "object-wall"))
+            events.append(Event(t + dt_c, "collision", "object-wall"))
         in_contact = contact
     n = len(qpos_rec)
     for i in range(2):  # the last sample has no update after it: repeat the last wrench/intent
@@ -341,9 +330,7 @@ def simulate_dyad(
         clearance = circle_wall_clearance(body[:, :2], workspace.walls, person.params.body_radius)
         for onset in _onsets(clearance < 0.0):
             events.append(
-                DyadEvent(
-                    "collision", float(t_arr[onset]), f"person-wall ({person.params.person_id})"
-                )
+                Event(float(t_arr[onset]), "collision", f"person-wall ({person.params.person_id})")
             )
         traces.append(
             PersonTrace(
@@ -357,7 +344,7 @@ def simulate_dyad(
             )
         )
     if goal_tick is None:
-        events.append(DyadEvent("timeout", float(t_arr[-1])))
+        events.append(Event(float(t_arr[-1]), "timeout"))
     events.sort(key=lambda e: e.t)
     collided = any(e.kind == "collision" for e in events)
     outcome = "collision" if collided else ("goal" if goal_tick is not None else "timeout")

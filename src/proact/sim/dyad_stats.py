@@ -31,7 +31,8 @@ def _summary(values: Sequence[float]) -> dict[str, float]:
 
 
 def dyad_statistics(preset: str = "default", every: int = 10, seed: int = 0) -> dict[str, Any]:
-    """Simulate every `every`-th job of `preset` (seed `seed`) and summarise them (module docstring)."""
+    """Simulate every `every`-th job of `preset` (seed `seed`) and summarise them (module
+    docstring)."""
     from proact.sim.cohort import default_cohort
     from proact.sim.dyad import simulate_dyad
     from proact.sim.generate import PRESETS, _layout, _route, plan_jobs

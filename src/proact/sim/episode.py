@@ -63,6 +63,9 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from proact.errors import InputError
+from proact.events import Event
+from proact.rates import CONTROL_DT, CONTROL_RATE_HZ
 from proact.robot.interface import RobotObservation
 from proact.robot.model import N_U, RobotModel
 from proact.sim import objects as _objects
@@ -97,7 +100,6 @@ __all__ = [
     "START_SHIFT_MAX",
     "START_SHIFT_STEP",
     "Episode",
-    "EpisodeEvent",
     "FixedGripWrench",
     "OdometryParams",
     "carrier_body_centre",
@@ -105,8 +107,6 @@ __all__ = [
 ]
 
 CONFIGURATIONS = ("robot_ahead", "robot_behind")
-CONTROL_RATE_HZ = 500.0
-CONTROL_DT = 1.0 / CONTROL_RATE_HZ
 PHYSICS_STEPS_PER_TICK = 2
 SETTLE_TIME_S = 0.3
 GOAL_YAW_TOLERANCE = math.radians(20.0)
@@ -150,44 +150,6 @@ class OdometryParams:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
-
-
-@dataclass(frozen=True)
-class EpisodeEvent:
-    """``kind`` in goal | collision | grasp_loss | timeout | command_saturated; ``t`` (s).
-
-    A collision also says what touched which wall (`proact.sim.collisions`): ``body`` (one of
-    `proact.sim.collisions.BODIES`), ``wall`` (index into ``workspace.walls``), ``wall_name``,
-    ``wall_segment`` (its endpoints, m), ``xy`` (the contact point, world, m) and, for a robot
-    geom, ``geom`` (its MuJoCo name). `to_dict` writes them only where they are set, so the other
-    events keep the plain ``{t, kind, detail}``.
-    """
-
-    t: float
-    kind: str
-    detail: str = ""
-    body: str | None = None
-    wall: int | None = None
-    wall_name: str | None = None
-    wall_segment: tuple[tuple[float, float], tuple[float, float]] | None = None
-    xy: tuple[float, float] | None = None
-    geom: str | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"t": round(self.t, 6), "kind": self.kind, "detail": self.detail}
-        if self.body is not None:
-            out["body"] = self.body
-        if self.wall is not None:
-            out["wall"] = self.wall
-            out["wall_name"] = self.wall_name
-            out["wall_segment"] = (
-                [list(p) for p in self.wall_segment] if self.wall_segment is not None else None
-            )
-        if self.xy is not None:
-            out["xy"] = [round(self.xy[0], 4), round(self.xy[1], 4)]
-        if self.geom is not None:
-            out["geom"] = self.geom
-        return out
 
 
 class FixedGripWrench:
@@ -363,13 +325,13 @@ class Episode:
         self.grasp = SuctionGrasp(
             self.model, self.data, self.sim_robot.ee_body, self.scene.body_id, self.grasp_params
         )
-        self.n_ticks = int(round(self.max_time_s * CONTROL_RATE_HZ))
-        self._settle_ticks = int(round(SETTLE_TIME_S * CONTROL_RATE_HZ))
+        self.n_ticks = round(self.max_time_s * CONTROL_RATE_HZ)
+        self._settle_ticks = round(SETTLE_TIME_S * CONTROL_RATE_HZ)
         self._done = True
         self._t = 0.0
         self._vel_buf = np.zeros(6)
         self._obs: RobotObservation | None = None
-        self.events: list[EpisodeEvent] = []
+        self.events: list[Event] = []
         self.termination: str | None = None
 
     # ----------------------------------------------------------------------------- placement
@@ -421,11 +383,11 @@ class Episode:
         if found is None:
             where = self.workspace.source or f"workspace {self.workspace.name!r}"
             start = self.workspace.start
-            raise ValueError(
+            raise InputError(
                 f"{where}: start (x {start.x:.2f}, y {start.y:.2f}): no start for configuration "
-                f"{self.configuration!r} within {START_SHIFT_MAX} m along the route where the robot footprint "
-                f"and the person's body keep {START_CLEARANCE} m from every wall inside the room and the object "
-                "touches none (see `proact workspace check`)"
+                f"{self.configuration!r} within {START_SHIFT_MAX} m along the route where the "
+                f"robot footprint and the person's body keep {START_CLEARANCE} m from every wall "
+                "inside the room and the object touches none (see `proact workspace check`)"
             )
         return found
 
@@ -486,8 +448,9 @@ class Episode:
         self.person.reset(self.scene.object_state())
         self.ft = FTSensor(self.ft_params, rng_ft, CONTROL_DT)
         op = self.odometry_params
-        self._odom_scale = (1.0 + op.scale_std * self._rng_odom.standard_normal(2)).tolist() + [
-            1.0 + op.yaw_scale_std * float(self._rng_odom.standard_normal())
+        self._odom_scale = [
+            *(1.0 + op.scale_std * self._rng_odom.standard_normal(2)).tolist(),
+            1.0 + op.yaw_scale_std * float(self._rng_odom.standard_normal()),
         ]
         self.events = []
         self.termination = None
@@ -501,9 +464,9 @@ class Episode:
         # settle: robot commanded zero, person standing (t < 0 < start_delay), then zero the F/T
         for k in range(self._settle_ticks):
             if self._physics_tick(-SETTLE_TIME_S + k * CONTROL_DT):
-                raise ValueError(
-                    f"episode {self.trial_id!r}: the suction grasp cannot hold object {self.obj.name!r} "
-                    f"({self.obj.mass:g} kg) at rest: {self.grasp.break_mode}"
+                raise InputError(
+                    f"episode {self.trial_id!r}: the suction grasp cannot hold object "
+                    f"{self.obj.name!r} ({self.obj.mass:g} kg) at rest: {self.grasp.break_mode}"
                 )
             self._wrench_meas = self.ft.read(self._wrench_true)
         self.ft.zero()
@@ -546,7 +509,7 @@ class Episode:
             broke |= grasp.apply(t + j * PHYSICS_TIMESTEP)
             wrenches.append(grasp.wrench_ee)
             mujoco.mj_step2(m, d)
-        self._wrench_true = [sum(c) / PHYSICS_STEPS_PER_TICK for c in zip(*wrenches)]
+        self._wrench_true = [sum(c) / PHYSICS_STEPS_PER_TICK for c in zip(*wrenches, strict=True)]
         self._st = self.scene.object_state()
         return broke
 
@@ -571,24 +534,24 @@ class Episode:
         n_events = len(self.events)
         if saturated and not self._saturated:
             self.events.append(
-                EpisodeEvent(t, "command_saturated", "command beyond the speed limits, clipped")
+                Event(t, "command_saturated", "command beyond the speed limits, clipped")
             )
         self._saturated = saturated
         ends: list[str] = []
         if broke:
-            self.events.append(EpisodeEvent(t, "grasp_loss", self.grasp.break_mode))
+            self.events.append(Event(t, "grasp_loss", self.grasp.break_mode))
             ends.append("grasp_loss")
         st = self._st
         self._person_pos = self._person_xy(st[0], st[1], st[3], st[4], st[5], st[6], st[7], st[8])
         if self._check_collisions(t):
             ends.append("collision")
         if self._goal_reached(st):
-            self.events.append(EpisodeEvent(t, "goal", "object at the goal pose"))
+            self.events.append(Event(t, "goal", "object at the goal pose"))
             ends.append("goal")
         if not self.terminate_on_collision and "collision" in ends:
             ends.remove("collision")
         if not ends and self._tick >= self.n_ticks:
-            self.events.append(EpisodeEvent(t, "timeout", f"{self.max_time_s:g} s"))
+            self.events.append(Event(t, "timeout", f"{self.max_time_s:g} s"))
             ends.append("timeout")
         if ends:
             self.termination = ends[0]
@@ -663,7 +626,7 @@ class Episode:
 
     def _collision_event(
         self, t: float, body: str, wall: int, xy: tuple[float, float], geom: str
-    ) -> EpisodeEvent:
+    ) -> Event:
         """The ``collision`` event of `body` touching segment `wall` at `xy`; its detail keeps the
         old prefixes (``object-wall``, ``robot-wall``, ``person-wall``) for readers of the text."""
         name = self.wall_names[wall]
@@ -677,7 +640,7 @@ class Episode:
         )
         who = f"{body} ({geom})" if geom else body
         detail = f"{prefix}-wall: {who} with wall {wall} ({name}) at ({xy[0]:.2f}, {xy[1]:.2f}) m"
-        return EpisodeEvent(
+        return Event(
             t,
             "collision",
             detail,
@@ -701,7 +664,8 @@ class Episode:
     # ----------------------------------------------------------------------------- sensors
 
     def _update_odometry(self) -> None:
-        """Integrate the measured base body velocity (scale errors + noise) into the odometry pose."""
+        """Integrate the measured base body velocity (scale errors + noise) into the odometry
+        pose."""
         vx, vy, wz = self.sim_robot.base_twist_body()
         p = self.odometry_params
         if self._odom_i >= len(self._odom_noise):
@@ -757,7 +721,8 @@ class Episode:
         x, y, z, qw, qx, qy, qz = d.qpos[a : a + 7].tolist()
         vx, vy, vz, wx, wy, wz = d.qvel[b : b + 6].tolist()
         R = d.xmat[self.scene.body_id].tolist()
-        # body twist: COM velocity into obj coordinates (R^T v); the free joint's angular part is body-frame
+        # body twist: COM velocity into obj coordinates (R^T v); the free joint's angular part is
+        # body-frame
         obj_twist = [
             R[0] * vx + R[3] * vy + R[6] * vz,
             R[1] * vx + R[4] * vy + R[7] * vz,
@@ -774,39 +739,38 @@ class Episode:
             self.model, d, mujoco.mjtObj.mjOBJ_XBODY, eb, vel, 1
         )  # local: (ω, v) in ee
         q = self.sim_robot.joint_positions().tolist()
-        row = (
-            [
-                self._t,
-                x,
-                y,
-                z,
-                qx,
-                qy,
-                qz,
-                qw,
-                *obj_twist,
-                *ee_p,
-                ex,
-                ey,
-                ez,
-                ew,
-                float(vel[3]),
-                float(vel[4]),
-                float(vel[5]),
-                float(vel[0]),
-                float(vel[1]),
-                float(vel[2]),
-            ]
-            + self._wrench_meas.tolist()
-            + list(self._wrench_true)
-            + self._u
-            + q[:6]
-            + q[6:]
-            + list(self._odom)
-            + list(self._person_pos)
-            + list(self.person.wrench)
-            + [self.grasp.utilisation, 1.0 if self.grasp.attached else 0.0]
-        )
+        row = [
+            self._t,
+            x,
+            y,
+            z,
+            qx,
+            qy,
+            qz,
+            qw,
+            *obj_twist,
+            *ee_p,
+            ex,
+            ey,
+            ez,
+            ew,
+            float(vel[3]),
+            float(vel[4]),
+            float(vel[5]),
+            float(vel[0]),
+            float(vel[1]),
+            float(vel[2]),
+            *self._wrench_meas.tolist(),
+            *list(self._wrench_true),
+            *self._u,
+            *q[:6],
+            *q[6:],
+            *list(self._odom),
+            *list(self._person_pos),
+            *list(self.person.wrench),
+            self.grasp.utilisation,
+            1.0 if self.grasp.attached else 0.0,
+        ]
         self._recorder.append(row)
 
     # ----------------------------------------------------------------------------- log

@@ -9,7 +9,8 @@ contains neither the tool's weight nor its inertia (the cup's mass is part of th
 
 **Errors.** Each reading (500 Hz, averaged over the control period's physics steps) is
 
-.. math:: \hat w_t = w_t + b_t + n_t - o, \qquad b_{t+\Delta t} = b_t + \sigma_d\sqrt{\Delta t}\,\eta_t,
+.. math:: \hat w_t = w_t + b_t + n_t - o, \qquad
+          b_{t+\Delta t} = b_t + \sigma_d\sqrt{\Delta t}\,\eta_t,
 
 with white noise :math:`n_t \sim \mathcal N(0, \sigma_n^2)` per axis, a bias :math:`b` that starts
 uniform within the sensor's accuracy and drifts as a random walk, and the zeroing offset :math:`o`:
@@ -41,7 +42,8 @@ NOISE_CHUNK = 4096
 
 @dataclass(frozen=True)
 class FTSensorParams:
-    """Noise, bias and drift of the simulated F/T sensor (per axis; N for forces, N·m for torques)."""
+    """Noise, bias and drift of the simulated F/T sensor (per axis; N for forces, N·m for
+    torques)."""
 
     noise_force: float = 0.4
     noise_torque: float = 0.02
@@ -116,7 +118,8 @@ class FTSensor:
         return np.array(self._bias)
 
     def zero(self) -> None:
-        """Zero the sensor: the offset becomes the mean of the last ``zero_samples`` raw readings."""
+        """Zero the sensor: the offset becomes the mean of the last ``zero_samples`` raw
+        readings."""
         if not self._recent:
             raise ValueError("FTSensor.zero: no reading yet (call read() first)")
         self.offset = np.mean(np.asarray(self._recent), axis=0)

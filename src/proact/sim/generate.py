@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from proact.geometry.polyline import cumulative_arc_length, remove_duplicates, resample
+from proact.rates import DEMONSTRATION_RATE_HZ
 from proact.sim.cohort import Cohort, Pair, default_cohort, load_cohort
 from proact.sim.person import PersonParams
 
@@ -104,7 +105,8 @@ PRESETS: dict[str, GeneratePreset] = {
     "default": GeneratePreset(
         "default", 31, None, _BEHAVIOURS, 16, 2, 11, directions=_DIRECTIONS, rest_s=REST_PADDING_S
     ),
-    # a quick, complete dataset for tests: 4 pairs x 3 trials on the three shortest layouts + 4 test trials
+    # a quick, complete dataset for tests: 4 pairs x 3 trials on the three shortest layouts + 4
+    # test trials
     "small": GeneratePreset(
         "small",
         4,
@@ -238,7 +240,8 @@ def _layout(name: str):  # -> Workspace, parsed once per process
 
 @lru_cache(maxsize=32)
 def _route(layout: str, clearance_margin: float) -> NDArray[np.float64]:
-    """The intended route of a built-in layout for a behaviour's clearance margin (cached per process)."""
+    """The intended route of a built-in layout for a behaviour's clearance margin (cached per
+    process)."""
     from proact.sim.dyad import intent_route
     from proact.sim.person import Behaviour
 
@@ -246,7 +249,8 @@ def _route(layout: str, clearance_margin: float) -> NDArray[np.float64]:
 
 
 def _thin(xy: NDArray[np.float64], min_step: float = THIN_STEP) -> NDArray[np.float64]:
-    """Keep a point only once it is `min_step` (m) from the last kept one (and always the last point).
+    """Keep a point only once it is `min_step` (m) from the last kept one (and always the last
+    point).
 
     A standing object's mocap jitter would otherwise add centimetres of spurious arc length.
     """
@@ -287,7 +291,8 @@ def _arc_resample(xy: NDArray[np.float64], n: int) -> NDArray[np.float64]:
 def average_object_path(
     paths: list[NDArray[np.float64]], spacing: float = PATH_SPACING
 ) -> NDArray[np.float64]:
-    """The average of demonstrated object paths, resampled every `spacing` m (the paper's reference path).
+    """The average of demonstrated object paths, resampled every `spacing` m (the paper's
+    reference path).
 
     Each ``(N_i, 2)`` path is resampled to the same number of points by normalised arc length
     (start to goal), the points are averaged across paths, and the mean path is resampled at
@@ -327,7 +332,7 @@ def run_job(job: TrialJob, out_dir: str) -> dict[str, Any]:
     return {
         "row": index_row(trial),
         # the path starts where the team starts: the rest padding's standing sway is no route
-        "path": _object_path(trial.pose7[int(round(job.rest_s * trial.meta["rate_hz"])) :]),
+        "path": _object_path(trial.pose7[round(job.rest_s * trial.meta["rate_hz"]) :]),
         "outcome": result.outcome,
         "sim_s": float(result.t[-1]),
         "wall_s": wall,
@@ -440,12 +445,14 @@ def generate_dataset(
         "cohort": coh.name,
         "train_object": spec.train_object,
         "test_object": spec.test_object,
-        "rate_hz": 200.0,
+        "rate_hz": DEMONSTRATION_RATE_HZ,
         "rest_padding_s": spec.rest_s,
         "directions": list(spec.directions),
         "outcomes": outcomes,
         "simulated_s": round(sim_s, 3),
-        "reference_paths": "average of the demonstrated object paths (successful trials), 0.1 m spacing",
+        "reference_paths": (
+            "average of the demonstrated object paths (successful trials), 0.1 m spacing"
+        ),
     }
     write_dataset_index(out, [r["row"] for r in ordered], info)
     # timing stays out of dataset.json so that the dataset (and its fingerprint) depends only on
@@ -469,8 +476,9 @@ def add_generate_parser(data_subparsers: argparse._SubParsersAction) -> argparse
         "generate",
         help="generate the dyad demonstration dataset with simulated persons",
         description=(
-            "Pairs of simulated persons carry the object through the training layouts (train split, "
-            "stretcher) and the evaluation layout (test split, container); writes a proact dataset."
+            "Pairs of simulated persons carry the object through the training layouts (train "
+            "split, stretcher) and the evaluation layout (test split, container); writes a proact "
+            "dataset."
         ),
     )
     p.add_argument("--out", required=True, type=Path, help="output dataset directory")
@@ -525,7 +533,8 @@ def _run_cli(args: argparse.Namespace, echo: Callable[[str], None] = print) -> i
         echo(json.dumps(summary, indent=2))
     else:
         echo(
-            f"wrote {summary['n_trials']} trials ({summary['splits']['train']} train, {summary['splits']['test']} test) "
+            f"wrote {summary['n_trials']} trials ({summary['splits']['train']} train, "
+            f"{summary['splits']['test']} test) "
             f"to {out} in {summary['wall_s']:.1f} s with {summary['workers']} worker(s); "
             f"outcomes {summary['outcomes']}; fingerprint {summary['fingerprint']}"
         )

@@ -7,7 +7,8 @@ cup face, z out of the cup into the object) is fixed to the object: the anchor
 ``mj_step2``, so poses and velocities are current) the spring-damper wrench on the object, in
 ``C`` coordinates at the cup origin, is
 
-.. math:: f = -K_t\,\delta p - D_t\,\delta\dot p, \qquad \tau = -K_r\,\delta\theta - D_r\,\delta\omega,
+.. math:: f = -K_t\,\delta p - D_t\,\delta\dot p, \qquad
+          \tau = -K_r\,\delta\theta - D_r\,\delta\omega,
 
 with :math:`\delta p = R_C^\top (p_A - p_C)`, :math:`\delta\theta = \log(R_C^\top R_A)^\vee`, and
 their rates :math:`\delta\dot p`, :math:`\delta\omega` (the anchor's velocity relative to the cup,
@@ -25,7 +26,8 @@ f_y)\rVert`, bending moment :math:`m_b = \lVert(\tau_x, \tau_y)\rVert` and twist
 each cup :math:`(s + m_t/(\sqrt2 a))/4` of shear, which friction holds up to :math:`\mu` times its
 contact force :math:`(F_v + f_z)/4`. The utilisation
 
-.. math:: \rho = \max\Big(\frac{t + m_b/a}{F_v},\; \frac{s + m_t/(\sqrt 2 a)}{\mu\,\max(F_v + f_z, 0)}\Big)
+.. math:: \rho = \max\Big(\frac{t + m_b/a}{F_v},\;
+          \frac{s + m_t/(\sqrt 2 a)}{\mu\,\max(F_v + f_z, 0)}\Big)
 
 is logged as the grasp load; the grasp breaks when :math:`\rho > 1` for ``break_time`` (a seal does
 not let go within a millisecond). After a break no wrench is transmitted.
@@ -335,5 +337,6 @@ class SuctionGrasp:
         what = "pull-off/peel" if pull > 1.0 else "slip"
         return (
             f"{what}: utilisation {self.utilisation:.2f}, tension {max(0.0, -fz):.1f} N, shear "
-            f"{math.hypot(fx, fy):.1f} N, bending {math.hypot(tx, ty):.2f} N m, twist {abs(tz):.2f} N m"
+            f"{math.hypot(fx, fy):.1f} N, bending {math.hypot(tx, ty):.2f} N m, "
+            f"twist {abs(tz):.2f} N m"
         )

@@ -7,8 +7,9 @@ coordinates. ``grip_height`` is the height above the floor (m) at which the grip
 i.e. the world z of the grip points when the object is held level.
 
 Inertia is about the centre of mass in ``obj`` axes. Unless given, it is that of a solid box of
-uniform density, :math:`I_{xx} = \tfrac{m}{12}(b^2 + c^2)`, :math:`I_{yy} = \tfrac{m}{12}(a^2 + c^2)`,
-:math:`I_{zz} = \tfrac{m}{12}(a^2 + b^2)` for size :math:`(a, b, c)`.
+uniform density, :math:`I_{xx} = \tfrac{m}{12}(b^2 + c^2)`,
+:math:`I_{yy} = \tfrac{m}{12}(a^2 + c^2)`, :math:`I_{zz} = \tfrac{m}{12}(a^2 + b^2)` for size
+:math:`(a, b, c)`.
 
 Presets (paper §IV-A and §V):
 
@@ -139,11 +140,13 @@ def _validate(p: ObjectPreset, where: str) -> None:
         )
     if not p.grip_offset_a[0] > 0:
         raise ValueError(
-            f"{where}: field 'grip_offset_a' must have x > 0 (end A is at +x), got {list(p.grip_offset_a)}"
+            f"{where}: field 'grip_offset_a' must have x > 0 (end A is at +x), "
+            f"got {list(p.grip_offset_a)}"
         )
     if not p.grip_offset_b[0] < 0:
         raise ValueError(
-            f"{where}: field 'grip_offset_b' must have x < 0 (end B is at -x), got {list(p.grip_offset_b)}"
+            f"{where}: field 'grip_offset_b' must have x < 0 (end B is at -x), "
+            f"got {list(p.grip_offset_b)}"
         )
     if not (math.isfinite(p.grip_height) and p.grip_height > 0):
         raise ValueError(
@@ -152,7 +155,7 @@ def _validate(p: ObjectPreset, where: str) -> None:
     half = [0.5 * s for s in p.size]
     for field in ("grip_offset_a", "grip_offset_b"):
         v = getattr(p, field)
-        if any(abs(x) > h + 1e-9 for x, h in zip(v, half)):
+        if any(abs(x) > h + 1e-9 for x, h in zip(v, half, strict=True)):
             raise ValueError(
                 f"{where}: field {field!r} {list(v)} lies outside the box of size {list(p.size)}"
             )

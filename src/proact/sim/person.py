@@ -1,4 +1,5 @@
-r"""The simulated person: route intent, arm impedance, follower admittance, reaction delay, gait sway.
+r"""The simulated person: route intent, arm impedance, follower admittance, reaction delay, gait
+sway.
 
 One person holds one end (grip) of the carried object. It never sees its partner; the partner
 enters only through the object's motion and the force the person feels in its own arm, so the
@@ -42,8 +43,8 @@ proportional to speed) and Ornstein-Uhlenbeck noise on the hand target.
 .. math:: F_{xy} = \mathrm{sat}_{F_{max}}\big(K (x_h - x_g) + D (\dot x_h - \dot x_g)\big), \quad
           F_z = w_{share}\, m g + \mathrm{sat}_{F_{max}}\big(K (z_h - z_g) - D \dot z_g\big),
 
-.. math:: \tau = \mathrm{sat}_{\tau_{max}}\big(K_r (z_{obj} \times e_z) + K_r\, \mathrm{wrap}(\psi_h - \psi)\, e_z
-          + D_r (\omega_h e_z - \omega)\big),
+.. math:: \tau = \mathrm{sat}_{\tau_{max}}\big(K_r (z_{obj} \times e_z)
+          + K_r\, \mathrm{wrap}(\psi_h - \psi)\, e_z + D_r (\omega_h e_z - \omega)\big),
 
 i.e. the hands keep the object level (roll, pitch) and turn it toward the intended heading.
 
@@ -106,6 +107,9 @@ NOISE_CHUNK = 1024  # control ticks of white noise drawn at once
 # The front carrier faces the direction of travel with the grip behind its back, held close to the
 # hips: its body centre is this fraction of `arm_reach` ahead of the grip.
 FRONT_REACH_FRACTION = 0.6
+#: m: a clear point's wall search is skipped while it stays this much beyond its clearance band
+#: (far above the rounding of the distances, so the skip never changes a push)
+CLEAR_SKIP_MARGIN = 1e-6
 # A leader whose object makes no progress for STALL_TIME backs its intent off by BACKOFF_DISTANCE
 # at BACKOFF_SPEED and then re-steers from where the team is (docs/person_model.md, "Stalls"):
 # the paper's users "maneuver it out" of corners where the robot got stuck (§V-B). Free constants.
@@ -290,7 +294,8 @@ class PersonParams:
         """Raise ValueError naming `where` and the field unless every parameter is in its domain."""
         if not isinstance(self.person_id, str) or not self.person_id or ";" in self.person_id:
             raise ValueError(
-                f"{where}: field 'person_id' must be a non-empty string without ';', got {self.person_id!r}"
+                f"{where}: field 'person_id' must be a non-empty string without ';', "
+                f"got {self.person_id!r}"
             )
         if self.role not in ROLES:
             raise ValueError(f"{where}: field 'role' must be one of {ROLES}, got {self.role!r}")
@@ -314,11 +319,13 @@ class PersonParams:
             # the delayed force loop of a follower oscillates below ~0.6 tau (measured, K = 800 N/m)
             raise ValueError(
                 f"{where}: field 'follower_yield_time' ({self.follower_yield_time:g} s) must be >= "
-                f"'reaction_delay' ({self.reaction_delay:g} s): a faster yield with that delay oscillates"
+                f"'reaction_delay' ({self.reaction_delay:g} s): a faster yield with that delay "
+                "oscillates"
             )
         if self.preferred_speed > self.max_speed:
             raise ValueError(
-                f"{where}: field 'preferred_speed' ({self.preferred_speed:g} m/s) exceeds 'max_speed' ({self.max_speed:g} m/s)"
+                f"{where}: field 'preferred_speed' ({self.preferred_speed:g} m/s) exceeds "
+                f"'max_speed' ({self.max_speed:g} m/s)"
             )
 
     def replace(self, **changes: Any) -> PersonParams:
@@ -333,7 +340,8 @@ class PersonParams:
 
 @dataclass(frozen=True)
 class Behaviour:
-    """An instruction given to both carriers ("carry it quickly", ...) as changes of intent parameters.
+    """An instruction given to both carriers ("carry it quickly", ...) as changes of intent
+    parameters.
 
     Factors multiply person parameters: ``speed_factor`` -> preferred_speed and max_speed,
     ``accel_factor`` -> max_accel and max_decel, ``jerk_factor`` -> max_jerk,
@@ -445,7 +453,7 @@ class Route:
         xy = self._smoothed(pts)
         cum = cumulative_arc_length(xy)
         length = float(cum[-1])
-        n = max(2, int(math.ceil(length / ROUTE_GRID)) + 1)
+        n = max(2, math.ceil(length / ROUTE_GRID) + 1)
         s = np.linspace(0.0, length, n)
         ds = float(s[1] - s[0])
         xy = np.stack((np.interp(s, cum, xy[:, 0]), np.interp(s, cum, xy[:, 1])), axis=-1)
@@ -477,14 +485,14 @@ class Route:
         straight and the end points stay where they are.
         """
         cum = cumulative_arc_length(pts)
-        n = max(2, int(math.ceil(cum[-1] / ROUTE_GRID)) + 1)
+        n = max(2, math.ceil(cum[-1] / ROUTE_GRID) + 1)
         s = np.linspace(0.0, cum[-1], n)
         xy = np.stack((np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])), axis=-1)
         ds = s[1] - s[0]
         sigma = ROUTE_SMOOTHING / ds
         if n < 3 or sigma < 0.5:
             return xy
-        pad = int(math.ceil(4 * sigma))
+        pad = math.ceil(4 * sigma)
         t0 = (pts[1] - pts[0]) / np.linalg.norm(pts[1] - pts[0])
         t1 = (pts[-1] - pts[-2]) / np.linalg.norm(pts[-1] - pts[-2])
         k = np.arange(1, pad + 1)[:, None] * ds
@@ -548,12 +556,14 @@ class Route:
         )
 
     def beyond_end(self, x: float, y: float) -> float:
-        """How far ``(x, y)`` lies past the route's end along its end tangent, m (0 if not past it)."""
+        """How far ``(x, y)`` lies past the route's end along its end tangent, m (0 if not past
+        it)."""
         beyond = (x - self._x[-1]) * self._tx[-1] + (y - self._y[-1]) * self._ty[-1]
         return beyond if beyond > 0.0 else 0.0
 
     def project(self, x: float, y: float, hint: int) -> tuple[float, int]:
-        """Arc length of the closest route point to ``(x, y)``, searched locally from grid index `hint`.
+        """Arc length of the closest route point to ``(x, y)``, searched locally from grid index
+        `hint`.
 
         Hill-climbs over grid points from `hint` (the object moves less than a grid step per control
         tick, so tracking stays on the right branch of a winding route), then projects on the best
@@ -601,7 +611,7 @@ def speed_profile(route: Route, params: PersonParams) -> NDArray[np.float64]:
     kappa = np.abs(route.dpsi_ds)
     v_turn = np.minimum(params.max_speed, np.sqrt(params.lateral_accel / np.maximum(kappa, 1e-9)))
     n = route.n
-    window = int(round(params.lookahead / route.ds))
+    window = round(params.lookahead / route.ds)
     v2 = v_turn**2
     cap = v_turn.copy()
     for d in range(1, min(window, n - 1) + 1):
@@ -648,7 +658,8 @@ class Person:
 
     Args:
         params: the person (role included).
-        route: the route it intends to follow (`Route`, built with the object's half grip separation).
+        route: the route it intends to follow (`Route`, built with the object's half grip
+            separation).
         obj: the carried object (mass and grip geometry: the person knows what it carries).
         end: ``'A'`` (+x end) or ``'B'`` (-x end).
         dt: control period (s); `update` is called once per period.
@@ -719,7 +730,7 @@ class Person:
         )
         self.weight = obj.weight_share(end) * obj.mass * GRAVITY
         self.v_cap = speed_profile(route, params).tolist()
-        self.delay_ticks = int(round(params.reaction_delay / dt))
+        self.delay_ticks = round(params.reaction_delay / dt)
         self.leash = 0.5 * params.max_force / params.arm_stiffness  # m, see docs (leash)
         self.is_leader = params.role == "leader"
         self._rng = rng
@@ -774,7 +785,7 @@ class Person:
 
     def reset(self, obj: ObjectState) -> None:
         """Start standing still holding the object in state `obj` (hand target at the grip)."""
-        px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22 = obj[:12]
+        px, py, _pz, r00, r01, r02, r10, r11, r12, r20, r21, r22 = obj[:12]
         ox, oy, oz = self.offset
         gx = px + r00 * ox + r01 * oy + r02 * oz
         gy = py + r10 * ox + r11 * oy + r12 * oz
@@ -800,6 +811,8 @@ class Person:
             r10 * ox + r11 * oy + r12 * oz,
             r20 * ox + r21 * oy + r22 * oz,
         )
+        # per clear point: (x, y, reach) of its last wall search (`update`); reach 0: search
+        self._clear_far = [(0.0, 0.0, 0.0)] * len(self._clear_points)
         self._initialised = True
 
     def _noise_step(self) -> list[float]:
@@ -876,8 +889,9 @@ class Person:
             # grip's place on the route, less the grip separation (the centre cuts the turns)
             front_x, front_y = cx + math.cos(yaw_o) * (ox + sep), cy + math.sin(yaw_o) * (ox + sep)
             s_front, self.s_hint = route.project(front_x, front_y, self.s_hint)
-            # the partner's grip passes the goal before the centre reaches it: measure it on past the
-            # route's end (the projection stops there, and the team then stopped short of the goal)
+            # the partner's grip passes the goal before the centre reaches it: measure it on past
+            # the route's end (the projection stops there, and the team then stopped short of the
+            # goal)
             if s_front >= route.length - route.ds:
                 s_front += route.beyond_end(front_x, front_y)
             s_obs = s_front - 0.5 * sep if s_front > 0.5 * sep else 0.0
@@ -904,7 +918,8 @@ class Person:
             tempo = v_obj - v_pref if agree and v_obj > v_pref else 0.0
             self.v_adapt += k_a * dt * (tempo - self.v_adapt)
         # nobody starts before the go (t = 0): before it the persons stand holding the object (the
-        # simulator's settle, a recording's rest padding), and the hold's settling is no partner's go
+        # simulator's settle, a recording's rest padding), and the hold's settling is no partner's
+        # go
         if not self.started and t >= 0.0 and (t >= start_delay or (agree and k_a > 0.0)):
             self.started = (
                 True  # the start delay is over, or the partner's agreeing motion is the go
@@ -1033,8 +1048,16 @@ class Person:
             # of the nearest wall's clearance band along that wall's normal
             ch, sh = math.cos(psi_h), math.sin(psi_h)
             push, px_w, py_w = 0.0, 0.0, 0.0
-            for kx, ky, radius in self._clear_points:
+            far = self._clear_far
+            for i, (kx, ky, radius) in enumerate(self._clear_points):
                 bx, by = hx + kx * ch - ky * sh, hy + kx * sh + ky * ch
+                # the distance to the walls is 1-Lipschitz: a point that stays within `reach` of
+                # where it last was more than CLEAR_SKIP_MARGIN beyond its clearance band is still
+                # outside it (no push, as the search below would find), so the search is skipped
+                fx0, fy0, reach = far[i]
+                mx, my = bx - fx0, by - fy0
+                if mx * mx + my * my < reach * reach:
+                    continue
                 best, nx_w, ny_w = math.inf, 0.0, 0.0
                 for ax, ay, dx, dy, inv in self._walls:
                     u = ((bx - ax) * dx + (by - ay) * dy) * inv
@@ -1044,6 +1067,8 @@ class Person:
                     if d2 < best:
                         best, nx_w, ny_w = d2, ex, ey
                 d = math.sqrt(best)
+                reach = d - radius - clearance - CLEAR_SKIP_MARGIN
+                far[i] = (bx, by, reach if reach > 0.0 else 0.0)
                 deficit = clearance - (d - radius)
                 if deficit > push and d > 1e-9:
                     push, px_w, py_w = deficit, nx_w / d, ny_w / d

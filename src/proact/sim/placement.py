@@ -1,4 +1,5 @@
-"""Where a human-robot team stands for an object pose, and how far each of its bodies is from the walls.
+"""Where a human-robot team stands for an object pose, and how far each of its bodies is from the
+walls.
 
 The plan-view geometry of `proact.sim.episode` (its initial placement) and of the layout checks
 (`proact.workspace.team_check`), in one place so both agree to the bit:
@@ -86,7 +87,8 @@ def person_centre(
     r11: float,
     r12: float,
 ) -> tuple[float, float]:
-    """The body centre of the carrier at `end` from the object pose (position, first two rows of R)."""
+    """The body centre of the carrier at `end` from the object pose (position, first two rows of
+    R)."""
     ox, oy, oz = obj.grip_offset(end)
     n = math.hypot(r00, r10) or 1.0
     return carrier_body_centre(
@@ -127,7 +129,8 @@ class TeamGeometry:
     def __post_init__(self) -> None:
         if self.configuration not in ("robot_ahead", "robot_behind"):
             raise ValueError(
-                f"configuration: must be 'robot_ahead' or 'robot_behind', got {self.configuration!r}"
+                "configuration: must be 'robot_ahead' or 'robot_behind', "
+                f"got {self.configuration!r}"
             )
 
     @classmethod

@@ -12,7 +12,8 @@ drive do not jump to a commanded velocity: their controllers ramp towards it. Pe
 the drive's reference velocity :math:`r` follows the (speed-clipped) command with a first-order
 lag and an acceleration limit, updated at the control rate (500 Hz, the UR10e's):
 
-.. math:: \Delta r_i = \mathrm{clip}\big((u_i - r_i)(1 - e^{-\Delta t/\tau_i}),\; \pm a_{\max,i}\Delta t\big),
+.. math:: \Delta r_i = \mathrm{clip}\big((u_i - r_i)(1 - e^{-\Delta t/\tau_i}),\;
+          \pm a_{\max,i}\Delta t\big),
 
 with the base's planar acceleration limited by norm, :math:`\lVert(\Delta r_x, \Delta r_y)\rVert
 \le a_{\max,xy}\Delta t`. The reference velocity is integrated into a joint-space reference
@@ -20,7 +21,8 @@ trajectory :math:`(q^{ref}, \dot q^{ref}, \ddot q^{ref})` (base: the body veloci
 world by the reference yaw), and every joint tracks it with a stiff servo, a MuJoCo ``general``
 actuator with affine bias,
 
-.. math:: \tau_j = k_{p,j}(q^{ref}_j - q_j) + k_{v,j}(\dot q^{ref}_j - \dot q_j) + M_{jj}\,\ddot q^{ref}_j,
+.. math:: \tau_j = k_{p,j}(q^{ref}_j - q_j) + k_{v,j}(\dot q^{ref}_j - \dot q_j)
+          + M_{jj}\,\ddot q^{ref}_j,
 
 saturated at the URDF effort limits (UR10e 330/330/150/56/56/56 N·m; base 1000 N, 1000 N·m).
 :math:`k_p = M_{jj}\omega^2`, :math:`k_v = 2\zeta M_{jj}\omega` with :math:`M_{jj}` the joint-space
@@ -70,6 +72,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from proact.rates import CONTROL_DT
 from proact.robot.model import (
     ARM_JOINTS,
     BASE_JOINTS,
@@ -109,7 +112,8 @@ BASE_BODY = ROBOT_PREFIX + "mobile_base_link"
 CONTACT_ROBOT = 4
 CONTACT_FLOOR = 8
 _ARM_ROOT = "base_link"  # the UR10e's base link: it and everything below it is gravity compensated
-#: What a robot geom belongs to (`SimRobot.geom_part`): the base (moved by the base joints only) or the arm.
+#: What a robot geom belongs to (`SimRobot.geom_part`): the base (moved by the base joints only)
+#: or the arm.
 ROBOT_PARTS = ("base", "arm")
 SERVO_PREFIX = "servo_"
 
@@ -156,7 +160,8 @@ class DriveParams:
             object.__setattr__(self, name, values)
         if self.accel_limit[6] != self.accel_limit[7]:
             raise ValueError(
-                f"DriveParams.accel_limit: v_x and v_y share one planar limit, got {self.accel_limit[6:8]}"
+                "DriveParams.accel_limit: v_x and v_y share one planar limit, "
+                f"got {self.accel_limit[6:8]}"
             )
         for name in ("arm_bandwidth_hz", "base_bandwidth_hz", "damping_ratio", "armature"):
             value = getattr(self, name)
@@ -194,7 +199,7 @@ def _servo_gains(
     posture (the robot alone: the object is not part of its tree)."""
     model = _robot_spec(urdf_path, armature).compile()
     data = mujoco.MjData(model)
-    for name, q in zip(ARM_JOINTS, Q_ARM_NOMINAL):
+    for name, q in zip(ARM_JOINTS, Q_ARM_NOMINAL, strict=True):
         data.qpos[model.joint(name).qposadr[0]] = q
     mujoco.mj_forward(model, data)
     M = np.zeros((model.nv, model.nv))
@@ -272,7 +277,8 @@ class WallProximity:
                         self._ab[:, 1],
                         self._inv_len2,
                     )
-                )
+                ),
+                strict=True,
             )
         )
 
@@ -345,7 +351,7 @@ class SimRobot:
         data: mujoco.MjData,
         qdot_arm_max: ArrayLike,
         drive: DriveParams | None = None,
-        control_dt: float = 0.002,
+        control_dt: float = CONTROL_DT,
         urdf_path: str | None = None,
     ) -> None:
         self.model, self.data = model, data
@@ -441,6 +447,7 @@ class SimRobot:
         self._ctrl0 = [0.0] * N_U
         self.saturated = False
         self.gated_geoms = 0
+        self._gate_near: NDArray[np.bool_] | None = None  # the mask last written to the model
 
     # ----------------------------------------------------------------------------- state
 
@@ -510,11 +517,12 @@ class SimRobot:
                 raise ValueError(f"u: expected 9 numbers, got {u!r}") from None
             if len(values) != N_U or np.ndim(u) != 1:
                 raise ValueError(
-                    f"u: expected shape (9,) = [qdot_1..qdot_6, v_x, v_y, omega_z], got {np.shape(u)}"
+                    "u: expected shape (9,) = [qdot_1..qdot_6, v_x, v_y, omega_z], "
+                    f"got {np.shape(u)}"
                 )
         out = []
         clipped = False
-        for v, vmax in zip(values, self._u_max):
+        for v, vmax in zip(values, self._u_max, strict=True):
             if v > vmax:
                 v, clipped = vmax, True
             elif v < -vmax:
@@ -553,7 +561,7 @@ class SimRobot:
         # base: body velocity rotated into the world at the mid-step reference yaw
         yaw_mid = q_ref[8] + half * r[8]
         c, s = math.cos(yaw_mid), math.sin(yaw_mid)
-        qd = r[:N_ARM] + [c * r[6] - s * r[7], s * r[6] + c * r[7], r[8]]
+        qd = [*r[:N_ARM], c * r[6] - s * r[7], s * r[6] + c * r[7], r[8]]
         qb = self._qpos_block.tolist()  # measured (x, y, yaw, q_1..q_6)
         q = qb[3:] + qb[:3]
         lo, hi, leash = self._q_arm_lo, self._q_arm_hi, self._leash
@@ -604,10 +612,13 @@ class SimRobot:
         """
         centres = self.data.geom_xpos[self._robot_geom_ids, :2]
         near = walls.distances(centres) - self._geom_rbound < margin
-        m = self.model
-        m.geom_contype[self._robot_geom_ids] = np.where(near, self._geom_contype, 0)
-        m.geom_conaffinity[self._robot_geom_ids] = np.where(near, self._geom_conaffinity, 0)
-        self.gated_geoms = int(near.sum())
+        if self._gate_near is None or not np.array_equal(near, self._gate_near):
+            # the model's flags change only where the gating does (it alone writes them)
+            m = self.model
+            m.geom_contype[self._robot_geom_ids] = np.where(near, self._geom_contype, 0)
+            m.geom_conaffinity[self._robot_geom_ids] = np.where(near, self._geom_conaffinity, 0)
+            self._gate_near = near
+            self.gated_geoms = int(near.sum())
         return self.gated_geoms
 
     def wall_contacts(self, wall_geoms: frozenset[int]) -> list[str]:

@@ -1,4 +1,5 @@
-r"""The MuJoCo world for collaborative carrying: floor, walls, the carried object and its grip sites.
+r"""The MuJoCo world for collaborative carrying: floor, walls, the carried object and its grip
+sites.
 
 Built with the `mujoco.MjSpec` API (`build_scene_spec`) so that a later module can attach a robot
 to the same spec (``spec.attach``) before compiling; `Scene` wraps the compiled model and data and
@@ -147,7 +148,8 @@ def build_walls_spec(
         markers: ``(name, x, y)`` floor markers (visual sites only, e.g. start and goal).
         free_region: the free floor (shapely). When given, each wall box is set behind its segment,
             on the occupied side, so the segment is the wall's face: the controller's clearance to
-            a segment is then the physical clearance. Without it the boxes are centred on the segments.
+            a segment is then the physical clearance. Without it the boxes are centred on the
+            segments.
     """
     seg = np.asarray(walls, dtype=float).reshape(-1, 2, 2)
     if not np.all(np.isfinite(seg)):
@@ -222,7 +224,8 @@ def build_walls_spec(
 class Scene:
     """A compiled carrying scene: model, data and fast accessors for the object.
 
-    Build one with `Scene.from_spec(build_scene_spec(workspace, obj))` (or pass a spec with a robot attached).
+    Build one with `Scene.from_spec(build_scene_spec(workspace, obj))` (or pass a spec with a
+    robot attached).
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData | None = None) -> None:
@@ -257,7 +260,8 @@ class Scene:
     # ----------------------------------------------------------------------------- object state
 
     def set_object_pose(self, pose7: ArrayLike, twist_world: ArrayLike | None = None) -> None:
-        """Place the object: ``pose7 = [x, y, z, qx, qy, qz, qw]``; `twist_world` = (v, w) world frame."""
+        """Place the object: ``pose7 = [x, y, z, qx, qy, qz, qw]``; `twist_world` = (v, w) world
+        frame."""
         p = np.asarray(pose7, dtype=float)
         d, a = self.data, self.qpos_adr
         d.qpos[a : a + 3] = p[:3]
@@ -332,7 +336,7 @@ class Scene:
         Returns the applied COM wrench.
         """
         Fx = Fy = Fz = Tx = Ty = Tz = 0.0
-        for (fx, fy, fz, tx, ty, tz), (rx, ry, rz) in zip(wrenches, levers):
+        for (fx, fy, fz, tx, ty, tz), (rx, ry, rz) in zip(wrenches, levers, strict=True):
             Fx += fx
             Fy += fy
             Fz += fz
@@ -380,7 +384,8 @@ class Scene:
 def circle_wall_clearance(
     centres: ArrayLike, walls: ArrayLike, radius: float
 ) -> NDArray[np.float64]:
-    """Signed clearance (m) of circles of `radius` at `centres` ``(N, 2)`` from wall segments ``(W, 2, 2)``.
+    """Signed clearance (m) of circles of `radius` at `centres` ``(N, 2)`` from wall segments
+    ``(W, 2, 2)``.
 
     ``distance to the nearest segment - radius``: negative where the circle overlaps a wall.
     """

@@ -97,7 +97,8 @@ def _resolve_layout(path: Path, name: str, layout: str | Path | None) -> Any:
         if str(layout) in list_builtin_workspaces():
             return builtin_workspace(str(layout))
         raise FileNotFoundError(
-            f"--layout {layout!s}: neither a workspace file nor a built-in layout ({', '.join(list_builtin_workspaces())})"
+            f"--layout {layout!s}: neither a workspace file nor a built-in layout "
+            f"({', '.join(list_builtin_workspaces())})"
         )
     if path.parent.name == "trials":
         candidate = path.parent.parent / "layouts" / f"{name}.yaml"
@@ -122,7 +123,7 @@ def _carrier_centres(
     return np.array(
         [
             carrier_body_centre(gx, gy, ux, uy, end, reach)
-            for (gx, gy), (ux, uy) in zip(g.tolist(), xaxis.tolist())
+            for (gx, gy), (ux, uy) in zip(g.tolist(), xaxis.tolist(), strict=True)
         ]
     )
 
@@ -170,7 +171,8 @@ def load_show_data(path: str | Path, layout: str | Path | None = None) -> ShowDa
             events=events,
             title=(
                 f"{log.trial_id}: {m.get('layout')}, {m.get('configuration')}, controller "
-                f"{m.get('controller') or '-'}, {m.get('termination') or 'running'} at {log.t[-1]:.1f} s"
+                f"{m.get('controller') or '-'}, {m.get('termination') or 'running'} "
+                f"at {log.t[-1]:.1f} s"
             ),
             source=path,
             meta=m,
@@ -212,7 +214,10 @@ def load_show_data(path: str | Path, layout: str | Path | None = None) -> ShowDa
         reference=ref,
         persons=persons,
         events=[e for e in m.get("events", []) if isinstance(e, dict)],
-        title=f"{trial.trial_id}: {m['layout']}, {m['behaviour']}, {m['object']}, {trial.duration_s:.1f} s",
+        title=(
+            f"{trial.trial_id}: {m['layout']}, {m['behaviour']}, {m['object']}, "
+            f"{trial.duration_s:.1f} s"
+        ),
         source=path,
         meta=m,
     )
@@ -490,7 +495,7 @@ def write_gif(
         format="GIF",
         save_all=True,
         append_images=frames[1:],
-        duration=int(round(1000.0 / fps)),
+        duration=round(1000.0 / fps),
         loop=0,
     )
     with atomic_path(out) as tmp:
@@ -517,7 +522,8 @@ def render_mujoco(
 
     if data.kind != "episode" or data.source is None:
         raise ValueError(
-            f"{data.trial_id}: MuJoCo rendering needs an episode log (robot state), not a dyad trial"
+            f"{data.trial_id}: MuJoCo rendering needs an episode log (robot state), not a dyad "
+            "trial"
         )
     log = read_trial_log(data.source)
     m = log.meta
@@ -533,15 +539,15 @@ def render_mujoco(
     k = len(log) - 1 if at is None else int(np.clip(np.searchsorted(log.t, at), 0, len(log) - 1))
     scene.set_object_pose(log.pose7[k])
     q = np.concatenate([log.group("q_arm")[k], log.group("base_pose")[k]])
-    for name, value in zip(U_JOINTS, q):
+    for name, value in zip(U_JOINTS, q, strict=True):
         scene.data.qpos[scene.model.joint(mj_name(name)).qposadr[0]] = value
     mujoco.mj_forward(scene.model, scene.data)
     try:
         renderer = mujoco.Renderer(scene.model, height=height, width=width)
     except Exception as exc:  # no GL context (mujoco raises several types)
         raise RuntimeError(
-            f"MuJoCo offscreen rendering is not available ({type(exc).__name__}: {exc}); install a GL backend "
-            "and set MUJOCO_GL=egl or MUJOCO_GL=osmesa"
+            f"MuJoCo offscreen rendering is not available ({type(exc).__name__}: {exc}); "
+            "install a GL backend and set MUJOCO_GL=egl or MUJOCO_GL=osmesa"
         ) from None
     cam = mujoco.MjvCamera()
     if data.workspace is not None:

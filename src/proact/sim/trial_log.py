@@ -6,7 +6,7 @@ Columns (float64, one row per logged tick; groups in `COLUMN_GROUPS`):
 |---|---|---|
 | ``t`` | ``t`` | s since the trial start |
 | ``pose7`` | ``x y z qx qy qz qw`` | object pose in the world (true), as in a dyad trial file |
-| ``twist_obj_body`` | ``obj_vx .. obj_wz`` | object body twist (linear, angular) in ``obj`` coordinates |
+| ``twist_obj_body`` | ``obj_vx .. obj_wz`` | object body twist (linear, angular), ``obj`` frame |
 | ``ee_pose7`` | ``ee_x .. ee_qw`` | ``ee`` pose in the world (true) |
 | ``twist_ee_body`` | ``ee_vx .. ee_wz`` | ``ee`` body twist |
 | ``wrench_ee`` | ``wrench_fx .. wrench_tz`` | F/T reading (zeroed), ``ee`` frame |
@@ -16,8 +16,8 @@ Columns (float64, one row per logged tick; groups in `COLUMN_GROUPS`):
 | ``base_pose`` | ``base_x base_y base_yaw`` | true base pose in the world |
 | ``base_pose_odom`` | ``odom_x odom_y odom_yaw`` | the base's odometry |
 | ``person_xy`` | ``person_x person_y`` | the person's body centre (m) |
-| ``person_wrench`` | ``person_fx .. person_tz`` | the person's hands on the object at the grip, world frame |
-| ``grasp`` | ``grasp_load grasp_attached`` | suction utilisation (1 = the holding limit), 1/0 attached |
+| ``person_wrench`` | ``person_fx .. person_tz`` | the person's hands on the object (grip, world) |
+| ``grasp`` | ``grasp_load grasp_attached`` | suction load (1 = the holding limit), 1/0 attached |
 
 Row 0 is the state at ``t = 0`` after `reset` with the command that follows it still unknown
 (``u`` = 0); row k > 0 is the state after the k-th command, which its ``u`` columns hold.
@@ -250,7 +250,8 @@ def read_trial_log(path: str | Path) -> TrialLog:
         )
     if meta.get("version") != EPISODE_VERSION:
         raise ValueError(
-            f"{path}: episode log version {meta.get('version')!r} is not supported (expected {EPISODE_VERSION})"
+            f"{path}: episode log version {meta.get('version')!r} is not supported "
+            f"(expected {EPISODE_VERSION})"
         )
     missing = [c for c in COLUMNS if c not in table.column_names]
     if missing:
