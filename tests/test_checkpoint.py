@@ -73,10 +73,10 @@ def test_missing_files(tmp_path, saved):
         load_checkpoint(tmp_path / "nope")
     empty = tmp_path / "empty"
     empty.mkdir()
-    with pytest.raises(FileNotFoundError, match="no config.json"):
+    with pytest.raises(FileNotFoundError, match=r"no config\.json"):
         load_checkpoint(empty)
     (directory / WEIGHTS_FILE).unlink()
-    with pytest.raises(FileNotFoundError, match="no weights file best.safetensors"):
+    with pytest.raises(FileNotFoundError, match=r"no weights file best\.safetensors"):
         load_checkpoint(directory)
 
 
@@ -118,7 +118,7 @@ def test_parameter_shape_mismatch_names_the_tensor(saved):
 
 
 def test_missing_tensor_is_named(saved):
-    directory, model = saved
+    directory, _model = saved
     _edit_config(directory, **{"model.n_layers": 2})
     with pytest.raises(ValueError, match=r"missing \['layers.1.linear1.bias'"):
         load_checkpoint(directory)

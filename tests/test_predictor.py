@@ -113,7 +113,7 @@ def test_export_refuses_old_opsets_and_files_without_metadata(checkpoint, tmp_pa
         export_onnx(directory, tmp_path / "old.onnx", opset=13)
     plain = tmp_path / "plain.onnx"
     plain.write_bytes(onnx_bytes(NormalizedModel(model, norm), TINY))
-    with pytest.raises(ValueError, match="no 'proact.config' metadata"):
+    with pytest.raises(ValueError, match=r"no 'proact\.config' metadata"):
         Predictor.from_onnx(plain)
     with pytest.raises(FileNotFoundError):
         Predictor.from_onnx(tmp_path / "missing.onnx")

@@ -1,4 +1,5 @@
-"""Training to a time budget: the stride/epoch rule, a clean stop at the deadline, the recorded plan."""
+"""Training to a time budget: the stride/epoch rule, a clean stop at the deadline, the recorded
+plan."""
 
 from __future__ import annotations
 
@@ -160,7 +161,7 @@ def test_deadline_stops_after_a_finished_epoch_with_a_loadable_checkpoint_and_re
         extra_config={"time_budget": {"stride": 1, "epochs": 4}},
     )
     assert cut.stopped_at_deadline and cut.last_epoch == 1
-    model, config = load_checkpoint(tmp_path)
+    _model, config = load_checkpoint(tmp_path)
     assert config["epoch"] == 1 and config["time_budget"] == {"stride": 1, "epochs": 4}
     state = torch.load(tmp_path / "last.pt", weights_only=True)
     assert state["epoch"] == 1

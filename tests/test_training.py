@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import json
 from dataclasses import dataclass
 
@@ -78,7 +79,7 @@ def random_windows(n: int, cfg: ModelConfig = SMALL, seed: int = 0, offset: floa
     )
 
 
-FAST = dict(batch_size=32, num_threads=1)
+FAST = {"batch_size": 32, "num_threads": 1}
 
 
 def test_learns_a_turn_that_constant_twist_cannot_anticipate(tmp_path):
@@ -327,7 +328,7 @@ def test_cosine_schedule_starts_at_the_papers_rate():
     cfg = TrainConfig()
     lrs = [lr_at(s, 100, cfg) for s in range(100)]
     assert lrs[0] == 1e-3 and lrs[-1] == pytest.approx(1e-5)
-    assert all(a >= b for a, b in zip(lrs, lrs[1:]))
+    assert all(a >= b for a, b in itertools.pairwise(lrs))
     assert lr_at(57, 100, TrainConfig(lr_schedule="constant")) == 1e-3
 
 

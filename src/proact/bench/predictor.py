@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from proact.bench.report import latency_summary, machine_info, print_result
+from proact.errors import InputError
 
 TARGET_P99_MS = 5.0
 
@@ -83,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     from proact.learning.predictor import BACKENDS, resolve_backend
 
     if args.iters < 10 or args.warmup < 0 or args.threads < 1:
-        raise ValueError(
+        raise InputError(
             f"--iters >= 10, --warmup >= 0, --threads >= 1 needed, got {args.iters}, "
             f"{args.warmup}, {args.threads}"
         )

@@ -25,11 +25,14 @@ from typing import Any
 import numpy as np
 
 from proact.bench.report import machine_info, print_result
+from proact.errors import InputError
 
 
 @dataclass(frozen=True)
 class SyntheticWindows:
-    """Arrays shaped like `proact.data.preprocess.WindowSet`: state (N,T,13), path (N,P,2), future (N,K,6)."""
+    """Arrays shaped like `proact.data.preprocess.WindowSet`.
+
+    state (N,T,13), path (N,P,2), future (N,K,6)."""
 
     state: np.ndarray
     path: np.ndarray
@@ -87,7 +90,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _settings(args: argparse.Namespace, baseline: bool) -> dict[str, Any]:
-    """TrainConfig execution fields of the baseline (before issue 11) or the chosen configuration."""
+    """TrainConfig execution fields of the baseline (before issue 11) or the chosen
+    configuration."""
     if baseline:
         return {
             "name": "baseline",
@@ -182,7 +186,8 @@ class _Runner:
 
 
 def _worker(conn: Any, settings: dict[str, Any], runner_args: tuple[Any, ...], warmup: int) -> None:
-    """--compare child: build, warm up, then time `n` steps per request until told to stop (None)."""
+    """--compare child: build, warm up, then time `n` steps per request until told to stop
+    (None)."""
     runner = _Runner(settings, *runner_args)
     conn.send(
         {
@@ -213,7 +218,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     if args.steps < 1 or args.warmup < 0 or args.batch_size < 1 or args.rounds < 1:
-        raise ValueError(
+        raise InputError(
             f"--steps >= 1, --warmup >= 0, --batch-size >= 1, --rounds >= 1 needed, got "
             f"{args.steps}, {args.warmup}, {args.batch_size}, {args.rounds}"
         )

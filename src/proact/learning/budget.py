@@ -34,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from proact.errors import InputError
+
 _UNITS = {"s": 1.0, "m": 60.0, "h": 3600.0}
 DEFAULT_MIN_EPOCHS = 10
 DEFAULT_MAX_STRIDE = 20  # K: at this stride consecutive windows' predicted futures still touch
@@ -45,12 +47,12 @@ def parse_duration(text: str) -> float:
     """'90s', '60m', '1.5h', '3600' (seconds) -> seconds; anything else is a ValueError."""
     m = re.fullmatch(r"\s*(\d+(?:\.\d*)?|\.\d+)\s*([smh]?)\s*", str(text))
     if not m:
-        raise ValueError(
+        raise InputError(
             f"time budget {text!r}: expected a number with unit s, m or h (e.g. 90s, 60m, 1.5h)"
         )
     seconds = float(m.group(1)) * _UNITS[m.group(2) or "s"]
     if not seconds > 0:
-        raise ValueError(f"time budget {text!r} must be positive")
+        raise InputError(f"time budget {text!r} must be positive")
     return seconds
 
 
@@ -124,21 +126,22 @@ def plan_budget(
     max_stride: int = DEFAULT_MAX_STRIDE,
     overhead_s: float = EPOCH_OVERHEAD_S,
 ) -> BudgetPlan:
-    """Stride and epochs for `available_s` seconds of training (the rule in the module docstring)."""
+    """Stride and epochs for `available_s` seconds of training (the rule in the module
+    docstring)."""
     if not (
         isinstance(min_epochs, int)
         and isinstance(max_epochs, int)
         and 1 <= min_epochs <= max_epochs
     ):
-        raise ValueError(f"need 1 <= min_epochs <= max_epochs, got {min_epochs}, {max_epochs}")
+        raise InputError(f"need 1 <= min_epochs <= max_epochs, got {min_epochs}, {max_epochs}")
     if not (isinstance(max_stride, int) and max_stride >= 1):
-        raise ValueError(f"max_stride must be a positive integer, got {max_stride!r}")
+        raise InputError(f"max_stride must be a positive integer, got {max_stride!r}")
     if not (throughput.train_samples_per_s > 0 and throughput.val_samples_per_s > 0):
         raise ValueError(f"throughput must be positive, got {throughput}")
     usable = max(available_s, 0.0) * SAFETY
     rule = (
-        f"smallest stride in 1..{max_stride} at which >= {min_epochs} epochs fit in {SAFETY:.0%} of the "
-        f"time left; epochs = as many as fit there, at most {max_epochs}"
+        f"smallest stride in 1..{max_stride} at which >= {min_epochs} epochs fit in "
+        f"{SAFETY:.0%} of the time left; epochs = as many as fit there, at most {max_epochs}"
     )
 
     def epoch_s(stride: int) -> float:
@@ -183,7 +186,8 @@ def plan_budget(
 
 
 def windows_at_stride(t_index: np.ndarray, history: int, stride: int) -> np.ndarray:
-    """Mask of the stride-1 windows (current steps `t_index`) that ``build_windows`` keeps at `stride`.
+    """Mask of the stride-1 windows (current steps `t_index`) that ``build_windows`` keeps at
+    `stride`.
 
     Windows start at t = T, T + s, T + 2s, ... in every trial, so at stride s a stride-1 window
     is kept exactly when ``(t - T) % s == 0``.

@@ -23,6 +23,7 @@ from typing import Any
 import torch
 
 from proact import __version__ as proact_version
+from proact.errors import DataFileError, InputError
 from proact.io_atomic import atomic_path, write_json
 from proact.learning.model import MODEL_CODE_VERSION, ModelConfig, TwistTransformer
 
@@ -98,23 +99,24 @@ def read_config(directory: str | Path) -> dict[str, Any]:
     try:
         config = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{path} is not valid JSON: {exc}") from exc
+        raise DataFileError(f"{path} is not valid JSON: {exc}") from exc
     if not isinstance(config, dict) or config.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(
+        raise DataFileError(
             f"{path}: 'format' must be {CHECKPOINT_FORMAT!r}, got {config.get('format')!r}"
         )
     if config.get("format_version") != FORMAT_VERSION:
-        raise ValueError(
+        raise DataFileError(
             f"{path}: checkpoint format version {config.get('format_version')!r}, "
             f"this code reads version {FORMAT_VERSION}"
         )
     if config.get("model_code_version") != MODEL_CODE_VERSION:
-        raise ValueError(
-            f"{path}: checkpoint was written by model code version {config.get('model_code_version')!r}, "
+        raise DataFileError(
+            f"{path}: checkpoint was written by model code version "
+            f"{config.get('model_code_version')!r}, "
             f"this code is version {MODEL_CODE_VERSION}; retrain or use the matching proact version"
         )
     if "model" not in config:
-        raise ValueError(f"{path}: missing the 'model' config")
+        raise DataFileError(f"{path}: missing the 'model' config")
     return config
 
 
@@ -127,7 +129,7 @@ def _check_expected(
     if expect_horizon is not None and expect_horizon != cfg.horizon:
         problems.append(f"horizon K: requested {expect_horizon}, checkpoint has {cfg.horizon}")
     if problems:
-        raise ValueError(
+        raise InputError(
             f"checkpoint {directory} does not match the request: " + "; ".join(problems)
         )
 
@@ -146,35 +148,36 @@ def load_checkpoint(
     try:
         cfg = ModelConfig.from_dict(config["model"])
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{directory / CONFIG_FILE}: {exc}") from exc
+        raise DataFileError(f"{directory / CONFIG_FILE}: {exc}") from exc
     _check_expected(directory, cfg, expect_history, expect_horizon)
 
     weights = directory / config.get("weights_file", WEIGHTS_FILE)
     if not weights.is_file():
         raise FileNotFoundError(f"checkpoint {directory} has no weights file {weights.name}")
     if config.get("weights_sha256") != _sha256(weights):
-        raise ValueError(
+        raise DataFileError(
             f"{weights} does not match the hash in {CONFIG_FILE} (interrupted save or files from "
             f"different runs)"
         )
     try:
         tensors = load_file(str(weights))
     except SafetensorError as exc:
-        raise ValueError(f"{weights} is not a readable safetensors file: {exc}") from exc
+        raise DataFileError(f"{weights} is not a readable safetensors file: {exc}") from exc
 
     model = TwistTransformer(cfg)
     expected = model.state_dict()
     missing = sorted(set(expected) - set(tensors))
     unexpected = sorted(set(tensors) - set(expected))
     if missing or unexpected:
-        raise ValueError(
-            f"{weights}: tensors do not match the model code: missing {missing}, unexpected {unexpected}"
+        raise DataFileError(
+            f"{weights}: tensors do not match the model code: missing {missing}, "
+            f"unexpected {unexpected}"
         )
     for name, ref in expected.items():
         if tuple(tensors[name].shape) != tuple(ref.shape):
-            raise ValueError(
-                f"{weights}: tensor {name!r} has shape {tuple(tensors[name].shape)}, the model config "
-                f"needs {tuple(ref.shape)}"
+            raise DataFileError(
+                f"{weights}: tensor {name!r} has shape {tuple(tensors[name].shape)}, "
+                f"the model config needs {tuple(ref.shape)}"
             )
     model.load_state_dict(tensors)
     model.eval()

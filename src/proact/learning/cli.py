@@ -9,8 +9,9 @@ with `proact.data.preprocess.build_windows` (reference path per layout from the 
 splits them by participant pair 75/25 (paper §IV-A) and trains; rerunning the same command
 resumes an interrupted run. Without ``--threads`` a few steps with 1 thread and with all cores
 choose the faster (on a shared machine one thread often wins). ``--time-budget 60m`` measures
-this machine's throughput and picks stride and epochs to fit (`proact.learning.budget`), records the plan in RUN/plan.json and the
-checkpoint's config.json, and stops cleanly at the budget; rerunning resumes the same plan.
+this machine's throughput and picks stride and epochs to fit (`proact.learning.budget`), records
+the plan in RUN/plan.json and the checkpoint's config.json, and stops cleanly at the budget;
+rerunning resumes the same plan.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from proact.errors import InputError
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     _add_train(subparsers)
@@ -33,8 +36,8 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "train",
         help="train the twist-prediction transformer on a dataset",
-        description="Train the paper's object-twist transformer (Smooth L1, AdamW, lr 1e-3, keep the "
-        "lowest validation loss). Rerunning the same command resumes an interrupted run.",
+        description="Train the paper's object-twist transformer (Smooth L1, AdamW, lr 1e-3, "
+        "keep the lowest validation loss). Rerunning the same command resumes an interrupted run.",
     )
     p.add_argument(
         "--data", required=True, help="dataset directory (proact data generate / import)"
@@ -42,7 +45,8 @@ def _add_train(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out", required=True, help="run directory: checkpoint, metrics.csv, tb/, last.pt"
     )
-    # Window defaults (T 60, K 20, P 30) belong to proact.data.preprocess.WindowConfig; None takes them.
+    # Window defaults (T 60, K 20, P 30) belong to proact.data.preprocess.WindowConfig; None
+    # takes them.
     p.add_argument(
         "--history", type=int, default=None, help="T, history steps at 20 Hz (default 60)"
     )
@@ -174,11 +178,11 @@ def run_train(args: argparse.Namespace) -> int:
 
         budget_s = parse_duration(args.time_budget)
         if args.stride is not None:
-            raise ValueError(
+            raise InputError(
                 "--stride and --time-budget exclude each other: the budget chooses the stride"
             )
     elif args.min_epochs is not None or args.max_stride is not None:
-        raise ValueError("--min-epochs and --max-stride apply to --time-budget only")
+        raise InputError("--min-epochs and --max-stride apply to --time-budget only")
     dataset = open_dataset(args.data)
     given = {"history": args.history, "horizon": args.horizon, "path_points": args.path_points}
     window_cfg = WindowConfig(
@@ -198,7 +202,7 @@ def run_train(args: argparse.Namespace) -> int:
     )
     windows = build_windows(dataset, cfg=window_cfg, split="train")
     if len(windows) == 0:
-        raise ValueError(
+        raise InputError(
             f"{args.data}: no training windows (no 'train' trials with at least "
             f"{window_cfg.min_samples} samples at {window_cfg.rate_hz:g} Hz)"
         )
@@ -255,8 +259,8 @@ def run_train(args: argparse.Namespace) -> int:
         extra["time_budget"] = plan
     if not args.json:
         print(
-            f"windows: {len(w_train)} train ({len(w_train.pairs())} pairs), {len(w_val)} validation "
-            f"({len(w_val.pairs())} pairs); data fingerprint {fingerprint}"
+            f"windows: {len(w_train)} train ({len(w_train.pairs())} pairs), "
+            f"{len(w_val)} validation ({len(w_val.pairs())} pairs); data fingerprint {fingerprint}"
         )
     result = train(
         w_train,
@@ -357,8 +361,8 @@ def _budget_plan(
         plan = json.loads(plan_path.read_text())
         if not args.json:
             print(
-                f"resuming the plan of {plan_path}: stride {plan['stride']}, {plan['epochs']} epochs "
-                f"(this call stops {budget_s:.0f} s after it started)"
+                f"resuming the plan of {plan_path}: stride {plan['stride']}, "
+                f"{plan['epochs']} epochs (this call stops {budget_s:.0f} s after it started)"
             )
         return plan
     if throughput is None:
@@ -379,8 +383,9 @@ def _budget_plan(
         max_stride=args.max_stride or DEFAULT_MAX_STRIDE,
     )
     if chosen.epochs_that_fit < 1:
-        raise ValueError(
-            f"--time-budget {args.time_budget}: one epoch at stride {chosen.stride} takes ~{chosen.epoch_s:.0f} s "
+        raise InputError(
+            f"--time-budget {args.time_budget}: one epoch at stride {chosen.stride} takes "
+            f"~{chosen.epoch_s:.0f} s "
             f"({throughput.train_samples_per_s:.1f} training samples/s measured) but only "
             f"{max(available, 0):.0f} s are left after loading and measuring; give at least "
             f"~{budget_s - available + chosen.epoch_s / SAFETY:.0f} s, or a larger --max-stride"
@@ -401,7 +406,8 @@ def _budget_plan(
     if not args.json:
         print(
             f"measured {throughput.train_samples_per_s:.1f} training samples/s, "
-            f"{throughput.val_samples_per_s:.1f} validation samples/s (start-up {throughput.startup_s:.1f} s)"
+            f"{throughput.val_samples_per_s:.1f} validation samples/s "
+            f"(start-up {throughput.startup_s:.1f} s)"
         )
         print(chosen.summary())
     return plan

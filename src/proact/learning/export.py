@@ -22,6 +22,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from proact.errors import DataFileError, InputError
 from proact.io_atomic import write_bytes
 from proact.learning.model import ModelConfig
 
@@ -41,7 +42,7 @@ def onnx_bytes(
     import onnx
 
     if opset < 17:
-        raise ValueError(f"ONNX opset must be >= 17 (LayerNormalization), got {opset}")
+        raise InputError(f"ONNX opset must be >= 17 (LayerNormalization), got {opset}")
     was_training = model.training
     model.eval()
     example = (
@@ -56,7 +57,9 @@ def onnx_bytes(
             torch.onnx.export(
                 model,
                 example,
-                buf,
+                # torch annotates f as a path, but the TorchScript exporter (dynamo=False) writes
+                # to any binary file object (torch.onnx.utils.export's documented use).
+                buf,  # type: ignore[arg-type]
                 dynamo=False,
                 opset_version=opset,
                 input_names=list(INPUT_NAMES),
@@ -84,7 +87,7 @@ def export_onnx(checkpoint_dir: str | Path, out_path: str | Path, opset: int = O
 
     model, config = load_checkpoint(checkpoint_dir)
     if "normalization" not in config:
-        raise ValueError(
+        raise DataFileError(
             f"checkpoint {checkpoint_dir} has no normalisation statistics in its config.json"
         )
     wrapped = NormalizedModel(model, Normalization.from_dict(config["normalization"]))
@@ -102,6 +105,6 @@ def read_onnx_metadata(path: str | Path) -> dict[str, Any]:
     for entry in proto.metadata_props:
         if entry.key == METADATA_KEY:
             return json.loads(entry.value)
-    raise ValueError(
+    raise DataFileError(
         f"{path} has no {METADATA_KEY!r} metadata (not exported by proact export onnx)"
     )

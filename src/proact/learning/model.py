@@ -21,12 +21,15 @@ Paper values: d_model 256, 8 heads, 4 layers, 512-D feedforward.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields
-from typing import Any
+from typing import Any, cast
 
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from proact.errors import InputError
 
 # Bump when a change to TwistTransformer makes older weights mean something else
 # (token order, head layout, ...); checkpoints record it and refuse to load across versions.
@@ -58,12 +61,13 @@ class ModelConfig:
             value = getattr(self, f.name)
             if f.name == "dropout":
                 if not (isinstance(value, (int, float)) and 0.0 <= value < 1.0):
-                    raise ValueError(f"ModelConfig.dropout must be in [0, 1), got {value!r}")
+                    raise InputError(f"ModelConfig.dropout must be in [0, 1), got {value!r}")
             elif not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
-                raise ValueError(f"ModelConfig.{f.name} must be a positive integer, got {value!r}")
+                raise InputError(f"ModelConfig.{f.name} must be a positive integer, got {value!r}")
         if self.d_model % self.n_heads:
-            raise ValueError(
-                f"ModelConfig.d_model ({self.d_model}) must be divisible by n_heads ({self.n_heads})"
+            raise InputError(
+                f"ModelConfig.d_model ({self.d_model}) must be divisible by "
+                f"n_heads ({self.n_heads})"
             )
 
     def to_dict(self) -> dict[str, Any]:
@@ -76,8 +80,9 @@ class ModelConfig:
         unknown = sorted(set(d) - names)
         missing = sorted(names - set(d))
         if unknown or missing:
-            raise ValueError(
-                f"model config does not match this code: unknown keys {unknown}, missing keys {missing}"
+            raise InputError(
+                f"model config does not match this code: unknown keys {unknown}, "
+                f"missing keys {missing}"
             )
         return cls(**d)
 
@@ -114,10 +119,15 @@ class TwistTransformer(nn.Module):
         # `_layer_train` re-implements exactly this layer kind: post-norm, batch first, ReLU.
         assert all(
             not lay.norm_first and lay.self_attn.batch_first and lay.activation is F.relu
-            for lay in self.layers
+            for lay in self.encoder_layers
         )
         for p in (self.query_tokens, self.pos_history, self.pos_path, self.pos_query):
             nn.init.normal_(p, std=0.02)
+
+    @property
+    def encoder_layers(self) -> Sequence[nn.TransformerEncoderLayer]:
+        """`layers` as what they are (nn.ModuleList types its items as plain modules)."""
+        return cast("Sequence[nn.TransformerEncoderLayer]", self.layers)
 
     def forward(self, state: torch.Tensor, path: torch.Tensor) -> torch.Tensor:
         """state (B, T, 13), path (B, P, 2) -> twists (B, K, 6)."""
@@ -135,14 +145,15 @@ class TwistTransformer(nn.Module):
         path_tokens = self.path_proj(path) + self.pos_path
         query = (self.query_tokens + self.pos_query).unsqueeze(0).expand(batch, -1, -1)
         x = torch.cat((history_tokens, path_tokens, query), dim=1)
+        layers = self.encoder_layers
         if self.fast_train and self.training and torch.is_grad_enabled():
             # Training: the same layers through `_layer_train` (same function, cheaper on CPU).
-            for layer in self.layers[:-1]:
+            for layer in layers[:-1]:
                 x = _layer_train(layer, x)
-            return self.head(_layer_train(self.layers[-1], x, cfg.horizon))
-        for layer in self.layers[:-1]:
+            return self.head(_layer_train(layers[-1], x, cfg.horizon))
+        for layer in layers[:-1]:
             x = layer(x)
-        return self.head(_encode_queries(self.layers[-1], x, cfg.horizon))
+        return self.head(_encode_queries(layers[-1], x, cfg.horizon))
 
 
 def _encode_queries(
@@ -176,7 +187,8 @@ def _dropout(x: torch.Tensor, p: float) -> torch.Tensor:
 def _layer_train(
     layer: nn.TransformerEncoderLayer, x: torch.Tensor, n_query: int | None = None
 ) -> torch.Tensor:
-    """Training forward of a post-norm ReLU encoder layer, ``layer(x)`` (or its last `n_query` rows).
+    """Training forward of a post-norm ReLU encoder layer, ``layer(x)`` (or its last `n_query`
+    rows).
 
     The same function as ``nn.TransformerEncoderLayer.forward`` in training mode -- packed
     q/k/v projection with the layer's ``in_proj`` weights, softmax(q k^T / sqrt(d_head)) with

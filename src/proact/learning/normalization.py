@@ -24,6 +24,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from proact.errors import DataFileError
+
 DEFAULT_STD_FLOOR = 1e-3
 
 
@@ -96,18 +98,20 @@ class Normalization:
     def from_dict(cls, d: dict[str, Any]) -> Normalization:
         missing = [k for k in cls._FIELDS if k not in d]
         if missing:
-            raise ValueError(f"normalisation statistics are missing {missing}")
+            raise DataFileError(f"normalisation statistics are missing {missing}")
         arrays = {k: np.asarray(d[k], dtype=np.float64) for k in cls._FIELDS}
         for k, a in arrays.items():
             if a.ndim != 1 or not np.all(np.isfinite(a)):
-                raise ValueError(
+                raise DataFileError(
                     f"normalisation field {k!r} must be a finite 1-D list, got {d[k]!r}"
                 )
             if k.endswith("_std") and np.any(a <= 0):
-                raise ValueError(f"normalisation field {k!r} must be positive, got {d[k]!r}")
+                raise DataFileError(f"normalisation field {k!r} must be positive, got {d[k]!r}")
         for prefix in ("state", "path", "twist"):
             if arrays[f"{prefix}_mean"].shape != arrays[f"{prefix}_std"].shape:
-                raise ValueError(f"normalisation {prefix}_mean and {prefix}_std differ in length")
+                raise DataFileError(
+                    f"normalisation {prefix}_mean and {prefix}_std differ in length"
+                )
         return cls(**arrays)
 
     def dims(self) -> tuple[int, int, int]:
@@ -139,6 +143,14 @@ class NormalizedModel(nn.Module):
     forward(state (B,T,13) SI, path (B,P,2) m) -> twists (B,K,6) in m/s, rad/s. Used by the
     predictor's torch backends and for ONNX export, so every backend computes the same graph.
     """
+
+    # Buffers (registered in __init__), declared for the type checker.
+    state_mean: torch.Tensor
+    state_inv_std: torch.Tensor
+    path_mean: torch.Tensor
+    path_inv_std: torch.Tensor
+    twist_mean: torch.Tensor
+    twist_std: torch.Tensor
 
     def __init__(self, model: nn.Module, norm: Normalization) -> None:
         super().__init__()

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from proact.errors import DataFileError, InputError
 from proact.learning.model import ModelConfig, TwistTransformer
 from proact.learning.normalization import Normalization, NormalizedModel
 
@@ -61,7 +62,7 @@ def resolve_backend(backend: str) -> str:
             if name != "onnx" or _onnxruntime_available():
                 return name
     if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS + ('auto',)}, got {backend!r}")
+        raise InputError(f"backend must be one of {(*BACKENDS, 'auto')}, got {backend!r}")
     return backend
 
 
@@ -155,10 +156,10 @@ class Predictor:
     ) -> Predictor:
         """Wrap a model trained on data normalised with `normalization`."""
         if num_threads < 1:
-            raise ValueError(f"num_threads must be >= 1, got {num_threads}")
+            raise InputError(f"num_threads must be >= 1, got {num_threads}")
         cfg = model.cfg
         if normalization.dims() != (cfg.state_dim, cfg.path_dim, cfg.out_dim):
-            raise ValueError(
+            raise DataFileError(
                 f"normalisation has dims {normalization.dims()}, the model needs "
                 f"{(cfg.state_dim, cfg.path_dim, cfg.out_dim)}"
             )
@@ -191,7 +192,7 @@ class Predictor:
 
         model, config = load_checkpoint(directory, expect_history, expect_horizon)
         if "normalization" not in config:
-            raise ValueError(
+            raise DataFileError(
                 f"checkpoint {directory} has no normalisation statistics in its config.json"
             )
         norm = Normalization.from_dict(config["normalization"])
@@ -206,7 +207,8 @@ class Predictor:
 
     @classmethod
     def from_onnx(cls, path: str | Path, num_threads: int = 1) -> Predictor:
-        """Load a file written by `proact export onnx` (ONNX Runtime only, no torch model needed)."""
+        """Load a file written by `proact export onnx` (ONNX Runtime only, no torch model
+        needed)."""
         from proact.learning.export import read_onnx_metadata
 
         path = Path(path)
@@ -242,7 +244,8 @@ class Predictor:
             raise ValueError(f"{name} contains NaN or inf")
 
     def predict(self, state_tokens: np.ndarray, path_tokens: np.ndarray) -> np.ndarray:
-        """state_tokens (T, 13), path_tokens (P, 2), SI, current object frame -> twists (K, 6) float64.
+        """state_tokens (T, 13), path_tokens (P, 2), SI, current object frame -> twists (K, 6)
+        float64.
 
         Row k is the predicted body twist (v m/s, w rad/s) for step t+1+k (20 Hz)."""
         state_tokens = np.asarray(state_tokens)
@@ -259,10 +262,11 @@ class Predictor:
         path = np.ascontiguousarray(path, dtype=np.float32)
         if state.ndim != 3 or path.ndim != 3 or state.shape[0] != path.shape[0]:
             raise ValueError(
-                f"state (B,T,13) and path (B,P,2) need one batch size, got {state.shape}, {path.shape}"
+                f"state (B,T,13) and path (B,P,2) need one batch size, got {state.shape}, "
+                f"{path.shape}"
             )
-        self._check("state", state, (state.shape[0],) + self._state.shape[1:])
-        self._check("path", path, (path.shape[0],) + self._path.shape[1:])
+        self._check("state", state, (state.shape[0], *self._state.shape[1:]))
+        self._check("path", path, (path.shape[0], *self._path.shape[1:]))
         return self._run(state, path).astype(np.float64)
 
     def window_config(self):
@@ -280,7 +284,7 @@ class Predictor:
             )
         got = (wcfg.history, wcfg.horizon, wcfg.path_points)
         if got != (self.cfg.history, self.cfg.horizon, self.cfg.path_points):
-            raise ValueError(
+            raise DataFileError(
                 f"{self.source}: window config (T, K, P) = {got} does not match the model's "
                 f"{(self.cfg.history, self.cfg.horizon, self.cfg.path_points)}"
             )

@@ -8,7 +8,8 @@ cosine decay per optimiser step from ``lr`` to ``lr * min_lr_ratio`` (``lr_sched
 
 A run directory ``out_dir`` holds
 
-- ``best.safetensors`` + ``config.json``: the best-validation checkpoint (`proact.learning.checkpoint`),
+- ``best.safetensors`` + ``config.json``: the best-validation checkpoint
+  (`proact.learning.checkpoint`),
 - ``last.pt``: resumable state after the last finished epoch (model, optimiser, RNG, metrics),
   loadable with ``torch.load(weights_only=True)``,
 - ``metrics.csv``: one row per epoch (losses, validation MAE in SI units, lr, seconds),
@@ -43,6 +44,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from proact.errors import DataFileError, InputError
 from proact.io_atomic import atomic_path, write_text
 from proact.learning.checkpoint import save_checkpoint
 from proact.learning.model import MODEL_CODE_VERSION, ModelConfig, TwistTransformer
@@ -62,7 +64,8 @@ METRICS_COLUMNS = (
     "seconds",
     "is_best",
 )
-# TrainConfig fields that change how fast a run goes, not what it computes: allowed to differ on resume.
+# TrainConfig fields that change how fast a run goes, not what it computes: allowed to differ on
+# resume.
 # (fused AdamW and torch.compile round differently and compile draws other dropout masks: a run
 # switched between them mid-way continues validly, not bit for bit.)
 _EXECUTION_FIELDS = ("device", "num_threads", "compile", "fused_optimizer", "tune_allocator")
@@ -104,34 +107,34 @@ class TrainConfig:
         for name in ("epochs", "batch_size"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v > 0):
-                raise ValueError(f"TrainConfig.{name} must be a positive integer, got {v!r}")
+                raise InputError(f"TrainConfig.{name} must be a positive integer, got {v!r}")
         for name in ("lr", "huber_beta", "std_floor"):
             if not getattr(self, name) > 0:
-                raise ValueError(
+                raise InputError(
                     f"TrainConfig.{name} must be positive, got {getattr(self, name)!r}"
                 )
         if self.weight_decay < 0:
-            raise ValueError(f"TrainConfig.weight_decay must be >= 0, got {self.weight_decay!r}")
+            raise InputError(f"TrainConfig.weight_decay must be >= 0, got {self.weight_decay!r}")
         if self.lr_schedule not in ("cosine", "constant"):
-            raise ValueError(
+            raise InputError(
                 f"TrainConfig.lr_schedule must be 'cosine' or 'constant', got {self.lr_schedule!r}"
             )
         if not 0 <= self.min_lr_ratio <= 1:
-            raise ValueError(
+            raise InputError(
                 f"TrainConfig.min_lr_ratio must be in [0, 1], got {self.min_lr_ratio!r}"
             )
         if self.grad_clip_norm is not None and not self.grad_clip_norm > 0:
-            raise ValueError(
+            raise InputError(
                 f"TrainConfig.grad_clip_norm must be positive or None, got {self.grad_clip_norm!r}"
             )
         if self.num_threads is not None and not self.num_threads > 0:
-            raise ValueError(
+            raise InputError(
                 f"TrainConfig.num_threads must be positive or None, got {self.num_threads!r}"
             )
         if not (self.device == "cpu" or self.device.startswith("cuda")):
-            raise ValueError(f"TrainConfig.device must be 'cpu' or 'cuda[:N]', got {self.device!r}")
+            raise InputError(f"TrainConfig.device must be 'cpu' or 'cuda[:N]', got {self.device!r}")
         if self.precision not in PRECISIONS:
-            raise ValueError(
+            raise InputError(
                 f"TrainConfig.precision must be one of {PRECISIONS}, got {self.precision!r}"
             )
 
@@ -152,14 +155,15 @@ class TrainResult:
 
 def resolve_device(device: str) -> torch.device:
     if device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(
+        raise InputError(
             f"device {device!r} requested but CUDA is not available (torch {torch.__version__})"
         )
     return torch.device(device)
 
 
 def lr_at(step: int, total_steps: int, cfg: TrainConfig) -> float:
-    r"""Learning rate at optimiser step `step` (0-based): ``lr`` at step 0, cosine to ``lr * min_lr_ratio``."""
+    r"""Learning rate at optimiser step `step` (0-based): ``lr`` at step 0, cosine to
+    ``lr * min_lr_ratio``."""
     if cfg.lr_schedule == "constant" or total_steps <= 1:
         return cfg.lr
     progress = min(step / (total_steps - 1), 1.0)
@@ -169,7 +173,8 @@ def lr_at(step: int, total_steps: int, cfg: TrainConfig) -> float:
 
 
 def make_optimizer(model: nn.Module, cfg: TrainConfig) -> torch.optim.AdamW:
-    """AdamW; ``fused_optimizer`` runs the same update as one fused kernel (differs in rounding only)."""
+    """AdamW; ``fused_optimizer`` runs the same update as one fused kernel (differs in rounding
+    only)."""
     return torch.optim.AdamW(
         model.parameters(),
         lr=cfg.lr,
@@ -305,7 +310,8 @@ def _to_tensors(w: Windows, norm: Normalization, device: torch.device) -> _Tenso
 def _validate(
     model: nn.Module, data: _Tensors, loss_fn: nn.Module, norm: Normalization, batch_size: int
 ) -> tuple[float, float, float]:
-    """(val loss in normalised units, MAE linear m/s, MAE angular rad/s) over all windows and steps."""
+    """(val loss in normalised units, MAE linear m/s, MAE angular rad/s) over all windows and
+    steps."""
     model.eval()
     std = torch.as_tensor(norm.twist_std, dtype=torch.float32, device=data.state.device)
     mean = torch.as_tensor(norm.twist_mean, dtype=torch.float32, device=data.state.device)
@@ -373,15 +379,16 @@ def _load_resume(path: Path, signature: dict[str, Any]) -> dict[str, Any]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # a corrupt or foreign file: say which one
-        raise ValueError(f"cannot read resume state {path}: {exc}") from exc
+        raise DataFileError(f"cannot read resume state {path}: {exc}") from exc
     if not isinstance(state, dict) or state.get("resume_format") != RESUME_FORMAT:
-        raise ValueError(f"{path} is not a PROACT resume state of format {RESUME_FORMAT}")
+        raise DataFileError(f"{path} is not a PROACT resume state of format {RESUME_FORMAT}")
     # runs saved before `precision` existed were float32 runs
     state["signature"].get("train", {}).setdefault("precision", "fp32")
     diff = _signature_diff(state["signature"], signature)
     if diff:
-        raise ValueError(
-            f"{path.parent} holds a run with a different configuration or data ({'; '.join(diff)}); "
+        raise InputError(
+            f"{path.parent} holds a run with a different configuration or data "
+            f"({'; '.join(diff)}); "
             "use another output directory or start over with resume disabled (--no-resume)"
         )
     return state
@@ -481,7 +488,8 @@ def train(
         dynamic_ncols=True,
     )
     stopped = False
-    # epoch-time estimate for the deadline: this call's slowest epoch, at first the last recorded one
+    # epoch-time estimate for the deadline: this call's slowest epoch, at first the last
+    # recorded one
     slowest_epoch_s = float(rows[-1]["seconds"]) if rows else 0.0
     try:
         model.train()
@@ -533,7 +541,8 @@ def train(
             )
             if not math.isfinite(train_loss) or not math.isfinite(val_loss):
                 raise ValueError(
-                    f"training diverged at epoch {epoch}: train loss {train_loss}, val loss {val_loss}"
+                    f"training diverged at epoch {epoch}: train loss {train_loss}, "
+                    f"val loss {val_loss}"
                 )
             is_best = val_loss < best_val
             if is_best:
