@@ -21,6 +21,7 @@ import argparse
 import numpy as np
 
 from proact.bench.report import latency_summary, machine_info, print_result
+from proact.errors import InputError
 
 TARGET_P99_US = 150.0
 
@@ -88,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     from proact.control.scripted import DEFAULT_PHASES, run_scripted
 
     if args.ticks < 100:
-        raise ValueError(f"--ticks must be at least 100, got {args.ticks}")
+        raise InputError(f"--ticks must be at least 100, got {args.ticks}")
     controller, start = _controller(args)
     period = sum(p.duration_s for p in DEFAULT_PHASES)
     repeats = int(np.ceil((args.ticks + args.warmup) * 0.002 / period))

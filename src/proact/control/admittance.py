@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from proact.errors import InputError
+
 __all__ = [
     "DEADBAND_MODES",
     "Admittance",
@@ -76,32 +78,32 @@ class AdmittanceParams:
 
     def __post_init__(self) -> None:
         if self.deadband_mode not in DEADBAND_MODES:
-            raise ValueError(
+            raise InputError(
                 f"AdmittanceParams.deadband_mode: expected one of {DEADBAND_MODES}, "
                 f"got {self.deadband_mode!r}"
             )
         for name in ("M_diag", "D_diag"):
             values = tuple(float(v) for v in np.asarray(getattr(self, name), dtype=float).ravel())
             if len(values) != 6 or not all(math.isfinite(v) and v > 0.0 for v in values):
-                raise ValueError(
+                raise InputError(
                     f"AdmittanceParams.{name}: expected 6 positive finite values, got {values}"
                 )
             object.__setattr__(self, name, values)
         for name in ("dt", "cutoff_hz"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(
+                raise InputError(
                     f"AdmittanceParams.{name}: expected a positive finite value, got {value!r}"
                 )
         for name in ("deadband_force", "deadband_torque"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(
+                raise InputError(
                     f"AdmittanceParams.{name}: expected a non-negative finite value, got {value!r}"
                 )
         nyquist_hz = 0.5 / self.dt
         if self.cutoff_hz >= nyquist_hz:
-            raise ValueError(
+            raise InputError(
                 f"AdmittanceParams.cutoff_hz: {self.cutoff_hz} Hz is not below the Nyquist "
                 f"frequency {nyquist_hz} Hz of dt = {self.dt} s"
             )
@@ -109,7 +111,7 @@ class AdmittanceParams:
         # for DΔt/M >= 2 (and oscillates in sign for DΔt/M > 1).
         ratios = [d * self.dt / m for m, d in zip(self.M_diag, self.D_diag, strict=True)]
         if max(ratios) >= 2.0:
-            raise ValueError(
+            raise InputError(
                 f"AdmittanceParams: D_i·dt/M_i = {max(ratios):.3g} >= 2, the discrete admittance "
                 f"update is unstable (M_diag={self.M_diag}, D_diag={self.D_diag}, dt={self.dt})"
             )
@@ -140,7 +142,7 @@ def deadband(x: ArrayLike, width: ArrayLike, mode: str = "hard") -> Array:
         return np.where(np.abs(a) > width, a, 0.0)
     if mode == "shrink":
         return np.sign(a) * np.maximum(np.abs(a) - width, 0.0)
-    raise ValueError(f"deadband: mode must be one of {DEADBAND_MODES}, got {mode!r}")
+    raise InputError(f"deadband: mode must be one of {DEADBAND_MODES}, got {mode!r}")
 
 
 class WrenchFilter:

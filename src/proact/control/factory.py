@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike
 from proact.control.low_level import LowLevelController
 from proact.control.params import QPParams
 from proact.control.transport import ControllerParams, TransportController
+from proact.errors import InputError
 from proact.planning.sources import TwistSource, Zero
 from proact.robot.model import RobotModel
 from proact.workspace import Workspace
@@ -43,7 +44,7 @@ def controller_slug(name: str) -> str:
     try:
         return _SLUGS[name]
     except KeyError:
-        raise ValueError(
+        raise InputError(
             f"controller: must be one of {', '.join(CONTROLLERS)}, got {name!r}"
         ) from None
 
@@ -65,7 +66,7 @@ def make_source(
 
         return MPC(mpc_params)
     if checkpoint is None:
-        raise ValueError(
+        raise InputError(
             "PROACT needs a model checkpoint (a directory with config.json and best.safetensors)"
         )
     directory = Path(checkpoint)

@@ -57,6 +57,8 @@ from typing import Any
 
 import numpy as np
 
+from proact.errors import ConfigError, InputError
+
 __all__ = ["SOLVER_INTERFACES", "QPParams"]
 
 #: "direct": call the solver's own Python API (DAQP only); "qpsolvers": `qpsolvers.solve_problem`
@@ -152,27 +154,27 @@ class QPParams:
             raw = np.asarray(getattr(self, name), dtype=float).ravel()
             values = tuple(float(v) for v in raw)
             if len(values) != n or not all(math.isfinite(v) and v >= 0.0 for v in values):
-                raise ValueError(
+                raise InputError(
                     f"QPParams.{name}: expected {n} finite non-negative values, got {values}"
                 )
             object.__setattr__(self, name, values)
         for name in ("u_max", "eps_max", "W_eps_diag"):
             if min(getattr(self, name)) <= 0.0:
-                raise ValueError(
+                raise InputError(
                     f"QPParams.{name}: every entry must be > 0, got {getattr(self, name)}"
                 )
         # each command component needs some quadratic weight, else the Hessian is singular in it
         hess_u = np.square(self.W_u_diag) + np.square(self.W_s_diag)
         hess_u[:6] += np.square(self.W_p_diag)
         if np.any(hess_u <= 0.0):
-            raise ValueError(
+            raise InputError(
                 "QPParams: command components "
                 f"{np.flatnonzero(hess_u <= 0.0).tolist()} have zero weight in W_u, W_s and W_p"
             )
         for name in ("w_alpha", "posture_gain", "posture_velocity_max"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
-                raise ValueError(
+                raise InputError(
                     f"QPParams.{name}: expected a finite non-negative number, got {value!r}"
                 )
         for name in (
@@ -184,14 +186,13 @@ class QPParams:
         ):
             value = getattr(self, name)
             if not _positive(value):
-                raise ValueError(
+                raise InputError(
                     f"QPParams.{name}: expected a positive finite number, got {value!r}"
                 )
         if self.obstacle_near_distance is not None and not _positive(self.obstacle_near_distance):
-            raise ValueError(
+            raise InputError(
                 "QPParams.obstacle_near_distance: expected None or a positive finite distance in "
-                "m, "
-                f"got {self.obstacle_near_distance!r}"
+                f"m, got {self.obstacle_near_distance!r}"
             )
         margin = self.obstacle_margin
         if (
@@ -199,38 +200,37 @@ class QPParams:
             or not isinstance(margin, (int, float))
             or not (math.isfinite(margin) and 0.0 <= margin < self.near_distance)
         ):
-            raise ValueError(
+            raise InputError(
                 "QPParams.obstacle_margin: expected a distance in m in [0, near distance), got "
                 f"{margin!r}"
             )
         object.__setattr__(self, "obstacle_margin", float(margin))
         sides = self.speed_polygon_sides
         if isinstance(sides, bool) or not isinstance(sides, (int, np.integer)) or sides < 4:
-            raise ValueError(
+            raise InputError(
                 f"QPParams.speed_polygon_sides: expected an integer >= 4, got {sides!r}"
             )
         object.__setattr__(self, "speed_polygon_sides", int(sides))
         for name in ("obstacle_rotation_aware", "obstacle_parts"):
             value = getattr(self, name)
             if not isinstance(value, (bool, np.bool_)):
-                raise ValueError(f"QPParams.{name}: expected True or False, got {value!r}")
+                raise InputError(f"QPParams.{name}: expected True or False, got {value!r}")
             object.__setattr__(self, name, bool(value))
         if self.solver_interface not in SOLVER_INTERFACES:
-            raise ValueError(
+            raise InputError(
                 f"QPParams.solver_interface: expected one of {SOLVER_INTERFACES}, got "
                 f"{self.solver_interface!r}"
             )
         if self.solver_interface == "direct" and self.solver not in _DIRECT_SOLVERS:
-            raise ValueError(
+            raise InputError(
                 f"QPParams.solver_interface: 'direct' is implemented for {_DIRECT_SOLVERS} only, "
-                "got solver "
-                f"{self.solver!r} (use 'auto' or 'qpsolvers')"
+                f"got solver {self.solver!r} (use 'auto' or 'qpsolvers')"
             )
         if self.interface == "qpsolvers":
             import qpsolvers
 
             if self.solver not in qpsolvers.available_solvers:
-                raise ValueError(
+                raise InputError(
                     f"QPParams.solver: {self.solver!r} is not an installed qpsolvers backend "
                     f"(installed: {qpsolvers.available_solvers})"
                 )
@@ -291,10 +291,12 @@ class QPParams:
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], source: str = "QP parameters") -> QPParams:
-        """Parameters from a mapping (e.g. a YAML section); unknown keys raise ValueError naming
+        """Parameters from a mapping (e.g. a YAML section); unknown keys raise ConfigError naming
         `source`."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
-            raise ValueError(f"{source}: unknown QP parameter(s) {unknown}; known: {sorted(known)}")
+            raise ConfigError(
+                f"{source}: unknown QP parameter(s) {unknown}; known: {sorted(known)}"
+            )
         return cls(**dict(values))

@@ -64,6 +64,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from proact.control.low_level import LowLevelController
+from proact.errors import InputError
 from proact.geometry.lie import adjoint, angle_near, inverse, pose7_to_matrix, yaw_from_quat_xyzw
 from proact.planning.sources import SourceInput, TwistSource
 from proact.robot.interface import RobotObservation
@@ -100,10 +101,10 @@ class ControllerParams:
                 or not math.isfinite(v)
                 or v <= 0
             ):
-                raise ValueError(f"ControllerParams.{name}: must be a positive number, got {v!r}")
+                raise InputError(f"ControllerParams.{name}: must be a positive number, got {v!r}")
         ratio = self.control_rate_hz / self.source_rate_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ValueError(
+            raise InputError(
                 f"ControllerParams: control_rate_hz / source_rate_hz must be a whole number "
                 f"of ticks, got {self.control_rate_hz:g} / {self.source_rate_hz:g}"
             )
