@@ -40,15 +40,23 @@ are walls like the others; the robot's arm is inside the footprint at the nomina
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from proact.errors import InputError
 from proact.workspace.layout import Pose2D, Workspace
+from proact.workspace.team_report import (
+    BODY_WORDS,
+    Finding,
+    LayoutWarning,
+    TeamCheck,
+    emit_warnings,
+    format_range,
+)
 
 __all__ = [
     "MARGIN",
@@ -62,141 +70,11 @@ __all__ = [
 
 CONFIGURATIONS = ("robot_ahead", "robot_behind")
 SWEEP_STEP = 0.1  # m along the route
-END_STRETCH = 2.0  # m: the stretch next to the start and the goal whose findings the start and goal checks give
-_BODY_WORDS = {
-    "robot": "the robot's footprint",
-    "object": "the object",
-    "person": "the person's body",
-}
+# m: the stretch next to the start and the goal whose findings the start and goal checks give
+END_STRETCH = 2.0
 
 
 MARGIN = 0.05  # m; equal to proact.sim.placement.START_CLEARANCE (a test holds them equal)
-
-
-class LayoutWarning(UserWarning):
-    """A layout the team can use only with a compromise (a shifted start, a tight place).
-
-    ``source`` is the layout's file (or ``builtin:NAME``); ``str(w)`` the one-line message."""
-
-    def __init__(self, message: str, source: str | None = None) -> None:
-        super().__init__(message)
-        self.source = source
-
-
-@dataclass(frozen=True)
-class Finding:
-    """One result of the checks: ``level`` error | warning; ``where`` start | goal | route;
-    ``message`` one line naming the layout file, the field (start, goal, route) and the values."""
-
-    level: str
-    where: str
-    configuration: str | None
-    message: str
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "level": self.level,
-            "where": self.where,
-            "configuration": self.configuration,
-            "message": self.message,
-        }
-
-
-@dataclass
-class TeamCheck:
-    """The results of `check_team_fit`: per configuration the start and goal clearances (the worst
-    over the persons), the start shifts, the route's narrowest place and sweep minima, findings."""
-
-    layout: str
-    source: str
-    object: str
-    margin: float
-    persons: list[tuple[float, float]]
-    start: dict[str, dict[str, Any]] = field(default_factory=dict)
-    goal: dict[str, dict[str, Any]] = field(default_factory=dict)
-    route: dict[str, Any] = field(default_factory=dict)
-    findings: list[Finding] = field(default_factory=list)
-
-    @property
-    def errors(self) -> list[Finding]:
-        return [f for f in self.findings if f.level == "error"]
-
-    @property
-    def warnings(self) -> list[Finding]:
-        return [f for f in self.findings if f.level == "warning"]
-
-    @property
-    def ok(self) -> bool:
-        return not self.errors
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "layout": self.layout,
-            "source": self.source,
-            "object": self.object,
-            "margin_m": self.margin,
-            "persons": [{"arm_reach": r, "body_radius": b} for r, b in self.persons],
-            "start": self.start,
-            "goal": self.goal,
-            "route": self.route,
-            "errors": [f.message for f in self.errors],
-            "warnings": [f.message for f in self.warnings],
-        }
-
-    def summary_lines(self) -> list[str]:
-        """Human-readable lines: per configuration start and goal, the route's narrowest place."""
-        out = []
-        for cfg in self.start:
-            st, gl = self.start[cfg], self.goal.get(cfg, {})
-            shifts = st.get("shift_m", [])
-            known = [s for s in shifts if s is not None]
-            shift = (
-                "no start within reach"
-                if len(known) < len(shifts)
-                else f"start shift {_fmt_range(known)} m"
-                if any(s > 0 for s in known)
-                else "no start shift"
-            )
-            out.append(
-                f"{cfg}: start clearance {_clear_text(st.get('clearance', {}))}; {shift}; "
-                f"goal clearance {_clear_text(gl.get('clearance', {}))}"
-            )
-        nar = self.route.get("narrowest")
-        if nar and nar["width_m"] is not None:
-            out.append(
-                f"route {self.route['length_m']:.2f} m: narrowest {nar['width_m']:.2f} m at s = {nar['s_m']:.2f} m "
-                f"({nar['xy'][0]:.2f}, {nar['xy'][1]:.2f}); the team needs {self.route['team_width_m']:.2f} m "
-                f"+ 2 x {self.margin:g} m margin"
-            )
-        for cfg, sweep in self.route.get("sweep", {}).items():
-            worst = min(sweep.values(), key=lambda c: c["clearance_m"])
-            out.append(
-                f"{cfg}: along the route (each body on it) closest: {_BODY_WORDS[worst['body']]} "
-                f"{worst['clearance_m']:.2f} m at s = {worst['s_m']:.2f} m"
-            )
-        return out
-
-    def raise_for_errors(self) -> None:
-        """ValueError with every error, one per line, where there are any."""
-        if self.errors:
-            raise ValueError(
-                "layout check failed:\n" + "\n".join(f"  {f.message}" for f in self.errors)
-            )
-
-
-def emit_warnings(check: TeamCheck, stacklevel: int = 2) -> None:
-    """Each warning of `check` as a `LayoutWarning`."""
-    for f in check.warnings:
-        warnings.warn(LayoutWarning(f.message, check.source), stacklevel=stacklevel + 1)
-
-
-def _fmt_range(values: Sequence[float]) -> str:
-    lo, hi = min(values), max(values)
-    return f"{lo:.2f}" if abs(hi - lo) < 1e-9 else f"{lo:.2f}-{hi:.2f}"
-
-
-def _clear_text(clear: dict[str, dict[str, Any]]) -> str:
-    return ", ".join(f"{b} {c['clearance_m']:.2f} m" for b, c in clear.items()) or "-"
 
 
 def default_person_shapes(cohort: Any = None) -> list[tuple[float, float]]:
@@ -229,7 +107,7 @@ def _shapes(persons: Iterable[Any] | None) -> list[tuple[float, float]]:
             r, b = p
             out.add((float(r), float(b)))
     if not out:
-        raise ValueError("persons: at least one person to place")
+        raise InputError("persons: at least one person to place")
     return sorted(out)
 
 
@@ -239,7 +117,7 @@ def _pose_text(p: Pose2D) -> str:
 
 def _describe(c: Any, names: list[str], margin: float) -> str:
     """ "the robot's footprint stands 0.30 m outside the room past the east outer wall"."""
-    body = _BODY_WORDS[c.body]
+    body = BODY_WORDS[c.body]
     wall = f"the {names[c.wall]}" if c.wall is not None else "the walls"
     if c.outside:
         return f"{body} stands {-c.distance:.2f} m outside the room (nearest wall: {wall})"
@@ -307,22 +185,16 @@ def check_team_fit(
     from proact.sim.dyad import GOAL_TOLERANCE, intent_route
     from proact.sim.objects import object_preset as _preset
     from proact.sim.person import Route, behaviour_by_name
-    from proact.sim.placement import (
-        START_SHIFT_MAX,
-        PlacementWalls,
-        TeamGeometry,
-        start_placement,
-        team_clearances,
-    )
+    from proact.sim.placement import PlacementWalls, TeamGeometry
     from proact.sim.scene import free_floor
     from proact.workspace.planner import NoRouteError
 
     margin = MARGIN if margin is None else float(margin)
     if not (math.isfinite(margin) and margin >= 0):
-        raise ValueError(f"margin: must be a distance >= 0 m, got {margin!r}")
+        raise InputError(f"margin: must be a distance >= 0 m, got {margin!r}")
     bad = [c for c in configurations if c not in CONFIGURATIONS]
     if bad:
-        raise ValueError(f"configurations: unknown {bad}; valid: {list(CONFIGURATIONS)}")
+        raise InputError(f"configurations: unknown {bad}; valid: {list(CONFIGURATIONS)}")
     shapes = _shapes(persons)
     src = ws.source or f"workspace {ws.name!r}"
     check = TeamCheck(ws.name, src, object_preset, margin, shapes)
@@ -352,14 +224,45 @@ def check_team_fit(
         cfg: [TeamGeometry.of(cfg, obj, robot, arm_reach=r, body_radius=b) for r, b in shapes]
         for cfg in configurations
     }
+    scene = _Scene(ws, src, margin, walls, walls_xy, names, rt, teams, check)
+    _check_start(scene)
+    s_short = max(rt.length - GOAL_TOLERANCE, 0.0)
+    _check_goal(scene, s_short, GOAL_TOLERANCE)
+    _check_route_width(scene)
+    _check_sweep(scene, s_short)
+    return check
 
-    # ----------------------------------------------------------------- start
-    for cfg, team_list in teams.items():
-        clears, shifts = [], []
+
+@dataclass
+class _Scene:
+    """What the checks of one `check_team_fit` call share: the layout, its walls (`walls` a
+    `proact.sim.placement.PlacementWalls`, `walls_xy` the (N, 2, 2) segments, `names` their
+    names), the route (`proact.sim.person.Route`), the teams per configuration and the result
+    being filled."""
+
+    ws: Workspace
+    src: str
+    margin: float
+    walls: Any
+    walls_xy: NDArray[np.float64]
+    names: list[str]
+    rt: Any
+    teams: dict[str, list[Any]]
+    check: TeamCheck
+
+
+def _check_start(sc: _Scene) -> None:
+    """At the layout's start pose: the clearances, the start shifts, and their findings."""
+    from proact.sim.placement import START_SHIFT_MAX, start_placement, team_clearances
+
+    ws, src, margin, walls, names, check = sc.ws, sc.src, sc.margin, sc.walls, sc.names, sc.check
+    for cfg, team_list in sc.teams.items():
+        clears: list[dict[str, Any]] = []
+        shifts: list[float | None] = []
         for team in team_list:
             T, base = team.placement(ws.start.x, ws.start.y, ws.start.yaw)
             clears.append(team_clearances(team, walls, T, base))
-            found = start_placement(team, walls, ws.start, rt, margin)
+            found = start_placement(team, walls, ws.start, sc.rt, margin)
             shifts.append(None if found is None else found[0])
         worst = _worst(clears)
         check.start[cfg] = {
@@ -373,36 +276,43 @@ def check_team_fit(
         ]
         detail = "; ".join(_describe(c, names, margin) for c in blocking)
         where = f"{src}: start {_pose_text(ws.start)}: {cfg}"
-        if any(s is None for s in shifts):
+        known = [s for s in shifts if s is not None]
+        if len(known) < len(shifts):
             check.findings.append(
                 Finding(
                     "error",
                     "start",
                     cfg,
                     (
-                        f"{where}: the team cannot start: {detail}, and no placement within {START_SHIFT_MAX:g} m along the "
-                        f"route keeps the robot's footprint and the person's body {margin:g} m from every wall inside the "
-                        "room (move the start away from the walls)"
+                        f"{where}: the team cannot start: {detail}, and no placement within "
+                        f"{START_SHIFT_MAX:g} m along the route keeps the robot's footprint and "
+                        f"the person's body {margin:g} m from every wall inside the room (move "
+                        "the start away from the walls)"
                     ),
                 )
             )
-        elif any(s > 0 for s in shifts):
+        elif any(s > 0 for s in known):
             check.findings.append(
                 Finding(
                     "warning",
                     "start",
                     cfg,
                     (
-                        f"{where}: {detail}; the trial starts {_fmt_range([s for s in shifts if s is not None])} m along the "
+                        f"{where}: {detail}; the trial starts {format_range(known)} m along the "
                         "route instead (start_shift_m)"
                     ),
                 )
             )
 
-    # ----------------------------------------------------------------- goal
-    s_short = max(rt.length - GOAL_TOLERANCE, 0.0)
-    xs, ys, _, _, psis, _ = rt.lookup(s_short)
-    for cfg, team_list in teams.items():
+
+def _check_goal(sc: _Scene, s_short: float, tolerance: float) -> None:
+    """At the goal pose, and `tolerance` (m) before it along the route (arc length `s_short`):
+    the clearances and their findings."""
+    from proact.sim.placement import team_clearances
+
+    ws, src, margin, walls, names, check = sc.ws, sc.src, sc.margin, sc.walls, sc.names, sc.check
+    xs, ys, _, _, psis, _ = sc.rt.lookup(s_short)
+    for cfg, team_list in sc.teams.items():
         clears, short = [], []
         for team in team_list:
             T, base = team.placement(ws.goal.x, ws.goal.y, ws.goal.yaw)
@@ -421,15 +331,16 @@ def check_team_fit(
             still = [c for c in worst_short.values() if c.distance < 0]
             text = "; ".join(_describe(c, names, margin) for c in blocked)
             if still:
+                still_text = "; ".join(_describe(c, names, margin) for c in still)
                 check.findings.append(
                     Finding(
                         "error",
                         "goal",
                         cfg,
                         (
-                            f"{where}: the team cannot reach the goal: {text}; {GOAL_TOLERANCE:g} m before it (the goal "
-                            f"tolerance) still {'; '.join(_describe(c, names, margin) for c in still)} (move the goal away "
-                            "from the walls)"
+                            f"{where}: the team cannot reach the goal: {text}; {tolerance:g} m "
+                            f"before it (the goal tolerance) still {still_text} (move the goal "
+                            "away from the walls)"
                         ),
                     )
                 )
@@ -440,7 +351,8 @@ def check_team_fit(
                         "goal",
                         cfg,
                         (
-                            f"{where}: {text}; the team can reach the goal only within its {GOAL_TOLERANCE:g} m tolerance"
+                            f"{where}: {text}; the team can reach the goal only within its "
+                            f"{tolerance:g} m tolerance"
                         ),
                     )
                 )
@@ -454,10 +366,13 @@ def check_team_fit(
                 )
             )
 
-    # ----------------------------------------------------------------- route width
-    s_grid, widths = _widths(rt, walls_xy)
+
+def _check_route_width(sc: _Scene) -> None:
+    """The corridor's narrowest place across the route against the team's width."""
+    rt, margin, check = sc.rt, sc.margin, sc.check
+    s_grid, widths = _widths(rt, sc.walls_xy)
     k = int(np.argmin(widths))
-    team_width = max(max(t.lateral_extent().values()) for tl in teams.values() for t in tl)
+    team_width = max(max(t.lateral_extent().values()) for tl in sc.teams.values() for t in tl)
     needed = team_width + 2.0 * margin
     check.route = {
         "length_m": round(rt.length, 3),
@@ -470,7 +385,10 @@ def check_team_fit(
         },
         "sweep": {},
     }
-    where = f"{src}: route at s = {s_grid[k]:.2f} m of {rt.length:.2f} m ({rt.xy[k][0]:.2f}, {rt.xy[k][1]:.2f})"
+    where = (
+        f"{sc.src}: route at s = {s_grid[k]:.2f} m of {rt.length:.2f} m "
+        f"({rt.xy[k][0]:.2f}, {rt.xy[k][1]:.2f})"
+    )
     if widths[k] < team_width:
         check.findings.append(
             Finding(
@@ -478,8 +396,8 @@ def check_team_fit(
                 "route",
                 None,
                 (
-                    f"{where}: the corridor is {widths[k]:.2f} m wide across the route, narrower than the team "
-                    f"({team_width:.2f} m)"
+                    f"{where}: the corridor is {widths[k]:.2f} m wide across the route, narrower "
+                    f"than the team ({team_width:.2f} m)"
                 ),
             )
         )
@@ -490,34 +408,40 @@ def check_team_fit(
                 "route",
                 None,
                 (
-                    f"{where}: the corridor is {widths[k]:.2f} m wide across the route; the team needs {team_width:.2f} m "
-                    f"+ 2 x {margin:g} m margin = {needed:.2f} m"
+                    f"{where}: the corridor is {widths[k]:.2f} m wide across the route; the team "
+                    f"needs {team_width:.2f} m + 2 x {margin:g} m margin = {needed:.2f} m"
                 ),
             )
         )
 
-    # ----------------------------------------------------------------- route sweep
-    for cfg, team_list in teams.items():
-        shifts = [s for s in check.start[cfg]["shift_m"] if s is not None]
-        s0 = max(shifts) if shifts else 0.0
+
+def _check_sweep(sc: _Scene, s_short: float) -> None:
+    """Each body of the team on the route, every `SWEEP_STEP` from the start placement to arc
+    length `s_short`: the minima and their findings (after `_check_start` and `_check_goal`,
+    whose findings it does not repeat near the ends)."""
+    rt, margin, names, check = sc.rt, sc.margin, sc.names, sc.check
+    for cfg, team_list in sc.teams.items():
+        known = [s for s in check.start[cfg]["shift_m"] if s is not None]
+        s0 = max(known) if known else 0.0
         s_values = np.arange(s0, max(s_short, s0) + 1e-9, SWEEP_STEP)
         minima: dict[str, tuple[Any, float]] = {}
         for team in team_list:
             for s in s_values:
-                for body, c in _on_route(team, rt, walls, float(s)).items():
+                for body, c in _on_route(team, rt, sc.walls, float(s)).items():
                     if body not in minima or c.distance < minima[body][0].distance:
                         minima[body] = (c, float(s))
         check.route["sweep"][cfg] = {
             b: {**c.to_dict(), "s_m": round(s, 3), "xy": [round(v, 3) for v in rt.point_at(s)]}
             for b, (c, s) in minima.items()
         }
-        # a body the start or goal check already names, at the start or goal end of the route: not again
+        # a body the start or goal check already names, at the start or goal end of the route:
+        # not again
         named = {
             (f.where, b)
             for f in check.findings
             if f.configuration == cfg
-            for b in _BODY_WORDS
-            if _BODY_WORDS[b] in f.message
+            for b in BODY_WORDS
+            if BODY_WORDS[b] in f.message
         }
         ends = {"start": (s0, s0 + END_STRETCH), "goal": (rt.length - END_STRETCH, rt.length)}
         tight = [
@@ -538,11 +462,11 @@ def check_team_fit(
                     "route",
                     cfg,
                     (
-                        f"{src}: route: {cfg}: with each of the team on the route, {'; '.join(parts)}"
+                        f"{sc.src}: route: {cfg}: with each of the team on the route, "
+                        f"{'; '.join(parts)}"
                     ),
                 )
             )
-    return check
 
 
 def _on_route(team: Any, rt: Any, walls: Any, s: float) -> dict[str, Any]:
