@@ -16,8 +16,17 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from typing import NamedTuple
 
 from proact.bench.report import machine_info, print_result
+
+
+class _Run(NamedTuple):
+    sim_s: float
+    wall_s: float
+    cpu_s: float
+    termination: str | None
+
 
 TARGET_REALTIME_FACTOR = 20.0
 
@@ -80,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         log_every=args.log_every,
     )
     u = np.zeros(9)
-    runs = []
+    runs: list[_Run] = []
     for rep in range(args.repeats):
         episode.reset(seed=rep)
         ticks = 0
@@ -91,22 +100,20 @@ def run(args: argparse.Namespace) -> int:
             ticks += 1
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         sim_s = ticks * CONTROL_DT
-        runs.append(
-            {"sim_s": sim_s, "wall_s": wall, "cpu_s": cpu, "termination": episode.termination}
-        )
-    best = min(runs, key=lambda r: r["wall_s"])
-    factor = best["sim_s"] / best["wall_s"]
+        runs.append(_Run(sim_s, wall, cpu, episode.termination))
+    best = min(runs, key=lambda r: r.wall_s)
+    factor = best.sim_s / best.wall_s
     result = {
         "benchmark": (
             "simulated episode, physics + person + robot + sensors + log (controller excluded)"
         ),
         "layout": args.layout,
         "configuration": args.configuration,
-        "simulated_s": round(best["sim_s"], 3),
+        "simulated_s": round(best.sim_s, 3),
         "realtime_factor": round(factor, 2),
-        "realtime_factor_cpu": round(best["sim_s"] / best["cpu_s"], 2),
-        "us_per_tick": round(best["wall_s"] / (best["sim_s"] / CONTROL_DT) * 1e6, 1),
-        "repeats": [round(r["sim_s"] / r["wall_s"], 2) for r in runs],
+        "realtime_factor_cpu": round(best.sim_s / best.cpu_s, 2),
+        "us_per_tick": round(best.wall_s / (best.sim_s / CONTROL_DT) * 1e6, 1),
+        "repeats": [round(r.sim_s / r.wall_s, 2) for r in runs],
         "target_realtime_factor": TARGET_REALTIME_FACTOR,
         "target_met": factor >= TARGET_REALTIME_FACTOR,
         "cpu": pinned,

@@ -442,9 +442,9 @@ def parse_cohort(data: Any, source: str = "cohort") -> Cohort:
             raise _err(source, where, f"unknown field(s) {bad}; valid fields: {sorted(fields)}")
         base = behaviours.get(bname, Behaviour(str(bname)))
         try:
-            behaviours[bname] = dataclasses.replace(
-                base, **{k: _num(source, f"{where}.{k}", v) for k, v in spec.items()}
-            )
+            # the keys are Behaviour's numeric fields (checked above), never its name
+            factors: dict[str, Any] = {k: _num(source, f"{where}.{k}", v) for k, v in spec.items()}
+            behaviours[bname] = dataclasses.replace(base, **factors)
         except ValueError as exc:
             raise _err(source, where, str(exc).split(": ", 1)[-1]) from None
 

@@ -320,7 +320,7 @@ def simulate_dyad(
     pose_true = np.column_stack([q[:, :3], q[:, 4:7], q[:, 3:4]])
     pose_true[:, 3:] /= np.linalg.norm(pose_true[:, 3:], axis=1, keepdims=True)
     pose_true[:, 3:] = quat_make_continuous(pose_true[:, 3:])
-    t_arr = np.arange(n) * dt_c
+    t_arr = np.arange(n, dtype=np.float64) * dt_c
 
     traces = []
     for i, person in enumerate(persons):

@@ -65,6 +65,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from proact.errors import InputError
 from proact.events import Event
+from proact.geometry.lie import quat_xyzw_from_yaw, wrap_angle
 from proact.rates import CONTROL_DT, CONTROL_RATE_HZ
 from proact.robot.interface import RobotObservation
 from proact.robot.model import N_U, RobotModel
@@ -73,7 +74,7 @@ from proact.sim.collisions import BODIES, wall_names
 from proact.sim.dyad import GOAL_SPEED, GOAL_TOLERANCE, intent_route
 from proact.sim.ft_sensor import FTSensor, FTSensorParams
 from proact.sim.grasp import GraspParams, SuctionGrasp
-from proact.sim.mocap import Mocap, MocapParams
+from proact.sim.mocap import Mocap, MocapParams, MocapSample
 from proact.sim.objects import ObjectPreset
 from proact.sim.person import GRAVITY, Person, PersonParams, Route, behaviour_by_name
 from proact.sim.placement import (
@@ -188,10 +189,6 @@ class FixedGripWrench:
         e = self.extra
         self.wrench = (e[0], e[1], e[2] + self.weight, e[3], e[4], e[5])
         return self.wrench
-
-
-def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
-    return (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
 
 
 class Episode:
@@ -428,7 +425,7 @@ class Episode:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         x0, y0, yaw0 = self._start_pose
-        self.scene.set_object_pose([x0, y0, self.obj.com_height, *_yaw_quat(yaw0)])
+        self.scene.set_object_pose([x0, y0, self.obj.com_height, *quat_xyzw_from_yaw(yaw0)])
         self.sim_robot.place(self.robot_model.q_arm_nominal, self._start_base)
         mujoco.mj_forward(m, d)
         self.grasp.attach()
@@ -477,7 +474,7 @@ class Episode:
         self._odom = [float(q[6]), float(q[7]), float(q[8])]
         self._odom_twist = (0.0, 0.0, 0.0)
         self.mocap = Mocap(self.mocap_params, rng_mocap, TRACKED_BODIES)
-        self._mocap_sample = None
+        self._mocap_sample: MocapSample | None = None
         self.mocap.reset(0.0, self._true_poses)
         self._recorder = TrialLogRecorder(self.n_ticks // self.log_every + 2)
         mujoco.mj_kinematics(m, d)
@@ -659,7 +656,7 @@ class Episode:
         if math.hypot(st[12], st[13]) >= GOAL_SPEED:
             return False
         yaw = math.atan2(st[6], st[3])
-        return abs((yaw - goal.yaw + math.pi) % (2 * math.pi) - math.pi) < GOAL_YAW_TOLERANCE
+        return abs(wrap_angle(yaw - goal.yaw)) < GOAL_YAW_TOLERANCE
 
     # ----------------------------------------------------------------------------- sensors
 
@@ -691,7 +688,10 @@ class Episode:
         a = self.scene.qpos_adr
         x, y, z, qw, qx, qy, qz = self.data.qpos[a : a + 7].tolist()
         bx, by, yaw = self.sim_robot._qpos_block[:3].tolist()
-        return {"object": [x, y, z, qx, qy, qz, qw], "robot_base": [bx, by, 0.0, *_yaw_quat(yaw)]}
+        return {
+            "object": [x, y, z, qx, qy, qz, qw],
+            "robot_base": [bx, by, 0.0, *quat_xyzw_from_yaw(yaw)],
+        }
 
     def _observe(self) -> RobotObservation:
         robot = self.sim_robot
@@ -700,7 +700,7 @@ class Episode:
             sample is not self._mocap_sample
         ):  # one dict per capture, shared by the observations until the next
             self._mocap_sample = sample
-            self._mocap_obs = {
+            self._mocap_obs: dict[str, NDArray[np.float64] | float] = {
                 "object": sample.poses["object"],
                 "robot_base": sample.poses["robot_base"],
                 "t_mocap": sample.t,

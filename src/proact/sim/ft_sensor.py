@@ -29,11 +29,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 __all__ = ["FTSensor", "FTSensorParams"]
 
@@ -96,7 +97,7 @@ class FTSensor:
         self._noise_l = self._noise.tolist()
         self._drift_l = self._drift.tolist()
 
-    def read(self, wrench_true: ArrayLike) -> NDArray[np.float64]:
+    def read(self, wrench_true: NDArray[np.float64] | Sequence[float]) -> NDArray[np.float64]:
         """The measured wrench (6,) for the true wrench ``(f, tau)`` at the ``ee`` origin."""
         if self._zi >= len(self._z):  # standard normals drawn in blocks (per-call draws cost more)
             self._z = self.rng.standard_normal((NOISE_CHUNK, 12)).tolist()

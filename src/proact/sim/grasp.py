@@ -178,8 +178,8 @@ class SuctionGrasp:
         self.wrench_ee = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self.wrench_obj_cup = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self.utilisation = 0.0
-        self._anchor_p = (0.0, 0.0, 0.0)
-        self._anchor_q = (1.0, 0.0, 0.0, 0.0)
+        self._anchor_p: tuple[float, ...] = (0.0, 0.0, 0.0)
+        self._anchor_q: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
 
     def attach(self) -> None:
         """Fix the anchor on the object where the cup is now (needs current ``xpos``/``xmat``)."""

@@ -17,12 +17,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+#: a true pose ``[x, y, z, qx, qy, qz, qw]``: an array or plain floats
+PoseLike = NDArray[np.float64] | Sequence[float]
 
 __all__ = ["Mocap", "MocapParams", "MocapSample"]
 
@@ -108,7 +111,7 @@ class Mocap:
         self._z: list[list[float]] = []
         self._zi = 0
 
-    def reset(self, t: float, poses: Callable[[], Mapping[str, NDArray[np.float64]]]) -> None:
+    def reset(self, t: float, poses: Callable[[], Mapping[str, PoseLike]]) -> None:
         """Start capturing at time `t` with a first sample now (visible at once: the system was
         already running before the trial)."""
         self._pending.clear()
@@ -117,7 +120,7 @@ class Mocap:
         self._k = 1
         self._visible = self._capture(t, poses())
 
-    def update(self, t: float, poses: Callable[[], Mapping[str, NDArray[np.float64]]]) -> bool:
+    def update(self, t: float, poses: Callable[[], Mapping[str, PoseLike]]) -> bool:
         """Capture if a sample is due at `t` (s); `poses` gives the true poses, called only then.
         Returns True if a sample was taken."""
         taken = False
@@ -137,7 +140,7 @@ class Mocap:
             raise ValueError("Mocap.latest: no sample yet (call reset() first)")
         return self._visible
 
-    def _capture(self, t: float, true_poses: Mapping[str, NDArray[np.float64]]) -> MocapSample:
+    def _capture(self, t: float, true_poses: Mapping[str, PoseLike]) -> MocapSample:
         out: dict[str, NDArray[np.float64]] = {}
         for name in self.bodies:
             if name not in true_poses:

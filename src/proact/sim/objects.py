@@ -219,14 +219,14 @@ def preset_from_dict(data: Mapping[str, Any], source: str = "object") -> ObjectP
     def vec(key: str, default: Vec3 | None = None) -> Vec3:
         v = data.get(key, default)
         try:
-            out = tuple(float(x) for x in v)  # type: ignore[union-attr]
+            out = tuple(float(x) for x in v)
         except (TypeError, ValueError):
             raise ValueError(
                 f"{source}: field {key!r} must be a list of 3 numbers, got {v!r}"
             ) from None
         if len(out) != 3:
             raise ValueError(f"{source}: field {key!r} must have 3 numbers, got {len(out)}")
-        return out  # type: ignore[return-value]
+        return (out[0], out[1], out[2])
 
     def num(key: str, default: float | None = None) -> float:
         v = data.get(key, default)

@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -69,6 +69,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import gaussian_filter1d
 
+from proact.geometry.lie import wrap_angle
 from proact.geometry.polyline import cumulative_arc_length, remove_duplicates
 from proact.sim.objects import ObjectPreset
 
@@ -630,7 +631,9 @@ def speed_profile(route: Route, params: PersonParams) -> NDArray[np.float64]:
 ObjectState = tuple[float, ...]
 
 
-def object_state(pose7: ArrayLike, twist_world: ArrayLike) -> ObjectState:
+def object_state(
+    pose7: Sequence[float] | NDArray[np.float64], twist_world: Sequence[float] | NDArray[np.float64]
+) -> ObjectState:
     """An `ObjectState` from ``[x, y, z, qx, qy, qz, qw]`` and the world-frame twist ``(v, w)``."""
     x, y, z, qx, qy, qz, qw = (float(v) for v in pose7)
     n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
@@ -647,10 +650,6 @@ def object_state(pose7: ArrayLike, twist_world: ArrayLike) -> ObjectState:
         1 - 2 * (qx * qx + qy * qy),
     )
     return (x, y, z, *R, *(float(v) for v in twist_world))
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class Person:
@@ -1041,7 +1040,7 @@ class Person:
             self.hy += hvy * dt
             hx, hy = self.hx, self.hy
             psi_pred = yaw_o + wz_o * delay
-            psi_h = psi_pred + w * _wrap(psi_r - psi_pred)
+            psi_h = psi_pred + w * wrap_angle(psi_r - psi_pred)
             omega_h = (1.0 - w) * wz_o + w * v * kpsi
         if self._walls:
             # keep the body clear of walls: the body centre the hand target implies, pushed out
@@ -1093,7 +1092,7 @@ class Person:
         # z_obj x e_z = (r12, -r02, 0): the tilt that levels the object
         tx = Kr * r12 - Dr * wx
         ty = -Kr * r02 - Dr * wy
-        tz = Kr * _wrap(psi_h - yaw) + Dr * (omega_h - wz)
+        tz = Kr * wrap_angle(psi_h - yaw) + Dr * (omega_h - wz)
         tn = math.sqrt(tx * tx + ty * ty + tz * tz)
         if tn > t_max:
             scale = t_max / tn

@@ -468,16 +468,17 @@ def write_gif(
         person_patches.append((c, xy))
     title = ax.set_title("", fontsize=9)
     frames = []
+    robot_base, robot_footprint = data.robot_base, data.robot_footprint
     for k in idx:
         trail.set_data(pose[: k + 1, 0], pose[: k + 1, 1])
         if data.object_size is not None:
             obj_patch.set_xy(rectangle_corners(pose[k, 0], pose[k, 1], yaw[k], data.object_size))
-        if robot_patch is not None:
-            robot_patch.set_xy(footprint_corners(data.robot_base[k], data.robot_footprint))
+        if robot_patch is not None and robot_base is not None and robot_footprint is not None:
+            robot_patch.set_xy(footprint_corners(robot_base[k], robot_footprint))
             if arm_line is not None and data.ee_xy is not None:
                 arm_line.set_data(
-                    [data.robot_base[k, 0], data.ee_xy[k, 0]],
-                    [data.robot_base[k, 1], data.ee_xy[k, 1]],
+                    [robot_base[k, 0], data.ee_xy[k, 0]],
+                    [robot_base[k, 1], data.ee_xy[k, 1]],
                 )
         for c, xy in person_patches:
             c.center = (float(xy[k, 0]), float(xy[k, 1]))
