@@ -9,11 +9,8 @@ reference path for layouts that have none.
 
 from __future__ import annotations
 
-from proact.workspace.layout import (
-    DEFAULT_CLEARANCE,
-    DEFAULT_PATH_SPACING,
-    Pose2D,
-    Workspace,
+from proact.workspace.layout import DEFAULT_CLEARANCE, DEFAULT_PATH_SPACING, Pose2D, Workspace
+from proact.workspace.layout_files import (
     builtin_workspace,
     list_builtin_workspaces,
     load_workspace,

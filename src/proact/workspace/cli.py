@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from proact.errors import InputError
-from proact.workspace.layout import (
-    Workspace,
+from proact.workspace.layout import Workspace
+from proact.workspace.layout_files import (
     builtin_workspace,
     list_builtin_workspaces,
     load_workspace,
@@ -261,7 +261,7 @@ def _add_check_options(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from proact.workspace.layout import save_workspace
+    from proact.workspace.layout_files import save_workspace
     from proact.workspace.planner import plan_reference_path
 
     ws = resolve(args.layout)
