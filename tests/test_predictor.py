@@ -13,7 +13,7 @@ from proact.learning.checkpoint import save_checkpoint
 from proact.learning.export import export_onnx, onnx_bytes, read_onnx_metadata
 from proact.learning.model import ModelConfig, TwistTransformer
 from proact.learning.normalization import Normalization, NormalizedModel
-from proact.learning.predictor import BACKENDS, Predictor, resolve_backend
+from proact.learning.predictor import APPROXIMATE_BACKENDS, BACKENDS, Predictor, resolve_backend
 
 TINY = ModelConfig(
     history=6, horizon=4, path_points=5, d_model=16, n_heads=2, n_layers=2, d_ff=32, dropout=0.1
@@ -135,6 +135,38 @@ def test_bad_inputs_are_refused(checkpoint):
 def test_auto_backend_is_onnx_runtime_where_installed():
     assert resolve_backend("auto") == "onnx"
     assert resolve_backend("torchscript") == "torchscript"
+    # the int8 approximation is opt-in only, and not a backend a study config can name
+    assert resolve_backend("onnx-int8") == "onnx-int8" and "onnx-int8" not in BACKENDS
+
+
+def test_onnx_threads_and_spinning_do_not_change_a_prediction(checkpoint):
+    directory = checkpoint[0]
+    state, path = _inputs(6, seed=4)
+    one = Predictor.from_checkpoint(directory, backend="onnx")
+    for threads, spinning in ((2, False), (2, True)):
+        other = Predictor.from_checkpoint(
+            directory, backend="onnx", num_threads=threads, spinning=spinning
+        )
+        for i in range(len(state)):
+            np.testing.assert_array_equal(
+                other.predict(state[i], path[i]), one.predict(state[i], path[i])
+            )
+
+
+@pytest.mark.parametrize("backend", APPROXIMATE_BACKENDS)
+def test_int8_backend_approximates_the_model(checkpoint, backend):
+    pytest.importorskip("onnxruntime.quantization")
+    directory, model, norm = checkpoint
+    predictor = Predictor.from_checkpoint(directory, backend=backend)
+    assert predictor.backend == backend
+    state, path = _inputs(8, seed=5)
+    ref = _reference(model, norm, state, path)
+    out = np.stack([predictor.predict(state[i], path[i]) for i in range(len(state))])
+    assert out.shape == ref.shape and out.dtype == np.float64
+    assert 0 < np.abs(out - ref).max() < 0.05 * np.abs(ref).max()
+    np.testing.assert_array_equal(
+        predictor.predict(state[0], path[0]), predictor.predict(state[0], path[0])
+    )
 
 
 def test_predictor_uses_one_thread_by_default(checkpoint):
@@ -204,3 +236,27 @@ def test_bench_predictor_reports_percentiles(checkpoint, capsys):
     for backend in BACKENDS:
         r = out[backend]
         assert r["iters"] == 20 and 0 < r["p50_ms"] <= r["p99_ms"] <= r["max_ms"]
+
+
+def test_bench_predictor_compare_checks_every_variant_against_the_default(checkpoint, capsys):
+    from proact.bench import predictor as bench_predictor
+
+    parser = argparse.ArgumentParser()
+    bench_predictor.add_arguments(parser)
+    common = ["--checkpoint", str(checkpoint[0]), "--compare", "--iters", "10", "--warmup", "1"]
+    args = parser.parse_args([*common, "--rounds", "2", "--json"])
+    assert bench_predictor.run(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    names = [v.name for v in bench_predictor.COMPARE_VARIANTS]
+    assert names[0] == "onnx/1t" and all(name in out for name in names)
+    for name in names:
+        r = out[name]
+        assert r["iters"] == 10 and 0 < r["p50_ms"] <= r["p99_ms"] <= r["max_ms"]
+        assert r["cpu_ms_per_call"] > 0
+    # more threads or spinning: the same bits; other kernels or int8: not
+    assert out["onnx/1t"]["identical"] and out["onnx/2t"]["identical"]
+    assert out["onnx/2t-spinning"]["identical"]
+    assert not out["onnx-int8/1t"]["identical"]
+    assert bench_predictor.run(parser.parse_args([*common, "--rounds", "1"])) == 0
+    text = capsys.readouterr().out
+    assert "onnx/2t-spinning" in text and "identical" in text

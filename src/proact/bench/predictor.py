@@ -1,22 +1,52 @@
-"""`proact bench predictor`: batch-1 latency of `Predictor.predict` on one CPU thread.
+"""`proact bench predictor`: batch-1 latency of `Predictor.predict`.
 
 Times the whole call the 20 Hz loop makes (input checks, copy into the preallocated buffers,
 the network, copy out) for a trained checkpoint or, without ``--checkpoint``, the paper-size
 model with random weights (latency does not depend on the weight values).
-Target: p99 <= 5 ms for the paper-size model (the 20 Hz budget is 50 ms).
+Target (issue 13 §2): p99 <= 3.5 ms for the paper-size model (the 20 Hz budget is 50 ms).
+
+``--compare`` times every inference variant (`COMPARE_VARIANTS`: backend, threads, ONNX
+Runtime's thread spinning) in alternating rounds of the same inputs, so that a shared
+machine's load falls on all of them alike, and reports for each its CPU time per call and
+whether its predictions are bit for bit those of the default (``onnx``, one thread).
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from proact.bench.report import latency_summary, machine_info, print_result
 from proact.errors import InputError
 
-TARGET_P99_MS = 5.0
+TARGET_P99_MS = 3.5
+
+
+class Variant(NamedTuple):
+    backend: str
+    threads: int
+    spinning: bool = False
+
+    @property
+    def name(self) -> str:
+        spin = "-spinning" if self.spinning else ""
+        return f"{self.backend}/{self.threads}t{spin}"
+
+
+#: What ``--compare`` times; the first is the default the others are checked against.
+COMPARE_VARIANTS = (
+    Variant("onnx", 1),
+    Variant("onnx", 2),
+    Variant("onnx", 2, spinning=True),
+    Variant("onnx-int8", 1),
+    Variant("onnx-int8", 2),
+    Variant("torch", 1),
+    Variant("torchscript", 1),
+    Variant("deterministic", 1),
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,13 +58,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--backend",
         default="auto",
-        choices=("auto", "torch", "torchscript", "onnx", "all"),
-        help="inference backend, or 'all' to compare them (default auto)",
+        choices=("auto", "torch", "torchscript", "onnx", "onnx-int8", "deterministic", "all"),
+        help="inference backend, or 'all' to time the faithful ones one after the other "
+        "(default auto)",
+    )
+    parser.add_argument(
+        "--compare",
+        action="store_true",
+        help="time every variant (backend, threads, spinning) in alternating rounds and check "
+        "each one's predictions against the default's",
     )
     parser.add_argument(
         "--iters", type=int, default=1000, help="timed calls per backend (default 1000)"
     )
     parser.add_argument("--warmup", type=int, default=50, help="untimed calls first (default 50)")
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=10,
+        help="with --compare: alternating rounds the calls are split into (default 10)",
+    )
     parser.add_argument(
         "--threads",
         type=int,
@@ -44,13 +87,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
-def _build(backend: str, checkpoint: str | None, threads: int):
+def _build(backend: str, checkpoint: str | None, threads: int, spinning: bool = False) -> Any:
     from proact.learning.model import ModelConfig, TwistTransformer
     from proact.learning.normalization import Normalization
     from proact.learning.predictor import Predictor
 
     if checkpoint:
-        return Predictor.from_checkpoint(checkpoint, backend=backend, num_threads=threads)
+        return Predictor.from_checkpoint(
+            checkpoint, backend=backend, num_threads=threads, spinning=spinning
+        )
     import torch
 
     torch.manual_seed(0)
@@ -61,15 +106,21 @@ def _build(backend: str, checkpoint: str | None, threads: int):
         backend=backend,
         num_threads=threads,
         source="paper-size model, random weights",
+        spinning=spinning,
     )
 
 
-def time_predictor(predictor, iters: int, warmup: int, seed: int = 0) -> np.ndarray:
-    """Seconds per `predict` call on fresh random inputs of the predictor's shapes."""
+def _inputs(predictor: Any, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
     cfg = predictor.cfg
     states = rng.normal(0.0, 0.5, (8, cfg.history, cfg.state_dim))
     paths = rng.normal(0.0, 1.0, (8, cfg.path_points, cfg.path_dim))
+    return states, paths
+
+
+def time_predictor(predictor: Any, iters: int, warmup: int, seed: int = 0) -> np.ndarray:
+    """Seconds per `predict` call on fresh random inputs of the predictor's shapes."""
+    states, paths = _inputs(predictor, seed)
     for i in range(warmup):
         predictor.predict(states[i % 8], paths[i % 8])
     times = np.empty(iters)
@@ -80,28 +131,100 @@ def time_predictor(predictor, iters: int, warmup: int, seed: int = 0) -> np.ndar
     return times
 
 
+def _row(times_s: np.ndarray) -> dict[str, Any]:
+    summary = latency_summary(times_s)
+    return {
+        "iters": summary["n"],
+        "p50_ms": summary["p50_us"] / 1e3,
+        "p99_ms": summary["p99_us"] / 1e3,
+        "max_ms": summary["max_us"] / 1e3,
+        "mean_ms": summary["mean_us"] / 1e3,
+        "target_met": summary["p99_us"] / 1e3 <= TARGET_P99_MS,
+    }
+
+
+def compare(
+    checkpoint: str | None,
+    iters: int,
+    warmup: int,
+    rounds: int,
+    variants: tuple[Variant, ...] = COMPARE_VARIANTS,
+) -> tuple[dict[str, dict[str, Any]], Any]:
+    """Every variant timed in `rounds` alternating rounds of ``iters / rounds`` calls.
+
+    Per variant: the latency percentiles, the process CPU time per call (all threads, spinning
+    included) and the largest difference of its predictions from the first variant's on the
+    timing inputs (``identical``: bit for bit)."""
+    # the torch backends set torch's (process-wide) thread count when built: the last one wins
+    torch_threads = {v.threads for v in variants if not v.backend.startswith("onnx")}
+    if len(torch_threads) > 1:
+        raise ValueError(f"torch variants need one thread count, got {sorted(torch_threads)}")
+    built = [(v, _build(v.backend, checkpoint, v.threads, v.spinning)) for v in variants]
+    states, paths = _inputs(built[0][1])
+    reference = [built[0][1].predict(s, p) for s, p in zip(states, paths, strict=True)]
+    per_round = max(1, iters // rounds)
+    walls: dict[str, list[float]] = {v.name: [] for v, _ in built}
+    cpu: dict[str, float] = dict.fromkeys(walls, 0.0)
+    for _, predictor in built:
+        for i in range(warmup):
+            predictor.predict(states[i % 8], paths[i % 8])
+    for _ in range(rounds):
+        for v, predictor in built:
+            c0 = time.process_time()
+            walls[v.name].extend(time_predictor(predictor, per_round, warmup=2))
+            cpu[v.name] += time.process_time() - c0
+    results = {}
+    for v, predictor in built:
+        diff = max(
+            float(np.max(np.abs(predictor.predict(s, p) - r)))
+            for s, p, r in zip(states, paths, reference, strict=True)
+        )
+        n = len(walls[v.name])
+        results[v.name] = {
+            **_row(np.asarray(walls[v.name])),
+            "cpu_ms_per_call": 1e3 * cpu[v.name] / (n + 2 * rounds),
+            "max_abs_diff_vs_default": diff,
+            "identical": diff == 0.0,
+        }
+    return results, built[0][1]
+
+
+def _print_table(result: dict[str, Any], names: list[str]) -> None:
+    """--compare as text: one line per variant."""
+    print(f"{result['benchmark']}: {result['model']}, sizes {result['sizes']}")
+    print(
+        f"{'variant':<20} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'mean ms':>7} "
+        f"{'CPU ms':>7}  max |diff| vs default"
+    )
+    for name in names:
+        r = result[name]
+        same = "identical" if r["identical"] else f"{r['max_abs_diff_vs_default']:.2g}"
+        print(
+            f"{name:<20} {r['p50_ms']:7.2f} {r['p99_ms']:7.2f} {r['max_ms']:7.2f} "
+            f"{r['mean_ms']:7.2f} {r['cpu_ms_per_call']:7.2f}  {same}"
+        )
+    print(f"target p99 <= {result['target_p99_ms']} ms; machine {result['machine']}")
+
+
 def run(args: argparse.Namespace) -> int:
     from proact.learning.predictor import BACKENDS, resolve_backend
 
-    if args.iters < 10 or args.warmup < 0 or args.threads < 1:
+    if args.iters < 10 or args.warmup < 0 or args.threads < 1 or args.rounds < 1:
         raise InputError(
-            f"--iters >= 10, --warmup >= 0, --threads >= 1 needed, got {args.iters}, "
-            f"{args.warmup}, {args.threads}"
+            f"--iters >= 10, --warmup >= 0, --threads >= 1, --rounds >= 1 needed, got "
+            f"{args.iters}, {args.warmup}, {args.threads}, {args.rounds}"
         )
-    backends = BACKENDS if args.backend == "all" else (resolve_backend(args.backend),)
-    results = {}
-    predictor = None
-    for backend in backends:
-        predictor = _build(backend, args.checkpoint, args.threads)
-        summary = latency_summary(time_predictor(predictor, args.iters, args.warmup))
-        results[backend] = {
-            "iters": summary["n"],
-            "p50_ms": summary["p50_us"] / 1e3,
-            "p99_ms": summary["p99_us"] / 1e3,
-            "max_ms": summary["max_us"] / 1e3,
-            "mean_ms": summary["mean_us"] / 1e3,
-            "target_met": summary["p99_us"] / 1e3 <= TARGET_P99_MS,
-        }
+    if args.compare:
+        results, predictor = compare(args.checkpoint, args.iters, args.warmup, args.rounds)
+        threads: Any = "per variant"
+    else:
+        backends = BACKENDS if args.backend == "all" else (resolve_backend(args.backend),)
+        results = {}
+        predictor = None
+        for backend in backends:
+            predictor = _build(backend, args.checkpoint, args.threads)
+            results[backend] = _row(time_predictor(predictor, args.iters, args.warmup))
+        threads = args.threads
     assert predictor is not None
     result = {
         "benchmark": "predictor batch-1 latency",
@@ -110,10 +233,13 @@ def run(args: argparse.Namespace) -> int:
             k: predictor.cfg.to_dict()[k]
             for k in ("history", "horizon", "path_points", "d_model", "n_layers")
         },
-        "threads": args.threads,
+        "threads": threads,
         **results,
         "target_p99_ms": TARGET_P99_MS,
         "machine": machine_info(),
     }
-    print_result(result, args.json)
+    if args.compare and not args.json:
+        _print_table(result, list(results))
+    else:
+        print_result(result, args.json)
     return 0

@@ -9,6 +9,9 @@ PyTorch 2.13's default exporter (``dynamo=True``) needs the ``onnxscript`` packa
 does not depend on; the TorchScript-based exporter (``dynamo=False``) is used instead. Its
 deprecation and tracer warnings are expected for this fixed-shape graph and are silenced here;
 `tests/test_predictor.py` checks ONNX Runtime against PyTorch on several batch sizes.
+
+`quantize_int8` turns such a graph into ONNX Runtime's dynamically quantised int8 form (the
+``onnx-int8`` predictor backend, an approximation: docs/model.md gives its measured accuracy).
 """
 
 from __future__ import annotations
@@ -78,6 +81,46 @@ def onnx_bytes(
         entry.key, entry.value = METADATA_KEY, json.dumps(metadata, allow_nan=False)
     onnx.checker.check_model(proto)
     return proto.SerializeToString()
+
+
+def quantize_int8(model_bytes: bytes) -> bytes:
+    """ONNX Runtime's dynamic int8 quantisation of a float32 graph from `onnx_bytes`.
+
+    The weights of every MatMul/Gemm with a constant weight become int8, one scale per output
+    channel (``per_channel``) on 7 bits (``reduce_range``); activations are quantised to uint8
+    per call. Without reduce_range, CPUs without AVX-512 VNNI saturate the int8 products
+    (u8 x s8 pairs summed in 16 bits) and the model's test MAE rose 27 % here; per-channel
+    scales without it, 114 %. Attention products of two activations stay float32.
+    """
+    import logging
+    import tempfile
+
+    import onnx
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    class _NoPreprocessHint(logging.Filter):
+        # quantize_dynamic logs a hint to run ONNX Runtime's shape pre-processing on the root
+        # logger; it does not apply to this graph (all shapes are known) and is not a warning
+        # for PROACT's user.
+        def filter(self, record: logging.LogRecord) -> bool:
+            return "pre-processing before quantization" not in record.getMessage()
+
+    hint_filter = _NoPreprocessHint()
+    root = logging.getLogger()
+    root.addFilter(hint_filter)
+    try:
+        with tempfile.TemporaryDirectory(prefix="proact-int8-") as tmp:
+            out = Path(tmp) / "int8.onnx"
+            quantize_dynamic(
+                onnx.load_from_string(model_bytes),
+                out,
+                per_channel=True,
+                reduce_range=True,
+                weight_type=QuantType.QInt8,
+            )
+            return out.read_bytes()
+    finally:
+        root.removeFilter(hint_filter)
 
 
 def export_onnx(checkpoint_dir: str | Path, out_path: str | Path, opset: int = ONNX_OPSET) -> Path:

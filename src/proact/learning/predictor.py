@@ -19,12 +19,23 @@ function:
   the kernels differ by ~1e-16 relative, far below float32's resolution (6e-8 relative), so the
   rounded prediction is the same on any x86-64 CPU unless a value falls within ~1e-16 of a
   rounding boundary (probability ~1e-9 per value). About 2.4x the cost of eager float32 torch.
-- ``"auto"``: the fastest measured at batch 1 on one thread (docs/model.md): ONNX Runtime, or
+- ``"auto"``: the fastest faithful one measured at batch 1 (docs/model.md): ONNX Runtime, or
   eager torch where onnxruntime is not installed.
+
+An approximation, never chosen by ``auto`` and not in `BACKENDS` (so a study cannot select it):
+
+- ``"onnx-int8"``: the ONNX graph with ONNX Runtime's dynamic int8 quantisation
+  (`proact.learning.export.quantize_int8`): ~20 % less CPU time per call than ``"onnx"``,
+  test-split MAE at K = 20 within 0.1 % of the float32 model's, single predictions differing by
+  up to ~0.09 m/s (docs/model.md, "Batch-1 latency").
 
 Input buffers are allocated once; the loop pays one copy in and one copy out. ``num_threads``
 (default 1, the deployment setting) is applied with ``torch.set_num_threads`` for the torch
-backends -- a process-wide setting -- and as ONNX Runtime's intra-op thread count.
+backends -- a process-wide setting -- and as ONNX Runtime's intra-op thread count. With more
+than one ONNX Runtime thread the pool's threads sleep between calls instead of spinning
+(``spinning=False``, the default): on a shared machine spinning workers take the cores the
+other processes need, which doubled the latency here. Thread count and spinning do not change
+a prediction (ONNX Runtime splits the work, not the sums).
 """
 
 from __future__ import annotations
@@ -42,7 +53,9 @@ from proact.learning.model import ModelConfig, TwistTransformer
 from proact.learning.normalization import Normalization, NormalizedModel
 
 BACKENDS = ("torch", "torchscript", "onnx", "deterministic")
-# Fastest first, from `proact bench predictor --backend all` (docs/model.md).
+# Approximations of the model: opt-in only, with their measured accuracy (docs/model.md).
+APPROXIMATE_BACKENDS = ("onnx-int8",)
+# Fastest first, from `proact bench predictor --compare` (docs/model.md).
 AUTO_PREFERENCE = ("onnx", "torch")
 
 Runner = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -61,8 +74,10 @@ def resolve_backend(backend: str) -> str:
         for name in AUTO_PREFERENCE:
             if name != "onnx" or _onnxruntime_available():
                 return name
-    if backend not in BACKENDS:
-        raise InputError(f"backend must be one of {(*BACKENDS, 'auto')}, got {backend!r}")
+    if backend not in BACKENDS + APPROXIMATE_BACKENDS:
+        raise InputError(
+            f"backend must be one of {(*BACKENDS, *APPROXIMATE_BACKENDS, 'auto')}, got {backend!r}"
+        )
     return backend
 
 
@@ -107,7 +122,7 @@ def _torchscript_module(module: torch.nn.Module, cfg: ModelConfig) -> torch.jit.
         return torch.jit.freeze(traced)
 
 
-def _onnx_runner(model_bytes: bytes, num_threads: int) -> Runner:
+def _onnx_runner(model_bytes: bytes, num_threads: int, spinning: bool = False) -> Runner:
     import onnxruntime as ort
 
     options = ort.SessionOptions()
@@ -115,6 +130,8 @@ def _onnx_runner(model_bytes: bytes, num_threads: int) -> Runner:
     options.inter_op_num_threads = 1
     options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    # Only a pool of more than one thread spins (one thread runs on the caller's thread).
+    options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
     session = ort.InferenceSession(model_bytes, options, providers=["CPUExecutionProvider"])
 
     def run(state: np.ndarray, path: np.ndarray) -> np.ndarray:
@@ -153,8 +170,10 @@ class Predictor:
         num_threads: int = 1,
         window_cfg: dict[str, Any] | None = None,
         source: str = "in-memory model",
+        spinning: bool = False,
     ) -> Predictor:
-        """Wrap a model trained on data normalised with `normalization`."""
+        """Wrap a model trained on data normalised with `normalization`. `spinning`: ONNX
+        Runtime's pool threads busy-wait between calls (module docstring; off by default)."""
         if num_threads < 1:
             raise InputError(f"num_threads must be >= 1, got {num_threads}")
         cfg = model.cfg
@@ -165,10 +184,13 @@ class Predictor:
             )
         backend = resolve_backend(backend)
         wrapped = NormalizedModel(model, normalization).eval()
-        if backend == "onnx":
-            from proact.learning.export import onnx_bytes
+        if backend in ("onnx", "onnx-int8"):
+            from proact.learning.export import onnx_bytes, quantize_int8
 
-            runner = _onnx_runner(onnx_bytes(wrapped, cfg), num_threads)
+            graph = onnx_bytes(wrapped, cfg)
+            if backend == "onnx-int8":
+                graph = quantize_int8(graph)
+            runner = _onnx_runner(graph, num_threads, spinning)
         elif backend == "deterministic":
             torch.set_num_threads(num_threads)
             runner = _deterministic_runner(wrapped)
@@ -186,6 +208,7 @@ class Predictor:
         num_threads: int = 1,
         expect_history: int | None = None,
         expect_horizon: int | None = None,
+        spinning: bool = False,
     ) -> Predictor:
         """Load a training run's best checkpoint (see `proact.learning.checkpoint`)."""
         from proact.learning.checkpoint import load_checkpoint
@@ -203,6 +226,7 @@ class Predictor:
             num_threads=num_threads,
             window_cfg=config.get("window"),
             source=str(directory),
+            spinning=spinning,
         )
 
     @classmethod
