@@ -493,8 +493,7 @@ def _find_jumps(
     lin = (step > JUMP_MIN_STEP_M) & (speed > MAX_OBJECT_SPEED)
     ang = (angle > JUMP_MIN_ANGLE_RAD) & (rate > MAX_OBJECT_ANGULAR_SPEED)
     out = []
-    for k in np.flatnonzero((lin | ang) & (dt <= gap_threshold_s)):
-        k = int(k)
+    for k in np.flatnonzero((lin | ang) & (dt <= gap_threshold_s)).tolist():
         if lin[k]:
             what = (
                 f"position jump of {step[k]:.3g} m in {dt[k]:.3g} s",

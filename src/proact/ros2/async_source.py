@@ -65,10 +65,13 @@ class AsyncSource(TwistSource):
                     self._cv.wait()
                 if self._closed:
                     return
-                inp, self._pending, self._busy = self._pending, None, True
+                inp = self._pending
+                if inp is None:  # not reached: the wait above ends with a pending input
+                    continue
+                self._pending, self._busy = None, True
             start = time.perf_counter()
             try:
-                out = np.asarray(self.inner.predict(inp), dtype=float)
+                out = np.asarray(self.inner.predict(inp), dtype=np.float64)
                 with self._cv:
                     self._result = (float(inp.t), out)
             except Exception as exc:

@@ -44,6 +44,7 @@ from cyclonedds.core import (
     WaitSet,
 )
 from cyclonedds.domain import DomainParticipant
+from cyclonedds.pub import DataWriter
 from numpy.typing import ArrayLike, NDArray
 
 from proact.geometry.lie import adjoint, angle_near
@@ -78,10 +79,35 @@ class StreamState:
     stamp_ns: int | None = None  # header stamp of the latest good message
     recv_s: float | None = None  # monotonic receive time of the latest message
     fault: str | None = None  # what is wrong with the latest message (None: it was good)
-    value: object = None  # the converted reading
+    #: the converted reading: (q, qd) for joint states, (pose, twist) for odometry, an array for
+    #: the wrench and mocap streams
+    value: tuple[Array, Array] | Array | None = None
+
+    def pair(self) -> tuple[Array, Array]:
+        """`value` of a joint-state or odometry stream (after its first good message)."""
+        if not isinstance(self.value, tuple):
+            raise RuntimeError(f"{self.role}: no (pair) reading yet")
+        return self.value
+
+    def array(self) -> Array:
+        """`value` of a wrench or mocap stream (after its first good message)."""
+        if not isinstance(self.value, np.ndarray):
+            raise RuntimeError(f"{self.role}: no (array) reading yet")
+        return self.value
+
+    def stamp(self) -> int:
+        """`stamp_ns` (after the first good message)."""
+        if self.stamp_ns is None:
+            raise RuntimeError(f"{self.role}: no message yet")
+        return self.stamp_ns
 
 
-def _acked(writer: object, timeout_ns: int) -> bool:
+def _waiting(stamp_ns: int | None, newer_than_ns: int | None) -> bool:
+    """A stream `wait_for_new` still waits for: no message yet, or none newer than asked."""
+    return stamp_ns is None or (newer_than_ns is not None and stamp_ns <= newer_than_ns)
+
+
+def _acked(writer: DataWriter, timeout_ns: int) -> bool:
     """``dds_wait_for_acks`` on a writer: True if every matched reliable reader acknowledged all
     it wrote within `timeout_ns`. (cyclonedds 11.0.1's ``DataWriter.wait_for_acks`` raises an
     AttributeError instead of returning False on a timeout, so the C call is made directly.)"""
@@ -249,15 +275,7 @@ class DdsRobotInterface:
             self.poll()
             if any(self.streams[r].fault is not None for r in roles):
                 return True
-            pending = [
-                r
-                for r in roles
-                if self.streams[r].stamp_ns is None
-                or (
-                    newer_than_ns.get(r) is not None
-                    and self.streams[r].stamp_ns <= newer_than_ns[r]
-                )
-            ]
+            pending = [r for r in roles if _waiting(self.streams[r].stamp_ns, newer_than_ns.get(r))]
             if not pending:
                 return True
             left = deadline - time.monotonic()
@@ -301,7 +319,7 @@ class DdsRobotInterface:
             self.poll()
             st = self.streams["wrench"]
             if st.fault is None and st.stamp_ns is not None and st.stamp_ns != last:
-                acc += st.value
+                acc += st.array()
                 n += 1
                 last = st.stamp_ns
             time.sleep(self.robot.control_dt)
@@ -313,11 +331,13 @@ class DdsRobotInterface:
         """Set the trial's time origin: `t0_ns`, default the latest joint-state stamp."""
         self.poll()
         stamp = self.streams["joint_states"].stamp_ns
-        if t0_ns is None and stamp is None:
-            raise RuntimeError(
-                "DdsRobotInterface.start: no joint state received yet (wait_for_data first)"
-            )
-        self.t0_ns = int(stamp if t0_ns is None else t0_ns)
+        if t0_ns is None:
+            if stamp is None:
+                raise RuntimeError(
+                    "DdsRobotInterface.start: no joint state received yet (wait_for_data first)"
+                )
+            t0_ns = stamp
+        self.t0_ns = int(t0_ns)
 
     # ----------------------------------------------------------------------------- RobotInterface
 
@@ -336,10 +356,12 @@ class DdsRobotInterface:
             if st.stamp_ns is None:
                 return f"{role} ({st.topic}): no message yet"
             if stamp_clock:
-                if role == "joint_states":
-                    continue  # the lockstep wait bounds its own age
+                if role == "joint_states" or ref is None:
+                    continue  # the lockstep wait bounds its own age (joint_states is checked first)
                 age = (ref - st.stamp_ns) * 1e-9
             else:
+                if st.recv_s is None:  # set with every message, so never here
+                    return f"{role} ({st.topic}): no message yet"
                 age = now - st.recv_s
             limit = self.robot.limits.max_age_s[role]
             if age > limit:
@@ -350,6 +372,8 @@ class DdsRobotInterface:
         return None
 
     def _t(self, stamp_ns: int) -> float:
+        if self.t0_ns is None:
+            raise RuntimeError("DdsRobotInterface: call start() first")
         return (stamp_ns - self.t0_ns) / 1e9
 
     def read(self) -> RobotObservation:
@@ -360,23 +384,23 @@ class DdsRobotInterface:
         s = self.streams
         if any(st.value is None for st in s.values()):
             raise RuntimeError(f"DdsRobotInterface.read: no data yet: {self.health()}")
-        q, qd = s["joint_states"].value
-        pose, twist = s["odometry"].value
-        key = (s["mocap_object"].stamp_ns, s["mocap_robot_base"].stamp_ns)
+        q, qd = s["joint_states"].pair()
+        pose, twist = s["odometry"].pair()
+        key = (s["mocap_object"].stamp(), s["mocap_robot_base"].stamp())
         if key != self._mocap_key:  # one dict per capture, as the simulator hands them out
             self._mocap_key = key
             self._mocap = {
-                "object": s["mocap_object"].value,
-                "robot_base": s["mocap_robot_base"].value,
+                "object": s["mocap_object"].array(),
+                "robot_base": s["mocap_robot_base"].array(),
                 "t_mocap": self._t(key[0]),
             }
         return RobotObservation(
-            t=self._t(s["joint_states"].stamp_ns),
+            t=self._t(s["joint_states"].stamp()),
             q_arm=q,
             qdot_arm=qd,
             base_pose_odom=pose,
             base_twist=twist,
-            wrench_ee=s["wrench"].value - self.wrench_bias,
+            wrench_ee=s["wrench"].array() - self.wrench_bias,
             mocap=self._mocap,
         )
 

@@ -31,7 +31,7 @@ import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -42,7 +42,7 @@ from proact.robot.model import ARM_JOINTS
 __all__ = ["TOPICS", "ExportSummary", "TopicSpec", "bag_messages", "export_mcap", "load_log"]
 
 #: rosbag2 metadata version written (Iron/Jazzy's; `rosbags` writes 8 or 9).
-BAG_VERSION = 8
+BAG_VERSION: Final = 8
 FRAME_WORLD = "map"
 FRAME_ODOM = "odom"
 FRAME_BASE = "base_link"

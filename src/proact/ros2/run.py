@@ -271,7 +271,7 @@ def run_robot_trial(
             done = time.perf_counter()
             if not lockstep:  # stamps are wall-clock times only when the robot keeps real time
                 res.latency_s.append(
-                    (time.time_ns() - bridge.streams["joint_states"].stamp_ns) / 1e9
+                    (time.time_ns() - bridge.streams["joint_states"].stamp()) / 1e9
                 )
             res.tick_work_s.append(done - t_work)
             if bridge.last_command_scaled:

@@ -157,7 +157,12 @@ class SimServer:
         fr = self.robot.frames
         # lockstep: sim time on the epoch (deterministic); real time: the wall clock now, as a
         # driver stamps its readings (so a bridge measures its latency from the publication)
-        base_ns = self.epoch_ns + round(t * 1e9) if self.lockstep else time.time_ns()
+        if not self.lockstep:
+            base_ns = time.time_ns()
+        elif self.epoch_ns is not None:
+            base_ns = self.epoch_ns + round(t * 1e9)
+        else:
+            raise RuntimeError("SimServer: publishing before run() set the epoch")
         stamp = msgs.stamp_from_ns(base_ns)
         nan = float("nan")
 
@@ -302,8 +307,8 @@ class SimServer:
                             )
                             return self._summary(wall0)
                         self._ws.wait(max(1, int(min(left, 0.05) * 1e9)))
-                    if stop.is_set():
-                        break
+                    if stop.is_set() or got_arm is None or got_base is None:
+                        break  # (both are set unless stopped)
                     u_arm, u_base = got_arm, got_base
                     self.stats.commands += 1
                 else:

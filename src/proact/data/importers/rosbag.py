@@ -113,12 +113,13 @@ def import_rosbag(
         msgtype = conns[0].msgtype
         records: dict[tuple[str, str], list[tuple[float, float, list[float]]]] = {}
         for conn, bag_ns, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
-            bag_t = bag_ns * 1e-9
+            # the typestore makes the message classes at run time: no static type to name
+            msg: Any = reader.deserialize(raw, conn.msgtype)
+            recv_t = bag_ns * 1e-9
             if conn.msgtype == POSE_STAMPED:
                 key = (_frame(msg.header.frame_id), "")
                 records.setdefault(key, []).append(
-                    (_stamp(msg.header), bag_t, _pose_of(msg.pose.position, msg.pose.orientation))
+                    (_stamp(msg.header), recv_t, _pose_of(msg.pose.position, msg.pose.orientation))
                 )
             else:
                 transforms = msg.transforms if conn.msgtype == TF_MESSAGE else [msg]
@@ -126,7 +127,7 @@ def import_rosbag(
                     key = (_frame(tf.header.frame_id), _frame(tf.child_frame_id))
                     tr = tf.transform
                     records.setdefault(key, []).append(
-                        (_stamp(tf.header), bag_t, _pose_of(tr.translation, tr.rotation))
+                        (_stamp(tf.header), recv_t, _pose_of(tr.translation, tr.rotation))
                     )
     except (AnyReaderError, ReaderError) as exc:
         raise DataFileError(f"{path}: cannot read bag: {exc}") from None
