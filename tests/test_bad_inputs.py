@@ -164,7 +164,7 @@ def test_quiet_after_the_subcommand_and_warning_counts(tmp_path: Path, capsys) -
         warnings.simplefilter("always")
         warnings.showwarning = sink.showwarning
         for _ in range(3):
-            warnings.warn("x.csv: line 3: something was repaired", UserWarning)
+            warnings.warn("x.csv: line 3: something was repaired", UserWarning, stacklevel=1)
     assert sink.as_json() == [
         {
             "message": "x.csv: line 3: something was repaired",
@@ -209,7 +209,7 @@ def test_rosbag_with_a_tracking_glitch_is_split_with_the_message_number(
         "mcap",
         [
             ("/box", "geometry_msgs/msg/PoseStamped", int(tk * 1e9), pose_msg(tk, pk))
-            for tk, pk in zip(t, pose)
+            for tk, pk in zip(t, pose, strict=True)
         ],
     )
     rc, out, err = _run(

@@ -157,31 +157,31 @@ HEADER = ["t", "x", "y", "z", "qx", "qy", "qz", "qw"]
     "edit, message",
     [
         (
-            lambda rows: rows.__setitem__(4, rows[4][:3] + ["nan"] + rows[4][4:]),
+            lambda rows: rows.__setitem__(4, [*rows[4][:3], "nan", *rows[4][4:]]),
             r"line 6, column 'z': value nan is not finite",
         ),
         (
-            lambda rows: rows.__setitem__(2, rows[2][:1] + ["inf"] + rows[2][2:]),
+            lambda rows: rows.__setitem__(2, [*rows[2][:1], "inf", *rows[2][2:]]),
             r"line 4, column 'x': value inf is not finite",
         ),
         (
-            lambda rows: rows.__setitem__(7, [rows[6][0]] + rows[7][1:]),
+            lambda rows: rows.__setitem__(7, [rows[6][0], *rows[7][1:]]),
             r"line 9, column 't': duplicate timestamp",
         ),
         (
-            lambda rows: rows.__setitem__(7, [rows[3][0]] + rows[7][1:]),
+            lambda rows: rows.__setitem__(7, [rows[3][0], *rows[7][1:]]),
             r"line 9, column 't': timestamp decreases",
         ),
         (
-            lambda rows: rows.__setitem__(9, rows[9][:2] + ["abc"] + rows[9][3:]),
+            lambda rows: rows.__setitem__(9, [*rows[9][:2], "abc", *rows[9][3:]]),
             r"line 11, column 'y': 'abc' is not a number",
         ),
         (
-            lambda rows: rows.__setitem__(3, rows[3][:7] + [""]),
+            lambda rows: rows.__setitem__(3, [*rows[3][:7], ""]),
             r"line 5, column 'qw': missing value",
         ),
         (
-            lambda rows: rows.__setitem__(5, rows[5][:4] + ["0.0", "0.0", "0.0", "0.5"]),
+            lambda rows: rows.__setitem__(5, [*rows[5][:4], "0.0", "0.0", "0.0", "0.5"]),
             r"line 7, columns 'qx'..'qw': quaternion norm 0.5",
         ),
     ],
@@ -237,12 +237,14 @@ def test_csv_millimetres(tmp_path):
 
 
 def motive_text(t, bodies, units="Millimeters", rotation_type="Quaternion", drop=()):
-    """A Motive 1.23-style export. bodies: name -> (N, 7) pose in the file's Y-up frame and units."""
+    """A Motive 1.23-style export. bodies: name -> (N, 7) pose in the file's Y-up frame and
+    units."""
     names = list(bodies)
     head = (
-        f"Format Version,1.23,Take Name,Take 2024-05-01 10.00.00 AM,Capture Frame Rate,{RATE:.6f},"
-        f"Export Frame Rate,{RATE:.6f},Capture Start Time,2024-05-01 10.00.00.000 AM,Total Frames in Take,{len(t)},"
-        f"Total Exported Frames,{len(t)},Rotation Type,{rotation_type},Length Units,{units},Coordinate Space,Global"
+        "Format Version,1.23,Take Name,Take 2024-05-01 10.00.00 AM,Capture Frame "
+        f"Rate,{RATE:.6f},Export Frame Rate,{RATE:.6f},Capture Start Time,2024-05-01 10.00.00.000 "
+        f"AM,Total Frames in Take,{len(t)},Total Exported Frames,{len(t)},Rotation "
+        f"Type,{rotation_type},Length Units,{units},Coordinate Space,Global"
     )
     typ, name, ident, prop, axis = [",Type"], [",Name"], [",ID"], [","], ["Frame,Time (Seconds)"]
     for i, b in enumerate(names):
@@ -363,9 +365,7 @@ def pose_msg(stamp, p, frame="world"):
         sec = int(np.floor(stamp))
         return T["geometry_msgs/msg/PoseStamped"](
             header=T["std_msgs/msg/Header"](
-                stamp=T["builtin_interfaces/msg/Time"](
-                    sec=sec, nanosec=int(round((stamp - sec) * 1e9))
-                ),
+                stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((stamp - sec) * 1e9)),
                 frame_id=frame,
             ),
             pose=T["geometry_msgs/msg/Pose"](
@@ -386,7 +386,7 @@ def tf_msg(stamp, edges):
             T["geometry_msgs/msg/TransformStamped"](
                 header=T["std_msgs/msg/Header"](
                     stamp=T["builtin_interfaces/msg/Time"](
-                        sec=sec, nanosec=int(round((stamp - sec) * 1e9))
+                        sec=sec, nanosec=round((stamp - sec) * 1e9)
                     ),
                     frame_id=parent,
                 ),
@@ -413,7 +413,7 @@ def test_rosbag_pose_stamped(tmp_path, storage):
             int((tk + 0.003) * 1e9),
             pose_msg(tk, pk),
         )
-        for tk, pk in zip(t, pose)
+        for tk, pk in zip(t, pose, strict=True)
     ]
     msgs.insert(
         5, ("/other", "geometry_msgs/msg/PoseStamped", int(t[5] * 1e9), pose_msg(t[5], pose[0]))
@@ -457,7 +457,7 @@ def test_rosbag_tf_picks_the_edge(tmp_path):
             int(tk * 1e9),
             tf_msg(tk, [("world", "robot", ok), ("/world", "box", pk)]),
         )
-        for tk, pk, ok in zip(t, pose, other)
+        for tk, pk, ok in zip(t, pose, other, strict=True)
     ]
     bag = tmp_path / "tfbag"
     write_bag(bag, "mcap", msgs)
@@ -484,7 +484,7 @@ def test_rosbag_bad_stamps(tmp_path):
     stamps[30] = stamps[28]  # out of order
     msgs = [
         ("/pose", "geometry_msgs/msg/PoseStamped", int(tk * 1e9), pose_msg(sk, pk))
-        for tk, sk, pk in zip(t, stamps, pose)
+        for tk, sk, pk in zip(t, stamps, pose, strict=True)
     ]
     write_bag(tmp_path / "b1", "sqlite3", msgs)
     with pytest.raises(
@@ -494,7 +494,7 @@ def test_rosbag_bad_stamps(tmp_path):
         import_rosbag(tmp_path / "b1")
     msgs = [
         ("/pose", "geometry_msgs/msg/PoseStamped", int(tk * 1e9), pose_msg(0.0, pk))
-        for tk, pk in zip(t, pose)
+        for tk, pk in zip(t, pose, strict=True)
     ]
     write_bag(tmp_path / "b2", "sqlite3", msgs)
     with pytest.warns(DataWarning, match="every header stamp is zero"):
@@ -562,7 +562,7 @@ def test_cli_import_writes_and_extends_a_dataset(tmp_path, capsys):
         "mcap",
         [
             ("/pose", "geometry_msgs/msg/PoseStamped", int(tk * 1e9), pose_msg(tk, pk))
-            for tk, pk in zip(t, pose)
+            for tk, pk in zip(t, pose, strict=True)
         ],
     )
     assert (

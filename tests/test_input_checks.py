@@ -146,8 +146,8 @@ def test_cli_warning_format_for_python_and_logging_warnings(capsys):
     sink = cli.CliWarnings()
 
     def func(args):
-        warnings.warn(DataWarning("a.csv: line 7: normalised", "a.csv", "line 7"))
-        warnings.warn("a library\nsays this", DeprecationWarning)
+        warnings.warn(DataWarning("a.csv: line 7: normalised", "a.csv", "line 7"), stacklevel=1)
+        warnings.warn("a library\nsays this", DeprecationWarning, stacklevel=1)
         logging.getLogger("proact.test").warning("zero-velocity command: %s", "stale")
         logging.getLogger("proact.test").warning("zero-velocity command: %s", "stale")
         print(json.dumps({"ok": True}))
@@ -180,7 +180,7 @@ def test_cli_quiet_and_errors(capsys):
     import argparse
 
     def bad(args):
-        warnings.warn(DataWarning("x: repaired", "x"))
+        warnings.warn(DataWarning("x: repaired", "x"), stacklevel=1)
         raise DataFileError("x: line 3: broken")
 
     rc = cli.run_command(argparse.Namespace(func=bad, json=False), cli.CliWarnings(quiet=True))
@@ -249,7 +249,10 @@ def test_other_project_warnings_with_a_source_share_the_format(capsys):
             self.source = source
 
     def func(args):
-        warnings.warn(SomeWarning("room.yaml: start: shifted 1.0 m along the route", "room.yaml"))
+        warnings.warn(
+            SomeWarning("room.yaml: start: shifted 1.0 m along the route", "room.yaml"),
+            stacklevel=1,
+        )
         print(json.dumps({}))
 
     cli.run_command(argparse.Namespace(func=func, json=True), cli.CliWarnings())

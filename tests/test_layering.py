@@ -32,9 +32,10 @@ LAYERS = (
     "study",
     "bench",
 )
-#: Top-level modules every layer may use (they import no layer): file writing, config reading, and
-#: the package root itself (``from proact import __version__``).
-BASE = ("io_atomic", "config_files", "models", "errors")
+#: Top-level modules every layer may use (they import no layer): file writing, config reading, the
+#: error classes, the one event type, the control and source rates, and the package root itself
+#: (``from proact import __version__``).
+BASE = ("io_atomic", "config_files", "models", "errors", "events", "rates")
 #: Top-level entry points above every layer (the ``proact`` command, the demo; the package root
 #: ``__init__`` installs the CLI's warning format in worker processes).
 TOP = ("__init__", "cli", "demo")
@@ -86,7 +87,8 @@ class Violation:
 
 
 def layer_of_path(path: str) -> str:
-    """The layer of a module file `path` relative to src/proact (``"control/qp.py"`` → ``control``)."""
+    """The layer of a module file `path` relative to src/proact (``"control/qp.py"`` →
+    ``control``)."""
     parts = Path(path).parts
     name = parts[0] if len(parts) > 1 else Path(parts[0]).stem
     if name not in RANK:
@@ -98,12 +100,10 @@ def layer_of_path(path: str) -> str:
 
 
 def _package_of(path: str) -> list[str]:
+    """The package a module's relative imports resolve against: its directory (for an
+    ``__init__.py`` too, whose package is that directory)."""
     parts = list(Path(path).with_suffix("").parts)
-    return (
-        ["proact", *(parts[:-1] if parts[-1] != "__init__" else parts[:-1])]
-        if len(parts) > 1
-        else ["proact"]
-    )
+    return ["proact", *parts[:-1]]
 
 
 def imported_modules(source: str, path: str) -> list[tuple[int, str]]:
@@ -144,7 +144,9 @@ def upward_imports(
                 f"src/proact/{path}:{line}: imports {module}, whose package {target!r} is in no "
                 "layer; add it to LAYERS and to docs/architecture.md's table"
             )
-        else:  # the package root or one of its names (``import proact``, ``from proact import __version__``)
+        else:
+            # the package root or one of its names (``import proact``,
+            # ``from proact import __version__``)
             rank = -1
         if rank <= RANK[layer]:
             continue

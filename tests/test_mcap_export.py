@@ -183,7 +183,7 @@ def test_an_episode_log_becomes_a_bag_of_standard_messages_equal_to_the_log(tmp_
 
     # commands: rows 1.., stamped one control period before the row (when they were sent)
     for k, ((ns_a, arm), (ns_b, base)) in enumerate(
-        zip(msgs["/forward_velocity_controller/commands"], msgs["/cmd_vel"]), start=1
+        zip(msgs["/forward_velocity_controller/commands"], msgs["/cmd_vel"], strict=True), start=1
     ):
         assert ns_a == ns_b == round((t[k] - DT_CONTROL) * 1e9)
         np.testing.assert_array_equal(arm.data, g("u")[k, :6])
@@ -191,7 +191,9 @@ def test_an_episode_log_becomes_a_bag_of_standard_messages_equal_to_the_log(tmp_
         assert (base.linear.z, base.angular.x, base.angular.y) == (0.0, 0.0, 0.0)
 
     trace = log.meta["controller_info"]["nominal_trace"]
-    for (ns, msg), tt, v in zip(msgs["/controller/nominal_twist"], trace["t"], trace["twist_obj"]):
+    for (ns, msg), tt, v in zip(
+        msgs["/controller/nominal_twist"], trace["t"], trace["twist_obj"], strict=True
+    ):
         assert ns == round(tt * 1e9) and msg.header.frame_id == "object"
         np.testing.assert_array_equal(vec6(msg.twist.linear, msg.twist.angular), v)
     assert [(ns, m.data) for ns, m in msgs["/events"]] == [
@@ -263,7 +265,7 @@ def test_a_simulated_trial_exports_as_a_bag_directory(tmp_path) -> None:
     out = tmp_path / "bag"
     summary = export_mcap(src, out)
     assert (out / "metadata.yaml").is_file() and summary.mcap_file == out / "bag.mcap"
-    types, msgs = read_bag(out)
+    _types, msgs = read_bag(out)
     assert (
         len(msgs["/object/pose"]) == len(msgs["/joint_states"]) == len(log) == 31
     )  # 0.3 s at 100 Hz + row 0
@@ -312,11 +314,11 @@ def test_a_dyad_trial_gives_the_object_topics_only(tmp_path) -> None:
 
 
 def test_errors_name_the_file_and_nothing_half_written_is_left(tmp_path) -> None:
-    with pytest.raises(FileNotFoundError, match="missing.parquet: no such trial log"):
+    with pytest.raises(FileNotFoundError, match=re.escape("missing.parquet: no such trial log")):
         export_mcap(tmp_path / "missing.parquet")
     junk = tmp_path / "junk.parquet"
     junk.write_text("not parquet")
-    with pytest.raises(ValueError, match="junk.parquet"):
+    with pytest.raises(ValueError, match=re.escape("junk.parquet")):
         export_mcap(junk)
 
     log = synthetic_log()
@@ -333,7 +335,7 @@ def test_errors_name_the_file_and_nothing_half_written_is_left(tmp_path) -> None
     good = tmp_path / "good.parquet"
     write_trial_log(good, synthetic_log())
     first = export_mcap(good)
-    with pytest.raises(ValueError, match="good.mcap: exists already"):
+    with pytest.raises(ValueError, match=re.escape("good.mcap: exists already")):
         export_mcap(good)
     before = first.out.stat().st_mtime_ns
     export_mcap(good, overwrite=True)
@@ -346,7 +348,7 @@ def test_errors_name_the_file_and_nothing_half_written_is_left(tmp_path) -> None
     assert (tmp_path / "was_a_file" / "was_a_file.mcap").is_file()
     (tmp_path / "dir.mcap").mkdir()
     with pytest.raises(
-        ValueError, match="dir.mcap: is a directory"
+        ValueError, match=re.escape("dir.mcap: is a directory")
     ):  # never a file over a directory
         export_mcap(good, tmp_path / "dir.mcap", overwrite=True)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left behind

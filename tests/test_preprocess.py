@@ -54,7 +54,8 @@ def constant_twist_trial(trial_id="c", n=3001, rate=RATE, xi=XI, pair="pair01", 
 def arc_trial(
     trial_id, radius=3.0, offset=0.0, n=2001, speed=0.7, pair="pair01", noise=0.0, seed=0
 ):
-    """Object centre on a quarter circle of `radius` + `offset` about the origin, heading along it."""
+    """Object centre on a quarter circle of `radius` + `offset` about the origin, heading along
+    it."""
     rng = np.random.default_rng(seed)
     r = radius + offset
     s = np.linspace(0.0, 1.0, n) ** 1.2  # uneven speed along the arc

@@ -60,7 +60,7 @@ def _publish(
     nan_joint=False,
 ):
     f = robot.frames
-    names = list(robot.joints) + ["finger_joint"]
+    names = [*robot.joints, "finger_joint"]
     q = [0.1 * (i + 1) for i in range(6)] + [9.0]
     qd = [-0.01 * (i + 1) for i in range(6)] + [9.0]
     if nan_joint:
@@ -201,7 +201,7 @@ def _commands(readers, timeout=5.0):
 
 
 def test_commands_go_out_as_the_drivers_expect_them(rig):
-    robot, bridge, _, readers = rig
+    _robot, bridge, _, readers = rig
     for _ in range(200):  # until the command readers are matched
         bridge.send(np.arange(1, 10) * 0.01)
         arm, base = _commands(readers, timeout=0.02)

@@ -138,7 +138,7 @@ def test_stale_motion_capture_trips_the_watchdog_at_its_age(workspace):
         robot, episode, lockstep=True, loopback=True, faults=(Fault("mocap_object", 0.5, "stop"),)
     )
     bridge = DdsRobotInterface(robot, loopback=True)
-    th, out, stop = _serve_in_thread(server)
+    th, _out, stop = _serve_in_thread(server)
     try:
         res = run_robot_trial(
             bridge,
@@ -176,7 +176,7 @@ def test_an_exception_in_the_loop_sends_zero_and_is_raised(workspace):
         return real_step(obs)
 
     controller.step = failing_step
-    th, out, stop = _serve_in_thread(server)
+    th, _out, stop = _serve_in_thread(server)
     try:
         with pytest.raises(RuntimeError, match="injected"):
             run_robot_trial(bridge, controller, workspace, duration_s=5.0, lockstep=True)
@@ -193,7 +193,7 @@ def test_a_stop_request_ends_the_run_with_zero(workspace):
     episode = build_episode(robot, workspace, "robot_ahead", "container", 6, 5.0)
     server = SimServer(robot, episode, lockstep=True, loopback=True)
     bridge = DdsRobotInterface(robot, loopback=True)
-    th, out, stop_sim = _serve_in_thread(server)
+    th, _out, stop_sim = _serve_in_thread(server)
     stop = threading.Event()
     timer = threading.Timer(1.5, stop.set)  # as SIGINT would (`stop_on_signals`)
     timer.start()
@@ -324,7 +324,7 @@ def test_a_trial_over_dds_has_the_outcome_of_the_in_process_trial(workspace, tmp
     assert m.time_s > 0
 
 
-def test_the_simulator_in_real_time_stops_without_commands_and_the_watchdog_catches_lost_joint_states(
+def test_the_real_time_simulator_stops_without_commands_and_the_watchdog_sees_lost_joint_states(
     workspace, tmp_path
 ):
     """Real time, two processes: joint states stop at 1.0 s; the loop stops the robot within
@@ -397,7 +397,7 @@ def test_sigint_ends_proact_robot_run_with_zero_and_a_log(workspace, tmp_path):
     robot = parse_robot_file(data, str(robot_path))
     episode = build_episode(robot, workspace, "robot_ahead", "container", 7, 20.0)
     server = SimServer(robot, episode, lockstep=True, loopback=True, lockstep_timeout_s=30.0)
-    th, out, stop = _serve_in_thread(server)
+    th, _out, stop = _serve_in_thread(server)
     cmd = [
         sys.executable,
         "-c",

@@ -1,4 +1,5 @@
-"""The robot file: the shipped MMO-700 + UR10e parses; every mistake names the file and the field."""
+"""The robot file: the shipped MMO-700 + UR10e parses; every mistake names the file and the
+field."""
 
 from __future__ import annotations
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pyarrow as pa
@@ -120,7 +121,7 @@ def test_read_trial_reports_file_and_column(tmp_path):
     with pytest.raises(ValueError, match=r"bad.parquet: missing column\(s\) \['qw'\]"):
         read_trial(path)
     pq.write_table(table, path)
-    with pytest.raises(ValueError, match="no 'proact.trial' key"):
+    with pytest.raises(ValueError, match=re.escape("no 'proact.trial' key")):
         read_trial(path)
     path.write_text("not parquet")
     with pytest.raises(ValueError, match="not a readable Parquet file"):
@@ -178,10 +179,12 @@ def test_fingerprint_is_stable_and_sees_changes(tmp_path):
 
 
 def test_dataset_errors(tmp_path):
-    with pytest.raises(FileNotFoundError, match="no dataset.json"):
+    with pytest.raises(FileNotFoundError, match=re.escape("no dataset.json")):
         open_dataset(tmp_path)
     tr = make_trial("a")
-    with pytest.raises(FileNotFoundError, match="file 'trials/a.parquet' does not exist"):
+    with pytest.raises(
+        FileNotFoundError, match=re.escape("file 'trials/a.parquet' does not exist")
+    ):
         write_dataset_index(tmp_path, [tr], {})
     write_trial(tmp_path / trial_file("a"), tr)
     with pytest.raises(ValueError, match="duplicate trial ids"):

@@ -46,8 +46,9 @@ def write(name: str, t, pose, *, delim: str = ",", header=HEADER, cells=None) ->
 
 def motive(name: str, t, pose_yup, *, units="Meters", rotation_type="Quaternion", drop=()) -> None:
     head = (
-        f"Format Version,1.23,Take Name,Take 1,Capture Frame Rate,{RATE:.6f},Export Frame Rate,{RATE:.6f},"
-        f"Total Exported Frames,{len(t)},Rotation Type,{rotation_type},Length Units,{units},Coordinate Space,Global"
+        f"Format Version,1.23,Take Name,Take 1,Capture Frame Rate,{RATE:.6f},"
+        f"Export Frame Rate,{RATE:.6f},Total Exported Frames,{len(t)},"
+        f"Rotation Type,{rotation_type},Length Units,{units},Coordinate Space,Global"
     )
     typ, nam, ident, prop, axis = [",Type"], [",Name"], [",ID"], [","], ["Frame,Time (Seconds)"]
     for p, a in [
