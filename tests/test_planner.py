@@ -12,7 +12,6 @@ from proact.geometry.polyline import arc_length, heading_at, resample
 from proact.workspace import (
     NoRouteError,
     Pose2D,
-    Workspace,
     builtin_workspace,
     free_region,
     list_builtin_workspaces,
@@ -21,18 +20,6 @@ from proact.workspace import (
     shortest_route,
 )
 from proact.workspace.planner import PLAN_MARGIN, QUAD_SEGS
-
-
-def _room(w, h, start, goal, obstacles=(), walls=None, clearance=0.5, name="room"):
-    return Workspace.from_geometry(
-        name,
-        [[0, 0], [w, 0], [w, h], [0, h]],
-        start,
-        goal,
-        obstacles=obstacles,
-        walls=walls,
-        clearance=clearance,
-    )
 
 
 def _hausdorff(a, b):
@@ -72,9 +59,9 @@ def test_requested_clearance_is_kept():
     assert _hausdorff(path, plan_reference_path(ws)) < 0.3
 
 
-def test_blocked_room_raises_naming_layout_and_clearance():
+def test_blocked_room_raises_naming_layout_and_clearance(rect_room):
     # A wall from the south to the north boundary cuts the room in two.
-    ws = _room(6, 3, Pose2D(1, 1.5), Pose2D(5, 1.5), walls=[[[3, 0], [3, 3]]], name="cut")
+    ws = rect_room(6, 3, Pose2D(1, 1.5), Pose2D(5, 1.5), walls=[[[3, 0], [3, 3]]], name="cut")
     with pytest.raises(
         NoRouteError,
         match=r"workspace 'cut'.*no route from start \(1, 1\.5\) to goal \(5, 1\.5\) "
@@ -83,13 +70,15 @@ def test_blocked_room_raises_naming_layout_and_clearance():
         plan_reference_path(ws)
 
 
-def test_narrow_passage_depends_on_clearance():
+def test_narrow_passage_depends_on_clearance(rect_room):
     # A 0.8 m gap between two obstacles: passable at 0.3 m clearance, not at 0.5 m.
     obstacles = [
         [[2.8, 0], [3.2, 0], [3.2, 1.1], [2.8, 1.1]],
         [[2.8, 1.9], [3.2, 1.9], [3.2, 3], [2.8, 3]],
     ]
-    ws = _room(6, 3, Pose2D(1, 1.5), Pose2D(5, 1.5), obstacles=obstacles, clearance=0.3, name="gap")
+    ws = rect_room(
+        6, 3, Pose2D(1, 1.5), Pose2D(5, 1.5), obstacles=obstacles, clearance=0.3, name="gap"
+    )
     with pytest.raises(NoRouteError, match=r"clearance 0\.5 m"):
         plan_reference_path(ws, clearance=0.5)
     path = plan_reference_path(ws)
@@ -98,8 +87,8 @@ def test_narrow_passage_depends_on_clearance():
     assert at_gap[1] == pytest.approx(1.5, abs=0.05)  # centred in the gap by symmetry
 
 
-def test_start_closer_than_planner_clearance():
-    ws = _room(6, 3, Pose2D(0.6, 1.5), Pose2D(5, 1.5), clearance=0.5, name="tight")
+def test_start_closer_than_planner_clearance(rect_room):
+    ws = rect_room(6, 3, Pose2D(0.6, 1.5), Pose2D(5, 1.5), clearance=0.5, name="tight")
     with pytest.raises(
         NoRouteError,
         match=r"start \(0\.6, 1\.5\) is 0\.600 m from the nearest wall, "
@@ -112,7 +101,7 @@ def test_start_closer_than_planner_clearance():
         plan_reference_path(ws, preferred_clearance=0.1)
 
 
-def test_shortest_route_around_a_square_matches_geometry():
+def test_shortest_route_around_a_square_matches_geometry(rect_room):
     # Square obstacle, slightly below the start-goal line: the route passes over it, tangent to
     # circles of radius rho around its two top corners and along its top side at height rho.
     a, delta, half = 0.6, 0.1, 3.0
@@ -122,7 +111,7 @@ def test_shortest_route_around_a_square_matches_geometry():
         [5 + a, 3 + a - delta],
         [5 - a, 3 + a - delta],
     ]
-    ws = _room(
+    ws = rect_room(
         10, 6, Pose2D(5 - half, 3.0), Pose2D(5 + half, 3.0), obstacles=[square], clearance=0.5
     )
     route = shortest_route(ws, lead_in=0.0)
@@ -146,17 +135,17 @@ def test_shortest_route_around_a_square_matches_geometry():
     assert np.max(route[:, 1]) == pytest.approx(3 + a - delta + outer, abs=1e-9)
 
 
-def test_free_region_of_empty_room():
-    ws = _room(4, 3, Pose2D(1, 1), Pose2D(3, 2))
+def test_free_region_of_empty_room(rect_room):
+    ws = rect_room(4, 3, Pose2D(1, 1), Pose2D(3, 2))
     inflate = 0.5 / math.cos(math.pi / (4 * QUAD_SEGS))
     assert free_region(ws, 0.5).area == pytest.approx(
         (4 - 2 * inflate) * (3 - 2 * inflate), rel=1e-9
     )
 
 
-def test_open_room_straight_route_when_yaw_points_at_goal():
+def test_open_room_straight_route_when_yaw_points_at_goal(rect_room):
     yaw = math.atan2(1.0, 4.0)
-    ws = _room(8, 4, Pose2D(1, 1.5, yaw), Pose2D(5, 2.5, yaw))
+    ws = rect_room(8, 4, Pose2D(1, 1.5, yaw), Pose2D(5, 2.5, yaw))
     path = plan_reference_path(ws)
     assert arc_length(path) == pytest.approx(math.hypot(4, 1), abs=1e-9)
     normal = np.array([-math.sin(yaw), math.cos(yaw)])

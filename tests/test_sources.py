@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 from scipy.spatial.transform import Rotation
 
 from proact.data.preprocess import WindowConfig, build_windows, make_model_inputs_from_poses
 from proact.data.trial import Trial
 from proact.geometry.lie import matrix_to_pose7, planar_pose_matrix, quat_make_continuous, se3_exp
-from proact.learning.model import ModelConfig, TwistTransformer
 from proact.learning.normalization import Normalization
 from proact.learning.predictor import Predictor
 from proact.planning import (
@@ -140,29 +138,17 @@ def test_trial_inputs_are_the_training_windows() -> None:
         next(trial_inputs(trial, [5], cfg.history, PATH, horizon=cfg.horizon))
 
 
-def tiny_predictor(history: int = 12, horizon: int = 6, path_points: int = 10) -> Predictor:
-    torch.manual_seed(0)
-    cfg = ModelConfig(
-        history=history,
-        horizon=horizon,
-        path_points=path_points,
-        d_model=16,
-        n_heads=2,
-        n_layers=1,
-        d_ff=32,
-        dropout=0.0,
-    )
-    window = WindowConfig(history=history, horizon=horizon, path_points=path_points).to_dict()
-    return Predictor.from_model(
-        TwistTransformer(cfg).eval(), Normalization.identity(), backend="torch", window_cfg=window
-    )
+@pytest.fixture
+def tiny_predictor(tiny_twist_model) -> Predictor:
+    model, window = tiny_twist_model()
+    return Predictor.from_model(model, Normalization.identity(), backend="torch", window_cfg=window)
 
 
-def test_learned_uses_the_training_tokens() -> None:
+def test_learned_uses_the_training_tokens(tiny_predictor: Predictor) -> None:
     trial = curved_trial()
     cfg = WindowConfig(history=12, horizon=6, path_points=10)
     windows = build_windows([trial], reference_paths={"lab": PATH}, cfg=cfg)
-    predictor = tiny_predictor()
+    predictor = tiny_predictor
     learned = Learned(predictor, batch_size=16)
     assert learned.horizon == 6 and learned.history == 12
     obs_list = [o for o, _ in trial_inputs(trial, windows.t_index, 12, PATH, horizon=6)]

@@ -122,14 +122,8 @@ def test_round_trip_of_builtin_with_filleted_path(tmp_path):
     np.testing.assert_array_equal(again.walls, ws.walls)
 
 
-def test_workspace_in_code_and_with_reference_path():
-    ws = Workspace.from_geometry(
-        "code",
-        [[0, 0], [4, 0], [4, 4], [0, 4]],
-        Pose2D(1, 1),
-        Pose2D(3, 3, math.pi / 2),
-        clearance=0.5,
-    )
+def test_workspace_in_code_and_with_reference_path(rect_room):
+    ws = rect_room(4, 4, Pose2D(1, 1), Pose2D(3, 3, math.pi / 2), name="code", clearance=0.5)
     assert ws.walls.shape == (4, 2, 2) and ws.reference_path is None
     with_path = ws.with_reference_path([[1, 1], [3, 3]])
     np.testing.assert_array_equal(with_path.reference_path, [[1, 1], [3, 3]])
