@@ -16,6 +16,8 @@ import os
 import sys
 from pathlib import Path
 
+from proact.errors import InputError
+
 __all__ = ["add_parser"]
 
 CONTROLLERS = ("zero", "compliance")
@@ -127,7 +129,7 @@ def _load_layout(name: str):
         return load_workspace(name)
     if name in list_builtin_workspaces():
         return builtin_workspace(name)
-    raise ValueError(
+    raise InputError(
         f"--layout {name!r}: neither a workspace file nor a built-in layout "
         f"({', '.join(list_builtin_workspaces())})"
     )

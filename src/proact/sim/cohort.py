@@ -49,6 +49,7 @@ import numpy as np
 import yaml
 
 from proact.config_files import read_mapping_file
+from proact.errors import ConfigError, InputError
 from proact.sim.person import BEHAVIOURS, PARAM_SPECS, ROLES, Behaviour, PersonParams
 
 __all__ = [
@@ -157,7 +158,7 @@ class Cohort:
         already used by explicit individuals.
         """
         if int(n) != n or n < 0:
-            raise ValueError(f"n: must be a non-negative integer, got {n!r}")
+            raise InputError(f"n: must be a non-negative integer, got {n!r}")
         out = list(self.individuals[: int(n)])
         used = {p.person_id for p in self.individuals}
         k = first_index
@@ -178,7 +179,7 @@ class Cohort:
         the cohort file's explicit pairs share individuals.
         """
         if int(n) != n or n < 0:
-            raise ValueError(f"n: must be a non-negative integer, got {n!r}")
+            raise InputError(f"n: must be a non-negative integer, got {n!r}")
         by_id = {p.person_id: p for p in self.individuals}
         out: list[Pair] = []
         for pair_id, lead, follow in self.pairs[: int(n)]:
@@ -264,7 +265,7 @@ class Cohort:
         try:
             return self.behaviours[name]
         except KeyError:
-            raise ValueError(
+            raise InputError(
                 f"unknown behaviour {name!r}; the cohort defines: "
                 f"{', '.join(sorted(self.behaviours))}"
             ) from None
@@ -273,8 +274,8 @@ class Cohort:
 # --------------------------------------------------------------------------- parsing
 
 
-def _err(source: str, fieldname: str, message: str) -> ValueError:
-    return ValueError(f"{source}: {fieldname}: {message}")
+def _err(source: str, fieldname: str, message: str) -> ConfigError:
+    return ConfigError(f"{source}: {fieldname}: {message}")
 
 
 def _num(source: str, fieldname: str, value: Any) -> float:

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from proact.errors import InputError
+
 __all__ = ["dyad_statistics", "main"]
 
 MOVING_SPEED = 0.1  # m/s: samples below this are standing, not carrying
@@ -38,9 +40,9 @@ def dyad_statistics(preset: str = "default", every: int = 10, seed: int = 0) -> 
     from proact.sim.generate import PRESETS, _layout, _route, plan_jobs
 
     if preset not in PRESETS:
-        raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {preset!r}")
+        raise InputError(f"preset: expected one of {sorted(PRESETS)}, got {preset!r}")
     if every < 1:
-        raise ValueError(f"every: expected an integer >= 1, got {every!r}")
+        raise InputError(f"every: expected an integer >= 1, got {every!r}")
     jobs = plan_jobs(PRESETS[preset], default_cohort(), seed)[::every]
     speed: list[float] = []
     yaw_rate: list[float] = []

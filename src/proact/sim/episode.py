@@ -55,7 +55,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -72,11 +71,13 @@ from proact.robot.model import N_U, RobotModel
 from proact.sim import objects as _objects
 from proact.sim.collisions import BODIES, wall_names
 from proact.sim.dyad import GOAL_SPEED, GOAL_TOLERANCE, intent_route
+from proact.sim.fixed_grip import FixedGripWrench
 from proact.sim.ft_sensor import FTSensor, FTSensorParams
 from proact.sim.grasp import GraspParams, SuctionGrasp
 from proact.sim.mocap import Mocap, MocapParams, MocapSample
 from proact.sim.objects import ObjectPreset
-from proact.sim.person import GRAVITY, Person, PersonParams, Route, behaviour_by_name
+from proact.sim.odometry import Odometry, OdometryParams
+from proact.sim.person import Person, PersonParams, Route, behaviour_by_name
 from proact.sim.placement import (
     START_CLEARANCE,
     START_SHIFT_MAX,
@@ -120,75 +121,7 @@ PERSON_EVERY = (
 )
 GATE_EVERY = 20  # ticks between robot wall-contact gatings (`SimRobot.gate_wall_contacts`)
 GATE_MARGIN = 0.3  # m: no robot geom moves this far in GATE_EVERY ticks (40 ms at < 7.5 m/s)
-NOISE_CHUNK = 4096  # odometry noise drawn in blocks
 TRACKED_BODIES = ("object", "robot_base")
-
-
-@dataclass(frozen=True)
-class OdometryParams:
-    """Wheel odometry errors: per-trial scale errors of the measured base velocity (relative, per
-    axis of ``(v_x, v_y)`` and of ``omega_z``) and white velocity noise (m/s, rad/s).
-
-    Defaults: 1 % scale error (Neobotix's localisation for the MPO-700 assumes odometry errors of
-    0.01 m/m and 0.01 rad/rad, ``neo_mpo_700-2`` ``navigation.yaml``), 5 mm/s and 5 mrad/s noise
-    (assumption)."""
-
-    scale_std: float = 0.01
-    yaw_scale_std: float = 0.01
-    velocity_noise: float = 0.005
-    yaw_rate_noise: float = 0.005
-
-    def __post_init__(self) -> None:
-        for name, value in asdict(self).items():
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, (int, float))
-                or not (math.isfinite(value) and value >= 0)
-            ):
-                raise ValueError(
-                    f"OdometryParams.{name}: expected a finite number >= 0, got {value!r}"
-                )
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-class FixedGripWrench:
-    """A stand-in for the person that applies a known wrench at its grip: its weight share as a
-    vertical force plus ``extra`` = ``(f, tau)`` (world frame, N and N m, torque about the grip).
-
-    It has the person's interface (`update`, `reset`, ``wrench``, ``lever``) so it can replace the
-    person in an episode (`Episode.set_person_agent`), e.g. to check the F/T sensor against a
-    known load or to load the grasp to its limit.
-    """
-
-    def __init__(self, obj: ObjectPreset, end: str, extra: ArrayLike = (0.0,) * 6) -> None:
-        self.offset = obj.grip_offset(end)
-        self.weight = obj.weight_share(end) * obj.mass * GRAVITY
-        self.set_extra(extra)
-        self.lever = (0.0, 0.0, 0.0)
-        self.wrench = (0.0, 0.0, self.weight, 0.0, 0.0, 0.0)
-
-    def set_extra(self, extra: ArrayLike) -> None:
-        e = np.asarray(extra, dtype=float)
-        if e.shape != (6,) or not np.all(np.isfinite(e)):
-            raise ValueError(f"extra: expected a finite wrench (6,), got {e.tolist()}")
-        self.extra = e.tolist()
-
-    def reset(self, obj: tuple[float, ...]) -> None:
-        self.update(0.0, obj)
-
-    def update(self, t: float, obj: tuple[float, ...]) -> tuple[float, ...]:
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = obj[3:12]
-        ox, oy, oz = self.offset
-        self.lever = (
-            r00 * ox + r01 * oy + r02 * oz,
-            r10 * ox + r11 * oy + r12 * oz,
-            r20 * ox + r21 * oy + r22 * oz,
-        )
-        e = self.extra
-        self.wrench = (e[0], e[1], e[2] + self.weight, e[3], e[4], e[5])
-        return self.wrench
 
 
 class Episode:
@@ -236,7 +169,7 @@ class Episode:
         trial_id: str | None = None,
     ) -> None:
         if configuration not in CONFIGURATIONS:
-            raise ValueError(
+            raise InputError(
                 f"configuration: must be one of {CONFIGURATIONS}, got {configuration!r}"
             )
         if not isinstance(person, PersonParams):
@@ -244,11 +177,11 @@ class Episode:
         if not (
             isinstance(max_time_s, (int, float)) and math.isfinite(max_time_s) and max_time_s > 0
         ):
-            raise ValueError(
+            raise InputError(
                 f"max_time_s: must be a positive number of seconds, got {max_time_s!r}"
             )
         if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
-            raise ValueError(f"log_every: must be an integer >= 1, got {log_every!r}")
+            raise InputError(f"log_every: must be an integer >= 1, got {log_every!r}")
         self.workspace = workspace
         self.configuration = configuration
         self.seed = int(seed)
@@ -276,7 +209,7 @@ class Episode:
         )
         height = float(self._T_base_ee[2, 3]) if carry_height is None else float(carry_height)
         if not (math.isfinite(height) and height > 0):
-            raise ValueError(f"carry_height: must be a positive height in m, got {carry_height!r}")
+            raise InputError(f"carry_height: must be a positive height in m, got {carry_height!r}")
         self.obj = dataclasses.replace(base_obj, grip_height=height)
         self.route_xy = (
             np.asarray(intent_route(workspace, behaviour_by_name("normal")), dtype=float)
@@ -431,7 +364,7 @@ class Episode:
         self.grasp.attach()
         self._st = self.scene.object_state()
         streams = [np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(4)]
-        rng_person, rng_ft, rng_mocap, self._rng_odom = streams
+        rng_person, rng_ft, rng_mocap, rng_odom = streams
         self.person = Person(
             self.person_params,
             self.route,
@@ -444,11 +377,7 @@ class Episode:
         )
         self.person.reset(self.scene.object_state())
         self.ft = FTSensor(self.ft_params, rng_ft, CONTROL_DT)
-        op = self.odometry_params
-        self._odom_scale = [
-            *(1.0 + op.scale_std * self._rng_odom.standard_normal(2)).tolist(),
-            1.0 + op.yaw_scale_std * float(self._rng_odom.standard_normal()),
-        ]
+        self.odometry = Odometry(self.odometry_params, rng_odom)
         self.events = []
         self.termination = None
         self._done = False
@@ -456,8 +385,6 @@ class Episode:
         self._in_contact: dict[tuple[str, int], int] = {}
         self._u = [0.0] * N_U
         self._phys_ticks = 0
-        self._odom_noise: list[list[float]] = []
-        self._odom_i = 0
         # settle: robot commanded zero, person standing (t < 0 < start_delay), then zero the F/T
         for k in range(self._settle_ticks):
             if self._physics_tick(-SETTLE_TIME_S + k * CONTROL_DT):
@@ -471,8 +398,7 @@ class Episode:
         self._t = 0.0
         self._tick = 0
         q = self.sim_robot.joint_positions()
-        self._odom = [float(q[6]), float(q[7]), float(q[8])]
-        self._odom_twist = (0.0, 0.0, 0.0)
+        self.odometry.start(float(q[6]), float(q[7]), float(q[8]))
         self.mocap = Mocap(self.mocap_params, rng_mocap, TRACKED_BODIES)
         self._mocap_sample: MocapSample | None = None
         self.mocap.reset(0.0, self._true_poses)
@@ -539,7 +465,13 @@ class Episode:
             self.events.append(Event(t, "grasp_loss", self.grasp.break_mode))
             ends.append("grasp_loss")
         st = self._st
-        self._person_pos = self._person_xy(st[0], st[1], st[3], st[4], st[5], st[6], st[7], st[8])
+        # the person's body centre: needed by its wall check and by a log row only
+        person_due = self._tick % PERSON_CHECK_EVERY == 0
+        log_due = self._tick % self.log_every == 0
+        if person_due or log_due:
+            self._person_pos = self._person_xy(
+                st[0], st[1], st[3], st[4], st[5], st[6], st[7], st[8]
+            )
         if self._check_collisions(t):
             ends.append("collision")
         if self._goal_reached(st):
@@ -553,7 +485,11 @@ class Episode:
         if ends:
             self.termination = ends[0]
             self._done = True
-        if self._done or self._tick % self.log_every == 0:
+        if self._done or log_due:
+            if not (person_due or log_due):  # the last row of a trial ended between log rows
+                self._person_pos = self._person_xy(
+                    st[0], st[1], st[3], st[4], st[5], st[6], st[7], st[8]
+                )
             # mj_step2 leaves poses and velocities of the step's start in xpos/cvel: refresh them
             mujoco.mj_kinematics(self.model, self.data)
             mujoco.mj_comPos(self.model, self.data)
@@ -661,28 +597,9 @@ class Episode:
     # ----------------------------------------------------------------------------- sensors
 
     def _update_odometry(self) -> None:
-        """Integrate the measured base body velocity (scale errors + noise) into the odometry
-        pose."""
+        """Integrate the base's body velocity into the odometry (`proact.sim.odometry`)."""
         vx, vy, wz = self.sim_robot.base_twist_body()
-        p = self.odometry_params
-        if self._odom_i >= len(self._odom_noise):
-            self._odom_noise = self._rng_odom.standard_normal((NOISE_CHUNK, 3)).tolist()
-            self._odom_i = 0
-        z = self._odom_noise[self._odom_i]
-        self._odom_i += 1
-        sx, sy, sw = self._odom_scale
-        mvx = vx * sx + p.velocity_noise * z[0]
-        mvy = vy * sy + p.velocity_noise * z[1]
-        mwz = wz * sw + p.yaw_rate_noise * z[2]
-        x, y, yaw = self._odom
-        yaw_mid = yaw + 0.5 * mwz * CONTROL_DT
-        c, s = math.cos(yaw_mid), math.sin(yaw_mid)
-        self._odom = [
-            x + (c * mvx - s * mvy) * CONTROL_DT,
-            y + (s * mvx + c * mvy) * CONTROL_DT,
-            yaw + mwz * CONTROL_DT,
-        ]
-        self._odom_twist = (mvx, mvy, mwz)
+        self.odometry.update(vx, vy, wz, CONTROL_DT)
 
     def _true_poses(self) -> dict[str, list[float]]:
         a = self.scene.qpos_adr
@@ -709,8 +626,8 @@ class Episode:
             t=self._t,
             q_arm=robot._qpos_block[3:].copy(),
             qdot_arm=robot._qvel_block[3:].copy(),
-            base_pose_odom=np.array(self._odom),
-            base_twist=np.array(self._odom_twist),
+            base_pose_odom=np.array(self.odometry.pose),
+            base_twist=np.array(self.odometry.twist),
             wrench_ee=self._wrench_meas,
             mocap=self._mocap_obs,
         )
@@ -765,7 +682,7 @@ class Episode:
             *self._u,
             *q[:6],
             *q[6:],
-            *list(self._odom),
+            *list(self.odometry.pose),
             *list(self._person_pos),
             *list(self.person.wrench),
             self.grasp.utilisation,

@@ -36,6 +36,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from proact.errors import InputError
+
 __all__ = ["FTSensor", "FTSensorParams"]
 
 NOISE_CHUNK = 4096
@@ -58,7 +60,7 @@ class FTSensorParams:
         for name, value in asdict(self).items():
             if name == "zero_samples":
                 if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                    raise ValueError(
+                    raise InputError(
                         f"FTSensorParams.zero_samples: expected an integer >= 1, got {value!r}"
                     )
             elif (
@@ -66,7 +68,7 @@ class FTSensorParams:
                 or not isinstance(value, (int, float))
                 or not (math.isfinite(value) and value >= 0)
             ):
-                raise ValueError(
+                raise InputError(
                     f"FTSensorParams.{name}: expected a finite number >= 0, got {value!r}"
                 )
 

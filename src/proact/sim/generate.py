@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from proact.errors import InputError
 from proact.geometry.polyline import cumulative_arc_length, remove_duplicates, resample
 from proact.rates import DEMONSTRATION_RATE_HZ
 from proact.sim.cohort import Cohort, Pair, default_cohort, load_cohort
@@ -343,11 +344,11 @@ def run_job(job: TrialJob, out_dir: str) -> dict[str, Any]:
 
 def _prepare(out: Path, overwrite: bool) -> None:
     if (out / "dataset.json").exists() and not overwrite:
-        raise ValueError(
+        raise InputError(
             f"{out}: a dataset already exists there (dataset.json); pass overwrite=True / --force"
         )
     if out.exists() and not out.is_dir():
-        raise ValueError(f"{out}: exists and is not a directory")
+        raise InputError(f"{out}: exists and is not a directory")
     (out / "trials").mkdir(parents=True, exist_ok=True)
     (out / "layouts").mkdir(parents=True, exist_ok=True)
     if overwrite:  # remove only what a dataset consists of
@@ -387,13 +388,13 @@ def generate_dataset(
     from proact.workspace import save_workspace
 
     if preset not in PRESETS:
-        raise ValueError(f"preset: unknown preset {preset!r}; valid presets: {', '.join(PRESETS)}")
+        raise InputError(f"preset: unknown preset {preset!r}; valid presets: {', '.join(PRESETS)}")
     spec = PRESETS[preset]
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: must be a non-negative integer, got {seed!r}")
+        raise InputError(f"seed: must be a non-negative integer, got {seed!r}")
     n_workers = (os.cpu_count() or 1) if workers is None else int(workers)
     if n_workers < 1:
-        raise ValueError(f"workers: must be >= 1, got {workers!r}")
+        raise InputError(f"workers: must be >= 1, got {workers!r}")
     coh = (
         default_cohort()
         if cohort is None

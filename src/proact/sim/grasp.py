@@ -54,6 +54,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from proact.errors import InputError
+
 __all__ = ["GraspParams", "SuctionGrasp", "grasp_utilisation"]
 
 _SQRT2 = math.sqrt(2.0)
@@ -83,12 +85,12 @@ class GraspParams:
                 or not isinstance(value, (int, float))
                 or not math.isfinite(value)
             ):
-                raise ValueError(f"GraspParams.{name}: expected a finite number, got {value!r}")
+                raise InputError(f"GraspParams.{name}: expected a finite number, got {value!r}")
             if name.startswith("damping") or name == "break_time":
                 if value < 0:
-                    raise ValueError(f"GraspParams.{name}: must be >= 0, got {value!r}")
+                    raise InputError(f"GraspParams.{name}: must be >= 0, got {value!r}")
             elif value <= 0:
-                raise ValueError(f"GraspParams.{name}: must be > 0, got {value!r}")
+                raise InputError(f"GraspParams.{name}: must be > 0, got {value!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

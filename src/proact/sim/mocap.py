@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from proact.errors import InputError
+
 #: a true pose ``[x, y, z, qx, qy, qz, qw]``: an array or plain floats
 PoseLike = NDArray[np.float64] | Sequence[float]
 
@@ -48,12 +50,12 @@ class MocapParams:
                 or not isinstance(value, (int, float))
                 or not math.isfinite(value)
             ):
-                raise ValueError(f"MocapParams.{name}: expected a finite number, got {value!r}")
+                raise InputError(f"MocapParams.{name}: expected a finite number, got {value!r}")
         if self.rate_hz <= 0:
-            raise ValueError(f"MocapParams.rate_hz: must be > 0 Hz, got {self.rate_hz!r}")
+            raise InputError(f"MocapParams.rate_hz: must be > 0 Hz, got {self.rate_hz!r}")
         for name in ("position_std", "rotation_std_deg", "latency_s"):
             if getattr(self, name) < 0:
-                raise ValueError(f"MocapParams.{name}: must be >= 0, got {getattr(self, name)!r}")
+                raise InputError(f"MocapParams.{name}: must be >= 0, got {getattr(self, name)!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -108,6 +110,7 @@ class Mocap:
         self._last_q: dict[str, list[float]] = {}
         self._k = 0
         self._t0 = 0.0
+        self._due = self._t0 + self._k * self.period - 1e-9  # when the next sample is due
         self._z: list[list[float]] = []
         self._zi = 0
 
@@ -118,20 +121,24 @@ class Mocap:
         self._last_q.clear()
         self._t0 = float(t)
         self._k = 1
+        self._due = self._t0 + self._k * self.period - 1e-9
         self._visible = self._capture(t, poses())
 
     def update(self, t: float, poses: Callable[[], Mapping[str, PoseLike]]) -> bool:
         """Capture if a sample is due at `t` (s); `poses` gives the true poses, called only then.
         Returns True if a sample was taken."""
         taken = False
-        if t >= self._t0 + self._k * self.period - 1e-9:
+        if t >= self._due:  # the time of the next sample (`_k`), less 1 ns
             self._pending.append(self._capture(t, poses()))
             while t >= self._t0 + self._k * self.period - 1e-9:
                 self._k += 1
+            self._due = self._t0 + self._k * self.period - 1e-9
             taken = True
-        lat = self.params.latency_s
-        while self._pending and self._pending[0].t + lat <= t + 1e-9:
-            self._visible = self._pending.popleft()
+        pending = self._pending
+        if pending:
+            lat = self.params.latency_s
+            while pending and pending[0].t + lat <= t + 1e-9:
+                self._visible = pending.popleft()
         return taken
 
     def latest(self) -> MocapSample:

@@ -30,6 +30,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from proact.errors import ConfigError, InputError
+
 __all__ = [
     "END_NAMES",
     "ObjectPreset",
@@ -120,47 +122,47 @@ class ObjectPreset:
 
 def _validate(p: ObjectPreset, where: str) -> None:
     if not isinstance(p.name, str) or not p.name:
-        raise ValueError(f"{where}: field 'name' must be a non-empty string")
+        raise ConfigError(f"{where}: field 'name' must be a non-empty string")
     for field in ("size", "inertia", "grip_offset_a", "grip_offset_b"):
         v = getattr(p, field)
         if len(v) != 3 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
-            raise ValueError(f"{where}: field {field!r} must be 3 finite numbers, got {v!r}")
+            raise ConfigError(f"{where}: field {field!r} must be 3 finite numbers, got {v!r}")
     if not all(x > 0 for x in p.size):
-        raise ValueError(f"{where}: field 'size' must be positive (m), got {list(p.size)}")
+        raise ConfigError(f"{where}: field 'size' must be positive (m), got {list(p.size)}")
     if not (math.isfinite(p.mass) and p.mass > 0):
-        raise ValueError(f"{where}: field 'mass' must be positive (kg), got {p.mass!r}")
+        raise ConfigError(f"{where}: field 'mass' must be positive (kg), got {p.mass!r}")
     if not all(x > 0 for x in p.inertia):
-        raise ValueError(
+        raise ConfigError(
             f"{where}: field 'inertia' must be positive (kg m^2), got {list(p.inertia)}"
         )
     ixx, iyy, izz = p.inertia
     if ixx + iyy < izz or iyy + izz < ixx or ixx + izz < iyy:
-        raise ValueError(
+        raise ConfigError(
             f"{where}: field 'inertia' {list(p.inertia)} violates the triangle inequality"
         )
     if not p.grip_offset_a[0] > 0:
-        raise ValueError(
+        raise ConfigError(
             f"{where}: field 'grip_offset_a' must have x > 0 (end A is at +x), "
             f"got {list(p.grip_offset_a)}"
         )
     if not p.grip_offset_b[0] < 0:
-        raise ValueError(
+        raise ConfigError(
             f"{where}: field 'grip_offset_b' must have x < 0 (end B is at -x), "
             f"got {list(p.grip_offset_b)}"
         )
     if not (math.isfinite(p.grip_height) and p.grip_height > 0):
-        raise ValueError(
+        raise ConfigError(
             f"{where}: field 'grip_height' must be positive (m), got {p.grip_height!r}"
         )
     half = [0.5 * s for s in p.size]
     for field in ("grip_offset_a", "grip_offset_b"):
         v = getattr(p, field)
         if any(abs(x) > h + 1e-9 for x, h in zip(v, half, strict=True)):
-            raise ValueError(
+            raise ConfigError(
                 f"{where}: field {field!r} {list(v)} lies outside the box of size {list(p.size)}"
             )
     if p.com_height - half[2] <= 0:
-        raise ValueError(
+        raise ConfigError(
             f"{where}: field 'grip_height' {p.grip_height} puts the object's bottom below the floor"
         )
 
@@ -192,7 +194,7 @@ def object_preset(name: str) -> ObjectPreset:
     try:
         return _PRESETS[name]
     except KeyError:
-        raise ValueError(
+        raise InputError(
             f"unknown object preset {name!r}; valid presets: {', '.join(list_object_presets())}"
         ) from None
 
@@ -205,51 +207,51 @@ def preset_from_dict(data: Mapping[str, Any], source: str = "object") -> ObjectP
     ``(+-size_x/2, 0, 0)``), ``grip_height`` (default 0.75 m).
     """
     if not isinstance(data, Mapping):
-        raise ValueError(
+        raise ConfigError(
             f"{source}: expected a mapping with fields name, size, mass, got {type(data).__name__}"
         )
     known = {"name", "size", "mass", "inertia", "grip_offset_a", "grip_offset_b", "grip_height"}
     unknown = sorted(set(data) - known)
     if unknown:
-        raise ValueError(f"{source}: unknown field(s) {unknown}; known fields: {sorted(known)}")
+        raise ConfigError(f"{source}: unknown field(s) {unknown}; known fields: {sorted(known)}")
     for key in ("name", "size", "mass"):
         if key not in data:
-            raise ValueError(f"{source}: missing field {key!r}")
+            raise ConfigError(f"{source}: missing field {key!r}")
 
     def vec(key: str, default: Vec3 | None = None) -> Vec3:
         v = data.get(key, default)
         try:
             out = tuple(float(x) for x in v)
         except (TypeError, ValueError):
-            raise ValueError(
+            raise ConfigError(
                 f"{source}: field {key!r} must be a list of 3 numbers, got {v!r}"
             ) from None
         if len(out) != 3:
-            raise ValueError(f"{source}: field {key!r} must have 3 numbers, got {len(out)}")
+            raise ConfigError(f"{source}: field {key!r} must have 3 numbers, got {len(out)}")
         return (out[0], out[1], out[2])
 
     def num(key: str, default: float | None = None) -> float:
         v = data.get(key, default)
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ValueError(f"{source}: field {key!r} must be a number, got {v!r}")
+            raise ConfigError(f"{source}: field {key!r} must be a number, got {v!r}")
         return float(v)
 
     size = vec("size")
     if not all(s > 0 for s in size):
-        raise ValueError(f"{source}: field 'size' must be positive (m), got {list(size)}")
+        raise ConfigError(f"{source}: field 'size' must be positive (m), got {list(size)}")
     mass = num("mass")
     if not (math.isfinite(mass) and mass > 0):
-        raise ValueError(f"{source}: field 'mass' must be positive (kg), got {mass!r}")
+        raise ConfigError(f"{source}: field 'mass' must be positive (kg), got {mass!r}")
     inertia = vec("inertia") if "inertia" in data else box_inertia(mass, size)
     grip_a = vec("grip_offset_a", (0.5 * size[0], 0.0, 0.0))
     grip_b = vec("grip_offset_b", (-0.5 * size[0], 0.0, 0.0))
     name = data["name"]
     if not isinstance(name, str):
-        raise ValueError(f"{source}: field 'name' must be a string, got {name!r}")
+        raise ConfigError(f"{source}: field 'name' must be a string, got {name!r}")
     try:
         return ObjectPreset(
             name, size, mass, inertia, grip_a, grip_b, num("grip_height", _CARRY_HEIGHT)
         )
     except ValueError as exc:
         # re-anchor the message on the caller's source (file and block), keeping the field name
-        raise ValueError(f"{source}: {str(exc).split(': ', 1)[1]}") from None
+        raise ConfigError(f"{source}: {str(exc).split(': ', 1)[1]}") from None

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from proact.errors import InputError
 from proact.io_atomic import atomic_path
 
 __all__ = [
@@ -428,7 +429,7 @@ def write_gif(
     from PIL import Image
 
     if not (fps > 0 and max_frames >= 1):
-        raise ValueError(f"fps must be > 0 and max_frames >= 1, got {fps!r}, {max_frames!r}")
+        raise InputError(f"fps must be > 0 and max_frames >= 1, got {fps!r}, {max_frames!r}")
     out = Path(out)
     t, pose = data.t, data.pose7
     yaw = pose7_yaw(pose)
@@ -522,7 +523,7 @@ def render_mujoco(
     from proact.sim.trial_log import read_trial_log
 
     if data.kind != "episode" or data.source is None:
-        raise ValueError(
+        raise InputError(
             f"{data.trial_id}: MuJoCo rendering needs an episode log (robot state), not a dyad "
             "trial"
         )

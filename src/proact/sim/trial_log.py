@@ -45,6 +45,7 @@ from numpy.typing import NDArray
 
 from proact.data.trial import META_KEY as TRIAL_META_KEY
 from proact.data.trial import POSE_COLUMNS, read_table_with_header
+from proact.errors import DataFileError
 from proact.geometry.lie import quat_make_continuous
 from proact.io_atomic import atomic_path
 
@@ -153,7 +154,7 @@ class TrialLog:
         from proact.workspace import parse_workspace
 
         if "workspace" not in self.meta:
-            raise ValueError(f"episode log {self.trial_id!r}: metadata has no 'workspace'")
+            raise DataFileError(f"episode log {self.trial_id!r}: metadata has no 'workspace'")
         return parse_workspace(self.meta["workspace"], source=f"episode log {self.trial_id!r}")
 
 
@@ -236,7 +237,7 @@ def is_episode_log(path: str | Path) -> bool:
     try:
         schema = pq.read_schema(path)
     except (pa.ArrowInvalid, OSError) as exc:
-        raise ValueError(f"{path}: not a readable Parquet file: {exc}") from None
+        raise DataFileError(f"{path}: not a readable Parquet file: {exc}") from None
     return EPISODE_META_KEY in (schema.metadata or {})
 
 
@@ -245,24 +246,24 @@ def read_trial_log(path: str | Path) -> TrialLog:
     path = Path(path)
     table, meta = read_table_with_header(path, EPISODE_META_KEY, "episode log", "; a dyad trial?")
     if meta.get("format") != EPISODE_FORMAT:
-        raise ValueError(
+        raise DataFileError(
             f"{path}: metadata format must be {EPISODE_FORMAT!r}, got {meta.get('format')!r}"
         )
     if meta.get("version") != EPISODE_VERSION:
-        raise ValueError(
+        raise DataFileError(
             f"{path}: episode log version {meta.get('version')!r} is not supported "
             f"(expected {EPISODE_VERSION})"
         )
     missing = [c for c in COLUMNS if c not in table.column_names]
     if missing:
-        raise ValueError(f"{path}: missing column(s) {missing}")
+        raise DataFileError(f"{path}: missing column(s) {missing}")
     cols = []
     for name in COLUMNS:
         col = table.column(name)
         if not pa.types.is_floating(col.type):
-            raise ValueError(f"{path}: column {name!r} has type {col.type}, expected float64")
+            raise DataFileError(f"{path}: column {name!r} has type {col.type}, expected float64")
         if col.null_count:
-            raise ValueError(f"{path}: column {name!r} has missing values")
+            raise DataFileError(f"{path}: column {name!r} has missing values")
         cols.append(col.to_numpy().astype(np.float64))
     data = np.column_stack(cols) if cols[0].size else np.zeros((0, N_COLUMNS))
     meta.pop("format")
