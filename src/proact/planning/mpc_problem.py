@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from proact.errors import InputError
 from proact.geometry.polyline import Polyline
-from proact.planning.sources import SOURCE_RATE_HZ
+from proact.rates import SOURCE_RATE_HZ
 
 __all__ = ["MPCParams", "MPCProblem"]
 

@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from proact.errors import InputError
 from proact.geometry.lie import matrix_to_pose7, pose7_to_matrix
+from proact.rates import SOURCE_RATE_HZ
 from proact.workspace import Pose2D
 
 if TYPE_CHECKING:
@@ -55,9 +56,6 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-
-#: Model and twist-source rate (Hz): "MPC and PROACT run at 20 Hz" (§V).
-SOURCE_RATE_HZ = 20.0
 
 
 @dataclass(frozen=True)
