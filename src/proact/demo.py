@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from proact.rates import CONTROL_DT
+
 
 def demo_start(solver: str | None = None):
     """The controller and start state used by the demo and the control benchmark: the robot at the
@@ -149,7 +151,7 @@ def summarize(log) -> list[dict]:
         rows.append(
             {
                 "phase": name,
-                "duration_s": float(len(idx) * 0.002),
+                "duration_s": float(len(idx) * CONTROL_DT),
                 "max_base_speed": float(np.linalg.norm(u[:, 6:8], axis=1).max()),
                 "max_yaw_rate": float(np.abs(u[:, 8]).max()),
                 "min_alpha": float(log.alpha[idx].min()),

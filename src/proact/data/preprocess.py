@@ -56,6 +56,7 @@ from proact.geometry.lie import (
 )
 from proact.geometry.polyline import arc_length, local_segments, point_at, resample
 from proact.io_atomic import atomic_path
+from proact.rates import SOURCE_RATE_HZ
 
 __all__ = [
     "DEFAULT_HISTORY",
@@ -79,8 +80,8 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Model rate (Hz): "We downsample trajectories from 200 Hz to 20 Hz" (§IV-A).
-DEFAULT_RATE_HZ = 20.0
+#: Model rate (Hz): "We downsample trajectories from 200 Hz to 20 Hz" (§IV-A), the source rate.
+DEFAULT_RATE_HZ = SOURCE_RATE_HZ
 #: T: 60 steps = 3 s of history, the deployed model (§V, "3 s history").
 DEFAULT_HISTORY = 60
 #: K: 20 steps = 1 s prediction horizon, the deployed model (§V).

@@ -37,6 +37,7 @@ import numpy as np
 
 from proact.errors import DataFileError, InputError
 from proact.geometry.lie import quat_xyzw_from_yaw
+from proact.rates import CONTROL_RATE_HZ
 from proact.robot.model import ARM_JOINTS
 
 __all__ = ["TOPICS", "ExportSummary", "TopicSpec", "bag_messages", "export_mcap", "load_log"]
@@ -384,7 +385,7 @@ def bag_messages(
             "grasp",
         )
     }
-    control_dt = 1.0 / float(log.meta.get("control_rate_hz", 500.0))
+    control_dt = 1.0 / float(log.meta.get("control_rate_hz", CONTROL_RATE_HZ))
     names = list(ARM_JOINTS)
     layout = m.MultiArrayLayout(
         dim=[m.MultiArrayDimension(label="joints", size=6, stride=6)], data_offset=0

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from proact.config_files import read_mapping_file
 from proact.errors import ConfigError
+from proact.rates import CONTROL_RATE_HZ
 
 __all__ = [
     "COMMAND_TOPICS",
@@ -211,7 +212,7 @@ def _topic(w: _Where, role: str, value: Any) -> TopicSpec:
         )
     if sensor and "rate_hz" not in d:
         raise w.error(f"{field}.rate_hz", "missing (the rate the robot publishes it at)")
-    rate = _number(w, f"{field}.rate_hz", d.get("rate_hz", 500.0))
+    rate = _number(w, f"{field}.rate_hz", d.get("rate_hz", CONTROL_RATE_HZ))
     return TopicSpec(role, name, reliability, depth, rate)
 
 
@@ -306,7 +307,7 @@ def parse_robot_file(data: Any, source: str = "robot file") -> RobotFile:
             "domain_id",
             f"must be an integer DDS domain id in 0..232 (ROS_DOMAIN_ID), got {domain!r}",
         )
-    rate = _number(w, "control_rate_hz", d.get("control_rate_hz", 500.0))
+    rate = _number(w, "control_rate_hz", d.get("control_rate_hz", CONTROL_RATE_HZ))
     joints = d["joints"]
     if not isinstance(joints, list) or len(joints) != N_ARM_JOINTS:
         raise w.error(

@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from proact.errors import InputError, ProactError
+from proact.events import Event
 from proact.ros2.interface import DdsRobotInterface
 from proact.ros2.robot_file import SENSOR_TOPICS
 
@@ -98,7 +99,7 @@ class RunResult:
     watchdog_wall_s: float | None = None  # monotonic time the watchdog tripped
 
     def event(self, t: float, kind: str, detail: str = "") -> None:
-        self.events.append({"t": round(float(t), 6), "kind": kind, "detail": detail})
+        self.events.append(Event(float(t), kind, detail).to_dict())
         log.info("robot run: %s at %.3f s: %s", kind, t, detail)
 
     def timing(self) -> dict[str, Any]:

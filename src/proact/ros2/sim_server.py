@@ -41,6 +41,7 @@ import numpy as np
 from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet
 
 from proact.errors import InputError
+from proact.events import Event
 from proact.geometry.lie import adjoint, inverse
 from proact.ros2 import msgs
 from proact.ros2.dds import make_reader, make_writer, participant
@@ -260,7 +261,7 @@ class SimServer:
         return a, b
 
     def _event(self, t: float, kind: str, detail: str) -> None:
-        self.events.append({"t": round(t, 6), "kind": kind, "detail": detail})
+        self.events.append(Event(t, kind, detail).to_dict())
         log.info("sim server: %s at %.3f s: %s", kind, t, detail)
 
     # ----------------------------------------------------------------------------- loop
