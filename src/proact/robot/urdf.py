@@ -59,6 +59,17 @@ URDF_PATH = Path(str(resources.files("proact.robot").joinpath("description", "mm
 ARM_WALL_COLLISIONS: tuple[str, ...] = ("upper_arm", "forearm", "wrist_1", "wrist_2", "vg10_body")
 
 
+def _origin(origin: ET.Element | None) -> tuple[list[float], list[float]]:
+    """An ``<origin>`` element's ``xyz`` and ``rpy`` (zeros where it or they are absent)."""
+    xyz = [
+        float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()
+    ]
+    rpy = [
+        float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()
+    ]
+    return xyz, rpy
+
+
 def _rpy_matrix(rpy: list[float]) -> Array:
     return np.asarray(pin.rpy.rpyToMatrix(*rpy), dtype=float)
 
@@ -102,14 +113,7 @@ def _capsules_from_urdf(
                 raise ConfigError(f"{where}: no geometry")
             a, b, r = _bounding_capsule(geometry, where)
             origin = collision.find("origin")
-            xyz = [
-                float(v)
-                for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()
-            ]
-            rpy = [
-                float(v)
-                for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()
-            ]
+            xyz, rpy = _origin(origin)
             frame = model.frames[model.getFrameId(link.get("name"))]
             # collision frame in the joint frame: (link in joint) * (collision in link)
             R = frame.placement.rotation @ _rpy_matrix(rpy)
@@ -158,14 +162,7 @@ def _footprint_from_urdf(root: ET.Element, path: Path) -> Array:
                     f"{path}: collision {FOOTPRINT_COLLISION!r} of {BASE_LINK!r} is not a box"
                 )
             size = [float(v) for v in box.get("size", "").split()]
-            xyz = [
-                float(v)
-                for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()
-            ]
-            rpy = [
-                float(v)
-                for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()
-            ]
+            xyz, rpy = _origin(origin)
             if len(size) != 3 or min(size) <= 0.0 or len(xyz) != 3:
                 raise ConfigError(
                     f"{path}: collision {FOOTPRINT_COLLISION!r}: bad box size {size} or origin "
