@@ -1,7 +1,7 @@
 """Validation and cleaning of imported pose time series, shared by every importer.
 
 :func:`validate_and_clean` takes raw times and poses from a source (CSV file, bag topic) and
-returns clean segments, or raises ValueError naming the source, the row and the column:
+returns clean segments, or raises DataFileError naming the source, the row and the column:
 
 =============================  ==============================================================
 problem                        handling
@@ -33,14 +33,8 @@ sustained implausible motion   speed over :data:`PLAUSIBILITY_WINDOW_S` above
 vertical range implausible     warning (a Y-up export read as Z-up)
 =============================  ==============================================================
 
-Plausibility limits (a person, or two, carrying a box, stretcher or container; see the
-constants): walking with a load is 0.5-1.5 m/s and even hurrying stays below ~3 m/s, so more
-than :data:`MAX_OBJECT_SPEED` = 5 m/s is not a carried object; sustained accelerations of a carried
-load stay well below 1 g (hand/trunk accelerations in walking are 1-5 m/s^2), so above
-:data:`MAX_OBJECT_ACCEL` = 10 m/s^2 over 0.1 s windows something else is measured. A single step is
-only called a jump when it is also longer than :data:`JUMP_MIN_STEP_M` (2 cm) or turns more than
-:data:`JUMP_MIN_ANGLE_RAD` (20 deg): far above motion-capture noise (< 1 mm, < 0.5 deg), so time
-stamp jitter on a short step (two messages 1 ms apart) is never mistaken for a jump.
+Plausibility limits: :mod:`proact.data.plausibility` (the jump and sustained-motion checks and
+their constants, re-exported here).
 
 Millimetre rule (positions in the source's length unit): the data is taken to be in mm when
 the median distance from the origin exceeds :data:`MM_MEDIAN_NORM` (50, i.e. 50 m if it were
@@ -63,6 +57,20 @@ from typing import Any, Literal
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from proact.data.plausibility import (
+    GLITCH_MAX_S,
+    JUMP_MIN_ANGLE_RAD,
+    JUMP_MIN_STEP_M,
+    MAX_JUMP_RUN,
+    MAX_OBJECT_ACCEL,
+    MAX_OBJECT_ANGULAR_SPEED,
+    MAX_OBJECT_SPEED,
+    PLAUSIBILITY_WINDOW_S,
+    check_jump_runs,
+    check_sustained,
+    find_jumps,
+    row_label,
+)
 from proact.data.trial import COLUMNS, Trial
 from proact.errors import DataFileError, InputError
 from proact.geometry.lie import quat_make_continuous
@@ -72,6 +80,7 @@ __all__ = [
     "IMPORT_META_DEFAULTS",
     "JUMP_MIN_ANGLE_RAD",
     "JUMP_MIN_STEP_M",
+    "MAX_JUMP_RUN",
     "MAX_OBJECT_ACCEL",
     "MAX_OBJECT_ANGULAR_SPEED",
     "MAX_OBJECT_SPEED",
@@ -106,25 +115,6 @@ TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 #: A median time step below this (s; 10 kHz) is no motion-capture rate: the time unit is wrong.
 MIN_TIME_STEP_S = 1e-4
 
-# Plausibility of a carried object's motion (module docstring).
-#: m/s. Two people carrying a load walk at 0.5-1.5 m/s and hurry at < 3 m/s; 5 m/s leaves margin.
-MAX_OBJECT_SPEED = 5.0
-#: rad/s. Turning a stretcher at a corner is < 1 rad/s, flipping a box by hand a few rad/s;
-#: 10 rad/s (1.6 turns per second) is beyond any carried object.
-MAX_OBJECT_ANGULAR_SPEED = 10.0
-#: m/s^2, sustained (between consecutive :data:`PLAUSIBILITY_WINDOW_S` windows): ~1 g, while a
-#: carried load's accelerations in walking are 1-5 m/s^2.
-MAX_OBJECT_ACCEL = 10.0
-#: s. Speeds and accelerations are judged over windows this long, so mocap noise (which grows
-#: as 1/dt and 1/dt^2 per sample) does not count as motion.
-PLAUSIBILITY_WINDOW_S = 0.1
-#: m. A single step shorter than this is never a jump (mocap noise < 1 mm; time-stamp jitter).
-JUMP_MIN_STEP_M = 0.02
-#: rad (20 deg). A single step turning less than this is never a jump.
-JUMP_MIN_ANGLE_RAD = float(np.deg2rad(20.0))
-#: s. A piece of the series this short next to a jump is the glitch itself (a swapped marker
-#: set held for a few frames) and is dropped with the warning.
-GLITCH_MAX_S = 0.25
 
 Segment = tuple[np.ndarray, np.ndarray]
 
@@ -220,10 +210,6 @@ def to_z_up(pose7: np.ndarray, up_axis: Literal["y", "z"]) -> np.ndarray:
     return out
 
 
-def _label(row_labels: Sequence[str] | None, i: int) -> str:
-    return row_labels[i] if row_labels is not None else f"row {i}"
-
-
 def validate_and_clean(
     t: np.ndarray,
     pose7: np.ndarray,
@@ -292,8 +278,8 @@ def validate_and_clean(
     if bad.any():
         i, c = np.argwhere(bad)[0]
         raise DataFileError(
-            f"{src}: {_label(row_labels, i)}, column {cols[c]!r}: value {data[i, c]} is not finite "
-            f"({int(bad.any(axis=1).sum())} row(s) with NaN/inf)"
+            f"{src}: {row_label(row_labels, i)}, column {cols[c]!r}: value {data[i, c]} is not "
+            f"finite ({int(bad.any(axis=1).sum())} row(s) with NaN/inf)"
         )
 
     dt = np.diff(t)
@@ -301,8 +287,8 @@ def validate_and_clean(
         k = int(np.flatnonzero(dt <= 0)[0]) + 1
         what = "duplicate timestamp" if dt[k - 1] == 0 else "timestamp decreases"
         raise DataFileError(
-            f"{src}: {_label(row_labels, k)}, column {cols[0]!r}: {what} ({float(t[k])!r} after "
-            f"{float(t[k - 1])!r} at {_label(row_labels, k - 1)}); {int(np.sum(dt <= 0))} "
+            f"{src}: {row_label(row_labels, k)}, column {cols[0]!r}: {what} ({float(t[k])!r} after "
+            f"{float(t[k - 1])!r} at {row_label(row_labels, k - 1)}); {int(np.sum(dt <= 0))} "
             "non-increasing step(s) in total"
         )
 
@@ -343,17 +329,17 @@ def validate_and_clean(
     if np.any(dev > quat_norm_tol):
         k = int(np.argmax(dev > quat_norm_tol))
         raise DataFileError(
-            f"{src}: {_label(row_labels, k)}, columns {cols[4]!r}..{cols[7]!r}: quaternion norm "
+            f"{src}: {row_label(row_labels, k)}, columns {cols[4]!r}..{cols[7]!r}: quaternion norm "
             f"{norms[k]:.6g} is not 1 (tolerance {quat_norm_tol}); "
             f"{int(np.sum(dev > quat_norm_tol))} such row(s)"
         )
     if np.any(dev > QUAT_SILENT_TOL):
         k = int(np.argmax(dev))
         _warn(
-            f"{src}: {_label(row_labels, k)}: {int(np.sum(dev > QUAT_SILENT_TOL))} quaternion(s) "
-            f"not unit (largest deviation {dev[k]:.3g} here); normalised",
+            f"{src}: {row_label(row_labels, k)}: {int(np.sum(dev > QUAT_SILENT_TOL))} "
+            f"quaternion(s) not unit (largest deviation {dev[k]:.3g} here); normalised",
             src,
-            _label(row_labels, k),
+            row_label(row_labels, k),
         )
     pose7[:, 3:] /= norms[:, None]
 
@@ -361,36 +347,36 @@ def validate_and_clean(
     if gaps.size and on_gap == "reject":
         k = int(gaps[0])
         raise DataFileError(
-            f"{src}: {_label(row_labels, k + 1)}, column {cols[0]!r}: gap of {dt[k]:.3f} s after "
-            f"{_label(row_labels, k)} (threshold {gap_threshold_s} s); {gaps.size} gap(s) in total "
-            "(on_gap='split' / --on-gap split splits the trial instead)"
+            f"{src}: {row_label(row_labels, k + 1)}, column {cols[0]!r}: gap of {dt[k]:.3f} s "
+            f"after {row_label(row_labels, k)} (threshold {gap_threshold_s} s); {gaps.size} gap(s) "
+            "in total (on_gap='split' / --on-gap split splits the trial instead)"
         )
     if gaps.size:
         k = int(gaps[0])
         _warn(
-            f"{src}: {_label(row_labels, k + 1)}: {gaps.size} gap(s) longer than {gap_threshold_s} "
-            f"s (first {dt[k]:.3f} s after {_label(row_labels, k)}, longest {dt[gaps].max():.3f} "
-            f"s); split into {gaps.size + 1} segments",
+            f"{src}: {row_label(row_labels, k + 1)}: {gaps.size} gap(s) longer than "
+            f"{gap_threshold_s} s (first {dt[k]:.3f} s after {row_label(row_labels, k)}, longest "
+            f"{dt[gaps].max():.3f} s); split into {gaps.size + 1} segments",
             src,
-            _label(row_labels, k + 1),
+            row_label(row_labels, k + 1),
         )
 
-    jumps = _find_jumps(pose7, dt, gap_threshold_s)
-    _check_jump_runs(src, jumps, cols, row_labels)
+    jumps = find_jumps(pose7, dt, gap_threshold_s)
+    check_jump_runs(src, jumps, cols, row_labels)
     if jumps:
         k, (what, rate) = jumps[0]
-        jumped = f"{what} after {_label(row_labels, k)} ({rate})"
+        jumped = f"{what} after {row_label(row_labels, k)} ({rate})"
         if on_jump == "reject":
             raise DataFileError(
-                f"{src}: {_label(row_labels, k + 1)}, columns {cols[1]!r}..{cols[7]!r}: {jumped}: "
-                f"a marker swap or tracking glitch?; {len(jumps)} jump(s) in total "
+                f"{src}: {row_label(row_labels, k + 1)}, columns {cols[1]!r}..{cols[7]!r}: "
+                f"{jumped}: a marker swap or tracking glitch?; {len(jumps)} jump(s) in total "
                 "(on_jump='split' / --on-jump split cuts the trial there instead)"
             )
         _warn(
-            f"{src}: {_label(row_labels, k + 1)}: {jumped}, a marker swap or tracking glitch?; "
+            f"{src}: {row_label(row_labels, k + 1)}: {jumped}, a marker swap or tracking glitch?; "
             f"{len(jumps)} jump(s) in total, the trial is split at each like at a gap",
             src,
-            _label(row_labels, k + 1),
+            row_label(row_labels, k + 1),
         )
     jump_steps = {k for k, _ in jumps}
     cuts = sorted({int(g) for g in gaps} | jump_steps)
@@ -409,7 +395,7 @@ def validate_and_clean(
                 (a, b - a, f"shorter than {GLITCH_MAX_S} s next to a jump: the glitch itself")
             )
             continue
-        _check_sustained(src, t[a:b], pose7[a:b, :3], cols, row_labels, a)
+        check_sustained(src, t[a:b], pose7[a:b, :3], cols, row_labels, a)
         q_seg = pose7[a:b, 3:]
         flips = int(np.sum(np.sum(q_seg[1:] * q_seg[:-1], axis=1) < 0))
         if flips:
@@ -420,11 +406,11 @@ def validate_and_clean(
     if dropped:
         a, n, why = dropped[0]
         _warn(
-            f"{src}: {_label(row_labels, a)}: dropped {len(dropped)} piece(s) between gaps/jumps "
-            f"({sum(d[1] for d in dropped)} sample(s) in all); the first, {n} sample(s) "
+            f"{src}: {row_label(row_labels, a)}: dropped {len(dropped)} piece(s) between "
+            f"gaps/jumps ({sum(d[1] for d in dropped)} sample(s) in all); the first, {n} sample(s) "
             f"from here, is {why}",
             src,
-            _label(row_labels, a),
+            row_label(row_labels, a),
         )
     if not segments:
         raise DataFileError(
@@ -474,120 +460,9 @@ def _check_time_steps(
         else f"that is faster than {1 / MIN_TIME_STEP_S:g} Hz, no motion-capture rate"
     )
     raise DataFileError(
-        f"{src}: column {col!r}: median time step {median:.6g} s (e.g. {_label(row_labels, k + 1)} "
-        f"after {_label(row_labels, k)}): {what}; {fix}"
+        f"{src}: column {col!r}: median time step {median:.6g} s (e.g. "
+        f"{row_label(row_labels, k + 1)} after {row_label(row_labels, k)}): {what}; {fix}"
     )
-
-
-def _find_jumps(
-    pose7: np.ndarray, dt: np.ndarray, gap_threshold_s: float
-) -> list[tuple[int, tuple[str, str]]]:
-    """(step index k: sample k -> k+1, description) of every implausible single step."""
-    if dt.size == 0:
-        return []
-    step = np.linalg.norm(np.diff(pose7[:, :3], axis=0), axis=1)
-    speed = step / dt
-    dots = np.clip(np.abs(np.sum(pose7[1:, 3:] * pose7[:-1, 3:], axis=1)), 0.0, 1.0)
-    angle = 2.0 * np.arccos(dots)
-    rate = angle / dt
-    lin = (step > JUMP_MIN_STEP_M) & (speed > MAX_OBJECT_SPEED)
-    ang = (angle > JUMP_MIN_ANGLE_RAD) & (rate > MAX_OBJECT_ANGULAR_SPEED)
-    out = []
-    for k in np.flatnonzero((lin | ang) & (dt <= gap_threshold_s)).tolist():
-        if lin[k]:
-            what = (
-                f"position jump of {step[k]:.3g} m in {dt[k]:.3g} s",
-                f"{speed[k]:.3g} m/s; a carried object stays below {MAX_OBJECT_SPEED:g} m/s",
-            )
-        else:
-            what = (
-                f"orientation jump of {np.rad2deg(angle[k]):.3g} deg in {dt[k]:.3g} s",
-                f"{rate[k]:.3g} rad/s; "
-                f"a carried object stays below {MAX_OBJECT_ANGULAR_SPEED:g} rad/s",
-            )
-        out.append((k, what))
-    return out
-
-
-#: More consecutive implausible steps than this are fast motion, not a glitch (a one-frame glitch
-#: is two: out and back).
-MAX_JUMP_RUN = 3
-
-
-def _check_jump_runs(
-    src: str,
-    jumps: list[tuple[int, tuple[str, str]]],
-    cols: Sequence[str],
-    row_labels: Sequence[str] | None,
-) -> None:
-    """Error when the 'jumps' are a run of consecutive steps (the whole motion is too fast)."""
-    ks = [k for k, _ in jumps]
-    run_start, run = 0, 1
-    for n in range(1, len(ks) + 1):
-        if n < len(ks) and ks[n] == ks[n - 1] + 1:
-            run += 1
-            continue
-        if run > MAX_JUMP_RUN:
-            k0, k1 = ks[run_start], ks[n - 1]
-            raise DataFileError(
-                f"{src}: {_label(row_labels, k0)} to {_label(row_labels, k1 + 1)}, columns "
-                f"{cols[1]!r}..{cols[7]!r}: {run} consecutive implausible steps (first: "
-                f"{jumps[run_start][1][0]}, {jumps[run_start][1][1]}): sustained motion no carried "
-                "object makes; wrong units (--units, --time-unit)?"
-            )
-        run_start, run = n, 1
-
-
-def _check_sustained(
-    src: str,
-    t: np.ndarray,
-    p: np.ndarray,
-    cols: Sequence[str],
-    row_labels: Sequence[str] | None,
-    offset: int,
-) -> None:
-    """Error when speed over :data:`PLAUSIBILITY_WINDOW_S` or the acceleration between
-    consecutive windows exceeds the carried-object limits (names the line and the value)."""
-    n = t.shape[0]
-    j = np.searchsorted(t, t + PLAUSIBILITY_WINDOW_S * (1 - 1e-9))
-    i = np.flatnonzero(j < n)
-    if i.size == 0:
-        return
-    j = j[i]
-    span = t[j] - t[i]
-    v = (p[j] - p[i]) / span[:, None]
-    speed = np.linalg.norm(v, axis=1)
-    where_cols = f"columns {cols[1]!r}..{cols[3]!r}"
-    hint = (
-        "wrong units (--units, --time-unit), or a glitch the exporter interpolated over several "
-        "samples: cut it out of the recording"
-    )
-    if np.any(speed > MAX_OBJECT_SPEED):
-        m = int(np.argmax(speed))
-        a, b = offset + int(i[m]), offset + int(j[m])
-        raise DataFileError(
-            f"{src}: {_label(row_labels, a)} to {_label(row_labels, b)}, {where_cols}: the object "
-            f"moves {np.linalg.norm(p[j[m]] - p[i[m]]):.3g} m in {span[m]:.3g} s ({speed[m]:.3g} "
-            f"m/s; a carried object stays below {MAX_OBJECT_SPEED:g} m/s); {hint}"
-        )
-    # window m ends where window k starts: k = index of i == j[m]
-    pos = {int(x): c for c, x in enumerate(i)}
-    pairs = [(m, pos[int(e)]) for m, e in enumerate(j) if int(e) in pos]
-    if not pairs:
-        return
-    m_idx = np.array([a for a, _ in pairs])
-    k_idx = np.array([b for _, b in pairs])
-    mid = 0.5 * (t[i] + t[j])
-    acc = np.linalg.norm(v[k_idx] - v[m_idx], axis=1) / (mid[k_idx] - mid[m_idx])
-    if np.any(acc > MAX_OBJECT_ACCEL):
-        c = int(np.argmax(acc))
-        a, b = offset + int(i[m_idx[c]]), offset + int(j[k_idx[c]])
-        raise DataFileError(
-            f"{src}: {_label(row_labels, a)} to {_label(row_labels, b)}, {where_cols}: "
-            f"acceleration {acc[c]:.3g} m/s^2 over {PLAUSIBILITY_WINDOW_S:g} s windows (speed "
-            f"{speed[m_idx[c]]:.3g} -> {speed[k_idx[c]]:.3g} m/s; a carried object stays below "
-            f"{MAX_OBJECT_ACCEL:g} m/s^2); {hint}"
-        )
 
 
 @dataclass(frozen=True)

@@ -114,7 +114,7 @@ def downsample(trial: Trial, rate_hz: float = DEFAULT_RATE_HZ) -> Trial:
     """``trial`` at ``rate_hz`` (definition in the module docstring); meta ``rate_hz`` updated.
 
     The input rate is measured from the median time step (not taken from meta). Upsampling is
-    refused: a trial sampled more slowly than ``rate_hz`` (by more than 5 %) raises ValueError.
+    refused: a trial sampled more slowly than ``rate_hz`` (by more than 5 %) raises DataFileError.
     """
     if not (np.isfinite(rate_hz) and rate_hz > 0):
         raise InputError(f"rate_hz must be positive, got {rate_hz!r}")

@@ -156,7 +156,7 @@ def _first_bad_row(mask: np.ndarray) -> int:
 
 
 def validate_trial(trial: Trial, where: str | None = None) -> None:
-    """Raise ValueError (message starts with ``where``, e.g. the file) unless ``trial`` is valid.
+    """Raise DataFileError (message starts with ``where``, e.g. the file) unless ``trial`` is valid.
 
     Checks: trial id usable as a file name; at least 2 samples; finite values (names column and
     row); ``t`` strictly increasing; unit quaternions (to 1e-6); consecutive quaternions with a

@@ -1,7 +1,7 @@
 """Importers: turn recorded object poses into :class:`proact.data.trial.Trial` objects.
 
 Every importer returns a list of trials (a recording split at gaps gives several) cleaned by
-:func:`proact.data.checks.validate_and_clean`, and raises ValueError naming the file, row and
+:func:`proact.data.checks.validate_and_clean`, and raises DataFileError naming the file, row and
 column of bad input.
 
 =========  ============================================  ====================================
