@@ -28,7 +28,8 @@ BUILTIN_COHORT = "src/proact/sim/cohorts/study.yaml"
 
 
 def _records(scale: dict[str, float], n_fail: dict[str, int] | None = None) -> pd.DataFrame:
-    """Two users x 2 configurations x 9 trials per controller: 36 trials, metrics = paper x scale."""
+    """Two users x 2 configurations x 9 trials per controller: 36 trials, metrics = paper x
+    scale."""
     rows = []
     n_fail = n_fail or {}
     for ctrl in ("Compliance-only", "MPC"):

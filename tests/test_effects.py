@@ -23,8 +23,8 @@ def synthetic_records(
     sd_user: float = 10.0,
     sd_noise: float = 2.0,
 ) -> pd.DataFrame:
-    """Every metric: a user level ~ N(100, sd_user), each trial level + noise; PROACT's trials shifted
-    by `shift`, the baselines not. Two configurations, two trials each."""
+    """Every metric: a user level ~ N(100, sd_user), each trial level + noise; PROACT's trials
+    shifted by `shift`, the baselines not. Two configurations, two trials each."""
     rng = np.random.default_rng(seed)
     rows = []
     for u in range(n_users):

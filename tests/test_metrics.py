@@ -82,7 +82,8 @@ def test_window_means_rejects_bad_input() -> None:
         window_means(times(3), np.zeros((4, 1)))
 
 
-# ----------------------------------------------------------------------------- speed, acceleration, time
+# ----------------------------------------------------------------------------- speed, acceleration,
+# time
 
 
 def test_constant_velocity_after_rest() -> None:
@@ -104,7 +105,7 @@ def test_constant_acceleration_is_exact_after_averaging(dt: float) -> None:
     difference quotient is a. At 100 Hz the first window averages 0.01 m/s (< 0.02), the
     second 0.035 m/s: first motion at 0.05 s and speed a·mean(t̄_k, k = 1..39) = a·1.02."""
     a = 0.5
-    t = times(int(round(2.0 / dt)), dt)
+    t = times(round(2.0 / dt), dt)
     v = np.column_stack([np.zeros_like(t), a * t])
     m = run(t, v, theta=np.full(t.shape, math.pi / 2))
     assert m.avg_accel == pytest.approx(a, rel=1e-9)
@@ -134,7 +135,8 @@ def test_velocity_step_inside_a_window_splits_the_spike() -> None:
 
 
 def test_direction_change_at_constant_speed_counts_the_vector_difference() -> None:
-    """0.4 m/s along x, then 0.4 m/s along y: speed constant, the spike |Δv| / 0.05 = 0.4√2 / 0.05."""
+    """0.4 m/s along x, then 0.4 m/s along y: speed constant, the spike |Δv| / 0.05 = 0.4√2 /
+    0.05."""
     t = times(200)
     after = t >= 1.0 - 1e-9
     v = np.column_stack([np.where(after, 0.0, 0.4), np.where(after, 0.4, 0.0)])
@@ -340,7 +342,7 @@ def test_goal_after_a_logged_collision_is_a_failure() -> None:
 
 def test_unfinished_log_is_rejected() -> None:
     log, _ = make_log({"termination": None, "outcome": "running"})
-    with pytest.raises(ValueError, match="u1-proact-0.*termination"):
+    with pytest.raises(ValueError, match=r"u1-proact-0.*termination"):
         metrics_from_log(log)
 
 

@@ -1,4 +1,5 @@
-"""`proact study --power`: options, dry run, the report's effect-size and power sections, a tiny run."""
+"""`proact study --power`: options, dry run, the report's effect-size and power sections, a tiny
+run."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The prediction benchmark (proact.study.prediction) end to end on the `small` generated dataset."""
+"""The prediction benchmark (proact.study.prediction) end to end on the `small` generated
+dataset."""
 
 from __future__ import annotations
 
@@ -52,7 +53,7 @@ def trained_run(small: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[
 
 
 def test_benchmark_writes_table_json_and_figures(trained_run: tuple[Path, dict]) -> None:
-    run, summary = trained_run
+    run, _summary = trained_run
     for name in (
         "prediction.json",
         "prediction.md",

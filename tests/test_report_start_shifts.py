@@ -1,4 +1,5 @@
-"""The study report names every trial that started shifted along the route (records' start_shift_m)."""
+"""The study report names every trial that started shifted along the route (records'
+start_shift_m)."""
 
 from __future__ import annotations
 

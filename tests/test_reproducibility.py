@@ -37,14 +37,14 @@ def test_deterministic_predictions_do_not_depend_on_the_kernel_that_computes_the
     then differs in the last bits, the deterministic backend (float64, rounded to float32) not."""
     states, paths = _inputs(16)
     det = _predictor("deterministic")
-    one = np.stack([det.predict(s, p) for s, p in zip(states, paths)])
+    one = np.stack([det.predict(s, p) for s, p in zip(states, paths, strict=True)])
     batch = det.predict_batch(states, paths)
     np.testing.assert_array_equal(one, batch)
     # it is float32's rounding of the float64 function, and close to the float32 model
     assert np.array_equal(one, one.astype(np.float32).astype(np.float64))
     fast = _predictor("torch")
     np.testing.assert_allclose(
-        np.stack([fast.predict(s, p) for s, p in zip(states, paths)]), one, atol=1e-5
+        np.stack([fast.predict(s, p) for s, p in zip(states, paths, strict=True)]), one, atol=1e-5
     )
     assert det.backend == "deterministic"
 
@@ -167,7 +167,8 @@ def test_conclusions_name_the_best_controller_and_the_significant_differences():
     assert work.best == "PROACT"
     assert "PROACT < Compliance-only" in work.significant and "PROACT < MPC" in work.significant
     assert "MPC < Compliance-only" in work.significant
-    # another seed of the same effects concludes the same on work; reversing PROACT's effect does not
+    # another seed of the same effects concludes the same on work; reversing PROACT's effect does
+    # not
     table = compare_conclusions(
         {"a": _study_records(-40.0), "b": _study_records(-40.0, seed=1), "c": _study_records(+40.0)}
     )

@@ -1,4 +1,5 @@
-"""The study runner: plan, users distinct from the training data, local and Ray execution, resume."""
+"""The study runner: plan, users distinct from the training data, local and Ray execution,
+resume."""
 
 from __future__ import annotations
 
@@ -161,7 +162,8 @@ def test_runner_end_to_end_with_the_local_executor_and_resume(local_study) -> No
 
 
 def test_stale_trials_are_run_again_when_asked(local_study, tmp_path, capsys) -> None:
-    """The main job after an update: trial logs made with other settings are replaced, not refused."""
+    """The main job after an update: trial logs made with other settings are replaced, not
+    refused."""
     import shutil
 
     cfg, _ = local_study
@@ -209,7 +211,7 @@ def test_runner_with_a_local_ray_instance_gives_the_same_trials(
 def test_a_checkpoint_replaced_after_planning_is_refused(tmp_path) -> None:
     import json
 
-    from proact.study.runner import _source
+    from proact.study.trial import _source
 
     ck = tiny_checkpoint(tmp_path / "m")
     planned = json.loads((ck / "config.json").read_text())["weights_sha256"]
@@ -246,7 +248,7 @@ def test_cli_flags_select_controllers_and_configurations(tmp_path) -> None:
         "robot_ahead",
     )
     assert cfg.n_trials == 2 * 1 * 2 * 3
-    with pytest.raises(ValueError, match="'controllers'.*Compliance-only"):
+    with pytest.raises(ValueError, match=r"'controllers'.*Compliance-only"):
         config_from_args(parser.parse_args(["study", "--controllers", "Compliance"]))
     with pytest.raises(SystemExit):
         parser.parse_args(["study", "--configurations", ","])
@@ -279,10 +281,10 @@ def test_paper_walls_reach_every_controllers_qp_and_the_signature(
 def test_the_signature_covers_the_trial_code(tmp_path, monkeypatch) -> None:
     """A changed person model, robot description or controller file changes the code hash of the
     settings signature (so old trial logs are not resumed as the same study); other files do not."""
-    import proact.study.runner as runner
+    import proact.study.plan as plan
 
     fake = tmp_path / "proact"
-    for part in runner._TRIAL_CODE:
+    for part in plan._TRIAL_CODE:
         target = fake / part
         if part.endswith(".py"):
             target.parent.mkdir(parents=True, exist_ok=True)
@@ -291,13 +293,13 @@ def test_the_signature_covers_the_trial_code(tmp_path, monkeypatch) -> None:
             target.mkdir(parents=True, exist_ok=True)
             (target / "a.py").write_text("y = 2\n")
     (fake / "study").mkdir(exist_ok=True)
-    (fake / "study" / "runner.py").write_text("")
-    monkeypatch.setattr(runner, "__file__", str(fake / "study" / "runner.py"))
-    before = runner.trial_code_sha256()
+    (fake / "study" / "plan.py").write_text("")
+    monkeypatch.setattr(plan, "__file__", str(fake / "study" / "plan.py"))
+    before = plan.trial_code_sha256()
     (fake / "study" / "report.py").write_text("# a report change\n")
-    assert runner.trial_code_sha256() == before
+    assert plan.trial_code_sha256() == before
     (fake / "sim" / "person.yaml").write_text("k: 1\n")
-    changed = runner.trial_code_sha256()
+    changed = plan.trial_code_sha256()
     assert changed != before
     (fake / "robot" / "robot.urdf").write_text("<robot/>")
-    assert runner.trial_code_sha256() != changed
+    assert plan.trial_code_sha256() != changed

@@ -205,8 +205,8 @@ def test_full_report(study, tmp_path) -> None:
     for ctrl, paper_t in (("Compliance-only", 20.1), ("MPC", 18.8)):
         mean_t = s.at[ctrl, "time_s_mean"]
         assert (
-            f"| {ctrl} | Time (s) ↓ | {paper_t:.1f} | {mean_t:.1f} | {100 * (mean_t - paper_t) / paper_t:+.1f} % |"
-            in text
+            f"| {ctrl} | Time (s) ↓ | {paper_t:.1f} | {mean_t:.1f} | "
+            f"{100 * (mean_t - paper_t) / paper_t:+.1f} % |" in text
         )
     # failed trials with their outcomes and links to their logs
     t_fail = records.set_index("trial").at[
@@ -214,14 +214,16 @@ def test_full_report(study, tmp_path) -> None:
     ]  # from first motion to the failure
     assert 3.0 < t_fail < 4.0
     assert (
-        "| u2 | MPC | robot_behind | [u2-MPC-robot_behind-1](trials/u2-MPC-robot_behind-1.parquet) | grasp_loss | "
+        "| u2 | MPC | robot_behind | "
+        "[u2-MPC-robot_behind-1](trials/u2-MPC-robot_behind-1.parquet) | grasp_loss | "
         f"{t_fail:.1f} | grasp_loss: synthetic at 4.00 s |" in text
     )
     assert "[u1-PROACT-robot_ahead-0](trials/u1-PROACT-robot_ahead-0.parquet) | collision |" in text
     # failures by attributed body; the synthetic collision event has no attribution, as an old log's
     assert "## Failures by attributed body" in text
     assert (
-        "| Controller | Configuration | Trials | Failed | Base | Arm | Object, robot end | Object, person end | "
+        "| Controller | Configuration | Trials | Failed | Base | Arm | Object, robot end | "
+        "Object, person end | "
         "Person | Unattributed | Grasp loss | Timeout | Robot-caused |" in text
     )
     assert "| PROACT | robot_ahead | 4 | 1 | 0 | 0 | 0 | 0 | 0 | 1 | 0 | 0 | 0 |" in text
@@ -272,7 +274,7 @@ def test_logs_inside_the_run_are_linked_not_copied(study, tmp_path) -> None:
 
 
 def test_no_logs_skips_the_figures_that_need_them(study, tmp_path) -> None:
-    records, paths = study
+    records, _paths = study
     run = tmp_path / "run"
     for name in ("trajectories", "snapshots"):  # an earlier report's figures, made with logs
         (run / "figures").mkdir(parents=True, exist_ok=True)

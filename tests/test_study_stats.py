@@ -160,7 +160,7 @@ def test_records_are_validated() -> None:
         summarize(pd.concat([good, good.iloc[:1]]))
     bad = good.copy()
     bad.loc[0, "avg_speed"] = np.nan
-    with pytest.raises(ValueError, match="'avg_speed'.*successful"):
+    with pytest.raises(ValueError, match=r"'avg_speed'.*successful"):
         summarize(bad)
 
 

@@ -1,4 +1,5 @@
-r"""Calibration of the simulated persons on both baselines, PROACT held out (docs/study.md, "Calibration").
+r"""Calibration of the simulated persons on both baselines, PROACT held out (docs/study.md,
+"Calibration").
 
 The persons are an instrument: their free ranges are narrowed on calibration users (a random
 stream of their own, ``CALIBRATION_SEED``) against the paper's **Compliance-only and MPC** rows of
@@ -28,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from proact.config_files import read_mapping_file
+from proact.errors import ConfigError, DataFileError, InputError
 from proact.io_atomic import write_json
 from proact.study.metrics import METRIC_NAMES
 from proact.study.table import CONTROLLERS, METRIC_COLUMNS, PAPER_TABLE_I, summarize
@@ -67,7 +69,7 @@ def check_calibration_controllers(controllers: Sequence[str]) -> None:
     """ValueError unless `controllers` are calibration controllers only (PROACT never is)."""
     bad = [c for c in controllers if c not in CALIBRATION_CONTROLLERS]
     if bad:
-        raise ValueError(
+        raise InputError(
             f"calibration runs only {', '.join(CALIBRATION_CONTROLLERS)}; got {', '.join(bad)} "
             "(PROACT is held out of the calibration: its row is the out-of-sample result)"
         )
@@ -79,7 +81,7 @@ def calibration_check(records: pd.DataFrame) -> pd.DataFrame:
     (text) and ``met`` (bool). Controllers without trials in `records` are left out."""
     present = [c for c in CALIBRATION_CONTROLLERS if c in set(records["controller"])]
     if not present:
-        raise ValueError(
+        raise InputError(
             f"calibration_check: no trials of {', '.join(CALIBRATION_CONTROLLERS)} in the records"
         )
     s = summarize(records, controllers=CONTROLLERS).set_index("controller")
@@ -248,7 +250,7 @@ def freeze_cohort(record: Mapping[str, Any], cohort_path: str | Path) -> Path:
     """Write `record` (`calibration_record`) beside the cohort, atomically; returns its path."""
     path = record_path_for(cohort_path)
     if record.get("cohort_sha256") != file_sha256(cohort_path):
-        raise ValueError(
+        raise ConfigError(
             f"{cohort_path}: the cohort changed after the calibration run; rerun the calibration"
         )
     write_json(path, _json_safe(json.loads(json.dumps(_json_safe(record), default=str))))
@@ -260,14 +262,14 @@ def check_frozen(cohort_path: str | Path) -> Mapping[str, Any]:
     are not the ones that were calibrated."""
     path = record_path_for(cohort_path)
     if not path.exists():
-        raise ValueError(
+        raise DataFileError(
             f"{cohort_path}: no calibration record ({path.name}); run `proact study --calibrate`"
         )
     record = read_mapping_file(path, "calibration record")
     if not isinstance(record, Mapping):
-        raise ValueError(f"{path}: expected a JSON object, got {type(record).__name__}")
+        raise DataFileError(f"{path}: expected a JSON object, got {type(record).__name__}")
     if record.get("cohort_sha256") != file_sha256(cohort_path):
-        raise ValueError(
+        raise ConfigError(
             f"{cohort_path}: changed since its calibration ({path.name} has sha256 "
             f"{str(record.get('cohort_sha256'))[:12]}…); rerun the calibration"
         )

@@ -14,16 +14,19 @@ import importlib
 # name -> (module, one-line help)
 EVAL_COMMANDS = {
     "prediction": (
-        "proact.study.prediction",
-        "prediction benchmark (paper §V-A): learned model vs Constant Twist vs MPC, MAE per horizon",
+        "proact.study.prediction_cli",
+        "prediction benchmark (paper §V-A): learned model vs Constant Twist vs MPC, MAE per "
+        "horizon",
     ),
     "conclusions": (
         "proact.study.conclusions",
-        "what study runs conclude (best controller, significant differences per metric) and whether they agree",
+        "what study runs conclude (best controller, significant differences per metric) and "
+        "whether they agree",
     ),
     "compare": (
         "proact.study.compare",
-        "two study runs of the same plan, trial by trial: outcome flips and how far each metric moved",
+        "two study runs of the same plan, trial by trial: outcome flips and how far each metric "
+        "moved",
     ),
 }
 
@@ -32,7 +35,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     ev = subparsers.add_parser(
         "eval",
         help="run an evaluation of the paper (prediction benchmark, ...)",
-        description="Evaluations of the paper's §V. Each writes a run directory with JSON, Markdown and figures.",
+        description=(
+            "Evaluations of the paper's §V. Each writes a run directory with JSON, Markdown and "
+            "figures."
+        ),
     )
     names = ev.add_subparsers(dest="eval", metavar="NAME", required=True)
     for name, (module, help_text) in EVAL_COMMANDS.items():

@@ -1,4 +1,5 @@
-"""`proact eval compare RUN_A RUN_B`: how far two study runs of the same plan differ, trial by trial.
+"""`proact eval compare RUN_A RUN_B`: how far two study runs of the same plan differ, trial by
+trial.
 
 The same trial (same id: user, configuration, repetition, controller) in two runs that differ in
 one setting -- the inference backend, noise on the predictions, the machine -- shows how sensitive
@@ -18,6 +19,7 @@ from typing import Any
 
 import pandas as pd
 
+from proact.errors import DataFileError
 from proact.study.table import METRIC_NAMES
 
 __all__ = ["compare_runs", "comparison_markdown", "read_run_records"]
@@ -33,7 +35,7 @@ def read_run_records(run: str | Path) -> pd.DataFrame:
     records = pd.read_parquet(path)
     missing = {"trial", "controller", "success", "outcome"} - set(records.columns)
     if missing:
-        raise ValueError(f"{path}: missing columns {sorted(missing)}")
+        raise DataFileError(f"{path}: missing columns {sorted(missing)}")
     return records
 
 
@@ -71,7 +73,7 @@ def compare_runs(a: pd.DataFrame, b: pd.DataFrame) -> dict[str, Any]:
             "flips": len(flips),
             "flipped_trials": [
                 f"{t}: {oa} -> {ob}"
-                for t, oa, ob in zip(flips.trial, flips.outcome_a, flips.outcome_b)
+                for t, oa, ob in zip(flips.trial, flips.outcome_a, flips.outcome_b, strict=True)
             ],
             "metrics": metrics,
         }
@@ -92,8 +94,8 @@ def comparison_markdown(result: dict[str, Any], label_a: str, label_b: str) -> s
         )
     lines += [
         "",
-        "Change of each metric in the trials both runs completed (median / largest absolute; median "
-        "relative to run A's mean; trials with bit-identical values):",
+        "Change of each metric in the trials both runs completed (median / largest absolute; "
+        "median relative to run A's mean; trials with bit-identical values):",
         "",
         "| Controller | Metric | Median abs. | Max abs. | Median rel. | Identical |",
         "|:---|:---|---:|---:|---:|---:|",

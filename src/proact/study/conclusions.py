@@ -27,7 +27,7 @@ __all__ = ["compare_conclusions", "conclusions", "conclusions_markdown"]
 def _significant(tests: pd.DataFrame) -> str:
     rows = tests[(tests["test"] == "wilcoxon") & tests["significant"]]
     out = []
-    for comparison, diff in zip(rows["comparison"], rows["median_diff"]):
+    for comparison, diff in zip(rows["comparison"], rows["median_diff"], strict=True):
         later, earlier = comparison.split(" vs ")
         out.append(f"{later} {'<' if diff < 0 else '>'} {earlier}")
     return "; ".join(sorted(out)) or "none"

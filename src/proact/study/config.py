@@ -14,11 +14,11 @@ unknown fields are refused::
     executor: local               # local (process pool) | ray
     ray_address: null             # null = start a local Ray instance
     out: runs/study
-    training_data: data/default   # dataset whose persons must not be study users (skipped if absent)
+    training_data: data/default   # its persons must not be study users (skipped if absent)
     paper_walls: false            # true: the paper's wall rows (base translation only)
-    power: false                  # true: the powered variant (`proact study --power`, proact.study.power)
-    backend: deterministic        # PROACT's inference: deterministic | onnx | torch | torchscript | auto
-    prediction_perturbation: 0.0  # std (m/s, rad/s) of noise added to each prediction (sensitivity runs)
+    power: false                  # true: the powered variant (`proact study --power`)
+    backend: deterministic        # inference: deterministic | onnx | torch | torchscript | auto
+    prediction_perturbation: 0.0  # std (m/s, rad/s) of noise on each prediction (sensitivity runs)
 
 With the defaults a study is the paper's design: 6 users x 18 trials (3 controllers x 2 starting
 configurations x 3 repetitions). Every controller's QP keeps the turning base, the arm and the
@@ -49,6 +49,7 @@ from typing import Any
 
 from proact.config_files import read_mapping_file
 from proact.control.factory import CONTROLLERS
+from proact.errors import ConfigError
 
 __all__ = [
     "DEFAULT_CHECKPOINT",
@@ -74,8 +75,8 @@ def default_checkpoint() -> Path:
     return DEFAULT_CHECKPOINT
 
 
-def _err(source: str, name: str, message: str) -> ValueError:
-    return ValueError(f"{source}: field {name!r}: {message}")
+def _err(source: str, name: str, message: str) -> ConfigError:
+    return ConfigError(f"{source}: field {name!r}: {message}")
 
 
 def _pos_int(source: str, name: str, v: Any, allow_none: bool = False) -> int | None:
@@ -255,13 +256,13 @@ class StudyConfig:
     @classmethod
     def from_dict(cls, data: Any, source: str = "study config") -> StudyConfig:
         if not isinstance(data, dict):
-            raise ValueError(
+            raise ConfigError(
                 f"{source}: expected a mapping of study settings, got {type(data).__name__}"
             )
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:
-            raise ValueError(
+            raise ConfigError(
                 f"{source}: unknown field(s) {unknown}; valid fields are {sorted(names)}"
             )
         cfg = cls.__new__(cls)
@@ -269,8 +270,9 @@ class StudyConfig:
             f.name: data.get(f.name, getattr(cls, f.name, None)) for f in dataclasses.fields(cls)
         }
         for k in ("controllers", "configurations"):
-            if isinstance(values[k], list):
-                values[k] = tuple(values[k])
+            value = values[k]
+            if isinstance(value, list):
+                values[k] = tuple(value)
         for k, v in values.items():
             object.__setattr__(cfg, k, v)
         cfg.validate(source)

@@ -26,6 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
+from proact.errors import InputError
 from proact.study.metrics import METRIC_NAMES
 from proact.study.table import (
     CONTROLLERS,
@@ -89,14 +90,15 @@ def effect_sizes(
         confidence: the interval's level.
     """
     if not 0 < confidence < 1:
-        raise ValueError(f"confidence: must lie in (0, 1), got {confidence!r}")
+        raise InputError(f"confidence: must lie in (0, 1), got {confidence!r}")
     if isinstance(n_boot, bool) or not isinstance(n_boot, (int, np.integer)) or n_boot < 1:
-        raise ValueError(f"n_boot: must be a positive integer, got {n_boot!r}")
+        raise InputError(f"n_boot: must be a positive integer, got {n_boot!r}")
     df = validate_records(records, controllers)
     if configuration is not None:
         if configuration not in set(df["configuration"]):
-            raise ValueError(
-                f"configuration: {configuration!r} not in the records ({sorted(set(df['configuration']))})"
+            raise InputError(
+                f"configuration: {configuration!r} not in the records "
+                f"({sorted(set(df['configuration']))})"
             )
         df = df[df["configuration"] == configuration]
     present = set(df["controller"])
@@ -202,7 +204,9 @@ def effect_sizes_markdown(effects: pd.DataFrame) -> str:
             "N (paired)": effects["n_paired"],
             "Change of means (%)": [
                 _ci(v, lo, hi, "+.1f")
-                for v, lo, hi in zip(effects["pct_change"], effects["pct_low"], effects["pct_high"])
+                for v, lo, hi in zip(
+                    effects["pct_change"], effects["pct_low"], effects["pct_high"], strict=True
+                )
             ],
             "Median paired diff.": [
                 _ci(v, lo, hi, f"+.{METRIC_COLUMNS[m].decimals + 1}f")
@@ -211,6 +215,7 @@ def effect_sizes_markdown(effects: pd.DataFrame) -> str:
                     effects["median_diff"],
                     effects["median_low"],
                     effects["median_high"],
+                    strict=True,
                 )
             ],
         }

@@ -23,6 +23,8 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
+from proact.errors import InputError
+
 __all__ = ["Executor", "LocalExecutor", "RayExecutor", "make_executor"]
 
 J = TypeVar("J")
@@ -48,7 +50,7 @@ class LocalExecutor:
 
     def __init__(self, workers: int = 1) -> None:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ValueError(f"workers: must be a positive integer, got {workers!r}")
+            raise InputError(f"workers: must be a positive integer, got {workers!r}")
         self.workers = workers
         self._pool: ProcessPoolExecutor | None = None
 
@@ -91,17 +93,18 @@ def _package_root() -> str:
 
 
 class RayExecutor:
-    """Trials as Ray tasks: a local instance with ``num_cpus`` CPUs, or the cluster at ``address``."""
+    """Trials as Ray tasks: a local instance with ``num_cpus`` CPUs, or the cluster at
+    ``address``."""
 
     def __init__(self, num_cpus: int | None = None, address: str | None = None) -> None:
         try:
             import ray
         except ImportError:
-            raise ValueError("executor 'ray' needs Ray: pip install 'proact[ray]'") from None
+            raise InputError("executor 'ray' needs Ray: pip install 'proact[ray]'") from None
         if num_cpus is not None and (
             isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 1
         ):
-            raise ValueError(f"num_cpus: must be a positive integer, got {num_cpus!r}")
+            raise InputError(f"num_cpus: must be a positive integer, got {num_cpus!r}")
         self._ray = ray
         self._owns = not ray.is_initialized()
         if self._owns:
@@ -154,4 +157,4 @@ def make_executor(
         return LocalExecutor(workers)
     if kind == "ray":
         return RayExecutor(num_cpus=workers, address=address)
-    raise ValueError(f"executor: must be 'local' or 'ray', got {kind!r}")
+    raise InputError(f"executor: must be 'local' or 'ray', got {kind!r}")

@@ -29,7 +29,8 @@ def first_motion_lead(
     records: pd.DataFrame, controller: str, reference: str = "Compliance-only"
 ) -> pd.Series:
     """``t_first_motion(controller) - t_first_motion(reference)`` (s) per user, configuration and
-    repetition (negative: the controller moved the object first); trials without both are left out."""
+    repetition (negative: the controller moved the object first); trials without both are left
+    out."""
     keys = [k for k in _KEYS if k in records.columns]
     if keys[:2] != _KEYS[:2] or "t_first_motion" not in records.columns:
         return pd.Series(dtype=float, name="lead_s")
@@ -65,7 +66,8 @@ def first_motion_table(
                     "Configuration": cfg,
                     "Compliance-only first motion (s), median": f"{float(np.median(ref_part)):.2f}",
                     "lead (s), median": f"{float(np.median(part)):+.2f}",
-                    "p10 / p90": f"{float(np.percentile(part, 10)):+.2f} / {float(np.percentile(part, 90)):+.2f}",
+                    "p10 / p90": f"{float(np.percentile(part, 10)):+.2f} / "
+                    f"{float(np.percentile(part, 90)):+.2f}",
                     f"> {EARLY_LIMIT_S:g} s early": f"{early}/{len(part)}",
                 }
             )
@@ -77,23 +79,24 @@ def first_motion_section(records: pd.DataFrame) -> list[str]:
     parts = [
         "## First motion",
         "",
-        "Each controller's first object motion minus Compliance-only's for the same user, configuration and "
-        "repetition (negative: the robot moved the object before the person did; `proact.study.first_motion`). "
-        f"Target (issue 11): PROACT no more than {EARLY_LIMIT_S:g} s early.",
+        "Each controller's first object motion minus Compliance-only's for the same user, "
+        "configuration and repetition (negative: the robot moved the object before the person "
+        "did; `proact.study.first_motion`). Target (issue 11): PROACT no more than "
+        f"{EARLY_LIMIT_S:g} s early.",
         "",
     ]
     if "t_first_motion" not in records.columns:
-        return parts + ["Not recorded: the records have no `t_first_motion`.", ""]
+        return [*parts, "Not recorded: the records have no `t_first_motion`.", ""]
     table = first_motion_table(records)
     if table.empty:
-        return parts + ["No controller was run next to Compliance-only.", ""]
+        return [*parts, "No controller was run next to Compliance-only.", ""]
     parts += [markdown_table(table, n_label_columns=2), ""]
     proact = first_motion_lead(records, "PROACT")
     if not proact.empty:
         early = int((proact < -EARLY_LIMIT_S).sum())
         parts += [
-            f"PROACT: {early} of {len(proact)} trials start more than {EARLY_LIMIT_S:g} s before Compliance-only "
-            f"({'target met' if early == 0 else 'target missed'}).",
+            f"PROACT: {early} of {len(proact)} trials start more than {EARLY_LIMIT_S:g} s before "
+            f"Compliance-only ({'target met' if early == 0 else 'target missed'}).",
             "",
         ]
     return parts

@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
+from proact.errors import DataFileError, InputError
 from proact.sim.collisions import collision_record
 
 if TYPE_CHECKING:
@@ -131,7 +132,7 @@ def window_means(
         sample time (W,) and the mean of ``values`` (W, k).
     """
     if not window_s > 0 or not math.isfinite(window_s):
-        raise ValueError(f"window_s: must be a positive number of seconds, got {window_s!r}")
+        raise InputError(f"window_s: must be a positive number of seconds, got {window_s!r}")
     t = _array("t", t, (None,))
     values = _array("values", values, (t.shape[0], None))
     if t.size == 0:
@@ -176,15 +177,15 @@ def compute_metrics(
         motion_threshold: window-mean speed (m/s) that marks the first motion.
     """
     if outcome not in OUTCOMES:
-        raise ValueError(f"outcome: must be one of {', '.join(OUTCOMES)}, got {outcome!r}")
+        raise InputError(f"outcome: must be one of {', '.join(OUTCOMES)}, got {outcome!r}")
     if not isinstance(window_s, (int, float)) or not window_s > 0 or not math.isfinite(window_s):
-        raise ValueError(f"window_s: must be a positive number of seconds, got {window_s!r}")
+        raise InputError(f"window_s: must be a positive number of seconds, got {window_s!r}")
     if (
         not isinstance(motion_threshold, (int, float))
         or not motion_threshold >= 0
         or not math.isfinite(motion_threshold)
     ):
-        raise ValueError(
+        raise InputError(
             f"motion_threshold: must be a non-negative speed in m/s, got {motion_threshold!r}"
         )
     t = _array("t", t, (None,))
@@ -260,7 +261,7 @@ def log_outcome(meta: Mapping[str, Any], where: str = "episode log") -> tuple[st
     """
     outcome = meta.get("termination") or meta.get("outcome")
     if outcome not in OUTCOMES:
-        raise ValueError(
+        raise DataFileError(
             f"{where}: metadata 'termination' must be one of {', '.join(OUTCOMES)} "
             f"(a finished episode), got {outcome!r}"
         )
@@ -268,7 +269,7 @@ def log_outcome(meta: Mapping[str, Any], where: str = "episode log") -> tuple[st
     if not isinstance(events, list) or not all(
         isinstance(e, Mapping) and "kind" in e and "t" in e for e in events
     ):
-        raise ValueError(
+        raise DataFileError(
             f"{where}: metadata 'events' must be a list of {{t, kind, detail}} objects"
         )
     if outcome != SUCCESS_OUTCOME:
@@ -279,7 +280,7 @@ def log_outcome(meta: Mapping[str, Any], where: str = "episode log") -> tuple[st
     goal = next((e for e in events if e["kind"] == SUCCESS_OUTCOME), None)
     t_goal = meta.get("completion_time_s", goal["t"] if goal is not None else None)
     if t_goal is None:
-        raise ValueError(
+        raise DataFileError(
             f"{where}: terminated at the goal but has no 'completion_time_s' nor a goal event"
         )
     return SUCCESS_OUTCOME, float(t_goal)
@@ -309,7 +310,7 @@ def metrics_from_log(
             motion_threshold=motion_threshold,
         )
     except ValueError as exc:
-        raise ValueError(f"{where}: {exc}") from None
+        raise DataFileError(f"{where}: {exc}") from None
 
 
 def trial_record(log: TrialLog, metrics: TrialMetrics) -> dict[str, Any]:
@@ -325,8 +326,9 @@ def trial_record(log: TrialLog, metrics: TrialMetrics) -> dict[str, Any]:
         ("configuration", m.get("configuration")),
     ):
         if not isinstance(value, str) or not value:
-            raise ValueError(
-                f"episode log {log.trial_id!r}: metadata {key!r} must be a non-empty string, got {value!r}"
+            raise DataFileError(
+                f"episode log {log.trial_id!r}: metadata {key!r} must be a non-empty string, got "
+                f"{value!r}"
             )
     return {
         "user": user,
@@ -350,5 +352,5 @@ def records_from_logs(logs: Iterable[TrialLog | str | Path], **metric_options: A
         log = item if not isinstance(item, (str, Path)) else read_trial_log(item)
         rows.append(trial_record(log, metrics_from_log(log, **metric_options)))
     if not rows:
-        raise ValueError("records_from_logs: no logs given")
+        raise InputError("records_from_logs: no logs given")
     return pd.DataFrame(rows)

@@ -1,9 +1,9 @@
 r"""How many simulated users the study needs: a Monte-Carlo power analysis of its paired tests.
 
-The study's pairwise tests (`proact.study.stats`) are Wilcoxon signed-rank tests on participant-level
-means, two-sided, the three controller pairs of a metric Holm-corrected together. With the paper's
-N = 6 users none of them can reach p < 0.05 (docs/metrics.md). This module chooses N for the
-powered variant (``proact study --power``) from the paper's Table I:
+The study's pairwise tests (`proact.study.stats`) are Wilcoxon signed-rank tests on
+participant-level means, two-sided, the three controller pairs of a metric Holm-corrected together.
+With the paper's N = 6 users none of them can reach p < 0.05 (docs/metrics.md). This module chooses
+N for the powered variant (``proact study --power``) from the paper's Table I:
 
 - **Effect.** For a metric and a pair (PROACT vs a baseline) the paper's across-user means give
   :math:`\Delta = \mu_{PROACT} - \mu_{ref}`; its SDs :math:`s_1, s_2` and an assumed within-user
@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,6 +42,7 @@ import pandas as pd
 from numpy.typing import NDArray
 from scipy import stats
 
+from proact.errors import InputError
 from proact.study.table import CONTROLLERS, METRIC_COLUMNS, PAPER_TABLE_I
 
 __all__ = [
@@ -76,7 +77,8 @@ DEFAULT_N_MAX = 120
 #: Measured study throughput on the 2-core development machine (docs/study.md), per 2 workers.
 DEFAULT_TRIALS_PER_MINUTE = 9.0
 DEFAULT_WORKERS_OF_RATE = 2
-#: Where `proact study --power` writes unless --out is given (its trials never mix with the paper's).
+#: Where `proact study --power` writes unless --out is given (its trials never mix with the
+#: paper's).
 POWER_OUT = "runs/study_power"
 
 
@@ -90,12 +92,12 @@ class Effect:
 
     def __post_init__(self) -> None:
         if self.metric not in METRIC_COLUMNS:
-            raise ValueError(f"Effect: metric {self.metric!r} not in {list(METRIC_COLUMNS)}")
+            raise InputError(f"Effect: metric {self.metric!r} not in {list(METRIC_COLUMNS)}")
         for name in (self.reference, self.target):
             if name not in CONTROLLERS:
-                raise ValueError(f"Effect: controller {name!r} not in {list(CONTROLLERS)}")
+                raise InputError(f"Effect: controller {name!r} not in {list(CONTROLLERS)}")
         if self.reference == self.target:
-            raise ValueError(f"Effect: target and reference are both {self.target!r}")
+            raise InputError(f"Effect: target and reference are both {self.target!r}")
 
     @property
     def label(self) -> str:
@@ -112,7 +114,8 @@ REPORTED_EFFECTS: tuple[Effect, ...] = (*HEADLINE_EFFECTS, Effect("time_s", "MPC
 
 
 def sd_diff(sd_a: float, sd_b: float, rho: float) -> float:
-    """SD of a paired difference of two normal variables with SDs `sd_a`, `sd_b`, correlation `rho`."""
+    """SD of a paired difference of two normal variables with SDs `sd_a`, `sd_b`, correlation
+    `rho`."""
     _check_rho(rho)
     return math.sqrt(max(0.0, sd_a**2 + sd_b**2 - 2.0 * rho * sd_a * sd_b))
 
@@ -120,7 +123,7 @@ def sd_diff(sd_a: float, sd_b: float, rho: float) -> float:
 def _check_rho(rho: float) -> None:
     # three equicorrelated controllers: the correlation matrix is PSD for rho in [-1/2, 1]
     if not (isinstance(rho, (int, float)) and -0.5 <= rho < 1.0):
-        raise ValueError(f"rho: the within-user correlation must lie in [-0.5, 1), got {rho!r}")
+        raise InputError(f"rho: the within-user correlation must lie in [-0.5, 1), got {rho!r}")
 
 
 def effect_size(
@@ -210,6 +213,8 @@ def _power_at(
         ).pvalue
         if i == target_pair:
             med = np.median(d, axis=-1)
+    if med is None:  # `use` always holds the target pair
+        raise RuntimeError("the target pair was not tested")
     p_adj = holm_rows(p) if holm else p
     hit = (p_adj[:, list(use).index(target_pair)] < alpha) & (np.sign(med) == sign)
     return float(np.mean(hit))
@@ -231,11 +236,11 @@ def power_curve(
     docstring). ``holm=False``: the pair alone, uncorrected (a single test at `alpha`)."""
     ns = [int(n) for n in ns]
     if not ns or min(ns) < 1:
-        raise ValueError(f"ns: need user counts >= 1, got {ns!r}")
+        raise InputError(f"ns: need user counts >= 1, got {ns!r}")
     if not 0 < alpha < 1:
-        raise ValueError(f"alpha: must lie in (0, 1), got {alpha!r}")
+        raise InputError(f"alpha: must lie in (0, 1), got {alpha!r}")
     if n_sim < 1:
-        raise ValueError(f"n_sim: must be >= 1, got {n_sim!r}")
+        raise InputError(f"n_sim: must be >= 1, got {n_sim!r}")
     pairs = _pairs(controllers)
     index = {c: i for i, c in enumerate(controllers)}
     target_pair = (
@@ -271,7 +276,7 @@ def required_users(
     """The smallest N (2..n_max) whose Monte-Carlo power reaches `power`, and that power; (None,
     the power at n_max) if none does. Scans in blocks, so a small N costs little."""
     if not 0 < power < 1:
-        raise ValueError(f"power: must lie in (0, 1), got {power!r}")
+        raise InputError(f"power: must lie in (0, 1), got {power!r}")
     lo, block = 2, 16
     last = 0.0
     while lo <= n_max:
@@ -290,10 +295,10 @@ def required_users(
 def normal_approx_power(d_z: float, n: int, alpha: float = DEFAULT_ALPHA) -> float:
     """Analytic power of a single two-sided signed-rank test (no multiplicity) of n paired
     differences ~ N(d_z, 1): the normal approximation of W+ with its mean and variance under the
-    alternative (Lehmann, *Nonparametrics*, 1975, §4.2: p₁ = Φ(d_z), p₂ = Φ(√2 d_z), p₃ = P(X₁+X₂ > 0,
-    X₁+X₃ > 0)) against the null's critical values n(n+1)/4 ± z_{1−α/2} √(n(n+1)(2n+1)/24)."""
+    alternative (Lehmann, *Nonparametrics*, 1975, §4.2: p₁ = Φ(d_z), p₂ = Φ(√2 d_z), p₃ = P(X₁+X₂ >
+    0, X₁+X₃ > 0)) against the null's critical values n(n+1)/4 ± z_{1−α/2} √(n(n+1)(2n+1)/24)."""
     if n < 2:
-        raise ValueError(f"n: need at least 2 users, got {n!r}")
+        raise InputError(f"n: need at least 2 users, got {n!r}")
     d = float(d_z)
     p1, p2 = stats.norm.cdf(d), stats.norm.cdf(math.sqrt(2.0) * d)
     p3 = float(
@@ -362,9 +367,9 @@ def power_analysis(
     """N for the powered study: the largest `required_users` over the `headline` effects, divided
     by (1 − `attrition`) and rounded up; every effect of `headline` and `reported` gets a row."""
     if not 0 <= attrition < 1:
-        raise ValueError(f"attrition: must lie in [0, 1), got {attrition!r}")
+        raise InputError(f"attrition: must lie in [0, 1), got {attrition!r}")
     if not headline:
-        raise ValueError("headline: need at least one effect to choose N")
+        raise InputError("headline: need at least one effect to choose N")
     effects = list(dict.fromkeys([*headline, *reported]))
     rows = []
     for e in effects:
@@ -390,7 +395,7 @@ def power_analysis(
     if head["n_required"].isna().any():
         n = None
     else:
-        n = int(math.ceil(int(head["n_required"].max()) / (1.0 - attrition)))
+        n = math.ceil(int(head["n_required"].max()) / (1.0 - attrition))
     if n is not None:
         df["power_at_n"] = [
             float(power_curve(e, [n], rho=rho, alpha=alpha, n_sim=n_sim, seed=seed, table=table)[0])
@@ -425,7 +430,9 @@ def power_markdown(analysis: PowerAnalysis, *, n_used: int | None = None) -> str
             "Metric": df["metric"],
             "Comparison": df["comparison"],
             "Sets N": ["yes" if h else "no" for h in df["headline"]],
-            "Δ (paper)": [f"{d:+.3g} ({p:+.1f} %)" for d, p in zip(df["delta"], df["percent"])],
+            "Δ (paper)": [
+                f"{d:+.3g} ({p:+.1f} %)" for d, p in zip(df["delta"], df["percent"], strict=True)
+            ],
             "SD diff.": [f"{s:.3g}" for s in df["sd_diff"]],
             "d_z": [f"{d:+.2f}" for d in df["d_z"]],
             f"N for power {a['power']:g}": [
@@ -437,19 +444,23 @@ def power_markdown(analysis: PowerAnalysis, *, n_used: int | None = None) -> str
             ],
         }
     )
+    chosen = (
+        analysis.n if analysis.n is not None else "none (a headline effect needs more than n_max)"
+    )
     lines = [
-        f"Assumptions: Table I's means and SDs (across participant-level means) are the population's; a user's "
-        f"participant means under the three controllers are normal with within-user correlation ρ = {a['rho']:g} "
-        f"(equicorrelated; the paper reports none), so SD_diff = √(s₁² + s₂² − 2ρ s₁ s₂) and d_z = Δ / SD_diff. "
-        f"Power: Monte Carlo ({a['n_sim']} simulated studies, seed {a['seed']}) of the study's test "
-        f"({a['test']}), significant at α = {a['alpha']:g} after Holm with the paper's sign. "
-        f"N = the smallest number of users with power ≥ {a['power']:g} for every effect marked 'sets N'"
+        "Assumptions: Table I's means and SDs (across participant-level means) are the "
+        "population's; a user's participant means under the three controllers are normal with "
+        f"within-user correlation ρ = {a['rho']:g} (equicorrelated; the paper reports none), so "
+        "SD_diff = √(s₁² + s₂² − 2ρ s₁ s₂) and d_z = Δ / SD_diff. Power: Monte Carlo "
+        f"({a['n_sim']} simulated studies, seed {a['seed']}) of the study's test ({a['test']}), "
+        f"significant at α = {a['alpha']:g} after Holm with the paper's sign. N = the smallest "
+        f"number of users with power ≥ {a['power']:g} for every effect marked 'sets N'"
         + (f", inflated for {100 * a['attrition']:.0f} % attrition" if a.get("attrition") else "")
         + ".",
         "",
         markdown_table(table, n_label_columns=3),
         "",
-        f"**Chosen N = {analysis.n if analysis.n is not None else 'none (a headline effect needs more than n_max)'}**"
+        f"**Chosen N = {chosen}**"
         + (f"; this run has {n_used} user(s)" if n_used is not None else "")
         + ".",
     ]
@@ -462,7 +473,7 @@ def default_power_analysis(rho: float = DEFAULT_RHO) -> PowerAnalysis:
     return power_analysis(rho=rho)
 
 
-def powered_config(config: Any, *, explicit: Sequence[str] = ()) -> Any:
+def powered_config(config: Any, *, explicit: Collection[str] = ()) -> Any:
     """`config` (a `proact.study.config.StudyConfig`) as the powered variant: ``power`` on, and
     ``users`` = the power analysis' N, ``trials_per_condition`` = 1 and ``out`` = `POWER_OUT`
     unless their names are in `explicit` (given by a flag or the study file)."""
@@ -470,7 +481,7 @@ def powered_config(config: Any, *, explicit: Sequence[str] = ()) -> Any:
     if "users" not in explicit:
         n = default_power_analysis().n
         if n is None:
-            raise ValueError(
+            raise InputError(
                 "power analysis: a headline effect needs more users than n_max; pass --users"
             )
         changes["users"] = n

@@ -1,4 +1,5 @@
-"""Figures of the prediction benchmark (paper §V-A, Figs. "model-perf-test" and "model-qualitative").
+"""Figures of the prediction benchmark (paper §V-A, Figs. "model-perf-test" and
+"model-qualitative").
 
 - :func:`plot_mae_vs_horizon`: test-set MAE against the prediction horizon K, one panel for the
   translational and one for the rotational twist components, one line per source;

@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
+from proact.errors import InputError
 from proact.study.metrics import METRIC_NAMES
 from proact.study.table import CONTROLLERS, markdown_table, participant_means, validate_records
 
@@ -94,9 +96,9 @@ def _users(index: pd.Index) -> str:
     return ", ".join(str(u) for u in index)
 
 
-def _friedman(wide: pd.DataFrame, metric: str) -> dict[str, object]:
+def _friedman(wide: pd.DataFrame, metric: str) -> dict[str, Any]:
     complete = wide.dropna()
-    row: dict[str, object] = {
+    row: dict[str, Any] = {
         "metric": metric,
         "test": "friedman",
         "comparison": " / ".join(wide.columns),
@@ -119,10 +121,10 @@ def _friedman(wide: pd.DataFrame, metric: str) -> dict[str, object]:
     return row
 
 
-def _wilcoxon(wide: pd.DataFrame, metric: str, a: str, b: str, method: str) -> dict[str, object]:
+def _wilcoxon(wide: pd.DataFrame, metric: str, a: str, b: str, method: str) -> dict[str, Any]:
     pair = wide[[a, b]].dropna()
     diff = (pair[a] - pair[b]).to_numpy()
-    row: dict[str, object] = {
+    row: dict[str, Any] = {
         "metric": metric,
         "test": "wilcoxon",
         "comparison": f"{a} vs {b}",
@@ -172,11 +174,11 @@ def study_tests(
         method: `scipy.stats.wilcoxon`'s ``method`` ("auto": exact for n <= 50 untied).
     """
     if not 0 < alpha < 1:
-        raise ValueError(f"alpha: must lie in (0, 1), got {alpha!r}")
+        raise InputError(f"alpha: must lie in (0, 1), got {alpha!r}")
     df = validate_records(records, controllers)
     if configuration is not None:
         if configuration not in set(df["configuration"]):
-            raise ValueError(
+            raise InputError(
                 f"configuration: {configuration!r} not in the records "
                 f"({sorted(set(df['configuration']))})"
             )
@@ -191,10 +193,10 @@ def study_tests(
         )  # a user with no success at all: all NaN
         friedman_rows.append(_friedman(wide, metric))
         rows = [_wilcoxon(wide, metric, a, b, method) for a, b in pairs]
-        for row, p_adj in zip(rows, holm([r["p_value"] for r in rows])):
+        for row, p_adj in zip(rows, holm([r["p_value"] for r in rows]), strict=True):
             row["p_holm"] = p_adj
         wilcoxon_rows += rows
-    for row, p_adj in zip(friedman_rows, holm([r["p_value"] for r in friedman_rows])):
+    for row, p_adj in zip(friedman_rows, holm([r["p_value"] for r in friedman_rows]), strict=True):
         row["p_holm"] = p_adj
     out = pd.DataFrame(friedman_rows + wilcoxon_rows)
     out["significant"] = out["p_holm"] < alpha  # NaN compares False
@@ -237,10 +239,13 @@ def significance_markdown(tests: pd.DataFrame) -> str:
     floor = ""
     if len(wil) and wil["n_users"].max() >= 1:
         n, m = int(wil["n_users"].max()), int(wil.groupby("metric").size().max())
-        floor = f" (N = {n}: p ≥ {min_wilcoxon_p(n):.4g}; after Holm over {m} pairs ≥ {min(1.0, m * min_wilcoxon_p(n)):.3g})"
+        floor = (
+            f" (N = {n}: p ≥ {min_wilcoxon_p(n):.4g}; after Holm over {m} pairs "
+            f"≥ {min(1.0, m * min_wilcoxon_p(n)):.3g})"
+        )
     return (
         markdown_table(table, n_label_columns=3)
         + "\n\nFriedman p-values are Holm-corrected across the metrics, "
-        "Wilcoxon p-values across the controller pairs of each metric. With N users the exact signed-rank "
-        f"test cannot give p below 2/2^N{floor}.\n"
+        "Wilcoxon p-values across the controller pairs of each metric. With N users the exact "
+        f"signed-rank test cannot give p below 2/2^N{floor}.\n"
     )

@@ -11,6 +11,8 @@ import json
 import sys
 from pathlib import Path
 
+from proact.errors import InputError
+
 DESCRIPTION = """\
 The closed-loop pilot study of the paper (§V-B) with simulated users: Compliance-only, MPC and
 PROACT share the admittance layer and the whole-body QP (twist source at 20 Hz, admittance + QP at
@@ -86,14 +88,19 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
     p.add_argument(
         "--training-data",
         default=None,
-        help="dataset whose persons must not be study users (default data/default; checked if present)",
+        help=(
+            "dataset whose persons must not be study users (default data/default; checked if "
+            "present)"
+        ),
     )
     p.add_argument(
         "--backend",
         default=None,
         choices=("deterministic", "onnx", "torch", "torchscript", "auto"),
-        help="PROACT's inference backend (default deterministic: float64 rounded to float32, the same "
-        "predictions on any x86-64 CPU; onnx/auto: faster, last bits CPU-dependent)",
+        help=(
+            "PROACT's inference backend (default deterministic: float64 rounded to float32, the "
+            "same predictions on any x86-64 CPU; onnx/auto: faster, last bits CPU-dependent)"
+        ),
     )
     p.add_argument(
         "--perturb-predictions",
@@ -101,8 +108,11 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
         default=None,
         dest="prediction_perturbation",
         metavar="STD",
-        help="add seeded Gaussian noise of this std (m/s, rad/s) to every PROACT prediction: measures "
-        "how sensitive outcomes are to the last digits (compare runs with `proact eval compare`)",
+        help=(
+            "add seeded Gaussian noise of this std (m/s, rad/s) to every PROACT prediction: "
+            "measures how sensitive outcomes are to the last digits (compare runs with `proact "
+            "eval compare`)"
+        ),
     )
     p.add_argument("--workers", type=int, default=None, help="parallel trials (default: all cores)")
     p.add_argument(
@@ -118,9 +128,12 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
     p.add_argument(
         "--calibrate",
         action="store_true",
-        help="the persons' calibration run (docs/study.md, 'Calibration'): Compliance-only and MPC only "
-        "(PROACT is refused), calibration users (default --seed 1000, --out runs/calibration); "
-        "writes OUT/calibration.json and prints the check against both baseline rows",
+        help=(
+            "the persons' calibration run (docs/study.md, 'Calibration'): Compliance-only and MPC "
+            "only (PROACT is refused), calibration users (default --seed 1000, --out "
+            "runs/calibration); writes OUT/calibration.json and prints the check against both "
+            "baseline rows"
+        ),
     )
     p.add_argument(
         "--freeze",
@@ -131,15 +144,20 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
     p.add_argument(
         "--power",
         action="store_true",
-        help="the powered variant (docs/study.md): N users from the power analysis (proact.study.power; "
-        "--users overrides), all six conditions per user, 1 repetition (--trials-per-condition "
-        "overrides), out runs/study_power; the report adds the power analysis",
+        help=(
+            "the powered variant (docs/study.md): N users from the power analysis "
+            "(proact.study.power; --users overrides), all six conditions per user, 1 repetition "
+            "(--trials-per-condition overrides), out runs/study_power; the report adds the power "
+            "analysis"
+        ),
     )
     p.add_argument(
         "--dry-run",
         action="store_true",
-        help="print the number of trials and the estimated time (with --power also the power analysis) "
-        "and run nothing",
+        help=(
+            "print the number of trials and the estimated time (with --power also the power "
+            "analysis) and run nothing"
+        ),
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the records and Table I as JSON")
@@ -208,7 +226,10 @@ def _dry_run(args: argparse.Namespace, config) -> int:
 
     minutes = estimate_minutes(config.n_trials, config.n_workers())
     analysis = default_power_analysis() if config.power else None
-    basis = f"~{DEFAULT_TRIALS_PER_MINUTE:g} trials/min on 2 workers (docs/study.md), scaled with the workers"
+    basis = (
+        f"~{DEFAULT_TRIALS_PER_MINUTE:g} trials/min on 2 workers (docs/study.md), scaled with the "
+        "workers"
+    )
     if args.json:
         print(
             json.dumps(
@@ -232,9 +253,9 @@ def _dry_run(args: argparse.Namespace, config) -> int:
         print("Power analysis (proact.study.power):\n")
         print(power_markdown(analysis, n_used=config.users))
     print(
-        f"dry run: {config.users} user(s) x {config.trials_per_user} trials = {config.n_trials} trials; estimated "
-        f"{minutes:.0f} min on {config.n_workers()} worker(s) ({config.executor}) at {basis}; nothing run "
-        f"(out {config.out})"
+        f"dry run: {config.users} user(s) x {config.trials_per_user} trials = {config.n_trials} "
+        f"trials; estimated {minutes:.0f} min on {config.n_workers()} worker(s) "
+        f"({config.executor}) at {basis}; nothing run (out {config.out})"
     )
     return 0
 
@@ -245,11 +266,11 @@ def run(args: argparse.Namespace) -> int:
 
     config = config_from_args(args)
     if args.freeze and not args.calibrate:
-        raise ValueError(
+        raise InputError(
             "--freeze: only with --calibrate (a cohort is frozen by its calibration run)"
         )
     if config.power and args.calibrate:
-        raise ValueError(
+        raise InputError(
             "--power: not with --calibrate (the calibration run has its own users and controllers)"
         )
     if args.calibrate:
@@ -259,8 +280,9 @@ def run(args: argparse.Namespace) -> int:
     progress = not args.no_progress and not args.json
     if not args.json:
         print(
-            f"study: {config.users} user(s) x {config.trials_per_user} trials = {config.n_trials} trials in "
-            f"{config.layout!r}, {config.n_workers()} worker(s) ({config.executor}), out {config.out}",
+            f"study: {config.users} user(s) x {config.trials_per_user} trials = {config.n_trials} "
+            f"trials in {config.layout!r}, {config.n_workers()} worker(s) ({config.executor}), out "
+            f"{config.out}",
             file=sys.stderr,
         )
     # the instrument's identity as the trials are run (not as the files are when they end)
@@ -287,14 +309,15 @@ def run(args: argparse.Namespace) -> int:
     print(result.table_markdown)
     rate = f", {result.trials_per_minute:.1f} trials/min" if result.ran else ""
     print(f"{len(result.ran)} trial(s) run, {len(result.skipped)} kept from before{rate}")
-    if args.calibrate:
+    if code_at_start is not None:  # a calibration run
         _write_calibration(args, config, result, code_at_start)
     print(f"report: {result.report_path}")
     return 0
 
 
 def _calibration_config(args: argparse.Namespace, config):
-    """The study settings of a calibration run: the baselines only, the calibration users' stream."""
+    """The study settings of a calibration run: the baselines only, the calibration users'
+    stream."""
     from proact.study.calibration import (
         CALIBRATION_CONTROLLERS,
         CALIBRATION_SEED,
@@ -311,15 +334,16 @@ def _calibration_config(args: argparse.Namespace, config):
     config = config.replace(**changes) if changes else config
     check_calibration_controllers(config.controllers)
     if config.seed == 0:
-        raise ValueError(
-            "--calibrate: seed 0 draws the study's own users; calibrate on another stream (default 1000)"
+        raise InputError(
+            "--calibrate: seed 0 draws the study's own users; calibrate on another stream "
+            "(default 1000)"
         )
     return config
 
 
 def _code_identity() -> dict:
     from proact.study.calibration import code_version
-    from proact.study.runner import trial_code_sha256
+    from proact.study.plan import trial_code_sha256
 
     return {"code_version": code_version(), "trial_code_sha256": trial_code_sha256()}
 
@@ -361,5 +385,6 @@ def _write_calibration(args: argparse.Namespace, config, result, code: dict) -> 
     print(f"all targets met: {'yes' if record['all_targets_met'] else 'no'}; record: {path}")
     if args.freeze:
         print(
-            f"frozen: {freeze_cohort(record, cohort)} (cohort sha256 {record['cohort_sha256'][:12]})"
+            f"frozen: {freeze_cohort(record, cohort)} (cohort sha256 "
+            f"{record['cohort_sha256'][:12]})"
         )

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from proact.errors import DataFileError
 from proact.io_atomic import atomic_path
 from proact.sim.show import (
     EVENT_STYLE,
@@ -140,7 +141,7 @@ def plot_boxplots(
     fig = Figure(figsize=(16, 7.5))
     fig.subplots_adjust(left=0.05, right=0.99, bottom=0.06, top=0.9, wspace=0.3, hspace=0.3)
     axes = fig.subplots(2, 4).ravel()
-    for ax, name in zip(axes, METRIC_NAMES):
+    for ax, name in zip(axes, METRIC_NAMES, strict=False):
         col = METRIC_COLUMNS[name]
         drawn = False
         for i, ctrl in enumerate(ctrls):
@@ -228,7 +229,8 @@ def plot_boxplots(
         color="0.3",
     )
     fig.suptitle(
-        f"Per-trial metrics ({len(ok)} successful of {len(df)} trials, {df['user'].nunique()} users)"
+        f"Per-trial metrics ({len(ok)} successful of {len(df)} trials, {df['user'].nunique()} "
+        "users)"
     )
     return _save(fig, path)
 
@@ -242,7 +244,7 @@ def load_views(log_paths: Mapping[str, str | Path]) -> dict[str, ShowData]:
     for trial, p in log_paths.items():
         data = load_show_data(p)
         if data.kind != "episode":
-            raise ValueError(f"{p}: trial {trial!r} is not an episode log (no robot state)")
+            raise DataFileError(f"{p}: trial {trial!r} is not an episode log (no robot state)")
         views[str(trial)] = data
     return views
 
@@ -299,7 +301,7 @@ def plot_trajectories(
     fig.subplots_adjust(left=0.6 / width, right=1 - 0.1 / width, bottom=0.16, top=0.88, wspace=0.15)
     axes = np.atleast_1d(fig.subplots(1, len(ctrls)))
     failures_seen: set[str] = set()
-    for ax, ctrl in zip(axes, ctrls):
+    for ax, ctrl in zip(axes, ctrls, strict=True):
         trials = df[df["controller"] == ctrl].sort_values(["configuration", "user", "trial"])
         logged = [str(t) for t in trials["trial"] if str(t) in views]
         if logged:
@@ -437,7 +439,8 @@ def snapshot_times(
     d = np.asarray(durations, dtype=float)
     if d.ndim != 1 or d.size == 0 or not np.all(np.isfinite(d)) or np.any(d < 0):
         raise ValueError(
-            f"durations: expected a non-empty sequence of finite durations >= 0 s, got {list(durations)!r}"
+            "durations: expected a non-empty sequence of finite durations >= 0 s, got "
+            f"{list(durations)!r}"
         )
     if n < 1:
         raise ValueError(f"n: need at least one snapshot, got {n!r}")

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from proact.errors import InputError
 from proact.study.metrics import METRIC_NAMES
 
 __all__ = [
@@ -115,18 +116,18 @@ def validate_records(
         raise ValueError(f"records: expected a pandas DataFrame, got {type(records).__name__}")
     missing = [c for c in RECORD_COLUMNS if c not in records.columns]
     if missing:
-        raise ValueError(f"records: missing column(s) {missing}")
+        raise InputError(f"records: missing column(s) {missing}")
     if records.empty:
-        raise ValueError("records: no trials")
+        raise InputError("records: no trials")
     df = records.copy()
     unknown = sorted(set(df["controller"]) - set(controllers))
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"records: column 'controller' has {unknown}, not in controllers={list(controllers)}"
         )
     bad = ~df["success"].isin([True, False, 0, 1])
     if bad.any():
-        raise ValueError(
+        raise InputError(
             f"records: column 'success', row {df.index[bad][0]!r}: expected a bool, "
             f"got {df.loc[bad, 'success'].iloc[0]!r}"
         )
@@ -134,15 +135,15 @@ def validate_records(
     key = ["user", "controller", "configuration", "trial"]
     dup = df.duplicated(key)
     if dup.any():
-        raise ValueError(f"records: duplicate trial {df.loc[dup, key].iloc[0].to_dict()}")
+        raise InputError(f"records: duplicate trial {df.loc[dup, key].iloc[0].to_dict()}")
     for name in METRIC_NAMES:
         try:
             values = df[name].astype(np.float64)
         except (TypeError, ValueError):
-            raise ValueError(f"records: column {name!r} must be numeric") from None
+            raise InputError(f"records: column {name!r} must be numeric") from None
         bad = df["success"] & ~np.isfinite(values)
         if bad.any():
-            raise ValueError(
+            raise InputError(
                 f"records: column {name!r}, row {df.index[bad][0]!r}: a successful trial "
                 f"needs a finite value, got {values[bad].iloc[0]!r}"
             )
@@ -197,7 +198,7 @@ def summarize(
     for group in _ordered_groups(df, split_by_configuration, controllers):
         trials = df[(df[by] == list(group)).all(axis=1)]
         users = pm[(pm[by] == list(group)).all(axis=1)]
-        row: dict[str, object] = dict(zip(by, group))
+        row: dict[str, object] = dict(zip(by, group, strict=True))
         row |= {
             "n_success": int(trials["success"].sum()),
             "n_trials": len(trials),
@@ -232,10 +233,11 @@ def study_table(
     out = pd.DataFrame({"Algorithm": s["controller"]})
     if split_by_configuration:
         out.insert(0, "Configuration", s["configuration"])
-    out[SUCCESS_HEADER] = [f"{k}/{n}" for k, n in zip(s["n_success"], s["n_trials"])]
+    out[SUCCESS_HEADER] = [f"{k}/{n}" for k, n in zip(s["n_success"], s["n_trials"], strict=True)]
     for name, col in METRIC_COLUMNS.items():
         out[col.header] = [
-            _mean_sd(m, sd, col.decimals) for m, sd in zip(s[f"{name}_mean"], s[f"{name}_sd"])
+            _mean_sd(m, sd, col.decimals)
+            for m, sd in zip(s[f"{name}_mean"], s[f"{name}_sd"], strict=True)
         ]
     return out
 
@@ -257,7 +259,7 @@ def relative_changes(
     s = summarize(records, controllers=controllers).set_index("controller")
     for name in (target, *references):
         if name not in s.index:
-            raise ValueError(f"relative_changes: no trials of controller {name!r} in the records")
+            raise InputError(f"relative_changes: no trials of controller {name!r} in the records")
     rows = [
         {
             "comparison": f"{target} vs {ref}",
@@ -283,7 +285,7 @@ def configuration_changes(
     s = summarize(records, split_by_configuration=True, controllers=controllers)
     for cfg in (reference, other):
         if cfg not in set(s["configuration"]):
-            raise ValueError(f"configuration_changes: no trials in configuration {cfg!r}")
+            raise InputError(f"configuration_changes: no trials in configuration {cfg!r}")
     by_cfg = s.groupby("configuration")[[f"{m}_mean" for m in METRIC_NAMES]].mean()
     row = {
         "comparison": f"{other} vs {reference}",
@@ -336,8 +338,8 @@ def study_report_markdown(
     df = validate_records(records, controllers)
     n_users = df["user"].nunique()
     parts = [
-        f"Continuous metrics: mean (SD) across participant-level means (N = {n_users} users), failed trials "
-        "excluded; success over all trials.",
+        f"Continuous metrics: mean (SD) across participant-level means (N = {n_users} users), "
+        "failed trials excluded; success over all trials.",
         "",
         markdown_table(study_table(df, controllers=controllers)),
         "",
