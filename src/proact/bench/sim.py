@@ -19,6 +19,7 @@ import time
 from typing import NamedTuple
 
 from proact.bench.report import machine_info, print_result
+from proact.errors import InputError
 
 
 class _Run(NamedTuple):
@@ -74,9 +75,9 @@ def run(args: argparse.Namespace) -> int:
     from proact.workspace import builtin_workspace
 
     if not (args.seconds > 0):
-        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
+        raise InputError(f"--seconds must be > 0, got {args.seconds}")
     if args.repeats < 1:
-        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
+        raise InputError(f"--repeats must be >= 1, got {args.repeats}")
     pinned = _pin_one_cpu() if args.pin_cpu else "not pinned (single-threaded: one core busy)"
     workspace = builtin_workspace(args.layout)
     episode = Episode(

@@ -12,8 +12,9 @@ Two measurements:
    simulated s / CPU s (per core), and where the time of a 2 ms tick goes: controller (source
    excluded), source (the model at 20 Hz, per tick and per update), simulator.
 
-Target (issue "closed-loop pilot study"): >= 5x real time per core. On a machine shared with other
-jobs the wall clock includes waiting for a CPU; the CPU-time factor is the per-core figure.
+Targets (issue 13, "one clean, fast core"): >= 6x real time per core for one PROACT trial and
+>= 25 trials per minute for the 6-condition batch on 2 workers. On a machine shared with other jobs
+the wall clock includes waiting for a CPU; the CPU-time factor is the per-core figure.
 """
 
 from __future__ import annotations
@@ -25,8 +26,10 @@ from pathlib import Path
 from typing import Any
 
 from proact.bench.report import machine_info, print_result
+from proact.errors import InputError
 
-TARGET_REALTIME_FACTOR = 5.0
+TARGET_REALTIME_FACTOR = 6.0
+TARGET_TRIALS_PER_MINUTE = 25.0  # the 6-condition batch on 2 workers
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -80,7 +83,7 @@ def _paper_size_source(checkpoint: str | None) -> tuple[Any, str]:
             8,
             512,
         ):
-            raise ValueError(
+            raise InputError(
                 f"checkpoint {path}: not the paper-size model (T={cfg.history}, K={cfg.horizon}, "
                 f"d={cfg.d_model}, layers={cfg.n_layers}, heads={cfg.n_heads}, ff={cfg.d_ff})"
             )
@@ -189,6 +192,7 @@ def _batch(args: argparse.Namespace) -> dict[str, Any]:
             for o in sorted({r["outcome"] for r in result.ran})
         },
         "trial_realtime_factors": [round(r["real_time_factor"], 2) for r in result.ran],
+        "target_trials_per_minute": TARGET_TRIALS_PER_MINUTE,
     }
 
 
@@ -211,9 +215,9 @@ def _random_checkpoint(directory: Path) -> str:
 
 def run(args: argparse.Namespace) -> int:
     if args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
     if not (args.max_time_s > 0 and args.rtf_seconds > 0):
-        raise ValueError("--max-time and --rtf-seconds must be > 0")
+        raise InputError("--max-time and --rtf-seconds must be > 0")
     result: dict[str, Any] = {
         "benchmark": "closed-loop study: trials per minute, real-time factor of PROACT"
     }

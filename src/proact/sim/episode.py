@@ -87,7 +87,6 @@ from proact.sim.placement import (
     carrier_body_centre,
     person_centre,
     start_placement,
-    team_clearances,
 )
 from proact.sim.robot_sim import DriveParams, SimRobot, WallProximity, add_robot
 from proact.sim.scene import PHYSICS_TIMESTEP, Scene, build_walls_spec, free_floor
@@ -266,12 +265,6 @@ class Episode:
 
     # ----------------------------------------------------------------------------- placement
 
-    def _placement_at(
-        self, x: float, y: float, yaw: float
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """``(T_world_obj, base_pose)`` for the object centre at ``(x, y)`` heading ``yaw``."""
-        return self.team.placement(x, y, yaw)
-
     def _person_xy(
         self,
         px: float,
@@ -297,14 +290,6 @@ class Episode:
             r11,
             r12,
         )
-
-    def _clearances(
-        self, T_world_obj: NDArray[np.float64], base_pose: NDArray[np.float64]
-    ) -> tuple[float, float, float]:
-        """Signed distances (m) of the robot footprint, the object footprint and the person's body
-        circle to the nearest wall (negative: overlap, or outside the room by that much)."""
-        c = team_clearances(self.team, self._placement_walls, T_world_obj, base_pose)
-        return c["robot"].distance, c["object"].distance, c["person"].distance
 
     def _initial_placement(self) -> tuple[float, tuple[float, float, float], NDArray[np.float64]]:
         found = start_placement(

@@ -115,11 +115,6 @@ class FTSensor:
         self._recent.append(raw)
         return np.array([raw[i] - o[i] for i in range(6)])
 
-    @property
-    def current_bias(self) -> NDArray[np.float64]:
-        """The sensor's bias now (6,), before the zeroing offset."""
-        return np.array(self._bias)
-
     def zero(self) -> None:
         """Zero the sensor: the offset becomes the mean of the last ``zero_samples`` raw
         readings."""

@@ -270,11 +270,6 @@ class SimRobot:
         return c * x_dot + s * y_dot, -s * x_dot + c * y_dot, yaw_dot
 
     @property
-    def reference_velocity(self) -> Array:
-        """The drives' reference velocity (9,) in ``u`` coordinates (base in the base frame)."""
-        return np.array(self._r)
-
-    @property
     def reference_position(self) -> Array:
         """The joint-space reference (9,) in `U_JOINTS` order (base: world x, y, yaw)."""
         return np.array(self._q_ref)
