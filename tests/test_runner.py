@@ -303,3 +303,6 @@ def test_the_signature_covers_the_trial_code(tmp_path, monkeypatch) -> None:
     assert changed != before
     (fake / "robot" / "robot.urdf").write_text("<robot/>")
     assert plan.trial_code_sha256() != changed
+    changed = plan.trial_code_sha256()
+    (fake / "rates.py").write_text("x = 2\n")  # a base module the trials run at
+    assert plan.trial_code_sha256() != changed

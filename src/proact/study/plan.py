@@ -190,7 +190,19 @@ def study_mpc_params():
 
 #: The parts of the package a trial's outcome depends on: their files' contents enter the settings
 #: signature, so a changed person model, robot description or controller never resumes old trials.
-_TRIAL_CODE = ("geometry", "workspace", "robot", "control", "planning", "learning", "sim")
+#: The base modules `proact.rates` (the control and source rates) and `proact.events` (the event
+#: records in a log) are among them.
+_TRIAL_CODE = (
+    "geometry",
+    "workspace",
+    "robot",
+    "control",
+    "planning",
+    "learning",
+    "sim",
+    "rates.py",
+    "events.py",
+)
 
 
 def trial_code_sha256() -> str:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from proact.errors import InputError
+from proact.rates import SOURCE_RATE_HZ
 
 __all__ = ["SOURCES", "evaluate_horizon", "rollout_xy"]
 
@@ -155,7 +156,7 @@ def evaluate_horizon(
     times = np.array(mpc_times) * 1e3
     out: dict[str, Any] = {
         "horizon": K,
-        "horizon_s": K / 20.0,
+        "horizon_s": K / SOURCE_RATE_HZ,
         "history": T,
         "n_windows": n_windows,
         "n_trials": len(test_trials),

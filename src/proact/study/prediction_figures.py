@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from proact.rates import SOURCE_RATE_HZ
+
 __all__ = ["SOURCE_STYLE", "plot_mae_vs_horizon", "plot_qualitative"]
 
 # source -> (label, colour, line style)
@@ -60,7 +62,9 @@ def plot_mae_vs_horizon(summary: dict[str, Any], path: str | Path) -> Path:
         ax.set_xticks(horizons)
         ax.set_ylim(bottom=0.0)
         ax.grid(alpha=0.3)
-        secondary = ax.secondary_xaxis("top", functions=(lambda k: k / 20.0, lambda s: s * 20.0))
+        secondary = ax.secondary_xaxis(
+            "top", functions=(lambda k: k / SOURCE_RATE_HZ, lambda s: s * SOURCE_RATE_HZ)
+        )
         secondary.set_xlabel("horizon (s)")
     axes[0].legend()
     ds = summary.get("dataset", {})
