@@ -17,9 +17,6 @@ import numpy as np
 from proact.control.low_level import LowLevelController
 from proact.robot.model import RobotState
 
-# world-frame wrench (force 3, torque 3) and nominal EE twist, each as a function of time (s)
-Profile = Callable[[float], np.ndarray]
-
 
 @dataclass(frozen=True)
 class Phase:

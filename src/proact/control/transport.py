@@ -65,13 +65,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from proact.control.low_level import LowLevelController
 from proact.errors import InputError
+from proact.events import Event
 from proact.geometry.lie import adjoint, angle_near, inverse, pose7_to_matrix, yaw_from_quat_xyzw
 from proact.planning.sources import SourceInput, TwistSource
 from proact.robot.interface import RobotObservation
 from proact.robot.model import RobotModel
 from proact.workspace import Pose2D
 
-__all__ = ["ControllerEvent", "ControllerParams", "TransportController"]
+__all__ = ["ControllerParams", "TransportController"]
 
 Array = NDArray[np.float64]
 
@@ -117,18 +118,6 @@ class ControllerParams:
         return asdict(self)
 
 
-@dataclass(frozen=True)
-class ControllerEvent:
-    """A logged controller event: time (s), kind and a human-readable detail."""
-
-    t: float
-    kind: str
-    detail: str = ""
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"t": self.t, "kind": self.kind, "detail": self.detail}
-
-
 @dataclass
 class _Timing:
     ticks: int = 0
@@ -159,7 +148,7 @@ class TransportController:
     ``u = controller.step(obs)`` every control tick (500 Hz).
 
     After `reset`: ``T_ee_obj`` (the grasp estimate), ``base_pose_estimate`` (the world base pose
-    of the last tick), ``events`` (`ControllerEvent` list), ``n_updates`` (source updates that
+    of the last tick), ``events`` (`proact.events.Event` list), ``n_updates`` (source updates that
     returned), ``timing`` and `summary` (all of it as JSON-ready data).
     """
 
@@ -219,7 +208,7 @@ class TransportController:
                 )
             self.object_size = (float(size[0]), float(size[1]), float(size[2]))
         self.T_ee_obj: Array | None = None
-        self.events: list[ControllerEvent] = []
+        self.events: list[Event] = []
         self._started = False
 
     # ----------------------------------------------------------------------------- reset
@@ -450,7 +439,7 @@ class TransportController:
     # ----------------------------------------------------------------------------- records
 
     def _event(self, t: float, kind: str, detail: str) -> None:
-        self.events.append(ControllerEvent(float(t), kind, detail))
+        self.events.append(Event(float(t), kind, detail))
 
     def summary(self) -> dict[str, Any]:
         """JSON-serialisable account of the trial so far: events, timing, the 20 Hz nominal
@@ -466,7 +455,7 @@ class TransportController:
             "history": self.history,
             "params": self.params.to_dict(),
             "T_ee_obj": None if self.T_ee_obj is None else self.T_ee_obj.tolist(),
-            "events": [e.to_dict() for e in self.events],
+            "events": [e.to_dict(t_digits=None) for e in self.events],
             "event_counts": counts,
             "timing": {
                 "ticks": tm.ticks,
