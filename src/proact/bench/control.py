@@ -22,6 +22,7 @@ import numpy as np
 
 from proact.bench.report import latency_summary, machine_info, print_result
 from proact.errors import InputError
+from proact.rates import CONTROL_DT
 
 TARGET_P99_US = 150.0
 
@@ -92,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--ticks must be at least 100, got {args.ticks}")
     controller, start = _controller(args)
     period = sum(p.duration_s for p in DEFAULT_PHASES)
-    repeats = int(np.ceil((args.ticks + args.warmup) * 0.002 / period))
+    repeats = int(np.ceil((args.ticks + args.warmup) * CONTROL_DT / period))
     phases = DEFAULT_PHASES * repeats
     log = run_scripted(controller, start, phases)
     timed = slice(args.warmup, args.warmup + args.ticks)

@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from proact.errors import InputError
+from proact.rates import CONTROL_DT
 
 __all__ = [
     "DEADBAND_MODES",
@@ -70,7 +71,7 @@ class AdmittanceParams:
 
     M_diag: tuple[float, ...] = (2.0, 2.0, 2.0, 0.05, 0.05, 0.05)
     D_diag: tuple[float, ...] = (25.0, 25.0, 25.0, 6.0, 6.0, 6.0)
-    dt: float = 0.002
+    dt: float = CONTROL_DT
     cutoff_hz: float = 0.8
     deadband_force: float = 5.0
     deadband_torque: float = 1.0

@@ -16,6 +16,7 @@ from proact.control.obstacles import WallObstacles
 from proact.control.params import QPParams
 from proact.control.qp import WholeBodyQP
 from proact.control.qp_terms import QPInputs
+from proact.rates import CONTROL_DT
 
 __all__ = ["measure_solvers"]
 
@@ -61,7 +62,7 @@ def measure_solvers(
         for solver, interface in solvers
     ]
     state = RobotState(q_arm=robot.q_arm_nominal.copy(), base_pose=np.zeros(3))
-    dt, tau = 0.002, 0.5
+    dt, tau = CONTROL_DT, 0.5
     drive = np.zeros(6)
     u_prev = np.zeros(9)
     times: dict[str, list[float]] = {qp.solver: [] for qp in qps}

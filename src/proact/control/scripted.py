@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from proact.control.low_level import LowLevelController
+from proact.rates import CONTROL_DT
 from proact.robot.model import RobotState
 
 
@@ -66,7 +67,7 @@ def run_scripted(
     controller: LowLevelController,
     start: RobotState,
     phases: tuple[Phase, ...] = DEFAULT_PHASES,
-    dt: float = 0.002,
+    dt: float = CONTROL_DT,
     progress: Callable[[int, int], None] | None = None,
 ) -> ScriptedLog:
     """Run the phases tick by tick; the commanded `u` is integrated as the next state."""

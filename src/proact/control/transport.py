@@ -68,6 +68,7 @@ from proact.errors import InputError
 from proact.events import Event
 from proact.geometry.lie import adjoint, angle_near, inverse, pose7_to_matrix, yaw_from_quat_xyzw
 from proact.planning.sources import SourceInput, TwistSource
+from proact.rates import CONTROL_RATE_HZ, SOURCE_RATE_HZ
 from proact.robot.interface import RobotObservation
 from proact.robot.model import RobotModel
 from proact.workspace import Pose2D
@@ -87,8 +88,8 @@ HELD_COMPONENTS = (2, 3, 4)
 class ControllerParams:
     """Rates and fallbacks of `TransportController` (units in the names)."""
 
-    control_rate_hz: float = 500.0  # admittance + QP, the UR10e control rate (§V)
-    source_rate_hz: float = 20.0  # "MPC and PROACT run at 20 Hz" (§V)
+    control_rate_hz: float = CONTROL_RATE_HZ  # admittance + QP, the UR10e control rate (§V)
+    source_rate_hz: float = SOURCE_RATE_HZ  # "MPC and PROACT run at 20 Hz" (§V)
     stale_after_s: float = 0.150  # a prediction older than this lets the nominal decay
     stale_decay_s: float = 0.2  # linear ramp from the last prediction to zero after that
     hold_roll_pitch: bool = True  # zero v_z, ω_x, ω_y of the predicted object twist (§V-B)
