@@ -243,9 +243,8 @@ class ArmPostureCost(_Objective):
 
     :math:`\dot q^{posture} = \mathrm{clip}(K_p (q^{nominal} - q), -\dot q^{posture}_{\max}, \dot
     q^{posture}_{\max})`, a clipped proportional command toward the nominal posture (rad/s). Joint
-    errors are not
-    wrapped: the UR10e joints turn ±2π, so the nominal posture is a joint vector, not an angle mod
-        2π.
+    errors are not wrapped: the UR10e joints turn ±2π, so the nominal posture is a joint vector,
+    not an angle mod 2π.
     """
 
     def __init__(self, W_p_diag: tuple[float, ...], gain: float, velocity_max: float) -> None:
