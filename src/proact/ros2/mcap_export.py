@@ -308,13 +308,6 @@ def _planar_pose7(x: float, y: float, yaw: float) -> np.ndarray:
     return np.array([x, y, 0.0, *quat_xyzw_from_yaw(yaw)])
 
 
-def _se2_inv_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a⁻¹ b for planar poses (x, y, yaw)."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, b[2] - a[2]])
-
-
 def _se2_mul_inv(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a b⁻¹ for planar poses (x, y, yaw): here map→odom = (map→base)(odom→base)⁻¹."""
     yaw = a[2] - b[2]
