@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
 
     from proact.rates import CONTROL_DT
     from proact.sim.episode import Episode
-    from proact.sim.person import PersonParams
+    from proact.sim.person_params import PersonParams
     from proact.workspace import builtin_workspace
 
     if not (args.seconds > 0):

@@ -141,7 +141,7 @@ def _run_episode(args: argparse.Namespace) -> int:
 
     from proact.rates import CONTROL_RATE_HZ
     from proact.sim.episode import Episode, run_episode
-    from proact.sim.person import PersonParams
+    from proact.sim.person_params import PersonParams
 
     workspace = _load_layout(args.layout)
     episode = Episode(

@@ -50,7 +50,7 @@ import yaml
 
 from proact.config_files import read_mapping_file
 from proact.errors import ConfigError, InputError
-from proact.sim.person import BEHAVIOURS, PARAM_SPECS, ROLES, Behaviour, PersonParams
+from proact.sim.person_params import BEHAVIOURS, PARAM_SPECS, ROLES, Behaviour, PersonParams
 
 __all__ = [
     "STUDY_COHORT_PATH",

@@ -47,15 +47,9 @@ from proact.geometry.lie import quat_make_continuous
 from proact.rates import DEMONSTRATION_RATE_HZ
 from proact.sim import objects as _objects
 from proact.sim.objects import ObjectPreset
-from proact.sim.person import (
-    FRONT_REACH_FRACTION,
-    Behaviour,
-    Person,
-    PersonParams,
-    Route,
-    apply_behaviour,
-    behaviour_by_name,
-)
+from proact.sim.person import FRONT_REACH_FRACTION, Person
+from proact.sim.person_params import Behaviour, PersonParams, apply_behaviour, behaviour_by_name
+from proact.sim.route import Route
 from proact.sim.scene import PHYSICS_TIMESTEP, Scene, build_scene_spec, circle_wall_clearance
 from proact.workspace import NoRouteError, Workspace, plan_reference_path
 

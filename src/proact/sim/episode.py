@@ -77,7 +77,8 @@ from proact.sim.grasp import GraspParams, SuctionGrasp
 from proact.sim.mocap import Mocap, MocapParams, MocapSample
 from proact.sim.objects import ObjectPreset
 from proact.sim.odometry import Odometry, OdometryParams
-from proact.sim.person import Person, PersonParams, Route, behaviour_by_name
+from proact.sim.person import Person
+from proact.sim.person_params import PersonParams, behaviour_by_name
 from proact.sim.placement import (
     START_CLEARANCE,
     START_SHIFT_MAX,
@@ -88,9 +89,12 @@ from proact.sim.placement import (
     person_centre,
     start_placement,
 )
-from proact.sim.robot_sim import DriveParams, SimRobot, WallProximity, add_robot
+from proact.sim.robot_sim import SimRobot
+from proact.sim.robot_spec import DriveParams, add_robot
+from proact.sim.route import Route
 from proact.sim.scene import PHYSICS_TIMESTEP, Scene, build_walls_spec, free_floor
 from proact.sim.trial_log import TrialLog, TrialLogRecorder, write_trial_log
+from proact.sim.wall_proximity import WallProximity
 from proact.workspace import Workspace
 
 __all__ = [

@@ -48,7 +48,7 @@ from proact.errors import InputError
 from proact.geometry.polyline import cumulative_arc_length, remove_duplicates, resample
 from proact.rates import DEMONSTRATION_RATE_HZ
 from proact.sim.cohort import Cohort, Pair, default_cohort, load_cohort
-from proact.sim.person import PersonParams
+from proact.sim.person_params import PersonParams
 
 __all__ = [
     "PRESETS",
@@ -244,7 +244,7 @@ def _route(layout: str, clearance_margin: float) -> NDArray[np.float64]:
     """The intended route of a built-in layout for a behaviour's clearance margin (cached per
     process)."""
     from proact.sim.dyad import intent_route
-    from proact.sim.person import Behaviour
+    from proact.sim.person_params import Behaviour
 
     return intent_route(_layout(layout), Behaviour("route", clearance_margin=clearance_margin))
 

@@ -222,7 +222,7 @@ class Person:
         ]
         # points kept off the walls, in the hand target's frame (grip at the origin, x along the
         # object's axis) with the radius they need: the body centre (grip + k * object axis, as
-        # `proact.sim.episode.carrier_body_centre`) and the two corners of the own end face
+        # `proact.sim.placement.carrier_body_centre`) and the two corners of the own end face
         body_k = FRONT_REACH_FRACTION * params.arm_reach if end == "A" else -params.arm_reach
         face_x = (0.5 if end == "A" else -0.5) * obj.size[0] - self.offset[0]
         half_w = 0.5 * obj.size[1]

@@ -37,7 +37,8 @@ from shapely.geometry import LineString, Point, Polygon
 
 from proact.robot.model import RobotModel
 from proact.sim.objects import ObjectPreset
-from proact.sim.person import FRONT_REACH_FRACTION, Route
+from proact.sim.person import FRONT_REACH_FRACTION
+from proact.sim.route import Route
 
 __all__ = [
     "BODIES",

@@ -113,10 +113,10 @@ def _resolve_layout(path: Path, name: str, layout: str | Path | None) -> Any:
 def _carrier_centres(
     pose7: NDArray[np.float64], grip: tuple[float, float, float], end: str, reach: float
 ) -> NDArray[np.float64]:
-    """Body centres (N, 2) of the carrier at `end` (`proact.sim.episode.carrier_body_centre`)."""
+    """Body centres (N, 2) of the carrier at `end` (`proact.sim.placement.carrier_body_centre`)."""
     from scipy.spatial.transform import Rotation
 
-    from proact.sim.episode import carrier_body_centre
+    from proact.sim.placement import carrier_body_centre
 
     R = Rotation.from_quat(pose7[:, 3:]).as_matrix()
     g = pose7[:, :2] + (R @ np.asarray(grip, dtype=float))[:, :2]
@@ -518,7 +518,7 @@ def render_mujoco(
     from PIL import Image
 
     from proact.sim.objects import preset_from_dict
-    from proact.sim.robot_sim import U_JOINTS, add_robot, mj_name
+    from proact.sim.robot_spec import U_JOINTS, add_robot, mj_name
     from proact.sim.scene import Scene, build_walls_spec
     from proact.sim.trial_log import read_trial_log
 

@@ -48,6 +48,7 @@ from proact.data.trial import POSE_COLUMNS, read_table_with_header
 from proact.errors import DataFileError
 from proact.geometry.lie import quat_make_continuous
 from proact.io_atomic import atomic_path
+from proact.rates import CONTROL_RATE_HZ
 
 if TYPE_CHECKING:
     from proact.workspace import Workspace
@@ -199,7 +200,7 @@ def _trial_header(log: TrialLog) -> dict[str, Any]:
         "behaviour": "normal",
         "object": str(m.get("object", {}).get("name", "")),
         "seed": int(m.get("seed", 0)),
-        "rate_hz": float(m.get("log_rate_hz", 500.0)),
+        "rate_hz": float(m.get("log_rate_hz", CONTROL_RATE_HZ)),
         "split": "test",
         "source": "sim:episode",
         "configuration": m.get("configuration"),
