@@ -84,3 +84,10 @@ def test_the_error_hierarchy() -> None:
     assert issubclass(DuplicateKeyError, ConfigError)
     assert not issubclass(ValueError, cli.USER_ERRORS)
     assert not issubclass(TypeError, cli.USER_ERRORS)
+
+
+def test_no_robot_data_is_one_line_and_still_a_timeout() -> None:
+    from proact.ros2.interface import NoRobotDataError
+
+    assert issubclass(NoRobotDataError, TimeoutError) and issubclass(NoRobotDataError, ProactError)
+    assert issubclass(NoRobotDataError, cli.USER_ERRORS)

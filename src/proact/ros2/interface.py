@@ -47,6 +47,7 @@ from cyclonedds.domain import DomainParticipant
 from cyclonedds.pub import DataWriter
 from numpy.typing import ArrayLike, NDArray
 
+from proact.errors import ProactError
 from proact.geometry.lie import adjoint, angle_near
 from proact.robot.interface import RobotObservation
 from proact.ros2 import msgs
@@ -59,7 +60,7 @@ from proact.ros2.dds import (
 )
 from proact.ros2.robot_file import SENSOR_TOPICS, RobotFile
 
-__all__ = ["DdsRobotInterface", "StreamState"]
+__all__ = ["DdsRobotInterface", "NoRobotDataError", "StreamState"]
 
 Array = NDArray[np.float64]
 _TAKE_N = 64  # samples taken per poll and stream (more than arrive in 2 ms at any sane rate)
@@ -67,6 +68,11 @@ _NEW = SampleState.NotRead | ViewState.Any | InstanceState.Any
 MAX_CONSECUTIVE_WRITE_FAILURES = (
     5  # ticks (10 ms) of failed command writes before the watchdog stops
 )
+
+
+class NoRobotDataError(ProactError, TimeoutError):
+    """The robot's sensor topics delivered nothing in time (the message names them): the
+    ``proact`` command reports it as one line."""
 
 
 @dataclass
@@ -291,15 +297,16 @@ class DdsRobotInterface:
         return self._waitsets[role]
 
     def wait_for_data(self, timeout_s: float = 5.0) -> None:
-        """Block until every sensor stream has delivered a good message; TimeoutError names
-        those that have not (with their topics: is the driver up, the domain id right?)."""
+        """Block until every sensor stream has delivered a good message; `NoRobotDataError` (a
+        TimeoutError) names those that have not (with their topics: is the driver up, the domain
+        id right?)."""
         if not self.wait_for_new(SENSOR_TOPICS, {}, timeout_s):
             missing = [
                 f"{r} ({s.topic}){': ' + s.fault if s.fault else ''}"
                 for r, s in self.streams.items()
                 if s.stamp_ns is None
             ]
-            raise TimeoutError(
+            raise NoRobotDataError(
                 f"{self.robot.source}: no data within {timeout_s:g} s on: {', '.join(missing)} "
                 f"(DDS domain {self.dp.domain_id if hasattr(self.dp, 'domain_id') else '?'})"
             )
