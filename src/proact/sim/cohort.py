@@ -20,8 +20,9 @@ A cohort file (YAML or JSON; the shipped one is ``cohorts/default.yaml``) has th
       - {pair_id: pairA, leader: alice, follower: bob}
 
 Distributions: ``uniform`` (min, max), ``normal`` (mean, sd, min, max: truncated by redrawing),
-``fixed`` (value). Bounds must lie in the parameter's domain (`proact.sim.person.PARAM_SPECS`:
-no negative stiffness, mass, delay ...). Every validation error names the file and the field,
+``fixed`` (value). Bounds must lie in the parameter's domain
+(`proact.sim.person_params.PARAM_SPECS`: no negative stiffness, mass, delay ...). Every validation
+error names the file and the field,
 e.g. ``my.yaml: population.arm_stiffness.min: must be > 0 (N/m), got -5``.
 
 Per-trial variation: `Cohort.trial_variant` multiplies each parameter by ``exp(cv * z)``
