@@ -1,4 +1,5 @@
-"""Cohort files: population draws, explicit individuals and pairs, per-trial variation, validation."""
+"""Cohort files: population draws, explicit individuals and pairs, per-trial variation,
+validation."""
 
 from __future__ import annotations
 
@@ -195,5 +196,5 @@ def test_bad_cohort_files_name_the_file_and_field(tmp_path: Path, mutate, messag
 
 
 def test_missing_cohort_file(tmp_path: Path) -> None:
-    with pytest.raises(FileNotFoundError, match="nope.yaml"):
+    with pytest.raises(FileNotFoundError, match=r"nope\.yaml"):
         load_cohort(tmp_path / "nope.yaml")

@@ -98,7 +98,7 @@ def test_the_body_that_touches_a_wall_and_the_wall_are_named(case, configuration
     assert (e.body, e.wall) == (body, 4)  # the free-standing wall after the room's four
     assert [c.body for c in ep.events if c.kind == "collision"] == [body]  # nothing else touched
     assert e.wall_name == "free-standing wall" and e.wall_segment == tuple(map(tuple, BESIDE[case]))
-    (x0, y0), (x1, y1) = BESIDE[case]
+    (x0, y0), (x1, _y1) = BESIDE[case]
     assert min(x0, x1) - 0.02 <= e.xy[0] <= max(x0, x1) + 0.02  # the contact point is at that wall
     assert e.xy[1] == pytest.approx(y0, abs=0.02)
     assert 0.2 < e.t < 2.0 and e.t == pytest.approx(ep.t)  # the collision ended the episode
@@ -235,7 +235,8 @@ def test_study_records_and_the_failure_line_name_body_wall_and_time(tmp_path):
     assert base["failure"] == f"collision of the base with wall 4 (free-standing wall) at {t:.1f} s"
     assert (
         failure_line(base)
-        == f"p7 robot_ahead MPC: collision of the base with wall 4 (free-standing wall) at {t:.1f} s"
+        == "p7 robot_ahead MPC: collision of the base with wall 4 (free-standing wall) "
+        f"at {t:.1f} s"
     )
     assert failure_lines(rec)[1].startswith(
         "p7 robot_ahead MPC: collision of the person with wall 4"

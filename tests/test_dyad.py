@@ -1,4 +1,5 @@
-"""Dyad trials in MuJoCo: the scene, human-like plausibility, mocap noise, determinism, collisions."""
+"""Dyad trials in MuJoCo: the scene, human-like plausibility, mocap noise, determinism,
+collisions."""
 
 from __future__ import annotations
 
@@ -101,7 +102,8 @@ def test_evaluation_trials_are_human_like(eval_trials: list, evaluation: Workspa
     for r in eval_trials:
         assert r.outcome == "goal", r.events
         assert not any(e.kind == "collision" for e in r.events)
-        # route ~9 m: paper's human-robot trials 17-20 s at 0.45-0.52 m/s; human dyads similar or faster
+        # route ~9 m: paper's human-robot trials 17-20 s at 0.45-0.52 m/s; human dyads similar or
+        # faster
         assert 10.0 <= r.completion_time_s <= 30.0
         speed, accel = _windowed_speed_accel(r.pose7_true)
         moving = speed > 0.05

@@ -42,7 +42,8 @@ def test_reset_places_object_robot_and_person_as_documented(evaluation):
     assert obj[:2] == pytest.approx(
         [start.x, start.y], abs=2e-3
     )  # at the start (mocap noise 0.2 mm)
-    # carried at the robot's nominal cup height; robot ahead: it faces back along the travel direction
+    # carried at the robot's nominal cup height; robot ahead: it faces back along the travel
+    # direction
     assert obj[2] + ep.obj.grip_offset("A")[2] == pytest.approx(
         ep.robot_model.ee_pose(ep.robot_model.q_arm_nominal, np.zeros(3))[2, 3], abs=5e-3
     )
@@ -81,7 +82,7 @@ def run_log(ep, controller, seconds):
 
 
 def test_a_seed_reproduces_an_episode_bit_for_bit(evaluation):
-    kw = dict(configuration="robot_ahead", max_time_s=5.0, log_every=1)
+    kw = {"configuration": "robot_ahead", "max_time_s": 5.0, "log_every": 1}
     a = run_log(Episode(evaluation, PersonParams(), seed=11, **kw), scripted, 1.2)
     b = run_log(Episode(evaluation, PersonParams(), seed=11, **kw), scripted, 1.2)
     c = run_log(Episode(evaluation, PersonParams(), seed=12, **kw), scripted, 1.2)
@@ -188,7 +189,7 @@ def test_robot_commanded_into_a_wall_is_stopped_by_collision_reporting(evaluatio
     u[6] = -0.6  # backwards: the robot faces -x, so towards the east wall at x = 4.5
     done = False
     while not done:
-        obs, done, info = ep.step(u)
+        obs, done, _info = ep.step(u)
     assert ep.termination == "collision"
     assert any(e.kind == "collision" and e.detail.startswith("robot-wall") for e in ep.events)
     # stopped at the wall: the footprint's rear edge is at the wall's face, which is the segment
@@ -213,7 +214,7 @@ def test_object_and_person_wall_collisions_are_detected(evaluation):
     u[8] = 0.5  # turning on the spot swings the object and the person towards the wall at y = 0
     done = False
     while not done and not any(e.detail.startswith("object-wall") for e in ep.events):
-        _, done, info = ep.step(u)
+        _, done, _info = ep.step(u)
     assert not done  # collisions are logged, the episode goes on
     kinds = [(e.kind, e.detail) for e in ep.events]
     details = [d for k, d in kinds if k == "collision"]
@@ -230,7 +231,7 @@ def test_object_and_person_wall_collisions_are_detected(evaluation):
     ep2.set_person_agent(FixedGripWrench(ep2.obj, ep2.person_end))
     done = False
     while not done:
-        _, done, info = ep2.step(u)
+        _, done, _info = ep2.step(u)
     assert ep2.termination == "collision" and ep2.t == pytest.approx(t_person)
 
 
@@ -277,7 +278,7 @@ def test_logged_twists_match_the_kinematics_and_the_poses(evaluation):
         [0.2, -0.1, 0.15, 0.0, 0.1, 0.05, 0.0, 0.0, 0.0]
     )  # arm only: the base stays away from walls
     while not ep.done:
-        obs, done, _ = ep.step(u)
+        _obs, _done, _ = ep.step(u)
     log = ep.log()
     # ee body twist = J(q) u_measured (Pinocchio's Jacobian against MuJoCo's velocities)
     qd = ep.sim_robot.joint_velocities()

@@ -95,9 +95,7 @@ def test_layouts_carry_the_average_demonstrated_path(small_dataset: tuple[Path, 
         # the average of the trials' object paths of that layout (first point ~ where the team
         # starts: the end of the rest padding, during which the persons settle their hold)
         trials = [t for t in ds.trials() if t.meta["layout"] == name]
-        starts = np.array(
-            [t.pose7[int(round(t.meta["rest_before_s"] / 0.005)), :2] for t in trials]
-        )
+        starts = np.array([t.pose7[round(t.meta["rest_before_s"] / 0.005), :2] for t in trials])
         assert path[0] == pytest.approx(starts.mean(axis=0), abs=0.01)
         assert np.linalg.norm(path[-1] - [ws.goal.x, ws.goal.y]) < 0.2
 
@@ -164,7 +162,7 @@ def test_recordings_start_and_end_at_rest(small_dataset: tuple[Path, dict]) -> N
     rest = PRESETS["small"].rest_s
     for trial in open_dataset(out).trials():
         speed = np.linalg.norm(np.diff(trial.pose7[:, :2], axis=0), axis=1) / np.diff(trial.t)
-        n_rest = int(round(rest / 0.005)) // 10  # 50 ms windows
+        n_rest = round(rest / 0.005) // 10  # 50 ms windows
         # the paper's windowed speed (50 ms means, then differences): mocap noise averages out
         n = (trial.n_samples // 10) * 10
         means = trial.pose7[:n, :2].reshape(-1, 10, 2).mean(axis=1)

@@ -37,7 +37,7 @@ def test_presets_match_the_paper() -> None:
     assert set(list_object_presets()) >= {"stretcher", "container"}
     for p in (st, co):
         assert p.grip_offset("A")[0] > 0 > p.grip_offset("B")[0]
-        a, b, c = p.size
+        a, b, _c = p.size
         assert p.inertia[2] == pytest.approx(p.mass / 12 * (a * a + b * b))  # solid box
         assert p.weight_share("A") + p.weight_share("B") == pytest.approx(1.0)
         assert p.weight_share("A") == pytest.approx(0.5)  # symmetric grips
@@ -60,9 +60,9 @@ def test_custom_preset_is_validated_with_source_and_field() -> None:
         preset_from_dict(
             {"name": "bad", "size": [0.5, 0.4, 0.3], "mass": -1.0}, source="objs.yaml: objects[1]"
         )
-    with pytest.raises(ValueError, match="objs.yaml: field 'size' must be positive"):
+    with pytest.raises(ValueError, match=r"objs\.yaml: field 'size' must be positive"):
         preset_from_dict({"name": "bad", "size": [0.5, 0.0, 0.3], "mass": 1.0}, source="objs.yaml")
-    with pytest.raises(ValueError, match="objs.yaml: missing field 'mass'"):
+    with pytest.raises(ValueError, match=r"objs\.yaml: missing field 'mass'"):
         preset_from_dict({"name": "bad", "size": [0.5, 0.4, 0.3]}, source="objs.yaml")
     with pytest.raises(ValueError, match="grip_offset_b"):
         preset_from_dict(
@@ -189,7 +189,7 @@ def test_force_and_torque_saturate() -> None:
     far = object_state(
         [-2.0, 1.5, 0.75, 0, 0, 0, 1], np.zeros(6)
     )  # grip 2.5 m from the hand target
-    fx, fy, fz, *_ = person.update(0.0, far)
+    fx, fy, _fz, *_ = person.update(0.0, far)
     assert math.hypot(fx, fy) == pytest.approx(70.0)
     rolled = Rotation.from_euler("x", 60, degrees=True).as_quat()
     _, _, _, tx, ty, tz = person.update(0.0, object_state([0, 0, 0.75, *rolled], np.zeros(6)))
@@ -204,7 +204,7 @@ def test_torque_levels_a_rolled_object() -> None:
 
 
 def test_follower_reacts_to_felt_force_only_after_its_delay() -> None:
-    person, state = _person(role="follower", end="B", reaction_delay=0.1, start_delay=10.0)
+    person, _state = _person(role="follower", end="B", reaction_delay=0.1, start_delay=10.0)
     n_delay = round(0.1 / DT)
     # the object is pulled 5 cm forward (the partner pulls): the arm stretches at once ...
     pulled = object_state([0.05, 0.0, 0.75, 0, 0, 0, 1], np.zeros(6))
@@ -244,7 +244,8 @@ def test_object_state_rotation_matches_scipy() -> None:
 
 
 def test_stiff_follower_with_light_admittance_stays_stable() -> None:
-    # D_f dt / M_f = 800 * 0.8 * 0.005 / 0.5 = 6.4: explicit Euler would diverge, the exact step does not
+    # D_f dt / M_f = 800 * 0.8 * 0.005 / 0.5 = 6.4: explicit Euler would diverge, the exact step
+    # does not
     person, _ = _person(
         role="follower",
         end="B",
@@ -319,7 +320,8 @@ def test_route_measures_how_far_a_point_lies_past_its_end() -> None:
 def test_a_rear_leader_steering_its_partner_carries_the_object_to_the_goal() -> None:
     """The object's centre 0.2 m short of the goal, so the partner's grip (ahead) is past it: the
     leader still sees the remaining 0.2 m and pushes its intent to the route's end (the grip's
-    place used to be clamped at the end, and the intent stopped ~0.2 m short: robot_ahead timeouts)."""
+    place used to be clamped at the end, and the intent stopped ~0.2 m short: robot_ahead
+    timeouts)."""
     obj = object_preset("container")
     route = Route(np.array([[0.0, 0.0], [3.0, 0.0]]), half_chord=0.5 * obj.grip_separation)
     params = PersonParams("x", start_delay=0.0, **_QUIET)
@@ -332,9 +334,9 @@ def test_a_rear_leader_steering_its_partner_carries_the_object_to_the_goal() -> 
     assert wrench[0] > 5.0  # and the hands push the object on toward it
 
 
-# --------------------------------------------------------------------------- walls, stalls, partners
+# ------------------------------------------------------------------------ walls, stalls, partners
 
-_QUIET = dict(noise_std=0.0, sway_amplitude=0.0, bob_amplitude=0.0, speed_noise=0.0)
+_QUIET = {"noise_std": 0.0, "sway_amplitude": 0.0, "bob_amplitude": 0.0, "speed_noise": 0.0}
 
 
 def _straight_person(walls=None, **changes) -> tuple[Person, object, Route]:

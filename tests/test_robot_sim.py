@@ -105,7 +105,7 @@ def test_velocity_commands_follow_the_documented_lag_and_acceleration_limits():
 
 
 def test_commands_are_clipped_to_the_speed_limits_and_bad_commands_rejected():
-    model, data, robot, _ = free_robot()
+    _model, _data, robot, _ = free_robot()
     too_fast = np.zeros(9)
     too_fast[0], too_fast[6], too_fast[8] = 5.0, -2.0, 3.0
     assert robot.set_command(too_fast)
@@ -341,7 +341,7 @@ def test_mocap_samples_at_120_hz_with_hold_noise_and_latency():
     assert len(distinct) == pytest.approx(2.0 * 120, abs=3)  # sample and hold at 120 Hz
     gaps = np.diff(distinct)
     assert gaps.max() <= 1 / 120 + DT + 1e-9 and gaps.min() >= 1 / 120 - DT - 1e-9
-    first = {t: p for t, p in zip(times, samples)}
+    first = dict(zip(times, samples, strict=True))
     err = np.array([first[t][:3] - pose[:3] for t in distinct])
     assert err.std(axis=0) == pytest.approx([params.position_std] * 3, rel=0.25)
     q = np.array([first[t][3:] for t in distinct])

@@ -1,4 +1,5 @@
-"""Trial-to-trial variation of a person: symmetric around the individual, inside its variation range.
+"""Trial-to-trial variation of a person: symmetric around the individual, inside its variation
+range.
 
 Before, a variant was clipped to the population range, widened only to the individual's own value:
 an individual at the population's edge (or an explicit one outside it) never varied beyond its own
@@ -74,8 +75,8 @@ def test_an_explicit_individual_outside_the_population_varies_both_ways() -> Non
 
 def test_variants_stay_in_the_variation_range_and_shrink_symmetrically_at_a_domain_bound() -> None:
     c = _cohort(cv=0.10)
-    # route_knowledge is a weight in [0, 1]: at 0.99 the room above is log(1/0.99) ~ 0.01 < reach 0.2,
-    # so the variation shrinks to +-0.01 on both sides, keeping its shape
+    # route_knowledge is a weight in [0, 1]: at 0.99 the room above is log(1/0.99) ~ 0.01 < reach
+    # 0.2, so the variation shrinks to +-0.01 on both sides, keeping its shape
     near = PersonParams(route_knowledge=0.99)
     r = _log_ratios(c, near, "route_knowledge")
     room = math.log(1 / 0.99)
