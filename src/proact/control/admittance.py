@@ -39,6 +39,8 @@ __all__ = [
 
 Array = NDArray[np.float64]
 DEADBAND_MODES = ("hard", "shrink")
+# the six components of a wrench or twist, for the tick's index loops
+_SIX = range(6)
 
 
 def _vector6(name: str, x: ArrayLike) -> Array:
@@ -275,31 +277,26 @@ class AdmittanceLayer:
 
         Overflow still raises ValueError, with both states left as they were.
         """
+        # component by component over the six (index loops: cheaper than zip at the tick's rate)
         x = wrench_ee_raw.tolist()
         alpha = self.filter.alpha
         # WrenchFilter.update: y = y + α (x - y), then the deadband (`deadband`)
-        lowpassed = [
-            y + alpha * (xi - y) for y, xi in zip(self.filter._lowpassed.tolist(), x, strict=True)
-        ]
+        y = self.filter._lowpassed.tolist()
+        lowpassed = [y[j] + alpha * (x[j] - y[j]) for j in _SIX]
         if not _finite(lowpassed):
             raise ValueError(f"wrench_ee: filter state overflows with input {x}")
+        width = self._width
         if self._hard:
-            filtered = [
-                y if abs(y) > d else 0.0 for y, d in zip(lowpassed, self._width, strict=True)
-            ]
+            filtered = [lowpassed[j] if abs(lowpassed[j]) > width[j] else 0.0 for j in _SIX]
         else:
             filtered = [
-                ((y > 0.0) - (y < 0.0)) * max(abs(y) - d, 0.0)
-                for y, d in zip(lowpassed, self._width, strict=True)
+                ((lp > 0.0) - (lp < 0.0)) * max(abs(lp) - width[j], 0.0)
+                for j, lp in enumerate(lowpassed)
             ]
         # Admittance.step: v = M⁻¹ (w - D v) Δt + v
         dt = self.params.dt
-        v_next = [
-            m * (w - d * v) * dt + v
-            for m, w, d, v in zip(
-                self._M_inv, filtered, self._D, self.admittance._v_adm.tolist(), strict=True
-            )
-        ]
+        M_inv, D, v = self._M_inv, self._D, self.admittance._v_adm.tolist()
+        v_next = [M_inv[j] * (filtered[j] - D[j] * v[j]) * dt + v[j] for j in _SIX]
         if not _finite(v_next):
             raise ValueError(
                 f"wrench_ee_filtered: admittance state overflows with input {filtered}"

@@ -233,8 +233,9 @@ class CommandSmoothingCost(_Objective):
 
     def add_qp_objective(self, inputs: QPInputs, c: list[float]) -> None:
         """c_u += -2 W_s² u_{t-1}."""
-        for j, (w, u) in enumerate(zip(self._minus_2w2, inputs.u_prev.tolist(), strict=True)):
-            c[j] += w * u
+        u = inputs.u_prev.tolist()
+        for j, w in enumerate(self._minus_2w2):  # (cheaper than zip at the tick's rate)
+            c[j] += w * u[j]
 
 
 class ArmPostureCost(_Objective):
@@ -264,10 +265,9 @@ class ArmPostureCost(_Objective):
     def add_qp_objective(self, inputs: QPInputs, c: list[float]) -> None:
         """c_arm += -2 W_p² q̇_posture (`posture_velocity` joint by joint: the same operations)."""
         gain, limit = self.gain, self.velocity_max
-        for j, (w, qn, q) in enumerate(
-            zip(self._minus_2w2, inputs.q_arm_nominal.tolist(), inputs.q_arm.tolist(), strict=True)
-        ):
-            c[j] += w * min(max(gain * (qn - q), -limit), limit)
+        qn, q = inputs.q_arm_nominal.tolist(), inputs.q_arm.tolist()
+        for j, w in enumerate(self._minus_2w2):  # (cheaper than zip at the tick's rate)
+            c[j] += w * min(max(gain * (qn[j] - q[j]), -limit), limit)
 
 
 class TwistSlackCost(_Objective):

@@ -226,13 +226,14 @@ class WallObstacles:
         near: list[int] = []  # candidate rows of the walls with rows, in order
         clearances: list[float] = []  # per wall: h = 0 if overlapping, else the least |g|
         cannot_overlap = self._cannot_overlap
-        for r, (a, side) in enumerate(zip(abs_rows, side_rows, strict=True)):
+        # (index loops: cheaper than zip here, and the lists are the candidates' rows)
+        for r, a in enumerate(abs_rows):
             h = min(a)
             if (
                 h > cannot_overlap
             ):  # (a segment that touches the footprint has a vertex pair this close)
                 continue
-            if _overlaps(side, m):
+            if _overlaps(side_rows[r], m):
                 h = 0.0
             if h <= near_distance:
                 near.append(r)
@@ -245,7 +246,8 @@ class WallObstacles:
             )
         normals: list[tuple[float, float]] = []
         touching: list[int] = []
-        for k, (r, h) in enumerate(zip(near, clearances, strict=True)):
+        for k, r in enumerate(near):
+            h = clearances[k]
             if h <= DIRECTION_EPS:  # the closest points coincide: no direction from them
                 touching.append(k)
                 normals.append((0.0, 0.0))
@@ -308,7 +310,8 @@ class WallObstacles:
         escape_at: list[int] = []  # their rows
         g_rows = g_all.tolist()
         end_rows = ends[:, : 2 * m : m].tolist()  # each wall's start and end, polygon frame
-        for k, (r, h) in enumerate(zip(near, clearances, strict=True)):
+        for k, r in enumerate(near):  # (index loops: cheaper than zip on these short lists)
+            h = clearances[k]
             if h <= eps:
                 touching.append(k)
                 escape_at.append(len(h_rows))
@@ -318,9 +321,8 @@ class WallObstacles:
                 points += (0.0, 0.0)
                 continue
             a, g = abs_rows[r], g_rows[r]
-            for gj, vertex in zip(
-                g[2 * m :], vertices, strict=True
-            ):  # each vertex against its closest wall point
+            for j, vertex in enumerate(vertices):  # each vertex against its closest wall point
+                gj = g[2 * m + j]
                 d = abs(gj)
                 if eps < d <= near_distance:
                     h_row = d - margin
@@ -332,7 +334,8 @@ class WallObstacles:
                 a_start.index(min(a_start))
             ]  # each wall end's first closest edge (numpy's argmin)
             g_end = g[m + a_end.index(min(a_end))]
-            for gj, wall_end in zip((g_start, g_end), end_rows[r], strict=True):
+            wall_ends = end_rows[r]
+            for gj, wall_end in ((g_start, wall_ends[0]), (g_end, wall_ends[1])):
                 d = abs(gj)
                 if eps < d <= near_distance:
                     h_row = d - margin
@@ -371,12 +374,12 @@ def _overlaps(side: list[float], m: int) -> bool:
     `PolygonSegmentProximity._candidates`; finite): no separating axis, neither an edge with both
     of the segment's end points strictly outside it nor the segment's line with all vertices
     strictly on one side (`PolygonSegmentProximity._solve`'s test, one segment)."""
-    for start_side, end_side in zip(side[:m], side[m : 2 * m], strict=True):
-        if start_side < 0.0 and end_side < 0.0:
+    for j in range(m):  # (an index loop: cheaper than slices and zip at the tick's rate)
+        if side[j] < 0.0 and side[m + j] < 0.0:
             return False
     first = side[2 * m]
-    for vertex_side in side[2 * m :]:
-        if not vertex_side * first > 0.0:
+    for j in range(2 * m, 3 * m):
+        if not side[j] * first > 0.0:
             return True
     return False
 
