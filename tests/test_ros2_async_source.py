@@ -40,13 +40,14 @@ def _inp(t: float) -> SourceInput:
 
 
 def test_predict_returns_at_once_with_the_previous_update():
-    src = AsyncSource(Slow(0.03))
+    inner = Slow(0.03)
+    src = AsyncSource(inner)
     try:
         assert src.history == 7 and src.horizon == 3  # the inner source's attributes
-        start = time.perf_counter()
+        inner.gate.clear()  # the model cannot finish: a blocking predict would hang here
         first = src.predict(_inp(0.0))
-        assert time.perf_counter() - start < 0.01  # the 30 ms model does not block the caller
         assert np.all(first == 0.0)  # nothing finished yet: zero nominal
+        inner.gate.set()
         assert src.wait_idle()
         assert np.all(src.predict(_inp(0.05)) == 0.0)  # the result of t = 0 (one update late)
         assert src.wait_idle()

@@ -21,6 +21,7 @@ import numpy as np
 
 from proact.bench.report import latency_summary, machine_info, print_result
 from proact.errors import InputError
+from proact.rates import SOURCE_RATE_HZ
 
 TARGET_P99_MS = 20.0
 HISTORY = 60  # 3 s, the deployed model's history (§V)
@@ -41,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def carried_motion(
     path: np.ndarray,
-    rate_hz: float = 20.0,
+    rate_hz: float = SOURCE_RATE_HZ,
     v_cruise: float = 0.65,
     a_lat: float = 0.35,
     accel: float = 0.5,

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from proact.errors import DataFileError
 from proact.io_atomic import atomic_path
 from proact.sim.collisions import collision_attribution, describe_collision
 
@@ -112,7 +113,7 @@ def study_records(paths: Iterable[str | Path]) -> pd.DataFrame:
         )
         rows.append(row)
     if not rows:
-        raise ValueError("study_records: no trial logs")
+        raise DataFileError("study_records: no trial logs")
     return pd.DataFrame(rows)
 
 
