@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from proact.sim.cohort import default_cohort, load_cohort, study_cohort
-from proact.sim.person import PARAM_SPECS, PersonParams
+from proact.sim.person_params import PARAM_SPECS, PersonParams
 
 
 def test_default_cohort_covers_every_parameter() -> None:

@@ -18,11 +18,14 @@ from proact.sim.collisions import (
     describe_collision,
     wall_names,
 )
-from proact.sim.episode import Episode, FixedGripWrench
-from proact.sim.person import PersonParams
+from proact.sim.episode import Episode
+from proact.sim.fixed_grip import FixedGripWrench
+from proact.sim.person_params import PersonParams
 from proact.sim.trial_log import read_trial_log
-from proact.study.report import failure_attribution_table, write_report
-from proact.study.runner import _collision_outcome, failure_line, failure_lines, study_records
+from proact.study.records import failure_line, failure_lines, study_records
+from proact.study.report import write_report
+from proact.study.report_sections import failure_attribution_table
+from proact.study.runner import _collision_outcome
 from proact.workspace import Pose2D, Workspace, builtin_workspace
 
 # The object (0.678 m x 0.388 m) starts centred at (5, 3) heading +x, so its half x > 5 is end A

@@ -19,7 +19,7 @@ from proact.robot.interface import RobotObservation
 from proact.robot.model import RobotModel
 from proact.sim.episode import Episode
 from proact.sim.interface import SimRobotInterface
-from proact.sim.person import PersonParams
+from proact.sim.person_params import PersonParams
 from proact.workspace import builtin_workspace
 
 DT = 0.002
@@ -290,7 +290,7 @@ def test_a_person_steering_from_behind_takes_a_compliant_robot_round_the_first_c
         controller_name="Compliance-only",
     )
     ctrl = make_controller("Compliance-only", WS, robot=ROBOT)
-    from proact.study.runner import drive_episode
+    from proact.study.trial import drive_episode
 
     drive_episode(ep, ctrl)
     log = ep.log()

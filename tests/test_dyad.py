@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 from proact.sim.cohort import default_cohort
 from proact.sim.dyad import MOCAP_POS_STD, MOCAP_ROT_STD_DEG, simulate_dyad
 from proact.sim.objects import object_preset
-from proact.sim.person import PersonParams
+from proact.sim.person_params import PersonParams
 from proact.sim.scene import (
     GRIP_SITE,
     PHYSICS_TIMESTEP,

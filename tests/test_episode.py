@@ -9,9 +9,10 @@ import pytest
 
 from proact.data.trial import read_trial
 from proact.robot.interface import RobotInterface, RobotObservation
-from proact.sim.episode import Episode, FixedGripWrench, run_episode
+from proact.sim.episode import Episode, run_episode
+from proact.sim.fixed_grip import FixedGripWrench
 from proact.sim.interface import SimRobotInterface
-from proact.sim.person import PersonParams
+from proact.sim.person_params import PersonParams
 from proact.sim.trial_log import COLUMNS, read_trial_log, write_trial_log
 from proact.workspace import Pose2D, Workspace, builtin_workspace
 

@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from proact import cli
 from proact.config_files import loads_json_strict, loads_yaml_strict, read_mapping_file
-from proact.data import checks
+from proact.data import plausibility
 from proact.data.checks import DataWarning, suggest_time_unit, validate_and_clean
 from proact.errors import DataFileError
 
@@ -110,10 +110,12 @@ def test_time_unit_suggestions():
 
 
 def test_limits_are_documented_constants():
-    assert checks.MAX_OBJECT_SPEED == 5.0 and checks.MAX_OBJECT_ACCEL == 10.0
-    assert checks.MAX_OBJECT_ANGULAR_SPEED == 10.0 and checks.PLAUSIBILITY_WINDOW_S == 0.1
+    assert plausibility.MAX_OBJECT_SPEED == 5.0 and plausibility.MAX_OBJECT_ACCEL == 10.0
+    assert (
+        plausibility.MAX_OBJECT_ANGULAR_SPEED == 10.0 and plausibility.PLAUSIBILITY_WINDOW_S == 0.1
+    )
     for name in ("MAX_OBJECT_SPEED", "MAX_OBJECT_ACCEL", "JUMP_MIN_STEP_M", "JUMP_MIN_ANGLE_RAD"):
-        assert name in checks.__doc__ or name in checks.__all__
+        assert name in plausibility.__doc__ or name in plausibility.__all__
 
 
 # --------------------------------------------------------------------------- duplicate keys

@@ -19,11 +19,12 @@ import numpy as np
 import pytest
 
 from proact.sim.episode import Episode
-from proact.sim.person import PersonParams
+from proact.sim.person_params import PersonParams
 from proact.sim.placement import START_CLEARANCE, PlacementWalls, TeamGeometry, team_clearances
 from proact.sim.scene import free_floor
 from proact.workspace import builtin_workspace, parse_workspace
-from proact.workspace.team_check import MARGIN, LayoutWarning, check_team_fit, emit_warnings
+from proact.workspace.team_check import MARGIN, check_team_fit
+from proact.workspace.team_report import LayoutWarning, emit_warnings
 
 BASELINE = Path(__file__).parent / "data" / "start_placements_before.json"
 
@@ -232,7 +233,7 @@ def test_a_study_on_a_layout_that_cannot_work_stops_before_any_trial(tmp_path: P
 
 def test_a_study_warns_about_its_shifted_starts_before_the_trials() -> None:
     from proact.study.config import StudyConfig
-    from proact.study.runner import check_study_layout, plan_study
+    from proact.study.plan import check_study_layout, plan_study
 
     plan = plan_study(
         StudyConfig(

@@ -14,7 +14,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from proact.cli import main as cli_main
 from proact.data.trial import Trial, read_trial, write_trial
-from proact.robot.model import ARM_JOINTS
+from proact.robot.urdf import ARM_JOINTS
 from proact.ros2.mcap_export import DYAD_TOPICS, TOPICS, export_mcap
 from proact.sim.trial_log import COLUMN_GROUPS, COLUMNS, TrialLog, read_trial_log, write_trial_log
 
@@ -239,8 +239,8 @@ def test_a_simulated_trial_exports_as_a_bag_directory(tmp_path) -> None:
     """A real (short) Compliance-only episode, as `proact study` logs it, as a bag directory."""
     from proact.control.factory import make_controller
     from proact.sim.episode import Episode
-    from proact.sim.person import PersonParams
-    from proact.study.runner import drive_episode
+    from proact.sim.person_params import PersonParams
+    from proact.study.trial import drive_episode
     from proact.workspace import builtin_workspace
 
     ws = builtin_workspace("evaluation")

@@ -10,18 +10,15 @@ from scipy.spatial.transform import Rotation
 
 from proact.geometry.polyline import fillet
 from proact.sim.objects import list_object_presets, object_preset, preset_from_dict
-from proact.sim.person import (
+from proact.sim.person import GRAVITY, Person, object_state
+from proact.sim.person_params import (
     BEHAVIOURS,
-    GRAVITY,
     Behaviour,
-    Person,
     PersonParams,
-    Route,
     apply_behaviour,
     behaviour_by_name,
-    object_state,
-    speed_profile,
 )
+from proact.sim.route import Route, speed_profile
 
 DT = 0.005
 

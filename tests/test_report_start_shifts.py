@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from proact.study.report import start_shift_table, write_report
+from proact.study.report import write_report
+from proact.study.report_sections import start_shift_table
 from proact.study.table import CONTROLLERS
 
 

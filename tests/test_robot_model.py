@@ -13,7 +13,8 @@ import pinocchio as pin
 import pytest
 
 from proact.robot.description import generate_urdf
-from proact.robot.model import ARM_JOINTS, BASE_JOINTS, URDF_PATH, RobotModel, RobotState
+from proact.robot.model import RobotModel, RobotState
+from proact.robot.urdf import ARM_JOINTS, BASE_JOINTS, URDF_PATH
 
 RNG_SEED = 20240607
 

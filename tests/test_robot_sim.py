@@ -10,14 +10,17 @@ import numpy as np
 import pytest
 
 from proact.robot.model import RobotModel
-from proact.sim.episode import Episode, FixedGripWrench
+from proact.sim.episode import Episode
+from proact.sim.fixed_grip import FixedGripWrench
 from proact.sim.ft_sensor import FTSensor, FTSensorParams
 from proact.sim.grasp import GraspParams, grasp_utilisation
 from proact.sim.mocap import Mocap, MocapParams
 from proact.sim.objects import object_preset
-from proact.sim.person import PersonParams
-from proact.sim.robot_sim import DriveParams, SimRobot, WallProximity, add_robot
+from proact.sim.person_params import PersonParams
+from proact.sim.robot_sim import SimRobot
+from proact.sim.robot_spec import DriveParams, add_robot
 from proact.sim.scene import build_walls_spec, circle_wall_clearance
+from proact.sim.wall_proximity import WallProximity
 from proact.workspace import builtin_workspace
 
 DT = 0.002

@@ -246,7 +246,7 @@ def test_a_trial_over_dds_has_the_outcome_of_the_in_process_trial(workspace, tmp
     """`proact robot sim --lockstep` in another process, the study's Compliance-only controller
     here: the simulator reaches the goal at the same tick as the same trial run in-process."""
     from proact.sim.trial_log import read_trial_log
-    from proact.study.runner import drive_episode
+    from proact.study.trial import drive_episode
 
     robot_path, layout_path = tmp_path / "robot.yaml", tmp_path / "layout.yaml"
     robot_path.write_text(yaml.safe_dump(_robot_data()))

@@ -16,7 +16,8 @@ from proact.sim.episode import CONFIGURATIONS
 from proact.sim.trial_log import read_trial_log
 from proact.study.config import StudyConfig, load_study_config
 from proact.study.executors import LocalExecutor
-from proact.study.runner import plan_study, run_study, study_users, training_person_ids
+from proact.study.plan import plan_study, study_users, training_person_ids
+from proact.study.runner import run_study
 from test_controllers import tiny_checkpoint
 
 

@@ -11,7 +11,7 @@ from PIL import Image
 from proact.data.trial import Trial, write_trial
 from proact.sim import cli
 from proact.sim.episode import Episode, run_episode
-from proact.sim.person import PersonParams
+from proact.sim.person_params import PersonParams
 from proact.sim.show import load_show_data, render_mujoco, show_trial
 from proact.sim.trial_log import write_trial_log
 from proact.workspace import builtin_workspace, save_workspace

@@ -374,7 +374,7 @@ def test_sample_at_and_failure_point(study) -> None:
 def test_report_of_real_episode_logs(tmp_path) -> None:
     """Logs of the simulator itself (short episodes, zero command: timeouts)."""
     from proact.sim.episode import Episode, run_episode
-    from proact.sim.person import PersonParams
+    from proact.sim.person_params import PersonParams
 
     paths = {}
     for ctrl, cfg in (("Compliance-only", "robot_ahead"), ("MPC", "robot_behind")):

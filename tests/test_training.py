@@ -433,7 +433,8 @@ def _write_dataset(root, n_pairs: int = 4, n: int = 90, rate: float = 20.0) -> N
 
 def test_proact_train_and_export_commands(tmp_path, capsys):
     pytest.importorskip("proact.data.preprocess")
-    from proact.data.preprocess import WindowConfig, build_windows, reference_paths_by_layout
+    from proact.data.preprocess import WindowConfig, build_windows
+    from proact.data.reference_paths import reference_paths_by_layout
     from proact.data.trial import open_dataset
     from proact.learning import cli
 

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from proact.sim.cohort import TRUNCATION, parse_cohort, study_cohort
-from proact.sim.person import PersonParams
+from proact.sim.person_params import PersonParams
 
 N = 400
 

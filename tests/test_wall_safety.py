@@ -28,14 +28,9 @@ from proact.control.qp import WholeBodyQP
 from proact.control.qp_terms import EPS, N_Z, CapsuleObstacleConstraint, QPInputs, U
 from proact.geometry.lie import inverse, pose7_to_matrix
 from proact.geometry.segments import polygon_segments_distance
-from proact.robot.model import (
-    ARM_WALL_COLLISIONS,
-    URDF_PATH,
-    CapsuleKinematics,
-    Capsules,
-    RobotModel,
-    RobotState,
-)
+from proact.robot.capsules import CapsuleKinematics, Capsules
+from proact.robot.model import RobotModel, RobotState
+from proact.robot.urdf import ARM_WALL_COLLISIONS, URDF_PATH
 
 ROBOT = RobotModel()
 KAPPA = QPParams().kappa_body  # the default rows of the robot's body (footprint turning, parts)
@@ -702,9 +697,10 @@ def push_at_the_wall(
     footprint clearance, the least clearance of the robot's parts (capsules, every 50 ms), the
     controller and the episode."""
     from proact.control.factory import make_controller
-    from proact.sim.episode import Episode, FixedGripWrench
+    from proact.sim.episode import Episode
+    from proact.sim.fixed_grip import FixedGripWrench
     from proact.sim.interface import SimRobotInterface
-    from proact.sim.person import PersonParams
+    from proact.sim.person_params import PersonParams
     from proact.workspace import builtin_workspace
 
     class PushAtTheCup(FixedGripWrench):

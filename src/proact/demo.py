@@ -73,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
         return run_stack(args)
     import pandas as pd
 
-    from proact.study.runner import failure_lines, run_reduced_study
+    from proact.study.records import failure_lines
+    from proact.study.runner import run_reduced_study
 
     print(
         f"PROACT main job: reduced simulated pilot study ({args.users} users x 6 trials, "

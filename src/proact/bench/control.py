@@ -20,7 +20,8 @@ import argparse
 
 import numpy as np
 
-from proact.bench.report import latency_summary, machine_info, print_result
+from proact.bench.report import machine_info, print_result
+from proact.control.latency import latency_summary
 from proact.errors import InputError
 from proact.rates import CONTROL_DT
 

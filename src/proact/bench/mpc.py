@@ -19,7 +19,8 @@ import time
 
 import numpy as np
 
-from proact.bench.report import latency_summary, machine_info, print_result
+from proact.bench.report import machine_info, print_result
+from proact.control.latency import latency_summary
 from proact.errors import InputError
 from proact.rates import SOURCE_RATE_HZ
 
@@ -93,7 +94,8 @@ def carried_motion(
 
 def time_mpc(horizon: int, iters: int, warmup: int, layout: str = "evaluation"):
     """(seconds per update (iters,), MPCInfo per timed update)."""
-    from proact.planning.mpc import MPC, MPCParams
+    from proact.planning.mpc import MPC
+    from proact.planning.mpc_problem import MPCParams
     from proact.planning.sources import trial_inputs
     from proact.workspace import builtin_workspace
 

@@ -19,7 +19,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from proact.bench.report import latency_summary, machine_info, print_result
+from proact.bench.report import machine_info, print_result
+from proact.control.latency import latency_summary
 from proact.errors import InputError
 
 TARGET_P99_MS = 3.5

@@ -5,9 +5,7 @@ from __future__ import annotations
 import json
 import platform
 
-from proact.control.latency import latency_summary
-
-__all__ = ["latency_summary", "machine_info", "print_result"]
+__all__ = ["machine_info", "print_result"]
 
 
 def machine_info() -> dict[str, str]:

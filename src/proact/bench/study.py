@@ -109,7 +109,8 @@ def _rtf_trial(args: argparse.Namespace) -> dict[str, Any]:
     from proact.control.factory import make_controller
     from proact.sim.cohort import study_cohort
     from proact.sim.episode import Episode
-    from proact.study.runner import OBJECT, drive_episode, study_users
+    from proact.study.plan import OBJECT, study_users
+    from proact.study.trial import drive_episode
     from proact.workspace import builtin_workspace
 
     t0 = time.perf_counter()

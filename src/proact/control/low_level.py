@@ -33,8 +33,10 @@ import numpy as np
 from proact.control.admittance import AdmittanceLayer, AdmittanceParams
 from proact.control.obstacles import CapsuleHalfPlanes, CapsuleObstacles
 from proact.control.params import QPParams
-from proact.control.qp import QPInputs, WholeBodyQP
-from proact.robot.model import Capsules, RobotModel
+from proact.control.qp import WholeBodyQP
+from proact.control.qp_terms import QPInputs
+from proact.robot.capsules import Capsules
+from proact.robot.model import RobotModel
 
 log = logging.getLogger(__name__)
 

@@ -122,9 +122,9 @@ class QPParams:
             lag, so the footprint stops approaching at δ = 3 cm (default) instead of at contact. 0
             in the paper's program (`paper`).
         obstacle_parts: True (default): the arm's links and the grasped half of the carried object
-            (capsules, `proact.robot.model.Capsules`) get rows :math:`n \cdot J_P u \ge -\kappa h`
-            too, for every wall within `near_distance` of them. False: only the footprint (the
-            paper).
+            (capsules, `proact.robot.capsules.Capsules`) get rows
+            :math:`n \cdot J_P u \ge -\kappa h` too, for every wall within `near_distance` of
+            them. False: only the footprint (the paper).
     """
 
     W_u_diag: tuple[float, ...] = (0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.3, 0.3, 0.3)

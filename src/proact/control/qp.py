@@ -59,7 +59,7 @@ from proact.control.qp_terms import (
 )
 from proact.control.qp_workspace import QPWorkspace, StackedQP
 
-__all__ = ["STATUSES", "QPInputs", "QPResult", "StackedQP", "WholeBodyQP"]
+__all__ = ["STATUSES", "QPResult", "WholeBodyQP"]
 
 Array = NDArray[np.float64]
 

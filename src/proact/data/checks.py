@@ -59,13 +59,6 @@ from scipy.spatial.transform import Rotation
 
 from proact.data.plausibility import (
     GLITCH_MAX_S,
-    JUMP_MIN_ANGLE_RAD,
-    JUMP_MIN_STEP_M,
-    MAX_JUMP_RUN,
-    MAX_OBJECT_ACCEL,
-    MAX_OBJECT_ANGULAR_SPEED,
-    MAX_OBJECT_SPEED,
-    PLAUSIBILITY_WINDOW_S,
     check_jump_runs,
     check_sustained,
     find_jumps,
@@ -76,18 +69,10 @@ from proact.errors import DataFileError, InputError
 from proact.geometry.lie import quat_make_continuous
 
 __all__ = [
-    "GLITCH_MAX_S",
     "IMPORT_META_DEFAULTS",
-    "JUMP_MIN_ANGLE_RAD",
-    "JUMP_MIN_STEP_M",
-    "MAX_JUMP_RUN",
-    "MAX_OBJECT_ACCEL",
-    "MAX_OBJECT_ANGULAR_SPEED",
-    "MAX_OBJECT_SPEED",
     "MIN_TIME_STEP_S",
     "MM_MEDIAN_NORM",
     "MM_MEDIAN_SPEED",
-    "PLAUSIBILITY_WINDOW_S",
     "TIME_UNITS",
     "CleanOptions",
     "DataWarning",

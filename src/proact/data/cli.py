@@ -120,7 +120,7 @@ def _build_layouts(
     import numpy as np
 
     from proact.data.checks import data_warning
-    from proact.data.preprocess import reference_path_from_trials
+    from proact.data.reference_paths import reference_path_from_trials
     from proact.geometry.polyline import arc_length, heading_at
     from proact.workspace import (
         Pose2D,

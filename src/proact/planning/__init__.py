@@ -10,7 +10,8 @@ See docs/planning.md.
 
 from __future__ import annotations
 
-from proact.planning.mpc import MPC, MPCInfo, MPCParams
+from proact.planning.mpc import MPC, MPCInfo
+from proact.planning.mpc_problem import MPCParams
 from proact.planning.sources import (
     CompliantOnly,
     ConstantTwist,

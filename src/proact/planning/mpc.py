@@ -74,7 +74,7 @@ from proact.geometry.polyline import Polyline
 from proact.planning.mpc_problem import MPCParams, MPCProblem
 from proact.planning.sources import SourceInput, TwistSource
 
-__all__ = ["MPC", "MPCInfo", "MPCParams"]
+__all__ = ["MPC", "MPCInfo"]
 
 Array = NDArray[np.float64]
 

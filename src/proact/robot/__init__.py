@@ -6,6 +6,7 @@ See ``docs/robot.md`` for frames, joint order, parameters and their sources.
 
 from __future__ import annotations
 
-from proact.robot.model import ARM_JOINTS, RobotModel, RobotState
+from proact.robot.model import RobotModel, RobotState
+from proact.robot.urdf import ARM_JOINTS
 
 __all__ = ["ARM_JOINTS", "RobotModel", "RobotState"]

@@ -47,28 +47,14 @@ from proact.geometry.lie import planar_pose_matrix
 from proact.robot.capsules import CapsuleKinematics, Capsules, _readonly
 from proact.robot.urdf import (
     ARM_JOINTS,
-    ARM_WALL_COLLISIONS,
-    BASE_JOINTS,
-    EE_FRAME,
     N_ARM,
     N_U,
-    TOOL0_FRAME,
     URDF_PATH,
     _load,
 )
 
 __all__ = [
-    "ARM_JOINTS",
-    "ARM_WALL_COLLISIONS",
-    "BASE_JOINTS",
-    "EE_FRAME",
-    "N_ARM",
-    "N_U",
     "Q_ARM_NOMINAL",
-    "TOOL0_FRAME",
-    "URDF_PATH",
-    "CapsuleKinematics",
-    "Capsules",
     "RobotModel",
     "RobotState",
 ]

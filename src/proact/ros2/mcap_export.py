@@ -38,7 +38,7 @@ import numpy as np
 from proact.errors import DataFileError, InputError
 from proact.geometry.lie import quat_xyzw_from_yaw
 from proact.rates import CONTROL_RATE_HZ
-from proact.robot.model import ARM_JOINTS
+from proact.robot.urdf import ARM_JOINTS
 
 __all__ = ["TOPICS", "ExportSummary", "TopicSpec", "bag_messages", "export_mcap", "load_log"]
 

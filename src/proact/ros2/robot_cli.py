@@ -216,7 +216,7 @@ def build_episode(
     motion capture at the robot file's mocap rate."""
     from proact.sim.episode import Episode
     from proact.sim.mocap import MocapParams
-    from proact.sim.person import PersonParams
+    from proact.sim.person_params import PersonParams
 
     mocap = MocapParams(rate_hz=robot.topics["mocap_object"].rate_hz)
     return Episode(

@@ -67,11 +67,11 @@ from proact.events import Event
 from proact.geometry.lie import quat_xyzw_from_yaw, wrap_angle
 from proact.rates import CONTROL_DT, CONTROL_RATE_HZ
 from proact.robot.interface import RobotObservation
-from proact.robot.model import N_U, RobotModel
+from proact.robot.model import RobotModel
+from proact.robot.urdf import N_U
 from proact.sim import objects as _objects
 from proact.sim.collisions import BODIES, wall_names
 from proact.sim.dyad import GOAL_SPEED, GOAL_TOLERANCE, intent_route
-from proact.sim.fixed_grip import FixedGripWrench
 from proact.sim.ft_sensor import FTSensor, FTSensorParams
 from proact.sim.grasp import GraspParams, SuctionGrasp
 from proact.sim.mocap import Mocap, MocapParams, MocapSample
@@ -82,10 +82,8 @@ from proact.sim.person_params import PersonParams, behaviour_by_name
 from proact.sim.placement import (
     START_CLEARANCE,
     START_SHIFT_MAX,
-    START_SHIFT_STEP,
     PlacementWalls,
     TeamGeometry,
-    carrier_body_centre,
     person_centre,
     start_placement,
 )
@@ -99,15 +97,8 @@ from proact.workspace import Workspace
 
 __all__ = [
     "CONFIGURATIONS",
-    "CONTROL_RATE_HZ",
     "GOAL_YAW_TOLERANCE",
-    "START_CLEARANCE",
-    "START_SHIFT_MAX",
-    "START_SHIFT_STEP",
     "Episode",
-    "FixedGripWrench",
-    "OdometryParams",
-    "carrier_body_centre",
     "run_episode",
 ]
 

@@ -70,32 +70,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from proact.geometry.lie import wrap_angle
 from proact.sim.objects import ObjectPreset
-from proact.sim.person_params import (
-    BEHAVIOURS,
-    PARAM_SPECS,
-    ROLES,
-    Behaviour,
-    PersonParams,
-    apply_behaviour,
-    behaviour_by_name,
-)
+from proact.sim.person_params import PersonParams
 from proact.sim.route import Route, speed_profile
 
 __all__ = [
-    "BEHAVIOURS",
     "FRONT_REACH_FRACTION",
     "GRAVITY",
-    "PARAM_SPECS",
-    "ROLES",
-    "Behaviour",
     "ObjectState",
     "Person",
-    "PersonParams",
-    "Route",
-    "apply_behaviour",
-    "behaviour_by_name",
     "object_state",
-    "speed_profile",
 ]
 
 GRAVITY = 9.81  # m/s^2

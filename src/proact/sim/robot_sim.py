@@ -71,42 +71,20 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from proact.rates import CONTROL_DT
-from proact.robot.model import (
-    ARM_JOINTS,
-    N_ARM,
-    N_U,
-    URDF_PATH,
-)
+from proact.robot.urdf import ARM_JOINTS, N_ARM, N_U, URDF_PATH
 from proact.sim.robot_spec import (
     BASE_BODY,
-    CONTACT_FLOOR,
     CONTACT_ROBOT,
     EE_BODY,
-    ROBOT_PARTS,
-    ROBOT_PREFIX,
     SERVO_PREFIX,
     U_JOINTS,
     DriveParams,
-    add_robot,
     mj_name,
     servo_gains,
 )
 from proact.sim.wall_proximity import WallProximity
 
-__all__ = [
-    "BASE_BODY",
-    "CONTACT_FLOOR",
-    "CONTACT_ROBOT",
-    "EE_BODY",
-    "ROBOT_PARTS",
-    "ROBOT_PREFIX",
-    "U_JOINTS",
-    "DriveParams",
-    "SimRobot",
-    "WallProximity",
-    "add_robot",
-    "mj_name",
-]
+__all__ = ["SimRobot"]
 
 Array = NDArray[np.float64]
 

@@ -16,15 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from proact.errors import InputError
-from proact.robot.model import (
-    ARM_JOINTS,
-    BASE_JOINTS,
-    EE_FRAME,
-    N_ARM,
-    N_U,
-    Q_ARM_NOMINAL,
-    URDF_PATH,
-)
+from proact.robot.model import Q_ARM_NOMINAL
+from proact.robot.urdf import ARM_JOINTS, BASE_JOINTS, EE_FRAME, N_ARM, N_U, URDF_PATH
 from proact.sim.scene import CONTACT_OBJECT, CONTACT_STATIC, FLOOR_NAME
 
 __all__ = [

@@ -5,7 +5,7 @@ The same trial (same id: user, configuration, repetition, controller) in two run
 one setting -- the inference backend, noise on the predictions, the machine -- shows how sensitive
 the study is to that setting: how many outcomes flip (goal in one run, a failure in the other)
 and how far each metric moves in the trials both runs completed. Both runs' records are read from
-their ``records.parquet`` (`proact.study.runner.study_records`); trials present in only one run
+their ``records.parquet`` (`proact.study.records.study_records`); trials present in only one run
 are counted, not compared.
 """
 
@@ -20,7 +20,7 @@ from typing import Any
 import pandas as pd
 
 from proact.errors import DataFileError
-from proact.study.table import METRIC_NAMES
+from proact.study.metrics import METRIC_NAMES
 
 __all__ = ["compare_runs", "comparison_markdown", "read_run_records"]
 

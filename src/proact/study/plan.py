@@ -41,7 +41,7 @@ from proact.study.config import StudyConfig
 if TYPE_CHECKING:
     from proact.control.params import QPParams
     from proact.sim.cohort import Cohort
-    from proact.sim.person import PersonParams
+    from proact.sim.person_params import PersonParams
     from proact.workspace import Workspace
 
 __all__ = [
@@ -183,7 +183,7 @@ def study_mpc_params():
     (``controller_info.timing``) to judge the real-time budget separately."""
     import dataclasses
 
-    from proact.planning.mpc import MPCParams
+    from proact.planning.mpc_problem import MPCParams
 
     return dataclasses.replace(MPCParams(), time_limit_s=STUDY_MPC_TIME_LIMIT_S)
 
@@ -336,7 +336,8 @@ def check_study_layout(plan: StudyPlan) -> Any:
     A layout that cannot work raises ValueError (every error, naming the layout file, the field and
     the values); each warning (a shifted start, a tight place) is a `LayoutWarning`. Returns the
     `TeamCheck`."""
-    from proact.workspace.team_check import check_team_fit, emit_warnings
+    from proact.workspace.team_check import check_team_fit
+    from proact.workspace.team_report import emit_warnings
 
     if not plan.jobs:
         return None

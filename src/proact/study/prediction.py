@@ -33,21 +33,16 @@ from pathlib import Path
 from typing import Any
 
 from proact.errors import DataFileError, InputError
-from proact.study.prediction_eval import SOURCES, evaluate_horizon, rollout_xy
+from proact.study.prediction_eval import evaluate_horizon
 from proact.study.prediction_report import check_targets, format_markdown
 from proact.study.prediction_training import checkpoint_info, model_dir, train_horizon
 
-# `evaluate_horizon`, `rollout_xy` and `format_markdown` stay importable from here; the command
-# line is `proact.study.prediction_cli`.
+# The command line is `proact.study.prediction_cli`.
 __all__ = [
     "CPU_EPOCHS",
     "DEFAULT_HORIZONS",
     "PAPER_EPOCHS",
-    "SOURCES",
     "PredictionConfig",
-    "evaluate_horizon",
-    "format_markdown",
-    "rollout_xy",
     "run_prediction_benchmark",
 ]
 
@@ -138,10 +133,11 @@ def run_prediction_benchmark(
     """
     from tqdm.auto import tqdm
 
-    from proact.data.preprocess import downsample, reference_paths_by_layout
+    from proact.data.preprocess import downsample
+    from proact.data.reference_paths import reference_paths_by_layout
     from proact.data.trial import open_dataset
     from proact.io_atomic import write_json, write_text
-    from proact.planning.mpc import MPCParams
+    from proact.planning.mpc_problem import MPCParams
     from proact.planning.sources import Learned
     from proact.study.prediction_figures import plot_mae_vs_horizon, plot_qualitative
 

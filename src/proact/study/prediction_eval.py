@@ -99,7 +99,8 @@ def evaluate_horizon(
     """
     from tqdm.auto import tqdm
 
-    from proact.planning.mpc import MPC, MPCParams
+    from proact.planning.mpc import MPC
+    from proact.planning.mpc_problem import MPCParams
     from proact.planning.sources import ConstantTwist, trial_inputs
 
     K, T = int(horizon), int(learned.history)

@@ -50,10 +50,8 @@ from proact.study.first_motion import first_motion_section
 from proact.study.report_sections import (
     attribution_section,
     effects_section,
-    failure_attribution_table,
     power_section,
     start_shift_section,
-    start_shift_table,
     tests_section,
 )
 from proact.study.table import (
@@ -66,13 +64,9 @@ from proact.study.table import (
     validate_records,
 )
 
-# `failure_attribution_table` and `start_shift_table` stay importable from here.
 __all__ = [
-    "PAPER_TABLE_I",
-    "failure_attribution_table",
     "package_versions",
     "paper_table",
-    "start_shift_table",
     "write_report",
 ]
 

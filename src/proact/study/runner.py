@@ -37,44 +37,21 @@ from proact.study.plan import (
     TrialJob,
     check_study_layout,
     plan_study,
-    study_mpc_params,
-    study_users,
-    training_person_ids,
-    trial_code_sha256,
 )
 from proact.study.records import (
     failure_line,
-    failure_lines,
-    records_json,
     study_records,
     write_records,
 )
-from proact.study.trial import drive_episode, finished_log_meta, run_trial
+from proact.study.trial import finished_log_meta, run_trial
 
 if TYPE_CHECKING:
     import pandas as pd
 
-# The names of `proact.study.plan`, `.trial` and `.records` stay importable from here.
 __all__ = [
-    "OBJECT",
-    "StudyPlan",
     "StudyResult",
-    "TrialJob",
-    "check_study_layout",
-    "drive_episode",
-    "failure_line",
-    "failure_lines",
-    "finished_log_meta",
-    "plan_study",
-    "records_json",
     "run_reduced_study",
     "run_study",
-    "run_trial",
-    "study_mpc_params",
-    "study_records",
-    "study_users",
-    "training_person_ids",
-    "trial_code_sha256",
 ]
 
 

@@ -261,7 +261,8 @@ def _dry_run(args: argparse.Namespace, config) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from proact.study.runner import records_json, run_study
+    from proact.study.records import records_json
+    from proact.study.runner import run_study
     from proact.study.table import study_table
 
     config = config_from_args(args)

@@ -52,20 +52,14 @@ from proact.workspace.layout import Pose2D, Workspace
 from proact.workspace.team_report import (
     BODY_WORDS,
     Finding,
-    LayoutWarning,
     TeamCheck,
-    emit_warnings,
     format_range,
 )
 
 __all__ = [
     "MARGIN",
-    "Finding",
-    "LayoutWarning",
-    "TeamCheck",
     "check_team_fit",
     "default_person_shapes",
-    "emit_warnings",
 ]
 
 CONFIGURATIONS = ("robot_ahead", "robot_behind")
@@ -83,7 +77,7 @@ def default_person_shapes(cohort: Any = None) -> list[tuple[float, float]]:
     the top of its, each widened by the trial variation (`Cohort.variation_range`); a parameter
     without a population distribution keeps the `PersonParams` default."""
     from proact.sim.cohort import study_cohort
-    from proact.sim.person import PersonParams
+    from proact.sim.person_params import PersonParams
 
     cohort = study_cohort() if cohort is None else cohort
     default = PersonParams()
@@ -184,8 +178,9 @@ def check_team_fit(
     from proact.sim.collisions import wall_names
     from proact.sim.dyad import GOAL_TOLERANCE, intent_route
     from proact.sim.objects import object_preset as _preset
-    from proact.sim.person import Route, behaviour_by_name
+    from proact.sim.person_params import behaviour_by_name
     from proact.sim.placement import PlacementWalls, TeamGeometry
+    from proact.sim.route import Route
     from proact.sim.scene import free_floor
     from proact.workspace.planner import NoRouteError
 
@@ -237,7 +232,7 @@ def check_team_fit(
 class _Scene:
     """What the checks of one `check_team_fit` call share: the layout, its walls (`walls` a
     `proact.sim.placement.PlacementWalls`, `walls_xy` the (N, 2, 2) segments, `names` their
-    names), the route (`proact.sim.person.Route`), the teams per configuration and the result
+    names), the route (`proact.sim.route.Route`), the teams per configuration and the result
     being filled."""
 
     ws: Workspace

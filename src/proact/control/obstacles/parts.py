@@ -280,8 +280,9 @@ class CapsuleObstacles:
         self._pairs: _CapsulePairs | None = None
 
     def halfplanes(self, kinematics, radius: ArrayLike, base_xy: ArrayLike) -> CapsuleHalfPlanes:
-        """The rows for capsules at `kinematics` (`proact.robot.model.CapsuleKinematics`) with radii
-        `radius` (m,), the base centre at `base_xy` (world, m) giving the robot's side of a wall."""
+        """The rows for capsules at `kinematics` (`proact.robot.capsules.CapsuleKinematics`) with
+        radii `radius` (m,), the base centre at `base_xy` (world, m) giving the robot's side of a
+        wall."""
         r = np.asarray(radius, dtype=float).reshape(-1)
         m = r.shape[0]
         start, end = (

@@ -45,7 +45,7 @@ from proact.data.checks import (
 from proact.data.trial import COLUMNS, Trial
 from proact.errors import DataFileError, InputError
 
-__all__ = ["DELIMITERS", "TIME_UNITS", "import_csv", "import_motive_csv", "is_motive_csv"]
+__all__ = ["DELIMITERS", "import_csv", "import_motive_csv", "is_motive_csv"]
 
 #: Field separators tried when the header does not split into the expected columns, and how
 #: ``--delimiter`` spells them.
