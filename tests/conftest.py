@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
 import pytest
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
-
     from proact.learning.model import TwistTransformer
-    from proact.workspace import Pose2D, Workspace
+    from proact.workspace import Workspace
 
 
 @pytest.fixture
@@ -39,23 +37,10 @@ def rect_room() -> Callable[..., Workspace]:
     """A factory of rectangular rooms: ``rect_room(width, height, start, goal, **kwargs)`` is
     the layout ``name`` (default "room") with the boundary ``[0, width] x [0, height]`` (m),
     built by `Workspace.from_geometry` (``kwargs``: ``obstacles``, ``walls``,
-    ``reference_path``, ``clearance``, ...)."""
-    from proact.workspace import Workspace
+    ``reference_path``, ``clearance``, ...); see `rooms.rect_room`."""
+    from rooms import rect_room
 
-    def make(
-        width: float,
-        height: float,
-        start: Pose2D,
-        goal: Pose2D,
-        *,
-        name: str = "room",
-        obstacles: Sequence[ArrayLike] = (),
-        **kwargs: Any,
-    ) -> Workspace:
-        boundary = [[0, 0], [width, 0], [width, height], [0, height]]
-        return Workspace.from_geometry(name, boundary, start, goal, obstacles=obstacles, **kwargs)
-
-    return make
+    return rect_room
 
 
 @pytest.fixture
@@ -63,28 +48,8 @@ def tiny_twist_model() -> Callable[..., tuple[TwistTransformer, dict[str, Any]]]
     """A factory of the smallest twist transformer of the tests: ``tiny_twist_model(history=12,
     horizon=6, path_points=10)`` is ``(model, window)``, the model (d_model 16, 2 heads, 1 layer,
     d_ff 32, no dropout) initialised after ``torch.manual_seed(0)`` and in eval mode, ``window``
-    its `WindowConfig` as a dict (for a checkpoint or `Predictor.from_model`)."""
+    its `WindowConfig` as a dict (for a checkpoint or `Predictor.from_model`); see
+    `tiny_model.tiny_twist_model`."""
+    from tiny_model import tiny_twist_model
 
-    def make(
-        history: int = 12, horizon: int = 6, path_points: int = 10
-    ) -> tuple[TwistTransformer, dict[str, Any]]:
-        import torch
-
-        from proact.data.preprocess import WindowConfig
-        from proact.learning.model import ModelConfig, TwistTransformer
-
-        torch.manual_seed(0)
-        cfg = ModelConfig(
-            history=history,
-            horizon=horizon,
-            path_points=path_points,
-            d_model=16,
-            n_heads=2,
-            n_layers=1,
-            d_ff=32,
-            dropout=0.0,
-        )
-        window = WindowConfig(history=history, horizon=horizon, path_points=path_points)
-        return TwistTransformer(cfg).eval(), window.to_dict()
-
-    return make
+    return tiny_twist_model

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from episodes import drive_to_the_end, fixed_grip_episode
 from proact.sim.collisions import (
     BODIES,
     RECORD_COLUMNS,
@@ -19,7 +20,6 @@ from proact.sim.collisions import (
     wall_names,
 )
 from proact.sim.episode import Episode
-from proact.sim.fixed_grip import FixedGripWrench
 from proact.sim.person_params import PersonParams
 from proact.sim.trial_log import read_trial_log
 from proact.study.records import failure_line, failure_lines, study_records
@@ -27,6 +27,7 @@ from proact.study.report import write_report
 from proact.study.report_sections import failure_attribution_table
 from proact.study.runner import _collision_outcome
 from proact.workspace import Pose2D, Workspace, builtin_workspace
+from rooms import rect_room
 
 # The object (0.678 m x 0.388 m) starts centred at (5, 3) heading +x, so its half x > 5 is end A
 # (the robot's in robot_ahead, the person's in robot_behind). Each case adds one short
@@ -50,11 +51,12 @@ BESIDE = {
 
 
 def box(wall) -> Workspace:
-    return Workspace.from_geometry(
+    return rect_room(
+        10,
+        6,
+        Pose2D(5, 3, 0),
+        Pose2D(8, 3, 0),
         name="box",
-        boundary=[[0, 0], [10, 0], [10, 6], [0, 6]],
-        start=Pose2D(5, 3, 0),
-        goal=Pose2D(8, 3, 0),
         walls=[wall],
         reference_path=[[5, 3], [8, 3]],
         clearance=0.05,
@@ -62,18 +64,14 @@ def box(wall) -> Workspace:
 
 
 def drive_sideways(case: str, configuration: str, **kw) -> Episode:
-    ep = Episode(
+    ep = fixed_grip_episode(
         box(BESIDE[case]), PersonParams(person_id="p7"), configuration, seed=0, max_time_s=3.0, **kw
     )
-    ep.reset()
-    ep.set_person_agent(FixedGripWrench(ep.obj, ep.person_end))
     u = np.zeros(9)
     u[7] = (
         0.15 if configuration == "robot_ahead" else -0.15
     )  # base y: world -y (the robot ahead faces -x)
-    done = False
-    while not done:
-        _, done, _ = ep.step(u)
+    drive_to_the_end(ep, u)
     assert ep.start_shift_m == 0.0 and ep.termination == "collision"
     return ep
 
@@ -159,7 +157,7 @@ def test_wall_names_follow_the_layout_geometry():
 
 def test_a_resting_contact_is_one_onset_and_the_person_check_holds(tmp_path):
     # logged on past the first touch: contact chatter within 0.1 s is not a new collision
-    ep = Episode(
+    ep = fixed_grip_episode(
         box(BESIDE["base_ahead"]),
         PersonParams(),
         "robot_ahead",
@@ -167,13 +165,9 @@ def test_a_resting_contact_is_one_onset_and_the_person_check_holds(tmp_path):
         max_time_s=1.5,
         terminate_on_collision=False,
     )
-    ep.reset()
-    ep.set_person_agent(FixedGripWrench(ep.obj, ep.person_end))
     u = np.zeros(9)
     u[7] = 0.15
-    done = False
-    while not done:
-        _, done, _ = ep.step(u)
+    drive_to_the_end(ep, u)
     hits = [e for e in ep.events if e.kind == "collision"]
     assert [(e.body, e.wall) for e in hits] == [("base", 4)]
     # the events round-trip through the log file, with their attribution

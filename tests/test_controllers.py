@@ -4,16 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from proact.control.factory import CONTROLLERS, controller_slug, make_controller, make_source
 from proact.control.low_level import LowLevelController
 from proact.control.transport import ControllerParams, TransportController
-from proact.data.preprocess import WindowConfig
 from proact.geometry.lie import adjoint, inverse, matrix_to_pose7, pose7_to_matrix
-from proact.learning.checkpoint import save_checkpoint
-from proact.learning.model import ModelConfig, TwistTransformer
-from proact.learning.normalization import Normalization
 from proact.planning.sources import Learned, SourceInput, TwistSource
 from proact.robot.interface import RobotObservation
 from proact.robot.model import RobotModel
@@ -21,31 +16,11 @@ from proact.sim.episode import Episode
 from proact.sim.interface import SimRobotInterface
 from proact.sim.person_params import PersonParams
 from proact.workspace import builtin_workspace
+from tiny_model import tiny_checkpoint
 
 DT = 0.002
 ROBOT = RobotModel()
 WS = builtin_workspace("evaluation")
-
-
-def tiny_checkpoint(directory, history: int = 12, horizon: int = 6, path_points: int = 10):
-    torch.manual_seed(0)
-    cfg = ModelConfig(
-        history=history,
-        horizon=horizon,
-        path_points=path_points,
-        d_model=16,
-        n_heads=2,
-        n_layers=1,
-        d_ff=32,
-        dropout=0.0,
-    )
-    window = WindowConfig(history=history, horizon=horizon, path_points=path_points).to_dict()
-    save_checkpoint(
-        directory,
-        TwistTransformer(cfg).eval(),
-        {"normalization": Normalization.identity().to_dict(), "window": window},
-    )
-    return directory
 
 
 class Scripted(TwistSource):

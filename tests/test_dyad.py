@@ -161,13 +161,9 @@ def test_leader_may_hold_the_rear_end() -> None:
     assert r.outcome == "goal"
 
 
-def test_collisions_are_reported() -> None:
-    ws = Workspace.from_geometry(
-        "box",
-        [[0.0, 0.0], [6.0, 0.0], [6.0, 3.0], [0.0, 3.0]],
-        Pose2D(1.5, 1.5, 0.0),
-        Pose2D(4.5, 1.5, 0.0),
-        clearance=0.45,
+def test_collisions_are_reported(rect_room) -> None:
+    ws = rect_room(
+        6.0, 3.0, Pose2D(1.5, 1.5, 0.0), Pose2D(4.5, 1.5, 0.0), name="box", clearance=0.45
     )
     # a route that leads through the north wall: the team walks the object into it
     route = np.array([[1.5, 1.5], [3.0, 1.5], [3.0, 4.0]])

@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
+from episodes import drive_to_the_end, fixed_grip_episode
 from proact.data.trial import read_trial
 from proact.robot.interface import RobotInterface, RobotObservation
 from proact.sim.episode import Episode, run_episode
-from proact.sim.fixed_grip import FixedGripWrench
 from proact.sim.interface import SimRobotInterface
 from proact.sim.person_params import PersonParams
 from proact.sim.trial_log import COLUMNS, read_trial_log, write_trial_log
-from proact.workspace import Pose2D, Workspace, builtin_workspace
+from proact.workspace import Pose2D, builtin_workspace
 
 
 @pytest.fixture(scope="module")
@@ -155,24 +155,17 @@ def test_log_round_trips_and_reads_as_a_trial(evaluation, tmp_path):
         read_trial_log(tmp_path / "missing.parquet")
 
 
-def test_termination_goal_yaw_and_timeout():
-    ws = Workspace.from_geometry(
-        name="box",
-        boundary=[[0, 0], [6, 0], [6, 4], [0, 4]],
-        start=Pose2D(3.0, 2.0, 0.0),
-        goal=Pose2D(3.05, 2.0, 0.0),
-        reference_path=[[3.0, 2.0], [3.05, 2.0]],
+def test_termination_goal_yaw_and_timeout(rect_room):
+    path = [[3.0, 2.0], [3.05, 2.0]]
+    ws = rect_room(
+        6, 4, Pose2D(3.0, 2.0, 0.0), Pose2D(3.05, 2.0, 0.0), name="box", reference_path=path
     )
     ep = Episode(ws, PersonParams(), "robot_ahead", seed=0, max_time_s=0.2)
     run_episode(ep, zero)
     assert ep.termination == "goal" and ep.t == pytest.approx(0.002)
     # the same place with the goal heading reversed is not the goal pose: it runs to the timeout
-    ws2 = Workspace.from_geometry(
-        name="box",
-        boundary=[[0, 0], [6, 0], [6, 4], [0, 4]],
-        start=Pose2D(3.0, 2.0, 0.0),
-        goal=Pose2D(3.05, 2.0, math.pi),
-        reference_path=[[3.0, 2.0], [3.05, 2.0]],
+    ws2 = rect_room(
+        6, 4, Pose2D(3.0, 2.0, 0.0), Pose2D(3.05, 2.0, math.pi), name="box", reference_path=path
     )
     ep2 = Episode(ws2, PersonParams(), "robot_ahead", seed=0, max_time_s=0.2)
     run_episode(ep2, zero)
@@ -183,14 +176,10 @@ def test_termination_goal_yaw_and_timeout():
 
 
 def test_robot_commanded_into_a_wall_is_stopped_by_collision_reporting(evaluation):
-    ep = Episode(evaluation, PersonParams(), "robot_ahead", seed=0, max_time_s=5.0)
-    ep.reset()
-    ep.set_person_agent(FixedGripWrench(ep.obj, ep.person_end))  # the object follows the robot
+    ep = fixed_grip_episode(evaluation, PersonParams(), "robot_ahead", seed=0, max_time_s=5.0)
     u = np.zeros(9)
     u[6] = -0.6  # backwards: the robot faces -x, so towards the east wall at x = 4.5
-    done = False
-    while not done:
-        obs, done, _info = ep.step(u)
+    obs = drive_to_the_end(ep, u)
     assert ep.termination == "collision"
     assert any(e.kind == "collision" and e.detail.startswith("robot-wall") for e in ep.events)
     # stopped at the wall: the footprint's rear edge is at the wall's face, which is the segment
@@ -201,7 +190,7 @@ def test_robot_commanded_into_a_wall_is_stopped_by_collision_reporting(evaluatio
 
 
 def test_object_and_person_wall_collisions_are_detected(evaluation):
-    ep = Episode(
+    ep = fixed_grip_episode(
         evaluation,
         PersonParams(),
         "robot_ahead",
@@ -209,8 +198,6 @@ def test_object_and_person_wall_collisions_are_detected(evaluation):
         max_time_s=2.0,
         terminate_on_collision=False,
     )
-    ep.reset()
-    ep.set_person_agent(FixedGripWrench(ep.obj, ep.person_end))
     u = np.zeros(9)
     u[8] = 0.5  # turning on the spot swings the object and the person towards the wall at y = 0
     done = False
@@ -227,12 +214,8 @@ def test_object_and_person_wall_collisions_are_detected(evaluation):
     assert t_person < t_object  # the person's body reaches the wall before the object's corner
     assert not any(d.startswith("robot-wall") for d in details)
     # the same run ending at the first collision
-    ep2 = Episode(evaluation, PersonParams(), "robot_ahead", seed=0, max_time_s=2.0)
-    ep2.reset()
-    ep2.set_person_agent(FixedGripWrench(ep2.obj, ep2.person_end))
-    done = False
-    while not done:
-        _, done, _info = ep2.step(u)
+    ep2 = fixed_grip_episode(evaluation, PersonParams(), "robot_ahead", seed=0, max_time_s=2.0)
+    drive_to_the_end(ep2, u)
     assert ep2.termination == "collision" and ep2.t == pytest.approx(t_person)
 
 

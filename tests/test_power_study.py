@@ -12,8 +12,8 @@ import pytest
 from proact.study.power import POWER_OUT, default_power_analysis
 from proact.study.report import write_report
 from proact.study.study_cli import add_study_parser, config_from_args, run
-from test_controllers import tiny_checkpoint
 from test_effects import synthetic_records
+from tiny_model import tiny_checkpoint
 
 
 def _parse(*argv: str) -> argparse.Namespace:

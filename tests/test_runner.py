@@ -18,7 +18,7 @@ from proact.study.config import StudyConfig, load_study_config
 from proact.study.executors import LocalExecutor
 from proact.study.plan import plan_study, study_users, training_person_ids
 from proact.study.runner import run_study
-from test_controllers import tiny_checkpoint
+from tiny_model import tiny_checkpoint
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,6 @@ plan."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 
@@ -22,6 +21,7 @@ from proact.learning.budget import (
 from proact.learning.checkpoint import load_checkpoint, read_config
 from proact.learning.model import ModelConfig
 from proact.learning.train import TrainConfig, train
+from train_command import train_argv, train_parser, write_dataset
 
 SMALL = ModelConfig(
     history=5, horizon=3, path_points=4, d_model=16, n_heads=2, n_layers=1, d_ff=16, dropout=0.1
@@ -203,7 +203,6 @@ def test_deadline_during_an_epoch_drops_that_epoch(tmp_path, monkeypatch):
 def test_proact_train_time_budget_records_the_plan_and_resumes_it(tmp_path, capsys, monkeypatch):
     pytest.importorskip("proact.data.preprocess")
     import proact.learning.budget as budget
-    from proact.learning import cli
 
     # without --threads, proact train measures thread counts; here only 1 (keeps the test fast)
     real_choose, chose = budget.choose_threads, []
@@ -212,38 +211,11 @@ def test_proact_train_time_budget_records_the_plan_and_resumes_it(tmp_path, caps
         "choose_threads",
         lambda *a, **k: chose.append(1) or real_choose(*a, candidates=(1,)),
     )
-    from test_training import _write_dataset  # pytest puts tests/ on sys.path (no package)
-
     data, run = tmp_path / "data", tmp_path / "run"
-    _write_dataset(data)
-    parser = argparse.ArgumentParser()
-    cli.add_parser(parser.add_subparsers(dest="command"))
-    argv = [
-        "train",
-        "--data",
-        str(data),
-        "--out",
-        str(run),
-        "--history",
-        "8",
-        "--horizon",
-        "4",
-        "--path-points",
-        "10",
-        "--epochs",
-        "2",
-        "--batch-size",
-        "128",
-        "--time-budget",
-        "10m",
-        "--min-epochs",
-        "1",
-        "--max-stride",
-        "4",
-        "--no-progress",
-        "--no-tensorboard",
-        "--json",
-    ]
+    write_dataset(data)
+    parser = train_parser()
+    options = "--epochs 2 --batch-size 128 --time-budget 10m --min-epochs 1 --max-stride 4"
+    argv = train_argv(data, run, *options.split())
     args = parser.parse_args(argv)
     assert args.func(args) == 0
     summary = json.loads(capsys.readouterr().out)

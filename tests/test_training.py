@@ -17,6 +17,7 @@ from proact.learning.checkpoint import read_config
 from proact.learning.model import ModelConfig
 from proact.learning.predictor import Predictor
 from proact.learning.train import METRICS_COLUMNS, TrainConfig, lr_at, train
+from train_command import train_argv, train_parser, write_dataset
 
 DT = 0.1  # s per step of the synthetic windows
 TINY = ModelConfig(
@@ -180,61 +181,30 @@ def test_interrupted_run_resumes_and_matches_an_uninterrupted_one(tmp_path, monk
 
 def test_resume_with_other_config_or_data_is_refused(tmp_path):
     w_train, w_val = random_windows(64, seed=0), random_windows(32, seed=1)
-    train(
-        w_train,
-        w_val,
-        SMALL,
-        TrainConfig(epochs=1, **FAST),
-        tmp_path,
-        "fp-a",
-        progress=False,
-        tensorboard=False,
-    )
+
+    def run(cfg: TrainConfig, fingerprint: str, **kwargs):
+        """`train` on the same windows into the same run directory."""
+        return train(
+            w_train,
+            w_val,
+            SMALL,
+            cfg,
+            tmp_path,
+            fingerprint,
+            progress=False,
+            tensorboard=False,
+            **kwargs,
+        )
+
+    run(TrainConfig(epochs=1, **FAST), "fp-a")
     with pytest.raises(ValueError, match=r"train\.lr: 0\.001 -> 0\.002"):
-        train(
-            w_train,
-            w_val,
-            SMALL,
-            TrainConfig(epochs=1, lr=2e-3, **FAST),
-            tmp_path,
-            "fp-a",
-            progress=False,
-            tensorboard=False,
-        )
+        run(TrainConfig(epochs=1, lr=2e-3, **FAST), "fp-a")
     with pytest.raises(ValueError, match="data_fingerprint: 'fp-a' -> 'fp-b'"):
-        train(
-            w_train,
-            w_val,
-            SMALL,
-            TrainConfig(epochs=1, **FAST),
-            tmp_path,
-            "fp-b",
-            progress=False,
-            tensorboard=False,
-        )
+        run(TrainConfig(epochs=1, **FAST), "fp-b")
     # device / thread count are execution settings, not part of the run's identity
-    ok = train(
-        w_train,
-        w_val,
-        SMALL,
-        TrainConfig(epochs=1, batch_size=32, num_threads=2),
-        tmp_path,
-        "fp-a",
-        progress=False,
-        tensorboard=False,
-    )
+    ok = run(TrainConfig(epochs=1, batch_size=32, num_threads=2), "fp-a")
     assert ok.resumed_from == 1
-    fresh = train(
-        w_train,
-        w_val,
-        SMALL,
-        TrainConfig(epochs=1, **FAST),
-        tmp_path,
-        "fp-b",
-        resume=False,
-        progress=False,
-        tensorboard=False,
-    )
+    fresh = run(TrainConfig(epochs=1, **FAST), "fp-b", resume=False)
     assert fresh.resumed_from is None and read_config(tmp_path)["data_fingerprint"] == "fp-b"
 
 
@@ -397,73 +367,16 @@ def test_bench_train_compare_runs_baseline_and_chosen_in_alternating_rounds(caps
 # ---------------------------------------------------------------------- `proact train` on a dataset
 
 
-def _write_dataset(root, n_pairs: int = 4, n: int = 90, rate: float = 20.0) -> None:
-    """One trial per pair: straight along x, then a left quarter turn of radius 1.5 m, 20 Hz."""
-    from scipy.spatial.transform import Rotation
-
-    from proact.data.trial import Trial, write_dataset_index, write_trial
-    from proact.geometry.lie import quat_make_continuous
-
-    trials = []
-    for i in range(n_pairs):
-        speed = 0.6 + 0.1 * i
-        s = speed * np.arange(n) / rate
-        straight, r = 1.5, 1.5
-        phi = np.clip((s - straight) / r, 0.0, np.pi / 2)
-        x = np.where(s < straight, s, straight + r * np.sin(phi))
-        y = np.where(s < straight, 0.0, r * (1.0 - np.cos(phi)))
-        q = quat_make_continuous(Rotation.from_euler("z", phi[:, None]).as_quat())
-        pose = np.column_stack([x, y, np.full(n, 0.8), q])
-        meta = {
-            "pair": f"pair{i:02d}",
-            "persons": [f"a{i}", f"b{i}"],
-            "layout": "lab",
-            "behaviour": "normal",
-            "object": "stretcher",
-            "seed": i,
-            "rate_hz": rate,
-            "split": "train",
-            "source": "test",
-        }
-        trial = Trial(f"p{i:02d}_t01", np.arange(n) / rate, pose, meta)
-        write_trial(root / "trials" / f"{trial.trial_id}.parquet", trial)
-        trials.append(trial)
-    write_dataset_index(root, trials, {"preset": "test", "seed": 0, "created_by": "test_training"})
-
-
 def test_proact_train_and_export_commands(tmp_path, capsys):
     pytest.importorskip("proact.data.preprocess")
     from proact.data.preprocess import WindowConfig, build_windows
     from proact.data.reference_paths import reference_paths_by_layout
     from proact.data.trial import open_dataset
-    from proact.learning import cli
 
     data, run, onnx_file = tmp_path / "data", tmp_path / "run", tmp_path / "model.onnx"
-    _write_dataset(data)
-    parser = argparse.ArgumentParser()
-    cli.add_parser(parser.add_subparsers(dest="command"))
-    argv = [
-        "train",
-        "--data",
-        str(data),
-        "--out",
-        str(run),
-        "--history",
-        "8",
-        "--horizon",
-        "4",
-        "--path-points",
-        "10",
-        "--epochs",
-        "1",
-        "--batch-size",
-        "512",
-        "--threads",
-        "1",
-        "--no-progress",
-        "--no-tensorboard",
-        "--json",
-    ]
+    write_dataset(data)
+    parser = train_parser()
+    argv = train_argv(data, run, "--epochs", "1", "--batch-size", "512", "--threads", "1")
     args = parser.parse_args(argv)
     assert args.func(args) == 0
     summary = json.loads(capsys.readouterr().out)

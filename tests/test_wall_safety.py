@@ -339,31 +339,21 @@ def test_capsule_constraint_piece():
         CapsuleHalfPlanes(np.zeros((2, 8)), np.zeros(2), [0, 1], [0, 0])
     # negative clearance asking for more than the limits: infeasible, zero command
     qp = WholeBodyQP()
-    unreachable = CapsuleHalfPlanes(np.eye(1, 9, 6), [-10.0], [0], [0])
-    res = qp.solve(
-        QPInputs(
-            np.eye(6, 9),
-            np.zeros(6),
-            np.zeros(9),
-            ROBOT.q_arm_nominal,
-            ROBOT.q_arm_nominal,
-            inputs.halfplanes,
-            unreachable,
+    q_arm = ROBOT.q_arm_nominal
+
+    def solve_with(parts: CapsuleHalfPlanes):
+        """The QP with a zero target twist and previous command, the arm at its nominal
+        posture, no wall rows, and `parts` as the capsules' rows."""
+        inp = QPInputs(
+            np.eye(6, 9), np.zeros(6), np.zeros(9), q_arm, q_arm, inputs.halfplanes, parts
         )
-    )
+        return qp.solve(inp)
+
+    unreachable = CapsuleHalfPlanes(np.eye(1, 9, 6), [-10.0], [0], [0])
+    res = solve_with(unreachable)
     assert res.status == "infeasible" and not np.any(res.u)
     nan_rows = CapsuleHalfPlanes(np.eye(1, 9, 6), [np.nan], [0], [0])
-    res = qp.solve(
-        QPInputs(
-            np.eye(6, 9),
-            np.zeros(6),
-            np.zeros(9),
-            ROBOT.q_arm_nominal,
-            ROBOT.q_arm_nominal,
-            inputs.halfplanes,
-            nan_rows,
-        )
-    )
+    res = solve_with(nan_rows)
     assert res.status == "non_finite_input" and "capsule" in res.reason and not np.any(res.u)
 
 
