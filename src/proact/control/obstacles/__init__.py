@@ -26,7 +26,7 @@ deeper into the wall; :math:`p_{c,i}` is then the first point of the segment ins
 
 **Robot parts beyond the footprint** (`CapsuleObstacles`, `QPParams.obstacle_parts`): the arm's
 links and the grasped half of the carried object are capsules (segment + radius,
-`proact.robot.model.Capsules`). For capsule :math:`j` and every wall :math:`i` within
+`proact.robot.capsules.Capsules`). For capsule :math:`j` and every wall :math:`i` within
 `near_distance`: :math:`P_{ij}` the capsule axis's closest point to the wall (world xy, the
 planar closest pair of the projected axis and the wall segment), :math:`C_{ij}` the wall's,
 :math:`h_{ij} = \max(\lVert P_{ij} - C_{ij}\rVert - r_j, 0)`, :math:`n_{ij}` the unit vector from
