@@ -377,3 +377,83 @@ def test_scalar_angle_helpers():
         )
         R = Rotation.from_quat(q).as_matrix()
         assert math.isclose(lie.yaw_from_matrix(R), lie.yaw_from_quat_xyzw(*q), abs_tol=1e-12)
+
+
+# ------------------------------------------------------------ SciPy's conversions, bit for bit
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    a, b = np.ascontiguousarray(a), np.ascontiguousarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def _rotations_of_every_kind(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Random, tiny (relative rotations between 20 Hz samples), planar (exact zeros), near π and
+    identity rotation matrices, (n, 3, 3) each kind."""
+    rv_small = rng.normal(size=(n, 3)) * 10.0 ** rng.uniform(-10, -0.5, size=(n, 1))
+    A = Rotation.random(n, random_state=rng).as_matrix()
+    tiny = np.matmul(np.swapaxes(A, -1, -2), A @ Rotation.from_rotvec(rv_small).as_matrix())
+    yaw = rng.uniform(-np.pi, np.pi, n)
+    yaw[::3] = 0.0
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    near_pi = axes * (np.pi - 10.0 ** rng.uniform(-12, -1, size=(n, 1)))
+    near_pi[::4] = 0.0
+    return np.concatenate(
+        [
+            Rotation.random(n, random_state=rng).as_matrix(),
+            tiny,
+            Rotation.from_euler("z", yaw[:, None]).as_matrix(),
+            Rotation.from_rotvec(near_pi).as_matrix(),
+            Rotation.from_rotvec(ANGLES[0:1] * np.ones((1, 3))).as_matrix(),
+        ]
+    )
+
+
+def test_rotation_conversions_are_scipys_bit_for_bit(rng):
+    """The written-out conversions give the installed SciPy's floats exactly (tokens and twists
+    must not change a bit when they replace `Rotation`)."""
+    for _ in range(20):
+        R = _rotations_of_every_kind(rng, 200)
+        T = np.tile(np.eye(4), (R.shape[0], 1, 1))
+        T[:, :3, :3], T[:, :3, 3] = R, rng.normal(size=(R.shape[0], 3))
+        scipy_rot = Rotation.from_matrix(R)
+        assert _same_bits(lie.so3_log(R), scipy_rot.as_rotvec())
+        assert _same_bits(
+            lie.so3_log(R[:800].reshape(4, -1, 3, 3)).reshape(-1, 3), scipy_rot.as_rotvec()[:800]
+        )
+        pose7 = lie.matrix_to_pose7(T)
+        assert _same_bits(pose7[:, 3:], scipy_rot.as_quat(canonical=True))
+        assert _same_bits(lie.matrix_to_pose7(T, validate=False), pose7)
+        q = rng.normal(size=(R.shape[0], 4))
+        assert _same_bits(lie.quat_to_rotation_matrix(q), Rotation.from_quat(q).as_matrix())
+        pose = np.hstack([T[:, :3, 3], q])
+        assert _same_bits(lie.pose7_to_matrix(pose)[:, :3, :3], Rotation.from_quat(q).as_matrix())
+
+
+def test_not_quite_orthogonal_matrices_take_scipys_path(rng):
+    """A matrix SciPy would orthogonalise (R Rᵀ off I by more than 1e-12) goes to SciPy itself."""
+    R = Rotation.random(50, random_state=rng).as_matrix()
+    R[::5] += rng.normal(scale=1e-9, size=(10, 3, 3))
+    assert _same_bits(lie.so3_log(R), Rotation.from_matrix(R).as_rotvec())
+    T = np.tile(np.eye(4), (50, 1, 1))
+    T[:, :3, :3] = R
+    assert _same_bits(
+        lie.matrix_to_pose7(T)[:, 3:], Rotation.from_matrix(R).as_quat(canonical=True)
+    )
+
+
+def test_body_twists_and_pose7_is_the_two_functions(rng):
+    for _ in range(20):
+        R = _rotations_of_every_kind(rng, 15)
+        T = np.tile(np.eye(4), (R.shape[0], 1, 1))
+        T[:, :3, :3], T[:, :3, 3] = R, rng.normal(size=(R.shape[0], 3))
+        twists, pose7 = lie.body_twists_and_pose7(T, 0.05)
+        assert _same_bits(twists, lie.body_twists_from_poses(T, 0.05))
+        assert _same_bits(pose7, lie.matrix_to_pose7(T[1:]))
+    scaled = np.tile(np.eye(4), (3, 1, 1))
+    scaled[1, :3, :3] *= 2.0
+    with pytest.raises(ValueError, match="rotation block"):
+        lie.body_twists_and_pose7(scaled, 0.05)
+    with pytest.raises(ValueError, match="dt"):
+        lie.body_twists_and_pose7(np.tile(np.eye(4), (3, 1, 1)), 0.0)

@@ -288,3 +288,170 @@ def test_build_windows_on_a_dataset_sized_input():
     trials = [constant_twist_trial(f"t{i}", n=3001, pair=f"pair{i % 10}") for i in range(100)]
     ws = build_windows(trials, {"lab": path})
     assert len(ws) == 100 * 221
+
+
+# ----------------------------------------------------------------- online tokens, bit for bit
+#
+# The reference: the token building as it was before the online path skipped repeated checks and
+# SciPy's per-call `Rotation` objects (written out from that version: SciPy for every rotation
+# conversion, `np.cross`, a fresh `Polyline` per call). The study's records are compared bit for
+# bit, so the online tokens must be exactly these.
+
+
+def _reference_twists(T: np.ndarray, dt: float) -> np.ndarray:
+    from proact.geometry import lie
+
+    R, p = T[:, :3, :3], T[:, :3, 3]
+    Rt_k = np.swapaxes(R[:-1], -1, -2)
+    R_rel = np.matmul(Rt_k, R[1:])
+    p_rel = np.matmul(Rt_k, (p[1:] - p[:-1])[..., None])[..., 0]
+    omega = Rotation.from_matrix(R_rel).as_rotvec()
+    theta = np.linalg.norm(omega, axis=-1, keepdims=True)
+    c = lie._log_coeff(theta)
+    dot = np.sum(omega * p_rel, axis=-1, keepdims=True)
+    v = p_rel - 0.5 * np.cross(omega, p_rel) + c * (omega * dot - theta**2 * p_rel)
+    return np.concatenate([v, omega], axis=-1) / float(dt)
+
+
+def _reference_batch(pose, xi, reference_path, path_points=30, spacing=0.1, behind=0.5):
+    q = pose[..., 3:] / np.linalg.norm(pose[..., 3:], axis=-1, keepdims=True)
+    R_cur = Rotation.from_quat(q[:, -1]).as_matrix()
+    p_rel = np.matmul(pose[..., :3] - pose[:, -1:, :3], R_cur)
+    a, b = q[:, -1:] * np.array([-1.0, -1.0, -1.0, 1.0]), q
+    v = a[..., 3:] * b[..., :3] + b[..., 3:] * a[..., :3] + np.cross(a[..., :3], b[..., :3])
+    w = a[..., 3:] * b[..., 3:] - np.sum(a[..., :3] * b[..., :3], axis=-1, keepdims=True)
+    q_rel = quat_make_continuous(np.concatenate([v, w], axis=-1)[:, ::-1])[:, ::-1]
+    q_rel *= np.where(q_rel[:, -1:, 3:] < 0, -1.0, 1.0)
+    state = np.concatenate([p_rel, q_rel, xi], axis=-1).astype(np.float32)
+    p_xy = pose[:, -1, :2]
+    seg = local_segments(np.array(reference_path), p_xy, path_points, spacing, behind=behind)
+    yaw = np.arctan2(R_cur[..., 1, 0], R_cur[..., 0, 0])
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    d = seg - p_xy[:, None, :]
+    path = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+    return state, path.astype(np.float32)
+
+
+def _reference_from_poses(T: np.ndarray, reference_path: np.ndarray, rate_hz=20.0):
+    xi = _reference_twists(T, 1.0 / rate_hz)
+    q = Rotation.from_matrix(T[1:, :3, :3]).as_quat(canonical=True)
+    pose = np.concatenate([T[1:, :3, 3], q], axis=-1)
+    state, path = _reference_batch(pose[None], xi[None], reference_path)
+    return state[0], path[0]
+
+
+def _bits_equal(a: np.ndarray, b: np.ndarray) -> bool:
+    """Same shape, dtype and bits (signed zeros included)."""
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def _random_histories(rng, n_hist, T=61):
+    """Pose histories (T, 4, 4) of every kind the loop sees: planar carrying at walking speed,
+    standing still (steps of exactly zero rotation), tiny jitter, full 3-D tumbling, sign flips."""
+    out = []
+    for i in range(n_hist):
+        kind = i % 4
+        if kind == 0:  # planar, yaw rates up to 1.5 rad/s, speed up to 1.2 m/s at 20 Hz
+            yaw = np.cumsum(rng.uniform(-0.075, 0.075, T)) + rng.uniform(-np.pi, np.pi)
+            xy = np.cumsum(rng.uniform(-0.06, 0.06, (T, 2)), axis=0) + rng.uniform(-5, 5, 2)
+            rot = Rotation.from_euler("z", yaw[:, None])
+            pos = np.column_stack([xy, np.full(T, 0.8)])
+            if rng.random() < 0.5:  # a still stretch: identical poses
+                k = int(rng.integers(0, T - 10))
+                yaw[k : k + 10] = yaw[k]
+                pos[k : k + 10] = pos[k]
+                rot = Rotation.from_euler("z", yaw[:, None])
+        elif kind == 1:  # mocap-like jitter around a fixed pose
+            base = Rotation.random(random_state=rng)
+            rot = base * Rotation.from_rotvec(rng.normal(scale=1e-4, size=(T, 3)))
+            pos = rng.normal(scale=1e-4, size=(T, 3)) + 1.0
+        elif kind == 2:  # tumbling
+            rv = rng.normal(scale=rng.uniform(0.01, 1.0), size=(T, 3))
+            rot = Rotation.from_rotvec(rng.normal(size=3)) * Rotation.concatenate(
+                [Rotation.from_rotvec(np.sum(rv[: j + 1], axis=0)) for j in range(T)]
+            )
+            pos = np.cumsum(rng.normal(scale=0.05, size=(T, 3)), axis=0)
+        else:  # fully random orientations (large steps, cases of every kind in Markley's choice)
+            rot = Rotation.random(T, random_state=rng)
+            pos = rng.normal(scale=3.0, size=(T, 3))
+        Tm = np.tile(np.eye(4), (T, 1, 1))
+        Tm[:, :3, :3] = rot.as_matrix()
+        Tm[:, :3, 3] = pos
+        out.append(Tm)
+    return out
+
+
+def test_online_tokens_bit_identical_to_reference_on_random_histories():
+    rng = np.random.default_rng(1234)
+    t = np.linspace(0.0, 1.0, 80)
+    paths = [
+        np.column_stack([10 * t - 5, np.zeros_like(t)]),
+        np.column_stack([5 * np.cos(3 * t), 5 * np.sin(3 * t)]),
+    ]
+    cfg = WindowConfig()
+    mismatches = []
+    for i, T in enumerate(_random_histories(rng, 400)):
+        ref = paths[i % 2]
+        want = _reference_from_poses(T, ref)
+        got = make_model_inputs_from_poses(T, ref, cfg)
+        hist = make_model_inputs(T[1:], object_twists(T, 0.05), ref)
+        for name, g, w in (("state", got[0], want[0]), ("path", got[1], want[1])):
+            if not _bits_equal(g, w):
+                mismatches.append((i, name, "from_poses"))
+        for name, g, w in (("state", hist[0], want[0]), ("path", hist[1], want[1])):
+            if not _bits_equal(g, w):
+                mismatches.append((i, name, "make_model_inputs"))
+    assert mismatches == []
+
+
+def test_online_tokens_bit_identical_to_reference_on_recorded_trials():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "data" / "default"
+    if not (root / "dataset.json").is_file():
+        pytest.skip("data/default (git-ignored, generated locally) is absent")
+    from proact.data.trial import open_dataset
+
+    ds = open_dataset(root)
+    paths = reference_paths_by_layout(ds)
+    cfg = WindowConfig()
+    ids = ds.trial_ids()
+    checked = 0
+    for trial_id in ids[:: max(1, len(ids) // 4)][:4]:
+        tr = ds.trial(trial_id)
+        ref = paths[str(tr.meta["layout"])]
+        T_all = pose7_to_matrix(downsample(tr, cfg.rate_hz).pose7)
+        for t in range(cfg.history, T_all.shape[0], 2):
+            T = T_all[t - cfg.history : t + 1]
+            want = _reference_from_poses(T, ref)
+            got = make_model_inputs_from_poses(T, ref, cfg)
+            assert _bits_equal(got[0], want[0]) and _bits_equal(got[1], want[1]), (trial_id, t)
+            checked += 1
+    assert checked > 100
+
+
+def test_training_windows_bit_identical_to_reference():
+    """`build_windows` (the batch path of the same token code) gives the reference's bits."""
+    tr = arc_trial("a", n=1601, noise=0.002)
+    ref = reference_path_from_trials([tr])
+    cfg = WindowConfig()
+    ws = build_windows([tr], {"lab": ref}, cfg)
+    low = downsample(tr, cfg.rate_hz)
+    xi = _reference_twists(pose7_to_matrix(low.pose7), 1.0 / cfg.rate_hz)
+    cur = ws.t_index
+    hist = cur[:, None] + np.arange(-cfg.history + 1, 1)[None, :]
+    state, path = _reference_batch(low.pose7[hist], xi[hist - 1], ref)
+    assert _bits_equal(ws.state, state) and _bits_equal(ws.path, path)
+    fut = cur[:, None] + np.arange(cfg.horizon)[None, :]
+    assert _bits_equal(ws.future, xi[fut].astype(np.float32))
+
+
+def test_reference_path_refilled_in_place_is_seen():
+    """The cached polyline of the last reference path is reused only while the values match."""
+    T = _random_histories(np.random.default_rng(5), 1)[0]
+    ref = np.column_stack([np.linspace(-5, 5, 50), np.zeros(50)])
+    _, path_a = make_model_inputs_from_poses(T, ref)
+    ref[:, 1] = 0.5  # same array object, new values
+    _, path_b = make_model_inputs_from_poses(T, ref)
+    assert _bits_equal(path_b, _reference_from_poses(T, ref)[1])
+    assert not np.array_equal(path_a, path_b)

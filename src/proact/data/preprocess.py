@@ -51,14 +51,16 @@ from proact.data.reference_paths import (
 from proact.data.trial import Dataset, Trial
 from proact.errors import DataFileError, InputError
 from proact.geometry.lie import (
+    body_twists_and_pose7,
     body_twists_from_poses,
     matrix_to_pose7,
     pose7_to_matrix,
     quat_make_continuous,
     quat_multiply,
+    quat_to_rotation_matrix,
     yaw_from_matrix,
 )
-from proact.geometry.polyline import local_segments
+from proact.geometry.polyline import Polyline, local_segments
 from proact.io_atomic import atomic_path
 from proact.rates import SOURCE_RATE_HZ
 
@@ -182,8 +184,30 @@ def model_inputs_batch(
     q_norm = np.linalg.norm(pose[..., 3:], axis=-1, keepdims=True)
     if np.any(q_norm < 1e-9):
         raise ValueError("pose7_hist: quaternion of zero norm")
+    return _tokens(
+        pose,
+        xi,
+        q_norm,
+        _reference_polyline(reference_path),
+        path_points,
+        path_spacing,
+        path_behind,
+    )
+
+
+def _tokens(
+    pose: np.ndarray,
+    xi: np.ndarray,
+    q_norm: np.ndarray,
+    path: Polyline,
+    path_points: int,
+    path_spacing: float,
+    path_behind: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`model_inputs_batch` after its checks: ``pose (B, T, 7)``, ``xi (B, T, 6)`` float64,
+    finite, ``q_norm (B, T, 1)`` the quaternions' norms (none near zero)."""
     q = pose[..., 3:] / q_norm
-    R_cur = Rotation.from_quat(q[:, -1]).as_matrix()  # (B, 3, 3)
+    R_cur = quat_to_rotation_matrix(q[:, -1])  # (B, 3, 3)
     p_rel = np.matmul(pose[..., :3] - pose[:, -1:, :3], R_cur)  # rows (R_cᵀ (p_k − p_c))ᵀ
     q_cur_conj = q[:, -1:] * np.array([-1.0, -1.0, -1.0, 1.0])
     q_rel = quat_multiply(q_cur_conj, q)
@@ -194,12 +218,32 @@ def model_inputs_batch(
     state = np.concatenate([p_rel, q_rel, xi], axis=-1).astype(np.float32)
 
     p_xy = pose[:, -1, :2]
-    seg_world = local_segments(reference_path, p_xy, path_points, path_spacing, behind=path_behind)
+    seg_world = local_segments(path, p_xy, path_points, path_spacing, behind=path_behind)
     yaw = yaw_from_matrix(R_cur)
     c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
     d = seg_world - p_xy[:, None, :]
     path_local = np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
     return state, path_local.astype(np.float32)
+
+
+#: The last reference path seen and its `Polyline` (arc lengths, segments): the 20 Hz loop passes
+#: the same path at every update, and building the polyline costs about as much as the tokens.
+_last_path: tuple[np.ndarray, Polyline] | None = None
+
+
+def _reference_polyline(reference_path: np.ndarray | Polyline) -> Polyline:
+    """`Polyline` of ``reference_path``, reused while the path's values are unchanged (compared,
+    not trusted by identity: a caller may refill its array)."""
+    global _last_path
+    if isinstance(reference_path, Polyline):
+        return reference_path
+    points = np.asarray(reference_path, dtype=np.float64)
+    last = _last_path
+    if last is not None and last[0].shape == points.shape and np.array_equal(last[0], points):
+        return last[1]
+    polyline = Polyline(points)
+    _last_path = (points.copy(), polyline)
+    return polyline
 
 
 def make_model_inputs(
@@ -244,10 +288,22 @@ def make_model_inputs_from_poses(
             f"T_world_obj: expected the last history + 1 = {cfg.history + 1} poses (T+1, 4, "
             f"4), got {T_seq.shape}"
         )
-    xi = object_twists(T_seq, 1.0 / cfg.rate_hz)
-    return make_model_inputs(
-        T_seq[1:], xi, reference_path, cfg.path_points, cfg.path_spacing, cfg.path_behind
+    # What make_model_inputs(T_seq[1:], object_twists(T_seq, dt), ...) computes, without checking
+    # again what body_twists_and_pose7 has checked (shape, finite, rotation blocks) or what holds
+    # by construction (finite twists, unit quaternions).
+    xi, pose7 = body_twists_and_pose7(T_seq, 1.0 / cfg.rate_hz)
+    pose = pose7[None]
+    q_norm = np.linalg.norm(pose[..., 3:], axis=-1, keepdims=True)
+    state, path = _tokens(
+        pose,
+        xi[None],
+        q_norm,
+        _reference_polyline(reference_path),
+        cfg.path_points,
+        cfg.path_spacing,
+        cfg.path_behind,
     )
+    return state[0], path[0]
 
 
 # --------------------------------------------------------------------------- windows

@@ -7,9 +7,11 @@ Conventions (``docs/conventions.md``):
 - ``T_a_b`` (4x4) takes b-frame coordinates to a-frame coordinates: ``p_a = T_a_b @ p_b``.
 - ``pose7 = [x, y, z, qx, qy, qz, qw]``, quaternion scalar last.
 
-Rotation parts are library calls: :class:`scipy.spatial.transform.Rotation` for batches
-(vectorised, robust at rotation angles near :math:`\pi`), Pinocchio's ``exp3``/``log3`` for a
-single rotation (a few µs, where scipy's per-call overhead is tens of µs: it matters at 500 Hz).
+Rotation parts are library algorithms: SciPy's (:class:`scipy.spatial.transform.Rotation`,
+robust at rotation angles near :math:`\pi`) for batches, its matrix/quaternion/rotation-vector
+conversions written out here bit for bit without the per-call object, Pinocchio's
+``exp3``/``log3`` for a single rotation (a few µs, where scipy's per-call overhead is tens of
+µs: it matters at 500 Hz).
 The translational parts of exp6/log6, the matrices :math:`V(\omega)` and :math:`V(\omega)^{-1}`,
 are closed forms evaluated for whole batches, with Taylor series below :data:`SERIES_THETA`.
 They are checked sample by sample against Pinocchio's ``exp6``/``log6`` and against
@@ -19,7 +21,8 @@ a Python round trip per pose (measured: 0.67 s for 10⁵ poses against 0.17 s ba
 
 Every function accepts any leading batch shape (``(..., 4, 4)``, ``(..., 6)``), validates shape,
 finiteness and (for transforms) that the rotation block is a rotation, and raises
-:class:`ValueError` naming the argument otherwise.
+:class:`ValueError` naming the argument otherwise (``matrix_to_pose7(..., validate=False)`` and
+:func:`quat_multiply` excepted).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ __all__ = [
     "SERIES_THETA",
     "adjoint",
     "angle_near",
+    "body_twists_and_pose7",
     "body_twists_from_poses",
     "inverse",
     "matrix_to_pose7",
@@ -42,6 +46,7 @@ __all__ = [
     "pose7_to_matrix",
     "quat_make_continuous",
     "quat_multiply",
+    "quat_to_rotation_matrix",
     "quat_xyzw_from_yaw",
     "se3_exp",
     "se3_log",
@@ -136,7 +141,98 @@ def _rot_log(R: Array) -> Array:
         return np.asarray(pin.log3(R))
     if R.size == 0:
         return np.zeros((*batch, 3))
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape((*batch, 3))
+    return _rotvec_from_quat(*_quat_from_matrix(R.reshape(-1, 3, 3))).reshape((*batch, 3))
+
+
+# SciPy's conversions, written out: `Rotation` builds an object and checks its input on every
+# call, about 0.1 ms for 60 matrices, which the 20 Hz predictor pays twice per update. These are
+# the same floating-point operations in the same order as SciPy's Cython loops (scipy 1.11-1.17:
+# Markley's matrix -> quaternion with the largest-of-four-cases choice, quaternion -> matrix,
+# quaternion -> rotation vector), so the results are bit for bit SciPy's; tests/test_lie.py checks
+# that against the installed SciPy. The transcendental functions are the C library's (`math`), as
+# in SciPy, never numpy's SIMD loops, whose last bit may differ.
+
+#: SciPy orthogonalises (SVD) any matrix whose R Rᵀ fails ``np.isclose(R Rᵀ, I, atol=1e-12)``
+#: (|off-diagonal| <= 1e-12, |diagonal − 1| <= 1e-12 + 1e-5): a batch that is not inside these
+#: bounds with a margin is handed to SciPy itself.
+_ORTHO_BOUND = np.where(np.eye(3, dtype=bool), 0.9e-5, 0.9e-12)
+_EYE3 = np.eye(3)
+
+
+def _quat_from_matrix(m: Array) -> tuple[Array, Array, Array, Array]:
+    """Unit quaternions, scalar last, of rotation matrices (N, 3, 3) as four (N,) arrays x, y, z,
+    w: SciPy's ``Rotation.from_matrix(m).as_quat()`` bit for bit. The caller has checked that the
+    determinants are positive (`_check_rotation`, or products of checked rotations): SciPy's
+    check for det <= 0 is not repeated."""
+    n = m.shape[0]
+    gram = np.matmul(m, np.swapaxes(m, -1, -2))
+    if not np.all(np.abs(gram - _EYE3) <= _ORTHO_BOUND):
+        q = np.asarray(Rotation.from_matrix(m).as_quat())
+        return q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m.reshape(n, 9).T.copy()  # contiguous rows
+    trace = m00 + m11 + m22
+    # Markley's four cases; the first of equal maxima of (m00, m11, m22, trace) wins, as in SciPy.
+    choice = np.argmax(np.stack([m00, m11, m22, trace]), axis=0)
+    one_minus = 1.0 - trace
+    s01, s02, s12 = m10 + m01, m20 + m02, m21 + m12
+    d21, d02, d10 = m21 - m12, m02 - m20, m10 - m01
+    x = np.choose(choice, (one_minus + 2.0 * m00, s01, s02, d21))
+    y = np.choose(choice, (s01, one_minus + 2.0 * m11, s12, d02))
+    z = np.choose(choice, (s02, s12, one_minus + 2.0 * m22, d10))
+    w = np.choose(choice, (d21, d02, d10, 1.0 + trace))
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    return x / norm, y / norm, z / norm, w / norm
+
+
+def _quat_canonical(x: Array, y: Array, z: Array, w: Array) -> tuple[Array, Array, Array, Array]:
+    """The sign of quaternions (x, y, z, w) that makes w > 0 (ties: the first non-zero of x, y, z
+    positive): SciPy's ``as_quat(canonical=True)``."""
+    flip = (w < 0) | ((w == 0) & ((x < 0) | ((x == 0) & ((y < 0) | ((y == 0) & (z < 0))))))
+    if not flip.any():
+        return x, y, z, w
+    return (
+        np.where(flip, x * -1.0, x),
+        np.where(flip, y * -1.0, y),
+        np.where(flip, z * -1.0, z),
+        np.where(flip, w * -1.0, w),
+    )
+
+
+def _rotvec_from_quat(x: Array, y: Array, z: Array, w: Array) -> Array:
+    """Rotation vectors (N, 3), angle in [0, π], of unit quaternions (x, y, z, w): SciPy's
+    ``as_rotvec``."""
+    x, y, z, w = _quat_canonical(x, y, z, w)
+    n3 = np.sqrt(x * x + y * y + z * z)
+    atan2, sin = math.atan2, math.sin
+    angle = 2.0 * np.array([atan2(a, b) for a, b in zip(n3.tolist(), w.tolist(), strict=True)])
+    half_sin = np.array([sin(a) for a in (angle / 2.0).tolist()])
+    small = angle <= 1e-3  # SciPy's Taylor series below 1e-3 rad
+    a2 = angle * angle
+    scale = np.where(
+        small, 2.0 + a2 / 12.0 + 7.0 * a2 * a2 / 2880.0, angle / np.where(small, 1.0, half_sin)
+    )
+    return np.stack([scale * x, scale * y, scale * z], axis=1)
+
+
+def _matrix_from_quat(q: Array) -> Array:
+    """Rotation matrices (N, 3, 3) of quaternions (N, 4) of non-zero norm, normalised first:
+    SciPy's ``Rotation.from_quat(q).as_matrix()``."""
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    R = np.empty((q.shape[0], 3, 3))
+    R[:, 0, 0] = x2 - y2 - z2 + w2
+    R[:, 1, 0] = 2.0 * (xy + zw)
+    R[:, 2, 0] = 2.0 * (xz - yw)
+    R[:, 0, 1] = 2.0 * (xy - zw)
+    R[:, 1, 1] = -x2 + y2 - z2 + w2
+    R[:, 2, 1] = 2.0 * (yz + xw)
+    R[:, 0, 2] = 2.0 * (xz + yw)
+    R[:, 1, 2] = 2.0 * (yz - xw)
+    R[:, 2, 2] = -x2 - y2 + z2 + w2
+    return R
 
 
 def _matvec(R: Array, x: Array) -> Array:
@@ -174,7 +270,11 @@ def _log_coeff(theta: Array) -> Array:
 
 
 def _se3_log_Rp(R: Array, p: Array) -> Array:
-    omega = _rot_log(R)
+    return _se3_log_omega_p(_rot_log(R), p)
+
+
+def _se3_log_omega_p(omega: Array, p: Array) -> Array:
+    """se3 log from the rotation's log ``omega`` and the translation ``p``."""
     theta = np.linalg.norm(omega, axis=-1, keepdims=True)
     c = _log_coeff(theta)
     # [ω]×² p = ω(ω·p) − θ² p
@@ -310,6 +410,29 @@ def body_twists_from_poses(T_seq: ArrayLike, dt: float) -> Array:
     return _se3_log_Rp(R_rel, p_rel) / float(dt)
 
 
+def body_twists_and_pose7(T_seq: ArrayLike, dt: float) -> tuple[Array, Array]:
+    """``(body_twists_from_poses(T_seq, dt), matrix_to_pose7(T_seq[1:]))``, bit for bit, with one
+    validation and one matrix-to-quaternion pass over both sets of rotations (the relative ones of
+    the twists and the poses'): the 20 Hz predictor's history twists and pose tokens."""
+    if not (isinstance(dt, (int, float, np.floating, np.integer)) and np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt: expected a positive finite time step in s, got {dt!r}")
+    a = _transform("T_seq", T_seq)
+    if a.ndim != 3 or a.shape[0] < 2:
+        raise ValueError(f"T_seq: expected shape (N, 4, 4) with N >= 2, got {a.shape}")
+    R, p = a[:, :3, :3], a[:, :3, 3]
+    Rt_k = np.swapaxes(R[:-1], -1, -2)
+    R_rel = np.matmul(Rt_k, R[1:])
+    p_rel = _matvec(Rt_k, p[1:] - p[:-1])
+    n = R_rel.shape[0]
+    # Element by element arithmetic only (no transcendental function): the batch does not change a
+    # bit of either half.
+    x, y, z, w = _quat_from_matrix(np.concatenate([R_rel, R[1:]]))
+    omega = _rotvec_from_quat(x[:n], y[:n], z[:n], w[:n])
+    twists = _se3_log_omega_p(omega, p_rel) / float(dt)
+    q = np.stack(_quat_canonical(x[n:], y[n:], z[n:], w[n:]), axis=1)
+    return twists, np.concatenate([p[1:], q], axis=-1)
+
+
 # --------------------------------------------------------------------------- pose vectors
 
 
@@ -325,19 +448,21 @@ def pose7_to_matrix(pose7: ArrayLike) -> Array:
     if np.any(norms < 1e-9):
         raise ValueError(f"pose7: quaternion of (near) zero norm, min norm {norms.min():.3g}")
     batch = a.shape[:-1]
-    R = Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape((*batch, 3, 3))
+    R = _matrix_from_quat(q.reshape(-1, 4)).reshape((*batch, 3, 3))
     return _homogeneous(R, a[..., :3])
 
 
-def matrix_to_pose7(T: ArrayLike) -> Array:
+def matrix_to_pose7(T: ArrayLike, *, validate: bool = True) -> Array:
     """``[x, y, z, qx, qy, qz, qw]`` (..., 7) of transform(s) (..., 4, 4), with qw >= 0.
 
     The sign is canonical per sample, so a sequence can jump q → −q; pass sequences through
-    :func:`quat_make_continuous`.
+    :func:`quat_make_continuous`. ``validate=False`` skips the checks of shape, finiteness and
+    rotation block, for float64 transforms the caller has already validated (the 20 Hz
+    predictor's history, checked once by :func:`body_twists_from_poses`).
     """
-    a = _transform("T", T)
+    a = _transform("T", T) if validate else np.asarray(T, dtype=float)
     batch = a.shape[:-2]
-    q = Rotation.from_matrix(a[..., :3, :3].reshape(-1, 3, 3)).as_quat(canonical=True)
+    q = np.stack(_quat_canonical(*_quat_from_matrix(a[..., :3, :3].reshape(-1, 3, 3))), axis=1)
     return np.concatenate([a[..., :3, 3], q.reshape((*batch, 4))], axis=-1)
 
 
@@ -367,9 +492,17 @@ def quat_multiply(a: ArrayLike, b: ArrayLike) -> Array:
     b = np.asarray(b, dtype=float)
     av, aw = a[..., :3], a[..., 3:]
     bv, bw = b[..., :3], b[..., 3:]
-    v = aw * bv + bw * av + np.cross(av, bv)
+    v = aw * bv + bw * av + _cross(av, bv)  # np.cross's operations, at a fraction of its cost
     w = aw * bw - np.sum(av * bv, axis=-1, keepdims=True)
     return np.concatenate([v, w], axis=-1)
+
+
+def quat_to_rotation_matrix(q: ArrayLike) -> Array:
+    """Rotation matrices (..., 3, 3) of scalar-last quaternions (..., 4), normalised first: SciPy's
+    ``Rotation.from_quat(q).as_matrix()`` bit for bit. No validation (for token building, like
+    :func:`quat_multiply`): the caller guarantees finite quaternions of non-zero norm."""
+    a = np.asarray(q, dtype=float)
+    return _matrix_from_quat(a.reshape(-1, 4)).reshape((*a.shape[:-1], 3, 3))
 
 
 def yaw_from_matrix(T: ArrayLike) -> Array:
