@@ -455,3 +455,33 @@ def test_reference_path_refilled_in_place_is_seen():
     _, path_b = make_model_inputs_from_poses(T, ref)
     assert _bits_equal(path_b, _reference_from_poses(T, ref)[1])
     assert not np.array_equal(path_a, path_b)
+
+
+def test_shifted_histories_checked_and_bit_identical():
+    """The 20 Hz loop's case: each update the history shifts by one pose. Only the new pose is
+    checked again; the tokens stay the reference's and a bad new pose still raises."""
+    rng = np.random.default_rng(7)
+    n, T = 200, 61
+    yaw = np.cumsum(rng.uniform(-0.07, 0.07, n))
+    traj = np.tile(np.eye(4), (n, 1, 1))
+    traj[:, :3, :3] = Rotation.from_euler("z", yaw[:, None]).as_matrix()
+    traj[:, :2, 3] = np.cumsum(rng.uniform(-0.05, 0.06, (n, 2)), axis=0)
+    ref = np.column_stack([np.linspace(-5, 10, 120), np.linspace(-2, 6, 120)])
+    xi_all = object_twists(traj, 0.05)
+    for t in range(T - 1, n):
+        window = traj[t - T + 1 : t + 1]
+        want = _reference_from_poses(window, ref)
+        got = make_model_inputs_from_poses(window, ref)
+        hist = make_model_inputs(window[1:], xi_all[t - T + 1 : t], ref)
+        assert _bits_equal(got[0], want[0]) and _bits_equal(got[1], want[1]), t
+        assert _bits_equal(hist[0], want[0]) and _bits_equal(hist[1], want[1]), t
+    bad = np.concatenate([traj[n - T + 1 :], traj[-1:]])
+    bad[-1, :3, :3] *= 1.01  # not a rotation
+    with pytest.raises(ValueError, match="T_seq: rotation block"):
+        make_model_inputs_from_poses(bad, ref)
+    with pytest.raises(ValueError, match="T: rotation block"):
+        make_model_inputs(bad[1:], xi_all[-T + 1 :], ref)
+    nan = np.concatenate([traj[n - T + 1 :], traj[-1:]])
+    nan[-1, 0, 3] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        make_model_inputs_from_poses(nan, ref)

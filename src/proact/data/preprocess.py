@@ -58,6 +58,7 @@ from proact.geometry.lie import (
     quat_make_continuous,
     quat_multiply,
     quat_to_rotation_matrix,
+    validate_transforms,
     yaw_from_matrix,
 )
 from proact.geometry.polyline import Polyline, local_segments
@@ -226,6 +227,32 @@ def _tokens(
     return state, path_local.astype(np.float32)
 
 
+class _ShiftedHistoryCheck:
+    """Validates pose histories (N, 4, 4) as transforms (`validate_transforms`, errors naming
+    ``name``), checking only the newest pose when the others are the previous validated history
+    shifted by one update: the 20 Hz loop's case. The checks are per pose, so the outcome is the
+    same as checking all of them."""
+
+    __slots__ = ("_last", "name")
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self._last: np.ndarray | None = None
+
+    def __call__(self, T: np.ndarray) -> np.ndarray:
+        last = self._last
+        if last is not None and last.shape == T.shape and np.array_equal(last[1:], T[:-1]):
+            validate_transforms(T[-1:], self.name)
+        else:
+            validate_transforms(T, self.name)
+        self._last = T.copy()
+        return T
+
+
+_checked_history = _ShiftedHistoryCheck("T_seq")  # make_model_inputs_from_poses
+_checked_hist_poses = _ShiftedHistoryCheck("T")  # make_model_inputs
+
+
 #: The last reference path seen and its `Polyline` (arc lengths, segments): the 20 Hz loop passes
 #: the same path at every update, and building the polyline costs about as much as the tokens.
 _last_path: tuple[np.ndarray, Polyline] | None = None
@@ -262,11 +289,22 @@ def make_model_inputs(
     T_hist = np.asarray(T_world_obj_hist, dtype=np.float64)
     if T_hist.ndim != 3 or T_hist.shape[1:] != (4, 4):
         raise ValueError(f"T_world_obj_hist: expected shape (T, 4, 4), got {T_hist.shape}")
-    pose = matrix_to_pose7(T_hist)  # validates the transforms
-    state, path = model_inputs_batch(
-        pose[None],
-        np.asarray(twists_hist)[None],
-        reference_path,
+    # model_inputs_batch(matrix_to_pose7(T_hist)[None], twists_hist[None], ...) with the checks
+    # that cannot fail here left out (finite poses and unit quaternions by construction).
+    pose = matrix_to_pose7(_checked_hist_poses(T_hist), validate=False)[None]
+    xi = np.asarray(twists_hist, dtype=np.float64)[None]
+    if pose.shape[1] < 1:
+        raise ValueError(f"pose7_hist: expected shape (B, T, 7), got {pose.shape}")
+    if xi.shape != (*pose.shape[:2], 6):
+        raise ValueError(f"twists_hist: expected shape {(*pose.shape[:2], 6)}, got {xi.shape}")
+    if not np.all(np.isfinite(xi)):
+        raise ValueError("pose7_hist / twists_hist: contain non-finite values")
+    q_norm = np.linalg.norm(pose[..., 3:], axis=-1, keepdims=True)
+    state, path = _tokens(
+        pose,
+        xi,
+        q_norm,
+        _reference_polyline(reference_path),
         path_points,
         path_spacing,
         path_behind,
@@ -291,7 +329,7 @@ def make_model_inputs_from_poses(
     # What make_model_inputs(T_seq[1:], object_twists(T_seq, dt), ...) computes, without checking
     # again what body_twists_and_pose7 has checked (shape, finite, rotation blocks) or what holds
     # by construction (finite twists, unit quaternions).
-    xi, pose7 = body_twists_and_pose7(T_seq, 1.0 / cfg.rate_hz)
+    xi, pose7 = body_twists_and_pose7(_checked_history(T_seq), 1.0 / cfg.rate_hz, validate=False)
     pose = pose7[None]
     q_norm = np.linalg.norm(pose[..., 3:], axis=-1, keepdims=True)
     state, path = _tokens(

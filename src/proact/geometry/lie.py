@@ -54,6 +54,7 @@ __all__ = [
     "so3_log",
     "transform_twist",
     "transform_wrench",
+    "validate_transforms",
     "wrap_angle",
     "yaw_from_matrix",
     "yaw_from_quat_xyzw",
@@ -410,13 +411,23 @@ def body_twists_from_poses(T_seq: ArrayLike, dt: float) -> Array:
     return _se3_log_Rp(R_rel, p_rel) / float(dt)
 
 
-def body_twists_and_pose7(T_seq: ArrayLike, dt: float) -> tuple[Array, Array]:
+def validate_transforms(T: ArrayLike, name: str = "T") -> Array:
+    """``T`` as a float array of homogeneous transforms (..., 4, 4), checked as every function here
+    checks its transforms (shape, finite, bottom row, rotation block); ValueError naming ``name``
+    otherwise."""
+    return _transform(name, T)
+
+
+def body_twists_and_pose7(
+    T_seq: ArrayLike, dt: float, *, validate: bool = True
+) -> tuple[Array, Array]:
     """``(body_twists_from_poses(T_seq, dt), matrix_to_pose7(T_seq[1:]))``, bit for bit, with one
     validation and one matrix-to-quaternion pass over both sets of rotations (the relative ones of
-    the twists and the poses'): the 20 Hz predictor's history twists and pose tokens."""
+    the twists and the poses'): the 20 Hz predictor's history twists and pose tokens.
+    ``validate=False``: the caller has passed ``T_seq`` through :func:`validate_transforms`."""
     if not (isinstance(dt, (int, float, np.floating, np.integer)) and np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: expected a positive finite time step in s, got {dt!r}")
-    a = _transform("T_seq", T_seq)
+    a = _transform("T_seq", T_seq) if validate else np.asarray(T_seq, dtype=float)
     if a.ndim != 3 or a.shape[0] < 2:
         raise ValueError(f"T_seq: expected shape (N, 4, 4) with N >= 2, got {a.shape}")
     R, p = a[:, :3, :3], a[:, :3, 3]
@@ -502,7 +513,25 @@ def quat_to_rotation_matrix(q: ArrayLike) -> Array:
     ``Rotation.from_quat(q).as_matrix()`` bit for bit. No validation (for token building, like
     :func:`quat_multiply`): the caller guarantees finite quaternions of non-zero norm."""
     a = np.asarray(q, dtype=float)
+    if a.size == 4:  # one quaternion (the predictor's current pose): the same IEEE operations on
+        # Python floats cost a tenth of numpy's per-call overhead
+        return _matrix_from_one_quat(*a.ravel().tolist()).reshape((*a.shape[:-1], 3, 3))
     return _matrix_from_quat(a.reshape(-1, 4)).reshape((*a.shape[:-1], 3, 3))
+
+
+def _matrix_from_one_quat(x: float, y: float, z: float, w: float) -> Array:
+    """`_matrix_from_quat` of one quaternion, operation for operation."""
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    return np.array(
+        [
+            [x2 - y2 - z2 + w2, 2.0 * (xy - zw), 2.0 * (xz + yw)],
+            [2.0 * (xy + zw), -x2 + y2 - z2 + w2, 2.0 * (yz - xw)],
+            [2.0 * (xz - yw), 2.0 * (yz + xw), -x2 - y2 + z2 + w2],
+        ]
+    )
 
 
 def yaw_from_matrix(T: ArrayLike) -> Array:
