@@ -9,6 +9,9 @@ Target (issue 13 §2): p99 <= 3.5 ms for the paper-size model (the 20 Hz budget 
 Runtime's thread spinning) in alternating rounds of the same inputs, so that a shared
 machine's load falls on all of them alike, and reports for each its CPU time per call and
 whether its predictions are bit for bit those of the default (``onnx``, one thread).
+
+Both modes also time the tokens the loop builds before each call (`time_tokens`: the
+``tokens`` row, µs in the JSON).
 """
 
 from __future__ import annotations
@@ -132,6 +135,40 @@ def time_predictor(predictor: Any, iters: int, warmup: int, seed: int = 0) -> np
     return times
 
 
+def time_tokens(predictor: Any, iters: int, warmup: int, seed: int = 0) -> dict[str, Any]:
+    """The 20 Hz loop's token building before `predict` (`make_model_inputs_from_poses`: twists
+    from the last T + 1 poses, pose and path tokens) on a planar carrying trajectory (0.8 m/s, a
+    wandering heading) whose history shifts by one pose per call, as in the loop: wall-clock
+    percentiles and process CPU time per call."""
+    from proact.data.preprocess import make_model_inputs_from_poses
+    from proact.geometry.lie import planar_pose_matrix
+
+    w = predictor.window_config()
+    rng = np.random.default_rng(seed)
+    n = warmup + iters + w.history + 1
+    yaw = np.cumsum(rng.uniform(-0.05, 0.05, n))
+    x, y = np.cumsum(0.04 * np.cos(yaw)), np.cumsum(0.04 * np.sin(yaw))
+    poses = planar_pose_matrix(x, y, yaw, 0.95)
+    path = np.column_stack([x[::5], y[::5]])
+    for i in range(warmup):
+        make_model_inputs_from_poses(poses[i : i + w.history + 1], path, w)
+    times = np.empty(iters)
+    c0 = time.process_time()
+    for k in range(iters):
+        i = warmup + k
+        t0 = time.perf_counter()
+        make_model_inputs_from_poses(poses[i : i + w.history + 1], path, w)
+        times[k] = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    summary = latency_summary(times)
+    return {
+        "iters": summary["n"],
+        "p50_us": summary["p50_us"],
+        "p99_us": summary["p99_us"],
+        "cpu_us_per_call": 1e6 * cpu / iters,
+    }
+
+
 def _row(times_s: np.ndarray) -> dict[str, Any]:
     summary = latency_summary(times_s)
     return {
@@ -204,6 +241,11 @@ def _print_table(result: dict[str, Any], names: list[str]) -> None:
             f"{name:<20} {r['p50_ms']:7.2f} {r['p99_ms']:7.2f} {r['max_ms']:7.2f} "
             f"{r['mean_ms']:7.2f} {r['cpu_ms_per_call']:7.2f}  {same}"
         )
+    tok = result["tokens"]
+    print(
+        f"{'tokens':<20} {tok['p50_us'] / 1e3:7.2f} {tok['p99_us'] / 1e3:7.2f} {'':>7} {'':>7} "
+        f"{tok['cpu_us_per_call'] / 1e3:7.2f}  inputs of one update (make_model_inputs_from_poses)"
+    )
     print(f"target p99 <= {result['target_p99_ms']} ms; machine {result['machine']}")
 
 
@@ -236,6 +278,7 @@ def run(args: argparse.Namespace) -> int:
         },
         "threads": threads,
         **results,
+        "tokens": time_tokens(predictor, args.iters, args.warmup),
         "target_p99_ms": TARGET_P99_MS,
         "machine": machine_info(),
     }
