@@ -70,6 +70,9 @@ SERIES_THETA = 0.1
 #: Tolerance on max |RᵀR − I| and on the bottom row [0, 0, 0, 1] of a homogeneous transform.
 ROTATION_TOL = 1e-6
 
+_EYE3 = np.eye(3)
+_BOTTOM_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
 
 # --------------------------------------------------------------------------- validation
 
@@ -89,7 +92,7 @@ def _check_rotation(name: str, R: Array) -> None:
     """Raise unless every (3, 3) block of ``R`` is orthonormal with determinant +1."""
     if R.size == 0:
         return
-    gram_err = np.abs(np.matmul(np.swapaxes(R, -1, -2), R) - np.eye(3)).max()
+    gram_err = np.abs(np.matmul(np.swapaxes(R, -1, -2), R) - _EYE3).max()
     det = np.sum(R[..., 0] * _cross(R[..., 1], R[..., 2]), axis=-1)
     if gram_err > ROTATION_TOL or np.any(det <= 0.0):
         raise ValueError(
@@ -101,7 +104,7 @@ def _check_rotation(name: str, R: Array) -> None:
 def _transform(name: str, T: ArrayLike) -> Array:
     """``T`` validated as homogeneous transform(s) of shape ``(..., 4, 4)``."""
     a = _array(name, T, (4, 4))
-    bottom_err = np.abs(a[..., 3, :] - (0.0, 0.0, 0.0, 1.0)).max(initial=0.0)
+    bottom_err = np.abs(a[..., 3, :] - _BOTTOM_ROW).max(initial=0.0)
     if bottom_err > ROTATION_TOL:
         raise ValueError(f"{name}: bottom row is not [0, 0, 0, 1] (max deviation {bottom_err:.3g})")
     _check_rotation(name, a[..., :3, :3])
@@ -157,7 +160,6 @@ def _rot_log(R: Array) -> Array:
 #: (|off-diagonal| <= 1e-12, |diagonal − 1| <= 1e-12 + 1e-5): a batch that is not inside these
 #: bounds with a margin is handed to SciPy itself.
 _ORTHO_BOUND = np.where(np.eye(3, dtype=bool), 0.9e-5, 0.9e-12)
-_EYE3 = np.eye(3)
 
 
 def _quat_from_matrix(m: Array) -> tuple[Array, Array, Array, Array]:
