@@ -1,8 +1,9 @@
 r"""The paper's preprocessing (§IV-A "Training"): from trials to model windows.
 
 One code path serves training (:func:`build_windows`) and the online 20 Hz predictor
-(:func:`make_model_inputs`, :func:`make_model_inputs_from_poses`): both go through
-:func:`model_inputs_batch`.
+(:func:`make_model_inputs`, :func:`make_model_inputs_from_poses`): both build their tokens with
+the body of :func:`model_inputs_batch` (the online functions skip the checks their own checks
+make redundant; the tokens are the same bits).
 
 Definitions (rate :math:`f = 20` Hz, :math:`\Delta t = 1/f`):
 
