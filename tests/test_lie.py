@@ -429,6 +429,11 @@ def test_rotation_conversions_are_scipys_bit_for_bit(rng):
         assert _same_bits(lie.quat_to_rotation_matrix(q), Rotation.from_quat(q).as_matrix())
         pose = np.hstack([T[:, :3, 3], q])
         assert _same_bits(lie.pose7_to_matrix(pose)[:, :3, :3], Rotation.from_quat(q).as_matrix())
+        for one in q[:20]:  # a single quaternion takes the Python-float path
+            assert _same_bits(lie.quat_to_rotation_matrix(one), Rotation.from_quat(one).as_matrix())
+            assert _same_bits(
+                lie.quat_to_rotation_matrix(one[None]), Rotation.from_quat(one[None]).as_matrix()
+            )
 
 
 def test_not_quite_orthogonal_matrices_take_scipys_path(rng):
