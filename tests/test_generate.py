@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,8 @@ from proact.sim.cohort import default_cohort
 from proact.sim.dyad import GOAL_SPEED
 from proact.sim.generate import (
     PRESETS,
+    REST_EXTRA_AFTER_S,
+    REST_EXTRA_BEFORE_S,
     REST_PADDING_S,
     REVERSE_SUFFIX,
     add_generate_parser,
@@ -152,15 +155,34 @@ def test_default_design_is_balanced() -> None:
         len(train) // n_combos,
         len(train) // n_combos + 1,
     }
-    assert all(j.rest_s == REST_PADDING_S for j in plan_jobs(spec, default_cohort(), seed=0))
+    jobs = plan_jobs(spec, default_cohort(), seed=0)
+    before = np.array([j.rest_before_s for j in jobs])
+    after = np.array([j.rest_after_s for j in jobs])
+    # at least the model's history, then a per-trial draw: a rest's length does not tell the start
+    assert before.min() >= REST_PADDING_S and after.min() >= REST_PADDING_S
+    assert before.max() <= REST_PADDING_S + REST_EXTRA_BEFORE_S
+    assert after.max() <= REST_PADDING_S + REST_EXTRA_AFTER_S
+    assert np.std(before) > 0.8 and np.std(after) > 0.4  # ~U(3, 7) and ~U(3, 5)
+    # on the 20 Hz grid, and drawn from a stream of their own: the persons do not change with them
+    assert np.allclose(before * 20, np.round(before * 20))
+    flat = replace(spec, rest_extra_before_s=0.0, rest_extra_after_s=0.0)
+    flat_jobs = plan_jobs(flat, default_cohort(), seed=0)
+    assert [(j.leader, j.follower, j.seed) for j in flat_jobs] == [
+        (j.leader, j.follower, j.seed) for j in jobs
+    ]
+    assert all(j.rest_before_s == REST_PADDING_S for j in flat_jobs)
 
 
 def test_recordings_start_and_end_at_rest(small_dataset: tuple[Path, dict]) -> None:
-    """Motion capture runs `rest_s` before the team starts and after it stops: windows see
-    rest -> motion and motion -> rest."""
+    """Motion capture runs at least `rest_s` before the team starts and after it stops: windows
+    see rest -> motion and motion -> rest."""
     out, _ = small_dataset
-    rest = PRESETS["small"].rest_s
+    rest_min = PRESETS["small"].rest_s
+    lengths = []
     for trial in open_dataset(out).trials():
+        rest = trial.meta["rest_before_s"]
+        lengths.append(rest)
+        assert rest >= rest_min and trial.meta["rest_after_s"] >= rest_min
         speed = np.linalg.norm(np.diff(trial.pose7[:, :2], axis=0), axis=1) / np.diff(trial.t)
         n_rest = round(rest / 0.005) // 10  # 50 ms windows
         # the paper's windowed speed (50 ms means, then differences): mocap noise averages out
@@ -174,12 +196,14 @@ def test_recordings_start_and_end_at_rest(small_dataset: tuple[Path, dict]) -> N
             trial.trial_id
         )
         start = next(e["t"] for e in trial.meta["events"] if e["kind"] == "motion_start")
-        assert start >= rest and trial.meta["rest_before_s"] == pytest.approx(rest)
+        assert start >= rest
         if trial.meta["outcome"] == "goal":
-            assert slow[-(n_rest - 1) :].max() < 1.5 * GOAL_SPEED, (
+            n_after = round(rest_min / 0.005) // 10
+            assert slow[-(n_after - 1) :].max() < 1.5 * GOAL_SPEED, (
                 trial.trial_id
             )  # swaying below GOAL_SPEED
         assert speed.size == trial.n_samples - 1
+    assert len(set(lengths)) > 1  # the pre-roll's length varies from trial to trial
 
 
 def test_run_job_reproduces_its_trial(tmp_path: Path) -> None:

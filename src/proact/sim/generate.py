@@ -12,9 +12,13 @@ Shaped like the paper's data (§IV-A, §V-A):
   72 layout x direction x instruction combinations, like the 31 pairs of the source dataset;
 - **test** split: 2 further pairs (held-out persons) carry the ``container`` (3.75 kg) in the
   ``evaluation`` layout, 11 trials each = 22 trials (the paper's independent test set);
-- every recording starts and ends at rest for ``REST_PADDING_S`` (3 s, the model's history):
-  motion capture runs before the team starts and after it stops (`simulate_dyad`'s
-  ``rest_before_s`` / ``rest_after_s``), so windows hold rest -> motion and motion -> rest;
+- every recording starts and ends at rest for at least ``REST_PADDING_S`` (3 s, the model's
+  history): motion capture runs before the team starts and after it stops (`simulate_dyad`'s
+  ``rest_before_s`` / ``rest_after_s``), so windows hold rest -> motion and motion -> rest. The
+  pre-roll lasts 3 s plus up to ``REST_EXTRA_BEFORE_S`` (uniform, per trial): with a rest of
+  always the same length a model learns that a 3 s rest is followed by the start, and in the
+  closed loop it starts the object before the person (issue 11). Like the paper's recordings,
+  which begin some variable time before the team moves, a rest's length tells nothing;
 - object pose at 200 Hz with motion-capture noise (`proact.sim.dyad`), written with
   `proact.data.trial.write_trial` / `write_dataset_index`;
 - ``layouts/<name>.yaml``: each layout with its reference path rebuilt the paper's way, as the
@@ -46,7 +50,7 @@ from numpy.typing import NDArray
 
 from proact.errors import InputError
 from proact.geometry.polyline import cumulative_arc_length, remove_duplicates, resample
-from proact.rates import DEMONSTRATION_RATE_HZ
+from proact.rates import DEMONSTRATION_RATE_HZ, SOURCE_RATE_HZ
 from proact.sim.cohort import Cohort, Pair, default_cohort, load_cohort
 from proact.sim.person_params import PersonParams
 
@@ -89,8 +93,12 @@ class GeneratePreset:
     #: directions the training layouts are travelled in: ``forward`` (the file's start to goal) and
     #: ``reverse`` (`Workspace.reversed`: the same turns the other way, both orientations)
     directions: tuple[str, ...] = ("forward",)
-    #: recording at rest before the persons start and after the goal (s), both splits
+    #: recording at rest before the persons start and after the goal (s), both splits: at least
+    #: `rest_s`, plus a per-trial uniform draw of up to `rest_extra_before_s` /
+    #: `rest_extra_after_s`
     rest_s: float = 0.0
+    rest_extra_before_s: float = 0.0
+    rest_extra_after_s: float = 0.0
 
 
 _BEHAVIOURS = ("normal", "quickly", "smoothly", "avoiding_obstacles")
@@ -99,12 +107,28 @@ REVERSE_SUFFIX = "_reverse"
 #: rest recorded before the team starts and after it stops (s): the model's history, 60 steps at
 #: 20 Hz (§IV-A), so that some windows see only rest before the first motion and after the last
 REST_PADDING_S = 3.0
+#: the most rest added to the pre-roll / post-roll (s, uniform per trial): pre-rolls of 3-7 s
+#: make "3 s at rest" a poor predictor of the start (for a full-rest history the start comes
+#: within the 1 s horizon in ~40 % of the windows instead of all), post-rolls of 3-5 s add
+#: rest -> rest windows after the stop
+REST_EXTRA_BEFORE_S = 4.0
+REST_EXTRA_AFTER_S = 2.0
 
 PRESETS: dict[str, GeneratePreset] = {
     # 31 pairs x 16 of the 9 layouts x 2 directions x 4 instructions (a rotating balanced design:
     # every pair travels every layout, each combination ~7 times) + 2 test pairs x 11 trials
     "default": GeneratePreset(
-        "default", 31, None, _BEHAVIOURS, 16, 2, 11, directions=_DIRECTIONS, rest_s=REST_PADDING_S
+        "default",
+        31,
+        None,
+        _BEHAVIOURS,
+        16,
+        2,
+        11,
+        directions=_DIRECTIONS,
+        rest_s=REST_PADDING_S,
+        rest_extra_before_s=REST_EXTRA_BEFORE_S,
+        rest_extra_after_s=REST_EXTRA_AFTER_S,
     ),
     # a quick, complete dataset for tests: 4 pairs x 3 trials on the three shortest layouts + 4
     # test trials
@@ -119,6 +143,8 @@ PRESETS: dict[str, GeneratePreset] = {
         max_time_s=40.0,
         directions=_DIRECTIONS,
         rest_s=REST_PADDING_S,
+        rest_extra_before_s=REST_EXTRA_BEFORE_S,
+        rest_extra_after_s=REST_EXTRA_AFTER_S,
     ),
 }
 
@@ -138,7 +164,8 @@ class TrialJob:
     seed: int
     max_time_s: float
     cohort_behaviours: tuple[tuple[str, Any], ...] = ()
-    rest_s: float = 0.0
+    rest_before_s: float = 0.0  # recording before the persons' go (s)
+    rest_after_s: float = 0.0  # recording at rest after the goal (s; at least SETTLE_TIME)
 
 
 def _trial_seed(seed: int, *keys: int) -> int:
@@ -198,6 +225,11 @@ def plan_jobs(preset: GeneratePreset, cohort: Cohort, seed: int) -> list[TrialJo
 
     def add(pair: Pair, k: int, j: int, split: str, layout: str, behaviour: str, obj: str) -> None:
         trial_rng = np.random.default_rng(_trial_seed(seed, 1, k, j))
+        # the rests' lengths from a stream of their own: the persons' draws do not depend on them
+        rest_rng = np.random.default_rng(_trial_seed(seed, 3, k, j))
+        rest_before, rest_after = preset.rest_s + rest_rng.uniform(
+            0.0, 1.0, 2
+        ) * np.array((preset.rest_extra_before_s, preset.rest_extra_after_s))
         jobs.append(
             TrialJob(
                 trial_id=f"{pair.pair_id}_t{j:02d}",
@@ -211,7 +243,9 @@ def plan_jobs(preset: GeneratePreset, cohort: Cohort, seed: int) -> list[TrialJo
                 seed=_trial_seed(seed, 2, k, j),
                 max_time_s=preset.max_time_s,
                 cohort_behaviours=behaviours,
-                rest_s=preset.rest_s,
+                # whole steps of the model's 20 Hz grid
+                rest_before_s=round(float(rest_before) * SOURCE_RATE_HZ) / SOURCE_RATE_HZ,
+                rest_after_s=round(float(rest_after) * SOURCE_RATE_HZ) / SOURCE_RATE_HZ,
             )
         )
 
@@ -324,8 +358,8 @@ def run_job(job: TrialJob, out_dir: str) -> dict[str, Any]:
         seed=job.seed,
         max_time_s=job.max_time_s,
         route=_route(job.layout, behaviour.clearance_margin),
-        rest_before_s=job.rest_s,
-        rest_after_s=max(job.rest_s, SETTLE_TIME),
+        rest_before_s=job.rest_before_s,
+        rest_after_s=max(job.rest_after_s, SETTLE_TIME),
     )
     wall = time.perf_counter() - t0
     trial = result.to_trial(job.trial_id, pair=job.pair_id, split=job.split)
@@ -333,7 +367,7 @@ def run_job(job: TrialJob, out_dir: str) -> dict[str, Any]:
     return {
         "row": index_row(trial),
         # the path starts where the team starts: the rest padding's standing sway is no route
-        "path": _object_path(trial.pose7[round(job.rest_s * trial.meta["rate_hz"]) :]),
+        "path": _object_path(trial.pose7[round(job.rest_before_s * trial.meta["rate_hz"]) :]),
         "outcome": result.outcome,
         "sim_s": float(result.t[-1]),
         "wall_s": wall,
@@ -448,6 +482,8 @@ def generate_dataset(
         "test_object": spec.test_object,
         "rate_hz": DEMONSTRATION_RATE_HZ,
         "rest_padding_s": spec.rest_s,
+        "rest_extra_before_s": spec.rest_extra_before_s,
+        "rest_extra_after_s": spec.rest_extra_after_s,
         "directions": list(spec.directions),
         "outcomes": outcomes,
         "simulated_s": round(sim_s, 3),
