@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ import proact.data.preprocess as preprocess
 import proact.study.prediction as prediction
 from proact.data.preprocess import downsample, object_twists
 from proact.data.trial import open_dataset
+from proact.errors import DataFileError
 from proact.geometry.lie import pose7_to_matrix
 from proact.sim.generate import generate_dataset
 from proact.study import cli as study_cli
@@ -156,10 +158,61 @@ def test_rerun_skips_finished_horizons_and_checkpoints_load(
     ]  # from the checkpoints
     with pytest.raises(FileNotFoundError, match="K = 5"):
         run_prediction_benchmark(small, tmp_path / "empty", TINY, progress=False)
-    with pytest.raises(ValueError, match=r"\{K\}"):
+    with pytest.raises(ValueError, match=r"only field a pattern may hold is \{K\}"):
+        run_prediction_benchmark(
+            small, tmp_path / "x", TINY, checkpoints=str(run / "{H}"), progress=False
+        )
+    with pytest.raises(FileNotFoundError, match="K = 5"):  # one directory, not a model
         run_prediction_benchmark(
             small, tmp_path / "x", TINY, checkpoints=str(run / "models"), progress=False
         )
+
+
+def test_a_longer_model_is_scored_on_its_first_steps(
+    small: Path, trained_run: tuple[Path, dict], tmp_path: Path
+) -> None:
+    """A loaded K = 10 model is scored at K = 5 (on its first 5 steps, `_FirstSteps` below) and
+    the report marks the row; a K = 5 model cannot serve K = 10."""
+    run, first = trained_run
+    cfg = replace(TINY, horizons=(5,), qualitative_horizon=5)
+    out = run_prediction_benchmark(
+        small, tmp_path / "long", cfg, checkpoints=str(run / "models" / "K10"), progress=False
+    )
+    r5 = out["results"]["5"]
+    assert r5["learned_horizon"] == 10 and first["results"]["5"]["learned_horizon"] == 5
+    # another model than the K = 5 one, on the same windows: another error
+    assert r5["n_windows"] == first["results"]["5"]["n_windows"]
+    assert r5["sources"]["learned"] != first["results"]["5"]["sources"]["learned"]
+    per_step = r5["sources"]["learned"]["mae_per_step_translation"]
+    assert len(per_step) == 5 and 0 < r5["sources"]["learned"]["mae_translation"] < 1.0
+    assert "¹ (K = 10 model)" in (tmp_path / "long" / "prediction.md").read_text()
+    with pytest.raises(DataFileError, match="fewer than the horizon 10"):
+        run_prediction_benchmark(
+            small,
+            tmp_path / "short",
+            replace(TINY, horizons=(10,)),
+            checkpoints=str(run / "models" / "K05"),
+            progress=False,
+        )
+
+
+def test_first_steps_source_returns_the_first_predictions() -> None:
+    from proact.study.prediction_eval import _FirstSteps
+
+    class Source:
+        history, horizon = 3, 4
+
+        def reset(self) -> None:
+            self.was_reset = True
+
+        def predict_many(self, obs):
+            return np.arange(len(obs) * 4 * 6, dtype=float).reshape(len(obs), 4, 6)
+
+    src = Source()
+    short = _FirstSteps(src, 2)
+    short.reset()
+    assert src.was_reset and short.horizon == 2 and short.history == 3
+    np.testing.assert_array_equal(short.predict_many([0, 1]), src.predict_many([0, 1])[:, :2])
 
 
 def test_cli_eval_prediction_prints_json(

@@ -227,9 +227,9 @@ def plan_jobs(preset: GeneratePreset, cohort: Cohort, seed: int) -> list[TrialJo
         trial_rng = np.random.default_rng(_trial_seed(seed, 1, k, j))
         # the rests' lengths from a stream of their own: the persons' draws do not depend on them
         rest_rng = np.random.default_rng(_trial_seed(seed, 3, k, j))
-        rest_before, rest_after = preset.rest_s + rest_rng.uniform(
-            0.0, 1.0, 2
-        ) * np.array((preset.rest_extra_before_s, preset.rest_extra_after_s))
+        rest_before, rest_after = preset.rest_s + rest_rng.uniform(0.0, 1.0, 2) * np.array(
+            (preset.rest_extra_before_s, preset.rest_extra_after_s)
+        )
         jobs.append(
             TrialJob(
                 trial_id=f"{pair.pair_id}_t{j:02d}",

@@ -18,6 +18,10 @@ Windows are the training windows' definition (current step :math:`T \le t \le N-
 ``eval_stride`` steps); MPC runs in receding horizon along each trial (warm start from the previous
 window, reset at each trial's start), as it would in the closed loop.
 
+A loaded checkpoint (``--checkpoints``) may predict more steps than K; it is then scored on its
+first K steps and the report marks the row. That is not the paper's protocol (one model per K)
+but shows what a deployed 1 s model predicts at the shorter horizons.
+
 A run directory holds ``prediction.json``, ``prediction.md``, ``mae_vs_horizon.png``,
 ``qualitative.png``, ``models/K<K>/`` (trained models) and ``results/K<K>.json`` (one horizon's
 evaluation; a rerun skips every horizon whose result matches its inputs, and training resumes
@@ -128,7 +132,8 @@ def run_prediction_benchmark(
     """Run (or resume) the benchmark; writes the run directory and returns the JSON result.
 
     Models: ``train`` trains one per horizon into ``out_dir/models/K<K>`` (resuming);
-    ``checkpoints`` is a directory pattern with ``{K}`` (e.g. ``runs/model_k{K}``) to load;
+    ``checkpoints`` is a directory pattern with ``{K}`` (e.g. ``runs/model_k{K}``) to load, or one
+    directory for every horizon;
     neither: the models already in ``out_dir/models``.
     """
     from tqdm.auto import tqdm
@@ -144,10 +149,10 @@ def run_prediction_benchmark(
     cfg = cfg or PredictionConfig()
     if train and checkpoints:
         raise InputError("pass either --train or --checkpoints, not both")
-    if checkpoints is not None and "K" not in _format_fields(checkpoints):
+    if checkpoints is not None and not _format_fields(checkpoints) <= {"K"}:
         raise InputError(
-            f"--checkpoints {checkpoints!r}: the pattern must contain {{K}} (e.g. "
-            "runs/model_k{K} or runs/K{K:02d})"
+            f"--checkpoints {checkpoints!r}: the only field a pattern may hold is {{K}} (e.g. "
+            "runs/model_k{K} or runs/K{K:02d}); without it one model serves every horizon"
         )
     run_dir = Path(out_dir)
     dataset = open_dataset(data_dir)
@@ -204,6 +209,7 @@ def run_prediction_benchmark(
             "horizon": K,
             "eval_stride": cfg.eval_stride,
             "weights_sha256": info["weights_sha256"],
+            "model_horizon": (info.get("model") or {}).get("horizon"),
             "mpc": mpc_params.to_dict(),
             "qualitative": K == q_horizon,
         }
@@ -213,9 +219,10 @@ def run_prediction_benchmark(
             results[str(K)] = cached["result"]
             continue
         learned = Learned.from_checkpoint(ckpt, backend=cfg.backend)
-        if learned.horizon != K:
+        if learned.horizon < K:
             raise DataFileError(
-                f"checkpoint {ckpt} predicts K = {learned.horizon} steps, expected {K}"
+                f"checkpoint {ckpt} predicts K = {learned.horizon} steps, fewer than the horizon "
+                f"{K} (a longer model is scored on its first {K} steps, a shorter one cannot be)"
             )
         res = evaluate_horizon(
             test_trials,

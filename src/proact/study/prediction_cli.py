@@ -38,7 +38,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--checkpoints",
         default=None,
-        help="load models from this directory pattern with {K}, e.g. runs/model_k{K}",
+        help=(
+            "load models from this directory pattern with {K}, e.g. runs/model_k{K}; without {K} "
+            "one model for every horizon (a model that predicts more steps is scored on its "
+            "first K, and the report marks it)"
+        ),
     )
     parser.add_argument(
         "--out",

@@ -79,6 +79,21 @@ def rollout_xy(T_start: np.ndarray, twists: np.ndarray, dt: float) -> np.ndarray
 # --------------------------------------------------------------------------- one horizon
 
 
+class _FirstSteps:
+    """A twist source read at a shorter horizon: the first `horizon` of its predicted steps."""
+
+    def __init__(self, source: Any, horizon: int) -> None:
+        self._source = source
+        self.history = source.history
+        self.horizon = int(horizon)
+
+    def reset(self) -> None:
+        self._source.reset()
+
+    def predict_many(self, observations: Sequence[Any]) -> np.ndarray:
+        return np.asarray(self._source.predict_many(observations))[:, : self.horizon]
+
+
 def evaluate_horizon(
     test_trials: Sequence[Any],
     reference_paths: dict[str, np.ndarray],
@@ -92,7 +107,10 @@ def evaluate_horizon(
 ) -> dict[str, Any]:
     """Score the three sources at every window of ``test_trials`` (already at 20 Hz).
 
-    ``learned`` is a `proact.planning.sources.Learned` (its history T sets the windows).
+    ``learned`` is a `proact.planning.sources.Learned` (its history T sets the windows). A model
+    that predicts more than ``horizon`` steps is scored on its first ``horizon`` steps (a 1 s
+    model read 0.25 s ahead is a predictor of that horizon too; the result's
+    ``learned_horizon`` says which it was).
     Returns the per-source summaries, the window count, MPC solver statistics and, with
     ``qualitative``, the window with the largest changes in speed and yaw rate of its
     ground-truth future (moving at the current step), with everything needed to draw it.
@@ -104,10 +122,14 @@ def evaluate_horizon(
     from proact.planning.sources import ConstantTwist, trial_inputs
 
     K, T = int(horizon), int(learned.history)
-    if learned.horizon != K:
+    learned_horizon = int(learned.horizon)
+    if learned_horizon < K:
         raise ValueError(
-            f"learned model predicts K = {learned.horizon} steps, the benchmark horizon is {K}"
+            f"learned model predicts K = {learned_horizon} steps, fewer than the benchmark "
+            f"horizon {K}"
         )
+    if learned_horizon > K:
+        learned = _FirstSteps(learned, K)
     base = mpc_params or MPCParams()
     mpc = MPC(MPCParams(**{**base.to_dict(), "horizon": K}))
     sources = {"learned": learned, "constant_twist": ConstantTwist(K), "mpc": mpc}
@@ -159,6 +181,7 @@ def evaluate_horizon(
         "horizon": K,
         "horizon_s": K / SOURCE_RATE_HZ,
         "history": T,
+        "learned_horizon": learned_horizon,
         "n_windows": n_windows,
         "n_trials": len(test_trials),
         "sources": {name: sums[name].summary() for name in SOURCES},

@@ -82,13 +82,21 @@ def format_markdown(summary: dict[str, Any]) -> str:
         trans = [src[s]["mae_translation"] for s in SOURCES]
         rot = [src[s]["mae_rotation"] for s in SOURCES]
         cells = [_bold_min(trans), _bold_min(rot)]
+        own = r.get("learned_horizon", K)
+        mark = "" if own == K else f" ¹ (K = {own} model)"
         lines.append(
-            f"| {K} | {r['horizon_s']:.2f} | {r['n_windows']} | "
+            f"| {K}{mark} | {r['horizon_s']:.2f} | {r['n_windows']} | "
             + " | ".join(cells[0])
             + " | "
             + " | ".join(cells[1])
             + " |"
         )
+    if any(summary["results"][str(K)].get("learned_horizon", K) != K for K in summary["horizons"]):
+        lines += [
+            "",
+            "¹ Learned: the first K steps of a model that predicts more steps (a loaded "
+            "checkpoint); the paper trains one model per K.",
+        ]
     tg = summary["targets"]
     lines += ["", "Targets:", ""]
     lines.append(
