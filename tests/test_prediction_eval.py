@@ -186,6 +186,15 @@ def test_a_longer_model_is_scored_on_its_first_steps(
     per_step = r5["sources"]["learned"]["mae_per_step_translation"]
     assert len(per_step) == 5 and 0 < r5["sources"]["learned"]["mae_translation"] < 1.0
     assert "¹ (K = 10 model)" in (tmp_path / "long" / "prediction.md").read_text()
+    both = run_prediction_benchmark(
+        small,
+        tmp_path / "both",
+        replace(TINY, horizons=(5, 10)),
+        checkpoints=str(run / "models" / "K10"),
+        progress=False,
+    )
+    once = both["training"]["10"]["train_seconds_total"]
+    assert once > 0 and both["budget"]["train_seconds_total"] == pytest.approx(once)  # not twice
     with pytest.raises(DataFileError, match="fewer than the horizon 10"):
         run_prediction_benchmark(
             small,

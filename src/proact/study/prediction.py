@@ -325,7 +325,13 @@ def _budget(cfg: PredictionConfig, training: dict[str, Any]) -> dict[str, Any]:
         "train_stride": shared("train_stride"),
         "eval_stride": cfg.eval_stride,
         "model": models[0] if models and all(m == models[0] for m in models) else models,
+        # a model loaded for several horizons was trained once
         "train_seconds_total": float(
-            sum(t.get("train_seconds_total") or 0.0 for t in training.values())
+            sum(
+                {
+                    t.get("weights_sha256") or k: t.get("train_seconds_total") or 0.0
+                    for k, t in training.items()
+                }.values()
+            )
         ),
     }
