@@ -39,6 +39,7 @@ from proact.control.qp_terms import (
     TwistSlackCost,
     TwistTrackingConstraint,
     U,
+    braking_speed_bound,
 )
 
 # the paper's §V values, written out here independently of params.py
@@ -185,6 +186,10 @@ def test_params_defaults_are_the_papers():
         ({"solver": "osqp", "solver_interface": "direct"}, "solver_interface"),
         ({"solver_interface": "ros"}, "solver_interface"),
         ({"obstacle_rotation_aware": "yes"}, "obstacle_rotation_aware"),
+        ({"obstacle_brake_decel": 0.0}, "obstacle_brake_decel"),
+        ({"obstacle_brake_decel": np.inf}, "obstacle_brake_decel"),
+        ({"obstacle_brake_delay": -0.01}, "obstacle_brake_delay"),
+        ({"obstacle_brake_delay": True}, "obstacle_brake_delay"),
     ],
 )
 def test_params_reject_bad_values(kwargs, field):
@@ -987,7 +992,16 @@ def test_default_is_rotation_aware_with_part_rows_and_paper_walls_drop_both():
     assert np.all(G[:, 8] == 0.0)
     G_aware, h_aware = aware.inequalities[1].compute_qp_inequalities(inputs)
     np.testing.assert_array_equal(np.delete(G_aware, 8, axis=1), np.delete(G, 8, axis=1))
-    np.testing.assert_array_equal(h_aware, KAPPA_BODY * hp.clearances)
+    np.testing.assert_array_equal(  # the braking bound b(h) (docs/qp.md, "Braking")
+        h_aware,
+        braking_speed_bound(
+            hp.clearances,
+            KAPPA_BODY,
+            QPParams().obstacle_brake_decel,
+            QPParams().obstacle_brake_delay,
+            np.empty_like(hp.clearances),
+        ),
+    )
     np.testing.assert_array_equal(h, KAPPA * hp.clearances)
     assert np.all(G_aware[:, 8] != 0.0)
     # closest points at the base origin: turning does not move them, so the programs coincide

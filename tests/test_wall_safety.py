@@ -25,7 +25,14 @@ from proact.control.obstacles import (
 )
 from proact.control.params import QPParams
 from proact.control.qp import WholeBodyQP
-from proact.control.qp_terms import EPS, N_Z, CapsuleObstacleConstraint, QPInputs, U
+from proact.control.qp_terms import (
+    EPS,
+    N_Z,
+    CapsuleObstacleConstraint,
+    QPInputs,
+    U,
+    braking_speed_bound,
+)
 from proact.geometry.lie import inverse, pose7_to_matrix
 from proact.geometry.segments import polygon_segments_distance
 from proact.robot.capsules import CapsuleKinematics, Capsules
@@ -34,6 +41,15 @@ from proact.robot.urdf import ARM_WALL_COLLISIONS, URDF_PATH
 
 ROBOT = RobotModel()
 KAPPA = QPParams().kappa_body  # the default rows of the robot's body (footprint turning, parts)
+BRAKE = (QPParams().obstacle_brake_decel, QPParams().obstacle_brake_delay)
+
+
+def approach_bound(clearances: np.ndarray) -> np.ndarray:
+    """The default rows' approach-speed bound b(h) = min(κ_b h, v_stop(h)), m/s."""
+    clearances = np.asarray(clearances, dtype=float)
+    return braking_speed_bound(clearances, KAPPA, *BRAKE, np.empty_like(clearances))
+
+
 TOL = 1e-6
 #: The study's container (m) held at its -x end face (cup z into the object, y up, 0.16 m above the
 #: centre): `proact.sim.episode`'s grasp for the robot at end B.
@@ -334,6 +350,8 @@ def test_capsule_constraint_piece():
     np.testing.assert_array_equal(G[:, U], -rows.rates)
     assert np.all(G[:, EPS] == 0.0) and np.all(G[:, N_Z - 1] == 0.0)
     np.testing.assert_array_equal(h, KAPPA * rows.clearances)
+    _, h_brake = CapsuleObstacleConstraint(KAPPA, *BRAKE).compute_qp_inequalities(inputs)
+    np.testing.assert_array_equal(h_brake, approach_bound(rows.clearances))
     assert np.all(G @ np.zeros(N_Z) <= h)  # zero is feasible for h >= 0
     with pytest.raises(ValueError, match="CapsuleHalfPlanes"):
         CapsuleHalfPlanes(np.zeros((2, 8)), np.zeros(2), [0, 1], [0, 0])
@@ -395,12 +413,13 @@ def footprint_clearances(pose: np.ndarray, walls: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_property_no_constrained_point_approaches_a_wall_faster_than_kappa_h(seed):
+def test_property_no_constrained_point_approaches_a_wall_faster_than_the_bound(seed):
     """Random states near walls (walls touching and crossing parts included), random pushes and
     nominal twists, random previous commands: the tick's command is ok and, for every footprint row
     (closest point, turn included) and every capsule row (arm links, the object's grasped half),
-    n·J_P u >= -κh. Independently (shapely, the configuration moved by u dt), the true clearance of
-    every part to every wall at least 5 cm away shrinks at most at κh."""
+    n·J_P u >= -b(h), b(h) = min(κ_b h, v_stop(h)). Independently (shapely, the configuration moved
+    by u dt), the true clearance of every part to every wall at least 5 cm away shrinks at most at
+    b(h)."""
     rng = np.random.default_rng(100 + seed)
     caps = carrying_capsules()
     dt = 1e-6
@@ -419,7 +438,7 @@ def test_property_no_constrained_point_approaches_a_wall_faster_than_kappa_h(see
             assert cmd.ok, cmd.reason  # zero is always feasible: a command must come back
             u = cmd.u
             rows = ctrl.capsule_halfplanes(q, pose)
-            assert np.all(rows.rates @ u >= -KAPPA * rows.clearances - TOL)
+            assert np.all(rows.rates @ u >= -approach_bound(rows.clearances) - TOL)
             near = QPParams().near_distance_for(
                 float(np.linalg.norm(ROBOT.footprint_base, axis=1).max())
             )
@@ -429,7 +448,7 @@ def test_property_no_constrained_point_approaches_a_wall_faster_than_kappa_h(see
             )
             assert np.all(
                 np.einsum("ij,ij->i", hp.normals_base, point_velocity)
-                >= -KAPPA * hp.clearances - TOL
+                >= -approach_bound(hp.clearances) - TOL
             )
             checked_rows += len(rows) + len(hp)
             # independent: move the robot by u dt and measure the clearances with shapely
@@ -446,7 +465,9 @@ def test_property_no_constrained_point_approaches_a_wall_faster_than_kappa_h(see
             ):
                 far = before >= 0.05
                 rate = (after - before) / dt
-                assert np.all(rate[far] >= -KAPPA * before[far] - 1e-5), rate[far].min()
+                # the margin only tightens the rows
+                bound = approach_bound(before[far])
+                assert np.all(rate[far] >= -bound - 1e-5), (rate[far] + bound).min()
     assert checked_rows > 500
 
 
@@ -645,6 +666,7 @@ def test_defaults_are_rotation_aware_with_parts_and_paper_walls_turn_both_off(tm
     from proact.workspace import builtin_workspace
 
     assert QPParams().obstacle_rotation_aware and QPParams().obstacle_parts
+    assert BRAKE == (0.3, 0.08) and QPParams.paper().obstacle_brake_decel is None
     assert StudyConfig().qp_params() == QPParams()
     assert StudyConfig(paper_walls=True).qp_params() == QPParams.paper()
     import argparse
@@ -674,14 +696,75 @@ def test_defaults_are_rotation_aware_with_parts_and_paper_walls_turn_both_off(tm
     assert len(lone.capsules) == 0
 
 
+def test_the_braking_bound_is_linear_near_a_wall_and_a_stopping_speed_farther():
+    """b(h) = min(κ_b h, v_stop(h)): 0 at contact, κ_b h up to the crossover (0.126 m, 0.25 m/s
+    with the defaults), beyond it the speed v with v τ + v²/2a = h; increasing in h; a point riding
+    it is never asked to slow at more than half the drives' planar limit (1 m/s²)."""
+    a, tau = BRAKE
+    h = np.linspace(0.0, 3.0, 300001)
+    b = approach_bound(h)
+    assert b[0] == 0.0 and np.all(np.diff(b) > 0.0) and np.all(b <= KAPPA * h + 1e-15)
+    linear = b == KAPPA * h
+    assert linear[h <= 0.1255].all() and not linear[h >= 0.1265].any()
+    far = ~linear
+    np.testing.assert_allclose(b[far] * tau + b[far] ** 2 / (2 * a), h[far], rtol=1e-12)
+    demanded = b[1:] * np.diff(b) / np.diff(h)  # d|ḣ|/dt = b b'(h) along the bound
+    assert demanded.max() <= 0.505 and demanded[h[1:] > 0.5].max() <= a + 1e-9
+    np.testing.assert_array_equal(  # None: the linear rows of before
+        braking_speed_bound(h, KAPPA, None, tau, np.empty_like(h)), KAPPA * h
+    )
+    near = QPParams().near_distance_for(float(np.linalg.norm(ROBOT.footprint_base, axis=1).max()))
+    assert QPParams().stopping_distance(QPParams().v_max) <= near  # v_max brakes within the rows
+
+
+def closest_approach(h0: float, decel: float | None, drive_decel: float) -> float:
+    """A point h0 from a wall moving toward it at the fastest speed the rows allow there (at most
+    v_max), whose command is always that (a partner pulling it at the wall), driven by a drive that
+    follows its command after the lag τ and changes speed at most at `drive_decel`: the least
+    clearance reached, m (negative: it hit the wall)."""
+    kappa, (_, tau), dt = KAPPA, BRAKE, 1e-3
+    v_max = QPParams().v_max
+
+    def bound(h: float) -> float:
+        rows = braking_speed_bound(np.array([max(h, 0.0)]), kappa, decel, tau, np.empty(1))
+        return min(float(rows[0]), v_max)
+
+    lag = round(tau / dt)
+    commands = [bound(h0)] * lag
+    h, v, least = h0, bound(h0), h0
+    for _ in range(int(10.0 / dt)):
+        commands.append(bound(h))
+        target = commands.pop(0)
+        v += float(np.clip(target - v, -drive_decel * dt, drive_decel * dt))
+        h -= v * dt
+        least = min(least, h)
+    return least
+
+
+@pytest.mark.parametrize("h0", [0.3, 0.5, 1.0, 2.0])
+def test_a_drive_that_brakes_at_half_its_limit_stops_short_of_the_wall(h0):
+    """The braking rows' promise: a drive that slows at 0.5 m/s² (half the base's planar limit)
+    after the lag τ stops before the wall from anywhere and any speed the rows allow (the 3 cm
+    margin not counted). The linear rows alone, κ_b h, ask for κ_b v (1.6 m/s² at 0.8 m/s) and
+    the same drive hits the wall from 0.3 m and beyond, as the study of 2026-12-18 saw
+    (docs/qp.md, "Braking")."""
+    assert closest_approach(h0, BRAKE[0], drive_decel=0.5) > 0.0
+    assert closest_approach(h0, None, drive_decel=0.5) < 0.0
+
+
 # --------------------------------------------------------------------------- closed loop
 
 
 def push_at_the_wall(
-    configuration: str, torque_z: float, qp: QPParams | None, max_time_s: float = 4.0
+    configuration: str,
+    torque_z: float,
+    qp: QPParams | None,
+    max_time_s: float = 4.0,
+    force: tuple[float, float, float] = (0.0, -15.0, 0.0),
 ):
-    """A Compliance-only episode in the evaluation layout whose person is a scripted push: 15 N
-    toward the wall at y = 0 (0.875 m from the start line) and a yaw torque, both as felt at the
+    """A Compliance-only episode in the evaluation layout whose person is a scripted push: `force`
+    (default 15 N toward the wall at y = 0, 0.875 m from the start line) and a yaw torque, both as
+    felt at the
     robot's cup (the grip's torque compensates the lever, so the suction grasp holds). Returns the
     ticks with robot-wall contacts and with object-wall contacts at the robot's half, the least
     footprint clearance, the least clearance of the robot's parts (capsules, every 50 ms), the
@@ -721,9 +804,7 @@ def push_at_the_wall(
         "Compliance-only", ws, robot=ep.robot_model, qp_params=qp, object_size=ep.obj.size
     )
     ep.reset()
-    ep.set_person_agent(
-        PushAtTheCup(ep.obj, ep.person_end, ep.robot_end, (0.0, -15.0, 0.0), torque_z)
-    )
+    ep.set_person_agent(PushAtTheCup(ep.obj, ep.person_end, ep.robot_end, force, torque_z))
     robot = SimRobotInterface(ep)
     ctrl.reset(robot.read())
     caps = ctrl.low_level.capsules

@@ -204,6 +204,9 @@ class LowLevelController:
         with `QPParams.obstacle_parts` off. Raises ValueError for a bad grasp or size (called at the
         start of a trial, not in the tick)."""
         names, start, end, radius = grasped_half_capsule(T_ee_obj, object_size)
+        # the grasp yields under the partner's load: the box moves in the cup by more than the
+        # rows' margin allows for (`QPParams.obstacle_object_margin`)
+        radius = radius + self.qp.params.obstacle_object_margin
         self._object_capsules = self.robot.ee_capsules(names, start, end, radius)
         self._set_capsules()
 

@@ -45,6 +45,19 @@ with a lag τ (80 ms for the base, `proact.sim.robot_sim`), and a clearance obey
 :math:`\dot h(t) = -\kappa_b h(t - \tau)` decays without overshoot only for
 :math:`\kappa_b \tau < 1/e`, i.e. :math:`\kappa_b` < 4.6 1/s.
 
+**Braking** (``obstacle_brake_decel``, ``obstacle_brake_delay``): a row :math:`\dot h \ge -\kappa_b
+h` lets a point approach at :math:`\kappa_b h` (0.8 m/s at h = 0.4 m) and then asks it to
+slow at :math:`\kappa_b |\dot h|` (1.6 m/s² there), more than the base's drives deliver: 1 m/s²
+for the planar acceleration (`proact.sim.robot_spec`), shared with the turn and the lateral motion a
+corner needs at the same time. In the study of 2026-12-18 the QP kept every row while the base,
+still moving at 0.74 m/s, closed the last 0.37 m to a wall at about 0.6 m/s² and touched it. So
+these rows bound the approach by :math:`b(h) = \min(\kappa_b h,\ v_{stop}(h))`, with
+:math:`v_{stop}(h) = a(\sqrt{\tau^2 + 2h/a} - \tau)` the largest speed from which the point stops
+within h when it keeps moving for the drives' lag τ (80 ms) and then brakes at a. Riding the bound
+asks for a deceleration :math:`b\,b'(h)`: a on the braking branch, :math:`\kappa_b^2 h` on the
+linear one, largest where they meet. a = 0.3 m/s² makes that largest demand 0.50 m/s² (at h =
+0.126 m, 0.25 m/s), half the drives' planar limit, the other half left to the turn.
+
 `QPParams.paper` (``proact study --paper-walls``) turns both off: the paper's program.
 """
 
@@ -121,6 +134,17 @@ class QPParams:
             (mocap + odometry, within ~1 cm of the truth) and the drives track the command with a
             lag, so the footprint stops approaching at δ = 3 cm (default) instead of at contact. 0
             in the paper's program (`paper`).
+        obstacle_object_margin: extra margin, m, of the grasped half of the carried object (its
+            capsule grows by it on top of `obstacle_margin`): the rows assume a rigid grasp, but
+            the suction cup yields under the partner's load, and the box's far corner of the
+            robot's half moved up to 2.7 cm against the cup in the study's PROACT trials of
+            2026-12-18 (`docs/qp.md`, "Braking"). Default 3 cm.
+        obstacle_brake_decel: braking deceleration a, m/s², of the rows of the robot's body:
+            their approach speed is at most :math:`\min(\kappa_b h, v_{stop}(h))` (module
+            docstring, "Braking"); None: :math:`\kappa_b h` alone (the rows before 2026-12-18 and
+            the paper's program).
+        obstacle_brake_delay: the lag τ, s, before braking in :math:`v_{stop}` (the base drives'
+            time constant).
         obstacle_parts: True (default): the arm's links and the grasped half of the carried object
             (capsules, `proact.robot.capsules.Capsules`) get rows
             :math:`n \cdot J_P u \ge -\kappa h` too, for every wall within `near_distance` of
@@ -148,6 +172,9 @@ class QPParams:
     obstacle_rotation_aware: bool = True
     obstacle_parts: bool = True
     obstacle_margin: float = 0.03
+    obstacle_object_margin: float = 0.03
+    obstacle_brake_decel: float | None = 0.3
+    obstacle_brake_delay: float = 0.08
 
     def __post_init__(self) -> None:
         for name, n in _LENGTHS.items():
@@ -205,6 +232,32 @@ class QPParams:
                 f"{margin!r}"
             )
         object.__setattr__(self, "obstacle_margin", float(margin))
+        object_margin = self.obstacle_object_margin
+        if (
+            isinstance(object_margin, bool)
+            or not isinstance(object_margin, (int, float))
+            or not (math.isfinite(object_margin) and object_margin >= 0.0)
+        ):
+            raise InputError(
+                "QPParams.obstacle_object_margin: expected a distance in m >= 0, got "
+                f"{object_margin!r}"
+            )
+        object.__setattr__(self, "obstacle_object_margin", float(object_margin))
+        if self.obstacle_brake_decel is not None and not _positive(self.obstacle_brake_decel):
+            raise InputError(
+                "QPParams.obstacle_brake_decel: expected None or a positive deceleration in "
+                f"m/s², got {self.obstacle_brake_decel!r}"
+            )
+        delay = self.obstacle_brake_delay
+        if (
+            isinstance(delay, bool)
+            or not isinstance(delay, (int, float))
+            or not (math.isfinite(delay) and delay >= 0.0)
+        ):
+            raise InputError(
+                f"QPParams.obstacle_brake_delay: expected a lag in s >= 0, got {delay!r}"
+            )
+        object.__setattr__(self, "obstacle_brake_delay", float(delay))
         sides = self.speed_polygon_sides
         if isinstance(sides, bool) or not isinstance(sides, (int, np.integer)) or sides < 4:
             raise InputError(
@@ -249,9 +302,25 @@ class QPParams:
         bind."""
         if self.obstacle_near_distance is not None or not self.obstacle_rotation_aware:
             return self.near_distance
-        return (float(self.v_max) + float(self.u_max[8]) * float(footprint_radius)) / float(
+        linear = (float(self.v_max) + float(self.u_max[8]) * float(footprint_radius)) / float(
             self.kappa_body
         )
+        return max(linear, self.stopping_distance(float(self.v_max)))
+
+    def stopping_distance(self, speed: float) -> float:
+        r"""The distance, m, a point moving at `speed` covers before it stops under the braking
+        rows, :math:`v\tau + v^2/2a` (0 without braking). A wall beyond
+        :math:`\max(v_{\max} + \omega_{\max} r) / \kappa_b` and the stopping distance from
+        :math:`v_{\max}` needs a footprint point faster than the base's planar limit to bind."""
+        if self.obstacle_brake_decel is None:
+            return 0.0
+        return speed * self.obstacle_brake_delay + speed * speed / (2.0 * self.obstacle_brake_decel)
+
+    @property
+    def brake_decel_footprint(self) -> float | None:
+        """The braking deceleration of the footprint's rows: `obstacle_brake_decel` when they are
+        rotation-aware (the rows of the robot's body), None for the paper's rows."""
+        return self.obstacle_brake_decel if self.obstacle_rotation_aware else None
 
     @property
     def kappa_footprint(self) -> float:
@@ -273,6 +342,7 @@ class QPParams:
                 "obstacle_rotation_aware": False,
                 "obstacle_parts": False,
                 "obstacle_margin": 0.0,
+                "obstacle_brake_decel": None,
                 **overrides,
             }
         )

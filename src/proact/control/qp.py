@@ -151,8 +151,13 @@ class WholeBodyQP:
         self.equalities = (TwistTrackingConstraint(),)
         self.inequalities = (
             BaseSpeedPolygon(p.v_max, p.speed_polygon_sides),
-            ObstacleConstraint(p.kappa_footprint, p.obstacle_rotation_aware),
-            CapsuleObstacleConstraint(p.kappa_body),
+            ObstacleConstraint(
+                p.kappa_footprint,
+                p.obstacle_rotation_aware,
+                p.brake_decel_footprint,
+                p.obstacle_brake_delay,
+            ),
+            CapsuleObstacleConstraint(p.kappa_body, p.obstacle_brake_decel, p.obstacle_brake_delay),
         )
         self.bounds = (CommandLimits(p.u_min, p.u_max), SlackLimits(p.eps_max), ScaleLimits())
         self._row_terms = (*self.inequalities, *self.equalities)

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from proact.control.qp_workspace import QPWorkspace, StackedQP
 
 __all__ = [
+    "DAQP_RETRY_SETTINGS",
     "DAQP_SETTINGS",
     "QPSOLVERS_SETTINGS",
     "SPARSE_SOLVERS",
@@ -33,6 +34,11 @@ Array = NDArray[np.float64]
 #: stress run of 5000 random problems, too close to `QPParams.feasibility_tolerance`; at 1e-9 the
 #: worst was 1.2e-10, at the same speed.
 DAQP_SETTINGS: dict[str, Any] = {"primal_tol": 1e-9}
+#: DAQP's own default primal tolerance, tried once after a "primal infeasible" exit: on
+#: degenerate ticks (many wall rows through u = 0, e.g. parts touching several walls) the tight
+#: tolerance can misreport infeasibility; the caller still checks the solution at
+#: `QPParams.feasibility_tolerance` (1e-6).
+DAQP_RETRY_SETTINGS: dict[str, Any] = {"primal_tol": 1e-6}
 #: Solver settings passed through qpsolvers, tight enough that the returned solution passes the
 #: feasibility check at `QPParams.feasibility_tolerance` (1e-6). ProxQP gets dense matrices.
 QPSOLVERS_SETTINGS: dict[str, dict[str, Any]] = {
@@ -67,6 +73,10 @@ class DaqpBackend:
         x, _, exitflag, _ = daqp.solve(
             ws.H, ws.c, ws.rows, ws.upper, ws.lower, ws.sense, **self._settings
         )
+        if exitflag == -1:
+            x, _, exitflag, _ = daqp.solve(
+                ws.H, ws.c, ws.rows, ws.upper, ws.lower, ws.sense, **DAQP_RETRY_SETTINGS
+            )
         if exitflag in (1, 2):
             return x, ""
         return None, f"DAQP exit flag {exitflag} ({_DAQP_EXITFLAGS.get(exitflag, 'unknown')})"

@@ -82,6 +82,7 @@ __all__ = [
     "TwistSlackCost",
     "TwistTrackingConstraint",
     "U",
+    "braking_speed_bound",
     "obstacle_omega_coefficients",
 ]
 
@@ -402,6 +403,23 @@ def obstacle_omega_coefficients(normals_base: Array, points_base: Array) -> Arra
     return points_base[:, 0] * normals_base[:, 1] - points_base[:, 1] * normals_base[:, 0]
 
 
+def braking_speed_bound(
+    clearances: Array, kappa: float, decel: float | None, delay: float, out: Array
+) -> Array:
+    r"""The approach-speed bound of the rows of the robot's body, m/s, into `out`:
+    :math:`b(h) = \min(\kappa h,\ v_{stop}(h))` with :math:`v_{stop}(h) = a(\sqrt{\tau^2 +
+    2h/a} - \tau)`, the largest speed from which a point stops within h when it keeps moving for
+    the drives' lag τ and then brakes at a (:math:`v\tau + v^2/2a = h`). `decel` None: κh alone
+    (the linear rows)."""
+    np.multiply(kappa, clearances, out=out)
+    if decel is not None and out.shape[0]:
+        # a negative clearance (a caller's unreachable row) keeps κh < 0, as without braking
+        reach = np.maximum(clearances, 0.0)
+        v_stop = decel * (np.sqrt(delay * delay + (2.0 / decel) * reach) - delay)
+        np.minimum(out, v_stop, out=out)
+    return out
+
+
 class ObstacleConstraint(_Inequality):
     r""":math:`n_i \cdot [v_x, v_y] \ge -\kappa h_i` (eq. qp-obstacles) for every half-plane in the
     inputs.
@@ -415,9 +433,17 @@ class ObstacleConstraint(_Inequality):
     :math:`-(p_{c,i} \times n_i)` on :math:`\omega_z` (`obstacle_omega_coefficients`).
     """
 
-    def __init__(self, kappa: float, rotation_aware: bool = False) -> None:
+    def __init__(
+        self,
+        kappa: float,
+        rotation_aware: bool = False,
+        brake_decel: float | None = None,
+        brake_delay: float = 0.0,
+    ) -> None:
         self.kappa = float(kappa)
         self.rotation_aware = bool(rotation_aware)
+        self.brake_decel = None if brake_decel is None else float(brake_decel)
+        self.brake_delay = float(brake_delay)
 
     def qp_rows(self, inputs: QPInputs) -> int:
         return inputs.halfplanes.clearances.shape[0]
@@ -436,7 +462,7 @@ class ObstacleConstraint(_Inequality):
             np.negative(
                 obstacle_omega_coefficients(hp.normals_base, hp.points_base), out=G[:, BASE_OMEGA]
             )
-        np.multiply(self.kappa, hp.clearances, out=h)
+        braking_speed_bound(hp.clearances, self.kappa, self.brake_decel, self.brake_delay, h)
 
 
 class CapsuleObstacleConstraint(_Inequality):
@@ -448,16 +474,20 @@ class CapsuleObstacleConstraint(_Inequality):
     :math:`-a_k \cdot u \le \kappa h_k`, zero on ε and α.
     """
 
-    def __init__(self, kappa: float) -> None:
+    def __init__(
+        self, kappa: float, brake_decel: float | None = None, brake_delay: float = 0.0
+    ) -> None:
         self.kappa = float(kappa)
+        self.brake_decel = None if brake_decel is None else float(brake_decel)
+        self.brake_delay = float(brake_delay)
 
     def qp_rows(self, inputs: QPInputs) -> int:
         return inputs.capsules.clearances.shape[0]
 
     def write_qp_inequalities(self, inputs: QPInputs, G: Array, h: Array) -> None:
-        """-a_k on u, h = κ h_k."""
+        """-a_k on u, h = b(h_k) (`braking_speed_bound`)."""
         if not h.shape[0]:
             return
         rows = inputs.capsules
         np.negative(rows.rates, out=G[:, U])
-        np.multiply(self.kappa, rows.clearances, out=h)
+        braking_speed_bound(rows.clearances, self.kappa, self.brake_decel, self.brake_delay, h)
