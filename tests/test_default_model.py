@@ -1,11 +1,12 @@
 """The shipped default model (src/proact/models/default): a team at rest is predicted at rest.
 
-Demonstrations record 3 s at rest before the team starts (`proact.sim.generate.REST_PADDING_S`),
-so the model has seen histories of rest; a model trained only on moving windows predicted
-0.27 m/s from rest and, in the closed loop, started the object before the person. The controller
-uses the first predicted twist (§IV-B), so that is what must be rest. Later steps may rise: in the
-data a rest of 3 s is always followed by the team's start (the 2026-12-18 model predicts
-0.01 m/s at k = 1 rising to 0.09 m/s at k = 20 from the evaluation start; docs/model_card.md).
+Demonstrations record 3–7 s at rest before the team starts and 3–5 s after the goal
+(`proact.sim.generate.REST_EXTRA_BEFORE_S`, `REST_EXTRA_AFTER_S`), so the model has seen histories
+of rest; a model trained only on moving windows predicted 0.27 m/s from rest and, in the closed
+loop, started the object before the person. The controller uses the first predicted twist
+(§IV-B), so that is what must be rest. Later steps may rise: in the data many full-rest histories
+end in the team's start within the next second (the default model of 2026-12-18 predicts
+0.011 m/s at k = 1 rising to 0.052 m/s at k = 20 from the evaluation start; docs/model_card.md).
 """
 
 from __future__ import annotations
