@@ -4,9 +4,11 @@ and the grasped half of the carried object (issue 10, QP side).
 Checked here: the capsules cover the robot's collision geometry (Pinocchio's own geometry model,
 independent of `proact.robot.model`'s URDF reading); their Jacobians against finite differences
 and against the EE formula; the capsule-wall rows against shapely; on random states near walls,
-the command never moves any constrained point toward a wall faster than κh (the rows, and an
-independent finite-difference check of the true clearances); the defaults and ``--paper-walls``;
-and a closed loop in which a scripted push drives the team at a wall and the robot stops short.
+the command never moves any constrained point toward a wall faster than b(h) = min(κ_b h,
+v_stop(h)) (the rows, and an independent finite-difference check of the true clearances); the
+braking bound itself and a drive model that brakes at half its limit; the defaults and
+``--paper-walls``; and a closed loop in which a scripted push drives the team at a wall and the
+robot stops short.
 """
 
 from __future__ import annotations
