@@ -870,3 +870,28 @@ def test_the_same_push_with_the_papers_rows_hits_the_wall():
         "robot_behind", -3.0, QPParams.paper(), max_time_s=2.0
     )
     assert robot_hits > 0 and least_footprint <= 0.0
+
+
+def the_study_trial_that_collided(qp: QPParams, tmp_path) -> dict:
+    """`u04_robot_ahead_r2_proact` of the default study (seed 0, the frozen cohort, the shipped
+    model), cut at 16 s: with the linear rows its base touched the west outer wall at 13.9 s
+    (`runs/study_v3_linear`, docs/qp.md "Braking")."""
+    import dataclasses
+
+    from proact.study.config import StudyConfig
+    from proact.study.plan import plan_study
+    from proact.study.trial import run_trial
+
+    plan = plan_study(StudyConfig(max_time_s=16.0))
+    job = next(j for j in plan.jobs if j.trial_id == "u04_robot_ahead_r2_proact")
+    return run_trial(dataclasses.replace(job, qp=qp, path=str(tmp_path / "trial.parquet")))
+
+
+def test_the_study_trial_whose_base_hit_a_wall_keeps_clear_with_the_braking_rows(tmp_path):
+    """The closed-loop regression of the study's robot collision: with the default rows the robot
+    causes no collision in that trial's first 16 s (the linear rows, `obstacle_brake_decel=None`
+    and no extra object margin, collided at 13.9 s when this was written; not asserted, as it
+    depends on the shipped model)."""
+    result = the_study_trial_that_collided(QPParams(), tmp_path)
+    assert not result["robot_caused"], result["failure"]
+    assert result["outcome"] in ("timeout", "goal"), result["failure"]
