@@ -82,13 +82,17 @@ _DIRECT_SOLVERS = ("daqp",)
 _LENGTHS = {"W_u_diag": 9, "W_s_diag": 9, "W_p_diag": 6, "W_eps_diag": 6, "u_max": 9, "eps_max": 6}
 
 
-def _positive(value: Any) -> bool:
+def _non_negative(value: Any) -> bool:
     return (
         isinstance(value, (int, float))
         and not isinstance(value, bool)
         and math.isfinite(value)
-        and value > 0.0
+        and value >= 0.0
     )
+
+
+def _positive(value: Any) -> bool:
+    return _non_negative(value) and value > 0.0
 
 
 @dataclass(frozen=True)
@@ -222,42 +226,26 @@ class QPParams:
                 f"m, got {self.obstacle_near_distance!r}"
             )
         margin = self.obstacle_margin
-        if (
-            isinstance(margin, bool)
-            or not isinstance(margin, (int, float))
-            or not (math.isfinite(margin) and 0.0 <= margin < self.near_distance)
-        ):
+        if not (_non_negative(margin) and margin < self.near_distance):
             raise InputError(
                 "QPParams.obstacle_margin: expected a distance in m in [0, near distance), got "
                 f"{margin!r}"
             )
-        object.__setattr__(self, "obstacle_margin", float(margin))
-        object_margin = self.obstacle_object_margin
-        if (
-            isinstance(object_margin, bool)
-            or not isinstance(object_margin, (int, float))
-            or not (math.isfinite(object_margin) and object_margin >= 0.0)
-        ):
-            raise InputError(
-                "QPParams.obstacle_object_margin: expected a distance in m >= 0, got "
-                f"{object_margin!r}"
-            )
-        object.__setattr__(self, "obstacle_object_margin", float(object_margin))
         if self.obstacle_brake_decel is not None and not _positive(self.obstacle_brake_decel):
             raise InputError(
                 "QPParams.obstacle_brake_decel: expected None or a positive deceleration in "
                 f"m/s², got {self.obstacle_brake_decel!r}"
             )
-        delay = self.obstacle_brake_delay
-        if (
-            isinstance(delay, bool)
-            or not isinstance(delay, (int, float))
-            or not (math.isfinite(delay) and delay >= 0.0)
+        for name, what in (
+            ("obstacle_object_margin", "a distance in m"),
+            ("obstacle_brake_delay", "a lag in s"),
         ):
-            raise InputError(
-                f"QPParams.obstacle_brake_delay: expected a lag in s >= 0, got {delay!r}"
-            )
-        object.__setattr__(self, "obstacle_brake_delay", float(delay))
+            if not _non_negative(getattr(self, name)):
+                raise InputError(
+                    f"QPParams.{name}: expected {what} >= 0, got {getattr(self, name)!r}"
+                )
+        for name in ("obstacle_margin", "obstacle_object_margin", "obstacle_brake_delay"):
+            object.__setattr__(self, name, float(getattr(self, name)))
         sides = self.speed_polygon_sides
         if isinstance(sides, bool) or not isinstance(sides, (int, np.integer)) or sides < 4:
             raise InputError(
