@@ -758,15 +758,10 @@ def test_a_drive_that_brakes_at_half_its_limit_stops_short_of_the_wall(h0):
 
 
 def push_at_the_wall(
-    configuration: str,
-    torque_z: float,
-    qp: QPParams | None,
-    max_time_s: float = 4.0,
-    force: tuple[float, float, float] = (0.0, -15.0, 0.0),
+    configuration: str, torque_z: float, qp: QPParams | None, max_time_s: float = 4.0
 ):
-    """A Compliance-only episode in the evaluation layout whose person is a scripted push: `force`
-    (default 15 N toward the wall at y = 0, 0.875 m from the start line) and a yaw torque, both as
-    felt at the
+    """A Compliance-only episode in the evaluation layout whose person is a scripted push: 15 N
+    toward the wall at y = 0 (0.875 m from the start line) and a yaw torque, both as felt at the
     robot's cup (the grip's torque compensates the lever, so the suction grasp holds). Returns the
     ticks with robot-wall contacts and with object-wall contacts at the robot's half, the least
     footprint clearance, the least clearance of the robot's parts (capsules, every 50 ms), the
@@ -806,7 +801,9 @@ def push_at_the_wall(
         "Compliance-only", ws, robot=ep.robot_model, qp_params=qp, object_size=ep.obj.size
     )
     ep.reset()
-    ep.set_person_agent(PushAtTheCup(ep.obj, ep.person_end, ep.robot_end, force, torque_z))
+    ep.set_person_agent(
+        PushAtTheCup(ep.obj, ep.person_end, ep.robot_end, (0.0, -15.0, 0.0), torque_z)
+    )
     robot = SimRobotInterface(ep)
     ctrl.reset(robot.read())
     caps = ctrl.low_level.capsules
