@@ -331,6 +331,24 @@ def test_a_rear_leader_steering_its_partner_carries_the_object_to_the_goal() -> 
     assert wrench[0] > 5.0  # and the hands push the object on toward it
 
 
+def test_a_rear_leader_steering_its_partner_places_the_object_on_the_goal() -> None:
+    """The object's centre level with the goal but 0.35 m beside it, aligned with the route (a
+    front held at the end wall, off the mark): no turn is left, and the leader pulls its own end
+    sideways onto the goal line instead of only aiming the object's axis (pure pursuit pushed
+    along the axis, ~0 N sideways, and the team stayed off the mark until the timeout)."""
+    obj = object_preset("container")
+    route = Route(np.array([[0.0, 0.0], [3.0, 0.0]]), half_chord=0.5 * obj.grip_separation)
+    params = PersonParams("x", start_delay=0.0, **_QUIET)
+    person = Person(params, route, obj, "B", DT, np.random.default_rng(0), steers_partner=True)
+    state = object_state([3.0, 0.35, obj.com_height, 0, 0, 0, 1], np.zeros(6))
+    person.reset(state)
+    for k in range(int(0.5 / DT)):
+        wrench = person.update(k * DT, state)
+    pull = min(params.arm_stiffness * 0.35, params.max_force)
+    assert wrench[1] < -0.8 * pull  # toward the goal line, nearly the arm's full pull
+    assert abs(wrench[0]) < 0.2 * abs(wrench[1])  # not along the axis
+
+
 # ------------------------------------------------------------------------ walls, stalls, partners
 
 _QUIET = {"noise_std": 0.0, "sway_amplitude": 0.0, "bob_amplitude": 0.0, "speed_noise": 0.0}

@@ -511,12 +511,25 @@ class Person:
                 # steer_lead beyond where the partner's grip should be, the own grip on that
                 # line one grip separation + lead behind it
                 lead_steer = self._steer_lead
-                ax, ay = route.point_at(self.s + 0.5 * sep + lead_steer)
+                reach_ahead = 0.5 * sep + lead_steer
+                ax, ay = route.point_at(self.s + reach_ahead)
                 dx, dy = ax - gx, ay - gy
                 dn = math.hypot(dx, dy) or 1.0
                 ux, uy = dx / dn, dy / dn
                 hx, hy = ax - ux * (sep + lead_steer), ay - uy * (sep + lead_steer)
                 psi_h = math.atan2(uy, ux)
+                # placing: once the aim point is past the route's end no turn is left to steer
+                # the partner round, and the person carries its own end onto its place at the
+                # goal like a plain leader, fully so when its intent reaches the goal (pure
+                # pursuit only turns the object about the person's grip: a front that reached the
+                # end wall off the mark stayed off it)
+                place = (self.s + reach_ahead - length) / reach_ahead
+                if place > 0.0:
+                    if place > 1.0:
+                        place = 1.0
+                    hx += place * (grx - hx)
+                    hy += place * (gry - hy)
+                    psi_h += place * wrap_angle(psi_r - psi_h)
         else:
             # exact step of M_f dv/dt = F - D_f v for constant F over dt (stable for any M_f/D_f)
             self.vax = ffx / d_f + (self.vax - ffx / d_f) * adm_decay
