@@ -445,3 +445,24 @@ def test_a_partner_moving_along_the_path_is_the_leaders_go() -> None:
         t = k * DT
         frozen.update(t, _moving(obj, 0.3 * max(t - 0.2, 0.0), vx=0.3 if t > 0.2 else 0.0))
     assert not frozen.started  # without adaptation only its own start delay starts it
+
+
+# ------------------------------------------------------------------------ closed loop
+
+
+def test_the_study_trial_that_stalled_beside_the_goal_now_reaches_it(tmp_path) -> None:
+    """`u02_robot_ahead_r1_compliance` of the default study (seed 0, the frozen cohort;
+    Compliance-only, so no model): before the placing the team left the last turn 0.2 m north of
+    the goal line, the robot's base reached the east wall and the trial ran to the timeout with the
+    object beside the goal (`runs/study_v3`); with it the team reaches the goal (21.9 s in
+    `runs/study_v4`)."""
+    import dataclasses
+
+    from proact.study.config import StudyConfig
+    from proact.study.plan import plan_study
+    from proact.study.trial import run_trial
+
+    plan = plan_study(StudyConfig(max_time_s=35.0, controllers=("Compliance-only",)))
+    job = next(j for j in plan.jobs if j.trial_id == "u02_robot_ahead_r1_compliance")
+    result = run_trial(dataclasses.replace(job, path=str(tmp_path / "trial.parquet")))
+    assert result["outcome"] == "goal", result["failure"]
