@@ -316,3 +316,26 @@ def test_report_counts_failures_by_attributed_body(tmp_path):
     assert "## Failures by attributed body" in text and "| Object, robot end |" in text
     assert "**3 of 5 collision(s) robot-attributed**" in text and "2 at the person's side" in text
     assert set(BODIES) == {"base", "arm", "object_robot_end", "object_person_end", "person"}
+
+
+def test_a_timeout_says_where_the_team_stood() -> None:
+    """A team wedged at a corner and one stalled beside the goal both time out: the failure text
+    tells them apart by the object's distance to the goal and its progress along the route."""
+    from proact.study.records import failure_detail
+
+    meta = {
+        "termination": "timeout",
+        "duration_s": 60.0,
+        "events": [{"t": 60.0, "kind": "timeout", "detail": "60 s"}],
+        "reference_route": [[0.0, 0.0], [4.0, 0.0], [4.0, 2.0]],
+        "workspace": {"goal": {"x": 4.0, "y": 2.0, "yaw_deg": 90.0}},
+    }
+    assert failure_detail(meta, (3.6, 1.7)) == (
+        "timeout at 60.0 s (object 0.50 m from the goal, 5.7 of 6.0 m along the route)"
+    )
+    assert failure_detail(meta, (1.0, 0.4)) == (
+        "timeout at 60.0 s (object 3.40 m from the goal, 1.0 of 6.0 m along the route)"
+    )
+    assert failure_detail(meta) == "timeout at 60.0 s"  # no position: the plain text
+    assert failure_detail(meta, (float("nan"), 0.0)) == "timeout at 60.0 s"
+    assert failure_detail({**meta, "reference_route": None}, (1.0, 0.4)) == "timeout at 60.0 s"

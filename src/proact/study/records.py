@@ -27,23 +27,45 @@ __all__ = [
     "failure_detail",
     "failure_line",
     "failure_lines",
+    "final_object_xy",
     "records_json",
     "study_records",
     "write_records",
 ]
 
 
-def failure_detail(meta: Mapping[str, Any]) -> str:
+def failure_detail(meta: Mapping[str, Any], final_xy: tuple[float, float] | None = None) -> str:
     """Where a trial failed, in words: its first collision (attributed, `describe_collision`) or
-    grasp loss, else a timeout; "" for a success."""
+    grasp loss, else a timeout; "" for a success. With the object centre's last position
+    `final_xy` (m, world), a timeout also says where the team stood (`_where_it_stood`): a team
+    wedged at a corner and one stalled beside the goal read the same otherwise."""
     for e in meta.get("events", []):
         if e.get("kind") == "collision":
             return describe_collision(collision_attribution(e))
         if e.get("kind") == "grasp_loss":
             return f"grasp loss ({e.get('detail', '')}) at {float(e['t']):.1f} s"
     if meta.get("termination") == "timeout":
-        return f"timeout at {float(meta.get('duration_s') or 0.0):.1f} s"
+        where = _where_it_stood(meta, final_xy) if final_xy is not None else ""
+        return f"timeout at {float(meta.get('duration_s') or 0.0):.1f} s{where}"
     return ""
+
+
+def _where_it_stood(meta: Mapping[str, Any], xy: tuple[float, float]) -> str:
+    """``" (object 0.36 m from the goal, 8.6 of 8.9 m along the route)"``, from the log's route
+    (``reference_route``) and goal (``workspace.goal``); "" where the log lacks them or `xy` is not
+    finite."""
+    from proact.geometry.polyline import Polyline
+
+    route = meta.get("reference_route")
+    goal = (meta.get("workspace") or {}).get("goal") or {}
+    x, y = float(xy[0]), float(xy[1])
+    if not (route and "x" in goal and "y" in goal and math.isfinite(x + y)):
+        return ""
+    path = Polyline(np.asarray(route, dtype=float))
+    _, _, s = path.closest_points(np.array([[x, y]]))
+    d_goal = math.hypot(x - float(goal["x"]), y - float(goal["y"]))
+    along = f"{float(s[0]):.1f} of {path.length:.1f} m along the route"
+    return f" (object {d_goal:.2f} m from the goal, {along})"
 
 
 def _collision_outcome(outcome: str, robot_caused: bool | None) -> str:
@@ -51,6 +73,12 @@ def _collision_outcome(outcome: str, robot_caused: bool | None) -> str:
     if outcome != "collision" or robot_caused is None:
         return outcome
     return "robot_collision" if robot_caused else "person_collision"
+
+
+def final_object_xy(log: Any) -> tuple[float, float] | None:
+    """The object centre's last logged position (m), None for an empty log."""
+    x, y = log.column("x"), log.column("y")
+    return (float(x[-1]), float(y[-1])) if len(x) else None
 
 
 def failure_line(row: Mapping[str, Any]) -> str:
@@ -99,7 +127,7 @@ def study_records(paths: Iterable[str | Path]) -> pd.DataFrame:
                 "seed": meta.get("seed"),
                 "duration_s": meta.get("duration_s"),
                 "start_shift_m": meta.get("start_shift_m"),
-                "failure": failure_detail(meta),
+                "failure": failure_detail(meta, final_object_xy(lg)),
                 "wall_s": timing.get("wall_s"),
                 "real_time_factor": timing.get("real_time_factor"),
                 "source_mean_ms": 1e3

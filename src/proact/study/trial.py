@@ -19,7 +19,7 @@ from typing import Any
 from proact.errors import DataFileError
 from proact.sim.collisions import first_collision
 from proact.study.plan import OBJECT, TrialJob, study_mpc_params, weights_sha256
-from proact.study.records import failure_detail
+from proact.study.records import failure_detail, final_object_xy
 
 __all__ = [
     "FINISHED",
@@ -174,7 +174,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         "outcome": trial_log.meta["termination"],
         "path": job.path,
         "skipped": False,
-        "failure": failure_detail(trial_log.meta),
+        "failure": failure_detail(trial_log.meta, final_object_xy(trial_log)),
         "collision_body": first["body"] if first else None,
         "robot_caused": first["robot_caused"] if first else False,
         **timing,
