@@ -314,19 +314,27 @@ def test_route_measures_how_far_a_point_lies_past_its_end() -> None:
     assert route.beyond_end(x_end + 0.3, y_end - 0.2) == 0.0  # short of the end
 
 
+def _steering_against_a_held_object(x: float, y: float, seconds: float):
+    """A rear leader steering its partner along a 3 m straight route (goal at x = 3), the object
+    (aligned with the route) held still with its centre at (x, y) for `seconds`: the person and
+    its last wrench."""
+    obj = object_preset("container")
+    route = Route(np.array([[0.0, 0.0], [3.0, 0.0]]), half_chord=0.5 * obj.grip_separation)
+    params = PersonParams("x", start_delay=0.0, **_QUIET)
+    person = Person(params, route, obj, "B", DT, np.random.default_rng(0), steers_partner=True)
+    state = object_state([x, y, obj.com_height, 0, 0, 0, 1], np.zeros(6))
+    person.reset(state)
+    for k in range(int(seconds / DT)):
+        wrench = person.update(k * DT, state)
+    return person, wrench
+
+
 def test_a_rear_leader_steering_its_partner_carries_the_object_to_the_goal() -> None:
     """The object's centre 0.2 m short of the goal, so the partner's grip (ahead) is past it: the
     leader still sees the remaining 0.2 m and pushes its intent to the route's end (the grip's
     place used to be clamped at the end, and the intent stopped ~0.2 m short: robot_ahead
     timeouts)."""
-    obj = object_preset("container")
-    route = Route(np.array([[0.0, 0.0], [3.0, 0.0]]), half_chord=0.5 * obj.grip_separation)
-    params = PersonParams("x", start_delay=0.0, **_QUIET)
-    person = Person(params, route, obj, "B", DT, np.random.default_rng(0), steers_partner=True)
-    state = object_state([2.8, 0.0, obj.com_height, 0, 0, 0, 1], np.zeros(6))
-    person.reset(state)
-    for k in range(int(1.4 / DT)):  # within the stall time (1.5 s): no back-off yet
-        wrench = person.update(k * DT, state)
+    person, wrench = _steering_against_a_held_object(2.8, 0.0, 1.4)  # < the 1.5 s stall time
     assert person.s > 2.88  # the intent heads for the goal at s = 3.0 (it stood at 2.8)
     assert wrench[0] > 5.0  # and the hands push the object on toward it
 
@@ -336,15 +344,8 @@ def test_a_rear_leader_steering_its_partner_places_the_object_on_the_goal() -> N
     front held at the end wall, off the mark): no turn is left, and the leader pulls its own end
     sideways onto the goal line instead of only aiming the object's axis (pure pursuit pushed
     along the axis, ~0 N sideways, and the team stayed off the mark until the timeout)."""
-    obj = object_preset("container")
-    route = Route(np.array([[0.0, 0.0], [3.0, 0.0]]), half_chord=0.5 * obj.grip_separation)
-    params = PersonParams("x", start_delay=0.0, **_QUIET)
-    person = Person(params, route, obj, "B", DT, np.random.default_rng(0), steers_partner=True)
-    state = object_state([3.0, 0.35, obj.com_height, 0, 0, 0, 1], np.zeros(6))
-    person.reset(state)
-    for k in range(int(0.5 / DT)):
-        wrench = person.update(k * DT, state)
-    pull = min(params.arm_stiffness * 0.35, params.max_force)
+    person, wrench = _steering_against_a_held_object(3.0, 0.35, 0.5)
+    pull = min(person.params.arm_stiffness * 0.35, person.params.max_force)
     assert wrench[1] < -0.8 * pull  # toward the goal line, nearly the arm's full pull
     assert abs(wrench[0]) < 0.2 * abs(wrench[1])  # not along the axis
 
