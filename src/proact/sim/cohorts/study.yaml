@@ -8,7 +8,8 @@
 # preferred_speed 0.6-1.0 -> 0.6-0.65, max_accel 0.3-0.8 -> 0.3-0.5, max_decel 0.4-1.0 -> 0.4-0.6,
 # lateral_accel 0.3-0.8 -> 0.3-0.4, lookahead 1.5-3.5 -> 2.5-3.5, sway_amplitude 0.005-0.015 ->
 # 0.010-0.015, bob_amplitude 0.004-0.012 -> 0.008-0.012; second calibration (both rows):
-# adapt_gain 0.5-5 -> 3-5 (MPC rows), steer_lead 0.3-1.0 -> 0.45-0.55 (Compliance-only robot_ahead).
+# adapt_gain 0.5-5 -> 3-5 (MPC rows), steer_lead 0.3-1.0 -> 0.45-0.55 (Compliance-only robot_ahead);
+# third (both rows, 12-18): arm_stiffness 200-800 -> 200-400 (steady carrying, no co-contraction).
 # Units: SI (m, s, N, kg, rad).
 name: study
 description: >-
@@ -26,7 +27,7 @@ population:
   lateral_accel: {dist: uniform, min: 0.3, max: 0.4}
   lookahead: {dist: uniform, min: 2.5, max: 3.5}
   # Arm impedance (doc 3.3)
-  arm_stiffness: {dist: uniform, min: 200.0, max: 800.0}
+  arm_stiffness: {dist: uniform, min: 200.0, max: 400.0}
   arm_damping: {dist: uniform, min: 20.0, max: 60.0}
   rot_stiffness: {dist: uniform, min: 10.0, max: 40.0}
   rot_damping: {dist: uniform, min: 1.0, max: 4.0}
