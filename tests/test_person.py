@@ -456,7 +456,7 @@ def test_the_study_trial_that_stalled_beside_the_goal_now_reaches_it(tmp_path) -
     Compliance-only, so no model): before the placing the team left the last turn 0.2 m north of
     the goal line, the robot's base reached the east wall and the trial ran to the timeout with the
     object beside the goal (`runs/study_v3`); with it the team reaches the goal (21.9 s in
-    `runs/study_v4`)."""
+    `runs/study_v4`, 22.3 s in `runs/study_v5` with the 200-400 N/m cohort)."""
     import dataclasses
 
     from proact.study.config import StudyConfig
