@@ -229,6 +229,10 @@ def test_full_report(study, tmp_path) -> None:
     assert "| PROACT | robot_ahead | 4 | 1 | 0 | 0 | 0 | 0 | 0 | 1 | 0 | 0 | 0 |" in text
     assert "| MPC | robot_behind | 4 | 1 | 0 | 0 | 0 | 0 | 0 | 0 | 1 | 0 | 0 |" in text
     assert "**0 of 1 collision(s) robot-attributed**" in text and "1 unattributed" in text
+    # where the time goes (proact.study.route_time): one row per configuration and controller
+    section = text.split("## Where the time goes")[1].split("\n## ")[0]
+    assert "| Configuration | Algorithm | Trials |" in section and "base at a wall (s)" in section
+    assert section.count("| robot_ahead |") == 3 and section.count("| robot_behind |") == 3
     # settings, versions, seed
     assert '"layout": "evaluation"' in text and f'"out": "{tmp_path / "x"}"' in text
     versions = package_versions()
@@ -401,6 +405,7 @@ def test_report_of_real_episode_logs(tmp_path) -> None:
     assert "| Compliance-only | 0/1 | n/a |" in text
     assert "| Compliance-only | Success | 36/36 | 0/1 | – | >= 1/1 (35/36) | **no** |" in text
     assert text.count("| timeout |") == 2  # the failed trials with their outcome
+    assert "Not available: no successful trial with a robot log." in text
     assert "| Metric | Test |" not in text and "No test could be computed" in text
     png_ok(run / "figures" / "trajectories.png")
     png_ok(run / "figures" / "snapshots.png")

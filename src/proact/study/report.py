@@ -6,8 +6,9 @@ and its episode logs into a self-contained run directory::
     RUN/report.md              Table I overall and by configuration, relative changes, tests,
                                effect sizes (bootstrap 95 % CI), the power analysis (a powered
                                study), calibration against the paper's two baseline rows, failures
-                               by attributed body, start shifts, failed trials, settings, package
-                               versions, seed, links
+                               by attributed body, where the time goes along the route
+                               (proact.study.route_time), start shifts, failed trials, settings,
+                               package versions, seed, links
     RUN/effects.csv            effect sizes, PROACT vs each baseline, with bootstrap CIs
                                (proact.study.effects)
     RUN/figures/boxplots.png   per-trial metrics (whiskers 5th–95th percentile)
@@ -54,6 +55,7 @@ from proact.study.report_sections import (
     start_shift_section,
     tests_section,
 )
+from proact.study.route_time import route_time_section
 from proact.study.table import (
     CONTROLLERS,
     METRIC_COLUMNS,
@@ -303,6 +305,7 @@ def write_report(
         )
 
     figure_lines: list[str] = []
+    views = None
     figs.plot_boxplots(df, run_dir / FIGURES["boxplots"], controllers=controllers)
     figure_lines += [
         f"- Box plots per metric: [{FIGURES['boxplots']}]({FIGURES['boxplots']})",
@@ -405,6 +408,7 @@ def write_report(
     else:
         parts += ["Not available: no Compliance-only or MPC trials.", ""]
     parts += attribution_section(df, controllers)
+    parts += route_time_section(df, views, controllers)
     parts += first_motion_section(df)
     parts += start_shift_section(df)
     parts += ["## Failed trials", ""]
