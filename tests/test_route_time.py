@@ -124,9 +124,8 @@ def test_base_at_wall_time_of_a_base_driving_to_a_wall() -> None:
     assert AT_WALL_DISTANCE == 0.05
 
 
-def test_the_report_section_without_logs_says_so() -> None:
-    records = pd.DataFrame(
-        {"trial": ["a"], "configuration": ["robot_ahead"], "controller": ["MPC"], "success": [True]}
-    )
-    text = "\n".join(route_time_section(records, None, ["MPC"]))
+def test_the_report_section_without_logs_or_successes_says_so() -> None:
+    text = "\n".join(route_time_section(None))
     assert "## Where the time goes" in text and "Not available: no trial log." in text
+    text = "\n".join(route_time_section(pd.DataFrame()))
+    assert "Not available: no successful trial with a robot log." in text

@@ -233,6 +233,8 @@ def test_full_report(study, tmp_path) -> None:
     section = text.split("## Where the time goes")[1].split("\n## ")[0]
     assert "| Configuration | Algorithm | Trials |" in section and "base at a wall (s)" in section
     assert section.count("| robot_ahead |") == 3 and section.count("| robot_behind |") == 3
+    assert "![where the time goes](figures/route_time.png)" in section
+    png_ok(run / "figures" / "route_time.png")
     # settings, versions, seed
     assert '"layout": "evaluation"' in text and f'"out": "{tmp_path / "x"}"' in text
     versions = package_versions()
@@ -280,7 +282,7 @@ def test_logs_inside_the_run_are_linked_not_copied(study, tmp_path) -> None:
 def test_no_logs_skips_the_figures_that_need_them(study, tmp_path) -> None:
     records, _paths = study
     run = tmp_path / "run"
-    for name in ("trajectories", "snapshots"):  # an earlier report's figures, made with logs
+    for name in ("trajectories", "snapshots", "route_time"):  # an earlier report's, with logs
         (run / "figures").mkdir(parents=True, exist_ok=True)
         (run / "figures" / f"{name}.png").write_bytes(b"stale")
     text = write_report(run, records, settings={"seed": 5}, log_paths=None).read_text()
@@ -289,6 +291,7 @@ def test_no_logs_skips_the_figures_that_need_them(study, tmp_path) -> None:
     assert (
         not (run / "figures" / "trajectories.png").exists()
         and not (run / "figures" / "snapshots.png").exists()
+        and not (run / "figures" / "route_time.png").exists()
     )
     png_ok(run / "figures" / "boxplots.png")
     assert "Seed: 5." in text  # from the settings

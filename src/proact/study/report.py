@@ -14,6 +14,7 @@ and its episode logs into a self-contained run directory::
     RUN/figures/boxplots.png   per-trial metrics (whiskers 5th–95th percentile)
     RUN/figures/trajectories.png   object-centre paths per controller
     RUN/figures/snapshots.png  the three controllers at matching times (the paper's snapshot figure)
+    RUN/figures/route_time.png seconds per route section and with the base at a wall
     RUN/trials/                the trial logs that were not inside RUN already (copied)
 
 It degrades rather than fails where a study is incomplete: controllers without trials, a single
@@ -55,7 +56,7 @@ from proact.study.report_sections import (
     start_shift_section,
     tests_section,
 )
-from proact.study.route_time import route_time_section
+from proact.study.route_time import route_time_means, route_time_section
 from proact.study.table import (
     CONTROLLERS,
     METRIC_COLUMNS,
@@ -91,6 +92,7 @@ FIGURES = {
     "boxplots": "figures/boxplots.png",
     "trajectories": "figures/trajectories.png",
     "snapshots": "figures/snapshots.png",
+    "route_time": "figures/route_time.png",
 }
 COPIED_LOGS_DIR = "trials"
 DEFAULT_TITLE = "PROACT closed-loop pilot study"
@@ -306,6 +308,7 @@ def write_report(
 
     figure_lines: list[str] = []
     views = None
+    route_means = None
     figs.plot_boxplots(df, run_dir / FIGURES["boxplots"], controllers=controllers)
     figure_lines += [
         f"- Box plots per metric: [{FIGURES['boxplots']}]({FIGURES['boxplots']})",
@@ -315,6 +318,12 @@ def write_report(
     ]
     if available:
         views = figs.load_views(available)
+        route_means = route_time_means(df, views, controllers)
+        route_figure = run_dir / FIGURES["route_time"]
+        if not route_means.empty:
+            figs.plot_route_time(route_means, route_figure)
+        elif route_figure.exists():  # an earlier report's figure would no longer match
+            route_figure.unlink()
         figs.plot_trajectories(
             df, views, run_dir / FIGURES["trajectories"], controllers=controllers
         )
@@ -360,7 +369,7 @@ def write_report(
             "",
         ]
     else:
-        for key in ("trajectories", "snapshots"):
+        for key in ("trajectories", "snapshots", "route_time"):
             stale = run_dir / FIGURES[key]
             if stale.exists():  # an earlier report's figure would no longer match the records
                 stale.unlink()
@@ -408,7 +417,8 @@ def write_report(
     else:
         parts += ["Not available: no Compliance-only or MPC trials.", ""]
     parts += attribution_section(df, controllers)
-    parts += route_time_section(df, views, controllers)
+    drawn = route_means is not None and not route_means.empty
+    parts += route_time_section(route_means, FIGURES["route_time"] if drawn else None)
     parts += first_motion_section(df)
     parts += start_shift_section(df)
     parts += ["## Failed trials", ""]

@@ -34,6 +34,7 @@ __all__ = [
     "base_at_wall_s",
     "footprint_wall_distance",
     "route_sections",
+    "route_time_means",
     "route_time_section",
     "route_time_table",
     "section_times",
@@ -211,39 +212,47 @@ def _trial_row(view: Any) -> dict[str, float] | None:
     return row
 
 
-def route_time_table(
+def route_time_means(
     records: pd.DataFrame, views: Mapping[str, Any], controllers: Sequence[str]
 ) -> pd.DataFrame:
-    """Per configuration and controller: mean seconds per route section and with the base at a
-    wall, over the successful trials with a log (`views`: trial id -> `ShowData`)."""
+    """Per configuration and controller (columns ``configuration``, ``controller``, ``trials``):
+    mean seconds per route section (one column per section, in route order) and with the base at
+    a wall (``base at a wall``), over the successful trials with a log (`views`: trial id ->
+    `ShowData`). Rows in configuration order, then `controllers`' order."""
     rows = []
     ok = records[records["success"].astype(bool)]
-    for (cfg, ctrl), group in ok.groupby(["configuration", "controller"], sort=True):
-        if ctrl not in controllers:
-            continue
-        per_trial = [
-            r for r in (_trial_row(views[str(t)]) for t in group["trial"] if str(t) in views) if r
-        ]
-        if not per_trial:
-            continue
-        means = pd.DataFrame(per_trial).mean(axis=0, skipna=True)
-        row: dict[str, Any] = {"Configuration": cfg, "Algorithm": ctrl, "Trials": len(per_trial)}
-        row.update({f"{k} (s)": f"{v:.1f}" for k, v in means.items()})
-        rows.append(row)
-    table = pd.DataFrame(rows)
-    if not table.empty:
-        order = {c: i for i, c in enumerate(controllers)}
-        table = table.sort_values(
-            ["Configuration", "Algorithm"],
-            key=lambda col: col.map(order) if col.name == "Algorithm" else col,
-        ).reset_index(drop=True)
+    for cfg in sorted(set(ok["configuration"])):
+        for ctrl in controllers:
+            group = ok[(ok["configuration"] == cfg) & (ok["controller"] == ctrl)]
+            per_trial = [
+                r
+                for r in (_trial_row(views[str(t)]) for t in group["trial"] if str(t) in views)
+                if r is not None
+            ]
+            if per_trial:
+                means = pd.DataFrame(per_trial).mean(axis=0, skipna=True)
+                rows.append(
+                    {"configuration": cfg, "controller": ctrl, "trials": len(per_trial), **means}
+                )
+    return pd.DataFrame(rows)
+
+
+def route_time_table(means: pd.DataFrame) -> pd.DataFrame:
+    """`route_time_means` formatted for the report (seconds to 0.1 s)."""
+    if means.empty:
+        return means
+    table = means.rename(
+        columns={"configuration": "Configuration", "controller": "Algorithm", "trials": "Trials"}
+    )
+    for col in means.columns[3:]:
+        table[f"{col} (s)"] = [f"{v:.1f}" for v in means[col]]
+        del table[col]
     return table
 
 
-def route_time_section(
-    records: pd.DataFrame, views: Mapping[str, Any] | None, controllers: Sequence[str]
-) -> list[str]:
-    """The report's "Where the time goes" section (markdown lines)."""
+def route_time_section(means: pd.DataFrame | None, figure: str | None = None) -> list[str]:
+    """The report's "Where the time goes" section (markdown lines) from `route_time_means` (None:
+    no trial log), with a link to its figure (`figure`, relative to the report) if drawn."""
     parts = [
         "## Where the time goes",
         "",
@@ -254,9 +263,11 @@ def route_time_section(
         "every direction, not only toward the wall (docs/study.md).",
         "",
     ]
-    if not views:
+    if means is None:
         return [*parts, "Not available: no trial log.", ""]
-    table = route_time_table(records, views, controllers)
-    if table.empty:
+    if means.empty:
         return [*parts, "Not available: no successful trial with a robot log.", ""]
-    return [*parts, markdown_table(table, n_label_columns=2), ""]
+    parts += [markdown_table(route_time_table(means), n_label_columns=2), ""]
+    if figure is not None:
+        parts += [f"![where the time goes]({figure})", ""]
+    return parts

@@ -95,6 +95,47 @@ def _save(fig: Any, path: str | Path) -> Path:
     return path
 
 
+def plot_route_time(means: pd.DataFrame, path: str | Path) -> Path:
+    """Where the time goes (`proact.study.route_time.route_time_means`): one stacked bar per
+    configuration and controller, seconds per route section (straights light, turns dark), and
+    beside it the seconds with the robot's base at a wall."""
+    from matplotlib.figure import Figure
+
+    sections = [c for c in means.columns[3:] if c != "base at a wall"]
+    labels = [f"{r.configuration}, {r.controller}" for r in means.itertuples(index=False)]
+    n = len(means)
+    fig = Figure(figsize=(10.0, 1.2 + 0.45 * n))
+    ax, ax_wall = fig.subplots(1, 2, gridspec_kw={"width_ratios": [4, 1]}, sharey=True)
+    y = np.arange(n)[::-1]
+    left = np.zeros(n)
+    for name in sections:
+        width = np.nan_to_num(means[name].to_numpy(dtype=float))
+        turn = name.startswith("turn")
+        ax.barh(y, width, left=left, height=0.6, color="0.35" if turn else "0.8", edgecolor="white")
+        for yi, x0, w in zip(y, left, width, strict=True):
+            if w >= 1.2:
+                ax.text(
+                    x0 + w / 2,
+                    yi,
+                    name.replace("straight ", "s").replace("turn ", "t"),
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="white" if turn else "0.2",
+                )
+        left += width
+    ax.set_yticks(y, labels, fontsize=8)
+    ax.set_xlabel("time per route section (s; s = straight, t = turn)")
+    ax.grid(axis="x", alpha=0.3)
+    wall = np.nan_to_num(means["base at a wall"].to_numpy(dtype=float))
+    ax_wall.barh(y, wall, height=0.6, color="tab:red", alpha=0.7)
+    ax_wall.set_xlabel("robot's base at a wall (s)")
+    ax_wall.grid(axis="x", alpha=0.3)
+    fig.suptitle("Where the time goes (successful trials, means)", fontsize=10)
+    fig.subplots_adjust(left=0.24, right=0.98, bottom=0.75 / (1.2 + 0.45 * n), top=0.88)
+    return _save(fig, path)
+
+
 def configuration_colours(configurations: Sequence[str]) -> dict[str, str]:
     """A colour per starting configuration: robot_ahead blue, robot_behind orange, others after."""
     known = [c for c in CONFIGURATION_LABELS if c in configurations]
