@@ -84,8 +84,8 @@ from proact.sim.placement import (
     START_SHIFT_MAX,
     PlacementWalls,
     TeamGeometry,
-    person_centre,
     start_placement,
+    stepped_body_centre,
 )
 from proact.sim.robot_sim import SimRobot
 from proact.sim.robot_spec import DriveParams, add_robot
@@ -257,6 +257,7 @@ class Episode:
         self._obs: RobotObservation | None = None
         self.events: list[Event] = []
         self.termination: str | None = None
+        self._body_turn = 0.0
 
     # ----------------------------------------------------------------------------- placement
 
@@ -271,20 +272,25 @@ class Episode:
         r11: float,
         r12: float,
     ) -> tuple[float, float]:
-        """The person's body centre from the object pose (position, first two rows of R)."""
-        return person_centre(
-            self.obj,
+        """The person's body centre from the object pose (position, first two rows of R): behind
+        (or, in front, ahead of) its grip on the object's axis, turned about the grip where that
+        keeps it off a wall (`proact.sim.placement.stepped_body_centre`)."""
+        ox, oy, oz = self.obj.grip_offset(self.person_end)
+        n = math.hypot(r00, r10) or 1.0
+        params = self.person_params
+        x, y, self._body_turn = stepped_body_centre(
+            px + r00 * ox + r01 * oy + r02 * oz,
+            py + r10 * ox + r11 * oy + r12 * oz,
+            r00 / n,
+            r10 / n,
             self.person_end,
-            self.person_params.arm_reach,
-            px,
-            py,
-            r00,
-            r01,
-            r02,
-            r10,
-            r11,
-            r12,
+            params.arm_reach,
+            params.body_radius,
+            params.wall_clearance,
+            self._wall_proximity,
+            self._body_turn,
         )
+        return x, y
 
     def _initial_placement(self) -> tuple[float, tuple[float, float, float], NDArray[np.float64]]:
         found = start_placement(
@@ -387,6 +393,7 @@ class Episode:
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)
         st = self._st
+        self._body_turn = 0.0  # rad: the person's body turned about its grip (stepping aside)
         self._person_pos = self._person_xy(st[0], st[1], st[3], st[4], st[5], st[6], st[7], st[8])
         self._record(st)
         self._obs = self._observe()

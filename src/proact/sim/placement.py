@@ -12,7 +12,10 @@ The plan-view geometry of `proact.sim.episode` (its initial placement) and of th
   0.5-1.5 m beyond the cup);
 - the **person**: a circle of ``body_radius`` around the body centre of the carrier holding the
   other end (`carrier_body_centre`: the grip pushed outward by the arm reach, the front carrier
-  by `FRONT_REACH_FRACTION` of it).
+  by `FRONT_REACH_FRACTION` of it). During an episode a person whose body would come within its
+  wall clearance of a wall steps aside: it turns its body about its grip by up to
+  ``BODY_TURN_MAX`` off the object's axis (`stepped_body_centre`; docs/person_model.md, "Keeping
+  off walls").
 
 A body's *clearance* (`Clearance`) is signed: its distance to the nearest wall, or, where it pokes
 out of the free floor (the room minus its obstacles), minus the depth by which it does (a
@@ -39,9 +42,11 @@ from proact.robot.model import RobotModel
 from proact.sim.objects import ObjectPreset
 from proact.sim.person import FRONT_REACH_FRACTION
 from proact.sim.route import Route
+from proact.sim.wall_proximity import WallProximity
 
 __all__ = [
     "BODIES",
+    "BODY_TURN_MAX",
     "START_CLEARANCE",
     "START_SHIFT_MAX",
     "START_SHIFT_STEP",
@@ -50,6 +55,7 @@ __all__ = [
     "TeamGeometry",
     "carrier_body_centre",
     "start_placement",
+    "stepped_body_centre",
     "team_clearances",
 ]
 
@@ -57,6 +63,16 @@ START_CLEARANCE = 0.05  # m, robot footprint and person's body to the nearest wa
 START_SHIFT_STEP = 0.05  # m along the route
 START_SHIFT_MAX = 3.0  # m
 BODIES = ("robot", "object", "person")
+#: rad: how far a carrier holding its end of the object with both hands turns its body about its
+#: grip, off the object's axis, to step away from a wall (a stated free constant, not measured:
+#: docs/person_model.md, "Keeping off walls")
+BODY_TURN_MAX = math.radians(30.0)
+_BODY_TURNS = np.linspace(-BODY_TURN_MAX, BODY_TURN_MAX, 25)  # the candidate turns, 2.5 deg apart
+# the candidates by |turn|, 0 first; on a tie the positive side first (True) or the negative one
+_BODY_TURN_ORDER = {
+    side: np.argsort(np.abs(_BODY_TURNS) - 1e-9 * ((_BODY_TURNS > 0) == side), kind="stable")
+    for side in (False, True)
+}
 
 
 def carrier_body_centre(
@@ -73,6 +89,39 @@ def carrier_body_centre(
     else:
         raise ValueError(f"end: must be 'A' or 'B', got {end!r}")
     return gx + k * ux, gy + k * uy
+
+
+def stepped_body_centre(
+    gx: float,
+    gy: float,
+    ux: float,
+    uy: float,
+    end: str,
+    reach: float,
+    radius: float,
+    clearance: float,
+    proximity: WallProximity,
+    previous_turn: float = 0.0,
+) -> tuple[float, float, float]:
+    """The carrier's body centre when it steps away from walls: ``(x, y, turn)``.
+
+    The body centre of `carrier_body_centre` where its circle (`radius`) keeps `clearance` (m)
+    from every wall (`proximity`); else the body turned about the grip by the smallest of the
+    candidate turns within ±`BODY_TURN_MAX` (2.5° apart) that keeps the clearance, the side of
+    `previous_turn` first on a tie (a person does not swap sides for nothing); where none does,
+    the turn that keeps the body farthest from the walls (it may then touch one: a collision).
+    """
+    bx, by = carrier_body_centre(gx, gy, ux, uy, end, reach)
+    if proximity.distance(bx, by) - radius >= clearance:
+        return bx, by, 0.0
+    ox, oy = bx - gx, by - gy
+    c, s = np.cos(_BODY_TURNS), np.sin(_BODY_TURNS)
+    points = np.column_stack((gx + c * ox - s * oy, gy + s * ox + c * oy))
+    free = proximity.distances(points) - radius
+    order = _BODY_TURN_ORDER[previous_turn > 0.0]
+    ok = order[free[order] >= clearance]
+    k = int(ok[0]) if len(ok) else int(np.argmax(free))
+    return float(points[k, 0]), float(points[k, 1]), float(_BODY_TURNS[k])
 
 
 def person_centre(
