@@ -77,3 +77,33 @@ def test_the_front_carrier_steps_aside_too() -> None:
     walls = np.array([[[-3.0, -0.25], [3.0, -0.25]]])
     x, y, turn = step((0.0, 0.0), (1.0, 0.0), walls, end="A")
     assert turn > 0.0 and x > 0.0 and y + 0.25 - RADIUS >= CLEAR - 1e-12
+
+
+def test_an_episode_places_the_person_stepped_aside_near_partition_a() -> None:
+    """The object heading west in the middle lane just north of partition A (its north face at
+    y = 1.95 m): the rigid body 0.35 m behind the grip would stand 0.05 m from the face, so the
+    episode's person turns about its grip and keeps its clearance."""
+    from proact.sim.episode import Episode
+    from proact.sim.person_params import PersonParams
+    from proact.sim.placement import person_centre
+    from proact.workspace import builtin_workspace
+
+    params = PersonParams(arm_reach=0.35, body_radius=0.22, wall_clearance=0.1)
+    ep = Episode(builtin_workspace("evaluation"), params, "robot_ahead", seed=0, max_time_s=1.0)
+    ep.reset()
+    yaw = math.radians(165.0)  # heading west, the rear (east) end swung south
+    c, s = math.cos(yaw), math.sin(yaw)
+    # the person holds end B: its grip lies behind the centre (east); pick the centre so that the
+    # rigid body centre lies 0.27 m north of the face
+    gx_off, gy_off, _ = ep.obj.grip_offset("B")
+    rigid_x, rigid_y = 2.0, 1.95 + 0.27
+    back = -params.arm_reach  # body = grip + back * axis
+    gx, gy = rigid_x - back * c, rigid_y - back * s
+    px, py = gx - (c * gx_off - s * gy_off), gy - (s * gx_off + c * gy_off)
+    R = (c, -s, 0.0, s, c, 0.0)
+    assert person_centre(ep.obj, "B", params.arm_reach, px, py, *R) == pytest.approx(
+        (rigid_x, rigid_y)
+    )
+    x, y = ep._person_xy(px, py, *R)
+    assert y - 1.95 - params.body_radius >= params.wall_clearance - 1e-9
+    assert math.hypot(x - gx, y - gy) == pytest.approx(params.arm_reach)
