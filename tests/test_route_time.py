@@ -106,8 +106,14 @@ def test_footprint_wall_distance_matches_shapely() -> None:
         c, s = math.cos(pose[2]), math.sin(pose[2])
         poly = Polygon([(pose[0] + c * x - s * y, pose[1] + s * x + c * y) for x, y in FOOT])
         ref = min(poly.exterior.distance(LineString(w)) for w in walls)
-        if not any(poly.intersects(LineString(w)) for w in walls):
+        if any(poly.intersects(LineString(w)) for w in walls):
+            continue
+        if d <= AT_WALL_DISTANCE:  # near a wall: exact
             assert d == pytest.approx(ref, abs=1e-9)
+        else:  # far: exact, or a lower bound that is still beyond the threshold
+            assert AT_WALL_DISTANCE < d <= ref + 1e-9
+    near = footprint_wall_distance(poses, FOOT, walls) <= AT_WALL_DISTANCE
+    assert 0 < near.sum() < len(poses)  # both kinds of pose were drawn
     assert np.all(np.isinf(footprint_wall_distance(poses[:3], FOOT, np.zeros((0, 2, 2)))))
 
 

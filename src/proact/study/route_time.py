@@ -146,13 +146,12 @@ def section_times(
     return out
 
 
-def _point_segment_distance(p: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]):
-    """Distance of points ``p`` (..., 2) to segments ``a``-``b`` (broadcast, ..., 2)."""
-    d = b - a
-    dd = np.maximum(np.einsum("...i,...i->...", d, d), 1e-18)
-    u = np.clip(np.einsum("...i,...i->...", p - a, d) / dd, 0.0, 1.0)
-    e = p - a - u[..., None] * d
-    return np.hypot(e[..., 0], e[..., 1])
+def _point_segment_distance(px, py, ax, ay, bx, by):
+    """Distance of points ``(px, py)`` to segments ``(ax, ay)``-``(bx, by)`` (arrays, broadcast)."""
+    dx, dy = bx - ax, by - ay
+    u = ((px - ax) * dx + (py - ay) * dy) / np.maximum(dx * dx + dy * dy, 1e-18)
+    np.clip(u, 0.0, 1.0, out=u)
+    return np.hypot(px - ax - u * dx, py - ay - u * dy)
 
 
 def footprint_wall_distance(
@@ -162,24 +161,40 @@ def footprint_wall_distance(
     ``(x, y, yaw)`` of (N, 3) to the nearest wall segment of (W, 2, 2); inf without walls. The
     polygon's and the segments' boundaries are compared both ways (corners to walls, wall ends to
     edges); a wall crossing the footprint (a collision, which ends a trial) reads as the smaller
-    of those distances, not 0."""
+    of those distances, not 0. Poses whose centre is farther from every wall than the
+    footprint's reach plus `AT_WALL_DISTANCE` get the centre's distance less that reach (a lower
+    bound, above the threshold, computed without the polygon)."""
     pose = np.asarray(base_pose, dtype=float).reshape(-1, 3)
     foot = np.asarray(footprint_base, dtype=float).reshape(-1, 2)
     w = np.asarray(walls, dtype=float).reshape(-1, 2, 2)
     if len(w) == 0:
         return np.full(len(pose), np.inf)
-    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-    # corners in the world: (N, C, 2)
-    cx = pose[:, None, 0] + c[:, None] * foot[None, :, 0] - s[:, None] * foot[None, :, 1]
-    cy = pose[:, None, 1] + s[:, None] * foot[None, :, 0] + c[:, None] * foot[None, :, 1]
-    corners = np.stack((cx, cy), axis=-1)
-    # corners to walls: (N, C, W)
-    d1 = _point_segment_distance(corners[:, :, None, :], w[None, None, :, 0], w[None, None, :, 1])
-    # wall ends to the footprint's edges: (N, 2W, C)
-    ends = w.reshape(-1, 2)
-    nxt = np.roll(corners, -1, axis=1)
-    d2 = _point_segment_distance(ends[None, :, None, :], corners[:, None, :, :], nxt[:, None, :, :])
-    return np.minimum(d1.min(axis=(1, 2)), d2.min(axis=(1, 2)))
+    ax, ay, bx, by = w[:, 0, 0], w[:, 0, 1], w[:, 1, 0], w[:, 1, 1]
+    reach = float(np.hypot(foot[:, 0], foot[:, 1]).max())
+    centre = _point_segment_distance(pose[:, :1], pose[:, 1:2], ax, ay, bx, by).min(axis=1)
+    out = centre - reach
+    near = np.flatnonzero(out <= AT_WALL_DISTANCE)
+    if len(near) == 0:
+        return out
+    p = pose[near]
+    c, s = np.cos(p[:, 2:3]), np.sin(p[:, 2:3])
+    cx = p[:, :1] + c * foot[:, 0] - s * foot[:, 1]  # (n, C) corners in the world
+    cy = p[:, 1:2] + s * foot[:, 0] + c * foot[:, 1]
+    # corners to walls: (n, C, W)
+    d1 = _point_segment_distance(cx[..., None], cy[..., None], ax, ay, bx, by).min(axis=(1, 2))
+    # wall ends to the footprint's edges: (n, 2W, C)
+    ex, ey = w[:, :, 0].reshape(-1), w[:, :, 1].reshape(-1)
+    nx, ny = np.roll(cx, -1, axis=1), np.roll(cy, -1, axis=1)
+    d2 = _point_segment_distance(
+        ex[None, :, None],
+        ey[None, :, None],
+        cx[:, None, :],
+        cy[:, None, :],
+        nx[:, None, :],
+        ny[:, None, :],
+    ).min(axis=(1, 2))
+    out[near] = np.minimum(d1, d2)
+    return out
 
 
 def base_at_wall_s(
