@@ -127,6 +127,9 @@ def test_base_at_wall_time_of_a_base_driving_to_a_wall() -> None:
     expected = t[-1] - (2.95 - 2.0) / 0.1
     assert base_at_wall_s(t, pose, FOOT, walls) == pytest.approx(expected, abs=0.02)
     assert base_at_wall_s(t, pose, FOOT, walls, within=0.0) == 0.0
+    # a wider band than the default is counted exactly too (not from the far poses' bound)
+    expected = t[-1] - (2.7 - 2.0) / 0.1
+    assert base_at_wall_s(t, pose, FOOT, walls, within=0.3) == pytest.approx(expected, abs=0.02)
     assert AT_WALL_DISTANCE == 0.05
 
 

@@ -25,6 +25,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from proact.geometry.polyline import Polyline
+from proact.sim.wall_proximity import WallProximity
 from proact.study.table import markdown_table
 
 __all__ = [
@@ -155,15 +156,19 @@ def _point_segment_distance(px, py, ax, ay, bx, by):
 
 
 def footprint_wall_distance(
-    base_pose: NDArray[np.float64], footprint_base: NDArray[np.float64], walls: NDArray[np.float64]
+    base_pose: NDArray[np.float64],
+    footprint_base: NDArray[np.float64],
+    walls: NDArray[np.float64],
+    exact_within: float = AT_WALL_DISTANCE,
 ) -> NDArray[np.float64]:
     """Distance (m) from the base footprint (convex polygon, base frame, (C, 2)) at each pose
     ``(x, y, yaw)`` of (N, 3) to the nearest wall segment of (W, 2, 2); inf without walls. The
     polygon's and the segments' boundaries are compared both ways (corners to walls, wall ends to
     edges); a wall crossing the footprint (a collision, which ends a trial) reads as the smaller
     of those distances, not 0. Poses whose centre is farther from every wall than the
-    footprint's reach plus `AT_WALL_DISTANCE` get the centre's distance less that reach (a lower
-    bound, above the threshold, computed without the polygon)."""
+    footprint's reach plus `exact_within` get the centre's distance less that reach (a lower
+    bound above `exact_within`, computed without the polygon): every distance up to
+    `exact_within` is exact."""
     pose = np.asarray(base_pose, dtype=float).reshape(-1, 3)
     foot = np.asarray(footprint_base, dtype=float).reshape(-1, 2)
     w = np.asarray(walls, dtype=float).reshape(-1, 2, 2)
@@ -171,9 +176,8 @@ def footprint_wall_distance(
         return np.full(len(pose), np.inf)
     ax, ay, bx, by = w[:, 0, 0], w[:, 0, 1], w[:, 1, 0], w[:, 1, 1]
     reach = float(np.hypot(foot[:, 0], foot[:, 1]).max())
-    centre = _point_segment_distance(pose[:, :1], pose[:, 1:2], ax, ay, bx, by).min(axis=1)
-    out = centre - reach
-    near = np.flatnonzero(out <= AT_WALL_DISTANCE)
+    out = WallProximity(w).distances(pose[:, :2]) - reach
+    near = np.flatnonzero(out <= exact_within)
     if len(near) == 0:
         return out
     p = pose[near]
@@ -210,7 +214,8 @@ def base_at_wall_s(
     if len(t) < 2:
         return 0.0
     dt = np.diff(t)
-    near = footprint_wall_distance(base_pose, footprint_base, walls)[:-1] <= within
+    distance = footprint_wall_distance(base_pose, footprint_base, walls, exact_within=within)
+    near = distance[:-1] <= within
     return float(dt[near & (t[:-1] >= 0.0)].sum())
 
 
