@@ -41,6 +41,8 @@ Array = NDArray[np.float64]
 DAQP_INF = 1e30
 #: DAQP's sense flag of an equality row.
 DAQP_EQUALITY = 5
+#: ``ndarray.max`` without its Python wrapper (the same reduction).
+_MAX = np.maximum.reduce
 
 
 class StackedQP(NamedTuple):
@@ -149,7 +151,7 @@ class QPWorkspace:
         np.subtract(y, self.upper, out=excess)
         np.subtract(self.lower, y, out=y)
         np.maximum(excess, y, out=excess)
-        return float(excess.max())
+        return float(_MAX(excess))
 
     def snapshot(self) -> StackedQP:
         """The program as fresh arrays (the workspace is rewritten next tick)."""

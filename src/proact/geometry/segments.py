@@ -335,7 +335,8 @@ class PolygonSegmentProximity:
         )
         # per column: the polygon point, and the rotation factor of δ (1: fixed to the polygon)
         self._poly_points = np.concatenate((v, v, v))
-        self._ones_edges = [1.0 + 0.0j] * (2 * m)
+        self._rot_template = np.ones(3 * m, dtype=complex)  # the last block is filled per query
+        self._rot_template.setflags(write=False)
         self._set_rows(n)
 
     def _set_rows(self, n: int) -> None:
@@ -354,7 +355,7 @@ class PolygonSegmentProximity:
         sub._m = self._m
         for name in ("_points_world", "_dir_world", "_dual_world", "_t_template"):
             setattr(sub, name, getattr(self, name)[rows])
-        sub._poly_points, sub._ones_edges = self._poly_points, self._ones_edges
+        sub._poly_points, sub._rot_template = self._poly_points, self._rot_template
         sub._set_rows(len(rows))
         return sub
 
@@ -372,7 +373,8 @@ class PolygonSegmentProximity:
         ends *= rot_inv  # segment points in the polygon frame
         w = self._poly_points - ends
         # the segment direction turns into the polygon frame, the edges do not
-        rot = np.array(self._ones_edges + [rot_inv] * self._m)
+        rot = self._rot_template.copy()  # (a copy: queries may run in parallel)
+        rot[2 * self._m :] = rot_inv
         z = w * (self._dual_world * rot.conj())  # Re: projection parameter, Im: side (times |δ|⁻²)
         t = np.maximum(z.real, 0.0)
         np.minimum(t, 1.0, out=t)

@@ -565,7 +565,7 @@ class CapsuleObstacles:
         weights = (
             pairs.weights
         )  # (p, 2m) complex: pair j's at its capsule's start and end, zero elsewhere
-        np.put(weights, pairs.slot, normal)  # a linear pair's is n at its end point
+        weights.put(pairs.slot, normal)  # a linear pair's is n at its end point
         for j in full:
             c, t, n = items[j][0], float(param[j]), complex(normal[j])
             weights[j, 2 * c], weights[j, 2 * c + 1] = n - t * n, t * n
