@@ -149,8 +149,10 @@ class Polyline:
                 "polyline: a single point (or all points coincide): the heading is undefined"
             )
         s_arr = np.asarray(s, dtype=float)
-        idx = np.clip(
-            np.searchsorted(self.s, s_arr, side="right") - 1, 0, self._heading.shape[0] - 1
+        # (integer indices: minimum and maximum are np.clip's values without its Python wrapper)
+        idx = np.minimum(
+            np.maximum(np.searchsorted(self.s, s_arr, side="right") - 1, 0),
+            self._heading.shape[0] - 1,
         )
         out = self._heading[idx]
         return float(out) if out.ndim == 0 else out
@@ -170,8 +172,9 @@ class Polyline:
             if not s_lo <= s_hi:
                 raise ValueError(f"s_range: expected s_min <= s_max, got {s_range!r}")
             s_lo, s_hi = max(s_lo, 0.0), min(s_hi, self.length)
-            first = int(np.clip(np.searchsorted(self.s, s_lo, side="right") - 1, 0, last))
-            last = int(np.clip(np.searchsorted(self.s, s_hi, side="left") - 1, first, last))
+            # (integer indices: Python's min and max, np.clip's values without its overhead)
+            first = min(max(int(np.searchsorted(self.s, s_lo, side="right")) - 1, 0), last)
+            last = min(max(int(np.searchsorted(self.s, s_hi, side="left")) - 1, first), last)
         a = self._a[first : last + 1]
         ab = self._ab[first : last + 1]
         inv = self._inv_len2[first : last + 1]
@@ -189,7 +192,9 @@ class Polyline:
             out_s[i0 : i0 + block] = self.s[seg] + t[np.arange(j.shape[0]), j] * self._seg_len[seg]
         if s_range is not None:
             out_s = np.clip(out_s, s_lo, s_hi)
-        out_idx = np.clip(np.searchsorted(self.s, out_s, side="right") - 1, 0, n_seg - 1)
+        out_idx = np.minimum(
+            np.maximum(np.searchsorted(self.s, out_s, side="right") - 1, 0), n_seg - 1
+        )
         return self.point_at(out_s), out_idx, out_s
 
     def local_segments(
