@@ -429,6 +429,8 @@ def test_rotation_conversions_are_scipys_bit_for_bit(rng):
         assert _same_bits(lie.quat_to_rotation_matrix(q), Rotation.from_quat(q).as_matrix())
         pose = np.hstack([T[:, :3, 3], q])
         assert _same_bits(lie.pose7_to_matrix(pose)[:, :3, :3], Rotation.from_quat(q).as_matrix())
+        for one in pose[:20]:  # a single pose takes the Python-float path
+            assert _same_bits(lie.pose7_to_matrix(one), lie.pose7_to_matrix(one[None])[0])
         for one in q[:20]:  # a single quaternion takes the Python-float path
             assert _same_bits(lie.quat_to_rotation_matrix(one), Rotation.from_quat(one).as_matrix())
             assert _same_bits(
@@ -455,6 +457,7 @@ def test_body_twists_and_pose7_is_the_two_functions(rng):
         T[:, :3, :3], T[:, :3, 3] = R, rng.normal(size=(R.shape[0], 3))
         twists, pose7 = lie.body_twists_and_pose7(T, 0.05)
         assert _same_bits(twists, lie.body_twists_from_poses(T, 0.05))
+        assert _same_bits(twists, lie.body_twists_from_poses(T, 0.05, validate=False))
         assert _same_bits(pose7, lie.matrix_to_pose7(T[1:]))
     scaled = np.tile(np.eye(4), (3, 1, 1))
     scaled[1, :3, :3] *= 2.0

@@ -313,13 +313,16 @@ class TransportController:
             self._hist_t = float(obs.mocap.get("t_mocap", t))
         start = time.perf_counter()
         try:
-            # a copy: the buffer shifts at the next update, and a source may keep its input
+            # a copy: the buffer shifts at the next update, and a source may keep its input; every
+            # pose in it is a `_mocap_matrix` (pose7_to_matrix of a finite pose), so a valid
+            # transform: the twists skip the checks
             inp = SourceInput.from_poses(
                 self._hist.copy(),
                 self.reference_path,
                 self.goal,
                 t=self._hist_t,
                 rate_hz=self.params.source_rate_hz,
+                validate=False,
             )
             twists = np.asarray(self.source.predict(inp), dtype=float)
         except Exception as exc:

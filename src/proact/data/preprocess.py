@@ -145,10 +145,11 @@ def downsample(trial: Trial, rate_hz: float = DEFAULT_RATE_HZ) -> Trial:
     return Trial(trial.trial_id, t_new, pose, meta)
 
 
-def object_twists(T_seq: np.ndarray, dt: float) -> np.ndarray:
+def object_twists(T_seq: np.ndarray, dt: float, *, validate: bool = True) -> np.ndarray:
     """Body twists (N−1, 6) of poses ``T_seq`` (N, 4, 4) ``dt`` s apart: ``[j]`` is ξ_{j+1}
-    = log6(T_j⁻¹ T_{j+1}) / dt (m/s, rad/s), the twist that reaches pose j+1."""
-    return body_twists_from_poses(T_seq, dt)
+    = log6(T_j⁻¹ T_{j+1}) / dt (m/s, rad/s), the twist that reaches pose j+1 (``validate``: as
+    `body_twists_from_poses`)."""
+    return body_twists_from_poses(T_seq, dt, validate=validate)
 
 
 # --------------------------------------------------------------------------- model inputs

@@ -21,7 +21,8 @@ a Python round trip per pose (measured: 0.67 s for 10⁵ poses against 0.17 s ba
 
 Every function accepts any leading batch shape (``(..., 4, 4)``, ``(..., 6)``), validates shape,
 finiteness and (for transforms) that the rotation block is a rotation, and raises
-:class:`ValueError` naming the argument otherwise (``matrix_to_pose7(..., validate=False)`` and
+:class:`ValueError` naming the argument otherwise (``validate=False`` of
+:func:`body_twists_from_poses`, :func:`body_twists_and_pose7` and :func:`matrix_to_pose7`, and
 :func:`quat_multiply` excepted).
 """
 
@@ -394,16 +395,18 @@ def transform_wrench(T_a_b: ArrayLike, wrench_b: ArrayLike) -> Array:
     return np.concatenate([f_a, tau_a], axis=-1)
 
 
-def body_twists_from_poses(T_seq: ArrayLike, dt: float) -> Array:
+def body_twists_from_poses(T_seq: ArrayLike, dt: float, *, validate: bool = True) -> Array:
     r"""Body twists (N−1, 6) between consecutive poses ``T_seq`` (N, 4, 4) sampled every ``dt`` s.
 
     The paper's definition: :math:`\xi_k = \log_6(T_k^{-1} T_{k+1}) / \Delta t`, expressed in the
     body frame of :math:`T_k`. Exact for a constant body twist, ``T_k = T_0 exp(k Δt ξ)``, as long
     as the rotation per step is below π. Vectorised: 10⁵ poses take about 0.1 s.
+    ``validate=False``: ``T_seq`` holds checked transforms (from :func:`pose7_to_matrix` or
+    through :func:`validate_transforms`); the checks are skipped, the arithmetic is the same.
     """
     if not (isinstance(dt, (int, float, np.floating, np.integer)) and np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: expected a positive finite time step in s, got {dt!r}")
-    a = _transform("T_seq", T_seq)
+    a = _transform("T_seq", T_seq) if validate else np.asarray(T_seq, dtype=float)
     if a.ndim != 3 or a.shape[0] < 2:
         raise ValueError(f"T_seq: expected shape (N, 4, 4) with N >= 2, got {a.shape}")
     R, p = a[:, :3, :3], a[:, :3, 3]
@@ -460,6 +463,9 @@ def pose7_to_matrix(pose7: ArrayLike) -> Array:
     norms = np.linalg.norm(q, axis=-1)
     if np.any(norms < 1e-9):
         raise ValueError(f"pose7: quaternion of (near) zero norm, min norm {norms.min():.3g}")
+    if a.shape == (7,):  # one pose (the controller's 20 Hz mocap sample): Python floats, the
+        # same operations (`quat_to_rotation_matrix`)
+        return _homogeneous(_matrix_from_one_quat(*q.tolist()), a[:3])
     batch = a.shape[:-1]
     R = _matrix_from_quat(q.reshape(-1, 4)).reshape((*batch, 3, 3))
     return _homogeneous(R, a[..., :3])

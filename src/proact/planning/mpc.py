@@ -296,7 +296,9 @@ class MPC(TwistSource):
         """Body twists (K, 6) between the planned planar poses (the dataset's twist definition)."""
         pos = np.vstack([p0, p0 + self._qp.L @ u[:, :2]])
         psi = np.concatenate([[psi0], psi0 + self._qp.L @ u[:, 2]])
-        return body_twists_from_poses(planar_pose_matrix(pos[:, 0], pos[:, 1], psi), self.params.dt)
+        # planar_pose_matrix checks the values and builds rotations about z: valid transforms
+        poses = planar_pose_matrix(pos[:, 0], pos[:, 1], psi)
+        return body_twists_from_poses(poses, self.params.dt, validate=False)
 
     def planned_world_velocities(self) -> Array | None:
         """The last plan's world velocities (K, 3): (ẋ, ẏ, ψ̇) per step, or None."""

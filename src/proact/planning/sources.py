@@ -152,9 +152,13 @@ class SourceInput:
         goal: Pose2D | None = None,
         t: float = 0.0,
         rate_hz: float = SOURCE_RATE_HZ,
+        *,
+        validate: bool = True,
     ) -> SourceInput:
         """From the online buffer: the last T+1 poses ``(T+1, 4, 4)`` at ``rate_hz``; the twists
-        come from consecutive poses exactly as in training (`object_twists`)."""
+        come from consecutive poses exactly as in training (`object_twists`). ``validate=False``:
+        the poses are checked transforms (`object_twists`' ``validate``), e.g. the controller's
+        history of `proact.geometry.lie.pose7_to_matrix` results."""
         from proact.data.preprocess import object_twists
 
         T = np.asarray(T_world_obj, dtype=np.float64)
@@ -162,7 +166,7 @@ class SourceInput:
             raise ValueError(f"T_world_obj: expected shape (T+1, 4, 4) with T >= 1, got {T.shape}")
         return cls(
             T,
-            object_twists(T, 1.0 / rate_hz),
+            object_twists(T, 1.0 / rate_hz, validate=validate),
             np.asarray(reference_path, dtype=np.float64),
             goal,
             t,
