@@ -467,3 +467,59 @@ def test_the_study_trial_that_stalled_beside_the_goal_now_reaches_it(tmp_path) -
     job = next(j for j in plan.jobs if j.trial_id == "u02_robot_ahead_r1_compliance")
     result = run_trial(dataclasses.replace(job, path=str(tmp_path / "trial.parquet")))
     assert result["outcome"] == "goal", result["failure"]
+
+
+def test_a_stalled_rear_leader_steering_its_partner_sidesteps_instead_of_backing_off() -> None:
+    """The object held still 0.2 m left of a straight route: past the stall time the rear leader
+    steering its partner keeps its intent (no back-off) and pushes only across the object (toward
+    the route), no longer along its axis; before the stall it pushed forward too."""
+    person, before = _steering_against_a_held_object(1.0, 0.2, 1.4)  # < the 1.5 s stall time
+    assert before[0] > 5.0  # pushing the partner on along the axis (+x)
+    s_stalled = person.s
+    state = object_state([1.0, 0.2, person.obj.com_height, 0, 0, 0, 1], np.zeros(6))
+    t0 = 1.4
+    wrenches = [person.update(t0 + k * DT, state) for k in range(1, int(0.6 / DT))]
+    after = wrenches[-1]
+    assert person.s == pytest.approx(s_stalled, abs=0.05)  # held: no 0.3 m back-off
+    assert after[1] < -5.0  # across the object, toward the route (-y)
+    assert after[0] < 0.1 * abs(after[1])  # nothing forward along the axis
+
+
+def test_a_stalled_rear_leader_with_its_end_at_a_wall_backs_off() -> None:
+    """The same stall with a wall just behind the person's end face: its own end is not clear,
+    so it backs off (its intent falls behind the object) instead of sidestepping."""
+    obj = object_preset("container")
+    route = Route(np.array([[0.0, 0.0], [3.0, 0.0]]), half_chord=0.5 * obj.grip_separation)
+    face_x = 1.0 - 0.5 * obj.size[0]  # the person's (rear) end face, the object's centre at x = 1
+    wall = np.array([[[face_x - 0.05, -1.0], [face_x - 0.05, 1.0]]])
+    params = PersonParams("x", start_delay=0.0, wall_clearance=0.1, **_QUIET)
+    person = Person(
+        params, route, obj, "B", DT, np.random.default_rng(0), steers_partner=True, walls=wall
+    )
+    state = object_state([1.0, 0.2, obj.com_height, 0, 0, 0, 1], np.zeros(6))
+    person.reset(state)
+    for k in range(int(2.5 / DT)):
+        person.update(k * DT, state)
+    assert person.s < 1.0 - 0.1  # backed off behind where it stood at the stall
+
+
+def test_a_person_keeps_its_half_of_the_object_off_a_wall_corner() -> None:
+    """A wall ending 3 cm beside the long side of the front carrier's half of the object, far
+    from its end-face corners and its body: the hand target moves away from the corner by the
+    clearance less those 3 cm; a wall past the object's centre (the partner's half) gives no
+    push."""
+    obj = object_preset("container")
+    half_w = 0.5 * obj.size[1]
+    forces = {}
+    for corner_x in (0.15, -0.15):  # own half (x > 0, end A) / partner's half
+        wall = np.array([[[corner_x, half_w + 0.03], [corner_x, half_w + 1.0]]])  # runs north
+        person, obj, _ = _straight_person(
+            walls=wall, start_delay=10.0, wall_clearance=0.1, arm_damping=0.0
+        )
+        state = _moving(obj, 0.0)
+        person.reset(state)
+        forces[corner_x > 0] = person.update(0.0, state)
+    # deficit 0.1 - 0.03 m, pushed south (-y) at K = 400 N/m
+    assert forces[True][1] == pytest.approx(-400.0 * 0.07, rel=1e-6)
+    assert forces[True][0] == pytest.approx(0.0, abs=1e-9)
+    assert forces[False][:2] == pytest.approx((0.0, 0.0), abs=1e-9)

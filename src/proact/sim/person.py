@@ -106,6 +106,9 @@ STALL_TIME = 1.5  # s
 STALL_PROGRESS = 0.05  # m of observed progress that counts as moving
 BACKOFF_DISTANCE = 0.3  # m
 BACKOFF_SPEED = 0.3  # m/s
+# A rear leader steering a partner ahead (a robot) does not back off at a stall: for the back-off's
+# duration it stops pushing forward and pushes only across the object, the way the partner can
+# still move along the wall that stopped it (docs/person_model.md, "Stalls").
 
 
 # --------------------------------------------------------------------------- the person
@@ -214,6 +217,15 @@ class Person:
             (face_x, half_w - self.offset[1], 0.0),
             (face_x, -half_w - self.offset[1], 0.0),
         )
+        # the long sides of the own half of the object (own end face to the centre), same frame:
+        # kept clear of the walls' corners (a partition's end pokes into the side, not a corner)
+        centre_x = -self.offset[0]
+        self._clear_sides = tuple(
+            (face_x, y, centre_x - face_x) for y in (half_w - self.offset[1], -half_w - self.offset[1])
+        )
+        self._wall_corners = sorted(
+            {(float(x), float(y)) for seg in segments for x, y in seg}
+        )
         self.weight = obj.weight_share(end) * obj.mass * GRAVITY
         self.v_cap = speed_profile(route, params).tolist()
         self.delay_ticks = round(params.reaction_delay / dt)
@@ -288,6 +300,7 @@ class Person:
         self._mark = (math.inf, s_obs)  # (t, s) of the last observed progress (stall detection)
         self._backoff_until = -math.inf  # s: end of a back-off
         self._backoff_to = s_obs
+        self._wall_push = 0.0  # m: the last update's push off the walls (0: own end clear)
         obs = (px, py, 0.0, 0.0, yaw, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._buf = [obs] * (self.delay_ticks + 1)
         self._buf_i = 0
@@ -459,7 +472,10 @@ class Person:
             v = 0.0
             if a < 0.0:
                 a = 0.0
-        if backing:
+        sidestep = backing and sep > 0.0 and self._wall_push == 0.0
+        if sidestep:
+            v, a = 0.0, 0.0  # sidestep (below): the intent holds where it is
+        elif backing:
             v, a = 0.0, 0.0
             s_new = self.s - BACKOFF_SPEED * dt
             self.s = s_new if s_new > self._backoff_to else self._backoff_to
@@ -530,6 +546,13 @@ class Person:
                     hx += place * (grx - hx)
                     hy += place * (gry - hy)
                     psi_h += place * wrap_angle(psi_r - psi_h)
+                if sidestep:
+                    # sidestep: drop the forward part of the push along the object's axis
+                    ex, ey = math.cos(yaw), math.sin(yaw)
+                    axial = (hx - gx) * ex + (hy - gy) * ey
+                    if axial > 0.0:
+                        hx -= axial * ex
+                        hy -= axial * ey
         else:
             # exact step of M_f dv/dt = F - D_f v for constant F over dt (stable for any M_f/D_f)
             self.vax = ffx / d_f + (self.vax - ffx / d_f) * adm_decay
@@ -571,6 +594,24 @@ class Person:
                 deficit = clearance - (d - radius)
                 if deficit > push and d > 1e-9:
                     push, px_w, py_w = deficit, nx_w / d, ny_w / d
+            # the own half's long sides, pushed off the nearest wall corner within the band
+            for kx, ky, length_k in self._clear_sides:
+                sx, sy = hx + kx * ch - ky * sh, hy + kx * sh + ky * ch
+                ux_s, uy_s = length_k * ch, length_k * sh  # side vector, own end face -> centre
+                inv_s = 1.0 / (length_k * length_k)
+                reach_s = abs(length_k) + clearance
+                for qx_c, qy_c in self._wall_corners:
+                    wx_c, wy_c = sx - qx_c, sy - qy_c
+                    if abs(wx_c) > reach_s or abs(wy_c) > reach_s:
+                        continue
+                    u = -(wx_c * ux_s + wy_c * uy_s) * inv_s
+                    u = 0.0 if u < 0.0 else 1.0 if u > 1.0 else u
+                    ex, ey = wx_c + u * ux_s, wy_c + u * uy_s  # corner -> closest side point
+                    d = math.sqrt(ex * ex + ey * ey)
+                    deficit = clearance - d
+                    if deficit > push and d > 1e-9:
+                        push, px_w, py_w = deficit, ex / d, ey / d
+            self._wall_push = push
             hx += push * px_w
             hy += push * py_w
         hx += -s_ * sway + noise[0]  # sway along the route's lateral direction (-sin psi, cos psi)

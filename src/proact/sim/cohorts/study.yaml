@@ -9,7 +9,10 @@
 # lateral_accel 0.3-0.8 -> 0.3-0.4, lookahead 1.5-3.5 -> 2.5-3.5, sway_amplitude 0.005-0.015 ->
 # 0.010-0.015, bob_amplitude 0.004-0.012 -> 0.008-0.012; second calibration (both rows):
 # adapt_gain 0.5-5 -> 3-5 (MPC rows), steer_lead 0.3-1.0 -> 0.45-0.55 (Compliance-only robot_ahead);
-# third (both rows, 12-18): arm_stiffness 200-800 -> 200-400 (steady carrying, no co-contraction).
+# third (both rows, 12-18): arm_stiffness 200-800 -> 200-400 (steady carrying, no co-contraction);
+# fourth (both rows, 12-18): rot_stiffness 10-40 -> 20-40 (the users who wedged the robot ahead of
+# them had the lowest; more than the arms alone give at the container's 0.39 m end: wrists stiffened
+# while turning a partner from behind).
 # Units: SI (m, s, N, kg, rad).
 name: study
 description: >-
@@ -29,7 +32,7 @@ population:
   # Arm impedance (doc 3.3)
   arm_stiffness: {dist: uniform, min: 200.0, max: 400.0}
   arm_damping: {dist: uniform, min: 20.0, max: 60.0}
-  rot_stiffness: {dist: uniform, min: 10.0, max: 40.0}
+  rot_stiffness: {dist: uniform, min: 20.0, max: 40.0}
   rot_damping: {dist: uniform, min: 1.0, max: 4.0}
   # Force levels (doc 3.4)
   max_force: {dist: uniform, min: 60.0, max: 120.0}
