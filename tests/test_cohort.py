@@ -32,7 +32,7 @@ def test_study_cohort_is_calibrated_within_the_published_ranges() -> None:
         assert ref.low <= d.low <= d.high <= ref.high, name
         if (d.low, d.high) != (ref.low, ref.high):
             narrowed.append(name)
-    # the three calibrations narrowed these, nothing else (docs/study.md, "Calibration")
+    # the four calibrations narrowed these, nothing else (docs/study.md, "Calibration")
     assert sorted(narrowed) == sorted(
         [
             "preferred_speed",
@@ -45,6 +45,7 @@ def test_study_cohort_is_calibrated_within_the_published_ranges() -> None:
             "adapt_gain",
             "steer_lead",
             "arm_stiffness",
+            "rot_stiffness",
         ]
     )
     assert dict(study.trial_variation) == dict(default.trial_variation)
