@@ -220,12 +220,9 @@ class Person:
         # the long sides of the own half of the object (own end face to the centre), same frame:
         # kept clear of the walls' corners (a partition's end pokes into the side, not a corner)
         centre_x = -self.offset[0]
-        self._clear_sides = tuple(
-            (face_x, y, centre_x - face_x) for y in (half_w - self.offset[1], -half_w - self.offset[1])
-        )
-        self._wall_corners = sorted(
-            {(float(x), float(y)) for seg in segments for x, y in seg}
-        )
+        side_ys = (half_w - self.offset[1], -half_w - self.offset[1])
+        self._clear_sides = tuple((face_x, y, centre_x - face_x) for y in side_ys)
+        self._wall_corners = sorted({(float(x), float(y)) for seg in segments for x, y in seg})
         self.weight = obj.weight_share(end) * obj.mass * GRAVITY
         self.v_cap = speed_profile(route, params).tolist()
         self.delay_ticks = round(params.reaction_delay / dt)
