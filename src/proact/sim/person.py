@@ -101,14 +101,13 @@ FRONT_REACH_FRACTION = 0.6
 CLEAR_SKIP_MARGIN = 1e-6
 # A leader whose object makes no progress for STALL_TIME backs its intent off by BACKOFF_DISTANCE
 # at BACKOFF_SPEED and then re-steers from where the team is (docs/person_model.md, "Stalls"):
-# the paper's users "maneuver it out" of corners where the robot got stuck (§V-B). Free constants.
+# the paper's users "maneuver it out" of corners where the robot got stuck (§V-B). A rear leader
+# steering a robot ahead sidesteps instead while its own end is clear: for the back-off's duration
+# it pushes only across the object, along the wall that stopped the robot. Free constants.
 STALL_TIME = 1.5  # s
 STALL_PROGRESS = 0.05  # m of observed progress that counts as moving
 BACKOFF_DISTANCE = 0.3  # m
 BACKOFF_SPEED = 0.3  # m/s
-# A rear leader steering a partner ahead (a robot) does not back off at a stall: for the back-off's
-# duration it stops pushing forward and pushes only across the object, the way the partner can
-# still move along the wall that stopped it (docs/person_model.md, "Stalls").
 
 
 # --------------------------------------------------------------------------- the person
@@ -221,7 +220,13 @@ class Person:
         # kept clear of the walls' corners (a partition's end pokes into the side, not a corner)
         centre_x = -self.offset[0]
         side_ys = (half_w - self.offset[1], -half_w - self.offset[1])
-        self._clear_sides = tuple((face_x, y, centre_x - face_x) for y in side_ys)
+        side_x = centre_x - face_x  # the side vector along the axis (own end face -> centre)
+        # per side: (x, y) of its end-face point, its length along the axis, 1/length^2 and the
+        # box half-width beyond which a corner cannot be within the clearance band
+        self._clear_sides = tuple(
+            (face_x, y, side_x, 1.0 / (side_x * side_x), abs(side_x) + params.wall_clearance)
+            for y in side_ys
+        )
         self._wall_corners = sorted({(float(x), float(y)) for seg in segments for x, y in seg})
         self.weight = obj.weight_share(end) * obj.mass * GRAVITY
         self.v_cap = speed_profile(route, params).tolist()
@@ -592,11 +597,9 @@ class Person:
                 if deficit > push and d > 1e-9:
                     push, px_w, py_w = deficit, nx_w / d, ny_w / d
             # the own half's long sides, pushed off the nearest wall corner within the band
-            for kx, ky, length_k in self._clear_sides:
+            for kx, ky, length_k, inv_s, reach_s in self._clear_sides:
                 sx, sy = hx + kx * ch - ky * sh, hy + kx * sh + ky * ch
                 ux_s, uy_s = length_k * ch, length_k * sh  # side vector, own end face -> centre
-                inv_s = 1.0 / (length_k * length_k)
-                reach_s = abs(length_k) + clearance
                 for qx_c, qy_c in self._wall_corners:
                     wx_c, wy_c = sx - qx_c, sy - qy_c
                     if abs(wx_c) > reach_s or abs(wy_c) > reach_s:
