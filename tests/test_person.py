@@ -523,3 +523,37 @@ def test_a_person_keeps_its_half_of_the_object_off_a_wall_corner() -> None:
     assert forces[True][1] == pytest.approx(-400.0 * 0.07, rel=1e-6)
     assert forces[True][0] == pytest.approx(0.0, abs=1e-9)
     assert forces[False][:2] == pytest.approx((0.0, 0.0), abs=1e-9)
+
+
+def _pulled_across(wall: np.ndarray) -> tuple[float, float]:
+    """The front carrier's force on an object held 0.3 m south of its route (its hand target on
+    the route pulls its end 0.3 m north), with `wall` in between."""
+    person, obj, _ = _straight_person(
+        walls=wall, start_delay=10.0, wall_clearance=0.1, arm_damping=0.0, max_force=1000.0
+    )
+    state = _moving(obj, 0.0, -0.3)
+    person.reset(state)
+    fx, fy, *_ = person.update(0.0, state)
+    return fx, fy
+
+
+def test_a_hand_target_across_a_wall_pulls_the_end_back_to_its_side() -> None:
+    """A short wall on the route (y = 0) between the own end face's north corner now (y = -0.106)
+    and where the hand target puts it (y = +0.194): the push brings that corner back to the wall's
+    south side with the clearance (0.194 + 0.1 m south), instead of on through the wall."""
+    grip_x = object_preset("container").grip_offset("A")[0]
+    wall = np.array([[[0.0, 0.0], [grip_x + 0.06, 0.0]]])
+    fx, fy = _pulled_across(wall)
+    # the hand target is pushed 0.294 m south of the route: 0.006 m north of the grip, K = 400
+    assert fy == pytest.approx(400.0 * (0.3 - 0.194 - 0.1), abs=1e-6)
+    assert fx == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_hand_target_swinging_a_side_over_a_wall_corner_pulls_it_back() -> None:
+    """A wall ending 5 cm north of the route, beside the middle of the own half's long side: the
+    hand target would carry that side (now at y = -0.106) over the corner (to y = +0.194). The
+    push brings it back to the corner's south with the clearance (0.144 + 0.1 m)."""
+    wall = np.array([[[0.17, 0.05], [0.17, 1.0]]])
+    fx, fy = _pulled_across(wall)
+    assert fy == pytest.approx(400.0 * (0.3 - 0.144 - 0.1), abs=1e-6)
+    assert fx == pytest.approx(0.0, abs=1e-9)

@@ -316,6 +316,60 @@ class Person:
         self._clear_far = [(0.0, 0.0, 0.0)] * len(self._clear_points)
         self._initialised = True
 
+    def _crossing(
+        self, ax: float, ay: float, bx: float, by: float
+    ) -> tuple[float, float, float] | None:
+        """The first wall that the segment from `a` (a point of the person's end now) to `b`
+        (where its hand target puts that point) crosses: ``(depth of b beyond the wall's line,
+        the wall's unit normal toward a)``, or None."""
+        mx, my = bx - ax, by - ay
+        if mx == 0.0 and my == 0.0:
+            return None
+        lo_x, hi_x = (ax, bx) if ax < bx else (bx, ax)
+        lo_y, hi_y = (ay, by) if ay < by else (by, ay)
+        best, best_t = None, 2.0
+        for wx, wy, dx, dy, _inv in self._walls:
+            ex, ey = wx + dx, wy + dy
+            if (wx < lo_x and ex < lo_x) or (wx > hi_x and ex > hi_x):
+                continue
+            if (wy < lo_y and ey < lo_y) or (wy > hi_y and ey > hi_y):
+                continue
+            da = dx * (ay - wy) - dy * (ax - wx)  # a's and b's sides of the wall's line
+            db = dx * (by - wy) - dy * (bx - wx)
+            if da == 0.0 or (da > 0.0) == (db > 0.0):
+                continue
+            e0 = mx * (wy - ay) - my * (wx - ax)  # the wall's ends' sides of the line a -> b
+            e1 = mx * (ey - ay) - my * (ex - ax)
+            if e0 != 0.0 and e1 != 0.0 and (e0 > 0.0) == (e1 > 0.0):
+                continue
+            t = da / (da - db)
+            if t < best_t:
+                n = math.sqrt(dx * dx + dy * dy)
+                side = 1.0 if da > 0.0 else -1.0
+                best_t, best = t, (abs(db) / n, -side * dy / n, side * dx / n)
+        return best
+
+    @staticmethod
+    def _swept_over(
+        sx: float,
+        sy: float,
+        ux: float,
+        uy: float,
+        inv: float,
+        qx: float,
+        qy: float,
+        target_side: float,
+    ) -> bool:
+        """Whether the wall corner `q` lies, across the side now (start `s`, vector `u`,
+        1/|u|^2 `inv`), on the other side of it than of the side the hand target implies
+        (`target_side`: the cross product of that side's vector with its start minus `q`)."""
+        wx, wy = sx - qx, sy - qy
+        u = -(wx * ux + wy * uy) * inv
+        if not 0.0 < u < 1.0:
+            return False
+        now = ux * wy - uy * wx
+        return (now > 0.0) != (target_side > 0.0) and now != 0.0 and target_side != 0.0
+
     def _noise_step(self) -> list[float]:
         """Advance the four OU noises (hand x, y, z in m; relative speed) by one period."""
         if self._zi >= len(self._z):
@@ -571,10 +625,19 @@ class Person:
             # keep the body clear of walls: the body centre the hand target implies, pushed out
             # of the nearest wall's clearance band along that wall's normal
             ch, sh = math.cos(psi_h), math.sin(psi_h)
+            cg, sg = math.cos(yaw), math.sin(yaw)  # the object's pose now, at the own grip
             push, px_w, py_w = 0.0, 0.0, 0.0
             far = self._clear_far
             for i, (kx, ky, radius) in enumerate(self._clear_points):
                 bx, by = hx + kx * ch - ky * sh, hy + kx * sh + ky * ch
+                # a hand target that puts the point across a wall from where it is now pulls it
+                # back to the free side (a distance search alone pushes it on through the wall)
+                crossed = self._crossing(gx + kx * cg - ky * sg, gy + kx * sg + ky * cg, bx, by)
+                if crossed is not None:
+                    deficit = clearance + radius + crossed[0]
+                    if deficit > push:
+                        push, px_w, py_w = deficit, crossed[1], crossed[2]
+                    continue
                 # the distance to the walls is 1-Lipschitz: a point that stays within `reach` of
                 # where it last was more than CLEAR_SKIP_MARGIN beyond its clearance band is still
                 # outside it (no push, as the search below would find), so the search is skipped
@@ -608,6 +671,20 @@ class Person:
                     u = 0.0 if u < 0.0 else 1.0 if u > 1.0 else u
                     ex, ey = wx_c + u * ux_s, wy_c + u * uy_s  # corner -> closest side point
                     d = math.sqrt(ex * ex + ey * ey)
+                    if 0.0 < u < 1.0 and self._swept_over(
+                        gx + kx * cg - ky * sg,
+                        gy + kx * sg + ky * cg,
+                        length_k * cg,
+                        length_k * sg,
+                        inv_s,
+                        qx_c,
+                        qy_c,
+                        ux_s * wy_c - uy_s * wx_c,
+                    ):
+                        # the hand target swings the side across the corner: back over it
+                        if clearance + d > push and d > 1e-9:
+                            push, px_w, py_w = clearance + d, -ex / d, -ey / d
+                        continue
                     deficit = clearance - d
                     if deficit > push and d > 1e-9:
                         push, px_w, py_w = deficit, ex / d, ey / d
