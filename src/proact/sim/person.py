@@ -630,20 +630,26 @@ class Person:
             far = self._clear_far
             for i, (kx, ky, radius) in enumerate(self._clear_points):
                 bx, by = hx + kx * ch - ky * sh, hy + kx * sh + ky * ch
-                # a hand target that puts the point across a wall from where it is now pulls it
-                # back to the free side (a distance search alone pushes it on through the wall)
-                crossed = self._crossing(gx + kx * cg - ky * sg, gy + kx * sg + ky * cg, bx, by)
-                if crossed is not None:
-                    deficit = clearance + radius + crossed[0]
-                    if deficit > push:
-                        push, px_w, py_w = deficit, crossed[1], crossed[2]
-                    continue
                 # the distance to the walls is 1-Lipschitz: a point that stays within `reach` of
                 # where it last was more than CLEAR_SKIP_MARGIN beyond its clearance band is still
                 # outside it (no push, as the search below would find), so the search is skipped
                 fx0, fy0, reach = far[i]
                 mx, my = bx - fx0, by - fy0
-                if mx * mx + my * my < reach * reach:
+                skip = mx * mx + my * my < reach * reach
+                # a hand target that puts the point across a wall from where it is now pulls it
+                # back to the free side (a distance search alone pushes it on through the wall).
+                # A skipped point is more than the band from every wall: it can be across one
+                # only if it lies farther than the band from where it is now.
+                ax_p, ay_p = gx + kx * cg - ky * sg, gy + kx * sg + ky * cg
+                band = clearance + radius
+                if not skip or (bx - ax_p) ** 2 + (by - ay_p) ** 2 > band * band:
+                    crossed = self._crossing(ax_p, ay_p, bx, by)
+                    if crossed is not None:
+                        deficit = band + crossed[0]
+                        if deficit > push:
+                            push, px_w, py_w = deficit, crossed[1], crossed[2]
+                        continue
+                if skip:
                     continue
                 best, nx_w, ny_w = math.inf, 0.0, 0.0
                 for ax, ay, dx, dy, inv in self._walls:
