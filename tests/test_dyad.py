@@ -165,13 +165,16 @@ def test_collisions_are_reported(rect_room) -> None:
     ws = rect_room(
         6.0, 3.0, Pose2D(1.5, 1.5, 0.0), Pose2D(4.5, 1.5, 0.0), name="box", clearance=0.45
     )
-    # a route that leads through the north wall: the team walks the object into it
+    # a route that leads through the north wall. Each person keeps its own end on this side of
+    # it (docs/person_model.md, "Across a wall"), so the object reaches the wall only because
+    # the follower, who knows the route and holds it stiffly (K = 800 N/m, the published top),
+    # pushes it there against the leader
     route = np.array([[1.5, 1.5], [3.0, 1.5], [3.0, 4.0]])
     r = simulate_dyad(
         ws,
         "stretcher",
         PersonParams("a"),
-        PersonParams("b", role="follower"),
+        PersonParams("b", role="follower", route_knowledge=1.0, arm_stiffness=800.0),
         seed=0,
         max_time_s=8.0,
         route=route,
